@@ -1,0 +1,159 @@
+//! Fixed-layout samples exchanged over iceoryx2, and the service names of a run.
+//!
+//! The type names carry a version: a process built with another layout fails
+//! to open the service instead of misreading bytes.
+
+use iceoryx2::prelude::*;
+
+/// The sample is the last of the run (the master's final tick).
+pub const FLAG_FINAL: u32 = 1 << 0;
+/// A crossing of p2 = d2 happened in the step that led to this sample.
+pub const FLAG_CROSSED: u32 = 1 << 1;
+/// The slave is in safe mode (its master is missing).
+pub const FLAG_SAFE_MODE: u32 = 1 << 2;
+/// The slave's answer missed its deadline.
+pub const FLAG_DEADLINE_MISS: u32 = 1 << 3;
+/// The slave saw a gap in the master's sequence before this sample.
+pub const FLAG_GAP: u32 = 1 << 4;
+
+pub const MASTER_SAMPLE_TYPE: &str = "tandem.MasterSample.v1";
+pub const SLAVE_SAMPLE_TYPE: &str = "tandem.SlaveSample.v1";
+
+/// The master's state at tick `seq`.
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[repr(C)]
+#[type_name("tandem.MasterSample.v1")]
+pub struct MasterSample {
+    /// Tick number k (0-based, no gaps on the sender's side).
+    pub seq: u64,
+    /// Sim time t_k = k / rate (s).
+    pub t: f64,
+    /// CLOCK_MONOTONIC at publish (ns).
+    pub publish_ns: u64,
+    /// x_k = [p1, v1, p2, v2].
+    pub state: [f64; 4],
+    /// u_k, held over [t_k, t_k + T).
+    pub input: f64,
+    /// 1 or 2.
+    pub mode: u32,
+    pub flags: u32,
+}
+
+/// The slave's answer to master tick `master_seq`.
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[repr(C)]
+#[type_name("tandem.SlaveSample.v1")]
+pub struct SlaveSample {
+    pub seq: u64,
+    /// The master tick this sample answers.
+    pub master_seq: u64,
+    pub t: f64,
+    /// CLOCK_MONOTONIC when the master sample was taken (ns).
+    pub receive_ns: u64,
+    /// CLOCK_MONOTONIC at publish (ns).
+    pub publish_ns: u64,
+    /// y_k.
+    pub state: [f64; 4],
+    /// v_k = u_k + K (y_k - x_k), held over [t_k, t_k + T).
+    pub input: f64,
+    /// e_k = y_k - x_k.
+    pub error: [f64; 4],
+    pub mode: u32,
+    pub flags: u32,
+}
+
+#[derive(Debug, thiserror::Error, PartialEq, Eq)]
+pub enum RunIdError {
+    #[error("run id must be 1 to 48 characters, got {0}")]
+    Length(usize),
+    #[error("run id may hold only ASCII letters, digits, '-' and '_', got {0:?}")]
+    Characters(String),
+}
+
+/// The namespace of one run: its iceoryx2 prefix and service names.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct RunId(String);
+
+impl RunId {
+    pub fn new(id: &str) -> Result<Self, RunIdError> {
+        if id.is_empty() || id.len() > 48 {
+            return Err(RunIdError::Length(id.len()));
+        }
+        if !id
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
+        {
+            return Err(RunIdError::Characters(id.to_string()));
+        }
+        Ok(Self(id.to_string()))
+    }
+
+    pub fn as_str(&self) -> &str {
+        &self.0
+    }
+
+    /// The iceoryx2 global prefix, so concurrent runs share no resources.
+    pub fn prefix(&self) -> String {
+        format!("tandem_{}_", self.0)
+    }
+
+    pub fn master_service(&self) -> String {
+        format!("tandem/{}/master/state", self.0)
+    }
+
+    pub fn slave_service(&self) -> String {
+        format!("tandem/{}/slave/state", self.0)
+    }
+
+    pub fn master_event(&self) -> String {
+        format!("tandem/{}/master/event", self.0)
+    }
+
+    pub fn slave_event(&self) -> String {
+        format!("tandem/{}/slave/event", self.0)
+    }
+
+    pub fn stats_service(&self) -> String {
+        format!("tandem/{}/stats", self.0)
+    }
+}
+
+impl std::str::FromStr for RunId {
+    type Err = RunIdError;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        Self::new(s)
+    }
+}
+
+impl std::fmt::Display for RunId {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn type_names_are_versioned() {
+        assert_eq!(unsafe { MasterSample::type_name() }, MASTER_SAMPLE_TYPE);
+        assert_eq!(unsafe { SlaveSample::type_name() }, SLAVE_SAMPLE_TYPE);
+    }
+
+    #[test]
+    fn layouts_are_fixed() {
+        assert_eq!(std::mem::size_of::<MasterSample>(), 72);
+        assert_eq!(std::mem::size_of::<SlaveSample>(), 120);
+    }
+
+    #[test]
+    fn run_ids_are_checked() {
+        assert!(RunId::new("run-1_a").is_ok());
+        assert_eq!(RunId::new(""), Err(RunIdError::Length(0)));
+        assert!(matches!(RunId::new("a/b"), Err(RunIdError::Characters(_))));
+        let id = RunId::new("x").unwrap();
+        assert_ne!(id.master_service(), id.slave_service());
+        assert_eq!(id.prefix(), "tandem_x_");
+    }
+}
