@@ -80,8 +80,18 @@ pub fn run_main(
     program: &str,
     body: impl FnOnce() -> Result<(), Failure>,
 ) -> std::process::ExitCode {
+    restore_default_sigpipe();
     match body() {
         Ok(()) => Exit::Ok.into(),
         Err(failure) => failure.report(program),
+    }
+}
+
+/// Rust ignores SIGPIPE, which turns `tool | head` into a panic on the next
+/// print; a command-line tool should end quietly instead, as others do.
+fn restore_default_sigpipe() {
+    // SAFETY: setting a signal disposition to its default has no preconditions.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
 }

@@ -1,0 +1,12 @@
+//! Gain synthesis for Tandem: the paper's Theorem 4.1 and the incremental
+//! (polytopic) certificate of `shared/MODEL.md`, solved with Clarabel, and
+//! checks of every certificate with nalgebra alone.
+
+// Link OpenBLAS/LAPACK for Clarabel's SDP path.
+extern crate blas_src;
+extern crate lapack_src;
+
+pub mod certificate;
+pub mod incremental;
+pub mod sdp;
+pub mod theorem;

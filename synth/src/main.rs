@@ -1,0 +1,560 @@
+//! `tandem-synth`: gains by LMIs (Clarabel), and certificates for any gain.
+
+use clap::{Args, Parser, Subcommand, ValueEnum};
+use serde_json::{Value, json};
+use std::path::{Path, PathBuf};
+use tandem::exit::{Exit, Failure, run_main};
+use tandem::gains::{self, SolverFigures};
+use tandem::{Config, FingerprintCheck, Gain, Gains, Plant};
+use tandem_synth::certificate::{
+    CheckReport, MARGIN, rows, sampled_spectral_radii, spectral_abscissae,
+};
+use tandem_synth::incremental::{self, IncrementalOutcome};
+use tandem_synth::sdp::{SdpError, Verdict};
+use tandem_synth::theorem::{self, TheoremOutcome};
+
+#[derive(Parser)]
+#[command(
+    name = "tandem-synth",
+    version,
+    about = "Synthesize and certify Tandem's slave gain K"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Solve LMIs for K and write a gains file.
+    Solve(SolveArgs),
+    /// Certify a fixed K: decay rate, spectra, Theorem 4.1 feasibility.
+    Certify(CertifyArgs),
+    /// Gain bound -> largest certified decay rate, as a table.
+    Tradeoff(TradeoffArgs),
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum Method {
+    /// The paper's Theorem 4.1, LMIs (11) and (12).
+    Theorem,
+    /// The incremental (polytopic) certificate of MODEL.md.
+    Incremental,
+}
+
+#[derive(Args)]
+struct Common {
+    /// Scenario TOML (default: the paper's §4.2).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Print JSON instead of text.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Args)]
+struct SolveArgs {
+    #[arg(long, value_enum)]
+    method: Method,
+    /// Decay parameter (theorem: alpha1, default 1e-4; incremental: alpha).
+    #[arg(long)]
+    alpha: Option<f64>,
+    /// Incremental: bisect for the largest certified decay rate (needs --max-gain).
+    #[arg(long, conflicts_with = "alpha")]
+    maximize_decay: bool,
+    /// Incremental: bound on |K| (2-norm).
+    #[arg(long)]
+    max_gain: Option<f64>,
+    /// Where to write the gains file.
+    #[arg(short = 'o', long)]
+    output: Option<PathBuf>,
+    #[command(flatten)]
+    common: Common,
+}
+
+#[derive(Args)]
+struct CertifyArgs {
+    /// A published gain: paper or comparison.
+    #[arg(long, group = "gain_source")]
+    preset: Option<String>,
+    /// A gain as k1,k2,k3,k4.
+    #[arg(
+        long,
+        group = "gain_source",
+        value_delimiter = ',',
+        allow_hyphen_values = true
+    )]
+    gain: Option<Vec<f64>>,
+    /// A gains file.
+    #[arg(long, group = "gain_source")]
+    gains: Option<PathBuf>,
+    /// Accept a gains file or preset made for other plant parameters.
+    #[arg(long)]
+    allow_plant_mismatch: bool,
+    /// alpha1 for the Theorem 4.1 feasibility test.
+    #[arg(long, default_value_t = 1e-4)]
+    alpha: f64,
+    #[command(flatten)]
+    common: Common,
+}
+
+#[derive(Args)]
+struct TradeoffArgs {
+    /// Gain bounds, comma separated.
+    #[arg(long, value_delimiter = ',', required = true)]
+    max_gain: Vec<f64>,
+    /// Also write the table as CSV.
+    #[arg(long)]
+    csv: Option<PathBuf>,
+    #[command(flatten)]
+    common: Common,
+}
+
+fn main() -> std::process::ExitCode {
+    run_main("tandem-synth", || {
+        let cli = Cli::parse();
+        match cli.command {
+            Command::Solve(args) => solve(args),
+            Command::Certify(args) => certify(args),
+            Command::Tradeoff(args) => tradeoff(args),
+        }
+    })
+}
+
+fn solver_failure(e: SdpError) -> Failure {
+    Failure::runtime(format!("solver: {e}"))
+}
+
+fn infeasible(message: impl std::fmt::Display) -> Failure {
+    Failure::new(
+        Exit::Infeasible,
+        format!("infeasible: {message}; no gains file written"),
+    )
+}
+
+fn positive(name: &str, value: f64) -> Result<f64, Failure> {
+    if value.is_finite() && value > 0.0 {
+        Ok(value)
+    } else {
+        Err(Failure::usage(format!(
+            "--{name} must be a finite number > 0, got {value}"
+        )))
+    }
+}
+
+fn print_json(value: &Value) {
+    println!(
+        "{}",
+        serde_json::to_string_pretty(value).expect("JSON values serialize")
+    );
+}
+
+fn vector(k: &Gain) -> Vec<f64> {
+    k.iter().copied().collect()
+}
+
+fn solve(args: SolveArgs) -> Result<(), Failure> {
+    let config = Config::load_or_paper(args.common.config.as_deref())?;
+    let plant = Plant::new(config.plant);
+    let (gains, _report) = match args.method {
+        Method::Theorem => {
+            if args.maximize_decay || args.max_gain.is_some() {
+                return Err(Failure::usage(
+                    "--maximize-decay and --max-gain belong to --method incremental",
+                ));
+            }
+            let alpha = positive("alpha", args.alpha.unwrap_or(1e-4))?;
+            solve_theorem(&plant, alpha, config.timing.rate_hz, args.common.json)?
+        }
+        Method::Incremental => solve_incremental(&plant, config.timing.rate_hz, &args)?,
+    };
+    if let Some(path) = &args.output {
+        gains.save(path)?;
+        if !args.common.json {
+            println!("wrote {}", path.display());
+        }
+    }
+    Ok(())
+}
+
+/// Certified decay rate of a gain by the incremental analysis, for the record.
+fn analysis_rate(plant: &Plant, k: &Gain) -> Result<Option<f64>, Failure> {
+    Ok(incremental::certified_decay_rate(plant, k)
+        .map_err(solver_failure)?
+        .map(|(rate, _)| rate))
+}
+
+fn figures(
+    solution: &tandem_synth::sdp::Solution,
+    alpha: f64,
+    max_gain: Option<f64>,
+) -> SolverFigures {
+    SolverFigures {
+        solver: "clarabel".into(),
+        status: solution.status_name(),
+        iterations: solution.iterations,
+        solve_time_s: solution.solve_time_s,
+        alpha: Some(alpha),
+        max_gain,
+    }
+}
+
+fn refuse_failed_check(report: &CheckReport) -> Result<(), Failure> {
+    if report.passed() {
+        return Ok(());
+    }
+    let worst = report
+        .worst()
+        .map(|m| format!("{} has max eigenvalue {:e}", m.name, m.max_eigenvalue))
+        .unwrap_or_default();
+    Err(infeasible(format!(
+        "the solver's point fails the independent certificate check ({worst}{})",
+        report.violations.join("; ")
+    )))
+}
+
+/// The failure for a problem the main solve did not solve, after phase one
+/// has decided whether it is infeasible.
+fn unsolved(what: &str, main_status: &str, verdict: Verdict) -> Failure {
+    match verdict {
+        Verdict::Infeasible { least_violation } => infeasible(format!(
+            "{what}: no point satisfies them (the least achievable largest eigenvalue is \
+             {least_violation:.3e}, strictness needs < -{MARGIN:e})"
+        )),
+        Verdict::Feasible { least_violation } => Failure::runtime(format!(
+            "{what}: Clarabel ended with {main_status}, though phase one finds a point with margin \
+             {least_violation:.3e}"
+        )),
+        Verdict::Undecided { status } => Failure::runtime(format!(
+            "{what}: Clarabel ended with {main_status}, and phase one with {status}"
+        )),
+    }
+}
+
+/// Refuses a gain that the digital loop at the config's rate cannot hold.
+fn require_sampled_stability(plant: &Plant, k: &Gain, rate_hz: f64) -> Result<[f64; 2], Failure> {
+    let radii = sampled_spectral_radii(plant, k, 1.0 / rate_hz);
+    if radii.iter().any(|r| r.is_nan() || *r >= 1.0) {
+        return Err(infeasible(format!(
+            "K = {:?} is unstable in the sampled loop at {rate_hz} Hz (spectral radii of \
+             Phi_q + Gamma_q K: {radii:?}); lower alpha or bound the gain",
+            vector(k)
+        )));
+    }
+    Ok(radii)
+}
+
+fn solve_theorem(
+    plant: &Plant,
+    alpha: f64,
+    rate_hz: f64,
+    json: bool,
+) -> Result<(Gains, CheckReport), Failure> {
+    let outcome: TheoremOutcome = theorem::synthesize(plant, alpha).map_err(solver_failure)?;
+    let solution = &outcome.solution;
+    let what = format!("LMIs (11)(12) with alpha1 = {alpha}");
+    let candidate = outcome
+        .point
+        .gain()
+        .filter(|_| solution.solved())
+        .map(|k| (k, theorem::check(plant, alpha, &k, &outcome.point)));
+    let Some((k, report)) = candidate.filter(|(_, report)| report.passed()) else {
+        let verdict = theorem::diagnose(plant, alpha).map_err(solver_failure)?;
+        return Err(unsolved(&what, &solution.status_name(), verdict));
+    };
+    let radii = require_sampled_stability(plant, &k, rate_hz)?;
+    let mut gains = Gains::new(k, "theorem", &plant.params);
+    gains.solver = Some(figures(solution, alpha, None));
+    gains.certified_decay_rate = analysis_rate(plant, &k)?;
+    if json {
+        let margin = |name: &str| {
+            report
+                .margins
+                .iter()
+                .find(|m| m.name == name)
+                .map(|m| m.max_eigenvalue)
+        };
+        let pairs: Vec<Value> = outcome
+            .point
+            .pairs
+            .iter()
+            .map(|p| {
+                let tag = format!("({},{})", p.i, p.j);
+                json!({"i": p.i, "j": p.j, "E": [[p.e]], "F": [[p.f]], "beta": p.beta, "xi": p.xi,
+                       "margin_11": margin(&format!("LMI (11){tag}")),
+                       "margin_12": margin(&format!("LMI (12){tag}"))})
+            })
+            .collect();
+        print_json(&json!({
+            "method": "theorem", "K": vector(&k), "alpha": alpha,
+            "status": solution.status_name(), "iterations": solution.iterations,
+            "solve_time_s": solution.solve_time_s,
+            "certified_decay_rate": gains.certified_decay_rate,
+            "spectral_abscissa": spectral_abscissae(plant, &k),
+            "sampled_spectral_radius": radii,
+            "certificate": {"S": rows(&outcome.point.s), "R": vector(&outcome.point.r), "pairs": pairs},
+            "check": {"passed": report.passed(), "margins": report.margins},
+        }));
+    } else {
+        println!("Theorem 4.1, alpha1 = {alpha}");
+        print_solve_summary(&k, solution, plant, gains.certified_decay_rate);
+        println!(
+            "sampled loop at {rate_hz} Hz: spectral radii {:.6}, {:.6}",
+            radii[0], radii[1]
+        );
+        print!(
+            "independent check (nalgebra eigenvalues):\n{}",
+            report.describe()
+        );
+    }
+    Ok((gains, report))
+}
+
+fn print_solve_summary(
+    k: &Gain,
+    solution: &tandem_synth::sdp::Solution,
+    plant: &Plant,
+    rate: Option<f64>,
+) {
+    println!("K = {:?}", vector(k));
+    println!(
+        "solver: clarabel, status {}, {} iterations, {:.3} ms",
+        solution.status_name(),
+        solution.iterations,
+        solution.solve_time_s * 1e3
+    );
+    let [m1, m2] = spectral_abscissae(plant, k);
+    println!("spectral abscissa of A_q + BK: mode 1 {m1:.4}, mode 2 {m2:.4}");
+    match rate {
+        Some(rate) => println!("certified decay rate (incremental analysis): {rate:.6} 1/s"),
+        None => println!("certified decay rate: none found"),
+    }
+}
+
+fn solve_incremental(
+    plant: &Plant,
+    rate_hz: f64,
+    args: &SolveArgs,
+) -> Result<(Gains, CheckReport), Failure> {
+    let max_gain = args.max_gain.map(|g| positive("max-gain", g)).transpose()?;
+    let outcome: IncrementalOutcome = if args.maximize_decay {
+        let bound = max_gain.ok_or_else(|| {
+            Failure::usage(
+                "--maximize-decay needs --max-gain (without a bound the decay rate is unbounded)",
+            )
+        })?;
+        match incremental::maximize_decay(plant, bound).map_err(solver_failure)? {
+            Some(outcome) => outcome,
+            None => {
+                let verdict =
+                    incremental::diagnose(plant, 0.0, Some(bound)).map_err(solver_failure)?;
+                let what = format!("incremental LMIs with |K| <= {bound} at any decay rate >= 0");
+                return Err(unsolved(&what, "no certified point", verdict));
+            }
+        }
+    } else {
+        let alpha = positive("alpha", args.alpha.unwrap_or(1e-4))?;
+        match incremental::synthesize(plant, alpha, max_gain).map_err(solver_failure)? {
+            Some(outcome) => outcome,
+            None => {
+                let bound = max_gain
+                    .map(|g| format!(" with |K| <= {g}"))
+                    .unwrap_or_default();
+                let what = format!("incremental LMIs at alpha = {alpha}{bound}");
+                let verdict =
+                    incremental::diagnose(plant, alpha, max_gain).map_err(solver_failure)?;
+                return Err(unsolved(&what, "no certified point", verdict));
+            }
+        }
+    };
+    let report = incremental::check(plant, &outcome);
+    refuse_failed_check(&report)?;
+    let radii = require_sampled_stability(plant, &outcome.k, rate_hz)?;
+    let k = outcome.k;
+    let mut gains = Gains::new(k, "incremental", &plant.params);
+    gains.solver = Some(figures(&outcome.solution, outcome.alpha, max_gain));
+    gains.certified_decay_rate = Some(outcome.alpha);
+    if args.common.json {
+        print_json(&json!({
+            "method": "incremental", "K": vector(&k), "alpha": outcome.alpha, "max_gain": max_gain,
+            "status": outcome.solution.status_name(), "iterations": outcome.solution.iterations,
+            "solve_time_s": outcome.solution.solve_time_s,
+            "certified_decay_rate": outcome.alpha,
+            "spectral_abscissa": spectral_abscissae(plant, &k),
+            "sampled_spectral_radius": radii,
+            "certificate": {"S": rows(&outcome.s), "R": vector(&outcome.r), "margins": report.margins},
+            "check": {"passed": report.passed(), "violations": report.violations},
+        }));
+    } else {
+        println!(
+            "incremental certificate, alpha = {}{}",
+            outcome.alpha,
+            max_gain
+                .map(|g| format!(", |K| <= {g}"))
+                .unwrap_or_default()
+        );
+        print_solve_summary(&k, &outcome.solution, plant, Some(outcome.alpha));
+        println!("|K| = {:.4}", k.norm());
+        println!(
+            "sampled loop at {rate_hz} Hz: spectral radii {:.6}, {:.6}",
+            radii[0], radii[1]
+        );
+        print!(
+            "independent check (nalgebra eigenvalues):\n{}",
+            report.describe()
+        );
+    }
+    Ok((gains, report))
+}
+
+fn certify(args: CertifyArgs) -> Result<(), Failure> {
+    let config = Config::load_or_paper(args.common.config.as_deref())?;
+    let plant = Plant::new(config.plant);
+    let check = if args.allow_plant_mismatch {
+        FingerprintCheck::Override
+    } else {
+        FingerprintCheck::Enforce
+    };
+    let (k, origin) = match (&args.preset, &args.gain, &args.gains) {
+        (Some(name), None, None) => {
+            if !gains::PRESET_NAMES.contains(&name.as_str()) {
+                return Err(Failure::usage(format!(
+                    "--preset must be one of {:?}, got {name:?}",
+                    gains::PRESET_NAMES
+                )));
+            }
+            let g = gains::resolve(name, &plant.params, check)?;
+            (g.k, g.origin)
+        }
+        (None, Some(values), None) => {
+            if values.len() != 4 || values.iter().any(|v| !v.is_finite()) {
+                return Err(Failure::usage(format!(
+                    "--gain needs 4 finite numbers k1,k2,k3,k4, got {values:?}"
+                )));
+            }
+            (
+                Gain::from_iterator(values.iter().copied()),
+                "--gain".to_string(),
+            )
+        }
+        (None, None, Some(path)) => {
+            let g = Gains::load(Path::new(path), &plant.params, check)?;
+            (g.k, g.origin)
+        }
+        _ => {
+            return Err(Failure::usage(
+                "give exactly one of --preset, --gain, --gains",
+            ));
+        }
+    };
+    let alpha = positive("alpha", args.alpha)?;
+    let started = std::time::Instant::now();
+    let rate = incremental::certified_decay_rate(&plant, &k).map_err(solver_failure)?;
+    let rate_time = started.elapsed().as_secs_f64();
+    let abscissa = spectral_abscissae(&plant, &k);
+    let radii = sampled_spectral_radii(&plant, &k, config.timing.period());
+    let (theorem_feasible, _) =
+        theorem::feasible_for_gain(&plant, alpha, &k).map_err(solver_failure)?;
+    if args.common.json {
+        print_json(&json!({
+            "K": vector(&k), "origin": origin,
+            "certified_decay_rate": rate.map(|(r, _)| r),
+            "certificate_P": rate.map(|(_, p)| rows(&p)),
+            "spectral_abscissa": abscissa,
+            "sampled_spectral_radius": radii, "rate_hz": config.timing.rate_hz,
+            "theorem_feasible": theorem_feasible, "theorem_alpha": alpha,
+            "bisection_time_s": rate_time,
+        }));
+    } else {
+        println!("K = {:?} ({origin})", vector(&k));
+        match rate {
+            Some((r, _)) => println!(
+                "certified decay rate: {r:.6} 1/s (common quadratic P, bisection to 1e-4 relative, {:.1} ms)",
+                rate_time * 1e3
+            ),
+            None => println!("certified decay rate: none (no common quadratic P even at rate 0)"),
+        }
+        println!(
+            "spectral abscissa of A_q + BK: mode 1 {:.4}, mode 2 {:.4}",
+            abscissa[0], abscissa[1]
+        );
+        println!(
+            "sampled loop at {} Hz: spectral radii of Phi_q + Gamma_q K {:.6}, {:.6}",
+            config.timing.rate_hz, radii[0], radii[1]
+        );
+        println!(
+            "Theorem 4.1 LMIs (11)(12) with R = K S, alpha1 = {alpha}: {}",
+            if theorem_feasible {
+                "feasible"
+            } else {
+                "infeasible"
+            }
+        );
+    }
+    Ok(())
+}
+
+fn tradeoff(args: TradeoffArgs) -> Result<(), Failure> {
+    let config = Config::load_or_paper(args.common.config.as_deref())?;
+    let plant = Plant::new(config.plant);
+    let bounds: Vec<f64> = args
+        .max_gain
+        .iter()
+        .map(|g| positive("max-gain", *g))
+        .collect::<Result<_, _>>()?;
+    let mut rows_out = Vec::new();
+    for bound in &bounds {
+        let outcome = incremental::maximize_decay(&plant, *bound).map_err(solver_failure)?;
+        rows_out.push((*bound, outcome.map(|o| (o.alpha, o.k))));
+    }
+    let mut csv = String::from("max_gain,certified_decay_rate,k1,k2,k3,k4,gain_norm\n");
+    for (bound, found) in &rows_out {
+        match found {
+            Some((alpha, k)) => csv.push_str(&format!(
+                "{bound},{alpha},{},{},{},{},{}\n",
+                k[0],
+                k[1],
+                k[2],
+                k[3],
+                k.norm()
+            )),
+            None => csv.push_str(&format!("{bound},,,,,,\n")),
+        }
+    }
+    if let Some(path) = &args.csv {
+        std::fs::write(path, &csv)
+            .map_err(|e| Failure::runtime(format!("cannot write {}: {e}", path.display())))?;
+    }
+    if args.common.json {
+        let rows_json: Vec<Value> = rows_out
+            .iter()
+            .map(|(bound, found)| match found {
+                Some((alpha, k)) => json!({"max_gain": bound, "certified_decay_rate": alpha, "K": vector(k), "gain_norm": k.norm()}),
+                None => json!({"max_gain": bound, "certified_decay_rate": null, "K": null}),
+            })
+            .collect();
+        print_json(&json!({ "rows": rows_json }));
+    } else {
+        println!("{:>10}  {:>12}  {:>10}  K", "max |K|", "decay 1/s", "|K|");
+        for (bound, found) in &rows_out {
+            match found {
+                Some((alpha, k)) => println!(
+                    "{bound:>10}  {alpha:>12.6}  {:>10.2}  [{:.4}, {:.4}, {:.4}, {:.4}]",
+                    k.norm(),
+                    k[0],
+                    k[1],
+                    k[2],
+                    k[3]
+                ),
+                None => println!("{bound:>10}  {:>12}", "infeasible"),
+            }
+        }
+    }
+    if let Some((bound, _)) = rows_out.iter().find(|(_, found)| found.is_none()) {
+        return Err(Failure::new(
+            Exit::Infeasible,
+            format!("infeasible: no certified gain with |K| <= {bound}"),
+        ));
+    }
+    Ok(())
+}

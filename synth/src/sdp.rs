@@ -1,0 +1,284 @@
+//! A small LMI front end to Clarabel: each LMI is given as a function from the
+//! decision vector to a symmetric matrix, affine in it. The coefficient
+//! matrices are read off that function, so the same code that builds an LMI
+//! for the solver rebuilds it from a solution for the independent check.
+
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{
+    DefaultSettings, DefaultSolver, IPSolver, NonnegativeConeT, PSDTriangleConeT, SolverStatus,
+    SupportedConeT,
+};
+use nalgebra::DMatrix;
+
+/// One LMI at one decision vector: `matrix <= -margin I`.
+#[derive(Debug, Clone)]
+pub struct Constraint {
+    pub name: String,
+    pub matrix: DMatrix<f64>,
+    pub margin: f64,
+}
+
+/// Builds every LMI of a problem from a decision vector, affine in it.
+pub type System<'a> = Box<dyn Fn(&[f64]) -> Vec<Constraint> + 'a>;
+
+/// minimize c^T x subject to LMIs and |x_i| <= bound.
+pub struct Problem<'a> {
+    pub n_vars: usize,
+    pub objective: Vec<f64>,
+    pub system: System<'a>,
+    /// Box bound on every variable: keeps the feasible set bounded.
+    pub bound: Option<f64>,
+}
+
+/// What the solver returned.
+#[derive(Debug, Clone)]
+pub struct Solution {
+    pub x: Vec<f64>,
+    pub status: SolverStatus,
+    pub iterations: u32,
+    pub solve_time_s: f64,
+}
+
+impl Solution {
+    pub fn solved(&self) -> bool {
+        matches!(
+            self.status,
+            SolverStatus::Solved | SolverStatus::AlmostSolved
+        )
+    }
+
+    pub fn infeasible(&self) -> bool {
+        matches!(
+            self.status,
+            SolverStatus::PrimalInfeasible
+                | SolverStatus::AlmostPrimalInfeasible
+                | SolverStatus::DualInfeasible
+                | SolverStatus::AlmostDualInfeasible
+        )
+    }
+
+    pub fn status_name(&self) -> String {
+        format!("{:?}", self.status)
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum SdpError {
+    #[error("LMI `{name}` is not symmetric (asymmetry {asymmetry:e})")]
+    NotSymmetric { name: String, asymmetry: f64 },
+    #[error("Clarabel refused the problem: {0}")]
+    Setup(String),
+}
+
+/// The upper triangle column by column, off-diagonals scaled by √2
+/// (Clarabel's PSD triangle convention).
+pub fn svec(m: &DMatrix<f64>) -> Vec<f64> {
+    let n = m.nrows();
+    let mut out = Vec::with_capacity(n * (n + 1) / 2);
+    for j in 0..n {
+        for i in 0..=j {
+            let scale = if i == j {
+                1.0
+            } else {
+                std::f64::consts::SQRT_2
+            };
+            out.push(m[(i, j)] * scale);
+        }
+    }
+    out
+}
+
+impl Problem<'_> {
+    /// Solves with Clarabel. `s = b - A x` must lie in the cones: for each
+    /// LMI, `s = svec(-M(x) - margin I)`, so column i of A is `svec(F_i)`.
+    pub fn solve(&self) -> Result<Solution, SdpError> {
+        let n = self.n_vars;
+        let zero = vec![0.0; n];
+        let mut rows: Vec<(usize, usize, f64)> = Vec::new();
+        let mut b: Vec<f64> = Vec::new();
+        let mut cones: Vec<SupportedConeT<f64>> = Vec::new();
+        let at_zero = (self.system)(&zero);
+        let mut unit = zero.clone();
+        let at_units: Vec<Vec<Constraint>> = (0..n)
+            .map(|var| {
+                unit[var] = 1.0;
+                let out = (self.system)(&unit);
+                unit[var] = 0.0;
+                out
+            })
+            .collect();
+        for (index, lmi) in at_zero.iter().enumerate() {
+            let f0 = &lmi.matrix;
+            let asymmetry = (f0 - f0.transpose()).abs().max();
+            if asymmetry > 1e-9 * (1.0 + f0.abs().max()) {
+                return Err(SdpError::NotSymmetric {
+                    name: lmi.name.clone(),
+                    asymmetry,
+                });
+            }
+            let dim = f0.nrows();
+            let row0 = b.len();
+            let rhs = -f0 - DMatrix::<f64>::identity(dim, dim) * lmi.margin;
+            b.extend(svec(&rhs));
+            for (var, at_unit) in at_units.iter().enumerate() {
+                let fi = &at_unit[index].matrix - f0;
+                for (offset, value) in svec(&fi).into_iter().enumerate() {
+                    if value != 0.0 {
+                        rows.push((row0 + offset, var, value));
+                    }
+                }
+            }
+            cones.push(PSDTriangleConeT(dim));
+        }
+        if let Some(bound) = self.bound {
+            let row0 = b.len();
+            for var in 0..n {
+                rows.push((row0 + 2 * var, var, 1.0));
+                rows.push((row0 + 2 * var + 1, var, -1.0));
+                b.push(bound);
+                b.push(bound);
+            }
+            cones.push(NonnegativeConeT(2 * n));
+        }
+        let m = b.len();
+        let (ri, ci, vi) = rows.into_iter().fold(
+            (Vec::new(), Vec::new(), Vec::new()),
+            |(mut ri, mut ci, mut vi), (r, c, v)| {
+                ri.push(r);
+                ci.push(c);
+                vi.push(v);
+                (ri, ci, vi)
+            },
+        );
+        let a = CscMatrix::new_from_triplets(m, n, ri, ci, vi);
+        let p = CscMatrix::zeros((n, n));
+        let settings = DefaultSettings {
+            verbose: false,
+            max_iter: 200,
+            ..DefaultSettings::default()
+        };
+        let mut solver = DefaultSolver::new(&p, &self.objective, &a, &b, &cones, settings)
+            .map_err(|e| SdpError::Setup(e.to_string()))?;
+        solver.solve();
+        let sol = &solver.solution;
+        Ok(Solution {
+            x: sol.x.clone(),
+            status: sol.status,
+            iterations: sol.iterations,
+            solve_time_s: sol.solve_time,
+        })
+    }
+}
+
+/// What a phase-one solve says of a problem the main solve did not solve.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Verdict {
+    /// No point meets every inequality with its margin: the least achievable
+    /// largest eigenvalue over all of them is `least_violation`.
+    Infeasible { least_violation: f64 },
+    /// A point with every margin exists (the main solve had numerical trouble).
+    Feasible { least_violation: f64 },
+    /// Phase one did not finish either.
+    Undecided { status: String },
+}
+
+impl Problem<'_> {
+    /// Phase one: minimize t subject to every `M(x) <= t I` and t >= -1,
+    /// always feasible, so its optimum decides feasibility robustly even
+    /// where the main solve ends with InsufficientProgress.
+    pub fn phase_one(&self) -> Result<Verdict, SdpError> {
+        let n = self.n_vars;
+        let margin = self.system_margin().max(f64::MIN_POSITIVE);
+        let inner = &self.system;
+        let relaxed = Problem {
+            n_vars: n + 1,
+            objective: {
+                let mut c = vec![0.0; n + 1];
+                c[n] = 1.0;
+                c
+            },
+            system: Box::new(move |x: &[f64]| {
+                let t = x[n];
+                let mut out: Vec<Constraint> = inner(&x[..n])
+                    .into_iter()
+                    .map(|c| {
+                        let dim = c.matrix.nrows();
+                        Constraint {
+                            name: c.name,
+                            matrix: c.matrix - DMatrix::identity(dim, dim) * t,
+                            margin: 0.0,
+                        }
+                    })
+                    .collect();
+                out.push(Constraint {
+                    name: "t >= -1".into(),
+                    matrix: DMatrix::from_element(1, 1, -1.0 - t),
+                    margin: 0.0,
+                });
+                out
+            }),
+            bound: self.bound,
+        };
+        let solution = relaxed.solve()?;
+        if !solution.solved() {
+            return Ok(Verdict::Undecided {
+                status: solution.status_name(),
+            });
+        }
+        let least_violation = solution.x[n];
+        Ok(if least_violation > -margin {
+            Verdict::Infeasible { least_violation }
+        } else {
+            Verdict::Feasible { least_violation }
+        })
+    }
+
+    /// The largest margin any inequality asks for.
+    fn system_margin(&self) -> f64 {
+        (self.system)(&vec![0.0; self.n_vars])
+            .iter()
+            .map(|c| c.margin)
+            .fold(0.0, f64::max)
+    }
+}
+
+/// Largest eigenvalue of a symmetric matrix, by nalgebra (not the solver).
+pub fn max_eigenvalue(m: &DMatrix<f64>) -> f64 {
+    let sym = (m + m.transpose()) * 0.5;
+    sym.symmetric_eigenvalues().max()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn svec_scales_off_diagonals() {
+        let m = DMatrix::from_row_slice(2, 2, &[1.0, 2.0, 2.0, 3.0]);
+        let v = svec(&m);
+        assert_eq!(v.len(), 3);
+        assert_eq!(v[0], 1.0);
+        assert!((v[1] - 2.0 * std::f64::consts::SQRT_2).abs() < 1e-15);
+        assert_eq!(v[2], 3.0);
+    }
+
+    #[test]
+    fn solves_a_tiny_sdp() {
+        // minimize x subject to [[x, 1], [1, x]] >= 0  ->  x = 1.
+        let problem = Problem {
+            n_vars: 1,
+            objective: vec![1.0],
+            system: Box::new(|x| {
+                vec![Constraint {
+                    name: "psd".into(),
+                    matrix: -DMatrix::from_row_slice(2, 2, &[x[0], 1.0, 1.0, x[0]]),
+                    margin: 0.0,
+                }]
+            }),
+            bound: None,
+        };
+        let sol = problem.solve().unwrap();
+        assert!(sol.solved(), "{:?}", sol.status);
+        assert!((sol.x[0] - 1.0).abs() < 1e-6, "{}", sol.x[0]);
+    }
+}

@@ -1,0 +1,230 @@
+//! The `tandem-synth` binary end to end: outputs, files and exit codes.
+
+use std::path::PathBuf;
+use std::process::{Command, Output};
+
+fn synth(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_tandem-synth"))
+        .args(args)
+        .output()
+        .expect("tandem-synth runs")
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("tandem-synth-cli-{}-{name}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+fn stderr(out: &Output) -> String {
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+#[test]
+fn theorem_solve_writes_a_loadable_gains_file_and_full_json() {
+    let dir = scratch("theorem");
+    let path = dir.join("gains.toml");
+    let out = synth(&[
+        "solve",
+        "--method",
+        "theorem",
+        "--json",
+        "-o",
+        path.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let json: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(json["method"], "theorem");
+    assert_eq!(json["K"].as_array().unwrap().len(), 4);
+    assert_eq!(json["status"], "Solved");
+    assert!(json["iterations"].as_u64().unwrap() > 0);
+    let cert = &json["certificate"];
+    assert_eq!(cert["S"].as_array().unwrap().len(), 4);
+    assert_eq!(cert["R"].as_array().unwrap().len(), 4);
+    let pairs = cert["pairs"].as_array().unwrap();
+    assert_eq!(pairs.len(), 4);
+    for pair in pairs {
+        assert!(pair["margin_11"].as_f64().unwrap() < 0.0);
+        assert!(pair["margin_12"].as_f64().unwrap() < 0.0);
+        assert!(pair["xi"].as_f64().unwrap() < 0.0);
+        assert!(pair["E"][0][0].as_f64().unwrap() < 0.0);
+    }
+    let params = tandem::PlantParams::PAPER;
+    let gains = tandem::Gains::load(&path, &params, tandem::FingerprintCheck::Enforce).unwrap();
+    assert_eq!(gains.method, "theorem");
+    assert!(gains.certified_decay_rate.unwrap() > 0.0);
+    let solver = gains.solver.unwrap();
+    assert_eq!(solver.solver, "clarabel");
+    assert_eq!(solver.alpha, Some(1e-4));
+    let k: Vec<f64> = json["K"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    assert_eq!(gains.k.iter().copied().collect::<Vec<_>>(), k);
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
+fn certify_json_for_presets_and_explicit_gains() {
+    let paper = synth(&["certify", "--preset", "paper", "--json"]);
+    assert!(paper.status.success(), "{}", stderr(&paper));
+    let paper: serde_json::Value = serde_json::from_slice(&paper.stdout).unwrap();
+    let explicit = synth(&[
+        "certify",
+        "--gain",
+        "-35.2260,-6.5654,-12.1954,-9.8635",
+        "--json",
+    ]);
+    assert!(explicit.status.success(), "{}", stderr(&explicit));
+    let comparison: serde_json::Value = serde_json::from_slice(&explicit.stdout).unwrap();
+    let rate = |v: &serde_json::Value| v["certified_decay_rate"].as_f64().unwrap();
+    assert!(rate(&paper) > rate(&comparison) && rate(&comparison) > 0.0);
+    for v in [&paper, &comparison] {
+        assert_eq!(v["theorem_feasible"], true);
+        let abscissa = v["spectral_abscissa"].as_array().unwrap();
+        assert_eq!(abscissa.len(), 2);
+        assert!(abscissa.iter().all(|a| a.as_f64().unwrap() < 0.0));
+    }
+}
+
+#[test]
+fn incremental_and_tradeoff_report_their_figures() {
+    let dir = scratch("tradeoff");
+    let csv = dir.join("t.csv");
+    let out = synth(&[
+        "tradeoff",
+        "--max-gain",
+        "50,2000",
+        "--csv",
+        csv.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let table = std::fs::read_to_string(&csv).unwrap();
+    let rows: Vec<&str> = table.lines().collect();
+    assert_eq!(rows.len(), 3);
+    let rate = |row: &str| row.split(',').nth(1).unwrap().parse::<f64>().unwrap();
+    assert!(rate(rows[2]) > rate(rows[1]) && rate(rows[1]) > 0.0);
+    let out = synth(&[
+        "solve",
+        "--method",
+        "incremental",
+        "--alpha",
+        "0.5",
+        "--json",
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let json: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(json["certified_decay_rate"], 0.5);
+    assert_eq!(json["certificate"]["margins"].as_array().unwrap().len(), 3);
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
+fn infeasible_problems_exit_3_and_write_nothing() {
+    let dir = scratch("infeasible");
+    let uncontrollable = dir.join("uncontrollable.toml");
+    // No coupling between the masses: m2 cannot be reached by the input.
+    std::fs::write(
+        &uncontrollable,
+        "[plant]\nm1 = 100.0\nm2 = 1.0\nc = 0.0\nc1 = 2.0\nk = 0.0\nk2 = 10.0\nd2 = 0.01\n",
+    )
+    .unwrap();
+    let path = dir.join("never.toml");
+    let out_path = path.to_str().unwrap();
+    let cases: Vec<Vec<&str>> = vec![
+        vec![
+            "solve", "--method", "theorem", "--alpha", "1000", "-o", out_path,
+        ],
+        vec![
+            "solve",
+            "--method",
+            "theorem",
+            "--config",
+            uncontrollable.to_str().unwrap(),
+            "-o",
+            out_path,
+        ],
+        vec![
+            "solve",
+            "--method",
+            "incremental",
+            "--alpha",
+            "5",
+            "--max-gain",
+            "10",
+            "-o",
+            out_path,
+        ],
+        vec![
+            "solve",
+            "--method",
+            "incremental",
+            "--maximize-decay",
+            "--max-gain",
+            "0.001",
+            "-o",
+            out_path,
+        ],
+    ];
+    for args in cases {
+        let out = synth(&args);
+        assert_eq!(out.status.code(), Some(3), "{args:?}: {}", stderr(&out));
+        assert!(stderr(&out).contains("infeasible"), "{}", stderr(&out));
+        assert!(!path.exists(), "{args:?} wrote a file");
+    }
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
+fn bad_flags_and_files_exit_2() {
+    let dir = scratch("bad");
+    let nan = dir.join("nan.toml");
+    std::fs::write(
+        &nan,
+        format!(
+            "method = \"x\"\nK = [1.0, nan, 0.0, 0.0]\nplant_fingerprint = \"{}\"\n",
+            tandem::PlantParams::PAPER.fingerprint()
+        ),
+    )
+    .unwrap();
+    let bad_config = dir.join("bad.toml");
+    std::fs::write(&bad_config, "[loop]\nrate_hz = 0.0\nduration_s = 1.0\n").unwrap();
+    let cases: Vec<(Vec<&str>, &str)> = vec![
+        (vec!["solve", "--method", "nope"], "nope"),
+        (
+            vec!["solve", "--method", "theorem", "--alpha=-1"],
+            "--alpha",
+        ),
+        (
+            vec!["solve", "--method", "incremental", "--maximize-decay"],
+            "--max-gain",
+        ),
+        (vec!["certify", "--gain", "1,2,3"], "4 finite numbers"),
+        (vec!["certify", "--preset", "fast"], "--preset"),
+        (vec!["certify"], "exactly one"),
+        (vec!["certify", "--gains", nan.to_str().unwrap()], "K"),
+        (
+            vec!["certify", "--gains", "no/such/file.toml"],
+            "no/such/file.toml",
+        ),
+        (
+            vec![
+                "solve",
+                "--method",
+                "theorem",
+                "--config",
+                bad_config.to_str().unwrap(),
+            ],
+            "loop.rate_hz",
+        ),
+        (vec!["tradeoff", "--max-gain", "0"], "--max-gain"),
+    ];
+    for (args, needle) in cases {
+        let out = synth(&args);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {}", stderr(&out));
+        assert!(stderr(&out).contains(needle), "{args:?}: {}", stderr(&out));
+    }
+    std::fs::remove_dir_all(dir).unwrap();
+}
