@@ -133,6 +133,16 @@ impl Config {
         Ok(config)
     }
 
+    /// Identity of what both loop processes must agree on (plant, drive,
+    /// initial states, rate; not the duration, which the master decides).
+    pub fn scenario_id(&self) -> u64 {
+        use sha2::{Digest, Sha256};
+        let mut same = *self;
+        same.timing.duration_s = 1.0;
+        let digest = Sha256::digest(same.to_toml().as_bytes());
+        u64::from_le_bytes(digest[..8].try_into().expect("8 bytes"))
+    }
+
     pub fn to_toml(&self) -> String {
         toml::to_string(self).expect("a config always serializes")
     }

@@ -6,12 +6,17 @@
 //! integrator, the config and gains files, the wire types and the in-process
 //! reference simulator.
 
+pub mod cli;
+pub mod clock;
 pub mod config;
 pub mod exit;
 pub mod gains;
 pub mod integrate;
 pub mod model;
+pub mod shutdown;
 pub mod sim;
+pub mod stats;
+pub mod transport;
 pub mod wire;
 
 pub use config::Config;

@@ -109,6 +109,15 @@ impl Mode {
         self.index() as u32 + 1
     }
 
+    /// The mode with the paper's number, 1 or 2.
+    pub fn from_number(number: u32) -> Option<Mode> {
+        match number {
+            1 => Some(Mode::Free),
+            2 => Some(Mode::Engaged),
+            _ => None,
+        }
+    }
+
     pub fn other(self) -> Mode {
         match self {
             Mode::Free => Mode::Engaged,

@@ -15,14 +15,21 @@ pub const FLAG_SAFE_MODE: u32 = 1 << 2;
 pub const FLAG_DEADLINE_MISS: u32 = 1 << 3;
 /// The slave saw a gap in the master's sequence before this sample.
 pub const FLAG_GAP: u32 = 1 << 4;
+/// The master runs in lockstep: it waits for each answer, no pacing.
+pub const FLAG_LOCKSTEP: u32 = 1 << 5;
 
-pub const MASTER_SAMPLE_TYPE: &str = "tandem.MasterSample.v1";
+pub const MASTER_SAMPLE_TYPE: &str = "tandem.MasterSample.v2";
 pub const SLAVE_SAMPLE_TYPE: &str = "tandem.SlaveSample.v1";
+pub const STATS_SAMPLE_TYPE: &str = "tandem.StatsSample.v1";
+
+/// Which process a [`StatsSample`] is from.
+pub const ROLE_MASTER: u32 = 1;
+pub const ROLE_SLAVE: u32 = 2;
 
 /// The master's state at tick `seq`.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
 #[repr(C)]
-#[type_name("tandem.MasterSample.v1")]
+#[type_name("tandem.MasterSample.v2")]
 pub struct MasterSample {
     /// Tick number k (0-based, no gaps on the sender's side).
     pub seq: u64,
@@ -30,6 +37,9 @@ pub struct MasterSample {
     pub t: f64,
     /// CLOCK_MONOTONIC at publish (ns).
     pub publish_ns: u64,
+    /// [`crate::Config::scenario_id`] of the master's scenario, so a slave
+    /// with another config refuses to pair with it.
+    pub scenario: u64,
     /// x_k = [p1, v1, p2, v2].
     pub state: [f64; 4],
     /// u_k, held over [t_k, t_k + T).
@@ -60,6 +70,39 @@ pub struct SlaveSample {
     pub error: [f64; 4],
     pub mode: u32,
     pub flags: u32,
+}
+
+/// Percentiles of one latency distribution, in nanoseconds.
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[repr(C)]
+pub struct WirePercentiles {
+    pub count: u64,
+    pub p50_ns: u64,
+    pub p99_ns: u64,
+    pub p999_ns: u64,
+    pub max_ns: u64,
+}
+
+/// Running statistics of one process, published once a second.
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[repr(C)]
+#[type_name("tandem.StatsSample.v1")]
+pub struct StatsSample {
+    /// [`ROLE_MASTER`] or [`ROLE_SLAVE`].
+    pub role: u32,
+    pub flags: u32,
+    /// Sim time of the last cycle (s).
+    pub t: f64,
+    pub publish_ns: u64,
+    pub cycles: u64,
+    pub lost_samples: u64,
+    pub deadline_misses: u64,
+    /// Master: ticks started more than one period late.
+    pub overruns: u64,
+    pub cpu_ns: u64,
+    pub wall_ns: u64,
+    /// Master: tick jitter. Slave: master publish -> slave publish.
+    pub latency: WirePercentiles,
 }
 
 #[derive(Debug, thiserror::Error, PartialEq, Eq)]
@@ -139,11 +182,12 @@ mod tests {
     fn type_names_are_versioned() {
         assert_eq!(unsafe { MasterSample::type_name() }, MASTER_SAMPLE_TYPE);
         assert_eq!(unsafe { SlaveSample::type_name() }, SLAVE_SAMPLE_TYPE);
+        assert_eq!(unsafe { StatsSample::type_name() }, STATS_SAMPLE_TYPE);
     }
 
     #[test]
     fn layouts_are_fixed() {
-        assert_eq!(std::mem::size_of::<MasterSample>(), 72);
+        assert_eq!(std::mem::size_of::<MasterSample>(), 80);
         assert_eq!(std::mem::size_of::<SlaveSample>(), 120);
     }
 

@@ -1,0 +1,236 @@
+//! `tandem-master`: simulates the master plant and publishes its state at
+//! the loop rate, paced by absolute CLOCK_MONOTONIC deadlines.
+
+use clap::Parser;
+use serde_json::json;
+use tandem::cli::{RunArgs, write_json};
+use tandem::clock::{monotonic_ns, tighten_timer_slack, wait_until};
+use tandem::exit::{Exit, Failure, run_main};
+use tandem::shutdown::StopFlag;
+use tandem::sim::MasterSide;
+use tandem::stats::LoopStats;
+use tandem::transport::{self, Transport};
+use tandem::wire::{FLAG_CROSSED, FLAG_FINAL, FLAG_LOCKSTEP, MasterSample, ROLE_MASTER};
+
+#[derive(Parser)]
+#[command(
+    name = "tandem-master",
+    version,
+    about = "Master plant of the Tandem loop"
+)]
+struct Args {
+    #[command(flatten)]
+    run: RunArgs,
+    /// Loop rate (Hz), overriding the config.
+    #[arg(long)]
+    rate: Option<f64>,
+    /// Run length (s), overriding the config.
+    #[arg(long)]
+    duration: Option<f64>,
+    /// Publish tick k+1 only after the slave answered tick k (no pacing).
+    #[arg(long)]
+    lockstep: bool,
+    /// Wait for this many subscribers before the first tick (slave, recorder).
+    #[arg(long, default_value_t = 1)]
+    wait_subscribers: usize,
+    /// How long to wait for them (s); in real time the master then starts anyway.
+    #[arg(long, default_value_t = 10.0)]
+    wait_timeout: f64,
+    /// Lockstep: how long an answer may take before the slave counts as lost (ms).
+    #[arg(long, default_value_t = 2000)]
+    peer_timeout_ms: u64,
+}
+
+fn main() -> std::process::ExitCode {
+    run_main("tandem-master", || run(Args::parse()))
+}
+
+fn run(args: Args) -> Result<(), Failure> {
+    let config = args.run.config(args.rate, args.duration)?;
+    let run_id = args.run.run_id()?;
+    let stop =
+        StopFlag::install().map_err(|e| Failure::runtime(format!("signal handlers: {e}")))?;
+    tighten_timer_slack();
+
+    let transport = Transport::open(&run_id, "tandem-master")?;
+    let master_service = transport.master_service()?;
+    let publisher = transport::publisher(&master_service)?;
+    let notifier = transport::notifier(&transport.master_event()?)?;
+    let stats_publisher = transport::publisher(&transport.stats_service()?)?;
+    let slave_service = transport.slave_service()?;
+    let answers = transport::subscriber(&slave_service, 64)?;
+    let answer_events = transport::listener(&transport.slave_event()?)?;
+
+    wait_for_subscribers(&master_service, &args, &stop)?;
+
+    let period_ns = (1e9 / config.timing.rate_hz).round() as u64;
+    let last_tick = config.timing.last_tick();
+    let spin_ns = args.run.spin_us * 1000;
+    let mut master = MasterSide::new(&config);
+    let mut stats = LoopStats::new(ROLE_MASTER);
+    let mut crossed = false;
+    let start_ns = monotonic_ns() + 2 * period_ns.max(1_000_000);
+    let mut next_stats_ns = start_ns + 1_000_000_000;
+    let lockstep_flag = if args.lockstep { FLAG_LOCKSTEP } else { 0 };
+    let mut peer_lost = false;
+    let scenario = config.scenario_id();
+
+    loop {
+        let k = master.tick();
+        let now = if args.lockstep {
+            monotonic_ns()
+        } else {
+            let deadline = start_ns + k * period_ns;
+            let now = wait_until(deadline, spin_ns);
+            let late = now - deadline;
+            stats.latency.record(late);
+            if late > period_ns {
+                stats.overruns += 1;
+            }
+            now
+        };
+        let last = k >= last_tick || stop.requested();
+        let mut flags = lockstep_flag;
+        if last {
+            flags |= FLAG_FINAL;
+        }
+        if crossed {
+            flags |= FLAG_CROSSED;
+        }
+        let sample = MasterSample {
+            seq: k,
+            t: master.time(),
+            publish_ns: now,
+            scenario,
+            state: (*master.state()).into(),
+            input: master.input(),
+            mode: master.mode().number(),
+            flags,
+        };
+        transport::publish(&publisher, sample)?;
+        // A failed wake-up only delays a listener; the sample itself is out.
+        let _ = notifier.notify();
+        stats.cycles += 1;
+        stats.last_t = sample.t;
+        if args.lockstep && !await_answer(&answers, &answer_events, k, args.peer_timeout_ms, &stop)?
+        {
+            peer_lost = true;
+            break;
+        }
+        if last {
+            break;
+        }
+        let report = master.advance();
+        crossed = report.crossings > 0;
+        stats.crossings += u64::from(report.crossings);
+        if now >= next_stats_ns {
+            transport::publish(&stats_publisher, stats.wire(0))?;
+            next_stats_ns += 1_000_000_000;
+        }
+    }
+    transport::publish(&stats_publisher, stats.wire(FLAG_FINAL))?;
+    report(&args, &config, &stats, stop.requested(), peer_lost)?;
+    if peer_lost {
+        return Err(Failure::new(
+            Exit::PeerLost,
+            format!(
+                "the slave did not answer tick {} within {} ms",
+                master.tick(),
+                args.peer_timeout_ms
+            ),
+        ));
+    }
+    Ok(())
+}
+
+fn wait_for_subscribers(
+    service: &transport::MasterService,
+    args: &Args,
+    stop: &StopFlag,
+) -> Result<(), Failure> {
+    let give_up = monotonic_ns() + (args.wait_timeout * 1e9) as u64;
+    while transport::subscriber_count(service) < args.wait_subscribers {
+        if stop.requested() {
+            return Ok(());
+        }
+        if monotonic_ns() > give_up {
+            if args.lockstep {
+                return Err(Failure::new(
+                    Exit::PeerLost,
+                    format!(
+                        "no slave subscribed within {} s (lockstep needs one)",
+                        args.wait_timeout
+                    ),
+                ));
+            }
+            eprintln!(
+                "tandem-master: warning: {} of {} subscribers after {} s; starting anyway",
+                transport::subscriber_count(service),
+                args.wait_subscribers,
+                args.wait_timeout
+            );
+            return Ok(());
+        }
+        std::thread::sleep(std::time::Duration::from_millis(2));
+    }
+    Ok(())
+}
+
+/// Lockstep: waits until the slave's answer to tick `k` arrives. False if
+/// the slave is lost (no answer within the timeout).
+fn await_answer(
+    answers: &transport::SlaveSubscriber,
+    events: &transport::EventListener,
+    k: u64,
+    timeout_ms: u64,
+    stop: &StopFlag,
+) -> Result<bool, Failure> {
+    let give_up = monotonic_ns() + timeout_ms * 1_000_000;
+    loop {
+        while let Some(answer) = transport::take(answers)? {
+            if answer.master_seq >= k {
+                return Ok(true);
+            }
+        }
+        if monotonic_ns() > give_up || stop.requested() {
+            return Ok(false);
+        }
+        let _ = events.timed_wait(|_| {}, std::time::Duration::from_millis(5));
+    }
+}
+
+fn report(
+    args: &Args,
+    config: &tandem::Config,
+    stats: &LoopStats,
+    stopped_by_signal: bool,
+    peer_lost: bool,
+) -> Result<(), Failure> {
+    let jitter = stats.latency.summary();
+    let cpu = stats.cpu_percent();
+    eprintln!(
+        "tandem-master: {} ticks at {} Hz{}{}; tick jitter {jitter}; overruns {}; crossings {}; CPU {cpu:.1} %",
+        stats.cycles,
+        config.timing.rate_hz,
+        if args.lockstep { " (lockstep)" } else { "" },
+        if stopped_by_signal {
+            ", stopped by signal"
+        } else {
+            ""
+        },
+        stats.overruns,
+        stats.crossings,
+    );
+    if let Some(path) = &args.run.stats_json {
+        write_json(
+            path,
+            &json!({
+                "role": "master", "run_id": args.run.run_id, "rate_hz": config.timing.rate_hz,
+                "lockstep": args.lockstep, "cycles": stats.cycles, "overruns": stats.overruns,
+                "crossings": stats.crossings, "jitter_us": jitter, "cpu_percent": cpu,
+                "stopped_by_signal": stopped_by_signal, "peer_lost": peer_lost,
+            }),
+        )?;
+    }
+    Ok(())
+}

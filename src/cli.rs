@@ -1,0 +1,53 @@
+//! Command-line pieces every loop process shares, so the flags mean the same
+//! everywhere.
+
+use crate::config::Config;
+use crate::exit::Failure;
+use crate::wire::RunId;
+use std::path::{Path, PathBuf};
+
+/// Flags common to the loop processes.
+#[derive(Debug, Clone, clap::Args)]
+pub struct RunArgs {
+    /// Scenario TOML (default: the paper's §4.2).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Namespace of this run: iceoryx2 prefix and service names.
+    #[arg(long, default_value = "default")]
+    pub run_id: String,
+    /// Write the final statistics as JSON to this file.
+    #[arg(long)]
+    pub stats_json: Option<PathBuf>,
+    /// Sleep until this long before each expected event, then spin (µs):
+    /// this VM's timer wake-ups land up to ~100 µs late at p99.
+    #[arg(long, default_value_t = 300)]
+    pub spin_us: u64,
+}
+
+impl RunArgs {
+    pub fn run_id(&self) -> Result<RunId, Failure> {
+        RunId::new(&self.run_id).map_err(|e| Failure::usage(format!("--run-id: {e}")))
+    }
+
+    /// The config file with `rate`/`duration` overrides, validated again.
+    pub fn config(&self, rate: Option<f64>, duration: Option<f64>) -> Result<Config, Failure> {
+        let mut config = Config::load_or_paper(self.config.as_deref())?;
+        if let Some(rate) = rate {
+            config.timing.rate_hz = rate;
+        }
+        if let Some(duration) = duration {
+            config.timing.duration_s = duration;
+        }
+        config
+            .validate()
+            .map_err(|e| Failure::usage(format!("{e} (after --rate/--duration)")))?;
+        Ok(config)
+    }
+}
+
+/// Writes a JSON value to a file, naming the file on failure.
+pub fn write_json(path: &Path, value: &serde_json::Value) -> Result<(), Failure> {
+    let text = serde_json::to_string_pretty(value).expect("JSON values serialize");
+    std::fs::write(path, text + "\n")
+        .map_err(|e| Failure::runtime(format!("cannot write {}: {e}", path.display())))
+}

@@ -1,0 +1,171 @@
+//! Loop accounting: latency and jitter histograms (hdrhistogram, allocated
+//! once up front so recording allocates nothing), lost samples, deadline
+//! misses, overruns and CPU time. Never hidden: printed at exit, written as
+//! JSON, published once a second.
+
+use crate::clock::{monotonic_ns, process_cpu_ns};
+use crate::wire::{StatsSample, WirePercentiles};
+use hdrhistogram::Histogram;
+use serde::Serialize;
+
+/// Latencies from 1 ns to 60 s at 3 significant figures.
+pub struct LatencyHistogram(Histogram<u64>);
+
+impl LatencyHistogram {
+    pub fn new() -> Self {
+        Self(Histogram::new_with_bounds(1, 60_000_000_000, 3).expect("valid histogram bounds"))
+    }
+
+    /// Records a latency; out-of-range values saturate, so this never fails
+    /// or allocates.
+    pub fn record(&mut self, ns: u64) {
+        self.0.saturating_record(ns.max(1));
+    }
+
+    pub fn count(&self) -> u64 {
+        self.0.len()
+    }
+
+    pub fn wire(&self) -> WirePercentiles {
+        let h = &self.0;
+        if h.is_empty() {
+            return WirePercentiles::default();
+        }
+        WirePercentiles {
+            count: h.len(),
+            p50_ns: h.value_at_quantile(0.5),
+            p99_ns: h.value_at_quantile(0.99),
+            p999_ns: h.value_at_quantile(0.999),
+            max_ns: h.max(),
+        }
+    }
+
+    pub fn summary(&self) -> Percentiles {
+        let h = &self.0;
+        if h.is_empty() {
+            return Percentiles::default();
+        }
+        let us = |ns: u64| ns as f64 / 1e3;
+        Percentiles {
+            count: h.len(),
+            mean_us: h.mean() / 1e3,
+            p50_us: us(h.value_at_quantile(0.5)),
+            p90_us: us(h.value_at_quantile(0.9)),
+            p99_us: us(h.value_at_quantile(0.99)),
+            p999_us: us(h.value_at_quantile(0.999)),
+            max_us: us(h.max()),
+        }
+    }
+}
+
+impl Default for LatencyHistogram {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// Percentiles in microseconds, for people and JSON.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
+pub struct Percentiles {
+    pub count: u64,
+    pub mean_us: f64,
+    pub p50_us: f64,
+    pub p90_us: f64,
+    pub p99_us: f64,
+    pub p999_us: f64,
+    pub max_us: f64,
+}
+
+impl std::fmt::Display for Percentiles {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "p50 {:.1} µs, p99 {:.1} µs, p99.9 {:.1} µs, max {:.1} µs (n = {})",
+            self.p50_us, self.p99_us, self.p999_us, self.max_us, self.count
+        )
+    }
+}
+
+/// CPU share of this process since `start`.
+#[derive(Debug, Clone, Copy)]
+pub struct CpuMeter {
+    wall_start_ns: u64,
+    cpu_start_ns: u64,
+}
+
+impl CpuMeter {
+    pub fn start() -> Self {
+        Self {
+            wall_start_ns: monotonic_ns(),
+            cpu_start_ns: process_cpu_ns(),
+        }
+    }
+
+    /// (cpu ns, wall ns) since start.
+    pub fn elapsed(&self) -> (u64, u64) {
+        (
+            process_cpu_ns().saturating_sub(self.cpu_start_ns),
+            monotonic_ns().saturating_sub(self.wall_start_ns),
+        )
+    }
+}
+
+/// Everything one process counts in its loop.
+pub struct LoopStats {
+    pub role: u32,
+    pub cycles: u64,
+    pub lost_samples: u64,
+    pub deadline_misses: u64,
+    pub overruns: u64,
+    pub crossings: u64,
+    /// Master: tick jitter. Slave: master publish -> slave publish.
+    pub latency: LatencyHistogram,
+    /// Slave: master publish -> slave receive.
+    pub receive: LatencyHistogram,
+    pub cpu: CpuMeter,
+    pub last_t: f64,
+}
+
+impl LoopStats {
+    pub fn new(role: u32) -> Self {
+        Self {
+            role,
+            cycles: 0,
+            lost_samples: 0,
+            deadline_misses: 0,
+            overruns: 0,
+            crossings: 0,
+            latency: LatencyHistogram::new(),
+            receive: LatencyHistogram::new(),
+            cpu: CpuMeter::start(),
+            last_t: 0.0,
+        }
+    }
+
+    /// The once-a-second sample for the stats service.
+    pub fn wire(&self, flags: u32) -> StatsSample {
+        let (cpu_ns, wall_ns) = self.cpu.elapsed();
+        StatsSample {
+            role: self.role,
+            flags,
+            t: self.last_t,
+            publish_ns: monotonic_ns(),
+            cycles: self.cycles,
+            lost_samples: self.lost_samples,
+            deadline_misses: self.deadline_misses,
+            overruns: self.overruns,
+            cpu_ns,
+            wall_ns,
+            latency: self.latency.wire(),
+        }
+    }
+
+    pub fn cpu_percent(&self) -> f64 {
+        let (cpu, wall) = self.cpu.elapsed();
+        if wall == 0 {
+            0.0
+        } else {
+            100.0 * cpu as f64 / wall as f64
+        }
+    }
+}

@@ -1,0 +1,233 @@
+//! The iceoryx2 side of a run: one node per process under the run's own
+//! prefix, and the services of the run opened with one set of QoS settings,
+//! so that every process agrees on them. Named `transport`, not `ipc`, to
+//! stay clear of `iceoryx2::prelude::ipc`.
+
+use crate::wire::{MasterSample, RunId, SlaveSample, StatsSample};
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use iceoryx2::service::port_factory::{event, publish_subscribe};
+
+pub type MasterPublisher = Publisher<ipc::Service, MasterSample, ()>;
+pub type MasterSubscriber = Subscriber<ipc::Service, MasterSample, ()>;
+pub type SlavePublisher = Publisher<ipc::Service, SlaveSample, ()>;
+pub type SlaveSubscriber = Subscriber<ipc::Service, SlaveSample, ()>;
+pub type StatsPublisher = Publisher<ipc::Service, StatsSample, ()>;
+pub type StatsSubscriber = Subscriber<ipc::Service, StatsSample, ()>;
+pub type EventNotifier = Notifier<ipc::Service>;
+pub type MasterService = publish_subscribe::PortFactory<ipc::Service, MasterSample, ()>;
+pub type SlaveService = publish_subscribe::PortFactory<ipc::Service, SlaveSample, ()>;
+pub type StatsService = publish_subscribe::PortFactory<ipc::Service, StatsSample, ()>;
+pub type EventService = event::PortFactory<ipc::Service>;
+pub type EventListener = Listener<ipc::Service>;
+
+/// Largest subscriber buffer any process may ask for: 100 ms at 40 kHz.
+pub const MAX_BUFFER: usize = 4096;
+const MAX_PORTS: usize = 8;
+const MAX_NODES: usize = 16;
+
+#[derive(Debug, thiserror::Error)]
+pub enum TransportError {
+    #[error(
+        "service {service}: incompatible payload type: this build speaks {ours}; \
+         the running peer was built with another layout or version"
+    )]
+    IncompatibleType { service: String, ours: &'static str },
+    #[error("{what}: {detail}")]
+    Failed { what: String, detail: String },
+}
+
+impl TransportError {
+    fn failed(what: impl Into<String>, detail: impl std::fmt::Debug) -> Self {
+        Self::Failed {
+            what: what.into(),
+            detail: format!("{detail:?}"),
+        }
+    }
+}
+
+impl From<TransportError> for crate::exit::Failure {
+    fn from(e: TransportError) -> Self {
+        match e {
+            TransportError::IncompatibleType { .. } => Self::usage(e),
+            TransportError::Failed { .. } => Self::runtime(e),
+        }
+    }
+}
+
+/// The iceoryx2 config of a run: its own prefix, so concurrent runs and
+/// parallel tests share no files or shared memory.
+pub fn run_config(run: &RunId) -> Result<Config, TransportError> {
+    let mut config = Config::default();
+    config.global.prefix = FileName::new(run.prefix().as_bytes())
+        .map_err(|e| TransportError::failed(format!("run id {run} as iceoryx2 prefix"), e))?;
+    Ok(config)
+}
+
+/// One process's node and the services of its run.
+pub struct Transport {
+    node: Node<ipc::Service>,
+    run: RunId,
+}
+
+impl Transport {
+    pub fn open(run: &RunId, role: &str) -> Result<Self, TransportError> {
+        set_log_level(LogLevel::Error);
+        let config = run_config(run)?;
+        let name = NodeName::new(role).map_err(|e| TransportError::failed("node name", e))?;
+        let node = NodeBuilder::new()
+            .name(&name)
+            .config(&config)
+            // Our own handlers (shutdown.rs) decide what a signal means.
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<ipc::Service>()
+            .map_err(|e| TransportError::failed("creating iceoryx2 node", e))?;
+        Ok(Self {
+            node,
+            run: run.clone(),
+        })
+    }
+
+    pub fn run(&self) -> &RunId {
+        &self.run
+    }
+
+    fn service_name(name: &str) -> Result<ServiceName, TransportError> {
+        ServiceName::new(name)
+            .map_err(|e| TransportError::failed(format!("service name {name}"), e))
+    }
+
+    fn pubsub<T: ZeroCopySend + std::fmt::Debug + Copy + 'static>(
+        &self,
+        name: &str,
+        type_name: &'static str,
+    ) -> Result<publish_subscribe::PortFactory<ipc::Service, T, ()>, TransportError> {
+        self.node
+            .service_builder(&Self::service_name(name)?)
+            .publish_subscribe::<T>()
+            .subscriber_max_buffer_size(MAX_BUFFER)
+            .history_size(0)
+            .max_subscribers(MAX_PORTS)
+            .max_publishers(MAX_PORTS)
+            .max_nodes(MAX_NODES)
+            .enable_safe_overflow(true)
+            .open_or_create()
+            .map_err(|e| {
+                if format!("{e:?}").contains("IncompatibleTypes") {
+                    TransportError::IncompatibleType {
+                        service: name.to_string(),
+                        ours: type_name,
+                    }
+                } else {
+                    TransportError::failed(format!("opening service {name}"), e)
+                }
+            })
+    }
+
+    fn event(&self, name: &str) -> Result<event::PortFactory<ipc::Service>, TransportError> {
+        self.node
+            .service_builder(&Self::service_name(name)?)
+            .event()
+            .max_notifiers(MAX_PORTS)
+            .max_listeners(MAX_PORTS)
+            .max_nodes(MAX_NODES)
+            .open_or_create()
+            .map_err(|e| TransportError::failed(format!("opening event service {name}"), e))
+    }
+
+    pub fn master_service(&self) -> Result<MasterService, TransportError> {
+        self.pubsub(&self.run.master_service(), crate::wire::MASTER_SAMPLE_TYPE)
+    }
+
+    pub fn slave_service(&self) -> Result<SlaveService, TransportError> {
+        self.pubsub(&self.run.slave_service(), crate::wire::SLAVE_SAMPLE_TYPE)
+    }
+
+    pub fn stats_service(&self) -> Result<StatsService, TransportError> {
+        self.pubsub(&self.run.stats_service(), crate::wire::STATS_SAMPLE_TYPE)
+    }
+
+    pub fn master_event(&self) -> Result<event::PortFactory<ipc::Service>, TransportError> {
+        self.event(&self.run.master_event())
+    }
+
+    pub fn slave_event(&self) -> Result<event::PortFactory<ipc::Service>, TransportError> {
+        self.event(&self.run.slave_event())
+    }
+}
+
+/// Publisher for a service, with a clear error.
+pub fn publisher<T: ZeroCopySend + std::fmt::Debug + Copy + 'static>(
+    service: &publish_subscribe::PortFactory<ipc::Service, T, ()>,
+) -> Result<Publisher<ipc::Service, T, ()>, TransportError> {
+    service
+        .publisher_builder()
+        .create()
+        .map_err(|e| TransportError::failed("creating publisher", e))
+}
+
+/// Subscriber with a buffer of `buffer` samples (at most [`MAX_BUFFER`]).
+pub fn subscriber<T: ZeroCopySend + std::fmt::Debug + Copy + 'static>(
+    service: &publish_subscribe::PortFactory<ipc::Service, T, ()>,
+    buffer: usize,
+) -> Result<Subscriber<ipc::Service, T, ()>, TransportError> {
+    service
+        .subscriber_builder()
+        .buffer_size(buffer.clamp(1, MAX_BUFFER))
+        .create()
+        .map_err(|e| TransportError::failed("creating subscriber", e))
+}
+
+pub fn notifier(
+    service: &event::PortFactory<ipc::Service>,
+) -> Result<EventNotifier, TransportError> {
+    service
+        .notifier_builder()
+        .create()
+        .map_err(|e| TransportError::failed("creating notifier", e))
+}
+
+pub fn listener(
+    service: &event::PortFactory<ipc::Service>,
+) -> Result<EventListener, TransportError> {
+    service
+        .listener_builder()
+        .create()
+        .map_err(|e| TransportError::failed("creating listener", e))
+}
+
+/// Publishes one value through a loaned sample (zero-copy: written in place
+/// in shared memory, no serialization).
+pub fn publish<T: ZeroCopySend + std::fmt::Debug + Copy + 'static>(
+    publisher: &Publisher<ipc::Service, T, ()>,
+    value: T,
+) -> Result<(), TransportError> {
+    let sample = publisher
+        .loan_uninit()
+        .map_err(|e| TransportError::failed("loaning a sample", e))?;
+    sample
+        .write_payload(value)
+        .send()
+        .map_err(|e| TransportError::failed("sending a sample", e))?;
+    Ok(())
+}
+
+/// The next sample, copied out of shared memory (it is small and fixed-size).
+pub fn take<T: ZeroCopySend + std::fmt::Debug + Copy + 'static>(
+    subscriber: &Subscriber<ipc::Service, T, ()>,
+) -> Result<Option<T>, TransportError> {
+    subscriber
+        .receive()
+        .map(|sample| sample.map(|s| *s.payload()))
+        .map_err(|e| TransportError::failed("receiving a sample", e))
+}
+
+/// Number of subscribers currently attached to a service.
+pub fn subscriber_count<T: ZeroCopySend + std::fmt::Debug + Copy + 'static>(
+    service: &publish_subscribe::PortFactory<ipc::Service, T, ()>,
+) -> usize {
+    service.dynamic_config().number_of_subscribers()
+}
