@@ -7,6 +7,8 @@ need=()
 # OpenBLAS for Clarabel's SDP path (tandem-synth).
 dpkg -s libopenblas-dev >/dev/null 2>&1 || need+=(libopenblas-dev)
 dpkg -s pkg-config >/dev/null 2>&1 || need+=(pkg-config)
+# A font for the report's plot labels (tandem-recorder report).
+dpkg -s fonts-dejavu-core >/dev/null 2>&1 || need+=(fonts-dejavu-core)
 
 if ((${#need[@]})); then
     echo "setup: installing ${need[*]}"

@@ -19,7 +19,7 @@ pub const FLAG_GAP: u32 = 1 << 4;
 pub const FLAG_LOCKSTEP: u32 = 1 << 5;
 
 pub const MASTER_SAMPLE_TYPE: &str = "tandem.MasterSample.v2";
-pub const SLAVE_SAMPLE_TYPE: &str = "tandem.SlaveSample.v1";
+pub const SLAVE_SAMPLE_TYPE: &str = "tandem.SlaveSample.v2";
 pub const STATS_SAMPLE_TYPE: &str = "tandem.StatsSample.v1";
 
 /// Which process a [`StatsSample`] is from.
@@ -52,12 +52,14 @@ pub struct MasterSample {
 /// The slave's answer to master tick `master_seq`.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
 #[repr(C)]
-#[type_name("tandem.SlaveSample.v1")]
+#[type_name("tandem.SlaveSample.v2")]
 pub struct SlaveSample {
     pub seq: u64,
     /// The master tick this sample answers.
     pub master_seq: u64,
     pub t: f64,
+    /// The master sample's publish time (ns), so latency needs no join.
+    pub master_publish_ns: u64,
     /// CLOCK_MONOTONIC when the master sample was taken (ns).
     pub receive_ns: u64,
     /// CLOCK_MONOTONIC at publish (ns).
@@ -188,7 +190,7 @@ mod tests {
     #[test]
     fn layouts_are_fixed() {
         assert_eq!(std::mem::size_of::<MasterSample>(), 80);
-        assert_eq!(std::mem::size_of::<SlaveSample>(), 120);
+        assert_eq!(std::mem::size_of::<SlaveSample>(), 128);
     }
 
     #[test]

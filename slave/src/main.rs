@@ -230,6 +230,7 @@ fn run(args: Args) -> Result<(), Failure> {
             seq: stats.cycles,
             master_seq: master.seq,
             t: master.t,
+            master_publish_ns: master.publish_ns,
             receive_ns,
             publish_ns: 0,
             state: (*slave.state()).into(),

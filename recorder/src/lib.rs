@@ -1,0 +1,9 @@
+//! The recorder: MCAP for Foxglove (JSON messages with JSON Schemas),
+//! crash-bounded writing, and the report that compares runs.
+
+pub mod plots;
+pub mod read;
+pub mod record;
+pub mod report;
+pub mod schema;
+pub mod sink;

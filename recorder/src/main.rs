@@ -1,0 +1,259 @@
+//! `tandem-recorder`: records a run to MCAP, and reports on recorded runs.
+
+use clap::{Args, Parser, Subcommand};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+use tandem::exit::{Failure, run_main};
+use tandem::shutdown::StopFlag;
+use tandem::wire::RunId;
+use tandem::{Config, FingerprintCheck};
+use tandem_recorder::read::Recording;
+use tandem_recorder::record::{RecordOptions, record};
+use tandem_recorder::report::{Metrics, markdown};
+use tandem_recorder::sink::McapSink;
+use tandem_recorder::{plots, read::ReadError};
+
+#[derive(Parser)]
+#[command(
+    name = "tandem-recorder",
+    version,
+    about = "Record Tandem runs to MCAP and report on them"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Record a run's master, slave and stats services to an MCAP file.
+    Record(RecordArgs),
+    /// Figures, a side-by-side table and the paper's plots for recorded runs.
+    Report(ReportArgs),
+}
+
+#[derive(Args)]
+struct RecordArgs {
+    /// The MCAP file to write.
+    #[arg(short = 'o', long)]
+    output: PathBuf,
+    #[arg(long, default_value = "default")]
+    run_id: String,
+    /// The run's scenario, recorded as metadata and attachment.
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Loop rate (Hz) if it differs from the config; sizes the buffers.
+    #[arg(long)]
+    rate: Option<f64>,
+    /// The run's gains file, recorded as metadata and attachment.
+    #[arg(long, group = "gain_source")]
+    gains: Option<PathBuf>,
+    /// Or the run's preset gain.
+    #[arg(long, group = "gain_source")]
+    preset: Option<String>,
+    #[arg(long)]
+    allow_plant_mismatch: bool,
+    /// Once samples have arrived, stop after this long without any (s).
+    #[arg(long, default_value_t = 5.0)]
+    idle_timeout: f64,
+}
+
+#[derive(Args)]
+struct ReportArgs {
+    /// Recorded runs.
+    #[arg(required = true)]
+    files: Vec<PathBuf>,
+    /// Where the Markdown table and the PNG plots go.
+    #[arg(long, default_value = "report")]
+    out: PathBuf,
+    /// Print the figures as JSON instead of the table.
+    #[arg(long)]
+    json: bool,
+}
+
+fn main() -> std::process::ExitCode {
+    run_main("tandem-recorder", || match Cli::parse().command {
+        Command::Record(args) => record_command(args),
+        Command::Report(args) => report_command(args),
+    })
+}
+
+fn read_file(path: &Path) -> Result<Vec<u8>, Failure> {
+    std::fs::read(path).map_err(|e| Failure::usage(format!("cannot read {}: {e}", path.display())))
+}
+
+fn record_command(args: RecordArgs) -> Result<(), Failure> {
+    let run = RunId::new(&args.run_id).map_err(|e| Failure::usage(format!("--run-id: {e}")))?;
+    let mut config = Config::load_or_paper(args.config.as_deref())?;
+    if let Some(rate) = args.rate {
+        config.timing.rate_hz = rate;
+        config.validate()?;
+    }
+    if !(args.idle_timeout.is_finite() && args.idle_timeout > 0.0) {
+        return Err(Failure::usage(
+            "--idle-timeout must be a number of seconds > 0",
+        ));
+    }
+    let check = if args.allow_plant_mismatch {
+        FingerprintCheck::Override
+    } else {
+        FingerprintCheck::Enforce
+    };
+    let config_text = match &args.config {
+        Some(path) => read_file(path)?,
+        None => tandem::config::PAPER_TOML.as_bytes().to_vec(),
+    };
+    let mut metadata = vec![(
+        "tandem".to_string(),
+        BTreeMap::from([
+            ("version".to_string(), env!("CARGO_PKG_VERSION").to_string()),
+            ("run_id".to_string(), run.to_string()),
+            (
+                "scenario_id".to_string(),
+                format!("{:016x}", config.scenario_id()),
+            ),
+            ("rate_hz".to_string(), config.timing.rate_hz.to_string()),
+            ("plant_fingerprint".to_string(), config.plant.fingerprint()),
+            ("config".to_string(), config.to_toml()),
+            (
+                "master_sample_type".to_string(),
+                tandem::wire::MASTER_SAMPLE_TYPE.to_string(),
+            ),
+            (
+                "slave_sample_type".to_string(),
+                tandem::wire::SLAVE_SAMPLE_TYPE.to_string(),
+            ),
+        ]),
+    )];
+    let mut attachments = vec![(
+        "config.toml".to_string(),
+        "application/toml".to_string(),
+        config_text,
+    )];
+    let spec = match (&args.gains, &args.preset) {
+        (Some(path), _) => Some(path.display().to_string()),
+        (None, Some(name)) => Some(name.clone()),
+        (None, None) => None,
+    };
+    if let Some(spec) = spec {
+        let gains = tandem::gains::resolve(&spec, &config.plant, check)?;
+        let mut entries = BTreeMap::from([
+            (
+                "K".to_string(),
+                format!("{:?}", gains.k.iter().collect::<Vec<_>>()),
+            ),
+            ("method".to_string(), gains.method.clone()),
+            (
+                "plant_fingerprint".to_string(),
+                gains.plant_fingerprint.clone(),
+            ),
+            ("origin".to_string(), gains.origin.clone()),
+        ]);
+        if let Some(rate) = gains.certified_decay_rate {
+            entries.insert("certified_decay_rate".to_string(), rate.to_string());
+        }
+        metadata.push(("tandem.gains".to_string(), entries));
+        let text = match &args.gains {
+            Some(path) => read_file(path)?,
+            None => gains.to_toml().into_bytes(),
+        };
+        attachments.push((
+            "gains.toml".to_string(),
+            "application/toml".to_string(),
+            text,
+        ));
+    }
+    let stop =
+        StopFlag::install().map_err(|e| Failure::runtime(format!("signal handlers: {e}")))?;
+    let mut sink = McapSink::create(&args.output)?;
+    let options = RecordOptions {
+        run,
+        rate_hz: config.timing.rate_hz,
+        idle_timeout: Duration::from_secs_f64(args.idle_timeout),
+        metadata,
+        attachments,
+    };
+    let counts = record(&mut sink, &options, &stop)?;
+    let messages = sink.messages;
+    sink.finish()?;
+    eprintln!(
+        "tandem-recorder: {} -> {messages} messages ({} master, {} slave samples; recorder lost {} master, {} slave; \
+         {} deadline misses, {} slave gaps)",
+        args.output.display(),
+        counts.master_samples,
+        counts.slave_samples,
+        counts.master_lost,
+        counts.slave_lost,
+        counts.deadline_misses,
+        counts.slave_gaps
+    );
+    Ok(())
+}
+
+fn report_command(args: ReportArgs) -> Result<(), Failure> {
+    let mut runs = Vec::new();
+    for path in &args.files {
+        let mut run = Recording::load(path).map_err(|e| match e {
+            ReadError::Io { .. } | ReadError::NotMcap { .. } | ReadError::BadMessage { .. } => {
+                Failure::usage(e)
+            }
+        })?;
+        if let Some(damage) = &run.damage {
+            eprintln!(
+                "tandem-recorder: warning: {} is cut short ({damage}); reporting its intact part",
+                path.display()
+            );
+        }
+        let clashes = runs
+            .iter()
+            .filter(|r: &&Recording| r.label == run.label)
+            .count();
+        if clashes > 0 {
+            run.label = format!("{}-{}", run.label, clashes + 1);
+        }
+        runs.push(run);
+    }
+    std::fs::create_dir_all(&args.out)
+        .map_err(|e| Failure::runtime(format!("cannot create {}: {e}", args.out.display())))?;
+    let metrics: Vec<Metrics> = runs.iter().map(Metrics::of).collect();
+    let table = markdown(&metrics);
+    let md_path = args.out.join("report.md");
+    std::fs::write(&md_path, &table)
+        .map_err(|e| Failure::runtime(format!("cannot write {}: {e}", md_path.display())))?;
+    let mut plot_paths = Vec::new();
+    for run in &runs {
+        for (suffix, draw) in [
+            (
+                "fig4",
+                plots::fig4 as fn(&Recording, &Path) -> Result<(), plots::PlotError>,
+            ),
+            ("fig5", plots::fig5),
+        ] {
+            let path = args.out.join(format!("{}-{suffix}.png", run.label));
+            draw(run, &path).map_err(Failure::runtime)?;
+            plot_paths.push(path);
+        }
+    }
+    let fig6 = args.out.join("fig6.png");
+    plots::fig6(&runs, &fig6).map_err(Failure::runtime)?;
+    plot_paths.push(fig6);
+    if args.json {
+        let value = serde_json::json!({
+            "runs": metrics,
+            "table": md_path,
+            "plots": plot_paths,
+        });
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&value).expect("JSON serializes")
+        );
+    } else {
+        print!("{table}");
+        println!("\ntable: {}", md_path.display());
+        for path in &plot_paths {
+            println!("plot: {}", path.display());
+        }
+    }
+    Ok(())
+}

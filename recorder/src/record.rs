@@ -1,0 +1,269 @@
+//! `tandem-recorder record`: drains the run's subscribers every few
+//! milliseconds into the MCAP sink. It is a subscriber like any other, with
+//! buffers for well over 100 ms, so it can never slow the loop; what it
+//! misses it counts and logs.
+
+use crate::schema::{LOG_ERROR, LOG_INFO, LOG_WARNING};
+use crate::sink::{McapSink, SinkError, unix_ns};
+use std::collections::BTreeMap;
+use std::time::Duration;
+use tandem::clock::monotonic_ns;
+use tandem::exit::Failure;
+use tandem::shutdown::StopFlag;
+use tandem::transport::{self, Transport};
+use tandem::wire::{FLAG_DEADLINE_MISS, FLAG_FINAL, FLAG_GAP, FLAG_SAFE_MODE, RunId};
+
+/// How often the subscribers are drained.
+pub const DRAIN_PERIOD: Duration = Duration::from_millis(10);
+/// How often the current chunk is flushed to the OS (bounds SIGKILL loss).
+pub const FLUSH_PERIOD_NS: u64 = 100_000_000;
+/// Events about misses and gaps are summarized at most this often.
+const EVENT_PERIOD_NS: u64 = 1_000_000_000;
+
+impl From<SinkError> for Failure {
+    fn from(e: SinkError) -> Self {
+        Failure::runtime(e)
+    }
+}
+
+/// What to record and how to stop.
+pub struct RecordOptions {
+    pub run: RunId,
+    pub rate_hz: f64,
+    /// Stop after this long without any sample, once one has arrived.
+    pub idle_timeout: Duration,
+    /// Metadata records (name -> entries) and attachments (name, media type, bytes).
+    pub metadata: Vec<(String, BTreeMap<String, String>)>,
+    pub attachments: Vec<(String, String, Vec<u8>)>,
+}
+
+/// Counts the recorder keeps about itself.
+#[derive(Debug, Default, Clone, Copy)]
+pub struct RecordCounts {
+    pub master_samples: u64,
+    pub slave_samples: u64,
+    pub stats_samples: u64,
+    /// Samples the recorder itself missed (gaps in the sequence it saw).
+    pub master_lost: u64,
+    pub slave_lost: u64,
+    pub deadline_misses: u64,
+    pub slave_gaps: u64,
+}
+
+/// Subscriber buffer: 400 ms at the run's rate, at least 256 samples.
+pub fn buffer_for(rate_hz: f64) -> usize {
+    ((rate_hz * 0.4) as usize).clamp(256, transport::MAX_BUFFER)
+}
+
+struct Pending {
+    misses: u64,
+    gaps: u64,
+    safe: bool,
+    last_event_ns: u64,
+}
+
+pub fn record(
+    sink: &mut McapSink,
+    options: &RecordOptions,
+    stop: &StopFlag,
+) -> Result<RecordCounts, Failure> {
+    let transport = Transport::open(&options.run, "tandem-recorder")?;
+    let buffer = buffer_for(options.rate_hz);
+    let master = transport::subscriber(&transport.master_service()?, buffer)?;
+    let slave = transport::subscriber(&transport.slave_service()?, buffer)?;
+    let stats = transport::subscriber(&transport.stats_service()?, 64)?;
+    for (name, entries) in &options.metadata {
+        sink.metadata(name, entries.clone())?;
+    }
+    for (name, media, data) in &options.attachments {
+        sink.attach(name, media, data)?;
+    }
+    sink.event(
+        LOG_INFO,
+        format!(
+            "recorder started for run {} (buffers of {buffer} samples)",
+            options.run
+        ),
+        unix_ns(),
+    )?;
+    sink.flush()?;
+
+    let mut counts = RecordCounts::default();
+    let mut next_master: Option<u64> = None;
+    let mut next_slave: Option<u64> = None;
+    let mut master_final = false;
+    let mut slave_final = false;
+    let mut last_sample_ns: Option<u64> = None;
+    let mut next_flush = monotonic_ns() + FLUSH_PERIOD_NS;
+    let mut pending = Pending {
+        misses: 0,
+        gaps: 0,
+        safe: false,
+        last_event_ns: 0,
+    };
+
+    loop {
+        let log_time = unix_ns();
+        let mut got = false;
+        while let Some(s) = transport::take(&master)? {
+            got = true;
+            counts.master_samples += 1;
+            if next_master.is_none() {
+                sink.event(
+                    LOG_INFO,
+                    format!("master stream starts at tick {}", s.seq),
+                    log_time,
+                )?;
+            }
+            if let Some(expected) = next_master
+                && s.seq != expected
+            {
+                if s.seq > expected {
+                    counts.master_lost += s.seq - expected;
+                    sink.event(
+                        LOG_WARNING,
+                        format!(
+                            "recorder lost {} master samples before tick {}",
+                            s.seq - expected,
+                            s.seq
+                        ),
+                        log_time,
+                    )?;
+                } else {
+                    sink.event(
+                        LOG_WARNING,
+                        format!("new master stream at tick {}", s.seq),
+                        log_time,
+                    )?;
+                }
+            }
+            next_master = Some(s.seq + 1);
+            sink.master(&s, log_time)?;
+            if s.flags & FLAG_FINAL != 0 {
+                master_final = true;
+                sink.event(
+                    LOG_INFO,
+                    format!("master final tick {} (t = {} s)", s.seq, s.t),
+                    log_time,
+                )?;
+            }
+        }
+        while let Some(s) = transport::take(&slave)? {
+            got = true;
+            counts.slave_samples += 1;
+            if let Some(expected) = next_slave
+                && s.seq > expected
+            {
+                counts.slave_lost += s.seq - expected;
+                sink.event(
+                    LOG_WARNING,
+                    format!(
+                        "recorder lost {} slave samples before {}",
+                        s.seq - expected,
+                        s.seq
+                    ),
+                    log_time,
+                )?;
+            }
+            next_slave = Some(s.seq + 1);
+            if s.flags & FLAG_DEADLINE_MISS != 0 {
+                counts.deadline_misses += 1;
+                pending.misses += 1;
+            }
+            if s.flags & FLAG_GAP != 0 {
+                counts.slave_gaps += 1;
+                pending.gaps += 1;
+            }
+            let safe = s.flags & FLAG_SAFE_MODE != 0;
+            if safe != pending.safe {
+                pending.safe = safe;
+                let (level, text) = if safe {
+                    (
+                        LOG_ERROR,
+                        format!("slave in safe mode at t = {} s: master lost", s.t),
+                    )
+                } else {
+                    (LOG_INFO, format!("slave resynchronized at t = {} s", s.t))
+                };
+                sink.event(level, text, log_time)?;
+            }
+            sink.slave(&s, log_time)?;
+            if s.flags & FLAG_FINAL != 0 {
+                slave_final = true;
+            }
+        }
+        while let Some(s) = transport::take(&stats)? {
+            counts.stats_samples += 1;
+            sink.stats(&s, log_time)?;
+        }
+        let now = monotonic_ns();
+        if (pending.misses > 0 || pending.gaps > 0)
+            && now >= pending.last_event_ns + EVENT_PERIOD_NS
+        {
+            if pending.misses > 0 {
+                sink.event(
+                    LOG_WARNING,
+                    format!("{} deadline misses", pending.misses),
+                    log_time,
+                )?;
+            }
+            if pending.gaps > 0 {
+                sink.event(
+                    LOG_WARNING,
+                    format!("slave saw {} sample gaps (lost samples)", pending.gaps),
+                    log_time,
+                )?;
+            }
+            pending.misses = 0;
+            pending.gaps = 0;
+            pending.last_event_ns = now;
+        }
+        if got {
+            last_sample_ns = Some(now);
+        }
+        if now >= next_flush {
+            sink.flush()?;
+            next_flush = now + FLUSH_PERIOD_NS;
+        }
+        if stop.requested() {
+            sink.event(LOG_INFO, "recorder stopped by signal".into(), unix_ns())?;
+            break;
+        }
+        if master_final && slave_final {
+            sink.event(
+                LOG_INFO,
+                "run complete: master and slave final samples recorded".into(),
+                unix_ns(),
+            )?;
+            break;
+        }
+        if let Some(last) = last_sample_ns
+            && now.saturating_sub(last) > options.idle_timeout.as_nanos() as u64
+        {
+            sink.event(
+                LOG_WARNING,
+                format!(
+                    "no samples for {:?}: peers gone, stopping",
+                    options.idle_timeout
+                ),
+                unix_ns(),
+            )?;
+            break;
+        }
+        std::thread::sleep(DRAIN_PERIOD);
+    }
+    let mut summary = BTreeMap::new();
+    for (key, value) in [
+        ("master_samples", counts.master_samples),
+        ("slave_samples", counts.slave_samples),
+        ("stats_samples", counts.stats_samples),
+        ("recorder_lost_master", counts.master_lost),
+        ("recorder_lost_slave", counts.slave_lost),
+        ("deadline_misses", counts.deadline_misses),
+        ("slave_gaps", counts.slave_gaps),
+    ] {
+        summary.insert(key.to_string(), value.to_string());
+    }
+    sink.metadata("tandem.recorder", summary)?;
+    Ok(counts)
+}

@@ -1,0 +1,279 @@
+//! The recorded channels: one message type each, serialized as JSON, with a
+//! JSON Schema so Foxglove's plot panel can offer every field.
+
+use serde::{Deserialize, Serialize};
+use serde_json::{Value, json};
+
+pub const MASTER_STATE: &str = "/master/state";
+pub const SLAVE_STATE: &str = "/slave/state";
+pub const SYNC_ERROR: &str = "/sync/error";
+pub const SLAVE_CONTROL: &str = "/slave/control";
+pub const LOOP_TIMING: &str = "/loop/timing";
+pub const LOOP_STATS: &str = "/loop/stats";
+pub const EVENTS: &str = "/events";
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct MasterState {
+    pub t: f64,
+    pub seq: u64,
+    pub p1: f64,
+    pub v1: f64,
+    pub p2: f64,
+    pub v2: f64,
+    /// The drive u_k held over the tick.
+    pub u: f64,
+    pub mode: u32,
+    pub flags: u32,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct SlaveState {
+    pub t: f64,
+    pub seq: u64,
+    pub master_seq: u64,
+    pub p1: f64,
+    pub v1: f64,
+    pub p2: f64,
+    pub v2: f64,
+    pub mode: u32,
+    pub flags: u32,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct SyncError {
+    pub t: f64,
+    pub seq: u64,
+    pub e1: f64,
+    pub e2: f64,
+    pub e3: f64,
+    pub e4: f64,
+    pub norm: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct SlaveControl {
+    pub t: f64,
+    pub seq: u64,
+    /// v_k = u_k + K (y_k - x_k).
+    pub v: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct LoopTiming {
+    pub t: f64,
+    pub seq: u64,
+    /// Master publish -> slave publish.
+    pub latency_us: f64,
+    /// Master publish -> slave receive.
+    pub receive_latency_us: f64,
+    pub deadline_miss: bool,
+    /// The slave saw lost master samples just before this one.
+    pub gap: bool,
+    pub safe_mode: bool,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LoopStatsMessage {
+    pub t: f64,
+    pub seq: u64,
+    pub role: String,
+    pub cycles: u64,
+    pub lost_samples: u64,
+    pub deadline_misses: u64,
+    pub overruns: u64,
+    pub cpu_percent: f64,
+    pub latency_p50_us: f64,
+    pub latency_p99_us: f64,
+    pub latency_p999_us: f64,
+    pub latency_max_us: f64,
+    pub last: bool,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Time {
+    pub sec: u32,
+    pub nsec: u32,
+}
+
+impl Time {
+    pub fn from_ns(ns: u64) -> Self {
+        Self {
+            sec: (ns / 1_000_000_000) as u32,
+            nsec: (ns % 1_000_000_000) as u32,
+        }
+    }
+}
+
+/// Foxglove's `foxglove.Log` (levels 1 debug, 2 info, 3 warning, 4 error, 5 fatal).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Log {
+    pub timestamp: Time,
+    pub level: u8,
+    pub message: String,
+    pub name: String,
+    pub file: String,
+    pub line: u32,
+}
+
+pub const LOG_INFO: u8 = 2;
+pub const LOG_WARNING: u8 = 3;
+pub const LOG_ERROR: u8 = 4;
+
+fn object(title: &str, fields: &[(&str, &str, &str)]) -> Value {
+    let properties: serde_json::Map<String, Value> = fields
+        .iter()
+        .map(|(name, kind, doc)| (name.to_string(), json!({"type": kind, "description": doc})))
+        .collect();
+    let required: Vec<&str> = fields.iter().map(|(name, _, _)| *name).collect();
+    json!({
+        "$schema": "https://json-schema.org/draft/2020-12/schema",
+        "title": title, "type": "object", "properties": properties,
+        "required": required, "additionalProperties": false,
+    })
+}
+
+const T: (&str, &str, &str) = ("t", "number", "sim time t_k (s)");
+const SEQ: (&str, &str, &str) = ("seq", "integer", "sequence number");
+
+/// (topic, schema name, JSON Schema) of every channel.
+pub fn channels() -> Vec<(&'static str, &'static str, Value)> {
+    vec![
+        (
+            MASTER_STATE,
+            "tandem.MasterState",
+            object(
+                "tandem.MasterState",
+                &[
+                    T,
+                    SEQ,
+                    ("p1", "number", "position of m1 (m)"),
+                    ("v1", "number", "velocity of m1 (m/s)"),
+                    ("p2", "number", "position of m2 (m)"),
+                    ("v2", "number", "velocity of m2 (m/s)"),
+                    ("u", "number", "drive u_k (N)"),
+                    ("mode", "integer", "PWA mode, 1 or 2"),
+                    ("flags", "integer", "tandem::wire FLAG_* bits"),
+                ],
+            ),
+        ),
+        (
+            SLAVE_STATE,
+            "tandem.SlaveState",
+            object(
+                "tandem.SlaveState",
+                &[
+                    T,
+                    SEQ,
+                    ("master_seq", "integer", "master tick answered"),
+                    ("p1", "number", "position of m1 (m)"),
+                    ("v1", "number", "velocity of m1 (m/s)"),
+                    ("p2", "number", "position of m2 (m)"),
+                    ("v2", "number", "velocity of m2 (m/s)"),
+                    ("mode", "integer", "PWA mode, 1 or 2"),
+                    ("flags", "integer", "tandem::wire FLAG_* bits"),
+                ],
+            ),
+        ),
+        (
+            SYNC_ERROR,
+            "tandem.SyncError",
+            object(
+                "tandem.SyncError",
+                &[
+                    T,
+                    SEQ,
+                    ("e1", "number", "p1 error y - x (m)"),
+                    ("e2", "number", "v1 error (m/s)"),
+                    ("e3", "number", "p2 error (m)"),
+                    ("e4", "number", "v2 error (m/s)"),
+                    ("norm", "number", "|e|"),
+                ],
+            ),
+        ),
+        (
+            SLAVE_CONTROL,
+            "tandem.SlaveControl",
+            object(
+                "tandem.SlaveControl",
+                &[T, SEQ, ("v", "number", "control v_k = u_k + K e_k (N)")],
+            ),
+        ),
+        (
+            LOOP_TIMING,
+            "tandem.LoopTiming",
+            object(
+                "tandem.LoopTiming",
+                &[
+                    T,
+                    SEQ,
+                    (
+                        "latency_us",
+                        "number",
+                        "master publish -> slave publish (µs)",
+                    ),
+                    (
+                        "receive_latency_us",
+                        "number",
+                        "master publish -> slave receive (µs)",
+                    ),
+                    (
+                        "deadline_miss",
+                        "boolean",
+                        "slave answer later than its deadline",
+                    ),
+                    ("gap", "boolean", "master samples were lost before this one"),
+                    ("safe_mode", "boolean", "the slave is in safe mode"),
+                ],
+            ),
+        ),
+        (
+            LOOP_STATS,
+            "tandem.LoopStats",
+            object(
+                "tandem.LoopStats",
+                &[
+                    T,
+                    SEQ,
+                    ("role", "string", "master or slave"),
+                    ("cycles", "integer", "cycles so far"),
+                    ("lost_samples", "integer", "sequence gaps seen"),
+                    ("deadline_misses", "integer", "late answers"),
+                    ("overruns", "integer", "master ticks over one period late"),
+                    ("cpu_percent", "number", "CPU share of one core"),
+                    ("latency_p50_us", "number", "master: jitter; slave: latency"),
+                    ("latency_p99_us", "number", "p99"),
+                    ("latency_p999_us", "number", "p99.9"),
+                    ("latency_max_us", "number", "max"),
+                    ("last", "boolean", "final statistics of the process"),
+                ],
+            ),
+        ),
+        (EVENTS, "foxglove.Log", log_schema()),
+    ]
+}
+
+fn log_schema() -> Value {
+    json!({
+        "$schema": "https://json-schema.org/draft/2020-12/schema",
+        "title": "foxglove.Log",
+        "description": "A log message",
+        "type": "object",
+        "properties": {
+            "timestamp": {
+                "type": "object", "title": "time",
+                "properties": {
+                    "sec": {"type": "integer", "minimum": 0},
+                    "nsec": {"type": "integer", "minimum": 0, "maximum": 999999999}
+                },
+                "required": ["sec", "nsec"]
+            },
+            "level": {"type": "integer", "minimum": 0, "maximum": 5,
+                      "description": "0 unknown, 1 debug, 2 info, 3 warning, 4 error, 5 fatal"},
+            "message": {"type": "string"},
+            "name": {"type": "string"},
+            "file": {"type": "string"},
+            "line": {"type": "integer", "minimum": 0}
+        },
+        "required": ["timestamp", "level", "message", "name", "file", "line"]
+    })
+}

@@ -1,0 +1,278 @@
+//! Writes the loop's samples into MCAP: JSON messages on the channels of
+//! `schema.rs`, zstd chunks small enough that a flush every 100 ms bounds
+//! what a SIGKILL can lose.
+
+use crate::schema::{self, *};
+use mcap::records::MessageHeader;
+use mcap::{Attachment, WriteOptions, Writer};
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+use tandem::wire::{
+    FLAG_DEADLINE_MISS, FLAG_FINAL, FLAG_GAP, FLAG_SAFE_MODE, MasterSample, ROLE_MASTER,
+    SlaveSample, StatsSample,
+};
+
+/// Chunks close at this size or at the periodic flush, whichever is first.
+pub const CHUNK_BYTES: u64 = 64 * 1024;
+
+#[derive(Debug, thiserror::Error)]
+pub enum SinkError {
+    #[error("cannot create {path}: {source}")]
+    Create {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("writing {path}: {source}")]
+    Write {
+        path: PathBuf,
+        #[source]
+        source: mcap::McapError,
+    },
+}
+
+struct Channel {
+    id: u16,
+    sequence: u32,
+}
+
+/// An open MCAP file with every channel registered.
+pub struct McapSink {
+    writer: Writer<BufWriter<File>>,
+    path: PathBuf,
+    channels: BTreeMap<&'static str, Channel>,
+    buffer: Vec<u8>,
+    /// Unix-epoch ns minus CLOCK_MONOTONIC ns, for publish times.
+    epoch_offset_ns: i128,
+    pub messages: u64,
+}
+
+/// Nanoseconds since the Unix epoch.
+pub fn unix_ns() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_nanos() as u64)
+        .unwrap_or(0)
+}
+
+impl McapSink {
+    pub fn create(path: &Path) -> Result<Self, SinkError> {
+        let file = File::create(path).map_err(|source| SinkError::Create {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let write_error = |source| SinkError::Write {
+            path: path.to_path_buf(),
+            source,
+        };
+        let mut writer = WriteOptions::new()
+            .compression(Some(mcap::Compression::Zstd))
+            .chunk_size(Some(CHUNK_BYTES))
+            .profile("")
+            .library(format!("tandem-recorder {}", env!("CARGO_PKG_VERSION")))
+            .create(BufWriter::new(file))
+            .map_err(write_error)?;
+        let mut channels = BTreeMap::new();
+        for (topic, name, schema_json) in schema::channels() {
+            let text = serde_json::to_vec(&schema_json).expect("schemas serialize");
+            let schema_id = writer
+                .add_schema(name, "jsonschema", &text)
+                .map_err(write_error)?;
+            let id = writer
+                .add_channel(schema_id, topic, "json", &BTreeMap::new())
+                .map_err(write_error)?;
+            channels.insert(topic, Channel { id, sequence: 0 });
+        }
+        let epoch_offset_ns = unix_ns() as i128 - tandem::clock::monotonic_ns() as i128;
+        Ok(Self {
+            writer,
+            path: path.to_path_buf(),
+            channels,
+            buffer: Vec::with_capacity(512),
+            epoch_offset_ns,
+            messages: 0,
+        })
+    }
+
+    fn error(&self, source: mcap::McapError) -> SinkError {
+        SinkError::Write {
+            path: self.path.clone(),
+            source,
+        }
+    }
+
+    /// A sender's CLOCK_MONOTONIC time as Unix-epoch ns.
+    pub fn epoch_of(&self, monotonic_ns: u64) -> u64 {
+        (monotonic_ns as i128 + self.epoch_offset_ns).max(0) as u64
+    }
+
+    fn put<T: Serialize>(
+        &mut self,
+        topic: &'static str,
+        message: &T,
+        log_time: u64,
+        publish_time: u64,
+    ) -> Result<(), SinkError> {
+        self.buffer.clear();
+        serde_json::to_writer(&mut self.buffer, message).expect("messages serialize");
+        let channel = self.channels.get_mut(topic).expect("registered channel");
+        channel.sequence = channel.sequence.wrapping_add(1);
+        let header = MessageHeader {
+            channel_id: channel.id,
+            sequence: channel.sequence,
+            log_time,
+            publish_time,
+        };
+        let result = self.writer.write_to_known_channel(&header, &self.buffer);
+        result.map_err(|e| self.error(e))?;
+        self.messages += 1;
+        Ok(())
+    }
+
+    pub fn master(&mut self, s: &MasterSample, log_time: u64) -> Result<(), SinkError> {
+        let message = MasterState {
+            t: s.t,
+            seq: s.seq,
+            p1: s.state[0],
+            v1: s.state[1],
+            p2: s.state[2],
+            v2: s.state[3],
+            u: s.input,
+            mode: s.mode,
+            flags: s.flags,
+        };
+        let publish = self.epoch_of(s.publish_ns);
+        self.put(MASTER_STATE, &message, log_time, publish)
+    }
+
+    pub fn slave(&mut self, s: &SlaveSample, log_time: u64) -> Result<(), SinkError> {
+        let publish = self.epoch_of(s.publish_ns);
+        let state = SlaveState {
+            t: s.t,
+            seq: s.seq,
+            master_seq: s.master_seq,
+            p1: s.state[0],
+            v1: s.state[1],
+            p2: s.state[2],
+            v2: s.state[3],
+            mode: s.mode,
+            flags: s.flags,
+        };
+        self.put(SLAVE_STATE, &state, log_time, publish)?;
+        let e = s.error;
+        let norm = e.iter().map(|v| v * v).sum::<f64>().sqrt();
+        let error = SyncError {
+            t: s.t,
+            seq: s.master_seq,
+            e1: e[0],
+            e2: e[1],
+            e3: e[2],
+            e4: e[3],
+            norm,
+        };
+        self.put(SYNC_ERROR, &error, log_time, publish)?;
+        let control = SlaveControl {
+            t: s.t,
+            seq: s.master_seq,
+            v: s.input,
+        };
+        self.put(SLAVE_CONTROL, &control, log_time, publish)?;
+        let since_master = |ns: u64| ns.saturating_sub(s.master_publish_ns) as f64 / 1e3;
+        let timing = LoopTiming {
+            t: s.t,
+            seq: s.master_seq,
+            latency_us: since_master(s.publish_ns),
+            receive_latency_us: since_master(s.receive_ns),
+            deadline_miss: s.flags & FLAG_DEADLINE_MISS != 0,
+            gap: s.flags & FLAG_GAP != 0,
+            safe_mode: s.flags & FLAG_SAFE_MODE != 0,
+        };
+        self.put(LOOP_TIMING, &timing, log_time, publish)
+    }
+
+    pub fn stats(&mut self, s: &StatsSample, log_time: u64) -> Result<(), SinkError> {
+        let us = |ns: u64| ns as f64 / 1e3;
+        let message = LoopStatsMessage {
+            t: s.t,
+            seq: s.cycles,
+            role: if s.role == ROLE_MASTER {
+                "master"
+            } else {
+                "slave"
+            }
+            .to_string(),
+            cycles: s.cycles,
+            lost_samples: s.lost_samples,
+            deadline_misses: s.deadline_misses,
+            overruns: s.overruns,
+            cpu_percent: if s.wall_ns == 0 {
+                0.0
+            } else {
+                100.0 * s.cpu_ns as f64 / s.wall_ns as f64
+            },
+            latency_p50_us: us(s.latency.p50_ns),
+            latency_p99_us: us(s.latency.p99_ns),
+            latency_p999_us: us(s.latency.p999_ns),
+            latency_max_us: us(s.latency.max_ns),
+            last: s.flags & FLAG_FINAL != 0,
+        };
+        let publish = self.epoch_of(s.publish_ns);
+        self.put(LOOP_STATS, &message, log_time, publish)
+    }
+
+    /// A `foxglove.Log` event on `/events`.
+    pub fn event(&mut self, level: u8, message: String, log_time: u64) -> Result<(), SinkError> {
+        let log = Log {
+            timestamp: Time::from_ns(log_time),
+            level,
+            message,
+            name: "tandem-recorder".into(),
+            file: String::new(),
+            line: 0,
+        };
+        self.put(EVENTS, &log, log_time, log_time)
+    }
+
+    pub fn metadata(
+        &mut self,
+        name: &str,
+        entries: BTreeMap<String, String>,
+    ) -> Result<(), SinkError> {
+        let record = mcap::records::Metadata {
+            name: name.to_string(),
+            metadata: entries,
+        };
+        let result = self.writer.write_metadata(&record);
+        result.map_err(|e| self.error(e))
+    }
+
+    pub fn attach(&mut self, name: &str, media_type: &str, data: &[u8]) -> Result<(), SinkError> {
+        let now = unix_ns();
+        let attachment = Attachment {
+            log_time: now,
+            create_time: now,
+            name: name.to_string(),
+            media_type: media_type.to_string(),
+            data: std::borrow::Cow::Borrowed(data),
+        };
+        let result = self.writer.attach(&attachment);
+        result.map_err(|e| self.error(e))
+    }
+
+    /// Closes the current chunk and hands it to the OS: what a SIGKILL can
+    /// lose is what came after the last flush.
+    pub fn flush(&mut self) -> Result<(), SinkError> {
+        let result = self.writer.flush();
+        result.map_err(|e| self.error(e))
+    }
+
+    /// Writes the summary and index; the file is then complete.
+    pub fn finish(mut self) -> Result<(), SinkError> {
+        let result = self.writer.finish();
+        result.map_err(|e| self.error(e))?;
+        Ok(())
+    }
+}
