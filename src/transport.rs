@@ -3,7 +3,7 @@
 //! so that every process agrees on them. Named `transport`, not `ipc`, to
 //! stay clear of `iceoryx2::prelude::ipc`.
 
-use crate::wire::{MasterSample, RunId, SlaveSample, StatsSample};
+use crate::wire::{MasterSample, RecorderProgress, RunId, SlaveSample, StatsSample};
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
@@ -17,15 +17,18 @@ pub type SlavePublisher = Publisher<ipc::Service, SlaveSample, ()>;
 pub type SlaveSubscriber = Subscriber<ipc::Service, SlaveSample, ()>;
 pub type StatsPublisher = Publisher<ipc::Service, StatsSample, ()>;
 pub type StatsSubscriber = Subscriber<ipc::Service, StatsSample, ()>;
+pub type ProgressSubscriber = Subscriber<ipc::Service, RecorderProgress, ()>;
 pub type EventNotifier = Notifier<ipc::Service>;
 pub type MasterService = publish_subscribe::PortFactory<ipc::Service, MasterSample, ()>;
 pub type SlaveService = publish_subscribe::PortFactory<ipc::Service, SlaveSample, ()>;
 pub type StatsService = publish_subscribe::PortFactory<ipc::Service, StatsSample, ()>;
 pub type EventService = event::PortFactory<ipc::Service>;
+pub type ProgressService = publish_subscribe::PortFactory<ipc::Service, RecorderProgress, ()>;
 pub type EventListener = Listener<ipc::Service>;
 
-/// Largest subscriber buffer any process may ask for: 100 ms at 40 kHz.
-pub const MAX_BUFFER: usize = 4096;
+/// Largest subscriber buffer any process may ask for: 100 ms at 100 kHz,
+/// the highest rate a config accepts.
+pub const MAX_BUFFER: usize = 10_240;
 const MAX_PORTS: usize = 8;
 const MAX_NODES: usize = 16;
 
@@ -150,6 +153,13 @@ impl Transport {
         self.pubsub(&self.run.stats_service(), crate::wire::STATS_SAMPLE_TYPE)
     }
 
+    pub fn recorder_progress(&self) -> Result<ProgressService, TransportError> {
+        self.pubsub(
+            &self.run.recorder_progress_service(),
+            "tandem.RecorderProgress.v1",
+        )
+    }
+
     pub fn master_event(&self) -> Result<event::PortFactory<ipc::Service>, TransportError> {
         self.event(&self.run.master_event())
     }
@@ -223,6 +233,13 @@ pub fn take<T: ZeroCopySend + std::fmt::Debug + Copy + 'static>(
         .receive()
         .map(|sample| sample.map(|s| *s.payload()))
         .map_err(|e| TransportError::failed("receiving a sample", e))
+}
+
+/// Number of publishers currently attached to a service.
+pub fn publisher_count<T: ZeroCopySend + std::fmt::Debug + Copy + 'static>(
+    service: &publish_subscribe::PortFactory<ipc::Service, T, ()>,
+) -> usize {
+    service.dynamic_config().number_of_publishers()
 }
 
 /// Number of subscribers currently attached to a service.

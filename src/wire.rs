@@ -107,6 +107,17 @@ pub struct StatsSample {
     pub latency: WirePercentiles,
 }
 
+/// How far the recorder has written, so a lockstep master (and only a
+/// lockstep master: real time never waits) can keep it in step.
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[repr(C)]
+#[type_name("tandem.RecorderProgress.v1")]
+pub struct RecorderProgress {
+    /// Master ticks written so far (the next expected master sequence).
+    pub master_ticks: u64,
+    pub publish_ns: u64,
+}
+
 #[derive(Debug, thiserror::Error, PartialEq, Eq)]
 pub enum RunIdError {
     #[error("run id must be 1 to 48 characters, got {0}")]
@@ -156,6 +167,10 @@ impl RunId {
 
     pub fn slave_event(&self) -> String {
         format!("tandem/{}/slave/event", self.0)
+    }
+
+    pub fn recorder_progress_service(&self) -> String {
+        format!("tandem/{}/recorder/progress", self.0)
     }
 
     pub fn stats_service(&self) -> String {

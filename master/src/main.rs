@@ -60,6 +60,13 @@ fn run(args: Args) -> Result<(), Failure> {
     let slave_service = transport.slave_service()?;
     let answers = transport::subscriber(&slave_service, 64)?;
     let answer_events = transport::listener(&transport.slave_event()?)?;
+    let recorder_service = transport.recorder_progress()?;
+    let mut recorder = RecorderGate {
+        progress: transport::subscriber(&recorder_service, 16)?,
+        service: recorder_service,
+        written: 0,
+        ignored: false,
+    };
 
     wait_for_subscribers(&master_service, &args, &stop)?;
 
@@ -112,10 +119,12 @@ fn run(args: Args) -> Result<(), Failure> {
         let _ = notifier.notify();
         stats.cycles += 1;
         stats.last_t = sample.t;
-        if args.lockstep && !await_answer(&answers, &answer_events, k, args.peer_timeout_ms, &stop)?
-        {
-            peer_lost = true;
-            break;
+        if args.lockstep {
+            if !await_answer(&answers, &answer_events, k, args.peer_timeout_ms, &stop)? {
+                peer_lost = true;
+                break;
+            }
+            recorder.keep_in_step(k, args.peer_timeout_ms, &stop)?;
         }
         if last {
             break;
@@ -174,6 +183,47 @@ fn wait_for_subscribers(
         std::thread::sleep(std::time::Duration::from_millis(2));
     }
     Ok(())
+}
+
+/// Lockstep only: keeps a recorder, if one runs, within [`RECORDER_LAG`]
+/// ticks, so "as fast as the machine allows" includes writing the log. A
+/// recorder that stops reporting is ignored from then on.
+struct RecorderGate {
+    service: transport::ProgressService,
+    progress: transport::ProgressSubscriber,
+    written: u64,
+    ignored: bool,
+}
+
+/// Well inside the recorder's buffer.
+const RECORDER_LAG: u64 = 2048;
+
+impl RecorderGate {
+    fn keep_in_step(&mut self, k: u64, timeout_ms: u64, stop: &StopFlag) -> Result<(), Failure> {
+        if self.ignored || k < self.written + RECORDER_LAG || !k.is_multiple_of(64) {
+            return Ok(());
+        }
+        if transport::publisher_count(&self.service) == 0 {
+            return Ok(());
+        }
+        let give_up = monotonic_ns() + timeout_ms * 1_000_000;
+        loop {
+            while let Some(p) = transport::take(&self.progress)? {
+                self.written = self.written.max(p.master_ticks);
+            }
+            if k < self.written + RECORDER_LAG || stop.requested() {
+                return Ok(());
+            }
+            if monotonic_ns() > give_up {
+                eprintln!(
+                    "tandem-master: warning: the recorder stopped keeping up; no longer waiting for it"
+                );
+                self.ignored = true;
+                return Ok(());
+            }
+            std::thread::sleep(std::time::Duration::from_micros(200));
+        }
+    }
 }
 
 /// Lockstep: waits until the slave's answer to tick `k` arrives. False if

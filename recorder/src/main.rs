@@ -43,7 +43,7 @@ struct RecordArgs {
     /// The run's scenario, recorded as metadata and attachment.
     #[arg(long)]
     config: Option<PathBuf>,
-    /// Loop rate (Hz) if it differs from the config; sizes the buffers.
+    /// Loop rate (Hz) if it differs from the config (recorded in the metadata).
     #[arg(long)]
     rate: Option<f64>,
     /// The run's gains file, recorded as metadata and attachment.
@@ -169,7 +169,6 @@ fn record_command(args: RecordArgs) -> Result<(), Failure> {
     let mut sink = McapSink::create(&args.output)?;
     let options = RecordOptions {
         run,
-        rate_hz: config.timing.rate_hz,
         idle_timeout: Duration::from_secs_f64(args.idle_timeout),
         metadata,
         attachments,

@@ -29,7 +29,6 @@ impl From<SinkError> for Failure {
 /// What to record and how to stop.
 pub struct RecordOptions {
     pub run: RunId,
-    pub rate_hz: f64,
     /// Stop after this long without any sample, once one has arrived.
     pub idle_timeout: Duration,
     /// Metadata records (name -> entries) and attachments (name, media type, bytes).
@@ -50,10 +49,10 @@ pub struct RecordCounts {
     pub slave_gaps: u64,
 }
 
-/// Subscriber buffer: 400 ms at the run's rate, at least 256 samples.
-pub fn buffer_for(rate_hz: f64) -> usize {
-    ((rate_hz * 0.4) as usize).clamp(256, transport::MAX_BUFFER)
-}
+/// Subscriber buffer: the largest the services allow, 100 ms at the highest
+/// rate a config accepts (100 kHz), since a lockstep run goes as fast as it
+/// can and a buffer costs only shared memory.
+pub const BUFFER: usize = transport::MAX_BUFFER;
 
 struct Pending {
     misses: u64,
@@ -68,10 +67,13 @@ pub fn record(
     stop: &StopFlag,
 ) -> Result<RecordCounts, Failure> {
     let transport = Transport::open(&options.run, "tandem-recorder")?;
-    let buffer = buffer_for(options.rate_hz);
-    let master = transport::subscriber(&transport.master_service()?, buffer)?;
+    let buffer = BUFFER;
+    // Slave and stats first: the master starts once its own subscribers are
+    // there, and by then every stream must already reach us.
     let slave = transport::subscriber(&transport.slave_service()?, buffer)?;
     let stats = transport::subscriber(&transport.stats_service()?, 64)?;
+    let progress = transport::publisher(&transport.recorder_progress()?)?;
+    let master = transport::subscriber(&transport.master_service()?, buffer)?;
     for (name, entries) in &options.metadata {
         sink.metadata(name, entries.clone())?;
     }
@@ -105,6 +107,7 @@ pub fn record(
     loop {
         let log_time = unix_ns();
         let mut got = false;
+        let drained_before = counts.master_samples + counts.slave_samples;
         while let Some(s) = transport::take(&master)? {
             got = true;
             counts.master_samples += 1;
@@ -165,6 +168,13 @@ pub fn record(
                     log_time,
                 )?;
             }
+            if next_slave.is_none() && s.seq > 0 {
+                sink.event(
+                    LOG_WARNING,
+                    format!("slave stream starts at {}, not 0", s.seq),
+                    log_time,
+                )?;
+            }
             next_slave = Some(s.seq + 1);
             if s.flags & FLAG_DEADLINE_MISS != 0 {
                 counts.deadline_misses += 1;
@@ -197,6 +207,13 @@ pub fn record(
             sink.stats(&s, log_time)?;
         }
         let now = monotonic_ns();
+        if got {
+            let written = tandem::wire::RecorderProgress {
+                master_ticks: next_master.unwrap_or(0),
+                publish_ns: now,
+            };
+            transport::publish(&progress, written)?;
+        }
         if (pending.misses > 0 || pending.gaps > 0)
             && now >= pending.last_event_ns + EVENT_PERIOD_NS
         {
@@ -250,7 +267,11 @@ pub fn record(
             )?;
             break;
         }
-        std::thread::sleep(DRAIN_PERIOD);
+        // Falling behind (a lockstep run): drain again at once.
+        let drained = counts.master_samples + counts.slave_samples - drained_before;
+        if drained < buffer as u64 / 4 {
+            std::thread::sleep(DRAIN_PERIOD);
+        }
     }
     let mut summary = BTreeMap::new();
     for (key, value) in [

@@ -108,6 +108,9 @@ fn opt(v: Option<f64>, precision: usize) -> String {
     v.map_or("–".to_string(), |v| format!("{v:.precision$}"))
 }
 
+/// How one row of the table shows a run.
+type Cell = Box<dyn Fn(&Metrics) -> String>;
+
 /// The runs side by side, one column each.
 pub fn markdown(metrics: &[Metrics]) -> String {
     let mut out = String::from("| figure |");
@@ -117,7 +120,7 @@ pub fn markdown(metrics: &[Metrics]) -> String {
     out.push_str("\n|---|");
     out.push_str(&"---|".repeat(metrics.len()));
     out.push('\n');
-    let rows: Vec<(&str, Box<dyn Fn(&Metrics) -> String>)> = vec![
+    let rows: Vec<(&str, Cell)> = vec![
         (
             "gain method",
             Box::new(|m| m.method.clone().unwrap_or("–".into())),

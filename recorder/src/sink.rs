@@ -71,6 +71,9 @@ impl McapSink {
         let mut writer = WriteOptions::new()
             .compression(Some(mcap::Compression::Zstd))
             .chunk_size(Some(CHUNK_BYTES))
+            .compression_level(1)
+            // No compression threads: two cores serve the loop and the recorder.
+            .compression_threads(0)
             .profile("")
             .library(format!("tandem-recorder {}", env!("CARGO_PKG_VERSION")))
             .create(BufWriter::new(file))

@@ -1,3 +1,4 @@
+#![allow(dead_code)]
 //! Spawning the real Tandem binaries from integration tests.
 
 use std::path::PathBuf;
@@ -82,4 +83,12 @@ pub fn wait_for(child: &mut Child, limit: Duration) -> ExitStatus {
 pub fn read_json(path: &std::path::Path) -> serde_json::Value {
     let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     serde_json::from_str(&text).unwrap()
+}
+
+/// Serializes the tests of one test binary that need the machine to
+/// themselves (a lockstep run goes as fast as the cores allow, and a
+/// recorder starved of CPU would count losses instead of recording).
+pub fn exclusive() -> std::sync::MutexGuard<'static, ()> {
+    static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    LOCK.lock().unwrap_or_else(|poisoned| poisoned.into_inner())
 }

@@ -1,0 +1,292 @@
+//! The recorder end to end: real master, slave and recorder processes.
+
+#[path = "../../tests/common/processes.rs"]
+mod processes;
+
+use processes::{exclusive, run, run_id, scratch, spawn, wait_for};
+use std::path::Path;
+use std::time::Duration;
+use tandem::sim::Simulation;
+use tandem::{Config, FingerprintCheck};
+use tandem_recorder::read::Recording;
+use tandem_recorder::schema;
+
+const LIMIT: Duration = Duration::from_secs(120);
+
+/// Recorder, slave, master (waiting for both subscribers); returns the file.
+fn record_run(
+    test: &str,
+    gains: &str,
+    master_flags: &[&str],
+    duration: &str,
+) -> std::path::PathBuf {
+    let _machine = exclusive();
+    let dir = scratch(test);
+    let id = run_id(test);
+    let file = dir.join(format!("{gains}.mcap"));
+    let mut recorder = spawn(
+        "tandem-recorder",
+        &[
+            "record",
+            "-o",
+            file.to_str().unwrap(),
+            "--run-id",
+            &id,
+            "--preset",
+            gains,
+        ],
+    );
+    let mut slave = spawn(
+        "tandem-slave",
+        &["--preset", gains, "--run-id", &id, "--duration", duration],
+    );
+    let mut args = vec![
+        "--run-id",
+        &id,
+        "--duration",
+        duration,
+        "--wait-subscribers",
+        "2",
+    ];
+    args.extend_from_slice(master_flags);
+    let mut master = spawn("tandem-master", &args);
+    assert!(wait_for(&mut master, LIMIT).success());
+    assert!(wait_for(&mut slave, LIMIT).success());
+    assert!(
+        wait_for(&mut recorder, LIMIT).success(),
+        "recorder ends with the run"
+    );
+    file
+}
+
+#[test]
+fn a_recorded_lockstep_run_equals_the_reference() {
+    let file = record_run("rec-lockstep", "paper", &["--lockstep"], "5");
+    let recording = Recording::load(&file).unwrap();
+    assert!(recording.complete(), "{:?}", recording.damage);
+    let mut config = Config::default();
+    config.timing.duration_s = 5.0;
+    let gains = tandem::gains::resolve("paper", &config.plant, FingerprintCheck::Enforce).unwrap();
+    let reference: Vec<_> = Simulation::new(&config, gains.k).collect();
+    assert_eq!(recording.master.len(), reference.len());
+    assert_eq!(recording.slave.len(), reference.len());
+    assert_eq!(recording.error.len(), reference.len());
+    assert_eq!(recording.control.len(), reference.len());
+    assert_eq!(recording.timing.len(), reference.len());
+    for (k, tick) in reference.iter().enumerate() {
+        let m = &recording.master[k];
+        assert_eq!((m.seq, m.t), (tick.k, tick.t));
+        assert_eq!(
+            [m.p1, m.v1, m.p2, m.v2],
+            <[f64; 4]>::from(tick.x),
+            "master at {k}"
+        );
+        assert_eq!(m.u, tick.u);
+        assert_eq!(m.mode, tick.mode_x.number());
+        let s = &recording.slave[k];
+        assert_eq!(s.master_seq, tick.k);
+        assert_eq!(
+            [s.p1, s.v1, s.p2, s.v2],
+            <[f64; 4]>::from(tick.y),
+            "slave at {k}"
+        );
+        assert_eq!(recording.control[k].v, tick.v);
+        let e = &recording.error[k];
+        assert_eq!([e.e1, e.e2, e.e3, e.e4], <[f64; 4]>::from(tick.error()));
+    }
+    let gains_meta = &recording.metadata["tandem.gains"];
+    assert_eq!(gains_meta["method"], "preset:paper");
+    assert!(recording.metadata["tandem"].contains_key("config"));
+    assert_eq!(
+        recording.metadata["tandem.recorder"]["recorder_lost_master"],
+        "0"
+    );
+    assert!(
+        recording
+            .events
+            .iter()
+            .any(|e| e.message.contains("run complete"))
+    );
+    assert!(!recording.stats.is_empty(), "final stats of both processes");
+    assert!(recording.stats.iter().any(|s| s.role == "master" && s.last));
+    assert!(recording.stats.iter().any(|s| s.role == "slave" && s.last));
+}
+
+#[test]
+fn every_message_validates_against_its_channel_schema() {
+    let file = record_run("rec-schema", "comparison", &["--lockstep"], "2");
+    let recording = Recording::load(&file).unwrap();
+    let validators: std::collections::BTreeMap<&str, jsonschema::Validator> = schema::channels()
+        .into_iter()
+        .map(|(topic, _, schema)| {
+            (
+                topic,
+                jsonschema::validator_for(&schema).expect("valid schema"),
+            )
+        })
+        .collect();
+    let mut seen = std::collections::BTreeSet::new();
+    for (topic, raw) in &recording.raw {
+        let value: serde_json::Value = serde_json::from_slice(raw).unwrap();
+        let validator = validators
+            .get(topic.as_str())
+            .unwrap_or_else(|| panic!("unknown topic {topic}"));
+        if let Err(error) = validator.validate(&value) {
+            panic!("{topic}: {value} fails its schema: {error}");
+        }
+        seen.insert(topic.clone());
+    }
+    for (topic, _, _) in schema::channels() {
+        assert!(seen.contains(topic), "no message on {topic}");
+    }
+}
+
+#[test]
+fn sigkill_loses_at_most_250_ms_and_the_rest_stays_readable() {
+    let _machine = exclusive();
+    let dir = scratch("rec-kill");
+    let id = run_id("rec-kill");
+    let file = dir.join("killed.mcap");
+    let mut recorder = spawn(
+        "tandem-recorder",
+        &["record", "-o", file.to_str().unwrap(), "--run-id", &id],
+    );
+    let mut slave = spawn("tandem-slave", &["--preset", "paper", "--run-id", &id]);
+    let mut master = spawn(
+        "tandem-master",
+        &[
+            "--run-id",
+            &id,
+            "--duration",
+            "4",
+            "--wait-subscribers",
+            "2",
+        ],
+    );
+    std::thread::sleep(Duration::from_millis(2500));
+    let killed_at = tandem_recorder::sink::unix_ns();
+    // SAFETY: kill(2) on our own child.
+    unsafe { libc::kill(recorder.id() as i32, libc::SIGKILL) };
+    let _ = wait_for(&mut recorder, LIMIT);
+    assert!(
+        wait_for(&mut master, LIMIT).success(),
+        "the loop does not care"
+    );
+    assert!(wait_for(&mut slave, LIMIT).success());
+
+    let recording = Recording::load(&file).unwrap();
+    assert!(!recording.complete());
+    assert!(
+        recording.master.len() > 500,
+        "{} master samples",
+        recording.master.len()
+    );
+    let missing_ms = (killed_at as f64 - recording.last_publish_ns as f64) / 1e6;
+    assert!(missing_ms <= 250.0, "{missing_ms} ms lost");
+    // Everything that was read is contiguous from the start.
+    for (k, m) in recording.master.iter().enumerate() {
+        assert_eq!(m.seq, k as u64);
+    }
+    let out = run(
+        "tandem-recorder",
+        &[
+            "report",
+            file.to_str().unwrap(),
+            "--out",
+            dir.join("report").to_str().unwrap(),
+        ],
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        stdout.contains("cut short") || stdout.contains("no summary"),
+        "{stdout}"
+    );
+}
+
+#[test]
+fn report_writes_the_table_and_the_papers_figures() {
+    let paper = record_run("rec-report-a", "paper", &["--lockstep"], "20");
+    let comparison = record_run("rec-report-b", "comparison", &["--lockstep"], "20");
+    let out_dir = paper.parent().unwrap().join("report");
+    let out = run(
+        "tandem-recorder",
+        &[
+            "report",
+            paper.to_str().unwrap(),
+            comparison.to_str().unwrap(),
+            "--out",
+            out_dir.to_str().unwrap(),
+            "--json",
+        ],
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let json: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let runs = json["runs"].as_array().unwrap();
+    assert_eq!(runs.len(), 2);
+    let (p, c) = (&runs[0], &runs[1]);
+    assert!(p["final_error"].as_f64().unwrap() < 1e-10);
+    assert!(c["final_error"].as_f64().unwrap() > 0.1);
+    assert!(p["settling_time_s"].as_f64().unwrap() < 5.0);
+    assert!(
+        c["settling_time_s"].is_null(),
+        "the comparison gain never settles within 20 s"
+    );
+    assert!(p["ise"].as_f64().unwrap() < c["ise"].as_f64().unwrap());
+    assert_eq!(p["lost_samples"], 0);
+    assert!(p["peak_abs_v"].as_f64().unwrap() > c["peak_abs_v"].as_f64().unwrap());
+    for name in [
+        "paper-fig4.png",
+        "paper-fig5.png",
+        "comparison-fig4.png",
+        "comparison-fig5.png",
+        "fig6.png",
+    ] {
+        let path = out_dir.join(name);
+        let bytes = std::fs::read(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        assert_eq!(&bytes[1..4], b"PNG", "{name}");
+        assert!(bytes.len() > 10_000, "{name} looks empty");
+    }
+    let table = std::fs::read_to_string(out_dir.join("report.md")).unwrap();
+    assert!(table.contains("| figure | paper | comparison |"));
+}
+
+#[test]
+fn report_rejects_bad_files_with_exit_2() {
+    let dir = scratch("rec-bad");
+    let not_mcap = dir.join("not.mcap");
+    std::fs::write(&not_mcap, b"hello, this is not an mcap file").unwrap();
+    let empty = dir.join("empty.mcap");
+    std::fs::write(&empty, b"").unwrap();
+    for (path, needle) in [
+        (not_mcap.as_path(), "not an MCAP file"),
+        (empty.as_path(), "not an MCAP file"),
+        (Path::new("no/such/run.mcap"), "no/such/run.mcap"),
+    ] {
+        let out = run(
+            "tandem-recorder",
+            &[
+                "report",
+                path.to_str().unwrap(),
+                "--out",
+                dir.to_str().unwrap(),
+            ],
+        );
+        assert_eq!(out.status.code(), Some(2));
+        assert!(String::from_utf8_lossy(&out.stderr).contains(needle));
+    }
+    let out = run(
+        "tandem-recorder",
+        &["record", "-o", "/no/such/dir/x.mcap", "--run-id", "x"],
+    );
+    assert_ne!(out.status.code(), Some(0));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("/no/such/dir/x.mcap"));
+}
