@@ -11,4 +11,7 @@ echo "== cargo clippy"
 cargo clippy --workspace --all-targets -- -D warnings
 echo "== cargo test"
 cargo test --workspace
+echo "== soak: master, slave, recorder for ${SOAK_SECONDS:-120} s at ${SOAK_RATE:-1000} Hz"
+cargo build --release --workspace --bins
+target/release/tandem-soak
 echo "== all tests passed"

@@ -22,6 +22,8 @@ pub struct RunArgs {
     /// this VM's timer wake-ups land up to ~100 µs late at p99.
     #[arg(long, default_value_t = 300)]
     pub spin_us: u64,
+    #[command(flatten)]
+    pub realtime: crate::realtime::RealtimeArgs,
 }
 
 impl RunArgs {

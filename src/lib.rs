@@ -13,6 +13,7 @@ pub mod exit;
 pub mod gains;
 pub mod integrate;
 pub mod model;
+pub mod realtime;
 pub mod shutdown;
 pub mod sim;
 pub mod stats;

@@ -61,11 +61,29 @@ struct Pending {
     last_event_ns: u64,
 }
 
+/// The recorder yields to the loop: under SCHED_IDLE (or at least nice 19)
+/// it runs in the loop's idle time, and a waking master or slave preempts
+/// it at once. Its buffers hold seconds of samples, so it can afford to wait.
+pub const NICE: i32 = 19;
+
+fn yield_to_the_loop() {
+    let param = libc::sched_param { sched_priority: 0 };
+    // SAFETY: plain syscalls on this process with valid arguments.
+    let idle = unsafe { libc::sched_setscheduler(0, libc::SCHED_IDLE, &param) } == 0;
+    if !idle && unsafe { libc::setpriority(libc::PRIO_PROCESS, 0, NICE) } != 0 {
+        eprintln!(
+            "tandem-recorder: warning: cannot lower its priority (SCHED_IDLE or nice {NICE}): {}",
+            std::io::Error::last_os_error()
+        );
+    }
+}
+
 pub fn record(
     sink: &mut McapSink,
     options: &RecordOptions,
     stop: &StopFlag,
 ) -> Result<RecordCounts, Failure> {
+    yield_to_the_loop();
     let transport = Transport::open(&options.run, "tandem-recorder")?;
     let buffer = BUFFER;
     // Slave and stats first: the master starts once its own subscribers are

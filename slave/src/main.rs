@@ -152,6 +152,7 @@ fn run(args: Args) -> Result<(), Failure> {
     let stop =
         StopFlag::install().map_err(|e| Failure::runtime(format!("signal handlers: {e}")))?;
     tighten_timer_slack();
+    tandem::realtime::apply("tandem-slave", &args.run.realtime);
 
     let transport = Transport::open(&run_id, "tandem-slave")?;
     let inbox = MasterInbox {

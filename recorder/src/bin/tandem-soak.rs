@@ -1,0 +1,226 @@
+//! `tandem-soak`: master, slave and recorder for SOAK_SECONDS (default 120)
+//! at SOAK_RATE Hz (default 1000), then the verdict. Always prints its
+//! figures; exits 4 if a budget is exceeded: any lost sample, deadline
+//! misses above SOAK_MISS_BUDGET of the cycles (default 1e-3), an incomplete
+//! MCAP, or a synchronization error that has not converged.
+
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitCode};
+use std::time::{Duration, Instant};
+use tandem::exit::Exit;
+use tandem_recorder::read::Recording;
+
+/// |e| at the end of the run must be below this (the paper gain reaches
+/// ~1e-12 by 20 s).
+const CONVERGED: f64 = 1e-6;
+
+fn env_f64(name: &str, default: f64) -> Result<f64, String> {
+    match std::env::var(name) {
+        Err(_) => Ok(default),
+        Ok(text) => text
+            .parse::<f64>()
+            .ok()
+            .filter(|v| v.is_finite() && *v > 0.0)
+            .ok_or_else(|| format!("{name} must be a number > 0, got {text:?}")),
+    }
+}
+
+fn sibling(name: &str) -> PathBuf {
+    let exe = std::env::current_exe().expect("own path");
+    exe.with_file_name(name)
+}
+
+fn spawn(name: &str, args: &[String]) -> Result<Child, String> {
+    Command::new(sibling(name))
+        .args(args)
+        .spawn()
+        .map_err(|e| format!("cannot start {name} ({}): {e}", sibling(name).display()))
+}
+
+fn wait(child: &mut Child, name: &str, limit: Duration) -> Result<(), String> {
+    let start = Instant::now();
+    loop {
+        if let Some(status) = child.try_wait().map_err(|e| e.to_string())? {
+            return if status.success() {
+                Ok(())
+            } else {
+                Err(format!("{name} failed: {status}"))
+            };
+        }
+        if start.elapsed() > limit {
+            let _ = child.kill();
+            return Err(format!("{name} did not finish within {limit:?}"));
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+fn read_json(path: &Path) -> Result<Value, String> {
+    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    serde_json::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))
+}
+
+fn main() -> ExitCode {
+    match soak() {
+        Ok(true) => ExitCode::SUCCESS,
+        Ok(false) => Exit::Budget.into(),
+        Err(message) => {
+            eprintln!("tandem-soak: error: {message}");
+            Exit::Runtime.into()
+        }
+    }
+}
+
+fn soak() -> Result<bool, String> {
+    let seconds = env_f64("SOAK_SECONDS", 120.0)?;
+    let rate = env_f64("SOAK_RATE", 1000.0)?;
+    let budget = env_f64("SOAK_MISS_BUDGET", 1e-3)?;
+    let out = PathBuf::from(std::env::var("SOAK_OUT").unwrap_or_else(|_| "target/soak".into()));
+    std::fs::create_dir_all(&out).map_err(|e| format!("{}: {e}", out.display()))?;
+    let id = format!("soak-{}", std::process::id());
+    let mcap = out.join("soak.mcap");
+    let slave_json = out.join("slave.json");
+    let master_json = out.join("master.json");
+    let (rate_s, seconds_s) = (rate.to_string(), seconds.to_string());
+    let s = |v: &str| v.to_string();
+    println!(
+        "tandem-soak: {seconds} s at {rate} Hz, run id {id}, output {}",
+        out.display()
+    );
+    let mut recorder = spawn(
+        "tandem-recorder",
+        &[
+            s("record"),
+            s("-o"),
+            mcap.display().to_string(),
+            s("--run-id"),
+            id.clone(),
+            s("--preset"),
+            s("paper"),
+            s("--rate"),
+            rate_s.clone(),
+        ],
+    )?;
+    let mut slave = spawn(
+        "tandem-slave",
+        &[
+            s("--preset"),
+            s("paper"),
+            s("--run-id"),
+            id.clone(),
+            s("--rate"),
+            rate_s.clone(),
+            s("--duration"),
+            seconds_s.clone(),
+            s("--stats-json"),
+            slave_json.display().to_string(),
+        ],
+    )?;
+    let mut master = spawn(
+        "tandem-master",
+        &[
+            s("--run-id"),
+            id.clone(),
+            s("--rate"),
+            rate_s,
+            s("--duration"),
+            seconds_s,
+            s("--wait-subscribers"),
+            s("2"),
+            s("--stats-json"),
+            master_json.display().to_string(),
+        ],
+    )?;
+    let limit = Duration::from_secs_f64(seconds + 60.0);
+    let results = [
+        wait(&mut master, "tandem-master", limit),
+        wait(&mut slave, "tandem-slave", limit),
+        wait(&mut recorder, "tandem-recorder", limit),
+    ];
+    for result in &results {
+        if let Err(e) = result {
+            eprintln!("tandem-soak: {e}");
+        }
+    }
+    if results.iter().any(Result::is_err) {
+        return Err("a process of the soak failed".into());
+    }
+
+    let slave = read_json(&slave_json)?;
+    let master = read_json(&master_json)?;
+    let recording = Recording::load(&mcap).map_err(|e| e.to_string())?;
+    let number = |v: &Value| v.as_f64().unwrap_or(f64::NAN);
+    let cycles = slave["cycles"].as_u64().unwrap_or(0);
+    let expected = (seconds * rate).round() as u64 + 1;
+    let lost = slave["lost_samples"].as_u64().unwrap_or(u64::MAX);
+    let misses = slave["deadline_misses"].as_u64().unwrap_or(u64::MAX);
+    let miss_ratio = misses as f64 / cycles.max(1) as f64;
+    let final_error = number(&slave["final_error_norm"]);
+    let recorder_lost = recording
+        .master
+        .windows(2)
+        .map(|w| w[1].seq.saturating_sub(w[0].seq + 1))
+        .sum::<u64>();
+    let latency = &slave["latency_us"];
+    let jitter = &master["jitter_us"];
+    println!("figures:");
+    println!("  cycles                      {cycles} (expected {expected})");
+    println!("  lost samples                {lost}");
+    println!(
+        "  deadline misses             {misses} ({miss_ratio:.2e} of cycles; budget {budget:.0e}; deadline {} µs)",
+        slave["deadline_us"]
+    );
+    println!(
+        "  latency master->slave (µs)  p50 {:.1}  p99 {:.1}  p99.9 {:.1}  max {:.1}",
+        number(&latency["p50_us"]),
+        number(&latency["p99_us"]),
+        number(&latency["p999_us"]),
+        number(&latency["max_us"])
+    );
+    println!(
+        "  master tick jitter (µs)     p50 {:.1}  p99 {:.1}  p99.9 {:.1}  max {:.1}; overruns {}",
+        number(&jitter["p50_us"]),
+        number(&jitter["p99_us"]),
+        number(&jitter["p999_us"]),
+        number(&jitter["max_us"]),
+        master["overruns"]
+    );
+    println!(
+        "  CPU                         master {:.1} %, slave {:.1} %",
+        number(&master["cpu_percent"]),
+        number(&slave["cpu_percent"])
+    );
+    println!(
+        "  recording                   {} master, {} slave samples; {} missing; complete {}",
+        recording.master.len(),
+        recording.slave.len(),
+        recorder_lost,
+        recording.complete()
+    );
+    println!("  final |e|                   {final_error:.3e} (converged below {CONVERGED:.0e})");
+
+    let checks = [
+        ("every tick answered", cycles == expected),
+        ("no lost samples", lost == 0),
+        ("deadline misses within budget", miss_ratio <= budget),
+        (
+            "MCAP complete, every sample recorded",
+            recording.complete()
+                && recording.master.len() as u64 == expected
+                && recording.slave.len() as u64 == expected
+                && recorder_lost == 0,
+        ),
+        ("synchronization converged", final_error < CONVERGED),
+    ];
+    let mut ok = true;
+    for (name, passed) in checks {
+        println!("  {} {name}", if passed { "PASS" } else { "FAIL" });
+        ok &= passed;
+    }
+    println!(
+        "tandem-soak: {}",
+        if ok { "passed" } else { "FAILED (exit 4)" }
+    );
+    Ok(ok)
+}

@@ -1,0 +1,87 @@
+//! Optional real-time knobs, all off by default: SCHED_FIFO priority, CPU
+//! affinity and mlockall. Each one that the system refuses falls back with a
+//! warning (a container or an unprivileged user often may not), never an
+//! error: the loop still runs, only with less isolation.
+
+/// What to ask of the kernel.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, clap::Args)]
+pub struct RealtimeArgs {
+    /// Run the loop thread under SCHED_FIFO with this priority (1-99).
+    #[arg(long, value_parser = clap::value_parser!(u8).range(1..=99))]
+    pub rt_priority: Option<u8>,
+    /// Pin the process to this CPU.
+    #[arg(long)]
+    pub cpu: Option<usize>,
+    /// Lock all current and future memory (no page faults in the loop).
+    #[arg(long)]
+    pub mlockall: bool,
+}
+
+/// Applies the requested knobs; returns one warning per knob that was refused.
+pub fn apply(program: &str, args: &RealtimeArgs) -> Vec<String> {
+    let mut warnings = Vec::new();
+    if let Some(priority) = args.rt_priority {
+        let param = libc::sched_param {
+            sched_priority: i32::from(priority),
+        };
+        // SAFETY: pid 0 is this thread's process; `param` is valid for the call.
+        if unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) } != 0 {
+            warnings.push(format!(
+                "SCHED_FIFO priority {priority} refused ({}); running under the normal scheduler",
+                std::io::Error::last_os_error()
+            ));
+        }
+    }
+    if let Some(cpu) = args.cpu {
+        // SAFETY: a zeroed cpu_set_t is the empty set; CPU_SET stays in bounds for cpu < CPU_SETSIZE.
+        let refused = unsafe {
+            let mut set: libc::cpu_set_t = std::mem::zeroed();
+            if cpu >= libc::CPU_SETSIZE as usize {
+                true
+            } else {
+                libc::CPU_SET(cpu, &mut set);
+                libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) != 0
+            }
+        };
+        if refused {
+            warnings.push(format!(
+                "pinning to CPU {cpu} refused ({}); running unpinned",
+                std::io::Error::last_os_error()
+            ));
+        }
+    }
+    if args.mlockall {
+        // SAFETY: mlockall takes flags only.
+        if unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) } != 0 {
+            warnings.push(format!(
+                "mlockall refused ({}); memory may page",
+                std::io::Error::last_os_error()
+            ));
+        }
+    }
+    for warning in &warnings {
+        eprintln!("{program}: warning: {warning}");
+    }
+    warnings
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn nothing_requested_changes_nothing() {
+        assert!(apply("test", &RealtimeArgs::default()).is_empty());
+    }
+
+    #[test]
+    fn an_impossible_cpu_falls_back_with_a_warning() {
+        let args = RealtimeArgs {
+            cpu: Some(100_000),
+            ..RealtimeArgs::default()
+        };
+        let warnings = apply("test", &args);
+        assert_eq!(warnings.len(), 1);
+        assert!(warnings[0].contains("CPU 100000"));
+    }
+}
