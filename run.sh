@@ -46,8 +46,9 @@ run_pair() {
     echo "== run $name: $duration s at $rate Hz (run id $id)"
     "$bin/tandem-recorder" record -o "$out/$name.mcap" --run-id "$id" --rate "$rate" "$@" &
     local recorder=$!
+    # Watchdog at 50 periods: this VM stalls a few ms now and then.
     "$bin/tandem-slave" "$@" --run-id "$id" --rate "$rate" --duration "$duration" \
-        --stats-json "$out/$name-slave.json" &
+        --watchdog-periods 50 --stats-json "$out/$name-slave.json" &
     local slave=$!
     "$bin/tandem-master" --run-id "$id" --rate "$rate" --duration "$duration" \
         --wait-subscribers 2 --stats-json "$out/$name-master.json" &

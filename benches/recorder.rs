@@ -15,6 +15,7 @@ fn samples(k: u64) -> (MasterSample, SlaveSample) {
         t,
         publish_ns: 1_000_000 * k,
         scenario: 7,
+        stream: 1,
         state: [1.0 + t, (t * 3.0).sin(), 0.01 + t * 0.5, (t * 2.0).cos()],
         input: 1.5 * (1.5 * t).sin(),
         mode: 1 + (k % 2) as u32,

@@ -35,10 +35,14 @@ const MAX_NODES: usize = 16;
 #[derive(Debug, thiserror::Error)]
 pub enum TransportError {
     #[error(
-        "service {service}: incompatible payload type: this build speaks {ours}; \
-         the running peer was built with another layout or version"
+        "service {service}: incompatible builds: this process speaks {ours}, \
+         the running peer speaks {theirs}; rebuild both from the same version"
     )]
-    IncompatibleType { service: String, ours: &'static str },
+    IncompatibleType {
+        service: String,
+        ours: &'static str,
+        theirs: String,
+    },
     #[error("{what}: {detail}")]
     Failed { what: String, detail: String },
 }
@@ -70,6 +74,33 @@ pub fn run_config(run: &RunId) -> Result<Config, TransportError> {
     Ok(config)
 }
 
+/// Where iceoryx2 keeps its shared-memory segments on Linux.
+pub const SHM_DIR: &str = "/dev/shm";
+
+/// Takes write permission from others on this run's shared-memory files:
+/// iceoryx2 creates a small management segment world-writable, and the
+/// permission model is "the run's user only" (README, Security).
+pub fn restrict_shared_memory(prefix: &str) {
+    use std::os::unix::fs::PermissionsExt;
+    let Ok(entries) = std::fs::read_dir(SHM_DIR) else {
+        return;
+    };
+    for entry in entries.flatten() {
+        if !entry.file_name().to_string_lossy().starts_with(prefix) {
+            continue;
+        }
+        if let Ok(meta) = entry.metadata() {
+            let mode = meta.permissions().mode();
+            if mode & 0o022 != 0 {
+                let _ = std::fs::set_permissions(
+                    entry.path(),
+                    std::fs::Permissions::from_mode(mode & !0o022),
+                );
+            }
+        }
+    }
+}
+
 /// One process's node and the services of its run.
 pub struct Transport {
     node: Node<ipc::Service>,
@@ -88,6 +119,7 @@ impl Transport {
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<ipc::Service>()
             .map_err(|e| TransportError::failed("creating iceoryx2 node", e))?;
+        restrict_shared_memory(&run.prefix());
         Ok(Self {
             node,
             run: run.clone(),
@@ -123,11 +155,33 @@ impl Transport {
                     TransportError::IncompatibleType {
                         service: name.to_string(),
                         ours: type_name,
+                        theirs: self.payload_type_of(name),
                     }
                 } else {
                     TransportError::failed(format!("opening service {name}"), e)
                 }
             })
+    }
+
+    /// The payload type name the existing service `name` was created with.
+    fn payload_type_of(&self, name: &str) -> String {
+        use iceoryx2::service::static_config::messaging_pattern::MessagingPattern as Pattern;
+        let mut found = String::from("an unknown type");
+        let _ = ipc::Service::list(self.node.config(), |service| {
+            let details = &service.static_details;
+            if details.name().as_str() == name
+                && let Pattern::PublishSubscribe(config) = details.messaging_pattern()
+            {
+                found = config
+                    .message_type_details()
+                    .payload
+                    .type_name()
+                    .to_string();
+                return CallbackProgression::Stop;
+            }
+            CallbackProgression::Continue
+        });
+        found
     }
 
     fn event(&self, name: &str) -> Result<event::PortFactory<ipc::Service>, TransportError> {

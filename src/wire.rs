@@ -18,7 +18,7 @@ pub const FLAG_GAP: u32 = 1 << 4;
 /// The master runs in lockstep: it waits for each answer, no pacing.
 pub const FLAG_LOCKSTEP: u32 = 1 << 5;
 
-pub const MASTER_SAMPLE_TYPE: &str = "tandem.MasterSample.v2";
+pub const MASTER_SAMPLE_TYPE: &str = "tandem.MasterSample.v3";
 pub const SLAVE_SAMPLE_TYPE: &str = "tandem.SlaveSample.v2";
 pub const STATS_SAMPLE_TYPE: &str = "tandem.StatsSample.v1";
 
@@ -29,7 +29,7 @@ pub const ROLE_SLAVE: u32 = 2;
 /// The master's state at tick `seq`.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
 #[repr(C)]
-#[type_name("tandem.MasterSample.v2")]
+#[type_name("tandem.MasterSample.v3")]
 pub struct MasterSample {
     /// Tick number k (0-based, no gaps on the sender's side).
     pub seq: u64,
@@ -40,6 +40,9 @@ pub struct MasterSample {
     /// [`crate::Config::scenario_id`] of the master's scenario, so a slave
     /// with another config refuses to pair with it.
     pub scenario: u64,
+    /// Identity of this master's run (its start time): a restarted master
+    /// is a new stream, and the slave resynchronizes on it.
+    pub stream: u64,
     /// x_k = [p1, v1, p2, v2].
     pub state: [f64; 4],
     /// u_k, held over [t_k, t_k + T).
@@ -204,7 +207,7 @@ mod tests {
 
     #[test]
     fn layouts_are_fixed() {
-        assert_eq!(std::mem::size_of::<MasterSample>(), 80);
+        assert_eq!(std::mem::size_of::<MasterSample>(), 88);
         assert_eq!(std::mem::size_of::<SlaveSample>(), 128);
     }
 

@@ -50,6 +50,8 @@ fn run_pair(
             &id,
             "--duration",
             duration,
+            "--watchdog-periods",
+            "1000",
             "--trace",
             trace.to_str().unwrap(),
             "--stats-json",

@@ -110,6 +110,7 @@ fn run(args: Args) -> Result<(), Failure> {
             t: master.time(),
             publish_ns: now,
             scenario,
+            stream: start_ns,
             state: (*master.state()).into(),
             input: master.input(),
             mode: master.mode().number(),

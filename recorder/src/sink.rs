@@ -60,10 +60,18 @@ pub fn unix_ns() -> u64 {
 
 impl McapSink {
     pub fn create(path: &Path) -> Result<Self, SinkError> {
-        let file = File::create(path).map_err(|source| SinkError::Create {
-            path: path.to_path_buf(),
-            source,
-        })?;
+        use std::os::unix::fs::OpenOptionsExt;
+        // Owner read-write, group read, nothing for others.
+        let file = std::fs::OpenOptions::new()
+            .write(true)
+            .create(true)
+            .truncate(true)
+            .mode(0o640)
+            .open(path)
+            .map_err(|source| SinkError::Create {
+                path: path.to_path_buf(),
+                source,
+            })?;
         let write_error = |source| SinkError::Write {
             path: path.to_path_buf(),
             source,

@@ -14,8 +14,8 @@ use tandem::sim::{SlaveSide, Tick};
 use tandem::stats::LoopStats;
 use tandem::transport::{self, Transport};
 use tandem::wire::{
-    FLAG_CROSSED, FLAG_DEADLINE_MISS, FLAG_FINAL, FLAG_GAP, FLAG_LOCKSTEP, MasterSample,
-    ROLE_SLAVE, SlaveSample,
+    FLAG_CROSSED, FLAG_DEADLINE_MISS, FLAG_FINAL, FLAG_GAP, FLAG_LOCKSTEP, FLAG_SAFE_MODE,
+    MasterSample, ROLE_SLAVE, SlaveSample,
 };
 use tandem::{Config, FingerprintCheck, Mode, State};
 
@@ -52,9 +52,32 @@ struct Args {
     /// How long to wait for the first master sample (s).
     #[arg(long, default_value_t = 30.0)]
     start_timeout: f64,
-    /// After the first sample: no sample for this long means the master is lost (ms).
-    #[arg(long, default_value_t = 1000)]
+    /// Real time: no master sample for this many periods puts the slave in safe mode.
+    #[arg(long, default_value_t = 3)]
+    watchdog_periods: u64,
+    /// The input held in safe mode: zero force, or the last v.
+    #[arg(long, value_enum, default_value_t = SafeInput::Zero)]
+    safe_input: SafeInput,
+    /// Lockstep: no master sample for this long means the master is lost (ms).
+    /// Real time: leave safe mode with exit 5 after this long (0 = stay until a master returns).
+    #[arg(long, default_value_t = 2000)]
     peer_timeout_ms: u64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum SafeInput {
+    Zero,
+    Hold,
+}
+
+/// The slave while its master is missing: it keeps its own clock, applies
+/// the safe input, and flags every sample.
+#[derive(Debug, Clone, Copy)]
+struct SafeMode {
+    since_ns: u64,
+    next_tick_ns: u64,
+    /// Safe ticks so far: the plant has advanced this far past the last answered tick.
+    ticks: u64,
 }
 
 fn main() -> std::process::ExitCode {
@@ -112,9 +135,12 @@ impl MasterInbox {
             if monotonic_ns() > give_up_ns {
                 return Ok(Next::Lost);
             }
+            let wait_ns = give_up_ns
+                .saturating_sub(monotonic_ns())
+                .clamp(1, 1_000_000);
             let _ = self
                 .events
-                .timed_wait(|_| {}, std::time::Duration::from_millis(1));
+                .timed_wait(|_| {}, std::time::Duration::from_nanos(wait_ns));
         }
     }
 
@@ -179,26 +205,80 @@ fn run(args: Args) -> Result<(), Failure> {
     let mut crossed = false;
     let mut stale = 0u64;
     let mut peer_lost = false;
+    let mut safe: Option<SafeMode> = None;
+    let mut safe_ticks_total = 0u64;
+    let mut watchdog_trips = 0u64;
+    let mut resyncs = 0u64;
+    let mut stream: Option<u64> = None;
     let mut next_stats_ns = monotonic_ns() + 1_000_000_000;
+    let mut last_receive_ns = monotonic_ns();
     eprintln!("tandem-slave: ready (run {run_id}, gain {})", gains.origin);
 
     loop {
-        let give_up = match &last {
-            None => monotonic_ns() + (args.start_timeout * 1e9) as u64,
-            Some(s) => {
-                s.publish_ns.max(monotonic_ns().saturating_sub(period_ns))
-                    + args.peer_timeout_ms * 1_000_000
-            }
+        let lockstep = last.is_some_and(|m| m.flags & FLAG_LOCKSTEP != 0);
+        let give_up = match (&last, &safe) {
+            (None, _) => last_receive_ns + (args.start_timeout * 1e9) as u64,
+            (Some(_), Some(mode)) => mode.next_tick_ns,
+            (Some(_), None) if lockstep => last_receive_ns + args.peer_timeout_ms * 1_000_000,
+            (Some(_), None) => last_receive_ns + args.watchdog_periods * period_ns,
         };
         let master = match inbox.next(last.as_ref(), give_up, &stop)? {
             Next::Sample(sample) => sample,
             Next::Stopped => break,
-            Next::Lost => {
+            Next::Lost if last.is_none() || lockstep => {
                 peer_lost = true;
                 break;
             }
+            Next::Lost => {
+                // Real time, master missing: safe mode on our own clock.
+                let now = monotonic_ns();
+                let mode = safe.get_or_insert_with(|| {
+                    watchdog_trips += 1;
+                    eprintln!(
+                        "tandem-slave: master missing for {} periods: safe mode ({:?} input)",
+                        args.watchdog_periods, args.safe_input
+                    );
+                    SafeMode {
+                        since_ns: now,
+                        next_tick_ns: now,
+                        ticks: 0,
+                    }
+                });
+                if args.peer_timeout_ms > 0
+                    && now > mode.since_ns + args.peer_timeout_ms * 1_000_000
+                {
+                    peer_lost = true;
+                    break;
+                }
+                let input = match args.safe_input {
+                    SafeInput::Zero => 0.0,
+                    SafeInput::Hold => held_input,
+                };
+                let previous = last.expect("safe mode follows a sample");
+                let x = State::from(previous.state);
+                let sample = SlaveSample {
+                    seq: stats.cycles + safe_ticks_total,
+                    master_seq: previous.seq,
+                    t: previous.t + (mode.ticks + 1) as f64 / config.timing.rate_hz,
+                    master_publish_ns: previous.publish_ns,
+                    receive_ns: now,
+                    publish_ns: monotonic_ns(),
+                    state: (*slave.state()).into(),
+                    input,
+                    error: slave.error(&x).into(),
+                    mode: slave.mode().number(),
+                    flags: FLAG_SAFE_MODE,
+                };
+                transport::publish(&publisher, sample)?;
+                slave.advance(input);
+                mode.ticks += 1;
+                mode.next_tick_ns += period_ns;
+                safe_ticks_total += 1;
+                continue;
+            }
         };
         let receive_ns = monotonic_ns();
+        last_receive_ns = receive_ns;
         if master.scenario != scenario {
             return Err(Failure::usage(format!(
                 "the master runs another scenario (id {:016x}, ours {scenario:016x}): \
@@ -206,12 +286,32 @@ fn run(args: Args) -> Result<(), Failure> {
                 master.scenario
             )));
         }
-        let expected_seq = last.map_or(0, |s| s.seq + 1);
-        if master.seq < expected_seq {
+        let mut flags = 0;
+        let new_stream = stream != Some(master.stream);
+        let expected_seq = match (new_stream, last) {
+            (true, _) | (_, None) => master.seq,
+            (false, Some(previous)) => previous.seq + 1 + safe.map_or(0, |m| m.ticks),
+        };
+        if new_stream {
+            if stream.is_some() {
+                resyncs += 1;
+                eprintln!(
+                    "tandem-slave: new master stream at tick {}: resynchronizing",
+                    master.seq
+                );
+            }
+            stream = Some(master.stream);
+        } else if master.seq < expected_seq {
+            // Already covered: a late sample, or one the safe mode ticked past.
             stale += 1;
             continue;
         }
-        let mut flags = 0;
+        if safe.take().is_some() {
+            eprintln!(
+                "tandem-slave: master back at tick {}: leaving safe mode",
+                master.seq
+            );
+        }
         if master.seq > expected_seq {
             // Lost samples: keep the plant on the master's clock, input held.
             let gap = master.seq - expected_seq;
@@ -297,13 +397,19 @@ fn run(args: Args) -> Result<(), Failure> {
             );
         }
     }
+    let faults = Faults {
+        stale,
+        safe_ticks: safe_ticks_total,
+        watchdog_trips,
+        resyncs,
+    };
     report(
         &args,
         &config,
         &run_id.to_string(),
         &stats,
         deadline_ns,
-        stale,
+        faults,
         stop.requested(),
         peer_lost,
         last.as_ref(),
@@ -336,6 +442,15 @@ fn write_trace(path: &std::path::Path, trace: &[Tick]) -> Result<(), Failure> {
     out.flush().map_err(fail)
 }
 
+/// What the watchdog and stream tracking saw.
+#[derive(Debug, Clone, Copy)]
+struct Faults {
+    stale: u64,
+    safe_ticks: u64,
+    watchdog_trips: u64,
+    resyncs: u64,
+}
+
 #[allow(clippy::too_many_arguments)]
 fn report(
     args: &Args,
@@ -343,7 +458,7 @@ fn report(
     run_id: &str,
     stats: &LoopStats,
     deadline_ns: u64,
-    stale: u64,
+    faults: Faults,
     stopped_by_signal: bool,
     peer_lost: bool,
     last: Option<&MasterSample>,
@@ -355,11 +470,16 @@ fn report(
     let error_norm = last.map(|m| slave.error(&State::from(m.state)).norm());
     eprintln!(
         "tandem-slave: {} cycles; lost samples {}; deadline misses {} (deadline {} µs); \
-         latency master publish -> slave publish {latency}; receive {receive}; CPU {cpu:.1} %{}",
+         latency master publish -> slave publish {latency}; receive {receive}; CPU {cpu:.1} %; \
+         watchdog trips {}, safe ticks {}, resyncs {}, stale {}{}",
         stats.cycles,
         stats.lost_samples,
         stats.deadline_misses,
         deadline_ns / 1000,
+        faults.watchdog_trips,
+        faults.safe_ticks,
+        faults.resyncs,
+        faults.stale,
         if stopped_by_signal {
             "; stopped by signal"
         } else {
@@ -373,7 +493,9 @@ fn report(
                 "role": "slave", "run_id": run_id, "rate_hz": config.timing.rate_hz,
                 "cycles": stats.cycles, "lost_samples": stats.lost_samples,
                 "deadline_misses": stats.deadline_misses, "deadline_us": deadline_ns as f64 / 1e3,
-                "stale_samples": stale, "crossings": stats.crossings,
+                "stale_samples": faults.stale, "safe_ticks": faults.safe_ticks,
+                "watchdog_trips": faults.watchdog_trips, "resyncs": faults.resyncs,
+                "crossings": stats.crossings,
                 "latency_us": latency, "receive_latency_us": receive, "cpu_percent": cpu,
                 "final_t": last.map(|m| m.t), "final_error_norm": error_norm,
                 "stopped_by_signal": stopped_by_signal, "peer_lost": peer_lost,

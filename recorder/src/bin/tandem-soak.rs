@@ -115,6 +115,9 @@ fn soak() -> Result<bool, String> {
             seconds_s.clone(),
             s("--stats-json"),
             slave_json.display().to_string(),
+            // A stall of a few ms happens on this VM; 50 periods is a real loss.
+            s("--watchdog-periods"),
+            s("50"),
         ],
     )?;
     let mut master = spawn(
@@ -157,6 +160,7 @@ fn soak() -> Result<bool, String> {
     let misses = slave["deadline_misses"].as_u64().unwrap_or(u64::MAX);
     let miss_ratio = misses as f64 / cycles.max(1) as f64;
     let final_error = number(&slave["final_error_norm"]);
+    let watchdog_trips = slave["watchdog_trips"].as_u64().unwrap_or(u64::MAX);
     let recorder_lost = recording
         .master
         .windows(2)
@@ -167,6 +171,7 @@ fn soak() -> Result<bool, String> {
     println!("figures:");
     println!("  cycles                      {cycles} (expected {expected})");
     println!("  lost samples                {lost}");
+    println!("  watchdog trips (50 periods) {watchdog_trips}");
     println!(
         "  deadline misses             {misses} ({miss_ratio:.2e} of cycles; budget {budget:.0e}; deadline {} µs)",
         slave["deadline_us"]
@@ -203,6 +208,7 @@ fn soak() -> Result<bool, String> {
     let checks = [
         ("every tick answered", cycles == expected),
         ("no lost samples", lost == 0),
+        ("master never missing", watchdog_trips == 0),
         ("deadline misses within budget", miss_ratio <= budget),
         (
             "MCAP complete, every sample recorded",

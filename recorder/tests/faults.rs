@@ -1,0 +1,362 @@
+//! Faults end to end, with real processes: dead peers, restarts, signals,
+//! incompatible builds, file permissions.
+
+#[path = "../../tests/common/processes.rs"]
+mod processes;
+
+use processes::{exclusive, read_json, run, run_id, scratch, spawn, wait_for};
+use std::os::unix::fs::PermissionsExt;
+use std::time::Duration;
+use tandem::wire::{FLAG_SAFE_MODE, RunId};
+use tandem_recorder::read::Recording;
+
+const LIMIT: Duration = Duration::from_secs(120);
+
+fn kill(child: &std::process::Child, signal: i32) {
+    // SAFETY: kill(2) on our own child.
+    unsafe { libc::kill(child.id() as i32, signal) };
+}
+
+#[test]
+fn sigkill_master_means_safe_mode_then_restart_resynchronizes() {
+    let _machine = exclusive();
+    let dir = scratch("fault-master");
+    let id = run_id("fault-master");
+    let file = dir.join("run.mcap");
+    let slave_json = dir.join("slave.json");
+    let mut recorder = spawn(
+        "tandem-recorder",
+        &[
+            "record",
+            "-o",
+            file.to_str().unwrap(),
+            "--run-id",
+            &id,
+            "--idle-timeout",
+            "30",
+        ],
+    );
+    let mut slave = spawn(
+        "tandem-slave",
+        &[
+            "--preset",
+            "paper",
+            "--run-id",
+            &id,
+            "--stats-json",
+            slave_json.to_str().unwrap(),
+            "--peer-timeout-ms",
+            "0",
+        ],
+    );
+    let mut master = spawn(
+        "tandem-master",
+        &[
+            "--run-id",
+            &id,
+            "--duration",
+            "20",
+            "--wait-subscribers",
+            "2",
+        ],
+    );
+    std::thread::sleep(Duration::from_millis(1500));
+    kill(&master, libc::SIGKILL);
+    let _ = wait_for(&mut master, LIMIT);
+    std::thread::sleep(Duration::from_millis(500));
+    // A new master with no manual cleanup: iceoryx2 removes the dead node's resources.
+    let mut restarted = spawn(
+        "tandem-master",
+        &[
+            "--run-id",
+            &id,
+            "--duration",
+            "8",
+            "--wait-subscribers",
+            "2",
+        ],
+    );
+    assert!(
+        wait_for(&mut restarted, LIMIT).success(),
+        "the restarted master runs"
+    );
+    assert!(
+        wait_for(&mut slave, LIMIT).success(),
+        "the slave ends with the new master's final tick"
+    );
+    assert!(
+        wait_for(&mut recorder, LIMIT).success(),
+        "the recorder survives the master's death"
+    );
+
+    let recording = Recording::load(&file).unwrap();
+    assert!(recording.complete());
+    // The last sample of the killed master, and the slave's first safe sample.
+    let streams: Vec<_> = recording
+        .master
+        .windows(2)
+        .filter(|w| w[1].seq < w[0].seq)
+        .collect();
+    assert_eq!(streams.len(), 1, "exactly one restart");
+    let last_tick = streams[0][0].seq;
+    let first_safe = recording
+        .slave
+        .iter()
+        .position(|s| s.flags & FLAG_SAFE_MODE != 0)
+        .expect("the slave went to safe mode");
+    let before = &recording.slave[first_safe - 1];
+    assert_eq!(
+        before.master_seq, last_tick,
+        "safe mode right after the last master tick"
+    );
+    let safe = &recording.slave[first_safe];
+    let periods_late = (safe.t
+        - recording
+            .master
+            .iter()
+            .find(|m| m.seq == last_tick)
+            .unwrap()
+            .t)
+        * 1000.0;
+    assert!(
+        periods_late <= 3.0 + 1e-9,
+        "safe mode {periods_late} periods after the last sample"
+    );
+    assert!(
+        recording
+            .events
+            .iter()
+            .any(|e| e.message.contains("safe mode"))
+    );
+    assert!(
+        recording
+            .events
+            .iter()
+            .any(|e| e.message.contains("resynchronized"))
+    );
+    let stats = read_json(&slave_json);
+    assert_eq!(stats["watchdog_trips"], 1);
+    assert_eq!(stats["resyncs"], 1);
+    // Synchronization resumed and converges under the new master.
+    let last_error = recording.error.last().unwrap().norm;
+    let restart_error = recording
+        .error
+        .iter()
+        .rev()
+        .find(|e| e.t < 0.5)
+        .unwrap()
+        .norm;
+    assert!(
+        last_error < 1e-2 && last_error < restart_error / 10.0,
+        "|e| {restart_error} -> {last_error}"
+    );
+}
+
+#[test]
+fn sigkill_slave_leaves_the_master_alone_and_a_new_slave_takes_over() {
+    let _machine = exclusive();
+    let dir = scratch("fault-slave");
+    let id = run_id("fault-slave");
+    let master_json = dir.join("master.json");
+    let slave_json = dir.join("slave2.json");
+    let mut slave = spawn("tandem-slave", &["--preset", "paper", "--run-id", &id]);
+    let mut master = spawn(
+        "tandem-master",
+        &[
+            "--run-id",
+            &id,
+            "--duration",
+            "6",
+            "--stats-json",
+            master_json.to_str().unwrap(),
+        ],
+    );
+    std::thread::sleep(Duration::from_millis(1500));
+    kill(&slave, libc::SIGKILL);
+    let _ = wait_for(&mut slave, LIMIT);
+    std::thread::sleep(Duration::from_millis(300));
+    let mut second = spawn(
+        "tandem-slave",
+        &[
+            "--preset",
+            "paper",
+            "--run-id",
+            &id,
+            "--stats-json",
+            slave_json.to_str().unwrap(),
+        ],
+    );
+    assert!(wait_for(&mut master, LIMIT).success());
+    assert!(wait_for(&mut second, LIMIT).success());
+    let master_stats = read_json(&master_json);
+    assert_eq!(master_stats["cycles"], 6001, "the master ran every tick");
+    let slave_stats = read_json(&slave_json);
+    let cycles = slave_stats["cycles"].as_u64().unwrap();
+    assert!(
+        cycles > 2000 && cycles < 6001,
+        "the new slave joined mid-run: {cycles}"
+    );
+    assert_eq!(slave_stats["lost_samples"], 0);
+}
+
+#[test]
+fn sigkill_recorder_keeps_its_file_and_a_new_recorder_records_the_rest() {
+    let _machine = exclusive();
+    let dir = scratch("fault-recorder");
+    let id = run_id("fault-recorder");
+    let first = dir.join("first.mcap");
+    let second = dir.join("second.mcap");
+    let mut recorder = spawn(
+        "tandem-recorder",
+        &["record", "-o", first.to_str().unwrap(), "--run-id", &id],
+    );
+    let mut slave = spawn("tandem-slave", &["--preset", "paper", "--run-id", &id]);
+    let mut master = spawn(
+        "tandem-master",
+        &[
+            "--run-id",
+            &id,
+            "--duration",
+            "5",
+            "--wait-subscribers",
+            "2",
+        ],
+    );
+    std::thread::sleep(Duration::from_millis(1500));
+    kill(&recorder, libc::SIGKILL);
+    let _ = wait_for(&mut recorder, LIMIT);
+    let mut again = spawn(
+        "tandem-recorder",
+        &["record", "-o", second.to_str().unwrap(), "--run-id", &id],
+    );
+    assert!(wait_for(&mut master, LIMIT).success());
+    assert!(wait_for(&mut slave, LIMIT).success());
+    assert!(wait_for(&mut again, LIMIT).success());
+    let a = Recording::load(&first).unwrap();
+    let b = Recording::load(&second).unwrap();
+    assert!(!a.complete() && a.master.len() > 500);
+    assert!(b.complete(), "{:?}", b.damage);
+    assert_eq!(
+        b.master.last().unwrap().seq,
+        5000,
+        "the new file runs to the end"
+    );
+    assert!(b.master.first().unwrap().seq > a.master.last().unwrap().seq);
+    for path in [&first, &second] {
+        let mode = std::fs::metadata(path).unwrap().permissions().mode();
+        assert_eq!(
+            mode & 0o022,
+            0,
+            "{} is writable by others: {mode:o}",
+            path.display()
+        );
+    }
+}
+
+#[test]
+fn sigterm_to_all_gives_complete_files_and_exit_zero() {
+    let _machine = exclusive();
+    let dir = scratch("fault-sigterm");
+    let id = run_id("fault-sigterm");
+    let file = dir.join("run.mcap");
+    let mut recorder = spawn(
+        "tandem-recorder",
+        &["record", "-o", file.to_str().unwrap(), "--run-id", &id],
+    );
+    let mut slave = spawn("tandem-slave", &["--preset", "paper", "--run-id", &id]);
+    let mut master = spawn(
+        "tandem-master",
+        &["--run-id", &id, "--wait-subscribers", "2"],
+    );
+    std::thread::sleep(Duration::from_millis(1500));
+    for child in [&master, &slave, &recorder] {
+        kill(child, libc::SIGTERM);
+    }
+    for (name, child) in [
+        ("master", &mut master),
+        ("slave", &mut slave),
+        ("recorder", &mut recorder),
+    ] {
+        assert!(
+            wait_for(child, LIMIT).success(),
+            "{name} exits 0 on SIGTERM"
+        );
+    }
+    let recording = Recording::load(&file).unwrap();
+    assert!(recording.complete(), "{:?}", recording.damage);
+    assert!(recording.master.len() > 500);
+}
+
+#[test]
+fn shared_memory_of_a_run_is_not_writable_by_others() {
+    let id = run_id("fault-perm");
+    let mut slave = spawn(
+        "tandem-slave",
+        &["--preset", "paper", "--run-id", &id, "--start-timeout", "3"],
+    );
+    std::thread::sleep(Duration::from_millis(800));
+    let prefix = RunId::new(&id).unwrap().prefix();
+    let mut checked = 0;
+    for entry in std::fs::read_dir(tandem::transport::SHM_DIR)
+        .unwrap()
+        .flatten()
+    {
+        if entry.file_name().to_string_lossy().starts_with(&prefix) {
+            let mode = entry.metadata().unwrap().permissions().mode();
+            assert_eq!(
+                mode & 0o002,
+                0,
+                "{:?} is world-writable: {mode:o}",
+                entry.file_name()
+            );
+            checked += 1;
+        }
+    }
+    assert!(checked > 0, "no shared memory found for {prefix}");
+    kill(&slave, libc::SIGTERM);
+    assert!(wait_for(&mut slave, LIMIT).success());
+}
+
+#[test]
+fn incompatible_builds_fail_naming_both_sides() {
+    use iceoryx2::prelude::*;
+
+    /// A master sample from "another build".
+    #[derive(Debug, Clone, Copy, ZeroCopySend)]
+    #[repr(C)]
+    #[type_name("tandem.MasterSample.v0")]
+    struct OldMasterSample {
+        seq: u64,
+    }
+
+    let id = run_id("fault-types");
+    let run_id_ = RunId::new(&id).unwrap();
+    let config = tandem::transport::run_config(&run_id_).unwrap();
+    let node = NodeBuilder::new()
+        .config(&config)
+        .create::<ipc::Service>()
+        .unwrap();
+    let _old = node
+        .service_builder(&ServiceName::new(&run_id_.master_service()).unwrap())
+        .publish_subscribe::<OldMasterSample>()
+        .open_or_create()
+        .unwrap();
+    for binary in ["tandem-slave", "tandem-master"] {
+        let args: Vec<&str> = if binary == "tandem-slave" {
+            vec!["--preset", "paper", "--run-id", &id]
+        } else {
+            vec!["--run-id", &id]
+        };
+        let out = run(binary, &args);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{binary}: {stderr}");
+        assert!(
+            stderr.contains(tandem::wire::MASTER_SAMPLE_TYPE),
+            "{binary}: {stderr}"
+        );
+        assert!(
+            stderr.contains("tandem.MasterSample.v0"),
+            "{binary}: {stderr}"
+        );
+    }
+}
