@@ -71,11 +71,18 @@ impl Recording {
                 .unwrap_or_else(|| "run".into()),
             ..Default::default()
         };
+        // The mcap crate trusts record lengths inside chunks, so a damaged chunk
+        // could ask for any allocation: only the prefix of verified chunks is parsed.
+        let (intact, damage) = verified_prefix(bytes);
+        run.damage = damage;
+        let bytes = &bytes[..intact];
         let not_mcap = |e: mcap::McapError| ReadError::NotMcap {
             path: path.to_path_buf(),
             reason: e.to_string(),
         };
-        let options = Options::IgnoreEndMagic.into();
+        // Chunk CRCs are checked before a chunk is parsed: a damaged chunk is
+        // reported, never decoded (a corrupt length could ask for any allocation).
+        let options = Options::IgnoreEndMagic | Options::ValidateChunkCrcs;
         for record in
             mcap::read::LinearReader::new_with_options(bytes, options).map_err(not_mcap)?
         {
@@ -85,7 +92,7 @@ impl Recording {
                 }
                 Ok(_) => {}
                 Err(e) => {
-                    run.damage = Some(e.to_string());
+                    run.damage.get_or_insert_with(|| e.to_string());
                     break;
                 }
             }
@@ -128,4 +135,98 @@ impl Recording {
     pub fn complete(&self) -> bool {
         self.damage.is_none() && self.metadata.contains_key("tandem.recorder")
     }
+}
+
+/// Chunks larger than this (uncompressed) are taken as damage: the recorder
+/// writes 64 KiB chunks, other writers rarely exceed a few MiB.
+const MAX_CHUNK_BYTES: u64 = 256 * 1024 * 1024;
+const OP_FOOTER: u8 = 0x02;
+const OP_CHUNK: u8 = 0x06;
+
+/// Walks the top-level record framing (opcode, u64 length, body) and checks
+/// every chunk: a sane size, a decompression of exactly that size, and its
+/// CRC. Returns how many bytes are intact and, if not all, why.
+fn verified_prefix(bytes: &[u8]) -> (usize, Option<String>) {
+    let mut pos = 8;
+    loop {
+        if pos == bytes.len() {
+            return (pos, Some("the file ends without a footer".into()));
+        }
+        let Some(header) = bytes.get(pos..pos + 9) else {
+            return (
+                pos,
+                Some(format!("the file ends inside a record at byte {pos}")),
+            );
+        };
+        let op = header[0];
+        let len = u64::from_le_bytes(header[1..9].try_into().expect("8 bytes"));
+        let body_start = pos + 9;
+        let Some(body) = usize::try_from(len)
+            .ok()
+            .and_then(|len| bytes.get(body_start..body_start.checked_add(len)?))
+        else {
+            return (
+                pos,
+                Some(format!("the file ends inside a record at byte {pos}")),
+            );
+        };
+        if op == OP_CHUNK
+            && let Err(reason) = check_chunk(body)
+        {
+            return (pos, Some(format!("damaged chunk at byte {pos}: {reason}")));
+        }
+        if op == OP_FOOTER {
+            return (bytes.len(), None);
+        }
+        pos = body_start + body.len();
+    }
+}
+
+fn check_chunk(body: &[u8]) -> Result<(), String> {
+    let u64_at = |at: usize| -> Result<u64, String> {
+        body.get(at..at + 8)
+            .map(|b| u64::from_le_bytes(b.try_into().expect("8 bytes")))
+            .ok_or_else(|| "short chunk header".to_string())
+    };
+    let uncompressed_size = u64_at(16)?;
+    let crc = body
+        .get(24..28)
+        .map(|b| u32::from_le_bytes(b.try_into().expect("4 bytes")))
+        .ok_or("short chunk header")?;
+    let name_len = body
+        .get(28..32)
+        .map(|b| u32::from_le_bytes(b.try_into().expect("4 bytes")) as usize)
+        .ok_or("short chunk header")?;
+    let compression = body.get(32..32 + name_len).ok_or("short chunk header")?;
+    let records_len = u64_at(32 + name_len)? as usize;
+    let records = body
+        .get(40 + name_len..)
+        .filter(|r| r.len() == records_len)
+        .ok_or("chunk records do not fill the chunk")?;
+    if uncompressed_size > MAX_CHUNK_BYTES {
+        return Err(format!("claims {uncompressed_size} uncompressed bytes"));
+    }
+    let data = match compression {
+        b"" => std::borrow::Cow::Borrowed(records),
+        b"zstd" => std::borrow::Cow::Owned(
+            zstd::bulk::decompress(records, uncompressed_size as usize)
+                .map_err(|e| e.to_string())?,
+        ),
+        other => {
+            return Err(format!(
+                "unsupported compression {:?}",
+                String::from_utf8_lossy(other)
+            ));
+        }
+    };
+    if data.len() as u64 != uncompressed_size {
+        return Err(format!(
+            "decompresses to {} bytes, not {uncompressed_size}",
+            data.len()
+        ));
+    }
+    if crc != 0 && crc32fast::hash(&data) != crc {
+        return Err("CRC mismatch".into());
+    }
+    Ok(())
 }

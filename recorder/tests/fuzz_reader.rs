@@ -1,0 +1,86 @@
+//! Property test: the MCAP reader of `report` never panics on a damaged
+//! file; it reads what is intact or says why it cannot.
+
+use proptest::prelude::*;
+use std::path::Path;
+use std::sync::OnceLock;
+use tandem::wire::{MasterSample, SlaveSample};
+use tandem_recorder::read::Recording;
+use tandem_recorder::sink::McapSink;
+
+/// A small but complete recording, made once.
+fn valid_file() -> &'static [u8] {
+    static BYTES: OnceLock<Vec<u8>> = OnceLock::new();
+    BYTES.get_or_init(|| {
+        let path = std::env::temp_dir().join(format!("tandem-fuzz-{}.mcap", std::process::id()));
+        let mut sink = McapSink::create(&path).unwrap();
+        for k in 0..300u64 {
+            let t = k as f64 * 1e-3;
+            let master = MasterSample {
+                seq: k,
+                t,
+                state: [t, 0.1, 0.2, 0.3],
+                input: t.sin(),
+                mode: 1,
+                ..Default::default()
+            };
+            let slave = SlaveSample {
+                seq: k,
+                master_seq: k,
+                t,
+                error: [1e-3, 0.0, 0.0, 0.0],
+                ..Default::default()
+            };
+            sink.master(&master, k).unwrap();
+            sink.slave(&slave, k).unwrap();
+            if k % 50 == 0 {
+                sink.flush().unwrap();
+            }
+        }
+        sink.event(2, "done".into(), 1).unwrap();
+        sink.finish().unwrap();
+        let bytes = std::fs::read(&path).unwrap();
+        std::fs::remove_file(&path).unwrap();
+        bytes
+    })
+}
+
+#[test]
+fn the_valid_file_reads_whole() {
+    let run = Recording::parse(valid_file(), Path::new("valid.mcap")).unwrap();
+    assert_eq!(run.master.len(), 300);
+    assert!(run.damage.is_none());
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 400, ..ProptestConfig::default() })]
+
+    #[test]
+    fn a_truncated_file_reads_its_intact_part(cut in 0usize..60_000) {
+        let bytes = valid_file();
+        let cut = cut.min(bytes.len());
+        match Recording::parse(&bytes[..cut], Path::new("cut.mcap")) {
+            Ok(run) => {
+                for (k, m) in run.master.iter().enumerate() {
+                    prop_assert_eq!(m.seq, k as u64);
+                }
+                if cut < bytes.len() {
+                    prop_assert!(!run.complete());
+                }
+            }
+            Err(e) => prop_assert!(e.to_string().contains("cut.mcap")),
+        }
+    }
+
+    #[test]
+    fn a_corrupted_file_never_panics(edits in proptest::collection::vec((0usize..60_000, any::<u8>()), 1..8)) {
+        let mut bytes = valid_file().to_vec();
+        for (at, byte) in edits {
+            let len = bytes.len();
+            bytes[at % len] = byte;
+        }
+        if let Err(e) = Recording::parse(&bytes, Path::new("bad.mcap")) {
+            prop_assert!(e.to_string().contains("bad.mcap"));
+        }
+    }
+}
