@@ -1,0 +1,317 @@
+//! Cross-process latency of one fixed-layout sample (`MasterSample`, 88
+//! bytes): iceoryx2 busy-poll and event-woken, next to Unix domain sockets
+//! and TCP loopback, in the same run. The bench re-runs itself as the echo
+//! process. One-way is echo → bench (both read CLOCK_MONOTONIC); round trip
+//! is bench → echo → bench. Prints a table and writes `target/latency.csv`.
+//!
+//! `cargo bench --bench latency` (LATENCY_SAMPLES=N, default 20000).
+
+use hdrhistogram::Histogram;
+use std::io::{Read, Write};
+use std::net::{TcpListener, TcpStream};
+use std::os::unix::net::{UnixListener, UnixStream};
+use std::process::{Child, Command};
+use std::time::Duration;
+use tandem::clock::monotonic_ns;
+use tandem::transport::{self, Transport};
+use tandem::wire::{MasterSample, RunId};
+
+const ROLE: &str = "TANDEM_LATENCY_ECHO";
+const WARMUP: u64 = 1000;
+const DONE: u64 = u64::MAX;
+
+#[derive(Clone, Copy, PartialEq)]
+enum Kind {
+    IoxPoll,
+    IoxEvent,
+    Uds,
+    Tcp,
+}
+
+impl Kind {
+    fn name(self) -> &'static str {
+        match self {
+            Kind::IoxPoll => "iceoryx2 busy-poll",
+            Kind::IoxEvent => "iceoryx2 event-woken",
+            Kind::Uds => "unix domain socket",
+            Kind::Tcp => "tcp loopback",
+        }
+    }
+    fn tag(self) -> &'static str {
+        match self {
+            Kind::IoxPoll => "iox-poll",
+            Kind::IoxEvent => "iox-event",
+            Kind::Uds => "uds",
+            Kind::Tcp => "tcp",
+        }
+    }
+}
+
+fn bytes_of(sample: &MasterSample) -> &[u8] {
+    // SAFETY: MasterSample is repr(C) plain data without padding (88 bytes).
+    unsafe {
+        std::slice::from_raw_parts(
+            (sample as *const MasterSample).cast::<u8>(),
+            size_of::<MasterSample>(),
+        )
+    }
+}
+
+fn sample_of(bytes: &[u8]) -> MasterSample {
+    assert_eq!(bytes.len(), size_of::<MasterSample>());
+    // SAFETY: every bit pattern is a valid MasterSample (integers and floats).
+    unsafe { std::ptr::read_unaligned(bytes.as_ptr().cast::<MasterSample>()) }
+}
+
+fn run_id(tag: &str) -> RunId {
+    RunId::new(&format!("lat-{tag}-{}", std::process::id())).unwrap()
+}
+
+/// The echo side.
+fn echo(kind: &str, target: &str) {
+    match kind {
+        "iox-poll" | "iox-event" => {
+            let run = RunId::new(target).unwrap();
+            let t = Transport::open(&run, "latency-echo").unwrap();
+            let pings = transport::subscriber(&t.master_service().unwrap(), 16).unwrap();
+            let pongs = transport::publisher(&t.slave_service().unwrap()).unwrap();
+            let ping_events = transport::listener(&t.master_event().unwrap()).unwrap();
+            let pong_events = transport::notifier(&t.slave_event().unwrap()).unwrap();
+            let pong_service = t.slave_service().unwrap();
+            let mut sample = tandem::wire::SlaveSample::default();
+            let _ = &pong_service;
+            loop {
+                let ping = loop {
+                    if let Some(p) = transport::take(&pings).unwrap() {
+                        break p;
+                    }
+                    if kind == "iox-event" {
+                        let _ = ping_events.timed_wait(|_| {}, Duration::from_millis(100));
+                    } else {
+                        std::hint::spin_loop();
+                    }
+                };
+                sample.master_seq = ping.seq;
+                sample.publish_ns = monotonic_ns();
+                transport::publish(&pongs, sample).unwrap();
+                if kind == "iox-event" {
+                    let _ = pong_events.notify();
+                }
+                if ping.seq == DONE {
+                    return;
+                }
+            }
+        }
+        _ => {
+            let mut stream: Box<dyn ReadWrite> = if kind == "uds" {
+                Box::new(UnixStream::connect(target).unwrap())
+            } else {
+                let s = TcpStream::connect(target).unwrap();
+                s.set_nodelay(true).unwrap();
+                Box::new(s)
+            };
+            let mut buf = [0u8; size_of::<MasterSample>()];
+            loop {
+                stream.read_exact(&mut buf).unwrap();
+                let mut ping = sample_of(&buf);
+                let done = ping.seq == DONE;
+                ping.publish_ns = monotonic_ns();
+                stream.write_all(bytes_of(&ping)).unwrap();
+                if done {
+                    return;
+                }
+            }
+        }
+    }
+}
+
+trait ReadWrite: Read + Write {}
+impl<T: Read + Write> ReadWrite for T {}
+
+fn spawn_echo(kind: Kind, target: &str) -> Child {
+    Command::new(std::env::current_exe().unwrap())
+        .env(ROLE, format!("{}|{target}", kind.tag()))
+        .spawn()
+        .unwrap()
+}
+
+struct Result {
+    kind: Kind,
+    one_way: Histogram<u64>,
+    round_trip: Histogram<u64>,
+}
+
+fn histogram() -> Histogram<u64> {
+    Histogram::new_with_bounds(1, 10_000_000_000, 3).unwrap()
+}
+
+fn measure_iceoryx2(kind: Kind, samples: u64) -> Result {
+    let run = run_id(kind.tag());
+    let t = Transport::open(&run, "latency-bench").unwrap();
+    let ping_service = t.master_service().unwrap();
+    let pings = transport::publisher(&ping_service).unwrap();
+    let pongs = transport::subscriber(&t.slave_service().unwrap(), 16).unwrap();
+    let ping_events = transport::notifier(&t.master_event().unwrap()).unwrap();
+    let pong_events = transport::listener(&t.slave_event().unwrap()).unwrap();
+    let mut child = spawn_echo(kind, run.as_str());
+    while transport::subscriber_count(&ping_service) == 0 {
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    std::thread::sleep(Duration::from_millis(50));
+    let mut result = Result {
+        kind,
+        one_way: histogram(),
+        round_trip: histogram(),
+    };
+    for i in 0..WARMUP + samples + 1 {
+        let seq = if i == WARMUP + samples { DONE } else { i };
+        let sent = monotonic_ns();
+        let ping = MasterSample {
+            seq,
+            publish_ns: sent,
+            ..Default::default()
+        };
+        transport::publish(&pings, ping).unwrap();
+        if kind == Kind::IoxEvent {
+            let _ = ping_events.notify();
+        }
+        let pong = loop {
+            if let Some(p) = transport::take(&pongs).unwrap() {
+                break p;
+            }
+            if kind == Kind::IoxEvent {
+                let _ = pong_events.timed_wait(|_| {}, Duration::from_millis(100));
+            } else {
+                std::hint::spin_loop();
+            }
+        };
+        let now = monotonic_ns();
+        if i >= WARMUP && seq != DONE {
+            result.round_trip.saturating_record(now - sent);
+            result
+                .one_way
+                .saturating_record(now.saturating_sub(pong.publish_ns).max(1));
+        }
+    }
+    child.wait().unwrap();
+    result
+}
+
+fn measure_stream(kind: Kind, samples: u64) -> Result {
+    let (mut stream, mut child): (Box<dyn ReadWrite>, Child) = if kind == Kind::Uds {
+        let path = std::env::temp_dir().join(format!("tandem-lat-{}.sock", std::process::id()));
+        let _ = std::fs::remove_file(&path);
+        let listener = UnixListener::bind(&path).unwrap();
+        let child = spawn_echo(kind, path.to_str().unwrap());
+        let (s, _) = listener.accept().unwrap();
+        let _ = std::fs::remove_file(&path);
+        (Box::new(s), child)
+    } else {
+        let listener = TcpListener::bind("127.0.0.1:0").unwrap();
+        let addr = listener.local_addr().unwrap().to_string();
+        let child = spawn_echo(kind, &addr);
+        let (s, _) = listener.accept().unwrap();
+        s.set_nodelay(true).unwrap();
+        (Box::new(s), child)
+    };
+    let mut result = Result {
+        kind,
+        one_way: histogram(),
+        round_trip: histogram(),
+    };
+    let mut buf = [0u8; size_of::<MasterSample>()];
+    for i in 0..WARMUP + samples + 1 {
+        let seq = if i == WARMUP + samples { DONE } else { i };
+        let sent = monotonic_ns();
+        let ping = MasterSample {
+            seq,
+            publish_ns: sent,
+            ..Default::default()
+        };
+        stream.write_all(bytes_of(&ping)).unwrap();
+        stream.read_exact(&mut buf).unwrap();
+        let now = monotonic_ns();
+        let pong = sample_of(&buf);
+        if i >= WARMUP && seq != DONE {
+            result.round_trip.saturating_record(now - sent);
+            result
+                .one_way
+                .saturating_record(now.saturating_sub(pong.publish_ns).max(1));
+        }
+    }
+    child.wait().unwrap();
+    result
+}
+
+const QUANTILES: [(&str, f64); 5] = [
+    ("p50", 0.5),
+    ("p90", 0.9),
+    ("p99", 0.99),
+    ("p99.9", 0.999),
+    ("p99.99", 0.9999),
+];
+
+fn row(h: &Histogram<u64>) -> Vec<f64> {
+    let mut v: Vec<f64> = QUANTILES
+        .iter()
+        .map(|(_, q)| h.value_at_quantile(*q) as f64 / 1e3)
+        .collect();
+    v.push(h.max() as f64 / 1e3);
+    v
+}
+
+fn main() {
+    if let Ok(role) = std::env::var(ROLE) {
+        let (kind, target) = role.split_once('|').unwrap();
+        echo(kind, target);
+        return;
+    }
+    let samples: u64 = std::env::var("LATENCY_SAMPLES")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(20_000);
+    let results = vec![
+        measure_iceoryx2(Kind::IoxPoll, samples),
+        measure_iceoryx2(Kind::IoxEvent, samples),
+        measure_stream(Kind::Uds, samples),
+        measure_stream(Kind::Tcp, samples),
+    ];
+    let header: Vec<&str> = QUANTILES.iter().map(|(n, _)| *n).chain(["max"]).collect();
+    println!("\ncross-process latency, {samples} samples of an 88-byte sample, µs");
+    println!(
+        "{:<24} {:<10} {}",
+        "transport",
+        "measure",
+        header.iter().map(|h| format!("{h:>9}")).collect::<String>()
+    );
+    let mut csv = format!("transport,measure,{}\n", header.join(","));
+    for r in &results {
+        for (measure, h) in [("one-way", &r.one_way), ("round-trip", &r.round_trip)] {
+            let values = row(h);
+            println!(
+                "{:<24} {:<10} {}",
+                r.kind.name(),
+                measure,
+                values
+                    .iter()
+                    .map(|v| format!("{v:>9.2}"))
+                    .collect::<String>()
+            );
+            csv.push_str(&format!(
+                "{},{measure},{}\n",
+                r.kind.name(),
+                values
+                    .iter()
+                    .map(|v| format!("{v:.3}"))
+                    .collect::<Vec<_>>()
+                    .join(",")
+            ));
+        }
+    }
+    let ratio = results[2].one_way.value_at_quantile(0.5) as f64
+        / results[0].one_way.value_at_quantile(0.5).max(1) as f64;
+    println!("one-way p50: unix domain socket / iceoryx2 busy-poll = {ratio:.1}x (target >= 3x)");
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("target/latency.csv");
+    std::fs::write(&path, csv).unwrap();
+    println!("csv: {}", path.display());
+}
