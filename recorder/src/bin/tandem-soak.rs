@@ -1,8 +1,10 @@
 //! `tandem-soak`: master, slave and recorder for SOAK_SECONDS (default 120)
 //! at SOAK_RATE Hz (default 1000), then the verdict. Always prints its
-//! figures; exits 4 if a budget is exceeded: any lost sample, deadline
-//! misses above SOAK_MISS_BUDGET of the cycles (default 1e-3), an incomplete
-//! MCAP, or a synchronization error that has not converged.
+//! figures; exits 4 if a budget is exceeded: any lost sample, a missing
+//! master (50 periods), deadline misses above SOAK_MISS_BUDGET of the cycles
+//! (default 1e-3; the deadline is one period, when the loop needs v_k), an
+//! incomplete MCAP, or a synchronization error that has not converged.
+//! SOAK_RT=1 turns on the real-time knobs (SCHED_FIFO, pinning, mlockall).
 
 use serde_json::Value;
 use std::path::{Path, PathBuf};
@@ -83,7 +85,23 @@ fn soak() -> Result<bool, String> {
     let slave_json = out.join("slave.json");
     let master_json = out.join("master.json");
     let (rate_s, seconds_s) = (rate.to_string(), seconds.to_string());
+    let deadline_us = (1e6 / rate).round() as u64;
     let s = |v: &str| v.to_string();
+    // SOAK_RT=1: the real-time knobs (SCHED_FIFO, one CPU each, mlockall).
+    let realtime = std::env::var("SOAK_RT").is_ok_and(|v| v == "1");
+    let knobs = |cpu: &str| -> Vec<String> {
+        if realtime {
+            vec![
+                s("--rt-priority"),
+                s("50"),
+                s("--cpu"),
+                s(cpu),
+                s("--mlockall"),
+            ]
+        } else {
+            Vec::new()
+        }
+    };
     println!(
         "tandem-soak: {seconds} s at {rate} Hz, run id {id}, output {}",
         out.display()
@@ -118,7 +136,13 @@ fn soak() -> Result<bool, String> {
             // A stall of a few ms happens on this VM; 50 periods is a real loss.
             s("--watchdog-periods"),
             s("50"),
-        ],
+            // The digital loop's own deadline: v_k must be out before tick k+1.
+            s("--deadline-us"),
+            deadline_us.to_string(),
+        ]
+        .into_iter()
+        .chain(knobs("1"))
+        .collect::<Vec<_>>(),
     )?;
     let mut master = spawn(
         "tandem-master",
@@ -133,7 +157,10 @@ fn soak() -> Result<bool, String> {
             s("2"),
             s("--stats-json"),
             master_json.display().to_string(),
-        ],
+        ]
+        .into_iter()
+        .chain(knobs("0"))
+        .collect::<Vec<_>>(),
     )?;
     let limit = Duration::from_secs_f64(seconds + 60.0);
     let results = [
@@ -161,6 +188,11 @@ fn soak() -> Result<bool, String> {
     let miss_ratio = misses as f64 / cycles.max(1) as f64;
     let final_error = number(&slave["final_error_norm"]);
     let watchdog_trips = slave["watchdog_trips"].as_u64().unwrap_or(u64::MAX);
+    let half_period_misses = recording
+        .timing
+        .iter()
+        .filter(|t| t.latency_us > deadline_us as f64 / 2.0)
+        .count();
     let recorder_lost = recording
         .master
         .windows(2)
@@ -175,6 +207,10 @@ fn soak() -> Result<bool, String> {
     println!(
         "  deadline misses             {misses} ({miss_ratio:.2e} of cycles; budget {budget:.0e}; deadline {} µs)",
         slave["deadline_us"]
+    );
+    println!(
+        "  answers later than T/2      {half_period_misses} ({:.2e} of cycles; the slave's default deadline, not gated)",
+        half_period_misses as f64 / cycles.max(1) as f64
     );
     println!(
         "  latency master->slave (µs)  p50 {:.1}  p99 {:.1}  p99.9 {:.1}  max {:.1}",
