@@ -53,3 +53,49 @@ pub fn write_json(path: &Path, value: &serde_json::Value) -> Result<(), Failure>
     std::fs::write(path, text + "\n")
         .map_err(|e| Failure::runtime(format!("cannot write {}: {e}", path.display())))
 }
+
+/// Where a process takes its gain from: a gains file or a preset, checked
+/// against the plant in use.
+#[derive(Debug, Clone, Default, clap::Args)]
+pub struct GainArgs {
+    /// A gains file (from tandem-synth).
+    #[arg(long, group = "gain_source")]
+    pub gains: Option<PathBuf>,
+    /// A published gain: paper or comparison.
+    #[arg(long, group = "gain_source")]
+    pub preset: Option<String>,
+    /// Accept gains made for other plant parameters.
+    #[arg(long)]
+    pub allow_plant_mismatch: bool,
+}
+
+impl GainArgs {
+    /// The gains named by the flags, if any, for `plant`.
+    pub fn resolve(&self, plant: &crate::PlantParams) -> Result<Option<crate::Gains>, Failure> {
+        let check = if self.allow_plant_mismatch {
+            crate::FingerprintCheck::Override
+        } else {
+            crate::FingerprintCheck::Enforce
+        };
+        let spec = match (&self.gains, &self.preset) {
+            (Some(path), _) => path.display().to_string(),
+            (None, Some(name)) if crate::gains::PRESET_NAMES.contains(&name.as_str()) => {
+                name.clone()
+            }
+            (None, Some(name)) => {
+                return Err(Failure::usage(format!(
+                    "--preset must be one of {:?}, got {name:?}",
+                    crate::gains::PRESET_NAMES
+                )));
+            }
+            (None, None) => return Ok(None),
+        };
+        Ok(Some(crate::gains::resolve(&spec, plant, check)?))
+    }
+
+    /// Like [`GainArgs::resolve`], for a process that cannot run without a gain.
+    pub fn require(&self, plant: &crate::PlantParams) -> Result<crate::Gains, Failure> {
+        self.resolve(plant)?
+            .ok_or_else(|| Failure::usage("give one of --gains FILE or --preset NAME"))
+    }
+}

@@ -206,6 +206,14 @@ fn bad_input_exits_2_with_the_reason() {
         "[plant]\nm1 = 50.0\nm2 = 1.0\nc = 2.0\nc1 = 2.0\nk = 10.0\nk2 = 10.0\nd2 = 0.01\n",
     )
     .unwrap();
+    let malformed = dir.join("malformed.toml");
+    std::fs::write(&malformed, "[loop\nrate_hz = 1000.0\n").unwrap();
+    let unknown = dir.join("unknown.toml");
+    std::fs::write(
+        &unknown,
+        "[loop]\nrate_hz = 1000.0\nduration_s = 1.0\nturbo = true\n",
+    )
+    .unwrap();
     let id = run_id("bad-input");
     let cases: Vec<(&str, Vec<&str>, &str)> = vec![
         (
@@ -250,6 +258,16 @@ fn bad_input_exits_2_with_the_reason() {
             "tandem-master",
             vec!["--config", "no/such/config.toml"],
             "no/such/config.toml",
+        ),
+        (
+            "tandem-master",
+            vec!["--config", malformed.to_str().unwrap()],
+            "malformed.toml",
+        ),
+        (
+            "tandem-slave",
+            vec!["--preset", "paper", "--config", unknown.to_str().unwrap()],
+            "turbo",
         ),
     ];
     for (binary, args, needle) in cases {

@@ -4,10 +4,11 @@ use clap::{Args, Parser, Subcommand};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
+use tandem::Config;
+use tandem::cli::GainArgs;
 use tandem::exit::{Failure, run_main};
 use tandem::shutdown::StopFlag;
 use tandem::wire::RunId;
-use tandem::{Config, FingerprintCheck};
 use tandem_recorder::read::Recording;
 use tandem_recorder::record::{RecordOptions, record};
 use tandem_recorder::report::{Metrics, markdown};
@@ -46,14 +47,9 @@ struct RecordArgs {
     /// Loop rate (Hz) if it differs from the config (recorded in the metadata).
     #[arg(long)]
     rate: Option<f64>,
-    /// The run's gains file, recorded as metadata and attachment.
-    #[arg(long, group = "gain_source")]
-    gains: Option<PathBuf>,
-    /// Or the run's preset gain.
-    #[arg(long, group = "gain_source")]
-    preset: Option<String>,
-    #[arg(long)]
-    allow_plant_mismatch: bool,
+    /// The run's gain, recorded as metadata and attachment.
+    #[command(flatten)]
+    gain: GainArgs,
     /// Once samples have arrived, stop after this long without any (s).
     #[arg(long, default_value_t = 5.0)]
     idle_timeout: f64,
@@ -95,11 +91,6 @@ fn record_command(args: RecordArgs) -> Result<(), Failure> {
             "--idle-timeout must be a number of seconds > 0",
         ));
     }
-    let check = if args.allow_plant_mismatch {
-        FingerprintCheck::Override
-    } else {
-        FingerprintCheck::Enforce
-    };
     let config_text = match &args.config {
         Some(path) => read_file(path)?,
         None => tandem::config::PAPER_TOML.as_bytes().to_vec(),
@@ -131,13 +122,7 @@ fn record_command(args: RecordArgs) -> Result<(), Failure> {
         "application/toml".to_string(),
         config_text,
     )];
-    let spec = match (&args.gains, &args.preset) {
-        (Some(path), _) => Some(path.display().to_string()),
-        (None, Some(name)) => Some(name.clone()),
-        (None, None) => None,
-    };
-    if let Some(spec) = spec {
-        let gains = tandem::gains::resolve(&spec, &config.plant, check)?;
+    if let Some(gains) = args.gain.resolve(&config.plant)? {
         let mut entries = BTreeMap::from([
             (
                 "K".to_string(),
@@ -154,7 +139,7 @@ fn record_command(args: RecordArgs) -> Result<(), Failure> {
             entries.insert("certified_decay_rate".to_string(), rate.to_string());
         }
         metadata.push(("tandem.gains".to_string(), entries));
-        let text = match &args.gains {
+        let text = match &args.gain.gains {
             Some(path) => read_file(path)?,
             None => gains.to_toml().into_bytes(),
         };
@@ -178,14 +163,15 @@ fn record_command(args: RecordArgs) -> Result<(), Failure> {
     sink.finish()?;
     eprintln!(
         "tandem-recorder: {} -> {messages} messages ({} master, {} slave samples; recorder lost {} master, {} slave; \
-         {} deadline misses, {} slave gaps)",
+         {} deadline misses, {} slave gaps; CPU {:.1} %)",
         args.output.display(),
         counts.master_samples,
         counts.slave_samples,
         counts.master_lost,
         counts.slave_lost,
         counts.deadline_misses,
-        counts.slave_gaps
+        counts.slave_gaps,
+        counts.cpu_percent
     );
     Ok(())
 }

@@ -47,6 +47,8 @@ pub struct RecordCounts {
     pub slave_lost: u64,
     pub deadline_misses: u64,
     pub slave_gaps: u64,
+    /// CPU share of one core the recorder used while recording.
+    pub cpu_percent: f64,
 }
 
 /// Subscriber buffer: the largest the services allow, 100 ms at the highest
@@ -109,6 +111,7 @@ pub fn record(
     sink.flush()?;
 
     let mut counts = RecordCounts::default();
+    let cpu = tandem::stats::CpuMeter::start();
     let mut next_master: Option<u64> = None;
     let mut next_slave: Option<u64> = None;
     let mut master_final = false;
@@ -291,7 +294,13 @@ pub fn record(
             std::thread::sleep(DRAIN_PERIOD);
         }
     }
+    let (cpu_ns, wall_ns) = cpu.elapsed();
+    counts.cpu_percent = 100.0 * cpu_ns as f64 / wall_ns.max(1) as f64;
     let mut summary = BTreeMap::new();
+    summary.insert(
+        "cpu_percent".to_string(),
+        format!("{:.2}", counts.cpu_percent),
+    );
     for (key, value) in [
         ("master_samples", counts.master_samples),
         ("slave_samples", counts.slave_samples),

@@ -6,7 +6,7 @@ use clap::Parser;
 use serde_json::json;
 use std::io::Write;
 use std::path::PathBuf;
-use tandem::cli::{RunArgs, write_json};
+use tandem::cli::{GainArgs, RunArgs, write_json};
 use tandem::clock::{monotonic_ns, sleep_until, tighten_timer_slack};
 use tandem::exit::{Exit, Failure, run_main};
 use tandem::shutdown::StopFlag;
@@ -17,7 +17,7 @@ use tandem::wire::{
     FLAG_CROSSED, FLAG_DEADLINE_MISS, FLAG_FINAL, FLAG_GAP, FLAG_LOCKSTEP, FLAG_SAFE_MODE,
     MasterSample, ROLE_SLAVE, SlaveSample,
 };
-use tandem::{Config, FingerprintCheck, Mode, State};
+use tandem::{Config, Mode, State};
 
 #[derive(Parser)]
 #[command(
@@ -28,15 +28,8 @@ use tandem::{Config, FingerprintCheck, Mode, State};
 struct Args {
     #[command(flatten)]
     run: RunArgs,
-    /// A gains file (from tandem-synth).
-    #[arg(long, group = "gain_source")]
-    gains: Option<PathBuf>,
-    /// A published gain: paper or comparison.
-    #[arg(long, group = "gain_source")]
-    preset: Option<String>,
-    /// Accept gains made for other plant parameters.
-    #[arg(long)]
-    allow_plant_mismatch: bool,
+    #[command(flatten)]
+    gain: GainArgs,
     /// Loop rate (Hz), overriding the config; must match the master's.
     #[arg(long)]
     rate: Option<f64>,
@@ -153,23 +146,7 @@ impl MasterInbox {
 fn run(args: Args) -> Result<(), Failure> {
     let config = args.run.config(args.rate, args.duration)?;
     let run_id = args.run.run_id()?;
-    let check = if args.allow_plant_mismatch {
-        FingerprintCheck::Override
-    } else {
-        FingerprintCheck::Enforce
-    };
-    let gain_spec = match (&args.gains, &args.preset) {
-        (Some(path), None) => path.display().to_string(),
-        (None, Some(name)) if tandem::gains::PRESET_NAMES.contains(&name.as_str()) => name.clone(),
-        (None, Some(name)) => {
-            return Err(Failure::usage(format!(
-                "--preset must be one of {:?}, got {name:?}",
-                tandem::gains::PRESET_NAMES
-            )));
-        }
-        _ => return Err(Failure::usage("give one of --gains FILE or --preset NAME")),
-    };
-    let gains = tandem::gains::resolve(&gain_spec, &config.plant, check)?;
+    let gains = args.gain.require(&config.plant)?;
     let period_ns = (1e9 / config.timing.rate_hz).round() as u64;
     let deadline_ns = args
         .deadline_us

@@ -298,16 +298,21 @@ fn solve_theorem(
     } else {
         println!("Theorem 4.1, alpha1 = {alpha}");
         print_solve_summary(&k, solution, plant, gains.certified_decay_rate);
-        println!(
-            "sampled loop at {rate_hz} Hz: spectral radii {:.6}, {:.6}",
-            radii[0], radii[1]
-        );
-        print!(
-            "independent check (nalgebra eigenvalues):\n{}",
-            report.describe()
-        );
+        print_checks(rate_hz, &radii, &report);
     }
     Ok((gains, report))
+}
+
+/// The sampled-loop spectra and the independent check, for people.
+fn print_checks(rate_hz: f64, radii: &[f64; 2], report: &CheckReport) {
+    println!(
+        "sampled loop at {rate_hz} Hz: spectral radii {:.6}, {:.6}",
+        radii[0], radii[1]
+    );
+    print!(
+        "independent check (nalgebra eigenvalues):\n{}",
+        report.describe()
+    );
 }
 
 fn print_solve_summary(
@@ -395,14 +400,7 @@ fn solve_incremental(
         );
         print_solve_summary(&k, &outcome.solution, plant, Some(outcome.alpha));
         println!("|K| = {:.4}", k.norm());
-        println!(
-            "sampled loop at {rate_hz} Hz: spectral radii {:.6}, {:.6}",
-            radii[0], radii[1]
-        );
-        print!(
-            "independent check (nalgebra eigenvalues):\n{}",
-            report.describe()
-        );
+        print_checks(rate_hz, &radii, &report);
     }
     Ok((gains, report))
 }

@@ -227,8 +227,14 @@ fn soak() -> Result<bool, String> {
         number(&jitter["max_us"]),
         master["overruns"]
     );
+    let recorder_cpu = recording
+        .metadata
+        .get("tandem.recorder")
+        .and_then(|m| m.get("cpu_percent"))
+        .cloned()
+        .unwrap_or_else(|| "?".into());
     println!(
-        "  CPU                         master {:.1} %, slave {:.1} %",
+        "  CPU                         master {:.1} %, slave {:.1} %, recorder {recorder_cpu} %",
         number(&master["cpu_percent"]),
         number(&slave["cpu_percent"])
     );
