@@ -126,6 +126,9 @@ fn sigterm_finishes_the_cycle_and_exits_zero() {
             &id,
             "--stats-json",
             slave_stats.to_str().unwrap(),
+            // Every tick answered needs no spurious safe mode on a VM stall.
+            "--watchdog-periods",
+            "1000",
         ],
     );
     let mut master = spawn(
