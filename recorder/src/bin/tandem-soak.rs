@@ -58,6 +58,17 @@ fn wait(child: &mut Child, name: &str, limit: Duration) -> Result<(), String> {
     }
 }
 
+/// CPU time the hypervisor took from this VM (all CPUs), in ms, from the
+/// `steal` column of /proc/stat; None where the kernel does not report it.
+fn steal_ms() -> Option<u64> {
+    let stat = std::fs::read_to_string("/proc/stat").ok()?;
+    let cpu = stat.lines().find(|l| l.starts_with("cpu "))?;
+    let steal: u64 = cpu.split_whitespace().nth(8)?.parse().ok()?;
+    // SAFETY: sysconf has no preconditions.
+    let ticks = unsafe { libc::sysconf(libc::_SC_CLK_TCK) }.max(1) as u64;
+    Some(steal * 1000 / ticks)
+}
+
 fn read_json(path: &Path) -> Result<Value, String> {
     let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
     serde_json::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))
@@ -102,6 +113,7 @@ fn soak() -> Result<bool, String> {
             Vec::new()
         }
     };
+    let steal_before = steal_ms();
     println!(
         "tandem-soak: {seconds} s at {rate} Hz, run id {id}, output {}",
         out.display()
@@ -177,6 +189,9 @@ fn soak() -> Result<bool, String> {
         return Err("a process of the soak failed".into());
     }
 
+    let stolen = steal_before
+        .zip(steal_ms())
+        .map(|(a, b)| b.saturating_sub(a));
     let slave = read_json(&slave_json)?;
     let master = read_json(&master_json)?;
     let recording = Recording::load(&mcap).map_err(|e| e.to_string())?;
@@ -238,6 +253,12 @@ fn soak() -> Result<bool, String> {
         number(&master["cpu_percent"]),
         number(&slave["cpu_percent"])
     );
+    match stolen {
+        Some(ms) => println!(
+            "  CPU stolen by the host      {ms} ms over {seconds} s on 2 vCPUs (/proc/stat steal)"
+        ),
+        None => println!("  CPU stolen by the host      not reported by this kernel"),
+    }
     println!(
         "  recording                   {} master, {} slave samples; {} missing; complete {}",
         recording.master.len(),
