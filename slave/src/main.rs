@@ -159,7 +159,12 @@ fn run(args: Args) -> Result<(), Failure> {
 
     let transport = Transport::open(&run_id, "tandem-slave")?;
     let inbox = MasterInbox {
-        samples: transport::subscriber(&transport.master_service()?, 64)?,
+        // 100 ms of master samples: a VM stall of tens of ms at 10 kHz must
+        // delay answers, not lose them.
+        samples: transport::subscriber(
+            &transport.master_service()?,
+            ((config.timing.rate_hz * 0.1).ceil() as usize).max(64),
+        )?,
         events: transport::listener(&transport.master_event()?)?,
         period_ns,
         spin_ns: args.run.spin_us * 1000,
