@@ -98,6 +98,10 @@ fn sigkill_master_means_safe_mode_then_restart_resynchronizes() {
         .filter(|w| w[1].seq < w[0].seq)
         .collect();
     assert_eq!(streams.len(), 1, "exactly one restart");
+    // The slave's own sequence runs on through safe mode and the restart.
+    for (k, sample) in recording.slave.iter().enumerate() {
+        assert_eq!(sample.seq, k as u64, "slave sample sequence");
+    }
     let last_tick = streams[0][0].seq;
     // The first safe sample after the killed master's last tick (a VM stall
     // may have tripped the watchdog earlier too: that is its job).

@@ -189,6 +189,8 @@ fn run(args: Args) -> Result<(), Failure> {
     let mut peer_lost = false;
     let mut safe: Option<SafeMode> = None;
     let mut safe_ticks_total = 0u64;
+    // Sequence of our own samples: answers and safe ticks alike, never reset.
+    let mut published = 0u64;
     let mut watchdog_trips = 0u64;
     let mut resyncs = 0u64;
     let mut stream: Option<u64> = None;
@@ -214,12 +216,10 @@ fn run(args: Args) -> Result<(), Failure> {
             Next::Lost => {
                 // Real time, master missing: safe mode on our own clock.
                 let now = monotonic_ns();
+                // No log here: the trip is in the samples' flags (the recorder
+                // logs it) and in the counts printed at exit.
                 let mode = safe.get_or_insert_with(|| {
                     watchdog_trips += 1;
-                    eprintln!(
-                        "tandem-slave: master missing for {} periods: safe mode ({:?} input)",
-                        args.watchdog_periods, args.safe_input
-                    );
                     SafeMode {
                         since_ns: now,
                         next_tick_ns: now,
@@ -239,7 +239,7 @@ fn run(args: Args) -> Result<(), Failure> {
                 let previous = last.expect("safe mode follows a sample");
                 let x = State::from(previous.state);
                 let sample = SlaveSample {
-                    seq: stats.cycles + safe_ticks_total,
+                    seq: published,
                     master_seq: previous.seq,
                     t: previous.t + (mode.ticks + 1) as f64 / config.timing.rate_hz,
                     master_publish_ns: previous.publish_ns,
@@ -252,6 +252,7 @@ fn run(args: Args) -> Result<(), Failure> {
                     flags: FLAG_SAFE_MODE,
                 };
                 transport::publish(&publisher, sample)?;
+                published += 1;
                 slave.advance(input);
                 mode.ticks += 1;
                 mode.next_tick_ns += period_ns;
@@ -277,10 +278,6 @@ fn run(args: Args) -> Result<(), Failure> {
         if new_stream {
             if stream.is_some() {
                 resyncs += 1;
-                eprintln!(
-                    "tandem-slave: new master stream at tick {}: resynchronizing",
-                    master.seq
-                );
             }
             stream = Some(master.stream);
         } else if master.seq < expected_seq {
@@ -288,12 +285,7 @@ fn run(args: Args) -> Result<(), Failure> {
             stale += 1;
             continue;
         }
-        if safe.take().is_some() {
-            eprintln!(
-                "tandem-slave: master back at tick {}: leaving safe mode",
-                master.seq
-            );
-        }
+        safe = None;
         if master.seq > expected_seq {
             // Lost samples: keep the plant on the master's clock, input held.
             let gap = master.seq - expected_seq;
@@ -310,7 +302,7 @@ fn run(args: Args) -> Result<(), Failure> {
             flags |= FLAG_CROSSED;
         }
         let mut answer = SlaveSample {
-            seq: stats.cycles,
+            seq: published,
             master_seq: master.seq,
             t: master.t,
             master_publish_ns: master.publish_ns,
@@ -330,6 +322,7 @@ fn run(args: Args) -> Result<(), Failure> {
         }
         answer.publish_ns = publish_ns;
         transport::publish(&publisher, answer)?;
+        published += 1;
         if master.flags & FLAG_LOCKSTEP != 0 {
             // Only a lockstep master sleeps on our answers.
             let _ = notifier.notify();
