@@ -140,7 +140,14 @@ fn run(args: Args) -> Result<(), Failure> {
         }
     }
     transport::publish(&stats_publisher, stats.wire(FLAG_FINAL))?;
-    report(&args, &config, &stats, stop.requested(), peer_lost)?;
+    report(
+        &args,
+        &config,
+        &stats,
+        stop.requested(),
+        peer_lost,
+        recorder.ignored,
+    )?;
     if peer_lost {
         return Err(Failure::new(
             Exit::PeerLost,
@@ -217,9 +224,7 @@ impl RecorderGate {
                 return Ok(());
             }
             if monotonic_ns() > give_up {
-                eprintln!(
-                    "tandem-master: warning: the recorder stopped keeping up; no longer waiting for it"
-                );
+                // Reported at exit, not logged from inside the loop.
                 self.ignored = true;
                 return Ok(());
             }
@@ -257,7 +262,13 @@ fn report(
     stats: &LoopStats,
     stopped_by_signal: bool,
     peer_lost: bool,
+    recorder_dropped: bool,
 ) -> Result<(), Failure> {
+    if recorder_dropped {
+        eprintln!(
+            "tandem-master: warning: the recorder stopped keeping up; lockstep stopped waiting for it"
+        );
+    }
     let jitter = stats.latency.summary();
     let cpu = stats.cpu_percent();
     eprintln!(
@@ -281,6 +292,7 @@ fn report(
                 "lockstep": args.lockstep, "cycles": stats.cycles, "overruns": stats.overruns,
                 "crossings": stats.crossings, "jitter_us": jitter, "cpu_percent": cpu,
                 "stopped_by_signal": stopped_by_signal, "peer_lost": peer_lost,
+                "recorder_dropped": recorder_dropped,
             }),
         )?;
     }
