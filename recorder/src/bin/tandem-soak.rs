@@ -12,6 +12,7 @@ use std::process::{Child, Command, ExitCode};
 use std::time::{Duration, Instant};
 use tandem::exit::Exit;
 use tandem_recorder::read::Recording;
+use tandem_recorder::report::Metrics;
 
 /// |e| at the end of the run must be below this (the paper gain reaches
 /// ~1e-12 by 20 s).
@@ -208,11 +209,8 @@ fn soak() -> Result<bool, String> {
         .iter()
         .filter(|t| t.latency_us > deadline_us as f64 / 2.0)
         .count();
-    let recorder_lost = recording
-        .master
-        .windows(2)
-        .map(|w| w[1].seq.saturating_sub(w[0].seq + 1))
-        .sum::<u64>();
+    // Gaps in the recorded master stream, counted as the report counts them.
+    let recorder_lost = Metrics::of(&recording).lost_samples;
     let latency = &slave["latency_us"];
     let jitter = &master["jitter_us"];
     println!("figures:");
