@@ -137,8 +137,30 @@ fn spawn_echo(kind: Kind, target: &str) -> Child {
 
 struct Result {
     kind: Kind,
+    samples: u64,
     one_way: Histogram<u64>,
     round_trip: Histogram<u64>,
+}
+
+impl Result {
+    fn new(kind: Kind, samples: u64) -> Self {
+        Self {
+            kind,
+            samples,
+            one_way: histogram(),
+            round_trip: histogram(),
+        }
+    }
+
+    /// One exchange: sent by us at `sent`, echoed at `echoed`, back at `now`
+    /// (warm-up and the closing sample are not counted).
+    fn record(&mut self, i: u64, sent: u64, echoed: u64, now: u64) {
+        if (WARMUP..WARMUP + self.samples).contains(&i) {
+            self.round_trip.saturating_record(now - sent);
+            self.one_way
+                .saturating_record(now.saturating_sub(echoed).max(1));
+        }
+    }
 }
 
 fn histogram() -> Histogram<u64> {
@@ -158,11 +180,7 @@ fn measure_iceoryx2(kind: Kind, samples: u64) -> Result {
         std::thread::sleep(Duration::from_millis(5));
     }
     std::thread::sleep(Duration::from_millis(50));
-    let mut result = Result {
-        kind,
-        one_way: histogram(),
-        round_trip: histogram(),
-    };
+    let mut result = Result::new(kind, samples);
     for i in 0..WARMUP + samples + 1 {
         let seq = if i == WARMUP + samples { DONE } else { i };
         let sent = monotonic_ns();
@@ -185,13 +203,7 @@ fn measure_iceoryx2(kind: Kind, samples: u64) -> Result {
                 std::hint::spin_loop();
             }
         };
-        let now = monotonic_ns();
-        if i >= WARMUP && seq != DONE {
-            result.round_trip.saturating_record(now - sent);
-            result
-                .one_way
-                .saturating_record(now.saturating_sub(pong.publish_ns).max(1));
-        }
+        result.record(i, sent, pong.publish_ns, monotonic_ns());
     }
     child.wait().unwrap();
     result
@@ -214,11 +226,7 @@ fn measure_stream(kind: Kind, samples: u64) -> Result {
         s.set_nodelay(true).unwrap();
         (Box::new(s), child)
     };
-    let mut result = Result {
-        kind,
-        one_way: histogram(),
-        round_trip: histogram(),
-    };
+    let mut result = Result::new(kind, samples);
     let mut buf = [0u8; size_of::<MasterSample>()];
     for i in 0..WARMUP + samples + 1 {
         let seq = if i == WARMUP + samples { DONE } else { i };
@@ -231,13 +239,7 @@ fn measure_stream(kind: Kind, samples: u64) -> Result {
         stream.write_all(bytes_of(&ping)).unwrap();
         stream.read_exact(&mut buf).unwrap();
         let now = monotonic_ns();
-        let pong = sample_of(&buf);
-        if i >= WARMUP && seq != DONE {
-            result.round_trip.saturating_record(now - sent);
-            result
-                .one_way
-                .saturating_record(now.saturating_sub(pong.publish_ns).max(1));
-        }
+        result.record(i, sent, sample_of(&buf).publish_ns, now);
     }
     child.wait().unwrap();
     result
