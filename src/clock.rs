@@ -24,10 +24,7 @@ fn clock_ns(clock: libc::clockid_t) -> u64 {
 /// Sleeps until CLOCK_MONOTONIC reaches `deadline_ns` (absolute, so a late
 /// wake-up never shifts the following deadlines).
 pub fn sleep_until(deadline_ns: u64) {
-    let ts = libc::timespec {
-        tv_sec: (deadline_ns / 1_000_000_000) as libc::time_t,
-        tv_nsec: (deadline_ns % 1_000_000_000) as libc::c_long,
-    };
+    let ts = timespec(deadline_ns);
     // EINTR only shortens the sleep; the callers re-check the clock.
     // SAFETY: `ts` is valid for the call; a null remainder is allowed with TIMER_ABSTIME.
     unsafe {
@@ -38,6 +35,14 @@ pub fn sleep_until(deadline_ns: u64) {
             std::ptr::null_mut(),
         )
     };
+}
+
+/// Nanoseconds as a `timespec` (absolute or relative, as the call takes it).
+pub fn timespec(ns: u64) -> libc::timespec {
+    libc::timespec {
+        tv_sec: (ns / 1_000_000_000) as libc::time_t,
+        tv_nsec: (ns % 1_000_000_000) as libc::c_long,
+    }
 }
 
 /// Sleeps until `lead_ns` before the deadline, then spins to it: the

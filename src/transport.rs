@@ -9,6 +9,9 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
+use iceoryx2::service::builder::publish_subscribe::{
+    PublishSubscribeOpenError, PublishSubscribeOpenOrCreateError,
+};
 use iceoryx2::service::port_factory::{event, publish_subscribe};
 
 pub type MasterPublisher = Publisher<ipc::Service, MasterSample, ()>;
@@ -43,6 +46,11 @@ pub enum TransportError {
         ours: &'static str,
         theirs: String,
     },
+    #[error(
+        "service {service} already has its one publisher ({holders}): another process \
+         of this run id is running; stop it or choose another --run-id"
+    )]
+    Occupied { service: String, holders: String },
     #[error("{what}: {detail}")]
     Failed { what: String, detail: String },
 }
@@ -59,7 +67,9 @@ impl TransportError {
 impl From<TransportError> for crate::exit::Failure {
     fn from(e: TransportError) -> Self {
         match e {
-            TransportError::IncompatibleType { .. } => Self::usage(e),
+            TransportError::IncompatibleType { .. } | TransportError::Occupied { .. } => {
+                Self::usage(e)
+            }
             TransportError::Failed { .. } => Self::runtime(e),
         }
     }
@@ -101,6 +111,15 @@ pub fn restrict_shared_memory(prefix: &str) {
     }
 }
 
+/// How many processes may publish on a service at once. The master and
+/// slave streams take exactly one: a second master (or slave) of the same
+/// run is refused instead of interleaving two streams.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Publishers {
+    One,
+    Many,
+}
+
 /// One process's node and the services of its run.
 pub struct Transport {
     node: Node<ipc::Service>,
@@ -139,19 +158,26 @@ impl Transport {
         &self,
         name: &str,
         type_name: &'static str,
+        publishers: Publishers,
     ) -> Result<publish_subscribe::PortFactory<ipc::Service, T, ()>, TransportError> {
+        let max_publishers = match publishers {
+            Publishers::One => 1,
+            Publishers::Many => MAX_PORTS,
+        };
         self.node
             .service_builder(&Self::service_name(name)?)
             .publish_subscribe::<T>()
             .subscriber_max_buffer_size(MAX_BUFFER)
             .history_size(0)
             .max_subscribers(MAX_PORTS)
-            .max_publishers(MAX_PORTS)
+            .max_publishers(max_publishers)
             .max_nodes(MAX_NODES)
             .enable_safe_overflow(true)
             .open_or_create()
             .map_err(|e| {
-                if format!("{e:?}").contains("IncompatibleTypes") {
+                if e == PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(
+                    PublishSubscribeOpenError::IncompatibleTypes,
+                ) {
                     TransportError::IncompatibleType {
                         service: name.to_string(),
                         ours: type_name,
@@ -196,21 +222,34 @@ impl Transport {
     }
 
     pub fn master_service(&self) -> Result<MasterService, TransportError> {
-        self.pubsub(&self.run.master_service(), crate::wire::MASTER_SAMPLE_TYPE)
+        self.pubsub(
+            &self.run.master_service(),
+            crate::wire::MASTER_SAMPLE_TYPE,
+            Publishers::One,
+        )
     }
 
     pub fn slave_service(&self) -> Result<SlaveService, TransportError> {
-        self.pubsub(&self.run.slave_service(), crate::wire::SLAVE_SAMPLE_TYPE)
+        self.pubsub(
+            &self.run.slave_service(),
+            crate::wire::SLAVE_SAMPLE_TYPE,
+            Publishers::One,
+        )
     }
 
     pub fn stats_service(&self) -> Result<StatsService, TransportError> {
-        self.pubsub(&self.run.stats_service(), crate::wire::STATS_SAMPLE_TYPE)
+        self.pubsub(
+            &self.run.stats_service(),
+            crate::wire::STATS_SAMPLE_TYPE,
+            Publishers::Many,
+        )
     }
 
     pub fn recorder_progress(&self) -> Result<ProgressService, TransportError> {
         self.pubsub(
             &self.run.recorder_progress_service(),
             "tandem.RecorderProgress.v1",
+            Publishers::One,
         )
     }
 
@@ -223,14 +262,40 @@ impl Transport {
     }
 }
 
-/// Publisher for a service, with a clear error.
+/// Publisher for a service, with a clear error; on a single-publisher
+/// service that already has one, [`TransportError::Occupied`] names the
+/// process that holds it.
 pub fn publisher<T: ZeroCopySend + std::fmt::Debug + Copy + 'static>(
     service: &publish_subscribe::PortFactory<ipc::Service, T, ()>,
 ) -> Result<Publisher<ipc::Service, T, ()>, TransportError> {
-    service
-        .publisher_builder()
-        .create()
-        .map_err(|e| TransportError::failed("creating publisher", e))
+    service.publisher_builder().create().map_err(|e| {
+        if e == iceoryx2::port::publisher::PublisherCreateError::ExceedsMaxSupportedPublishers {
+            TransportError::Occupied {
+                service: service.name().as_str().to_string(),
+                holders: publisher_pids(service),
+            }
+        } else {
+            TransportError::failed("creating publisher", e)
+        }
+    })
+}
+
+/// The process ids of a service's current publishers, for error messages.
+fn publisher_pids<T: ZeroCopySend + std::fmt::Debug + Copy + 'static>(
+    service: &publish_subscribe::PortFactory<ipc::Service, T, ()>,
+) -> String {
+    let mut pids = Vec::new();
+    service.dynamic_config().list_publishers(|details| {
+        if let Ok(pid) = details.node_id.pid::<ipc::Service>() {
+            pids.push(pid.value().to_string());
+        }
+        CallbackProgression::Continue
+    });
+    if pids.is_empty() {
+        "an unknown process".into()
+    } else {
+        format!("pid {}", pids.join(", "))
+    }
 }
 
 /// Subscriber with a buffer of `buffer` samples (at most [`MAX_BUFFER`]).
@@ -301,4 +366,26 @@ pub fn subscriber_count<T: ZeroCopySend + std::fmt::Debug + Copy + 'static>(
     service: &publish_subscribe::PortFactory<ipc::Service, T, ()>,
 ) -> usize {
     service.dynamic_config().number_of_subscribers()
+}
+
+/// Waits until `listener` has a wake-up or `timeout_ns` has passed, and
+/// consumes the wake-ups. Uses ppoll on the listener's socket: the kernel's
+/// high-resolution timer keeps the timeout to the nanosecond asked, where
+/// iceoryx2's `timed_wait` rounds it to socket timeouts (kernel ticks) and
+/// takes anything under 1 µs as "wait forever". A signal ends the wait early.
+pub fn wait_for_event(listener: &EventListener, timeout_ns: u64) -> bool {
+    // SAFETY: the descriptor stays open while `listener` lives.
+    let fd = unsafe { listener.file_descriptor().native_handle() };
+    let mut poll = libc::pollfd {
+        fd,
+        events: libc::POLLIN,
+        revents: 0,
+    };
+    let timeout = crate::clock::timespec(timeout_ns);
+    // SAFETY: one valid pollfd, a valid timespec, no signal mask change.
+    let ready = unsafe { libc::ppoll(&mut poll, 1, &timeout, std::ptr::null()) } > 0;
+    if ready {
+        let _ = listener.try_wait(|_| {});
+    }
+    ready
 }

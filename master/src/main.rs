@@ -249,10 +249,11 @@ fn await_answer(
                 return Ok(true);
             }
         }
-        if monotonic_ns() > give_up || stop.requested() {
+        let now = monotonic_ns();
+        if now >= give_up || stop.requested() {
             return Ok(false);
         }
-        let _ = events.timed_wait(|_| {}, std::time::Duration::from_millis(5));
+        transport::wait_for_event(events, (give_up - now).min(5_000_000));
     }
 }
 

@@ -84,6 +84,9 @@ enum Next {
     Lost,
 }
 
+/// The longest single sleep on the master's event.
+const MAX_EVENT_WAIT_NS: u64 = 50_000_000;
+
 /// Receives master samples: sleeps until just before the next expected
 /// sample, spins briefly, and otherwise sleeps on the master's event, so it
 /// is fast without burning a core.
@@ -125,15 +128,14 @@ impl MasterInbox {
             if stop.requested() {
                 return Ok(Next::Stopped);
             }
-            if monotonic_ns() > give_up_ns {
+            let now = monotonic_ns();
+            if now >= give_up_ns {
                 return Ok(Next::Lost);
             }
-            let wait_ns = give_up_ns
-                .saturating_sub(monotonic_ns())
-                .clamp(1, 1_000_000);
-            let _ = self
-                .events
-                .timed_wait(|_| {}, std::time::Duration::from_nanos(wait_ns));
+            // Bounded, so a stop request is seen within MAX_EVENT_WAIT_NS even
+            // if its signal lands on another thread.
+            let wait_ns = (give_up_ns - now).min(MAX_EVENT_WAIT_NS);
+            transport::wait_for_event(&self.events, wait_ns);
         }
     }
 
@@ -283,6 +285,11 @@ fn run(args: Args) -> Result<(), Failure> {
         } else if master.seq < expected_seq {
             // Already covered: a late sample, or one the safe mode ticked past.
             stale += 1;
+            if master.flags & FLAG_FINAL != 0 {
+                // The master's last word still ends the run.
+                last = Some(master);
+                break;
+            }
             continue;
         }
         safe = None;

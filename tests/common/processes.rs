@@ -6,18 +6,18 @@ use std::process::{Child, Command, ExitStatus, Stdio};
 use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
-/// The binaries live next to the test executable's `deps/` folder; they are
-/// built once per test binary, in the test's own profile, so a test never
-/// runs a stale binary.
+/// The release binaries, the ones users run: timing faults (a wait that
+/// hangs on a sub-microsecond timeout) showed only there. Built once per
+/// test binary, so a test never runs a stale binary.
 pub fn binary(name: &str) -> PathBuf {
     static BUILT: OnceLock<PathBuf> = OnceLock::new();
     let dir = BUILT.get_or_init(|| {
         let exe = std::env::current_exe().expect("test executable path");
-        let profile_dir = exe
+        let target_dir = exe
             .parent()
             .and_then(|deps| deps.parent())
-            .expect("target/<profile>");
-        let release = profile_dir.ends_with("release");
+            .and_then(|profile| profile.parent())
+            .expect("target/<profile>/deps");
         let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
         let mut build = Command::new(cargo);
         build.args([
@@ -27,13 +27,13 @@ pub fn binary(name: &str) -> PathBuf {
             "tandem-master",
             "-p",
             "tandem-slave",
+            "-p",
+            "tandem-recorder",
+            "--release",
         ]);
-        if release {
-            build.arg("--release");
-        }
         let status = build.status().expect("cargo runs");
         assert!(status.success(), "building the binaries failed");
-        profile_dir.to_path_buf()
+        target_dir.join("release")
     });
     dir.join(name)
 }
