@@ -20,13 +20,21 @@ pub struct RunArgs {
     pub stats_json: Option<PathBuf>,
     /// Sleep until this long before each expected event, then spin (µs):
     /// this VM's timer wake-ups land up to ~100 µs late at p99.
-    #[arg(long, default_value_t = 300)]
+    #[arg(long, default_value_t = 300, value_parser = clap::value_parser!(u64).range(0..=100_000))]
     pub spin_us: u64,
     #[command(flatten)]
     pub realtime: crate::realtime::RealtimeArgs,
 }
 
 impl RunArgs {
+    /// Checks the output files before the run starts.
+    pub fn check_outputs(&self) -> Result<(), Failure> {
+        match &self.stats_json {
+            Some(path) => check_output("--stats-json", path),
+            None => Ok(()),
+        }
+    }
+
     pub fn run_id(&self) -> Result<RunId, Failure> {
         RunId::new(&self.run_id).map_err(|e| Failure::usage(format!("--run-id: {e}")))
     }
@@ -77,20 +85,12 @@ impl GainArgs {
         } else {
             crate::FingerprintCheck::Enforce
         };
-        let spec = match (&self.gains, &self.preset) {
-            (Some(path), _) => path.display().to_string(),
-            (None, Some(name)) if crate::gains::PRESET_NAMES.contains(&name.as_str()) => {
-                name.clone()
-            }
-            (None, Some(name)) => {
-                return Err(Failure::usage(format!(
-                    "--preset must be one of {:?}, got {name:?}",
-                    crate::gains::PRESET_NAMES
-                )));
-            }
+        let source = match (&self.gains, &self.preset) {
+            (Some(path), _) => crate::gains::GainSource::File(path.clone()),
+            (None, Some(name)) => crate::gains::GainSource::Preset(name.clone()),
             (None, None) => return Ok(None),
         };
-        Ok(Some(crate::gains::resolve(&spec, plant, check)?))
+        Ok(Some(crate::gains::resolve(&source, plant, check)?))
     }
 
     /// Like [`GainArgs::resolve`], for a process that cannot run without a gain.
@@ -98,4 +98,63 @@ impl GainArgs {
         self.resolve(plant)?
             .ok_or_else(|| Failure::usage("give one of --gains FILE or --preset NAME"))
     }
+}
+
+/// Longest timeout any flag takes (s): a day. Past it a deadline in
+/// nanoseconds is still exact, and nothing in a run waits that long.
+pub const MAX_TIMEOUT_S: f64 = 86_400.0;
+
+/// A timeout flag in seconds: finite, > 0, at most [`MAX_TIMEOUT_S`]
+/// (clap names the flag and exits 2 on anything else).
+pub fn timeout_seconds(text: &str) -> Result<f64, String> {
+    let value: f64 = text
+        .parse()
+        .map_err(|_| format!("{text:?} is not a number of seconds"))?;
+    if value.is_finite() && value > 0.0 && value <= MAX_TIMEOUT_S {
+        Ok(value)
+    } else {
+        Err(format!(
+            "must be > 0 and at most {MAX_TIMEOUT_S} s, got {text}"
+        ))
+    }
+}
+
+/// Seconds as nanoseconds, for a value [`timeout_seconds`] accepted.
+pub fn seconds_to_ns(seconds: f64) -> u64 {
+    (seconds * 1e9).round() as u64
+}
+
+/// Checks before a run that an output file can be created: its directory
+/// exists and is writable. A run that would end in "cannot write" after
+/// minutes of work fails at once instead, naming the flag.
+pub fn check_output(flag: &str, path: &Path) -> Result<(), Failure> {
+    let dir = match path.parent() {
+        Some(dir) if !dir.as_os_str().is_empty() => dir,
+        _ => Path::new("."),
+    };
+    if !dir.is_dir() {
+        return Err(Failure::usage(format!(
+            "{flag} {}: directory {} does not exist",
+            path.display(),
+            dir.display()
+        )));
+    }
+    if path.is_dir() {
+        return Err(Failure::usage(format!(
+            "{flag} {}: is a directory",
+            path.display()
+        )));
+    }
+    let c_dir = std::ffi::CString::new(dir.as_os_str().as_encoded_bytes())
+        .map_err(|_| Failure::usage(format!("{flag} {}: NUL in path", path.display())))?;
+    // SAFETY: a valid NUL-terminated path; access(2) only reads it.
+    if unsafe { libc::access(c_dir.as_ptr(), libc::W_OK) } != 0 {
+        return Err(Failure::usage(format!(
+            "{flag} {}: directory {} is not writable ({})",
+            path.display(),
+            dir.display(),
+            std::io::Error::last_os_error()
+        )));
+    }
+    Ok(())
 }

@@ -173,6 +173,7 @@ impl Config {
                 ));
             }
         }
+        self.validate_model()?;
         require_finite("drive.amplitude", self.drive.amplitude)?;
         require_finite("drive.omega", self.drive.omega)?;
         for (side, values) in [
@@ -204,6 +205,44 @@ impl Config {
                 "loop.duration_s",
                 format!("{duration} s at {rate} Hz is more than 1e10 ticks"),
             ));
+        }
+        Ok(())
+    }
+}
+
+/// Largest entry of A_q, b_q or B a config may imply (1/s², i.e. natural
+/// frequencies up to 1e5 rad/s): beyond it the matrix exponential and the
+/// LMIs lose every digit, and at 1e300 they overflow to NaN.
+pub const MAX_MODEL_ENTRY: f64 = 1e10;
+
+impl Config {
+    /// The model the plant parameters imply must be finite and within
+    /// [`MAX_MODEL_ENTRY`]: each parameter may be fine on its own while a
+    /// ratio (k / m2 with m2 = 1e-320) is not.
+    fn validate_model(&self) -> Result<(), ConfigError> {
+        let plant = crate::model::Plant::new(self.plant);
+        let entries = [crate::Mode::Free, crate::Mode::Engaged]
+            .into_iter()
+            .flat_map(|mode| {
+                plant
+                    .a(mode)
+                    .iter()
+                    .chain(plant.affine(mode).iter())
+                    .copied()
+                    .collect::<Vec<_>>()
+            })
+            .chain(plant.input_matrix().iter().copied());
+        for entry in entries {
+            if !(entry.is_finite() && entry.abs() <= MAX_MODEL_ENTRY) {
+                return Err(ConfigError::invalid(
+                    "plant",
+                    format!(
+                        "implies a model entry of {entry:e} (a ratio such as k/m2 or 1/m1), \
+                         outside ±{MAX_MODEL_ENTRY:e}: masses too small or stiffnesses too large \
+                         for a representable model"
+                    ),
+                ));
+            }
         }
         Ok(())
     }

@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 pub const K_PAPER: [f64; 4] = [-1700.3, -400.2, 783.0, -238.9];
 /// K of the paper's comparison approach, as published.
 pub const K_COMPARISON: [f64; 4] = [-35.2260, -6.5654, -12.1954, -9.8635];
-/// Names accepted by [`resolve`] besides file paths.
+/// The names [`GainSource::Preset`] accepts.
 pub const PRESET_NAMES: [&str; 2] = ["paper", "comparison"];
 
 #[derive(Debug, thiserror::Error)]
@@ -37,6 +37,8 @@ pub enum GainsError {
         field: &'static str,
         reason: String,
     },
+    #[error("--preset must be one of {PRESET_NAMES:?}, got {name:?}")]
+    UnknownPreset { name: String },
     #[error(
         "gains file {path} was made for plant {found}, but the config in use is plant {expected}; \
          synthesize a gain for this plant, or override the check explicitly"
@@ -227,15 +229,26 @@ impl Gains {
 
 /// `paper`, `comparison`, or a path to a gains file.
 pub fn resolve(
-    spec: &str,
+    source: &GainSource,
     plant: &PlantParams,
     check: FingerprintCheck,
 ) -> Result<Gains, GainsError> {
-    match Gains::preset(spec) {
-        Some(gains) => {
+    match source {
+        GainSource::File(path) => Gains::load(path, plant, check),
+        GainSource::Preset(name) => {
+            let gains = Gains::preset(name)
+                .ok_or_else(|| GainsError::UnknownPreset { name: name.clone() })?;
             gains.check_plant(plant, check)?;
             Ok(gains)
         }
-        None => Gains::load(Path::new(spec), plant, check),
     }
+}
+
+/// Where a gain comes from. One rule for every binary: `--gains` is always
+/// a file and `--preset` always a name, so a file called `paper` is never
+/// mistaken for the preset (or the other way round).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum GainSource {
+    Preset(String),
+    File(PathBuf),
 }

@@ -150,7 +150,12 @@ fn presets_carry_the_published_gains() {
     assert!(Gains::preset("other").is_none());
     let params = PlantParams::PAPER;
     assert_eq!(
-        resolve("paper", &params, FingerprintCheck::Enforce).unwrap(),
+        resolve(
+            &tandem::gains::GainSource::Preset("paper".into()),
+            &params,
+            FingerprintCheck::Enforce
+        )
+        .unwrap(),
         paper
     );
 }
@@ -235,7 +240,11 @@ fn gains_for_another_plant_are_refused_unless_overridden() {
     assert!(err.to_string().contains(&other.fingerprint()));
     assert!(err.to_string().contains(&PlantParams::PAPER.fingerprint()));
     assert!(parse_gains(&text, FingerprintCheck::Override).is_ok());
-    let preset = resolve("paper", &other, FingerprintCheck::Enforce);
+    let preset = resolve(
+        &tandem::gains::GainSource::Preset("paper".into()),
+        &other,
+        FingerprintCheck::Enforce,
+    );
     assert!(matches!(
         preset,
         Err(GainsError::FingerprintMismatch { .. })

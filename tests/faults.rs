@@ -93,7 +93,10 @@ fn a_stalled_master_is_ridden_out_in_safe_mode() {
     std::thread::sleep(Duration::from_millis(200));
     signal(&master, libc::SIGCONT);
     assert!(wait_for(&mut master, LIMIT).success());
-    assert!(wait_for(&mut slave, LIMIT).success(), "the slave follows on");
+    assert!(
+        wait_for(&mut slave, LIMIT).success(),
+        "the slave follows on"
+    );
     let stats = read_json(&stats_path);
     assert!(stats["watchdog_trips"].as_u64().unwrap() >= 1);
     // The stall's ticks were covered by safe ticks; the master's late
@@ -131,4 +134,210 @@ fn a_second_master_on_the_same_run_id_is_refused_naming_the_first() {
     let stats = read_json(&stats_path);
     assert_eq!(stats["resyncs"], 0, "one stream only");
     assert_eq!(stats["final_t"], 4.0, "it followed the first to its end");
+}
+
+/// Shared-memory files of a run id, to show a refused start left none.
+fn shared_memory_of(id: &str) -> Vec<String> {
+    let prefix = tandem::wire::RunId::new(id).unwrap().prefix();
+    std::fs::read_dir(tandem::transport::SHM_DIR)
+        .unwrap()
+        .flatten()
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|name| name.starts_with(&prefix))
+        .collect()
+}
+
+#[test]
+fn absurd_flags_exit_2_naming_the_flag_before_anything_is_created() {
+    let dir = scratch("absurd-flags");
+    let id = run_id("absurd-flags");
+    let missing = dir.join("no-such-dir").join("out");
+    let missing = missing.to_str().unwrap();
+    let trace = dir.join("t.csv");
+    let trace = trace.to_str().unwrap();
+    let mcap = dir.join("x.mcap");
+    let mcap = mcap.to_str().unwrap();
+    let huge = dir.join("huge.toml");
+    std::fs::write(
+        &huge,
+        tandem::config::PAPER_TOML.replace("k = 10.0 ", "k = 1e300 "),
+    )
+    .unwrap();
+    let tiny = dir.join("tiny.toml");
+    std::fs::write(
+        &tiny,
+        tandem::config::PAPER_TOML.replace("m2 = 1.0", "m2 = 1e-320"),
+    )
+    .unwrap();
+    let slave = |extra: &[&'static str]| -> Vec<String> {
+        ["--preset", "paper", "--run-id", &id]
+            .iter()
+            .chain(extra)
+            .map(|s| s.to_string())
+            .collect()
+    };
+    let master = |extra: &[&str]| -> Vec<String> {
+        ["--run-id", &id]
+            .iter()
+            .chain(extra)
+            .map(|s| s.to_string())
+            .collect()
+    };
+    let cases: Vec<(&str, Vec<String>, &str)> = vec![
+        (
+            "tandem-master",
+            master(&["--wait-timeout", "inf"]),
+            "--wait-timeout",
+        ),
+        (
+            "tandem-master",
+            master(&["--wait-timeout", "1e30"]),
+            "--wait-timeout",
+        ),
+        (
+            "tandem-master",
+            master(&["--wait-timeout=-1"]),
+            "--wait-timeout",
+        ),
+        (
+            "tandem-master",
+            master(&["--wait-timeout", "NaN"]),
+            "--wait-timeout",
+        ),
+        (
+            "tandem-master",
+            master(&["--stats-json", missing]),
+            "--stats-json",
+        ),
+        (
+            "tandem-master",
+            master(&["--config", huge.to_str().unwrap()]),
+            "plant",
+        ),
+        (
+            "tandem-slave",
+            slave(&["--start-timeout", "inf"]),
+            "--start-timeout",
+        ),
+        (
+            "tandem-slave",
+            slave(&["--watchdog-periods", "0"]),
+            "--watchdog-periods",
+        ),
+        (
+            "tandem-slave",
+            slave(&["--deadline-us", "1e30"]),
+            "--deadline-us",
+        ),
+        (
+            "tandem-slave",
+            slave(&["--peer-timeout-ms=-1"]),
+            "--peer-timeout-ms",
+        ),
+        (
+            "tandem-slave",
+            slave(&["--duration", "1e7"])
+                .into_iter()
+                .chain(["--trace".to_string(), trace.to_string()])
+                .collect(),
+            "--trace",
+        ),
+        (
+            "tandem-slave",
+            slave(&[])
+                .into_iter()
+                .chain(["--trace".into(), missing.into()])
+                .collect(),
+            "--trace",
+        ),
+        (
+            "tandem-slave",
+            slave(&[])
+                .into_iter()
+                .chain(["--config".into(), tiny.to_str().unwrap().into()])
+                .collect(),
+            "plant",
+        ),
+        (
+            "tandem-recorder",
+            [
+                "record",
+                "-o",
+                mcap,
+                "--run-id",
+                &id,
+                "--idle-timeout",
+                "1e20",
+            ]
+            .map(String::from)
+            .to_vec(),
+            "--idle-timeout",
+        ),
+    ];
+    for (binary, args, needle) in cases {
+        let out = Command::new(common::processes::binary(binary))
+            .args(&args)
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{binary} {args:?}: {stderr}");
+        assert!(stderr.contains(needle), "{binary} {args:?}: {stderr}");
+    }
+    assert!(!std::path::Path::new(trace).exists());
+    assert!(
+        !std::path::Path::new(mcap).exists(),
+        "refused before creating the file"
+    );
+    assert_eq!(
+        shared_memory_of(&id),
+        Vec::<String>::new(),
+        "no shared memory left"
+    );
+}
+
+#[test]
+fn gains_is_always_a_file_and_preset_always_a_name() {
+    let dir = scratch("gains-rule");
+    // A file named like a preset, holding no gains: --gains must read it
+    // (and refuse it), never take the preset of that name.
+    std::fs::write(dir.join("comparison"), "not a gains file\n").unwrap();
+    let out = Command::new(common::processes::binary("tandem-slave"))
+        .current_dir(&dir)
+        .args(["--gains", "comparison", "--run-id", &run_id("gains-rule")])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("gains file comparison"), "{stderr}");
+    let out = Command::new(common::processes::binary("tandem-slave"))
+        .args([
+            "--preset",
+            "./comparison",
+            "--run-id",
+            &run_id("gains-rule"),
+        ])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("--preset must be one of"), "{stderr}");
+}
+
+#[test]
+fn a_recording_over_an_open_file_is_narrowed_to_0640() {
+    use std::os::unix::fs::PermissionsExt;
+    let dir = scratch("rec-perm");
+    let id = run_id("rec-perm");
+    let file = dir.join("run.mcap");
+    std::fs::write(&file, b"old").unwrap();
+    std::fs::set_permissions(&file, std::fs::Permissions::from_mode(0o666)).unwrap();
+    let mut recorder = spawn(
+        "tandem-recorder",
+        &["record", "-o", file.to_str().unwrap(), "--run-id", &id],
+    );
+    let mut master = master(&id, "1");
+    assert!(wait_for(&mut master, LIMIT).success());
+    assert!(wait_for(&mut recorder, LIMIT).success());
+    let mode = std::fs::metadata(&file).unwrap().permissions().mode() & 0o777;
+    assert_eq!(mode, 0o640, "{mode:o}");
 }

@@ -12,7 +12,12 @@ use tandem::{Config, FingerprintCheck};
 const LIMIT: Duration = Duration::from_secs(120);
 
 fn reference_csv(config: &Config, gains: &str) -> Vec<String> {
-    let gains = tandem::gains::resolve(gains, &config.plant, FingerprintCheck::Enforce).unwrap();
+    let gains = tandem::gains::resolve(
+        &tandem::gains::GainSource::Preset(gains.into()),
+        &config.plant,
+        FingerprintCheck::Enforce,
+    )
+    .unwrap();
     std::iter::once(Tick::CSV_HEADER.to_string())
         .chain(Simulation::new(config, gains.k).map(|t| t.csv_row()))
         .collect()

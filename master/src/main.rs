@@ -31,13 +31,13 @@ struct Args {
     #[arg(long)]
     lockstep: bool,
     /// Wait for this many subscribers before the first tick (slave, recorder).
-    #[arg(long, default_value_t = 1)]
-    wait_subscribers: usize,
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u64).range(0..=8))]
+    wait_subscribers: u64,
     /// How long to wait for them (s); in real time the master then starts anyway.
-    #[arg(long, default_value_t = 10.0)]
+    #[arg(long, default_value_t = 10.0, value_parser = tandem::cli::timeout_seconds)]
     wait_timeout: f64,
     /// Lockstep: how long an answer may take before the slave counts as lost (ms).
-    #[arg(long, default_value_t = 2000)]
+    #[arg(long, default_value_t = 2000, value_parser = clap::value_parser!(u64).range(1..=86_400_000))]
     peer_timeout_ms: u64,
 }
 
@@ -48,6 +48,7 @@ fn main() -> std::process::ExitCode {
 fn run(args: Args) -> Result<(), Failure> {
     let config = args.run.config(args.rate, args.duration)?;
     let run_id = args.run.run_id()?;
+    args.run.check_outputs()?;
     let stop =
         StopFlag::install().map_err(|e| Failure::runtime(format!("signal handlers: {e}")))?;
     tighten_timer_slack();
@@ -166,8 +167,9 @@ fn wait_for_subscribers(
     args: &Args,
     stop: &StopFlag,
 ) -> Result<(), Failure> {
-    let give_up = monotonic_ns() + (args.wait_timeout * 1e9) as u64;
-    while transport::subscriber_count(service) < args.wait_subscribers {
+    let give_up = monotonic_ns() + tandem::cli::seconds_to_ns(args.wait_timeout);
+    let wanted = args.wait_subscribers as usize;
+    while transport::subscriber_count(service) < wanted {
         if stop.requested() {
             return Ok(());
         }

@@ -51,7 +51,7 @@ struct RecordArgs {
     #[command(flatten)]
     gain: GainArgs,
     /// Once samples have arrived, stop after this long without any (s).
-    #[arg(long, default_value_t = 5.0)]
+    #[arg(long, default_value_t = 5.0, value_parser = tandem::cli::timeout_seconds)]
     idle_timeout: f64,
 }
 
@@ -85,11 +85,6 @@ fn record_command(args: RecordArgs) -> Result<(), Failure> {
     if let Some(rate) = args.rate {
         config.timing.rate_hz = rate;
         config.validate()?;
-    }
-    if !(args.idle_timeout.is_finite() && args.idle_timeout > 0.0) {
-        return Err(Failure::usage(
-            "--idle-timeout must be a number of seconds > 0",
-        ));
     }
     let config_text = match &args.config {
         Some(path) => read_file(path)?,

@@ -26,12 +26,22 @@ pub enum SinkError {
         #[source]
         source: std::io::Error,
     },
-    #[error("writing {path}: {source}")]
+    #[error("writing {path}: {source}{}", disk_full_hint(source))]
     Write {
         path: PathBuf,
         #[source]
         source: mcap::McapError,
     },
+}
+
+/// Says "disk full" in words: the bare I/O error is easy to misread.
+fn disk_full_hint(error: &mcap::McapError) -> &'static str {
+    match error {
+        mcap::McapError::Io(io) if io.raw_os_error() == Some(libc::ENOSPC) => {
+            " (ENOSPC: the disk is full; the file holds what was written before)"
+        }
+        _ => "",
+    }
 }
 
 struct Channel {
@@ -68,6 +78,14 @@ impl McapSink {
             .truncate(true)
             .mode(0o640)
             .open(path)
+            .map_err(|source| SinkError::Create {
+                path: path.to_path_buf(),
+                source,
+            })?;
+        // `mode` applies only to a new file: an existing one keeps its own
+        // (0666, say) unless narrowed here.
+        use std::os::unix::fs::PermissionsExt;
+        file.set_permissions(std::fs::Permissions::from_mode(0o640))
             .map_err(|source| SinkError::Create {
                 path: path.to_path_buf(),
                 source,

@@ -66,7 +66,12 @@ fn a_recorded_lockstep_run_equals_the_reference() {
     assert!(recording.complete(), "{:?}", recording.damage);
     let mut config = Config::default();
     config.timing.duration_s = 5.0;
-    let gains = tandem::gains::resolve("paper", &config.plant, FingerprintCheck::Enforce).unwrap();
+    let gains = tandem::gains::resolve(
+        &tandem::gains::GainSource::Preset("paper".into()),
+        &config.plant,
+        FingerprintCheck::Enforce,
+    )
+    .unwrap();
     let reference: Vec<_> = Simulation::new(&config, gains.k).collect();
     assert_eq!(recording.master.len(), reference.len());
     assert_eq!(recording.slave.len(), reference.len());

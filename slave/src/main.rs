@@ -37,23 +37,23 @@ struct Args {
     #[arg(long)]
     duration: Option<f64>,
     /// A sample later than this after the master's publish is a deadline miss (µs; default half the period).
-    #[arg(long)]
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=60_000_000))]
     deadline_us: Option<u64>,
     /// Write every tick (master and slave) as CSV at exit, in the reference simulator's format.
     #[arg(long)]
     trace: Option<PathBuf>,
     /// How long to wait for the first master sample (s).
-    #[arg(long, default_value_t = 30.0)]
+    #[arg(long, default_value_t = 30.0, value_parser = tandem::cli::timeout_seconds)]
     start_timeout: f64,
     /// Real time: no master sample for this many periods puts the slave in safe mode.
-    #[arg(long, default_value_t = 3)]
+    #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u64).range(1..=1_000_000))]
     watchdog_periods: u64,
     /// The input held in safe mode: zero force, or the last v.
     #[arg(long, value_enum, default_value_t = SafeInput::Zero)]
     safe_input: SafeInput,
     /// Lockstep: no master sample for this long means the master is lost (ms).
     /// Real time: leave safe mode with exit 5 after this long (0 = stay until a master returns).
-    #[arg(long, default_value_t = 2000)]
+    #[arg(long, default_value_t = 2000, value_parser = clap::value_parser!(u64).range(0..=86_400_000))]
     peer_timeout_ms: u64,
 }
 
@@ -149,6 +149,7 @@ fn run(args: Args) -> Result<(), Failure> {
     let config = args.run.config(args.rate, args.duration)?;
     let run_id = args.run.run_id()?;
     let gains = args.gain.require(&config.plant)?;
+    check_outputs(&args, &config)?;
     let period_ns = (1e9 / config.timing.rate_hz).round() as u64;
     let deadline_ns = args
         .deadline_us
@@ -203,7 +204,7 @@ fn run(args: Args) -> Result<(), Failure> {
     loop {
         let lockstep = last.is_some_and(|m| m.flags & FLAG_LOCKSTEP != 0);
         let give_up = match (&last, &safe) {
-            (None, _) => last_receive_ns + (args.start_timeout * 1e9) as u64,
+            (None, _) => last_receive_ns + tandem::cli::seconds_to_ns(args.start_timeout),
             (Some(_), Some(mode)) => mode.next_tick_ns,
             (Some(_), None) if lockstep => last_receive_ns + args.peer_timeout_ms * 1_000_000,
             (Some(_), None) => last_receive_ns + args.watchdog_periods * period_ns,
@@ -408,6 +409,25 @@ fn run(args: Args) -> Result<(), Failure> {
                 ),
             },
         ));
+    }
+    Ok(())
+}
+
+/// Longest trace `--trace` keeps in memory (about 1 GB of ticks).
+const MAX_TRACE_TICKS: u64 = 10_000_000;
+
+/// Output paths and the trace's size, checked before anything is created.
+fn check_outputs(args: &Args, config: &Config) -> Result<(), Failure> {
+    args.run.check_outputs()?;
+    if let Some(path) = &args.trace {
+        tandem::cli::check_output("--trace", path)?;
+        let ticks = config.timing.last_tick() + 1;
+        if ticks > MAX_TRACE_TICKS {
+            return Err(Failure::usage(format!(
+                "--trace keeps every tick in memory: {ticks} ticks (--duration x --rate) \
+                 exceed its {MAX_TRACE_TICKS}; trace a shorter run"
+            )));
+        }
     }
     Ok(())
 }

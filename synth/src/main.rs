@@ -421,7 +421,11 @@ fn certify(args: CertifyArgs) -> Result<(), Failure> {
                     gains::PRESET_NAMES
                 )));
             }
-            let g = gains::resolve(name, &plant.params, check)?;
+            let g = gains::resolve(
+                &gains::GainSource::Preset(name.clone()),
+                &plant.params,
+                check,
+            )?;
             (g.k, g.origin)
         }
         (None, Some(values), None) => {

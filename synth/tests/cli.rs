@@ -228,3 +228,46 @@ fn bad_flags_and_files_exit_2() {
     }
     std::fs::remove_dir_all(dir).unwrap();
 }
+
+#[test]
+fn configs_whose_model_is_not_representable_are_refused_not_solved() {
+    // Each value passes on its own; the model they imply (k/m2, 1/m2)
+    // overflowed to NaN, and certify then looped forever in a Schur
+    // decomposition. The limit is a timeout here only to fail, not hang.
+    let dir = scratch("absurd-model");
+    for (name, plant) in [
+        ("k300", "k = 1e300"),
+        ("k100", "k = 1e100"),
+        ("m2", "m2 = 1e-320"),
+    ] {
+        let path = dir.join(format!("{name}.toml"));
+        let (field, value) = plant.split_once(" = ").unwrap();
+        let paper = if field == "k" { "k = 10.0" } else { "m2 = 1.0" };
+        let text = tandem::config::PAPER_TOML.replace(paper, &format!("{field} = {value}"));
+        std::fs::write(&path, text).unwrap();
+        let mut child = Command::new(env!("CARGO_BIN_EXE_tandem-synth"))
+            .args(["certify", "--preset", "paper", "--allow-plant-mismatch"])
+            .args(["--config", path.to_str().unwrap()])
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap();
+        let started = std::time::Instant::now();
+        let status = loop {
+            if let Some(status) = child.try_wait().unwrap() {
+                break status;
+            }
+            if started.elapsed() > std::time::Duration::from_secs(60) {
+                let _ = child.kill();
+                panic!("certify hangs on {plant}");
+            }
+            std::thread::sleep(std::time::Duration::from_millis(20));
+        };
+        let out = child.wait_with_output().unwrap();
+        assert_eq!(status.code(), Some(2), "{plant}: {}", stderr(&out));
+        assert!(
+            stderr(&out).contains("`plant`"),
+            "{plant}: {}",
+            stderr(&out)
+        );
+    }
+}
