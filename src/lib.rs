@@ -6,6 +6,7 @@
 //! integrator, the config and gains files, the wire types and the in-process
 //! reference simulator.
 
+pub mod alloc_count;
 pub mod cli;
 pub mod clock;
 pub mod config;

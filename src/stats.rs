@@ -13,7 +13,12 @@ pub struct LatencyHistogram(Histogram<u64>);
 
 impl LatencyHistogram {
     pub fn new() -> Self {
-        Self(Histogram::new_with_bounds(1, 60_000_000_000, 3).expect("valid histogram bounds"))
+        let mut histogram =
+            Histogram::new_with_bounds(1, 60_000_000_000, 3).expect("valid histogram bounds");
+        // Writes every counter once, so recording a rare value later in the
+        // loop does not fault a fresh page in.
+        histogram.reset();
+        Self(histogram)
     }
 
     /// Records a latency; out-of-range values saturate, so this never fails
@@ -167,5 +172,45 @@ impl LoopStats {
         } else {
             100.0 * cpu as f64 / wall as f64
         }
+    }
+}
+
+/// One answer later than the deadline, with the times the soak needs to
+/// attribute it (CLOCK_MONOTONIC ns, comparable across processes).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct Miss {
+    pub master_seq: u64,
+    pub master_publish_ns: u64,
+    pub publish_ns: u64,
+}
+
+/// The first [`MissLog::CAPACITY`] deadline misses, preallocated so the
+/// loop never allocates to log one; further ones are only counted.
+#[derive(Debug, Clone, Default)]
+pub struct MissLog {
+    entries: Vec<Miss>,
+    pub dropped: u64,
+}
+
+impl MissLog {
+    pub const CAPACITY: usize = 20_000;
+
+    pub fn new() -> Self {
+        Self {
+            entries: Vec::with_capacity(Self::CAPACITY),
+            dropped: 0,
+        }
+    }
+
+    pub fn push(&mut self, miss: Miss) {
+        if self.entries.len() < self.entries.capacity() {
+            self.entries.push(miss);
+        } else {
+            self.dropped += 1;
+        }
+    }
+
+    pub fn entries(&self) -> &[Miss] {
+        &self.entries
     }
 }

@@ -334,14 +334,16 @@ pub fn publish<T: ZeroCopySend + std::fmt::Debug + Copy + 'static>(
     publisher: &Publisher<ipc::Service, T, ()>,
     value: T,
 ) -> Result<(), TransportError> {
-    let sample = publisher
-        .loan_uninit()
-        .map_err(|e| TransportError::failed("loaning a sample", e))?;
-    sample
-        .write_payload(value)
-        .send()
-        .map_err(|e| TransportError::failed("sending a sample", e))?;
-    Ok(())
+    crate::alloc_count::in_transport(|| {
+        let sample = publisher
+            .loan_uninit()
+            .map_err(|e| TransportError::failed("loaning a sample", e))?;
+        sample
+            .write_payload(value)
+            .send()
+            .map_err(|e| TransportError::failed("sending a sample", e))?;
+        Ok(())
+    })
 }
 
 /// The next sample, copied out of shared memory (it is small and fixed-size).

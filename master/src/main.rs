@@ -41,6 +41,10 @@ struct Args {
     peer_timeout_ms: u64,
 }
 
+/// Counts allocations, so the stats can show the loop makes none.
+#[global_allocator]
+static ALLOCATOR: tandem::alloc_count::CountingAllocator = tandem::alloc_count::CountingAllocator;
+
 fn main() -> std::process::ExitCode {
     run_main("tandem-master", || run(Args::parse()))
 }
@@ -83,6 +87,10 @@ fn run(args: Args) -> Result<(), Failure> {
     let lockstep_flag = if args.lockstep { FLAG_LOCKSTEP } else { 0 };
     let mut peer_lost = false;
     let scenario = config.scenario_id();
+    let mut resources = tandem::alloc_count::LoopResources::default();
+    // After a second of ticks every page the loop uses has been touched.
+    let warm_ticks = config.timing.rate_hz.ceil() as u64;
+    tandem::alloc_count::prefault_stack();
 
     loop {
         let k = master.tick();
@@ -121,6 +129,9 @@ fn run(args: Args) -> Result<(), Failure> {
         // A failed wake-up only delays a listener; the sample itself is out.
         let _ = notifier.notify();
         stats.cycles += 1;
+        if stats.cycles == warm_ticks {
+            resources.mark_warm();
+        }
         stats.last_t = sample.t;
         if args.lockstep {
             if !await_answer(&answers, &answer_events, k, args.peer_timeout_ms, &stop)? {
@@ -140,11 +151,13 @@ fn run(args: Args) -> Result<(), Failure> {
             next_stats_ns += 1_000_000_000;
         }
     }
+    let usage = resources.usage();
     transport::publish(&stats_publisher, stats.wire(FLAG_FINAL))?;
     report(
         &args,
         &config,
         &stats,
+        usage,
         stop.requested(),
         peer_lost,
         recorder.ignored,
@@ -263,6 +276,7 @@ fn report(
     args: &Args,
     config: &tandem::Config,
     stats: &LoopStats,
+    usage: tandem::alloc_count::LoopUsage,
     stopped_by_signal: bool,
     peer_lost: bool,
     recorder_dropped: bool,
@@ -275,7 +289,7 @@ fn report(
     let jitter = stats.latency.summary();
     let cpu = stats.cpu_percent();
     eprintln!(
-        "tandem-master: {} ticks at {} Hz{}{}; tick jitter {jitter}; overruns {}; crossings {}; CPU {cpu:.1} %",
+        "tandem-master: {} ticks at {} Hz{}{}; tick jitter {jitter}; overruns {}; crossings {}; CPU {cpu:.1} %; loop allocations {} (+{} in iceoryx2 publish), page faults {}",
         stats.cycles,
         config.timing.rate_hz,
         if args.lockstep { " (lockstep)" } else { "" },
@@ -286,6 +300,9 @@ fn report(
         },
         stats.overruns,
         stats.crossings,
+        usage.allocations,
+        usage.transport_allocations,
+        usage.page_faults,
     );
     if let Some(path) = &args.run.stats_json {
         write_json(
@@ -296,6 +313,8 @@ fn report(
                 "crossings": stats.crossings, "jitter_us": jitter, "cpu_percent": cpu,
                 "stopped_by_signal": stopped_by_signal, "peer_lost": peer_lost,
                 "recorder_dropped": recorder_dropped,
+                "loop_allocations": usage.allocations, "loop_page_faults": usage.page_faults,
+                "loop_transport_allocations": usage.transport_allocations,
             }),
         )?;
     }

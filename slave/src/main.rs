@@ -11,7 +11,8 @@ use tandem::clock::{monotonic_ns, sleep_until, tighten_timer_slack};
 use tandem::exit::{Exit, Failure, run_main};
 use tandem::shutdown::StopFlag;
 use tandem::sim::{SlaveSide, Tick};
-use tandem::stats::LoopStats;
+use tandem::alloc_count::LoopResources;
+use tandem::stats::{LoopStats, Miss, MissLog};
 use tandem::transport::{self, Transport};
 use tandem::wire::{
     FLAG_CROSSED, FLAG_DEADLINE_MISS, FLAG_FINAL, FLAG_GAP, FLAG_LOCKSTEP, FLAG_SAFE_MODE,
@@ -72,6 +73,10 @@ struct SafeMode {
     /// Safe ticks so far: the plant has advanced this far past the last answered tick.
     ticks: u64,
 }
+
+/// Counts allocations, so the stats can show the loop makes none.
+#[global_allocator]
+static ALLOCATOR: tandem::alloc_count::CountingAllocator = tandem::alloc_count::CountingAllocator;
 
 fn main() -> std::process::ExitCode {
     run_main("tandem-slave", || run(Args::parse()))
@@ -185,6 +190,11 @@ fn run(args: Args) -> Result<(), Failure> {
     let scenario = config.scenario_id();
     let mut slave = SlaveSide::new(&config, gains.k);
     let mut stats = LoopStats::new(ROLE_SLAVE);
+    let mut misses = MissLog::new();
+    let mut resources = LoopResources::default();
+    // After a second of cycles every page the loop uses has been touched.
+    let warm_cycles = config.timing.rate_hz.ceil() as u64;
+    tandem::alloc_count::prefault_stack();
     let mut last: Option<MasterSample> = None;
     let mut held_input = 0.0;
     let mut crossed = false;
@@ -327,6 +337,11 @@ fn run(args: Args) -> Result<(), Failure> {
         if latency > deadline_ns {
             answer.flags |= FLAG_DEADLINE_MISS;
             stats.deadline_misses += 1;
+            misses.push(Miss {
+                master_seq: master.seq,
+                master_publish_ns: master.publish_ns,
+                publish_ns,
+            });
         }
         answer.publish_ns = publish_ns;
         transport::publish(&publisher, answer)?;
@@ -341,6 +356,9 @@ fn run(args: Args) -> Result<(), Failure> {
             .receive
             .record(receive_ns.saturating_sub(master.publish_ns));
         stats.cycles += 1;
+        if stats.cycles == warm_cycles {
+            resources.mark_warm();
+        }
         stats.last_t = master.t;
         if args.trace.is_some() {
             if trace.len() < trace.capacity() {
@@ -371,6 +389,7 @@ fn run(args: Args) -> Result<(), Failure> {
             next_stats_ns += 1_000_000_000;
         }
     }
+    let usage = resources.usage();
     transport::publish(&stats_publisher, stats.wire(FLAG_FINAL))?;
     if let Some(path) = &args.trace {
         write_trace(path, &trace)?;
@@ -385,6 +404,7 @@ fn run(args: Args) -> Result<(), Failure> {
         safe_ticks: safe_ticks_total,
         watchdog_trips,
         resyncs,
+        usage,
     };
     report(
         &args,
@@ -397,6 +417,7 @@ fn run(args: Args) -> Result<(), Failure> {
         peer_lost,
         last.as_ref(),
         &slave,
+        &misses,
     )?;
     if peer_lost {
         return Err(Failure::new(
@@ -451,6 +472,8 @@ struct Faults {
     safe_ticks: u64,
     watchdog_trips: u64,
     resyncs: u64,
+    /// Allocations and page faults of the loop after its first second.
+    usage: tandem::alloc_count::LoopUsage,
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -465,6 +488,7 @@ fn report(
     peer_lost: bool,
     last: Option<&MasterSample>,
     slave: &SlaveSide,
+    misses: &MissLog,
 ) -> Result<(), Failure> {
     let latency = stats.latency.summary();
     let receive = stats.receive.summary();
@@ -473,7 +497,7 @@ fn report(
     eprintln!(
         "tandem-slave: {} cycles; lost samples {}; deadline misses {} (deadline {} µs); \
          latency master publish -> slave publish {latency}; receive {receive}; CPU {cpu:.1} %; \
-         watchdog trips {}, safe ticks {}, resyncs {}, stale {}{}",
+         watchdog trips {}, safe ticks {}, resyncs {}, stale {}; loop allocations {} (+{} in iceoryx2 publish), page faults {}{}",
         stats.cycles,
         stats.lost_samples,
         stats.deadline_misses,
@@ -482,6 +506,9 @@ fn report(
         faults.safe_ticks,
         faults.resyncs,
         faults.stale,
+        faults.usage.allocations,
+        faults.usage.transport_allocations,
+        faults.usage.page_faults,
         if stopped_by_signal {
             "; stopped by signal"
         } else {
@@ -501,6 +528,10 @@ fn report(
                 "latency_us": latency, "receive_latency_us": receive, "cpu_percent": cpu,
                 "final_t": last.map(|m| m.t), "final_error_norm": error_norm,
                 "stopped_by_signal": stopped_by_signal, "peer_lost": peer_lost,
+                "loop_allocations": faults.usage.allocations,
+                "loop_page_faults": faults.usage.page_faults,
+                "loop_transport_allocations": faults.usage.transport_allocations,
+                "misses": misses.entries(), "misses_not_listed": misses.dropped,
             }),
         )?;
     }

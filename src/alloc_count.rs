@@ -1,0 +1,140 @@
+//! A global allocator that counts, so "the loop allocates nothing" is a
+//! number in the stats, not a claim of review. Master and slave install it;
+//! the soak gates on the count taken across their loops.
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicU64, Ordering};
+
+static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
+/// Allocations made inside iceoryx2's publish path (see [`in_transport`]).
+static TRANSPORT_ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
+
+/// The system allocator, counting every allocation and reallocation.
+pub struct CountingAllocator;
+
+// SAFETY: every call is forwarded unchanged to the system allocator.
+unsafe impl GlobalAlloc for CountingAllocator {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        // SAFETY: forwarded with the caller's guarantees.
+        unsafe { System.alloc(layout) }
+    }
+
+    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        // SAFETY: forwarded with the caller's guarantees.
+        unsafe { System.alloc_zeroed(layout) }
+    }
+
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        // SAFETY: forwarded with the caller's guarantees.
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        // SAFETY: forwarded with the caller's guarantees.
+        unsafe { System.dealloc(ptr, layout) }
+    }
+}
+
+/// Allocations so far in this process (0 where the allocator is not installed).
+pub fn allocations() -> u64 {
+    ALLOCATIONS.load(Ordering::Relaxed)
+}
+
+/// Allocations of the iceoryx2 publish path so far.
+pub fn transport_allocations() -> u64 {
+    TRANSPORT_ALLOCATIONS.load(Ordering::Relaxed)
+}
+
+/// Runs `f` (an iceoryx2 call) and books its allocations to the transport:
+/// iceoryx2 0.10's `loan_uninit` allocates one small `Rc` per sample, which
+/// no caller can avoid. Kept apart so our own code's count stays exactly
+/// zero, and the transport's is checked to be one per published sample.
+/// Exact for a single-threaded loop, which master and slave are.
+pub fn in_transport<T>(f: impl FnOnce() -> T) -> T {
+    let before = allocations();
+    let result = f();
+    TRANSPORT_ALLOCATIONS.fetch_add(allocations() - before, Ordering::Relaxed);
+    result
+}
+
+/// Minor plus major page faults of this process so far (`getrusage`).
+pub fn page_faults() -> u64 {
+    // SAFETY: a zeroed rusage is a valid out-parameter.
+    let mut usage: libc::rusage = unsafe { std::mem::zeroed() };
+    // SAFETY: RUSAGE_SELF with a valid pointer.
+    unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut usage) };
+    (usage.ru_minflt + usage.ru_majflt) as u64
+}
+
+/// Allocations and page faults across a stretch of the loop: marked once the
+/// loop is warm, read at its end.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct LoopResources {
+    warm: Option<Marks>,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Marks {
+    allocations: u64,
+    transport_allocations: u64,
+    page_faults: u64,
+}
+
+impl Marks {
+    fn now() -> Self {
+        Self {
+            allocations: allocations(),
+            transport_allocations: transport_allocations(),
+            page_faults: page_faults(),
+        }
+    }
+}
+
+/// What the loop used after warm-up.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct LoopUsage {
+    /// Our own code's allocations (the transport's excluded).
+    pub allocations: u64,
+    /// Allocations inside iceoryx2's publish path.
+    pub transport_allocations: u64,
+    pub page_faults: u64,
+}
+
+impl LoopResources {
+    /// Marks the start of the measured stretch (once; later calls are no-ops).
+    pub fn mark_warm(&mut self) {
+        if self.warm.is_none() {
+            self.warm = Some(Marks::now());
+        }
+    }
+
+    /// Usage since [`LoopResources::mark_warm`] (zero if never warm).
+    pub fn usage(&self) -> LoopUsage {
+        let Some(warm) = self.warm else {
+            return LoopUsage::default();
+        };
+        let now = Marks::now();
+        let transport = now.transport_allocations - warm.transport_allocations;
+        LoopUsage {
+            allocations: now.allocations - warm.allocations - transport,
+            transport_allocations: transport,
+            page_faults: now.page_faults - warm.page_faults,
+        }
+    }
+}
+
+/// Touches `bytes` of stack now, so a deep call later in the loop (a
+/// crossing located by Newton steps) does not fault a new stack page in.
+#[inline(never)]
+pub fn prefault_stack() {
+    const BYTES: usize = 256 * 1024;
+    let mut block = [0u8; BYTES];
+    for i in (0..BYTES).step_by(4096) {
+        // SAFETY: in bounds; volatile so the writes are not optimised away.
+        unsafe { std::ptr::write_volatile(block.as_mut_ptr().add(i), 1) };
+    }
+    std::hint::black_box(&block);
+}
