@@ -67,3 +67,10 @@ pub fn tighten_timer_slack() {
     // SAFETY: PR_SET_TIMERSLACK takes a plain integer and affects only this thread.
     unsafe { libc::prctl(libc::PR_SET_TIMERSLACK, 1 as libc::c_ulong) };
 }
+
+/// The first multiple of `period_ns` at or after `ns`: loops and the probe
+/// put their deadlines on one grid of CLOCK_MONOTONIC, so a probe offset by
+/// half a period really waits between the loop's deadlines.
+pub fn align_up(ns: u64, period_ns: u64) -> u64 {
+    ns.div_ceil(period_ns.max(1)) * period_ns.max(1)
+}

@@ -1,5 +1,5 @@
-//! Optional real-time knobs, all off by default: SCHED_FIFO priority, CPU
-//! affinity and mlockall. Each one that the system refuses falls back with a
+//! Real-time knobs: SCHED_FIFO priority and CPU affinity (off by default)
+//! and mlockall (on by default: it needs no flag where it is allowed). Each one that the system refuses falls back with a
 //! warning (a container or an unprivileged user often may not), never an
 //! error: the loop still runs, only with less isolation.
 
@@ -12,9 +12,12 @@ pub struct RealtimeArgs {
     /// Pin the process to this CPU.
     #[arg(long)]
     pub cpu: Option<usize>,
-    /// Lock all current and future memory (no page faults in the loop).
+    /// Do not lock memory. By default all current and future memory is
+    /// locked (mlockall), so the loop takes no page faults (the soak counts
+    /// them); without CAP_IPC_LOCK or a large RLIMIT_MEMLOCK the kernel
+    /// refuses, and the loop runs on with a warning.
     #[arg(long)]
-    pub mlockall: bool,
+    pub no_mlockall: bool,
 }
 
 /// Applies the requested knobs; returns one warning per knob that was refused.
@@ -50,7 +53,7 @@ pub fn apply(program: &str, args: &RealtimeArgs) -> Vec<String> {
             ));
         }
     }
-    if args.mlockall {
+    if !args.no_mlockall {
         // SAFETY: mlockall takes flags only.
         if unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) } != 0 {
             warnings.push(format!(
@@ -71,13 +74,18 @@ mod tests {
 
     #[test]
     fn nothing_requested_changes_nothing() {
-        assert!(apply("test", &RealtimeArgs::default()).is_empty());
+        let args = RealtimeArgs {
+            no_mlockall: true,
+            ..RealtimeArgs::default()
+        };
+        assert!(apply("test", &args).is_empty());
     }
 
     #[test]
     fn an_impossible_cpu_falls_back_with_a_warning() {
         let args = RealtimeArgs {
             cpu: Some(100_000),
+            no_mlockall: true,
             ..RealtimeArgs::default()
         };
         let warnings = apply("test", &args);

@@ -70,7 +70,7 @@ impl Default for LatencyHistogram {
 }
 
 /// Percentiles in microseconds, for people and JSON.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, serde::Deserialize)]
 pub struct Percentiles {
     pub count: u64,
     pub mean_us: f64,

@@ -23,5 +23,9 @@ fn the_counter_sees_a_deliberate_allocation_and_none_from_the_hot_path() {
         histogram.record(ns);
     }
     std::hint::black_box(histogram.wire());
-    assert_eq!(allocations(), before, "recording a latency allocates nothing");
+    assert_eq!(
+        allocations(),
+        before,
+        "recording a latency allocates nothing"
+    );
 }

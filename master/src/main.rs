@@ -82,7 +82,8 @@ fn run(args: Args) -> Result<(), Failure> {
     let mut master = MasterSide::new(&config);
     let mut stats = LoopStats::new(ROLE_MASTER);
     let mut crossed = false;
-    let start_ns = monotonic_ns() + 2 * period_ns.max(1_000_000);
+    let start_ns =
+        tandem::clock::align_up(monotonic_ns() + 2 * period_ns.max(1_000_000), period_ns);
     let mut next_stats_ns = start_ns + 1_000_000_000;
     let lockstep_flag = if args.lockstep { FLAG_LOCKSTEP } else { 0 };
     let mut peer_lost = false;

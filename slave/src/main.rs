@@ -6,12 +6,12 @@ use clap::Parser;
 use serde_json::json;
 use std::io::Write;
 use std::path::PathBuf;
+use tandem::alloc_count::LoopResources;
 use tandem::cli::{GainArgs, RunArgs, write_json};
 use tandem::clock::{monotonic_ns, sleep_until, tighten_timer_slack};
 use tandem::exit::{Exit, Failure, run_main};
 use tandem::shutdown::StopFlag;
 use tandem::sim::{SlaveSide, Tick};
-use tandem::alloc_count::LoopResources;
 use tandem::stats::{LoopStats, Miss, MissLog};
 use tandem::transport::{self, Transport};
 use tandem::wire::{

@@ -1,0 +1,171 @@
+//! `tandem-probe`: wake-up lateness per CPU with the loop's own wait, and a
+//! verdict on whether this machine can hold the loop's deadline.
+
+use clap::Parser;
+use std::path::PathBuf;
+use tandem::exit::{Failure, run_main};
+use tandem_probe::{ProbeOptions, ProbeReport, platform};
+
+#[derive(Parser)]
+#[command(
+    name = "tandem-probe",
+    version,
+    about = "Qualify this machine for the Tandem loop (cyclictest-like, with the loop's own wait)"
+)]
+struct Args {
+    /// Rate of the deadlines (Hz): the loop's rate.
+    #[arg(long, default_value_t = 1000.0, value_parser = rate)]
+    rate: f64,
+    /// How long to probe (s).
+    #[arg(long, default_value_t = 30.0, value_parser = tandem::cli::timeout_seconds)]
+    seconds: f64,
+    /// Sleep until this long before each deadline, then spin (µs): as the loop's --spin-us.
+    #[arg(long, default_value_t = 300, value_parser = clap::value_parser!(u64).range(0..=100_000))]
+    spin_us: u64,
+    /// Offset of the deadlines within the period (0..1); 0.5 keeps the spin
+    /// clear of a loop running beside the probe.
+    #[arg(long, default_value_t = 0.5, value_parser = phase)]
+    phase: f64,
+    /// List wake-ups later than this as stalls (µs).
+    #[arg(long, default_value_t = 100, value_parser = clap::value_parser!(u64).range(1..=10_000_000))]
+    stall_us: u64,
+    /// CPUs to probe, comma-separated (default: every CPU this process may use).
+    #[arg(long, value_delimiter = ',')]
+    cpus: Vec<usize>,
+    /// Do not lock memory (by default mlockall, with a warning if refused).
+    #[arg(long)]
+    no_mlock: bool,
+    /// Write the full report, every stall included, as JSON.
+    #[arg(long)]
+    json: Option<PathBuf>,
+}
+
+fn rate(text: &str) -> Result<f64, String> {
+    let value: f64 = text
+        .parse()
+        .map_err(|_| format!("{text:?} is not a rate"))?;
+    let (min, max) = (tandem::config::MIN_RATE_HZ, tandem::config::MAX_RATE_HZ);
+    if (min..=max).contains(&value) {
+        Ok(value)
+    } else {
+        Err(format!("must be within {min}..{max} Hz, got {text}"))
+    }
+}
+
+fn phase(text: &str) -> Result<f64, String> {
+    let value: f64 = text
+        .parse()
+        .map_err(|_| format!("{text:?} is not a number"))?;
+    if (0.0..1.0).contains(&value) {
+        Ok(value)
+    } else {
+        Err(format!(
+            "must be within 0..1 (a fraction of the period), got {text}"
+        ))
+    }
+}
+
+fn main() -> std::process::ExitCode {
+    run_main("tandem-probe", || probe(Args::parse()))
+}
+
+fn probe(args: Args) -> Result<(), Failure> {
+    if let Some(path) = &args.json {
+        tandem::cli::check_output("--json", path)?;
+    }
+    let allowed = platform::allowed_cpus();
+    let cpus = if args.cpus.is_empty() {
+        allowed
+    } else {
+        if let Some(cpu) = args.cpus.iter().find(|c| !allowed.contains(c)) {
+            return Err(Failure::usage(format!(
+                "--cpus: CPU {cpu} is not available to this process (have {allowed:?})"
+            )));
+        }
+        args.cpus.clone()
+    };
+    let mlocked = !args.no_mlock && lock_memory();
+    // SIGINT/SIGTERM end the probe early, with its figures so far.
+    let stop = tandem::shutdown::StopFlag::install()
+        .map_err(|e| Failure::runtime(format!("signal handlers: {e}")))?;
+    let options = ProbeOptions {
+        rate_hz: args.rate,
+        seconds: args.seconds,
+        spin_us: args.spin_us,
+        phase: args.phase,
+        stall_us: args.stall_us,
+        cpus,
+    };
+    let report = tandem_probe::run(&options, mlocked, &stop);
+    print(&report);
+    if let Some(path) = &args.json {
+        let value = serde_json::to_value(&report).expect("the report serializes");
+        tandem::cli::write_json(path, &value)?;
+    }
+    Ok(())
+}
+
+/// mlockall, so the probe's own pages never fault; a refusal is a warning.
+fn lock_memory() -> bool {
+    // SAFETY: mlockall takes flags only.
+    if unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) } == 0 {
+        return true;
+    }
+    eprintln!(
+        "tandem-probe: warning: mlockall refused ({}); figures may include page faults",
+        std::io::Error::last_os_error()
+    );
+    false
+}
+
+fn print(report: &ProbeReport) {
+    let p = &report.platform;
+    println!(
+        "platform: kernel {}, cpuidle {}, {} CPUs online; steal {}",
+        p.kernel,
+        p.cpuidle_driver,
+        p.cpus_online,
+        report
+            .steal_ms
+            .map_or("not reported".to_string(), |ms| format!("{ms} ms"))
+    );
+    println!(
+        "probe: {} Hz for {} s, spin {} µs, phase {}, memory {}",
+        report.rate_hz,
+        report.seconds,
+        report.spin_us,
+        report.phase,
+        if report.mlocked {
+            "locked"
+        } else {
+            "not locked"
+        }
+    );
+    println!(
+        "  cpu  cycles    p50 µs  p99 µs  p99.9 µs  max µs   >0.1ms  >0.5ms  >1ms  >5ms  >1 period"
+    );
+    for c in &report.cpus {
+        println!(
+            "  {:>3}  {:>8}  {:>6.0}  {:>6.0}  {:>8.0}  {:>7.0}  {:>7}  {:>6}  {:>4}  {:>4}  {:>5} ({:.1e}){}",
+            c.cpu,
+            c.cycles,
+            c.p50_us,
+            c.p99_us,
+            c.p999_us,
+            c.max_us,
+            c.over_100us,
+            c.over_500us,
+            c.over_1ms,
+            c.over_5ms,
+            c.over_period,
+            c.share_over_period(),
+            if c.pinned { "" } else { " (not pinned)" }
+        );
+    }
+    println!(
+        "  stalls listed (> {} µs): {}",
+        report.stall_us,
+        report.stalls.len()
+    );
+    println!("{}", report.verdict);
+}

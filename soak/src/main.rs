@@ -1,0 +1,110 @@
+//! `tandem-soak`: runs master, slave and recorder for a while beside the
+//! platform probe, then judges the run with gates that tell the code's
+//! faults from the host's (README, "Tests"). Exit 4 when a gate fails.
+
+mod attribution;
+mod gates;
+mod processes;
+mod report;
+
+use clap::Parser;
+use std::path::PathBuf;
+use tandem::exit::{Exit, Failure, run_main};
+
+#[derive(Parser, Debug, Clone)]
+#[command(
+    name = "tandem-soak",
+    version,
+    about = "Soak master, slave and recorder beside the platform probe; exit 4 if a gate fails"
+)]
+pub struct Args {
+    /// Length of the run (s).
+    #[arg(long, env = "SOAK_SECONDS", default_value_t = 120.0, value_parser = tandem::cli::timeout_seconds)]
+    pub seconds: f64,
+    /// Loop rate (Hz).
+    #[arg(long, env = "SOAK_RATE", default_value_t = 1000.0, value_parser = rate)]
+    pub rate: f64,
+    /// Directory for the recording, the processes' stats and the probe's report.
+    #[arg(long, env = "SOAK_OUT", default_value = "target/soak")]
+    pub out: PathBuf,
+    /// Write every figure and gate as JSON to this file.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+    /// Run id of the soak's processes (default soak-<pid>).
+    #[arg(long)]
+    pub run_id: Option<String>,
+    /// G1: unexplained miss episodes allowed, as a share of the cycles.
+    #[arg(long, env = "SOAK_MISS_BUDGET", default_value_t = 1e-4, value_parser = share)]
+    pub miss_budget: f64,
+    /// Also fail when all misses, explained or not, exceed --miss-budget
+    /// (for real-time hardware, where the host is not an excuse).
+    #[arg(long)]
+    pub strict: bool,
+    /// G2: how far the loop's p50 may sit above the probe's (µs).
+    #[arg(long, default_value_t = 50.0)]
+    pub p50_margin_us: f64,
+    /// G2: how far the loop's p99 may sit above the probe's (µs).
+    #[arg(long, default_value_t = 200.0)]
+    pub p99_margin_us: f64,
+    /// G3: the platform is out of its envelope above this share of probe
+    /// wake-ups more than one period late.
+    #[arg(long, default_value_t = 5e-3, value_parser = share)]
+    pub envelope_share: f64,
+    /// G3: ... or with any probe stall longer than this (ms).
+    #[arg(long, default_value_t = 50.0)]
+    pub envelope_stall_ms: f64,
+    /// The real-time knobs for master and slave (SCHED_FIFO 50, one CPU each).
+    #[arg(long, env = "SOAK_RT", value_parser = clap::builder::BoolishValueParser::new(), default_value_t = false)]
+    pub rt: bool,
+}
+
+fn rate(text: &str) -> Result<f64, String> {
+    let value: f64 = text
+        .parse()
+        .map_err(|_| format!("{text:?} is not a rate"))?;
+    let (min, max) = (tandem::config::MIN_RATE_HZ, tandem::config::MAX_RATE_HZ);
+    if (min..=max).contains(&value) {
+        Ok(value)
+    } else {
+        Err(format!("must be within {min}..{max} Hz, got {text}"))
+    }
+}
+
+fn share(text: &str) -> Result<f64, String> {
+    let value: f64 = text
+        .parse()
+        .map_err(|_| format!("{text:?} is not a number"))?;
+    if value.is_finite() && (0.0..=1.0).contains(&value) {
+        Ok(value)
+    } else {
+        Err(format!("must be a share within 0..1, got {text}"))
+    }
+}
+
+fn main() -> std::process::ExitCode {
+    run_main("tandem-soak", || soak(Args::parse()))
+}
+
+fn soak(args: Args) -> Result<(), Failure> {
+    std::fs::create_dir_all(&args.out)
+        .map_err(|e| Failure::usage(format!("--out {}: {e}", args.out.display())))?;
+    if let Some(path) = &args.json {
+        tandem::cli::check_output("--json", path)?;
+    }
+    let run_id = args
+        .run_id
+        .clone()
+        .unwrap_or_else(|| format!("soak-{}", std::process::id()));
+    tandem::wire::RunId::new(&run_id).map_err(|e| Failure::usage(format!("--run-id: {e}")))?;
+    let outputs = processes::run(&args, &run_id)?;
+    let figures = report::Figures::gather(&args, &outputs)?;
+    let gates = report::gates(&args, &figures);
+    report::print(&args, &run_id, &figures, &gates);
+    if let Some(path) = &args.json {
+        report::write_json(path, &args, &run_id, &figures, &gates)?;
+    }
+    if gates.iter().any(|g| g.verdict == gates::Verdict::Fail) {
+        return Err(Failure::new(Exit::Budget, "a gate failed (see above)"));
+    }
+    Ok(())
+}

@@ -1,0 +1,375 @@
+//! The soak's figures, gathered from the processes' outputs, its gates,
+//! and the one block (and JSON) that shows them.
+
+use crate::Args;
+use crate::attribution::{Episode, episodes};
+use crate::gates::{Gate, Verdict, bulk_gate, tail_gate};
+use crate::processes::Outputs;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+use tandem::exit::Failure;
+use tandem::stats::{Miss, Percentiles};
+use tandem_probe::ProbeReport;
+use tandem_recorder::read::Recording;
+use tandem_recorder::report::Metrics;
+
+/// |e| at the end of the run must be below this (the paper gain reaches
+/// ~1e-12 by 20 s).
+const CONVERGED: f64 = 1e-6;
+
+/// The fields of the slave's `--stats-json` the soak judges.
+#[derive(Debug, Clone, Deserialize, Serialize)]
+pub struct SlaveStats {
+    pub cycles: u64,
+    pub lost_samples: u64,
+    pub deadline_misses: u64,
+    pub watchdog_trips: u64,
+    pub final_error_norm: Option<f64>,
+    pub latency_us: Percentiles,
+    pub cpu_percent: f64,
+    pub loop_allocations: u64,
+    pub loop_transport_allocations: u64,
+    pub loop_page_faults: u64,
+    pub misses: Vec<Miss>,
+    pub misses_not_listed: u64,
+}
+
+/// The fields of the master's `--stats-json` the soak judges.
+#[derive(Debug, Clone, Deserialize, Serialize)]
+pub struct MasterStats {
+    pub cycles: u64,
+    pub overruns: u64,
+    pub jitter_us: Percentiles,
+    pub cpu_percent: f64,
+    pub loop_allocations: u64,
+    pub loop_transport_allocations: u64,
+    pub loop_page_faults: u64,
+}
+
+fn read<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T, Failure> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| Failure::runtime(format!("{}: {e}", path.display())))?;
+    serde_json::from_str(&text).map_err(|e| Failure::runtime(format!("{}: {e}", path.display())))
+}
+
+pub struct Figures {
+    pub expected: u64,
+    pub slave: SlaveStats,
+    pub master: MasterStats,
+    pub probe: ProbeReport,
+    pub episodes: Vec<Episode>,
+    pub recorded_master: u64,
+    pub recorded_slave: u64,
+    pub recorder_lost: u64,
+    pub recording_complete: bool,
+    pub recorder_cpu: String,
+}
+
+impl Figures {
+    pub fn gather(args: &Args, outputs: &Outputs) -> Result<Self, Failure> {
+        let slave: SlaveStats = read(&outputs.slave_json)?;
+        let master: MasterStats = read(&outputs.master_json)?;
+        let probe: ProbeReport = read(&outputs.probe_json)?;
+        let recording =
+            Recording::load(&outputs.mcap).map_err(|e| Failure::runtime(e.to_string()))?;
+        let period_ns = (1e9 / args.rate).round() as u64;
+        let episodes = episodes(&slave.misses, &probe, period_ns);
+        let recorder_cpu = recording
+            .metadata
+            .get("tandem.recorder")
+            .and_then(|m| m.get("cpu_percent"))
+            .cloned()
+            .unwrap_or_else(|| "?".into());
+        Ok(Self {
+            expected: (args.seconds * args.rate).round() as u64 + 1,
+            recorded_master: recording.master.len() as u64,
+            recorded_slave: recording.slave.len() as u64,
+            recorder_lost: Metrics::of(&recording).lost_samples,
+            recording_complete: recording.complete(),
+            recorder_cpu,
+            slave,
+            master,
+            probe,
+            episodes,
+        })
+    }
+
+    pub fn unexplained(&self) -> u64 {
+        self.episodes.iter().filter(|e| !e.explained()).count() as u64
+    }
+
+    /// The probe's worst CPU figure for `pick` (p50 or p99, µs).
+    fn probe_worst(&self, pick: impl Fn(&tandem_probe::CpuFigures) -> f64) -> f64 {
+        self.probe.cpus.iter().map(pick).fold(0.0, f64::max)
+    }
+
+    fn in_envelope(&self, args: &Args) -> bool {
+        self.probe.worst_share_over_period() <= args.envelope_share
+            && self.probe.max_stall_us() <= args.envelope_stall_ms * 1e3
+    }
+}
+
+/// G0: the counts that must be exact on any host.
+fn deterministic_gates(f: &Figures) -> Vec<Gate> {
+    let s = &f.slave;
+    let m = &f.master;
+    let final_error = s.final_error_norm.unwrap_or(f64::NAN);
+    let every_sample = f.recording_complete
+        && f.recorded_master == f.expected
+        && f.recorded_slave == f.expected
+        && f.recorder_lost == 0;
+    // iceoryx2 0.10 allocates one Rc per loaned sample: at most one per
+    // published sample (answers or ticks, plus the once-a-second stats).
+    let published_bound = |cycles: u64| cycles + cycles / 100 + 10;
+    let g = |name: &str, threshold: &str, observed: String, ok: bool| {
+        Gate::check("G0", name, threshold.to_string(), observed, ok)
+    };
+    vec![
+        g(
+            "every tick answered",
+            &format!("{} cycles", f.expected),
+            s.cycles.to_string(),
+            s.cycles == f.expected,
+        ),
+        g(
+            "no lost samples",
+            "0",
+            s.lost_samples.to_string(),
+            s.lost_samples == 0,
+        ),
+        g(
+            "master never missing (50 periods)",
+            "0 watchdog trips",
+            s.watchdog_trips.to_string(),
+            s.watchdog_trips == 0,
+        ),
+        g(
+            "MCAP complete, every sample recorded",
+            &format!("{} + {} samples, complete", f.expected, f.expected),
+            format!(
+                "{} + {}, {} missing, complete {}",
+                f.recorded_master, f.recorded_slave, f.recorder_lost, f.recording_complete
+            ),
+            every_sample,
+        ),
+        g(
+            "synchronization converged",
+            &format!("|e| < {CONVERGED:.0e}"),
+            format!("{final_error:.3e}"),
+            final_error < CONVERGED,
+        ),
+        g(
+            "heap allocations in the loops (ours)",
+            "0 + 0",
+            format!(
+                "master {} + slave {}",
+                m.loop_allocations, s.loop_allocations
+            ),
+            m.loop_allocations + s.loop_allocations == 0,
+        ),
+        g(
+            "iceoryx2 publish allocations",
+            "<= 1 per published sample",
+            format!(
+                "master {} for {} ticks, slave {} for {} answers",
+                m.loop_transport_allocations, m.cycles, s.loop_transport_allocations, s.cycles
+            ),
+            m.loop_transport_allocations <= published_bound(m.cycles)
+                && s.loop_transport_allocations <= published_bound(s.cycles),
+        ),
+        g(
+            "page faults in the loops after warm-up",
+            "0 + 0",
+            format!(
+                "master {} + slave {}",
+                m.loop_page_faults, s.loop_page_faults
+            ),
+            m.loop_page_faults + s.loop_page_faults == 0,
+        ),
+    ]
+}
+
+pub fn gates(args: &Args, f: &Figures) -> Vec<Gate> {
+    let mut gates = deterministic_gates(f);
+    let in_envelope = f.in_envelope(args);
+    gates.push(tail_gate(
+        f.unexplained(),
+        f.slave.cycles,
+        args.miss_budget,
+        in_envelope,
+    ));
+    let probe_p50 = f.probe_worst(|c| c.p50_us);
+    let probe_p99 = f.probe_worst(|c| c.p99_us);
+    gates.push(bulk_gate(
+        "G2",
+        "master wake-up p50 vs probe",
+        f.master.jitter_us.p50_us,
+        probe_p50,
+        args.p50_margin_us,
+    ));
+    gates.push(bulk_gate(
+        "G2",
+        "master wake-up p99 vs probe",
+        f.master.jitter_us.p99_us,
+        probe_p99,
+        args.p99_margin_us,
+    ));
+    gates.push(bulk_gate(
+        "G2",
+        "slave latency p99 vs probe",
+        f.slave.latency_us.p99_us,
+        probe_p99,
+        args.p99_margin_us,
+    ));
+    let mut envelope = Gate::check(
+        "G3",
+        "platform envelope (probe)",
+        format!(
+            "<= {:.0e} of wake-ups a period late, no stall > {} ms",
+            args.envelope_share, args.envelope_stall_ms
+        ),
+        format!(
+            "{:.1e}, worst stall {:.1} ms",
+            f.probe.worst_share_over_period(),
+            f.probe.max_stall_us() / 1e3
+        ),
+        in_envelope,
+    );
+    if !in_envelope {
+        // Out of envelope is a finding about the host, not a failure.
+        envelope.verdict = Verdict::Inconclusive;
+    }
+    gates.push(envelope);
+    if args.strict {
+        let misses = f.slave.deadline_misses;
+        let limit = (args.miss_budget * f.slave.cycles as f64).floor() as u64;
+        gates.push(Gate::check(
+            "strict",
+            "all deadline misses, explained or not",
+            format!("<= {limit} ({:.0e} of cycles)", args.miss_budget),
+            misses.to_string(),
+            misses <= limit,
+        ));
+    }
+    gates
+}
+
+fn verdict_word(v: Verdict) -> &'static str {
+    match v {
+        Verdict::Pass => "PASS",
+        Verdict::Fail => "FAIL",
+        Verdict::Inconclusive => "INCONCLUSIVE",
+    }
+}
+
+pub fn print(args: &Args, run_id: &str, f: &Figures, gates: &[Gate]) {
+    let p = &f.probe;
+    println!(
+        "== tandem-soak {run_id}: {} s at {} Hz",
+        args.seconds, args.rate
+    );
+    println!(
+        "platform: kernel {}, cpuidle {}, steal {}",
+        p.platform.kernel,
+        p.platform.cpuidle_driver,
+        p.steal_ms
+            .map_or("not reported".into(), |ms| format!("{ms} ms over the run"))
+    );
+    println!(
+        "probe (phase {}, spin {} µs, memory {}):",
+        p.phase,
+        p.spin_us,
+        if p.mlocked { "locked" } else { "not locked" }
+    );
+    for c in &p.cpus {
+        println!(
+            "  cpu {}: p50 {:.0} µs, p99 {:.0} µs, p99.9 {:.0} µs, max {:.0} µs; >1 period {} ({:.1e})",
+            c.cpu,
+            c.p50_us,
+            c.p99_us,
+            c.p999_us,
+            c.max_us,
+            c.over_period,
+            c.share_over_period()
+        );
+    }
+    println!("  {}", p.verdict);
+    let (s, m) = (&f.slave, &f.master);
+    println!("loop:");
+    println!("  slave latency (µs)      {}", s.latency_us);
+    println!(
+        "  master wake-up (µs)     {}; overruns {}",
+        m.jitter_us, m.overruns
+    );
+    println!(
+        "  CPU                     master {:.1} %, slave {:.1} %, recorder {} %",
+        m.cpu_percent, s.cpu_percent, f.recorder_cpu
+    );
+    let explained = f.episodes.len() as u64 - f.unexplained();
+    println!(
+        "  deadline misses         {} (one period), {} episodes: {explained} explained by the probe, {} unexplained{}",
+        s.deadline_misses,
+        f.episodes.len(),
+        f.unexplained(),
+        if s.misses_not_listed > 0 {
+            format!(" ({} misses not listed)", s.misses_not_listed)
+        } else {
+            String::new()
+        }
+    );
+    println!("gates:");
+    for g in gates {
+        println!(
+            "  {:<12} {} {}: {} (threshold {})",
+            verdict_word(g.verdict),
+            g.id,
+            g.name,
+            g.observed,
+            g.threshold
+        );
+    }
+    let mut worst: Vec<&Episode> = f.episodes.iter().collect();
+    worst.sort_by(|a, b| b.worst_latency_us.total_cmp(&a.worst_latency_us));
+    if !worst.is_empty() {
+        println!("worst miss episodes:");
+    }
+    for e in worst.iter().take(10) {
+        println!(
+            "  tick {:>7} ({} late): {:.0} µs; probe {}",
+            e.first_seq,
+            e.misses,
+            e.worst_latency_us,
+            match (e.probe_stall_us, e.probe_stall_cpu) {
+                (Some(us), Some(cpu)) => format!("stalled {us:.0} µs on cpu {cpu} (explained)"),
+                _ => "saw no stall (unexplained)".to_string(),
+            }
+        );
+    }
+    let failed = gates.iter().any(|g| g.verdict == Verdict::Fail);
+    println!(
+        "tandem-soak: {}",
+        if failed { "FAILED (exit 4)" } else { "passed" }
+    );
+}
+
+pub fn write_json(
+    path: &Path,
+    args: &Args,
+    run_id: &str,
+    f: &Figures,
+    gates: &[Gate],
+) -> Result<(), Failure> {
+    let mut slave = serde_json::to_value(&f.slave).expect("serializes");
+    // The miss list is in the slave's own file; the episodes carry it here.
+    slave.as_object_mut().map(|o| o.remove("misses"));
+    let mut probe = serde_json::to_value(&f.probe).expect("serializes");
+    probe.as_object_mut().map(|o| o.remove("stalls"));
+    let value = serde_json::json!({
+        "run_id": run_id, "seconds": args.seconds, "rate_hz": args.rate,
+        "probe": probe, "slave": slave, "master": f.master,
+        "episodes": f.episodes, "unexplained_episodes": f.unexplained(),
+        "gates": gates,
+        "passed": !gates.iter().any(|g| g.verdict == Verdict::Fail),
+    });
+    tandem::cli::write_json(path, &value)
+}

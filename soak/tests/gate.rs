@@ -1,0 +1,134 @@
+//! The soak's gates proved both ways: a slave stalled from outside (no
+//! hook in the product) fails the soak with unexplained misses; bad flags
+//! are exit 2, and --help is help, not a soak.
+
+use std::path::PathBuf;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+/// The release binaries, built once: the soak starts its siblings.
+fn release_bin(name: &str) -> PathBuf {
+    static BUILT: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
+    let dir = BUILT.get_or_init(|| {
+        let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+        let status = Command::new(cargo)
+            .args(["build", "--release", "--bins"])
+            .args([
+                "-p",
+                "tandem-master",
+                "-p",
+                "tandem-slave",
+                "-p",
+                "tandem-recorder",
+            ])
+            .args(["-p", "tandem-probe", "-p", "tandem-soak"])
+            .status()
+            .expect("cargo runs");
+        assert!(status.success(), "building the binaries failed");
+        let exe = std::env::current_exe().unwrap();
+        let target = exe
+            .ancestors()
+            .nth(3)
+            .expect("target/<profile>/deps/x")
+            .to_path_buf();
+        target.join("release")
+    });
+    dir.join(name)
+}
+
+/// The pid of the process whose command line holds `program` and `run_id`.
+fn find_process(program: &str, run_id: &str) -> Option<i32> {
+    for entry in std::fs::read_dir("/proc").ok()?.flatten() {
+        let Ok(pid) = entry.file_name().to_string_lossy().parse::<i32>() else {
+            continue;
+        };
+        let Ok(cmdline) = std::fs::read(entry.path().join("cmdline")) else {
+            continue;
+        };
+        let args: Vec<String> = cmdline
+            .split(|b| *b == 0)
+            .map(|a| String::from_utf8_lossy(a).into_owned())
+            .collect();
+        if args.first().is_some_and(|a| a.ends_with(program)) && args.iter().any(|a| a == run_id) {
+            return Some(pid);
+        }
+    }
+    None
+}
+
+#[test]
+fn a_slave_stalled_from_outside_fails_the_soak_with_unexplained_misses() {
+    let run_id = format!("soak-stalled-{}", std::process::id());
+    let out = std::env::temp_dir().join(&run_id);
+    let soak = Command::new(release_bin("tandem-soak"))
+        .args(["--seconds", "30", "--run-id", &run_id])
+        .arg("--out")
+        .arg(&out)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let started = Instant::now();
+    let slave = loop {
+        if let Some(pid) = find_process("tandem-slave", &run_id) {
+            break pid;
+        }
+        assert!(
+            started.elapsed() < Duration::from_secs(20),
+            "no slave started"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    // 3 ms stopped every 200 ms: each stop makes late answers the probe
+    // cannot explain, for it was never stopped.
+    let stalling = std::thread::spawn(move || {
+        while std::fs::metadata(format!("/proc/{slave}")).is_ok() {
+            // SAFETY: kill(2) on a process this test's soak started.
+            unsafe { libc::kill(slave, libc::SIGSTOP) };
+            std::thread::sleep(Duration::from_millis(3));
+            // SAFETY: as above.
+            unsafe { libc::kill(slave, libc::SIGCONT) };
+            std::thread::sleep(Duration::from_millis(200));
+        }
+    });
+    let output = soak.wait_with_output().unwrap();
+    stalling.join().unwrap();
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    assert_eq!(output.status.code(), Some(4), "{stdout}");
+    let g1 = stdout
+        .lines()
+        .find(|l| l.contains("G1 unexplained miss episodes"))
+        .unwrap_or_else(|| panic!("no G1 line: {stdout}"));
+    assert!(g1.trim_start().starts_with("FAIL"), "{stdout}");
+    assert!(
+        stdout.contains("(unexplained)"),
+        "the worst misses are named: {stdout}"
+    );
+}
+
+#[test]
+fn help_is_help_and_bad_values_are_exit_2() {
+    let started = Instant::now();
+    let help = Command::new(release_bin("tandem-soak"))
+        .arg("--help")
+        .output()
+        .unwrap();
+    assert!(help.status.success());
+    assert!(String::from_utf8_lossy(&help.stdout).contains("--seconds"));
+    assert!(
+        started.elapsed() < Duration::from_secs(60),
+        "--help ran a soak"
+    );
+    for (env, value) in [
+        ("SOAK_SECONDS", "-1"),
+        ("SOAK_RATE", "0"),
+        ("SOAK_MISS_BUDGET", "2"),
+    ] {
+        let out = Command::new(release_bin("tandem-soak"))
+            .env(env, value)
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{env}={value}: {stderr}");
+    }
+}
