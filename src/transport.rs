@@ -122,8 +122,45 @@ enum Publishers {
 
 /// One process's node and the services of its run.
 pub struct Transport {
-    node: Node<ipc::Service>,
+    /// Dropped first in [`Drop`], so the run's leftovers can be checked.
+    node: Option<Node<ipc::Service>>,
     run: RunId,
+}
+
+impl Drop for Transport {
+    /// iceoryx2 keeps one management segment per prefix after its last
+    /// node is gone: the last process of a run removes it, so clean runs
+    /// leave nothing in /dev/shm.
+    fn drop(&mut self) {
+        let Some(node) = self.node.take() else {
+            return;
+        };
+        let config = node.config().clone();
+        drop(node);
+        let mut others = 0;
+        let listed = Node::<ipc::Service>::list(&config, |_| {
+            others += 1;
+            CallbackProgression::Continue
+        });
+        if listed.is_ok() && others == 0 {
+            remove_management_segments(&self.run.prefix());
+        }
+    }
+}
+
+/// Removes a run's `…global_mgmt` segments (only those: data segments
+/// belong to iceoryx2's own cleanup of dead nodes).
+fn remove_management_segments(prefix: &str) {
+    let Ok(entries) = std::fs::read_dir(SHM_DIR) else {
+        return;
+    };
+    for entry in entries.flatten() {
+        let name = entry.file_name();
+        let name = name.to_string_lossy();
+        if name.starts_with(prefix) && name.ends_with(".global_mgmt") {
+            let _ = std::fs::remove_file(entry.path());
+        }
+    }
 }
 
 impl Transport {
@@ -140,9 +177,13 @@ impl Transport {
             .map_err(|e| TransportError::failed("creating iceoryx2 node", e))?;
         restrict_shared_memory(&run.prefix());
         Ok(Self {
-            node,
+            node: Some(node),
             run: run.clone(),
         })
+    }
+
+    fn node(&self) -> &Node<ipc::Service> {
+        self.node.as_ref().expect("the node lives until drop")
     }
 
     pub fn run(&self) -> &RunId {
@@ -164,7 +205,7 @@ impl Transport {
             Publishers::One => 1,
             Publishers::Many => MAX_PORTS,
         };
-        self.node
+        self.node()
             .service_builder(&Self::service_name(name)?)
             .publish_subscribe::<T>()
             .subscriber_max_buffer_size(MAX_BUFFER)
@@ -193,7 +234,7 @@ impl Transport {
     fn payload_type_of(&self, name: &str) -> String {
         use iceoryx2::service::static_config::messaging_pattern::MessagingPattern as Pattern;
         let mut found = String::from("an unknown type");
-        let _ = ipc::Service::list(self.node.config(), |service| {
+        let _ = ipc::Service::list(self.node().config(), |service| {
             let details = &service.static_details;
             if details.name().as_str() == name
                 && let Pattern::PublishSubscribe(config) = details.messaging_pattern()
@@ -211,7 +252,7 @@ impl Transport {
     }
 
     fn event(&self, name: &str) -> Result<event::PortFactory<ipc::Service>, TransportError> {
-        self.node
+        self.node()
             .service_builder(&Self::service_name(name)?)
             .event()
             .max_notifiers(MAX_PORTS)

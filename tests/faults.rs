@@ -341,3 +341,14 @@ fn a_recording_over_an_open_file_is_narrowed_to_0640() {
     let mode = std::fs::metadata(&file).unwrap().permissions().mode() & 0o777;
     assert_eq!(mode, 0o640, "{mode:o}");
 }
+
+#[test]
+fn a_clean_run_leaves_nothing_in_shared_memory() {
+    let id = run_id("clean-shm");
+    let dir = scratch("clean-shm");
+    let mut slave = default_slave(&id, &dir.join("slave.json"));
+    let mut master = master(&id, "1");
+    assert!(wait_for(&mut master, LIMIT).success());
+    assert!(wait_for(&mut slave, LIMIT).success());
+    assert_eq!(shared_memory_of(&id), Vec::<String>::new());
+}

@@ -360,7 +360,10 @@ mod tests {
         let f = l.figures(0, true);
         assert_eq!(f.over_1ms, 3);
         assert_eq!(f.over_100us, 4);
-        assert_eq!(f.p50_us, 0.0);
+        assert_eq!(
+            f.p50_us, 500.0,
+            "the 3rd of 6: 0, 0, 500, 1500, 2500, 3500 µs"
+        );
         assert_eq!(f.max_us, 3500.0);
     }
 

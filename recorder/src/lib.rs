@@ -1,6 +1,7 @@
 //! The recorder: MCAP for Foxglove (JSON messages with JSON Schemas),
 //! crash-bounded writing, and the report that compares runs.
 
+pub mod answers;
 pub mod plots;
 pub mod read;
 pub mod record;

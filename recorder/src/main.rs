@@ -152,6 +152,7 @@ fn record_command(args: RecordArgs) -> Result<(), Failure> {
         idle_timeout: Duration::from_secs_f64(args.idle_timeout),
         metadata,
         attachments,
+        rate_hz: config.timing.rate_hz,
     };
     let counts = record(&mut sink, &options, &stop)?;
     let messages = sink.messages;

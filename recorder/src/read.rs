@@ -176,7 +176,19 @@ fn verified_prefix(bytes: &[u8]) -> (usize, Option<String>) {
             return (pos, Some(format!("damaged chunk at byte {pos}: {reason}")));
         }
         if op == OP_FOOTER {
-            return (bytes.len(), None);
+            let end = body_start + body.len();
+            return if &bytes[end..] == mcap::MAGIC {
+                (bytes.len(), None)
+            } else {
+                // The summary is whole, but the file is not what was written.
+                (
+                    end,
+                    Some(format!(
+                        "the file ends {} bytes after its footer, not with the 8-byte end magic",
+                        bytes.len() - end
+                    )),
+                )
+            };
         }
         pos = body_start + body.len();
     }

@@ -3,6 +3,7 @@
 //! buffers for well over 100 ms, so it can never slow the loop; what it
 //! misses it counts and logs.
 
+use crate::answers::{AnswerNews, AnswerWatch};
 use crate::schema::{LOG_ERROR, LOG_INFO, LOG_WARNING};
 use crate::sink::{McapSink, SinkError, unix_ns};
 use std::collections::BTreeMap;
@@ -34,6 +35,8 @@ pub struct RecordOptions {
     /// Metadata records (name -> entries) and attachments (name, media type, bytes).
     pub metadata: Vec<(String, BTreeMap<String, String>)>,
     pub attachments: Vec<(String, String, Vec<u8>)>,
+    /// The run's loop rate: 100 ms of unanswered master ticks is news.
+    pub rate_hz: f64,
 }
 
 /// Counts the recorder keeps about itself.
@@ -61,6 +64,18 @@ struct Pending {
     gaps: u64,
     safe: bool,
     last_event_ns: u64,
+}
+
+fn log_answer_news(sink: &mut McapSink, news: &AnswerNews, log_time: u64) -> Result<(), Failure> {
+    let (level, text) = match news {
+        AnswerNews::Silent { from, to } => (
+            LOG_ERROR,
+            format!("slave silent: master ticks {from}..{to} unanswered"),
+        ),
+        AnswerNews::Back { at } => (LOG_INFO, format!("slave answers again at tick {at}")),
+    };
+    sink.event(level, text, log_time)?;
+    Ok(())
 }
 
 /// The recorder yields to the loop: under SCHED_IDLE (or at least nice 19)
@@ -118,6 +133,7 @@ pub fn record(
     let mut slave_final = false;
     let mut last_sample_ns: Option<u64> = None;
     let mut next_flush = monotonic_ns() + FLUSH_PERIOD_NS;
+    let mut answers = AnswerWatch::new((options.rate_hz / 10.0).ceil() as u64);
     let mut pending = Pending {
         misses: 0,
         gaps: 0,
@@ -162,6 +178,7 @@ pub fn record(
                 }
             }
             next_master = Some(s.seq + 1);
+            answers.master(s.seq);
             sink.master(&s, log_time)?;
             if s.flags & FLAG_FINAL != 0 {
                 master_final = true;
@@ -206,6 +223,9 @@ pub fn record(
                 pending.gaps += 1;
             }
             let safe = s.flags & FLAG_SAFE_MODE != 0;
+            if !safe && let Some(news) = answers.answer(s.master_seq) {
+                log_answer_news(sink, &news, log_time)?;
+            }
             if safe != pending.safe {
                 pending.safe = safe;
                 let (level, text) = if safe {
@@ -222,6 +242,9 @@ pub fn record(
             if s.flags & FLAG_FINAL != 0 {
                 slave_final = true;
             }
+        }
+        if let Some(news) = answers.check() {
+            log_answer_news(sink, &news, log_time)?;
         }
         while let Some(s) = transport::take(&stats)? {
             counts.stats_samples += 1;

@@ -26,6 +26,13 @@ pub struct Metrics {
     pub lost_samples: u64,
     /// Ticks the slave reported as lost (it held its input over them).
     pub slave_gaps: u64,
+    /// Recorded master ticks without a recorded answer (a dead slave's).
+    pub unanswered_ticks: u64,
+    /// Slave samples sent in safe mode (its master missing): they differ
+    /// from the reference by design and are left out of the latencies.
+    pub safe_ticks: u64,
+    /// Master streams in the file (a restarted master adds one).
+    pub streams: u64,
     pub deadline_misses: u64,
     pub latency_p50_us: Option<f64>,
     pub latency_p99_us: Option<f64>,
@@ -61,20 +68,28 @@ impl Metrics {
                 Some(_) => None,
             }
         };
-        let ise: f64 = errors.iter().map(|e| e.norm * e.norm * dt).sum();
+        // fold from +0.0: an empty f64 `sum()` is -0.0, printed "-0.0000e0".
+        let ise: f64 = errors.iter().fold(0.0, |a, e| a + e.norm * e.norm * dt);
         let rms_error = if errors.is_empty() {
             0.0
         } else {
             (errors.iter().map(|e| e.norm * e.norm).sum::<f64>() / errors.len() as f64).sqrt()
         };
         let peak_abs_v = run.control.iter().map(|c| c.v.abs()).fold(0.0, f64::max);
-        let control_energy = run.control.iter().map(|c| c.v * c.v * dt).sum();
+        let control_energy = run.control.iter().fold(0.0, |a, c| a + c.v * c.v * dt);
         let lost_samples = run
             .master
             .windows(2)
             .map(|w| w[1].seq.saturating_sub(w[0].seq + 1))
             .sum();
-        let mut latencies: Vec<f64> = run.timing.iter().map(|t| t.latency_us).collect();
+        let mut latencies: Vec<f64> = run
+            .timing
+            .iter()
+            .filter(|t| !t.safe_mode)
+            .map(|t| t.latency_us)
+            .collect();
+        let safe_ticks = run.timing.iter().filter(|t| t.safe_mode).count() as u64;
+        let answers = run.slave.len() as u64 - safe_ticks.min(run.slave.len() as u64);
         latencies.sort_by(f64::total_cmp);
         let gains = run.metadata.get("tandem.gains");
         Self {
@@ -83,7 +98,7 @@ impl Metrics {
             gain: gains.and_then(|g| g.get("K").cloned()),
             method: gains.and_then(|g| g.get("method").cloned()),
             samples: errors.len(),
-            duration_s: errors.last().map_or(0.0, |e| e.t) - errors.first().map_or(0.0, |e| e.t),
+            duration_s: spans_of_streams(errors.iter().map(|e| e.t)),
             initial_error: initial,
             settling_time_s,
             ise,
@@ -93,6 +108,14 @@ impl Metrics {
             control_energy,
             lost_samples,
             slave_gaps: run.timing.iter().filter(|t| t.gap).count() as u64,
+            unanswered_ticks: (run.master.len() as u64).saturating_sub(answers),
+            safe_ticks,
+            streams: run
+                .master
+                .windows(2)
+                .filter(|w| w[1].seq < w[0].seq)
+                .count() as u64
+                + u64::from(!run.master.is_empty()),
             deadline_misses: run.timing.iter().filter(|t| t.deadline_miss).count() as u64,
             latency_p50_us: percentile(&latencies, 0.5),
             latency_p99_us: percentile(&latencies, 0.99),
@@ -104,8 +127,36 @@ impl Metrics {
     }
 }
 
+/// Total sim time covered: a restarted master starts t again at 0, so the
+/// spans of the streams add up.
+fn spans_of_streams(times: impl Iterator<Item = f64>) -> f64 {
+    let mut total = 0.0;
+    let mut span: Option<(f64, f64)> = None;
+    for t in times {
+        span = match span {
+            Some((first, last)) if t >= last => Some((first, t)),
+            Some((first, last)) => {
+                total += last - first;
+                Some((t, t))
+            }
+            None => Some((t, t)),
+        };
+    }
+    total + span.map_or(0.0, |(first, last)| last - first)
+}
+
 fn opt(v: Option<f64>, precision: usize) -> String {
     v.map_or("–".to_string(), |v| format!("{v:.precision$}"))
+}
+
+/// A figure of the error, or "–" for a run without samples (where 0 would
+/// read as perfect synchronization).
+fn if_samples(m: &Metrics, value: f64, precision: usize) -> String {
+    if m.samples == 0 {
+        "–".into()
+    } else {
+        format!("{value:.precision$e}")
+    }
 }
 
 /// How one row of the table shows a run.
@@ -129,31 +180,46 @@ pub fn markdown(metrics: &[Metrics]) -> String {
         ("duration (s)", Box::new(|m| format!("{:.3}", m.duration_s))),
         (
             "initial error",
-            Box::new(|m| format!("{:.4}", m.initial_error)),
+            Box::new(|m| {
+                if m.samples == 0 {
+                    "–".into()
+                } else {
+                    format!("{:.4}", m.initial_error)
+                }
+            }),
         ),
         (
             "settling time, 2 % (s)",
             Box::new(|m| opt(m.settling_time_s, 3)),
         ),
-        ("ISE ∫|e|² dt", Box::new(|m| format!("{:.4e}", m.ise))),
-        ("RMS error", Box::new(|m| format!("{:.4e}", m.rms_error))),
-        (
-            "final error",
-            Box::new(|m| format!("{:.3e}", m.final_error)),
-        ),
+        ("ISE ∫|e|² dt", Box::new(|m| if_samples(m, m.ise, 4))),
+        ("RMS error", Box::new(|m| if_samples(m, m.rms_error, 4))),
+        ("final error", Box::new(|m| if_samples(m, m.final_error, 3))),
         (
             "peak abs v (N)",
-            Box::new(|m| format!("{:.2}", m.peak_abs_v)),
+            Box::new(|m| {
+                if m.samples == 0 {
+                    "–".into()
+                } else {
+                    format!("{:.2}", m.peak_abs_v)
+                }
+            }),
         ),
         (
             "control energy ∫v² dt (N²s)",
-            Box::new(|m| format!("{:.4e}", m.control_energy)),
+            Box::new(|m| if_samples(m, m.control_energy, 4)),
         ),
         ("lost samples", Box::new(|m| m.lost_samples.to_string())),
         (
             "slave-reported gaps",
             Box::new(|m| m.slave_gaps.to_string()),
         ),
+        (
+            "unanswered master ticks",
+            Box::new(|m| m.unanswered_ticks.to_string()),
+        ),
+        ("safe-mode ticks", Box::new(|m| m.safe_ticks.to_string())),
+        ("master streams", Box::new(|m| m.streams.to_string())),
         (
             "deadline misses",
             Box::new(|m| m.deadline_misses.to_string()),
@@ -182,4 +248,27 @@ pub fn markdown(metrics: &[Metrics]) -> String {
         out.push('\n');
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_run_without_samples_shows_dashes_not_zero_error() {
+        let metrics = Metrics::of(&Recording::default());
+        let table = markdown(&[metrics]);
+        assert!(!table.contains("e0"), "{table}");
+        for row in ["ISE", "RMS error", "final error", "initial error"] {
+            let line = table.lines().find(|l| l.contains(row)).unwrap();
+            assert!(line.ends_with("| – |"), "{line}");
+        }
+    }
+
+    #[test]
+    fn the_spans_of_restarted_streams_add_up() {
+        let times = [0.0, 1.0, 2.0, 0.0, 0.5, 3.0];
+        assert_eq!(spans_of_streams(times.into_iter()), 5.0);
+        assert_eq!(spans_of_streams(std::iter::empty()), 0.0);
+    }
 }

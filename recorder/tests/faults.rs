@@ -367,3 +367,62 @@ fn incompatible_builds_fail_naming_both_sides() {
         );
     }
 }
+
+#[test]
+fn a_killed_slave_is_reported_as_unanswered_ticks_and_an_event() {
+    let _machine = exclusive();
+    let dir = scratch("fault-dead-slave");
+    let id = run_id("fault-dead-slave");
+    let file = dir.join("run.mcap");
+    let mut recorder = spawn(
+        "tandem-recorder",
+        &[
+            "record",
+            "-o",
+            file.to_str().unwrap(),
+            "--run-id",
+            &id,
+            "--idle-timeout",
+            "1",
+        ],
+    );
+    let mut slave = spawn("tandem-slave", &["--preset", "paper", "--run-id", &id]);
+    let mut master = spawn(
+        "tandem-master",
+        &[
+            "--run-id",
+            &id,
+            "--duration",
+            "4",
+            "--wait-subscribers",
+            "2",
+        ],
+    );
+    std::thread::sleep(Duration::from_millis(1500));
+    kill(&slave, libc::SIGKILL);
+    let _ = wait_for(&mut slave, LIMIT);
+    assert!(wait_for(&mut master, LIMIT).success());
+    assert!(wait_for(&mut recorder, LIMIT).success());
+    let recording = Recording::load(&file).unwrap();
+    let metrics = tandem_recorder::report::Metrics::of(&recording);
+    assert_eq!(metrics.lost_samples, 0, "the recorder missed nothing");
+    assert!(
+        metrics.unanswered_ticks >= 2000,
+        "about 2.5 s of ticks went unanswered: {}",
+        metrics.unanswered_ticks
+    );
+    assert!(
+        recording
+            .events
+            .iter()
+            .any(|e| e.message.contains("slave silent")),
+        "{:?}",
+        recording
+            .events
+            .iter()
+            .map(|e| &e.message)
+            .collect::<Vec<_>>()
+    );
+    let table = tandem_recorder::report::markdown(&[metrics]);
+    assert!(table.contains("unanswered master ticks"), "{table}");
+}

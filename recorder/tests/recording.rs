@@ -295,3 +295,15 @@ fn report_rejects_bad_files_with_exit_2() {
     assert_ne!(out.status.code(), Some(0));
     assert!(String::from_utf8_lossy(&out.stderr).contains("/no/such/dir/x.mcap"));
 }
+
+#[test]
+fn a_file_missing_its_last_byte_is_reported_cut_short() {
+    let file = record_run("rec-last-byte", "paper", &["--lockstep"], "1");
+    let mut bytes = std::fs::read(&file).unwrap();
+    assert!(Recording::parse(&bytes, &file).unwrap().complete());
+    bytes.pop();
+    let cut = Recording::parse(&bytes, &file).unwrap();
+    assert!(!cut.complete(), "one byte short is not complete");
+    assert!(cut.damage.unwrap().contains("end magic"));
+    assert_eq!(cut.master.len(), 1001, "the intact part is still read");
+}

@@ -132,12 +132,24 @@ fn infeasible(message: impl std::fmt::Display) -> Failure {
     )
 }
 
+/// Largest decay rate a flag takes (1/s): no loop can run faster than the
+/// highest rate a config accepts, and past it the LMIs only meet the
+/// solver's numerical limits (a NumericalError, not an answer).
+const MAX_ALPHA: f64 = tandem::config::MAX_RATE_HZ;
+/// Largest gain bound: G² = 1e10 stays well inside the solver's range.
+const MAX_GAIN_BOUND: f64 = 1e5;
+
 fn positive(name: &str, value: f64) -> Result<f64, Failure> {
-    if value.is_finite() && value > 0.0 {
+    let max = if name == "alpha" {
+        MAX_ALPHA
+    } else {
+        MAX_GAIN_BOUND
+    };
+    if value.is_finite() && value > 0.0 && value <= max {
         Ok(value)
     } else {
         Err(Failure::usage(format!(
-            "--{name} must be a finite number > 0, got {value}"
+            "--{name} must be a number > 0 and at most {max:e}, got {value}"
         )))
     }
 }

@@ -271,3 +271,30 @@ fn configs_whose_model_is_not_representable_are_refused_not_solved() {
         );
     }
 }
+
+#[test]
+fn decay_rates_and_gain_bounds_past_the_solvers_range_are_usage_errors() {
+    for args in [
+        vec!["solve", "--method", "theorem", "--alpha", "1e9"],
+        vec!["solve", "--method", "incremental", "--alpha", "1e9"],
+        vec![
+            "solve",
+            "--method",
+            "incremental",
+            "--maximize-decay",
+            "--max-gain",
+            "1e300",
+        ],
+        vec!["tradeoff", "--max-gain", "50,1e300"],
+        vec!["certify", "--preset", "paper", "--alpha", "1e9"],
+    ] {
+        let out = synth(&args);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {}", stderr(&out));
+        let flag = if args.contains(&"--alpha") {
+            "--alpha"
+        } else {
+            "--max-gain"
+        };
+        assert!(stderr(&out).contains(flag), "{args:?}: {}", stderr(&out));
+    }
+}
