@@ -51,6 +51,11 @@ pub enum TransportError {
          of this run id is running; stop it or choose another --run-id"
     )]
     Occupied { service: String, holders: String },
+    #[error(
+        "run id {run} belongs to another user (uid {uid}): its shared memory is not ours \
+         (README, Security); choose another --run-id"
+    )]
+    OtherUser { run: String, uid: u32 },
     #[error("{what}: {detail}")]
     Failed { what: String, detail: String },
 }
@@ -67,9 +72,9 @@ impl TransportError {
 impl From<TransportError> for crate::exit::Failure {
     fn from(e: TransportError) -> Self {
         match e {
-            TransportError::IncompatibleType { .. } | TransportError::Occupied { .. } => {
-                Self::usage(e)
-            }
+            TransportError::IncompatibleType { .. }
+            | TransportError::Occupied { .. }
+            | TransportError::OtherUser { .. } => Self::usage(e),
             TransportError::Failed { .. } => Self::runtime(e),
         }
     }
@@ -118,6 +123,21 @@ pub fn restrict_shared_memory(prefix: &str) {
 enum Publishers {
     One,
     Many,
+}
+
+/// The owner of a run's shared memory when it is not us: iceoryx2 only says
+/// "UnableToGenerateUniqueNodeId" when another user's run holds the prefix.
+fn foreign_owner(prefix: &str) -> Option<u32> {
+    use std::os::unix::fs::MetadataExt;
+    // SAFETY: geteuid has no preconditions.
+    let me = unsafe { libc::geteuid() };
+    std::fs::read_dir(SHM_DIR)
+        .ok()?
+        .flatten()
+        .filter(|e| e.file_name().to_string_lossy().starts_with(prefix))
+        .filter_map(|e| e.metadata().ok())
+        .map(|m| m.uid())
+        .find(|&uid| uid != me)
 }
 
 /// One process's node and the services of its run.
@@ -174,7 +194,13 @@ impl Transport {
             // Our own handlers (shutdown.rs) decide what a signal means.
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<ipc::Service>()
-            .map_err(|e| TransportError::failed("creating iceoryx2 node", e))?;
+            .map_err(|e| match foreign_owner(&run.prefix()) {
+                Some(uid) => TransportError::OtherUser {
+                    run: run.to_string(),
+                    uid,
+                },
+                None => TransportError::failed("creating iceoryx2 node", e),
+            })?;
         restrict_shared_memory(&run.prefix());
         Ok(Self {
             node: Some(node),

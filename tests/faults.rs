@@ -352,3 +352,69 @@ fn a_clean_run_leaves_nothing_in_shared_memory() {
     assert!(wait_for(&mut slave, LIMIT).success());
     assert_eq!(shared_memory_of(&id), Vec::<String>::new());
 }
+
+#[test]
+fn a_diverging_gain_stops_the_slave_before_nan_is_sent() {
+    let dir = scratch("diverge");
+    let id = run_id("diverge");
+    // A finite, destabilizing gain: |v| overflows within seconds.
+    let gains = dir.join("unstable.toml");
+    let fingerprint = tandem::PlantParams::PAPER.fingerprint();
+    std::fs::write(
+        &gains,
+        format!("method = \"theorem\"\nK = [1e6, 1e6, 1e6, 1e6]\nplant_fingerprint = \"{fingerprint}\"\n"),
+    )
+    .unwrap();
+    let mut master = spawn(
+        "tandem-master",
+        &["--run-id", &id, "--duration", "20", "--lockstep"],
+    );
+    let out = Command::new(common::processes::binary("tandem-slave"))
+        .args(["--gains", gains.to_str().unwrap(), "--run-id", &id])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(
+        out.status.code(),
+        Some(1),
+        "a diverged loop is a runtime failure: {stderr}"
+    );
+    assert!(stderr.contains("diverged at tick"), "{stderr}");
+    let _ = wait_for(&mut master, LIMIT);
+}
+
+#[test]
+fn another_users_run_id_is_refused_naming_the_owner() {
+    // Needs a second user: root runs the test and starts the master as
+    // `nobody` with runuser (both on this VM and in CI).
+    // SAFETY: geteuid has no preconditions.
+    assert_eq!(
+        unsafe { libc::geteuid() },
+        0,
+        "this test runs as root (it switches user)"
+    );
+    let id = run_id("other-user");
+    let dir = scratch("other-user");
+    let mut slave = default_slave(&id, &dir.join("slave.json"));
+    std::thread::sleep(Duration::from_millis(500));
+    // A copy `nobody` can reach, wherever the checkout lives.
+    let shared = std::env::temp_dir().join(format!("tandem-master-{id}"));
+    std::fs::copy(common::processes::binary("tandem-master"), &shared).unwrap();
+    use std::os::unix::fs::PermissionsExt;
+    std::fs::set_permissions(&shared, std::fs::Permissions::from_mode(0o755)).unwrap();
+    let out = Command::new("runuser")
+        .args(["-u", "nobody", "--"])
+        .arg(&shared)
+        .args(["--run-id", &id, "--duration", "1"])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.contains("belongs to another user (uid 0)"),
+        "{stderr}"
+    );
+    let _ = std::fs::remove_file(&shared);
+    signal(&slave, libc::SIGTERM);
+    assert!(wait_for(&mut slave, LIMIT).success());
+}

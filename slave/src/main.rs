@@ -200,6 +200,7 @@ fn run(args: Args) -> Result<(), Failure> {
     let mut crossed = false;
     let mut stale = 0u64;
     let mut peer_lost = false;
+    let mut diverged_at: Option<u64> = None;
     let mut safe: Option<SafeMode> = None;
     let mut safe_ticks_total = 0u64;
     // Sequence of our own samples: answers and safe ticks alike, never reset.
@@ -316,6 +317,11 @@ fn run(args: Args) -> Result<(), Failure> {
         let x = State::from(master.state);
         let v = slave.control(&x, master.input);
         let e = slave.error(&x);
+        if !(v.is_finite() && e.norm().is_finite()) {
+            // An unstable gain overflowed: stop before NaN reaches a sample.
+            diverged_at = Some(master.seq);
+            break;
+        }
         if crossed {
             flags |= FLAG_CROSSED;
         }
@@ -419,6 +425,12 @@ fn run(args: Args) -> Result<(), Failure> {
         &slave,
         &misses,
     )?;
+    if let Some(tick) = diverged_at {
+        return Err(Failure::runtime(format!(
+            "the loop diverged at tick {tick}: v or the error is no longer finite \
+             (the gain does not stabilize this plant); stopped before sending it"
+        )));
+    }
     if peer_lost {
         return Err(Failure::new(
             Exit::PeerLost,
