@@ -71,10 +71,17 @@ pub fn page_faults() -> u64 {
 
 /// Allocations and page faults across a stretch of the loop: marked once the
 /// loop is warm, read at its end.
-#[derive(Debug, Clone, Copy, Default)]
+#[derive(Debug, Clone, Default)]
 pub struct LoopResources {
     warm: Option<Marks>,
+    faults_seen: u64,
+    /// CLOCK_MONOTONIC times at which a cycle saw new page faults, so the
+    /// soak can lay them beside the probe's stalls (preallocated).
+    fault_times_ns: Vec<u64>,
 }
+
+/// Page-fault times kept per run; later ones are only counted.
+const MAX_FAULT_TIMES: usize = 256;
 
 #[derive(Debug, Clone, Copy)]
 struct Marks {
@@ -94,21 +101,46 @@ impl Marks {
 }
 
 /// What the loop used after warm-up.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct LoopUsage {
     /// Our own code's allocations (the transport's excluded).
     pub allocations: u64,
     /// Allocations inside iceoryx2's publish path.
     pub transport_allocations: u64,
     pub page_faults: u64,
+    /// When cycles saw new page faults (CLOCK_MONOTONIC ns).
+    pub page_fault_times_ns: Vec<u64>,
 }
 
 impl LoopResources {
     /// Marks the start of the measured stretch (once; later calls are no-ops).
     pub fn mark_warm(&mut self) {
         if self.warm.is_none() {
-            self.warm = Some(Marks::now());
+            let marks = Marks::now();
+            self.faults_seen = marks.page_faults;
+            self.fault_times_ns = Vec::with_capacity(MAX_FAULT_TIMES);
+            self.warm = Some(marks);
         }
+    }
+
+    /// After each warm cycle: notes when new page faults appeared (one
+    /// getrusage call, no allocation).
+    pub fn check_faults(&mut self, now_ns: u64) {
+        if self.warm.is_none() {
+            return;
+        }
+        let faults = page_faults();
+        if faults > self.faults_seen {
+            self.faults_seen = faults;
+            if self.fault_times_ns.len() < self.fault_times_ns.capacity() {
+                self.fault_times_ns.push(now_ns);
+            }
+        }
+    }
+
+    /// When cycles saw new page faults (CLOCK_MONOTONIC ns).
+    pub fn fault_times_ns(&self) -> &[u64] {
+        &self.fault_times_ns
     }
 
     /// Usage since [`LoopResources::mark_warm`] (zero if never warm).
@@ -122,6 +154,7 @@ impl LoopResources {
             allocations: now.allocations - warm.allocations - transport,
             transport_allocations: transport,
             page_faults: now.page_faults - warm.page_faults,
+            page_fault_times_ns: self.fault_times_ns.clone(),
         }
     }
 }

@@ -18,6 +18,30 @@ pub struct RealtimeArgs {
     /// refuses, and the loop runs on with a warning.
     #[arg(long)]
     pub no_mlockall: bool,
+    /// Hold /dev/cpu_dma_latency at 0 for the process's life: idle CPUs stay
+    /// out of deep idle states (with the `haltpoll` driver, idle vCPUs keep
+    /// polling instead of exiting to the host). Needs root.
+    #[arg(long)]
+    pub hold_cpu_dma_latency: bool,
+}
+
+/// The open /dev/cpu_dma_latency: the request holds while it is open.
+static DMA_LATENCY: std::sync::OnceLock<std::fs::File> = std::sync::OnceLock::new();
+
+/// Asks the kernel for zero wake-up latency from idle (PM QoS) until exit.
+pub fn hold_cpu_dma_latency() -> Result<(), String> {
+    use std::io::Write;
+    if DMA_LATENCY.get().is_some() {
+        return Ok(());
+    }
+    let mut file = std::fs::OpenOptions::new()
+        .write(true)
+        .open("/dev/cpu_dma_latency")
+        .map_err(|e| format!("holding /dev/cpu_dma_latency at 0 refused ({e})"))?;
+    file.write_all(&0i32.to_ne_bytes())
+        .map_err(|e| format!("writing /dev/cpu_dma_latency failed ({e})"))?;
+    let _ = DMA_LATENCY.set(file);
+    Ok(())
 }
 
 /// Applies the requested knobs; returns one warning per knob that was refused.
@@ -61,6 +85,11 @@ pub fn apply(program: &str, args: &RealtimeArgs) -> Vec<String> {
                 std::io::Error::last_os_error()
             ));
         }
+    }
+    if args.hold_cpu_dma_latency
+        && let Err(warning) = hold_cpu_dma_latency()
+    {
+        warnings.push(warning);
     }
     for warning in &warnings {
         eprintln!("{program}: warning: {warning}");

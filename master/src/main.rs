@@ -133,6 +133,7 @@ fn run(args: Args) -> Result<(), Failure> {
         if stats.cycles == warm_ticks {
             resources.mark_warm();
         }
+        resources.check_faults(monotonic_ns());
         stats.last_t = sample.t;
         if args.lockstep {
             if !await_answer(&answers, &answer_events, k, args.peer_timeout_ms, &stop)? {
@@ -316,6 +317,7 @@ fn report(
                 "recorder_dropped": recorder_dropped,
                 "loop_allocations": usage.allocations, "loop_page_faults": usage.page_faults,
                 "loop_transport_allocations": usage.transport_allocations,
+                "loop_page_fault_times_ns": usage.page_fault_times_ns,
             }),
         )?;
     }

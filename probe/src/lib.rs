@@ -82,6 +82,9 @@ pub struct ProbeReport {
     pub phase: f64,
     pub stall_us: u64,
     pub mlocked: bool,
+    /// /dev/cpu_dma_latency was held at 0 while probing.
+    #[serde(default)]
+    pub cpu_dma_latency_held: bool,
     pub platform: platform::Platform,
     /// CPU the host took from the VM during the probe (ms), where reported.
     pub steal_ms: Option<u64>,
@@ -296,6 +299,7 @@ pub fn run(options: &ProbeOptions, mlocked: bool, stop: &StopFlag) -> ProbeRepor
         phase: options.phase,
         stall_us: options.stall_us,
         mlocked,
+        cpu_dma_latency_held: false,
         platform: platform::Platform::read(),
         steal_ms,
         cpus,
@@ -403,6 +407,7 @@ mod tests {
             phase: 0.5,
             stall_us: 100,
             mlocked: false,
+            cpu_dma_latency_held: false,
             platform: platform::Platform::read(),
             steal_ms: None,
             cpus: vec![figures(0, 0), figures(1, 30)],

@@ -35,6 +35,9 @@ struct Args {
     /// Do not lock memory (by default mlockall, with a warning if refused).
     #[arg(long)]
     no_mlock: bool,
+    /// Hold /dev/cpu_dma_latency at 0 while probing (as the loops' flag of that name).
+    #[arg(long)]
+    hold_cpu_dma_latency: bool,
     /// Write the full report, every stall included, as JSON.
     #[arg(long)]
     json: Option<PathBuf>,
@@ -85,6 +88,10 @@ fn probe(args: Args) -> Result<(), Failure> {
         args.cpus.clone()
     };
     let mlocked = !args.no_mlock && lock_memory();
+    let dma_held = args.hold_cpu_dma_latency
+        && tandem::realtime::hold_cpu_dma_latency()
+            .map_err(|warning| eprintln!("tandem-probe: warning: {warning}"))
+            .is_ok();
     // SIGINT/SIGTERM end the probe early, with its figures so far.
     let stop = tandem::shutdown::StopFlag::install()
         .map_err(|e| Failure::runtime(format!("signal handlers: {e}")))?;
@@ -96,7 +103,8 @@ fn probe(args: Args) -> Result<(), Failure> {
         stall_us: args.stall_us,
         cpus,
     };
-    let report = tandem_probe::run(&options, mlocked, &stop);
+    let mut report = tandem_probe::run(&options, mlocked, &stop);
+    report.cpu_dma_latency_held = dma_held;
     print(&report);
     if let Some(path) = &args.json {
         let value = serde_json::to_value(&report).expect("the report serializes");

@@ -365,6 +365,7 @@ fn run(args: Args) -> Result<(), Failure> {
         if stats.cycles == warm_cycles {
             resources.mark_warm();
         }
+        resources.check_faults(monotonic_ns());
         stats.last_t = master.t;
         if args.trace.is_some() {
             if trace.len() < trace.capacity() {
@@ -478,7 +479,7 @@ fn write_trace(path: &std::path::Path, trace: &[Tick]) -> Result<(), Failure> {
 }
 
 /// What the watchdog and stream tracking saw.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 struct Faults {
     stale: u64,
     safe_ticks: u64,
@@ -543,6 +544,7 @@ fn report(
                 "loop_allocations": faults.usage.allocations,
                 "loop_page_faults": faults.usage.page_faults,
                 "loop_transport_allocations": faults.usage.transport_allocations,
+                "loop_page_fault_times_ns": faults.usage.page_fault_times_ns,
                 "misses": misses.entries(), "misses_not_listed": misses.dropped,
             }),
         )?;

@@ -79,6 +79,7 @@ mod tests {
             phase: 0.5,
             stall_us: 100,
             mlocked: false,
+            cpu_dma_latency_held: false,
             platform: Platform::read(),
             steal_ms: None,
             cpus: Vec::new(),
