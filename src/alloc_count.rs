@@ -116,9 +116,10 @@ impl LoopResources {
     /// Marks the start of the measured stretch (once; later calls are no-ops).
     pub fn mark_warm(&mut self) {
         if self.warm.is_none() {
+            // Allocated before the marks, so it is not counted as the loop's.
+            self.fault_times_ns = Vec::with_capacity(MAX_FAULT_TIMES);
             let marks = Marks::now();
             self.faults_seen = marks.page_faults;
-            self.fault_times_ns = Vec::with_capacity(MAX_FAULT_TIMES);
             self.warm = Some(marks);
         }
     }

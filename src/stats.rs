@@ -123,6 +123,13 @@ pub struct LoopStats {
     pub deadline_misses: u64,
     pub overruns: u64,
     pub crossings: u64,
+    /// Slave: late samples of ticks already covered (by safe mode).
+    pub stale_samples: u64,
+    /// Slave: ticks sent in safe mode, and how often it was entered.
+    pub safe_ticks: u64,
+    pub watchdog_trips: u64,
+    /// Slave: new master streams followed after the first.
+    pub resyncs: u64,
     /// Master: tick jitter. Slave: master publish -> slave publish.
     pub latency: LatencyHistogram,
     /// Slave: master publish -> slave receive.
@@ -140,6 +147,10 @@ impl LoopStats {
             deadline_misses: 0,
             overruns: 0,
             crossings: 0,
+            stale_samples: 0,
+            safe_ticks: 0,
+            watchdog_trips: 0,
+            resyncs: 0,
             latency: LatencyHistogram::new(),
             receive: LatencyHistogram::new(),
             cpu: CpuMeter::start(),
@@ -162,6 +173,10 @@ impl LoopStats {
             cpu_ns,
             wall_ns,
             latency: self.latency.wire(),
+            stale_samples: self.stale_samples,
+            safe_ticks: self.safe_ticks,
+            watchdog_trips: self.watchdog_trips,
+            resyncs: self.resyncs,
         }
     }
 

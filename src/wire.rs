@@ -20,7 +20,7 @@ pub const FLAG_LOCKSTEP: u32 = 1 << 5;
 
 pub const MASTER_SAMPLE_TYPE: &str = "tandem.MasterSample.v3";
 pub const SLAVE_SAMPLE_TYPE: &str = "tandem.SlaveSample.v2";
-pub const STATS_SAMPLE_TYPE: &str = "tandem.StatsSample.v1";
+pub const STATS_SAMPLE_TYPE: &str = "tandem.StatsSample.v2";
 
 /// Which process a [`StatsSample`] is from.
 pub const ROLE_MASTER: u32 = 1;
@@ -91,7 +91,7 @@ pub struct WirePercentiles {
 /// Running statistics of one process, published once a second.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
 #[repr(C)]
-#[type_name("tandem.StatsSample.v1")]
+#[type_name("tandem.StatsSample.v2")]
 pub struct StatsSample {
     /// [`ROLE_MASTER`] or [`ROLE_SLAVE`].
     pub role: u32,
@@ -108,6 +108,13 @@ pub struct StatsSample {
     pub wall_ns: u64,
     /// Master: tick jitter. Slave: master publish -> slave publish.
     pub latency: WirePercentiles,
+    /// Slave: late samples of ticks its safe mode had already covered.
+    pub stale_samples: u64,
+    /// Slave: ticks sent in safe mode, and how often it was entered.
+    pub safe_ticks: u64,
+    pub watchdog_trips: u64,
+    /// Slave: new master streams followed after the first.
+    pub resyncs: u64,
 }
 
 /// How far the recorder has written, so a lockstep master (and only a

@@ -33,6 +33,9 @@ pub struct Metrics {
     pub safe_ticks: u64,
     /// Master streams in the file (a restarted master adds one).
     pub streams: u64,
+    /// Late samples of ticks the slave's safe mode had covered, from its
+    /// last statistics in the file (never applied twice).
+    pub stale_samples: u64,
     pub deadline_misses: u64,
     pub latency_p50_us: Option<f64>,
     pub latency_p99_us: Option<f64>,
@@ -110,6 +113,13 @@ impl Metrics {
             slave_gaps: run.timing.iter().filter(|t| t.gap).count() as u64,
             unanswered_ticks: (run.master.len() as u64).saturating_sub(answers),
             safe_ticks,
+            stale_samples: run
+                .stats
+                .iter()
+                .filter(|s| s.role == "slave")
+                .map(|s| s.stale_samples)
+                .max()
+                .unwrap_or(0),
             streams: run
                 .master
                 .windows(2)
@@ -219,6 +229,10 @@ pub fn markdown(metrics: &[Metrics]) -> String {
             Box::new(|m| m.unanswered_ticks.to_string()),
         ),
         ("safe-mode ticks", Box::new(|m| m.safe_ticks.to_string())),
+        (
+            "stale samples (skipped)",
+            Box::new(|m| m.stale_samples.to_string()),
+        ),
         ("master streams", Box::new(|m| m.streams.to_string())),
         (
             "deadline misses",

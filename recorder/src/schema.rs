@@ -86,6 +86,15 @@ pub struct LoopStatsMessage {
     pub latency_p99_us: f64,
     pub latency_p999_us: f64,
     pub latency_max_us: f64,
+    /// Slave only (0 for the master).
+    #[serde(default)]
+    pub stale_samples: u64,
+    #[serde(default)]
+    pub safe_ticks: u64,
+    #[serde(default)]
+    pub watchdog_trips: u64,
+    #[serde(default)]
+    pub resyncs: u64,
     pub last: bool,
 }
 
@@ -244,6 +253,14 @@ pub fn channels() -> Vec<(&'static str, &'static str, Value)> {
                     ("latency_p99_us", "number", "p99"),
                     ("latency_p999_us", "number", "p99.9"),
                     ("latency_max_us", "number", "max"),
+                    (
+                        "stale_samples",
+                        "integer",
+                        "slave: late samples of ticks safe mode covered",
+                    ),
+                    ("safe_ticks", "integer", "slave: ticks sent in safe mode"),
+                    ("watchdog_trips", "integer", "slave: entries into safe mode"),
+                    ("resyncs", "integer", "slave: new master streams followed"),
                     ("last", "boolean", "final statistics of the process"),
                 ],
             ),

@@ -246,6 +246,10 @@ impl McapSink {
             latency_p99_us: us(s.latency.p99_ns),
             latency_p999_us: us(s.latency.p999_ns),
             latency_max_us: us(s.latency.max_ns),
+            stale_samples: s.stale_samples,
+            safe_ticks: s.safe_ticks,
+            watchdog_trips: s.watchdog_trips,
+            resyncs: s.resyncs,
             last: s.flags & FLAG_FINAL != 0,
         };
         let publish = self.epoch_of(s.publish_ns);

@@ -144,6 +144,20 @@ fn sigkill_master_means_safe_mode_then_restart_resynchronizes() {
     let stats = read_json(&slave_json);
     assert!(stats["watchdog_trips"].as_u64().unwrap() >= 1);
     assert_eq!(stats["resyncs"], 1);
+    // The report counts both streams and keeps safe ticks apart.
+    let metrics = tandem_recorder::report::Metrics::of(&recording);
+    assert_eq!(metrics.streams, 2);
+    assert!(metrics.safe_ticks >= 1);
+    assert!(
+        metrics.duration_s > 9.0,
+        "both streams' spans: {}",
+        metrics.duration_s
+    );
+    assert!(
+        metrics.latency_max_us.unwrap() < 400_000.0,
+        "the 500 ms without a master is not a latency: {:?}",
+        metrics.latency_max_us
+    );
     // Synchronization resumed and converges under the new master.
     let last_error = recording.error.last().unwrap().norm;
     let restart_error = recording
@@ -425,4 +439,50 @@ fn a_killed_slave_is_reported_as_unanswered_ticks_and_an_event() {
     );
     let table = tandem_recorder::report::markdown(&[metrics]);
     assert!(table.contains("unanswered master ticks"), "{table}");
+}
+
+#[test]
+fn a_full_disk_is_named_with_the_file() {
+    // A 128 KiB tmpfs stands in for a full disk (needs root, as in CI).
+    let _machine = exclusive();
+    let dir = scratch("fault-enospc").join("small");
+    std::fs::create_dir_all(&dir).unwrap();
+    let mounted = std::process::Command::new("mount")
+        .args(["-t", "tmpfs", "-o", "size=128k", "tmpfs"])
+        .arg(&dir)
+        .status()
+        .unwrap();
+    assert!(
+        mounted.success(),
+        "mounting a small tmpfs (this test runs as root)"
+    );
+    let id = run_id("fault-enospc");
+    let file = dir.join("run.mcap");
+    let recorder = std::process::Command::new(processes::binary("tandem-recorder"))
+        .args(["record", "-o", file.to_str().unwrap(), "--run-id", &id])
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut slave = spawn("tandem-slave", &["--preset", "paper", "--run-id", &id]);
+    let mut master = spawn(
+        "tandem-master",
+        &[
+            "--run-id",
+            &id,
+            "--duration",
+            "10",
+            "--wait-subscribers",
+            "2",
+        ],
+    );
+    let out = recorder.wait_with_output().unwrap();
+    let _ = wait_for(&mut master, LIMIT);
+    let _ = wait_for(&mut slave, LIMIT);
+    let _ = std::process::Command::new("umount").arg(&dir).status();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(
+        stderr.contains("ENOSPC") && stderr.contains("run.mcap"),
+        "{stderr}"
+    );
 }

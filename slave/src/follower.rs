@@ -1,0 +1,675 @@
+//! The slave's logic as a state machine: which master sample to answer and
+//! how, when the master counts as missing, safe mode on the slave's own
+//! clock, streams and resynchronization. Time comes in as arguments and
+//! nothing here does I/O, so a unit test drives it one cycle at a time;
+//! `main.rs` keeps the ports, the wait, publishing and the statistics
+//! service (ros2_control's `update` apart from its lifecycle).
+
+use tandem::model::Gain;
+use tandem::sim::SlaveSide;
+use tandem::stats::{LoopStats, Miss, MissLog};
+use tandem::wire::{
+    FLAG_CROSSED, FLAG_DEADLINE_MISS, FLAG_FINAL, FLAG_GAP, FLAG_LOCKSTEP, FLAG_SAFE_MODE,
+    MasterSample, ROLE_SLAVE, SlaveSample,
+};
+use tandem::{Config, State};
+
+/// The input held in safe mode: zero force, or the last v.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum SafeInput {
+    Zero,
+    Hold,
+}
+
+/// The slave's knobs, validated once, in nanoseconds.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Params {
+    pub period_ns: u64,
+    /// A later answer is a deadline miss.
+    pub deadline_ns: u64,
+    /// Real time: silence this long puts the slave in safe mode.
+    pub watchdog_ns: u64,
+    /// How long to wait for the first sample.
+    pub start_timeout_ns: u64,
+    /// Lockstep: silence this long is a lost master. Real time: leave safe
+    /// mode after this long (0 = stay until a master returns).
+    pub peer_timeout_ns: u64,
+    pub safe_input: SafeInput,
+}
+
+/// Safe mode: the master is missing; the slave keeps its own clock.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct SafeMode {
+    pub since_ns: u64,
+    pub next_tick_ns: u64,
+    /// Safe ticks so far: the plant is this far past the last answered tick.
+    pub ticks: u64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Phase {
+    AwaitingFirst,
+    /// Answering the master's samples as they come.
+    Following {
+        lockstep: bool,
+    },
+    Safe(SafeMode),
+}
+
+/// Why the loop ended.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum StopReason {
+    /// The master's final tick was answered (or arrived already covered).
+    Final,
+    /// No first sample, no lockstep sample, or safe mode past its timeout.
+    PeerLost,
+    /// v or e stopped being finite at this tick: nothing was sent for it.
+    Diverged { tick: u64 },
+    /// The master runs another scenario (its id).
+    ForeignScenario { theirs: u64 },
+}
+
+/// What to do after an event.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Action {
+    /// Stamp with [`Follower::stamp`], publish, then [`Follower::advance`].
+    Answer(SlaveSample),
+    /// Publish this safe-mode sample (the plant has already moved on).
+    SafeTick(SlaveSample),
+    /// A sample of a tick already covered: nothing to send.
+    Skip,
+    Stop(StopReason),
+}
+
+pub struct Follower {
+    params: Params,
+    rate_hz: f64,
+    scenario: u64,
+    slave: SlaveSide,
+    phase: Phase,
+    last: Option<MasterSample>,
+    stream: Option<u64>,
+    last_receive_ns: u64,
+    held_input: f64,
+    crossed: bool,
+    /// Our own sample sequence: answers and safe ticks, never reset.
+    published: u64,
+    pub stats: LoopStats,
+    pub misses: MissLog,
+}
+
+impl Follower {
+    pub fn new(params: Params, config: &Config, k: Gain, now_ns: u64) -> Self {
+        Self {
+            params,
+            rate_hz: config.timing.rate_hz,
+            scenario: config.scenario_id(),
+            slave: SlaveSide::new(config, k),
+            phase: Phase::AwaitingFirst,
+            last: None,
+            stream: None,
+            last_receive_ns: now_ns,
+            held_input: 0.0,
+            crossed: false,
+            published: 0,
+            stats: LoopStats::new(ROLE_SLAVE),
+            misses: MissLog::new(),
+        }
+    }
+
+    /// [`Config::scenario_id`] of our scenario.
+    pub fn scenario(&self) -> u64 {
+        self.scenario
+    }
+
+    /// For tests, which check the phase after each event.
+    #[cfg(test)]
+    pub fn phase(&self) -> Phase {
+        self.phase
+    }
+
+    /// The last master sample answered (or that ended the run).
+    pub fn last(&self) -> Option<&MasterSample> {
+        self.last.as_ref()
+    }
+
+    pub fn slave(&self) -> &SlaveSide {
+        &self.slave
+    }
+
+    /// When the wait for the next sample gives up: then call [`Follower::on_timeout`].
+    pub fn deadline(&self) -> u64 {
+        let p = &self.params;
+        match self.phase {
+            Phase::AwaitingFirst => self.last_receive_ns + p.start_timeout_ns,
+            Phase::Following { lockstep: true } => self.last_receive_ns + p.peer_timeout_ns,
+            Phase::Following { lockstep: false } => self.last_receive_ns + p.watchdog_ns,
+            Phase::Safe(mode) => mode.next_tick_ns,
+        }
+    }
+
+    /// When the next sample is due, if the master paces itself: the wait
+    /// sleeps until just before it and spins around it.
+    pub fn expected_ns(&self) -> Option<u64> {
+        match (self.phase, &self.last) {
+            (Phase::Following { lockstep: false }, Some(last)) => {
+                Some(last.publish_ns + self.params.period_ns)
+            }
+            _ => None,
+        }
+    }
+
+    /// No sample until [`Follower::deadline`].
+    pub fn on_timeout(&mut self, now_ns: u64) -> Action {
+        let previous = match (self.phase, self.last) {
+            (Phase::AwaitingFirst, _) | (Phase::Following { lockstep: true }, _) | (_, None) => {
+                return Action::Stop(StopReason::PeerLost);
+            }
+            (_, Some(previous)) => previous,
+        };
+        let mut mode = match self.phase {
+            Phase::Safe(mode) => mode,
+            _ => {
+                self.stats.watchdog_trips += 1;
+                SafeMode {
+                    since_ns: now_ns,
+                    next_tick_ns: now_ns,
+                    ticks: 0,
+                }
+            }
+        };
+        let timeout = self.params.peer_timeout_ns;
+        if timeout > 0 && now_ns > mode.since_ns + timeout {
+            return Action::Stop(StopReason::PeerLost);
+        }
+        let input = match self.params.safe_input {
+            SafeInput::Zero => 0.0,
+            SafeInput::Hold => self.held_input,
+        };
+        let x = State::from(previous.state);
+        let sample = SlaveSample {
+            seq: self.next_seq(),
+            master_seq: previous.seq,
+            t: previous.t + (mode.ticks + 1) as f64 / self.rate_hz,
+            master_publish_ns: previous.publish_ns,
+            receive_ns: now_ns,
+            publish_ns: now_ns,
+            state: (*self.slave.state()).into(),
+            input,
+            error: self.slave.error(&x).into(),
+            mode: self.slave.mode().number(),
+            flags: FLAG_SAFE_MODE,
+        };
+        self.slave.advance(input);
+        mode.ticks += 1;
+        mode.next_tick_ns += self.params.period_ns;
+        self.stats.safe_ticks += 1;
+        self.phase = Phase::Safe(mode);
+        Action::SafeTick(sample)
+    }
+
+    /// A master sample, taken at `receive_ns`.
+    pub fn on_sample(&mut self, master: &MasterSample, receive_ns: u64) -> Action {
+        self.last_receive_ns = receive_ns;
+        if master.scenario != self.scenario {
+            return Action::Stop(StopReason::ForeignScenario {
+                theirs: master.scenario,
+            });
+        }
+        let new_stream = self.stream != Some(master.stream);
+        if new_stream {
+            if self.stream.is_some() {
+                self.stats.resyncs += 1;
+            }
+            self.stream = Some(master.stream);
+        } else if master.seq < self.expected_seq(master) {
+            // Already covered: a late sample, or one safe mode ticked past.
+            self.stats.stale_samples += 1;
+            if master.flags & FLAG_FINAL != 0 {
+                // The master's last word still ends the run.
+                self.last = Some(*master);
+                return Action::Stop(StopReason::Final);
+            }
+            return Action::Skip;
+        }
+        let mut flags = self.catch_up(master, new_stream);
+        let x = State::from(master.state);
+        let v = self.slave.control(&x, master.input);
+        let e = self.slave.error(&x);
+        if !(v.is_finite() && e.norm().is_finite()) {
+            return Action::Stop(StopReason::Diverged { tick: master.seq });
+        }
+        if self.crossed {
+            flags |= FLAG_CROSSED;
+        }
+        self.phase = Phase::Following {
+            lockstep: master.flags & FLAG_LOCKSTEP != 0,
+        };
+        self.last = Some(*master);
+        Action::Answer(SlaveSample {
+            seq: self.next_seq(),
+            master_seq: master.seq,
+            t: master.t,
+            master_publish_ns: master.publish_ns,
+            receive_ns,
+            publish_ns: 0,
+            state: (*self.slave.state()).into(),
+            input: v,
+            error: e.into(),
+            mode: self.slave.mode().number(),
+            flags: flags | (master.flags & FLAG_FINAL),
+        })
+    }
+
+    /// The tick the next sample of the current stream should carry.
+    fn expected_seq(&self, master: &MasterSample) -> u64 {
+        match (self.last, self.phase) {
+            (None, _) => master.seq,
+            (Some(previous), Phase::Safe(mode)) => previous.seq + 1 + mode.ticks,
+            (Some(previous), _) => previous.seq + 1,
+        }
+    }
+
+    /// Lost samples: the plant follows the master's clock with the input
+    /// held over the missing ticks. Returns the flags for the answer.
+    fn catch_up(&mut self, master: &MasterSample, new_stream: bool) -> u32 {
+        let expected = if new_stream {
+            master.seq
+        } else {
+            self.expected_seq(master)
+        };
+        if master.seq <= expected {
+            return 0;
+        }
+        let gap = master.seq - expected;
+        self.stats.lost_samples += gap;
+        for _ in 0..gap {
+            self.slave.advance(self.held_input);
+        }
+        FLAG_GAP
+    }
+
+    fn next_seq(&mut self) -> u64 {
+        let seq = self.published;
+        self.published += 1;
+        seq
+    }
+
+    /// Sets the answer's publish time, flags and logs a deadline miss, and
+    /// counts the cycle; call just before publishing it.
+    pub fn stamp(&mut self, answer: &mut SlaveSample, publish_ns: u64) {
+        answer.publish_ns = publish_ns;
+        let latency = publish_ns.saturating_sub(answer.master_publish_ns);
+        if latency > self.params.deadline_ns {
+            answer.flags |= FLAG_DEADLINE_MISS;
+            self.stats.deadline_misses += 1;
+            self.misses.push(Miss {
+                master_seq: answer.master_seq,
+                master_publish_ns: answer.master_publish_ns,
+                publish_ns,
+            });
+        }
+        self.stats.latency.record(latency);
+        self.stats
+            .receive
+            .record(answer.receive_ns.saturating_sub(answer.master_publish_ns));
+        self.stats.cycles += 1;
+        self.stats.last_t = answer.t;
+    }
+
+    /// After an answer went out: the run ends on the final tick, otherwise
+    /// the plant moves to the next tick with v held.
+    pub fn advance(&mut self, answer: &SlaveSample) -> Option<StopReason> {
+        if answer.flags & FLAG_FINAL != 0 {
+            return Some(StopReason::Final);
+        }
+        let report = self.slave.advance(answer.input);
+        self.held_input = answer.input;
+        self.crossed = report.crossings > 0;
+        self.stats.crossings += u64::from(report.crossings);
+        None
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use tandem::sim::{MasterSide, Simulation};
+    use tandem::wire::FLAG_FINAL;
+
+    const PERIOD: u64 = 1_000_000;
+    /// CLOCK_MONOTONIC of tick 0 in these tests.
+    const T0: u64 = 5_000_000_000;
+
+    fn params() -> Params {
+        Params {
+            period_ns: PERIOD,
+            deadline_ns: PERIOD / 2,
+            watchdog_ns: 3 * PERIOD,
+            start_timeout_ns: 30_000_000_000,
+            peer_timeout_ns: 2_000_000_000,
+            safe_input: SafeInput::Zero,
+        }
+    }
+
+    fn gain() -> Gain {
+        Gain::from(tandem::gains::K_PAPER)
+    }
+
+    /// The master's real samples for ticks 0..n, published on time.
+    fn master_samples(config: &Config, n: u64, flags: u32) -> Vec<MasterSample> {
+        let mut master = MasterSide::new(config);
+        let last_tick = config.timing.last_tick();
+        (0..n)
+            .map(|k| {
+                let sample = MasterSample {
+                    seq: k,
+                    t: master.time(),
+                    publish_ns: T0 + k * PERIOD,
+                    scenario: config.scenario_id(),
+                    stream: 1,
+                    state: (*master.state()).into(),
+                    input: master.input(),
+                    mode: master.mode().number(),
+                    flags: flags | if k == last_tick { FLAG_FINAL } else { 0 },
+                };
+                master.advance();
+                sample
+            })
+            .collect()
+    }
+
+    /// Receives `sample` 2 µs after its publish, answers and advances.
+    fn answer(follower: &mut Follower, sample: &MasterSample) -> SlaveSample {
+        let now = sample.publish_ns + 2_000;
+        match follower.on_sample(sample, now) {
+            Action::Answer(mut answer) => {
+                follower.stamp(&mut answer, now + 1_000);
+                follower.advance(&answer);
+                answer
+            }
+            other => panic!("tick {}: expected an answer, got {other:?}", sample.seq),
+        }
+    }
+
+    fn follower(config: &Config) -> Follower {
+        Follower::new(params(), config, gain(), T0 - 1_000_000)
+    }
+
+    #[test]
+    fn answers_equal_the_reference_simulation_tick_for_tick() {
+        let mut config = Config::default();
+        config.timing.duration_s = 2.0;
+        let mut f = follower(&config);
+        let reference = Simulation::run(&config, gain());
+        for (sample, tick) in master_samples(&config, 2001, 0).iter().zip(&reference) {
+            let answer = answer(&mut f, sample);
+            assert_eq!(State::from(answer.state), tick.y, "tick {}", tick.k);
+            assert_eq!(answer.input, tick.v);
+        }
+        assert_eq!(f.stats.cycles, 2001);
+    }
+
+    #[test]
+    fn the_first_sample_is_awaited_until_the_start_timeout() {
+        let config = Config::default();
+        let mut f = follower(&config);
+        assert_eq!(f.phase(), Phase::AwaitingFirst);
+        assert_eq!(f.deadline(), T0 - 1_000_000 + 30_000_000_000);
+        assert_eq!(f.expected_ns(), None);
+        assert_eq!(
+            f.on_timeout(f.deadline()),
+            Action::Stop(StopReason::PeerLost)
+        );
+    }
+
+    #[test]
+    fn lost_samples_hold_the_input_and_flag_the_gap() {
+        let config = Config::default();
+        let samples = master_samples(&config, 10, 0);
+        let mut f = follower(&config);
+        let mut side = SlaveSide::new(&config, gain());
+        for s in &samples[..5] {
+            let a = answer(&mut f, s);
+            side.advance(a.input);
+        }
+        let held = f.held_input;
+        // Ticks 5 and 6 never arrive.
+        let a = answer(&mut f, &samples[7]);
+        side.advance(held);
+        side.advance(held);
+        assert_eq!(f.stats.lost_samples, 2);
+        assert_ne!(a.flags & FLAG_GAP, 0);
+        assert_eq!(
+            State::from(a.state),
+            *side.state(),
+            "the plant stayed on the master's clock"
+        );
+        assert_eq!(a.seq, 5, "our own sequence has no gap");
+    }
+
+    #[test]
+    fn a_repeated_sample_is_skipped_as_stale() {
+        let config = Config::default();
+        let samples = master_samples(&config, 3, 0);
+        let mut f = follower(&config);
+        answer(&mut f, &samples[0]);
+        answer(&mut f, &samples[1]);
+        assert_eq!(f.on_sample(&samples[1], T0 + 3 * PERIOD), Action::Skip);
+        assert_eq!(f.stats.stale_samples, 1);
+        assert_eq!(answer(&mut f, &samples[2]).seq, 2);
+    }
+
+    #[test]
+    fn silence_past_the_watchdog_starts_safe_mode_on_our_own_clock() {
+        let config = Config::default();
+        let samples = master_samples(&config, 5, 0);
+        let mut f = follower(&config);
+        for s in &samples {
+            answer(&mut f, s);
+        }
+        let last_receive = samples[4].publish_ns + 2_000;
+        assert_eq!(f.expected_ns(), Some(samples[4].publish_ns + PERIOD));
+        assert_eq!(f.deadline(), last_receive + 3 * PERIOD);
+        let trip = f.deadline();
+        let Action::SafeTick(first) = f.on_timeout(trip) else {
+            panic!("safe mode expected");
+        };
+        assert_ne!(first.flags & FLAG_SAFE_MODE, 0);
+        assert_eq!((first.seq, first.master_seq), (5, 4));
+        assert_eq!(f.stats.watchdog_trips, 1);
+        // Then once a period, the sequence running on.
+        assert_eq!(f.deadline(), trip + PERIOD);
+        let Action::SafeTick(second) = f.on_timeout(trip + PERIOD) else {
+            panic!("a second safe tick");
+        };
+        assert_eq!(second.seq, 6);
+        assert!((second.t - first.t - 0.001).abs() < 1e-12);
+        assert_eq!(f.stats.watchdog_trips, 1, "one trip, two ticks");
+        assert_eq!(f.stats.safe_ticks, 2);
+    }
+
+    #[test]
+    fn a_late_sample_of_a_covered_tick_is_stale_and_the_next_one_is_answered() {
+        let config = Config::default();
+        let samples = master_samples(&config, 12, 0);
+        let mut f = follower(&config);
+        for s in &samples[..5] {
+            answer(&mut f, s);
+        }
+        // Three safe ticks cover master ticks 5, 6 and 7.
+        for _ in 0..3 {
+            let deadline = f.deadline();
+            assert!(matches!(f.on_timeout(deadline), Action::SafeTick(_)));
+        }
+        for late in &samples[5..8] {
+            assert_eq!(
+                f.on_sample(late, late.publish_ns + 9 * PERIOD),
+                Action::Skip
+            );
+        }
+        assert_eq!(f.stats.stale_samples, 3);
+        let a = answer(&mut f, &samples[8]);
+        assert_eq!(a.flags & (FLAG_GAP | FLAG_SAFE_MODE), 0);
+        assert_eq!(a.seq, 8, "answers and safe ticks share one sequence");
+        assert_eq!(f.phase(), Phase::Following { lockstep: false });
+        assert_eq!(f.stats.lost_samples, 0);
+    }
+
+    #[test]
+    fn safe_mode_ends_with_a_lost_master_after_the_peer_timeout() {
+        let config = Config::default();
+        let mut f = follower(&config);
+        answer(&mut f, &master_samples(&config, 1, 0)[0]);
+        let since = f.deadline();
+        assert!(matches!(f.on_timeout(since), Action::SafeTick(_)));
+        let mut ticks = 1;
+        loop {
+            let now = f.deadline();
+            match f.on_timeout(now) {
+                Action::SafeTick(_) => ticks += 1,
+                Action::Stop(StopReason::PeerLost) => break,
+                other => panic!("{other:?}"),
+            }
+        }
+        assert_eq!(
+            ticks, 2001,
+            "2 s of safe ticks at 1 kHz, and the one at the start"
+        );
+    }
+
+    #[test]
+    fn a_zero_peer_timeout_keeps_safe_mode_until_a_master_returns() {
+        let config = Config::default();
+        let mut f = Follower::new(
+            Params {
+                peer_timeout_ns: 0,
+                ..params()
+            },
+            &config,
+            gain(),
+            T0,
+        );
+        answer(&mut f, &master_samples(&config, 1, 0)[0]);
+        for _ in 0..10_000 {
+            let now = f.deadline();
+            assert!(matches!(f.on_timeout(now), Action::SafeTick(_)));
+        }
+    }
+
+    #[test]
+    fn a_new_stream_is_followed_from_its_own_first_tick() {
+        let config = Config::default();
+        let samples = master_samples(&config, 20, 0);
+        let mut f = follower(&config);
+        for s in &samples[..10] {
+            answer(&mut f, s);
+        }
+        let mut restarted = samples[0];
+        restarted.stream = 2;
+        let a = answer(&mut f, &restarted);
+        assert_eq!(f.stats.resyncs, 1);
+        assert_eq!((a.seq, a.master_seq), (10, 0));
+        assert_eq!(f.stats.lost_samples + f.stats.stale_samples, 0);
+    }
+
+    #[test]
+    fn lockstep_silence_is_a_lost_master_without_safe_mode() {
+        let config = Config::default();
+        let mut f = follower(&config);
+        let s = master_samples(&config, 1, FLAG_LOCKSTEP)[0];
+        answer(&mut f, &s);
+        assert_eq!(f.phase(), Phase::Following { lockstep: true });
+        assert_eq!(f.expected_ns(), None, "lockstep is not paced");
+        assert_eq!(f.deadline(), s.publish_ns + 2_000 + 2_000_000_000);
+        assert_eq!(
+            f.on_timeout(f.deadline()),
+            Action::Stop(StopReason::PeerLost)
+        );
+        assert_eq!(f.stats.safe_ticks, 0);
+    }
+
+    #[test]
+    fn the_final_tick_ends_the_run_even_when_it_arrives_covered() {
+        let mut config = Config::default();
+        config.timing.duration_s = 0.005;
+        let samples = master_samples(&config, 6, 0);
+        let mut f = follower(&config);
+        for s in &samples[..5] {
+            answer(&mut f, s);
+        }
+        let now = samples[5].publish_ns + 2_000;
+        let Action::Answer(mut last) = f.on_sample(&samples[5], now) else {
+            panic!("the final tick is answered");
+        };
+        f.stamp(&mut last, now);
+        assert_eq!(f.advance(&last), Some(StopReason::Final));
+
+        let mut g = follower(&config);
+        for s in &samples[..5] {
+            answer(&mut g, s);
+        }
+        let deadline = g.deadline();
+        assert!(matches!(g.on_timeout(deadline), Action::SafeTick(_)));
+        assert_eq!(
+            g.on_sample(&samples[5], deadline + 1),
+            Action::Stop(StopReason::Final)
+        );
+    }
+
+    #[test]
+    fn a_master_of_another_scenario_is_refused() {
+        let config = Config::default();
+        let mut f = follower(&config);
+        let mut s = master_samples(&config, 1, 0)[0];
+        s.scenario ^= 1;
+        assert_eq!(
+            f.on_sample(&s, T0),
+            Action::Stop(StopReason::ForeignScenario { theirs: s.scenario })
+        );
+    }
+
+    #[test]
+    fn a_diverging_gain_stops_before_a_non_finite_answer() {
+        let mut config = Config::default();
+        config.timing.duration_s = 20.0;
+        // Finite and destabilizing: |v| overflows within a few seconds.
+        let mut f = Follower::new(params(), &config, Gain::from([1e6; 4]), T0);
+        for sample in master_samples(&config, 20_001, 0) {
+            match f.on_sample(&sample, sample.publish_ns) {
+                Action::Answer(mut answer) => {
+                    assert!(answer.input.is_finite() && answer.error.iter().all(|e| e.is_finite()));
+                    f.stamp(&mut answer, sample.publish_ns);
+                    f.advance(&answer);
+                }
+                Action::Stop(StopReason::Diverged { tick }) => {
+                    assert_eq!(f.last().unwrap().seq, tick - 1, "the last answered tick");
+                    return;
+                }
+                other => panic!("{other:?}"),
+            }
+        }
+        panic!("K = 1e6 did not diverge in 20 s");
+    }
+
+    #[test]
+    fn a_late_answer_is_a_deadline_miss_with_its_times() {
+        let config = Config::default();
+        let mut f = follower(&config);
+        let s = master_samples(&config, 1, 0)[0];
+        let Action::Answer(mut a) = f.on_sample(&s, s.publish_ns + 10) else {
+            panic!();
+        };
+        f.stamp(&mut a, s.publish_ns + PERIOD / 2 + 1);
+        assert_ne!(a.flags & FLAG_DEADLINE_MISS, 0);
+        assert_eq!(f.stats.deadline_misses, 1);
+        assert_eq!(
+            f.misses.entries(),
+            &[Miss {
+                master_seq: 0,
+                master_publish_ns: s.publish_ns,
+                publish_ns: s.publish_ns + PERIOD / 2 + 1
+            }]
+        );
+    }
+}
