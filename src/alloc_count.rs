@@ -69,6 +69,14 @@ pub fn page_faults() -> u64 {
     (usage.ru_minflt + usage.ru_majflt) as u64
 }
 
+/// Cycles before the loop counts as warm: two seconds, so that the first
+/// once-a-second statistics sample (its first loan touched two fresh pages
+/// of the stats publisher at tick 1000 in a soak here) and a second of
+/// ordinary cycles are behind it.
+pub fn warm_cycles(rate_hz: f64) -> u64 {
+    (2.0 * rate_hz).ceil() as u64
+}
+
 /// Allocations and page faults across a stretch of the loop: marked once the
 /// loop is warm, read at its end.
 #[derive(Debug, Clone, Default)]

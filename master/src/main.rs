@@ -49,6 +49,163 @@ fn main() -> std::process::ExitCode {
     run_main("tandem-master", || run(Args::parse()))
 }
 
+/// The master's ports.
+struct Ports {
+    service: transport::MasterService,
+    samples: transport::MasterPublisher,
+    notifier: transport::EventNotifier,
+    stats: transport::StatsPublisher,
+    answers: transport::SlaveSubscriber,
+    answer_events: transport::EventListener,
+    recorder: RecorderGate,
+}
+
+impl Ports {
+    fn open(transport: &Transport) -> Result<Self, Failure> {
+        let service = transport.master_service()?;
+        let recorder_service = transport.recorder_progress()?;
+        Ok(Self {
+            samples: transport::publisher(&service)?,
+            service,
+            notifier: transport::notifier(&transport.master_event()?)?,
+            stats: transport::publisher(&transport.stats_service()?)?,
+            answers: transport::subscriber(&transport.slave_service()?, 64)?,
+            answer_events: transport::listener(&transport.slave_event()?)?,
+            recorder: RecorderGate {
+                progress: transport::subscriber(&recorder_service, 16)?,
+                service: recorder_service,
+                written: 0,
+                ignored: false,
+            },
+        })
+    }
+}
+
+/// The master's tick: pacing on the period grid, the sample, the plant.
+struct Ticker {
+    master: MasterSide,
+    stats: LoopStats,
+    resources: tandem::alloc_count::LoopResources,
+    period_ns: u64,
+    spin_ns: u64,
+    start_ns: u64,
+    last_tick: u64,
+    scenario: u64,
+    lockstep: bool,
+    crossed: bool,
+    warm_ticks: u64,
+    next_stats_ns: u64,
+}
+
+impl Ticker {
+    fn new(config: &tandem::Config, args: &Args) -> Self {
+        let period_ns = (1e9 / config.timing.rate_hz).round() as u64;
+        let start_ns =
+            tandem::clock::align_up(monotonic_ns() + 2 * period_ns.max(1_000_000), period_ns);
+        Self {
+            master: MasterSide::new(config),
+            stats: LoopStats::new(ROLE_MASTER),
+            resources: tandem::alloc_count::LoopResources::default(),
+            period_ns,
+            spin_ns: args.run.spin_us * 1000,
+            start_ns,
+            last_tick: config.timing.last_tick(),
+            scenario: config.scenario_id(),
+            lockstep: args.lockstep,
+            crossed: false,
+            warm_ticks: tandem::alloc_count::warm_cycles(config.timing.rate_hz),
+            next_stats_ns: start_ns + 1_000_000_000,
+        }
+    }
+
+    /// Waits for tick k's deadline (real time) and counts its lateness.
+    fn pace(&mut self, k: u64) -> u64 {
+        if self.lockstep {
+            return monotonic_ns();
+        }
+        let deadline = self.start_ns + k * self.period_ns;
+        let now = wait_until(deadline, self.spin_ns);
+        let late = now - deadline;
+        self.stats.latency.record(late);
+        if late > self.period_ns {
+            self.stats.overruns += 1;
+        }
+        now
+    }
+
+    fn sample(&self, k: u64, now: u64, last: bool) -> MasterSample {
+        let mut flags = if self.lockstep { FLAG_LOCKSTEP } else { 0 };
+        if last {
+            flags |= FLAG_FINAL;
+        }
+        if self.crossed {
+            flags |= FLAG_CROSSED;
+        }
+        MasterSample {
+            seq: k,
+            t: self.master.time(),
+            publish_ns: now,
+            scenario: self.scenario,
+            stream: self.start_ns,
+            state: (*self.master.state()).into(),
+            input: self.master.input(),
+            mode: self.master.mode().number(),
+            flags,
+        }
+    }
+
+    /// Counting after a publish, then the plant's step to the next tick.
+    fn after_publish(&mut self, t: f64) {
+        self.stats.cycles += 1;
+        if self.stats.cycles == self.warm_ticks {
+            self.resources.mark_warm();
+        }
+        self.resources.check_faults(monotonic_ns());
+        self.stats.last_t = t;
+    }
+
+    fn advance(&mut self) {
+        let report = self.master.advance();
+        self.crossed = report.crossings > 0;
+        self.stats.crossings += u64::from(report.crossings);
+    }
+}
+
+/// Every tick to the last (or a stop request); false if a lockstep slave
+/// was lost.
+fn tick_loop(
+    ticker: &mut Ticker,
+    ports: &mut Ports,
+    args: &Args,
+    stop: &StopFlag,
+) -> Result<bool, Failure> {
+    loop {
+        let k = ticker.master.tick();
+        let now = ticker.pace(k);
+        let last = k >= ticker.last_tick || stop.requested();
+        let sample = ticker.sample(k, now, last);
+        transport::publish(&ports.samples, sample)?;
+        // A failed wake-up only delays a listener; the sample itself is out.
+        let _ = ports.notifier.notify();
+        ticker.after_publish(sample.t);
+        if args.lockstep {
+            let timeout = args.peer_timeout_ms;
+            if !await_answer(&ports.answers, &ports.answer_events, k, timeout, stop)? {
+                return Ok(false);
+            }
+            ports.recorder.keep_in_step(k, timeout, stop)?;
+        }
+        if last {
+            return Ok(true);
+        }
+        ticker.advance();
+        if now >= ticker.next_stats_ns {
+            transport::publish(&ports.stats, ticker.stats.wire(0))?;
+            ticker.next_stats_ns += 1_000_000_000;
+        }
+    }
+}
+
 fn run(args: Args) -> Result<(), Failure> {
     let config = args.run.config(args.rate, args.duration)?;
     let run_id = args.run.run_id()?;
@@ -57,124 +214,40 @@ fn run(args: Args) -> Result<(), Failure> {
         StopFlag::install().map_err(|e| Failure::runtime(format!("signal handlers: {e}")))?;
     tighten_timer_slack();
     tandem::realtime::apply("tandem-master", &args.run.realtime);
-
     let transport = Transport::open(&run_id, "tandem-master")?;
-    let master_service = transport.master_service()?;
-    let publisher = transport::publisher(&master_service)?;
-    let notifier = transport::notifier(&transport.master_event()?)?;
-    let stats_publisher = transport::publisher(&transport.stats_service()?)?;
-    let slave_service = transport.slave_service()?;
-    let answers = transport::subscriber(&slave_service, 64)?;
-    let answer_events = transport::listener(&transport.slave_event()?)?;
-    let recorder_service = transport.recorder_progress()?;
-    let mut recorder = RecorderGate {
-        progress: transport::subscriber(&recorder_service, 16)?,
-        service: recorder_service,
-        written: 0,
-        ignored: false,
-    };
-
-    wait_for_subscribers(&master_service, &args, &stop)?;
-
-    let period_ns = (1e9 / config.timing.rate_hz).round() as u64;
-    let last_tick = config.timing.last_tick();
-    let spin_ns = args.run.spin_us * 1000;
-    let mut master = MasterSide::new(&config);
-    let mut stats = LoopStats::new(ROLE_MASTER);
-    let mut crossed = false;
-    let start_ns =
-        tandem::clock::align_up(monotonic_ns() + 2 * period_ns.max(1_000_000), period_ns);
-    let mut next_stats_ns = start_ns + 1_000_000_000;
-    let lockstep_flag = if args.lockstep { FLAG_LOCKSTEP } else { 0 };
-    let mut peer_lost = false;
-    let scenario = config.scenario_id();
-    let mut resources = tandem::alloc_count::LoopResources::default();
-    // After a second of ticks every page the loop uses has been touched.
-    let warm_ticks = config.timing.rate_hz.ceil() as u64;
+    let mut ports = Ports::open(&transport)?;
+    wait_for_subscribers(&ports.service, &args, &stop)?;
+    let mut ticker = Ticker::new(&config, &args);
     tandem::alloc_count::prefault_stack();
 
-    loop {
-        let k = master.tick();
-        let now = if args.lockstep {
-            monotonic_ns()
-        } else {
-            let deadline = start_ns + k * period_ns;
-            let now = wait_until(deadline, spin_ns);
-            let late = now - deadline;
-            stats.latency.record(late);
-            if late > period_ns {
-                stats.overruns += 1;
-            }
-            now
-        };
-        let last = k >= last_tick || stop.requested();
-        let mut flags = lockstep_flag;
-        if last {
-            flags |= FLAG_FINAL;
-        }
-        if crossed {
-            flags |= FLAG_CROSSED;
-        }
-        let sample = MasterSample {
-            seq: k,
-            t: master.time(),
-            publish_ns: now,
-            scenario,
-            stream: start_ns,
-            state: (*master.state()).into(),
-            input: master.input(),
-            mode: master.mode().number(),
-            flags,
-        };
-        transport::publish(&publisher, sample)?;
-        // A failed wake-up only delays a listener; the sample itself is out.
-        let _ = notifier.notify();
-        stats.cycles += 1;
-        if stats.cycles == warm_ticks {
-            resources.mark_warm();
-        }
-        resources.check_faults(monotonic_ns());
-        stats.last_t = sample.t;
-        if args.lockstep {
-            if !await_answer(&answers, &answer_events, k, args.peer_timeout_ms, &stop)? {
-                peer_lost = true;
-                break;
-            }
-            recorder.keep_in_step(k, args.peer_timeout_ms, &stop)?;
-        }
-        if last {
-            break;
-        }
-        let report = master.advance();
-        crossed = report.crossings > 0;
-        stats.crossings += u64::from(report.crossings);
-        if now >= next_stats_ns {
-            transport::publish(&stats_publisher, stats.wire(0))?;
-            next_stats_ns += 1_000_000_000;
-        }
-    }
-    let usage = resources.usage();
-    transport::publish(&stats_publisher, stats.wire(FLAG_FINAL))?;
+    let ended = tick_loop(&mut ticker, &mut ports, &args, &stop);
+    let usage = ticker.resources.usage();
+    let stats = &ticker.stats;
+    // Reported on every path, a failed one included: its figures explain it.
+    let final_stats = transport::publish(&ports.stats, stats.wire(FLAG_FINAL));
+    let peer_lost = matches!(ended, Ok(false));
+    let recorder_dropped = ports.recorder.ignored;
     report(
         &args,
         &config,
-        &stats,
+        stats,
         usage,
         stop.requested(),
         peer_lost,
-        recorder.ignored,
+        recorder_dropped,
     )?;
-    if peer_lost {
-        return Err(Failure::new(
-            Exit::PeerLost,
-            format!(
-                "the slave did not answer tick {} within {} ms",
-                master.tick(),
-                args.peer_timeout_ms
-            ),
-        ));
+    final_stats?;
+    if ended? {
+        return Ok(());
     }
-    Ok(())
+    Err(Failure::new(
+        Exit::PeerLost,
+        format!(
+            "the slave did not answer tick {} within {} ms",
+            ticker.master.tick(),
+            args.peer_timeout_ms
+        ),
+    ))
 }
 
 fn wait_for_subscribers(

@@ -160,10 +160,12 @@ struct Ports {
 }
 
 impl Ports {
-    fn open(transport: &Transport, args: &Args, config: &Config) -> Result<Self, Failure> {
-        // 100 ms of master samples: a VM stall of tens of ms at 10 kHz must
-        // delay answers, not lose them.
-        let buffer = ((config.timing.rate_hz * 0.1).ceil() as usize).max(64);
+    fn open(transport: &Transport, args: &Args) -> Result<Self, Failure> {
+        // The largest buffer the services allow (10 s at 1 kHz, 1 s at
+        // 10 kHz): this VM's host has stalled both vCPUs for 110 ms, and a
+        // stall must delay answers, not lose them. It costs queue entries
+        // only; the data segment is sized by the service's maximum anyway.
+        let buffer = transport::MAX_BUFFER;
         Ok(Self {
             inbox: MasterInbox {
                 samples: transport::subscriber(&transport.master_service()?, buffer)?,
@@ -196,8 +198,7 @@ impl Postprocess {
                 .map(|_| Vec::with_capacity(config.timing.last_tick() as usize + 1)),
             trace_overflow: 0,
             resources: LoopResources::default(),
-            // After a second of cycles every page the loop uses has been touched.
-            warm_cycles: config.timing.rate_hz.ceil() as u64,
+            warm_cycles: tandem::alloc_count::warm_cycles(config.timing.rate_hz),
             next_stats_ns: monotonic_ns() + 1_000_000_000,
         }
     }
@@ -305,7 +306,7 @@ fn run(args: Args) -> Result<(), Failure> {
     tighten_timer_slack();
     tandem::realtime::apply("tandem-slave", &args.run.realtime);
     let transport = Transport::open(&run_id, "tandem-slave")?;
-    let ports = Ports::open(&transport, &args, &config)?;
+    let ports = Ports::open(&transport, &args)?;
     let mut post = Postprocess::new(&args, &config);
     let mut follower = Follower::new(params, &config, gains.k, monotonic_ns());
     tandem::alloc_count::prefault_stack();

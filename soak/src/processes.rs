@@ -73,6 +73,49 @@ fn knobs(args: &Args, cpu: &str) -> Vec<String> {
     }
 }
 
+/// The soak's slave: the defaults but for the watchdog and the deadline.
+fn slave_args(args: &Args, run_id: &str, outputs: &Outputs) -> Vec<String> {
+    let (rate, seconds) = (args.rate.to_string(), args.seconds.to_string());
+    let period_us = (1e6 / args.rate).round() as u64;
+    let watchdog_periods = args.rate.ceil().to_string();
+    strings(&[
+        "--preset",
+        "paper",
+        "--run-id",
+        run_id,
+        "--rate",
+        &rate,
+        "--duration",
+        &seconds,
+        "--stats-json",
+        &outputs.slave_json.display().to_string(),
+        // A second of periods: a master missing that long is a fault of the
+        // code; the host's stalls (up to 110 ms seen here) are the tail
+        // gate's to judge, with the probe.
+        "--watchdog-periods",
+        &watchdog_periods,
+        // The digital loop's own deadline: v_k must be out before tick k+1.
+        "--deadline-us",
+        &period_us.to_string(),
+    ])
+}
+
+fn master_args(args: &Args, run_id: &str, outputs: &Outputs) -> Vec<String> {
+    let (rate, seconds) = (args.rate.to_string(), args.seconds.to_string());
+    strings(&[
+        "--run-id",
+        run_id,
+        "--rate",
+        &rate,
+        "--duration",
+        &seconds,
+        "--wait-subscribers",
+        "2",
+        "--stats-json",
+        &outputs.master_json.display().to_string(),
+    ])
+}
+
 pub fn run(args: &Args, run_id: &str) -> Result<Outputs, Failure> {
     let out = &args.out;
     let outputs = Outputs {
@@ -82,7 +125,6 @@ pub fn run(args: &Args, run_id: &str) -> Result<Outputs, Failure> {
         probe_json: out.join("probe.json"),
     };
     let (rate, seconds) = (args.rate.to_string(), args.seconds.to_string());
-    let period_us = (1e6 / args.rate).round() as u64;
     println!(
         "tandem-soak: {seconds} s at {rate} Hz, run id {run_id}, output {}",
         out.display()
@@ -114,39 +156,14 @@ pub fn run(args: &Args, run_id: &str) -> Result<Outputs, Failure> {
             &rate,
         ]),
     )?;
-    let slave_args = strings(&[
-        "--preset",
-        "paper",
-        "--run-id",
-        run_id,
-        "--rate",
-        &rate,
-        "--duration",
-        &seconds,
-        "--stats-json",
-        &outputs.slave_json.display().to_string(),
-        // 50 periods: a missing master is a fault of the code; the host's
-        // stalls of a few ms are the tail gate's to judge, with the probe.
-        "--watchdog-periods",
-        "50",
-        // The digital loop's own deadline: v_k must be out before tick k+1.
-        "--deadline-us",
-        &period_us.to_string(),
-    ]);
-    let mut slave = spawn("tandem-slave", &[slave_args, knobs(args, "1")].concat())?;
-    let master_args = strings(&[
-        "--run-id",
-        run_id,
-        "--rate",
-        &rate,
-        "--duration",
-        &seconds,
-        "--wait-subscribers",
-        "2",
-        "--stats-json",
-        &outputs.master_json.display().to_string(),
-    ]);
-    let mut master = spawn("tandem-master", &[master_args, knobs(args, "0")].concat())?;
+    let mut slave = spawn(
+        "tandem-slave",
+        &[slave_args(args, run_id, &outputs), knobs(args, "1")].concat(),
+    )?;
+    let mut master = spawn(
+        "tandem-master",
+        &[master_args(args, run_id, &outputs), knobs(args, "0")].concat(),
+    )?;
     let limit = Duration::from_secs_f64(args.seconds + 60.0);
     let mut failures: Vec<String> = [
         wait(&mut master, "tandem-master", limit),

@@ -156,7 +156,7 @@ fn deterministic_gates(f: &Figures, period_ns: u64) -> Vec<Gate> {
             s.lost_samples == 0,
         ),
         g(
-            "master never missing (50 periods)",
+            "master never missing (1 s)",
             "0 watchdog trips",
             s.watchdog_trips.to_string(),
             s.watchdog_trips == 0,
@@ -328,6 +328,27 @@ pub fn print(args: &Args, run_id: &str, f: &Figures, gates: &[Gate]) {
         );
     }
     println!("  {}", p.verdict);
+    print_loop(f);
+    println!("gates:");
+    for g in gates {
+        println!(
+            "  {:<12} {} {}: {} (threshold {})",
+            verdict_word(g.verdict),
+            g.id,
+            g.name,
+            g.observed,
+            g.threshold
+        );
+    }
+    print_worst(f);
+    let failed = gates.iter().any(|g| g.verdict == Verdict::Fail);
+    println!(
+        "tandem-soak: {}",
+        if failed { "FAILED (exit 4)" } else { "passed" }
+    );
+}
+
+fn print_loop(f: &Figures) {
     let (s, m) = (&f.slave, &f.master);
     println!("loop:");
     println!("  slave latency (µs)      {}", s.latency_us);
@@ -351,17 +372,9 @@ pub fn print(args: &Args, run_id: &str, f: &Figures, gates: &[Gate]) {
             String::new()
         }
     );
-    println!("gates:");
-    for g in gates {
-        println!(
-            "  {:<12} {} {}: {} (threshold {})",
-            verdict_word(g.verdict),
-            g.id,
-            g.name,
-            g.observed,
-            g.threshold
-        );
-    }
+}
+
+fn print_worst(f: &Figures) {
     let mut worst: Vec<&Episode> = f.episodes.iter().collect();
     worst.sort_by(|a, b| b.worst_latency_us.total_cmp(&a.worst_latency_us));
     if !worst.is_empty() {
@@ -379,11 +392,6 @@ pub fn print(args: &Args, run_id: &str, f: &Figures, gates: &[Gate]) {
             }
         );
     }
-    let failed = gates.iter().any(|g| g.verdict == Verdict::Fail);
-    println!(
-        "tandem-soak: {}",
-        if failed { "FAILED (exit 4)" } else { "passed" }
-    );
 }
 
 pub fn write_json(

@@ -95,15 +95,35 @@ fn a_slave_stalled_from_outside_fails_the_soak_with_unexplained_misses() {
     stalling.join().unwrap();
     let stdout = String::from_utf8_lossy(&output.stdout);
     assert_eq!(output.status.code(), Some(4), "{stdout}");
-    let g1 = stdout
+    // About 150 stops in 30 s, each a late episode the probe did not share.
+    let unexplained: u64 = stdout
         .lines()
-        .find(|l| l.contains("G1 unexplained miss episodes"))
-        .unwrap_or_else(|| panic!("no G1 line: {stdout}"));
-    assert!(g1.trim_start().starts_with("FAIL"), "{stdout}");
+        .find(|l| l.contains("explained by the probe"))
+        .and_then(|l| l.split(", ").last())
+        .and_then(|tail| tail.split_whitespace().next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("no attribution line: {stdout}"));
     assert!(
-        stdout.contains("(unexplained)"),
-        "the worst misses are named: {stdout}"
+        unexplained >= 50,
+        "{unexplained} unexplained episodes: {stdout}"
     );
+    let verdict_of = |gate: &str| {
+        stdout
+            .lines()
+            .find(|l| l.contains(gate))
+            .map(|l| l.split_whitespace().next().unwrap_or("").to_string())
+            .unwrap_or_else(|| panic!("no {gate} line: {stdout}"))
+    };
+    // G1 fails; only a host out of its envelope (G3) may make it
+    // inconclusive, and then the slave's latency against the probe fails.
+    match verdict_of("G1 unexplained").as_str() {
+        "FAIL" => {}
+        "INCONCLUSIVE" => {
+            assert_eq!(verdict_of("G3 platform"), "INCONCLUSIVE", "{stdout}");
+            assert_eq!(verdict_of("G2 slave latency"), "FAIL", "{stdout}");
+        }
+        other => panic!("G1 {other}: {stdout}"),
+    }
 }
 
 #[test]
