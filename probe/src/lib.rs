@@ -31,6 +31,8 @@ pub struct ProbeOptions {
     /// Wake-ups later than this are listed as stalls (µs).
     pub stall_us: u64,
     pub cpus: Vec<usize>,
+    /// Run each thread under SCHED_FIFO at this priority.
+    pub rt_priority: Option<u8>,
 }
 
 /// An interval in which a probe thread wanted its CPU and did not get it.
@@ -85,6 +87,9 @@ pub struct ProbeReport {
     /// /dev/cpu_dma_latency was held at 0 while probing.
     #[serde(default)]
     pub cpu_dma_latency_held: bool,
+    /// SCHED_FIFO priority of the probe threads, if asked for.
+    #[serde(default)]
+    pub rt_priority: Option<u8>,
     pub platform: platform::Platform,
     /// CPU the host took from the VM during the probe (ms), where reported.
     pub steal_ms: Option<u64>,
@@ -255,8 +260,12 @@ pub fn run(options: &ProbeOptions, mlocked: bool, stop: &StopFlag) -> ProbeRepor
         .iter()
         .map(|&cpu| {
             let stop = stop.clone();
+            let rt_priority = options.rt_priority;
             std::thread::spawn(move || {
                 let pinned = platform::pin_thread(cpu);
+                if let Some(priority) = rt_priority {
+                    platform::fifo_thread(priority);
+                }
                 tighten_timer_slack();
                 let mut lateness = Lateness::new();
                 for k in 0..cycles {
@@ -300,6 +309,7 @@ pub fn run(options: &ProbeOptions, mlocked: bool, stop: &StopFlag) -> ProbeRepor
         stall_us: options.stall_us,
         mlocked,
         cpu_dma_latency_held: false,
+        rt_priority: options.rt_priority,
         platform: platform::Platform::read(),
         steal_ms,
         cpus,
@@ -408,6 +418,7 @@ mod tests {
             stall_us: 100,
             mlocked: false,
             cpu_dma_latency_held: false,
+            rt_priority: None,
             platform: platform::Platform::read(),
             steal_ms: None,
             cpus: vec![figures(0, 0), figures(1, 30)],

@@ -35,6 +35,9 @@ struct Args {
     /// Do not lock memory (by default mlockall, with a warning if refused).
     #[arg(long)]
     no_mlock: bool,
+    /// Run each probe thread under SCHED_FIFO with this priority (1-99).
+    #[arg(long, value_parser = clap::value_parser!(u8).range(1..=99))]
+    rt_priority: Option<u8>,
     /// Hold /dev/cpu_dma_latency at 0 while probing (as the loops' flag of that name).
     #[arg(long)]
     hold_cpu_dma_latency: bool,
@@ -102,6 +105,7 @@ fn probe(args: Args) -> Result<(), Failure> {
         phase: args.phase,
         stall_us: args.stall_us,
         cpus,
+        rt_priority: args.rt_priority,
     };
     let mut report = tandem_probe::run(&options, mlocked, &stop);
     report.cpu_dma_latency_held = dma_held;

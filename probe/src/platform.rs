@@ -67,3 +67,19 @@ pub fn pin_thread(cpu: usize) -> bool {
         libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) == 0
     }
 }
+
+/// SCHED_FIFO for the calling thread; false (and a warning) if refused.
+pub fn fifo_thread(priority: u8) -> bool {
+    let param = libc::sched_param {
+        sched_priority: i32::from(priority),
+    };
+    // SAFETY: pid 0 is the calling thread; `param` is valid for the call.
+    let ok = unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) } == 0;
+    if !ok {
+        eprintln!(
+            "tandem-probe: warning: SCHED_FIFO {priority} refused ({})",
+            std::io::Error::last_os_error()
+        );
+    }
+    ok
+}

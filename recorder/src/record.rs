@@ -12,7 +12,9 @@ use tandem::clock::monotonic_ns;
 use tandem::exit::Failure;
 use tandem::shutdown::StopFlag;
 use tandem::transport::{self, Transport};
-use tandem::wire::{FLAG_DEADLINE_MISS, FLAG_FINAL, FLAG_GAP, FLAG_SAFE_MODE, RunId};
+use tandem::wire::{
+    FLAG_DEADLINE_MISS, FLAG_FINAL, FLAG_GAP, FLAG_SAFE_MODE, ROLE_MASTER, ROLE_SLAVE, RunId,
+};
 
 /// How often the subscribers are drained.
 pub const DRAIN_PERIOD: Duration = Duration::from_millis(10);
@@ -58,6 +60,9 @@ pub struct RecordCounts {
 /// rate a config accepts (100 kHz), since a lockstep run goes as fast as it
 /// can and a buffer costs only shared memory.
 pub const BUFFER: usize = transport::MAX_BUFFER;
+
+/// How long to wait for the final statistics after both final samples.
+const FINAL_STATS_WAIT_NS: u64 = 500_000_000;
 
 struct Pending {
     misses: u64,
@@ -133,6 +138,8 @@ pub fn record(
     let mut slave_final = false;
     let mut last_sample_ns: Option<u64> = None;
     let mut next_flush = monotonic_ns() + FLUSH_PERIOD_NS;
+    let mut final_stats = 0u32;
+    let mut finals_ns: Option<u64> = None;
     let mut answers = AnswerWatch::new((options.rate_hz / 10.0).ceil() as u64);
     let mut pending = Pending {
         misses: 0,
@@ -248,6 +255,9 @@ pub fn record(
         }
         while let Some(s) = transport::take(&stats)? {
             counts.stats_samples += 1;
+            if s.flags & FLAG_FINAL != 0 {
+                final_stats |= s.role;
+            }
             sink.stats(&s, log_time)?;
         }
         let now = monotonic_ns();
@@ -290,7 +300,13 @@ pub fn record(
             sink.event(LOG_INFO, "recorder stopped by signal".into(), unix_ns())?;
             break;
         }
-        if master_final && slave_final {
+        // Both final samples are in; their processes publish their final
+        // statistics just after, so wait for those too (briefly).
+        let finished = master_final && slave_final && {
+            let since = *finals_ns.get_or_insert(now);
+            final_stats == ROLE_MASTER | ROLE_SLAVE || now > since + FINAL_STATS_WAIT_NS
+        };
+        if finished {
             sink.event(
                 LOG_INFO,
                 "run complete: master and slave final samples recorded".into(),

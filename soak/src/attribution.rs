@@ -80,6 +80,7 @@ mod tests {
             stall_us: 100,
             mlocked: false,
             cpu_dma_latency_held: false,
+            rt_priority: None,
             platform: Platform::read(),
             steal_ms: None,
             cpus: Vec::new(),

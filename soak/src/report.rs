@@ -107,16 +107,15 @@ impl Figures {
         self.probe.cpus.iter().map(pick).fold(0.0, f64::max)
     }
 
-    /// Cycles that saw page faults with no probe stall in the two periods
-    /// before: the host did not remap anything then, so the loop touched
-    /// new memory.
-    fn unexplained_faults(&self, times: &[u64], period_ns: u64) -> usize {
+    /// Cycles that saw page faults while a probe thread was stalled too
+    /// (in the two periods before the cycle noticed).
+    fn faults_in_stalls(&self, times: &[u64], period_ns: u64) -> usize {
         times
             .iter()
             .filter(|&&t| {
                 self.probe
                     .stall_overlapping(t.saturating_sub(2 * period_ns), t)
-                    .is_none()
+                    .is_some()
             })
             .count()
     }
@@ -199,26 +198,26 @@ fn deterministic_gates(f: &Figures, period_ns: u64) -> Vec<Gate> {
     ]
 }
 
-/// Page faults after warm-up: none of them may fall outside a host stall.
-/// Master and slave lock their memory, so a fault the probe does not
-/// explain means the loop touched new memory; in the longest host stalls
-/// (60 ms and more) the kernel has refaulted a locked page now and then.
+/// Page faults after warm-up: none. Master and slave lock their memory
+/// and warm up past their first statistics loan, so a fault means the loop
+/// touched new memory. How many fell in a host stall is shown, to tell a
+/// kernel-side cause apart when one appears.
 fn fault_gate(f: &Figures, period_ns: u64) -> Gate {
     let (m, s) = (&f.master, &f.slave);
-    let unexplained = f.unexplained_faults(&m.loop_page_fault_times_ns, period_ns)
-        + f.unexplained_faults(&s.loop_page_fault_times_ns, period_ns);
+    let in_stalls = f.faults_in_stalls(&m.loop_page_fault_times_ns, period_ns)
+        + f.faults_in_stalls(&s.loop_page_fault_times_ns, period_ns);
     Gate::check(
         "G0",
-        "page faults in the loops after warm-up, not during a host stall",
-        "0".into(),
+        "page faults in the loops after warm-up",
+        "0 + 0".into(),
         format!(
-            "{unexplained} (all faults: master {} in {} cycles, slave {} in {} cycles)",
+            "master {} + slave {} (cycles with faults: {} + {}, {in_stalls} during a host stall)",
             m.loop_page_faults,
-            m.loop_page_fault_times_ns.len(),
             s.loop_page_faults,
+            m.loop_page_fault_times_ns.len(),
             s.loop_page_fault_times_ns.len()
         ),
-        unexplained == 0,
+        m.loop_page_faults + s.loop_page_faults == 0,
     )
 }
 
