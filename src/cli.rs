@@ -158,3 +158,16 @@ pub fn check_output(flag: &str, path: &Path) -> Result<(), Failure> {
     }
     Ok(())
 }
+
+/// A loop rate flag (Hz), within the rates a config accepts.
+pub fn rate_hz(text: &str) -> Result<f64, String> {
+    let value: f64 = text
+        .parse()
+        .map_err(|_| format!("{text:?} is not a rate"))?;
+    let (min, max) = (crate::config::MIN_RATE_HZ, crate::config::MAX_RATE_HZ);
+    if (min..=max).contains(&value) {
+        Ok(value)
+    } else {
+        Err(format!("must be within {min}..{max} Hz, got {text}"))
+    }
+}

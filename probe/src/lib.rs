@@ -108,8 +108,15 @@ impl ProbeReport {
             .fold(0.0, f64::max)
     }
 
+    /// The longest stall: a merged interval of back-to-back late
+    /// deadlines can outlast the latest single wake-up.
     pub fn max_stall_us(&self) -> f64 {
-        self.cpus.iter().map(|c| c.max_us).fold(0.0, f64::max)
+        let listed = self.stalls.iter().map(Stall::lateness_us);
+        self.cpus
+            .iter()
+            .map(|c| c.max_us)
+            .chain(listed)
+            .fold(0.0, f64::max)
     }
 
     /// The longest stall overlapping [from_ns, to_ns], if any.

@@ -14,7 +14,7 @@ use tandem_probe::{ProbeOptions, ProbeReport, platform};
 )]
 struct Args {
     /// Rate of the deadlines (Hz): the loop's rate.
-    #[arg(long, default_value_t = 1000.0, value_parser = rate)]
+    #[arg(long, default_value_t = 1000.0, value_parser = tandem::cli::rate_hz)]
     rate: f64,
     /// How long to probe (s).
     #[arg(long, default_value_t = 30.0, value_parser = tandem::cli::timeout_seconds)]
@@ -44,18 +44,6 @@ struct Args {
     /// Write the full report, every stall included, as JSON.
     #[arg(long)]
     json: Option<PathBuf>,
-}
-
-fn rate(text: &str) -> Result<f64, String> {
-    let value: f64 = text
-        .parse()
-        .map_err(|_| format!("{text:?} is not a rate"))?;
-    let (min, max) = (tandem::config::MIN_RATE_HZ, tandem::config::MAX_RATE_HZ);
-    if (min..=max).contains(&value) {
-        Ok(value)
-    } else {
-        Err(format!("must be within {min}..{max} Hz, got {text}"))
-    }
 }
 
 fn phase(text: &str) -> Result<f64, String> {

@@ -22,7 +22,7 @@ pub struct Args {
     #[arg(long, env = "SOAK_SECONDS", default_value_t = 120.0, value_parser = tandem::cli::timeout_seconds)]
     pub seconds: f64,
     /// Loop rate (Hz).
-    #[arg(long, env = "SOAK_RATE", default_value_t = 1000.0, value_parser = rate)]
+    #[arg(long, env = "SOAK_RATE", default_value_t = 1000.0, value_parser = tandem::cli::rate_hz)]
     pub rate: f64,
     /// Directory for the recording, the processes' stats and the probe's report.
     #[arg(long, env = "SOAK_OUT", default_value = "target/soak")]
@@ -56,18 +56,6 @@ pub struct Args {
     /// The real-time knobs for master and slave (SCHED_FIFO 50, one CPU each).
     #[arg(long, env = "SOAK_RT", value_parser = clap::builder::BoolishValueParser::new(), default_value_t = false)]
     pub rt: bool,
-}
-
-fn rate(text: &str) -> Result<f64, String> {
-    let value: f64 = text
-        .parse()
-        .map_err(|_| format!("{text:?} is not a rate"))?;
-    let (min, max) = (tandem::config::MIN_RATE_HZ, tandem::config::MAX_RATE_HZ);
-    if (min..=max).contains(&value) {
-        Ok(value)
-    } else {
-        Err(format!("must be within {min}..{max} Hz, got {text}"))
-    }
 }
 
 fn share(text: &str) -> Result<f64, String> {

@@ -21,26 +21,26 @@ fn sibling(name: &str) -> PathBuf {
 }
 
 fn spawn(name: &str, args: &[String]) -> Result<Child, Failure> {
-    Command::new(sibling(name)).args(args).spawn().map_err(|e| {
+    start(Command::new(sibling(name)).args(args), name)
+}
+
+/// A child whose stdout is dropped: the soak prints its figures itself.
+fn spawn_quiet(name: &str, args: &[String]) -> Result<Child, Failure> {
+    start(
+        Command::new(sibling(name))
+            .args(args)
+            .stdout(std::process::Stdio::null()),
+        name,
+    )
+}
+
+fn start(command: &mut Command, name: &str) -> Result<Child, Failure> {
+    command.spawn().map_err(|e| {
         Failure::runtime(format!(
             "cannot start {name} ({}): {e}",
             sibling(name).display()
         ))
     })
-}
-
-/// A child whose stdout is dropped: the soak prints its figures itself.
-fn spawn_quiet(name: &str, args: &[String]) -> Result<Child, Failure> {
-    Command::new(sibling(name))
-        .args(args)
-        .stdout(std::process::Stdio::null())
-        .spawn()
-        .map_err(|e| {
-            Failure::runtime(format!(
-                "cannot start {name} ({}): {e}",
-                sibling(name).display()
-            ))
-        })
 }
 
 fn wait(child: &mut Child, name: &str, limit: Duration) -> Result<(), String> {
@@ -75,18 +75,11 @@ fn knobs(args: &Args, cpu: &str) -> Vec<String> {
 
 /// The soak's slave: the defaults but for the watchdog and the deadline.
 fn slave_args(args: &Args, run_id: &str, outputs: &Outputs) -> Vec<String> {
-    let (rate, seconds) = (args.rate.to_string(), args.seconds.to_string());
     let period_us = (1e6 / args.rate).round() as u64;
     let watchdog_periods = args.rate.ceil().to_string();
-    strings(&[
+    let own = strings(&[
         "--preset",
         "paper",
-        "--run-id",
-        run_id,
-        "--rate",
-        &rate,
-        "--duration",
-        &seconds,
         "--stats-json",
         &outputs.slave_json.display().to_string(),
         // A second of periods: a master missing that long is a fault of the
@@ -97,23 +90,24 @@ fn slave_args(args: &Args, run_id: &str, outputs: &Outputs) -> Vec<String> {
         // The digital loop's own deadline: v_k must be out before tick k+1.
         "--deadline-us",
         &period_us.to_string(),
-    ])
+    ]);
+    [loop_args(args, run_id), own].concat()
+}
+
+/// What master and slave of a soak share: run id, rate, duration.
+fn loop_args(args: &Args, run_id: &str) -> Vec<String> {
+    let (rate, seconds) = (args.rate.to_string(), args.seconds.to_string());
+    strings(&["--run-id", run_id, "--rate", &rate, "--duration", &seconds])
 }
 
 fn master_args(args: &Args, run_id: &str, outputs: &Outputs) -> Vec<String> {
-    let (rate, seconds) = (args.rate.to_string(), args.seconds.to_string());
-    strings(&[
-        "--run-id",
-        run_id,
-        "--rate",
-        &rate,
-        "--duration",
-        &seconds,
+    let own = strings(&[
         "--wait-subscribers",
         "2",
         "--stats-json",
         &outputs.master_json.display().to_string(),
-    ])
+    ]);
+    [loop_args(args, run_id), own].concat()
 }
 
 pub fn run(args: &Args, run_id: &str) -> Result<Outputs, Failure> {
