@@ -12,9 +12,9 @@ use std::net::{TcpListener, TcpStream};
 use std::os::unix::net::{UnixListener, UnixStream};
 use std::process::{Child, Command};
 use std::time::Duration;
-use tandem::clock::monotonic_ns;
-use tandem::transport::{self, Transport};
-use tandem::wire::{MasterSample, RunId};
+use tandem_runtime::clock::monotonic_ns;
+use tandem_runtime::transport::{self, Transport};
+use tandem_runtime::wire::{MasterSample, RunId};
 
 const ROLE: &str = "TANDEM_LATENCY_ECHO";
 const WARMUP: u64 = 1000;
@@ -78,7 +78,7 @@ fn echo(kind: &str, target: &str) {
             let ping_events = transport::listener(&t.master_event().unwrap()).unwrap();
             let pong_events = transport::notifier(&t.slave_event().unwrap()).unwrap();
             let pong_service = t.slave_service().unwrap();
-            let mut sample = tandem::wire::SlaveSample::default();
+            let mut sample = tandem_runtime::wire::SlaveSample::default();
             let _ = &pong_service;
             loop {
                 let ping = loop {

@@ -3,8 +3,8 @@
 //! Target: ≥ 200k samples/s.
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
-use tandem::wire::{MasterSample, SlaveSample};
 use tandem_recorder::sink::McapSink;
+use tandem_runtime::wire::{MasterSample, SlaveSample};
 
 const SAMPLES: u64 = 20_000;
 

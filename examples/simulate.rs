@@ -6,9 +6,9 @@ use clap::Parser;
 use std::io::Write;
 use std::path::PathBuf;
 use tandem::Config;
-use tandem::cli::GainArgs;
 use tandem::exit::{Failure, run_main};
 use tandem::sim::{Simulation, Tick};
+use tandem_runtime::cli::GainArgs;
 
 #[derive(Parser)]
 #[command(about = "Print the reference simulation of the digital loop as CSV")]

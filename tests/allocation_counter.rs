@@ -2,7 +2,7 @@
 //! where nothing allocates: the loop's zero is a measurement. One test in
 //! this binary, so no other test's thread allocates meanwhile.
 
-use tandem::alloc_count::{CountingAllocator, LoopResources, allocations};
+use tandem_runtime::alloc_count::{CountingAllocator, LoopResources, allocations};
 
 #[global_allocator]
 static ALLOCATOR: CountingAllocator = CountingAllocator;
@@ -17,7 +17,7 @@ fn the_counter_sees_a_deliberate_allocation_and_none_from_the_hot_path() {
     drop(boxed);
     assert_eq!(resources.usage().allocations, 1);
 
-    let mut histogram = tandem::stats::LatencyHistogram::new();
+    let mut histogram = tandem_runtime::stats::LatencyHistogram::new();
     let before = allocations();
     for ns in [1, 1_000, 1_000_000, 60_000_000_000, u64::MAX] {
         histogram.record(ns);

@@ -138,8 +138,8 @@ fn a_second_master_on_the_same_run_id_is_refused_naming_the_first() {
 
 /// Shared-memory files of a run id, to show a refused start left none.
 fn shared_memory_of(id: &str) -> Vec<String> {
-    let prefix = tandem::wire::RunId::new(id).unwrap().prefix();
-    std::fs::read_dir(tandem::transport::SHM_DIR)
+    let prefix = tandem_runtime::wire::RunId::new(id).unwrap().prefix();
+    std::fs::read_dir(tandem_runtime::transport::SHM_DIR)
         .unwrap()
         .flatten()
         .map(|e| e.file_name().to_string_lossy().into_owned())

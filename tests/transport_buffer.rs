@@ -1,8 +1,8 @@
 //! The slave's subscriber keeps what it was promised: a burst of master
 //! samples within its buffer arrives whole and in order.
 
-use tandem::transport::{self, Transport};
-use tandem::wire::{MasterSample, RunId};
+use tandem_runtime::transport::{self, Transport};
+use tandem_runtime::wire::{MasterSample, RunId};
 
 #[test]
 fn a_burst_within_the_subscriber_buffer_arrives_whole() {

@@ -3,14 +3,14 @@
 
 use clap::Parser;
 use serde_json::json;
-use tandem::cli::{RunArgs, write_json};
-use tandem::clock::{monotonic_ns, tighten_timer_slack, wait_until};
 use tandem::exit::{Exit, Failure, run_main};
-use tandem::shutdown::StopFlag;
 use tandem::sim::MasterSide;
-use tandem::stats::LoopStats;
-use tandem::transport::{self, Transport};
-use tandem::wire::{FLAG_CROSSED, FLAG_FINAL, FLAG_LOCKSTEP, MasterSample, ROLE_MASTER};
+use tandem_runtime::cli::{RunArgs, write_json};
+use tandem_runtime::clock::{monotonic_ns, tighten_timer_slack, wait_until};
+use tandem_runtime::shutdown::StopFlag;
+use tandem_runtime::stats::LoopStats;
+use tandem_runtime::transport::{self, Transport};
+use tandem_runtime::wire::{FLAG_CROSSED, FLAG_FINAL, FLAG_LOCKSTEP, MasterSample, ROLE_MASTER};
 
 #[derive(Parser)]
 #[command(
@@ -34,7 +34,7 @@ struct Args {
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u64).range(0..=8))]
     wait_subscribers: u64,
     /// How long to wait for them (s); in real time the master then starts anyway.
-    #[arg(long, default_value_t = 10.0, value_parser = tandem::cli::timeout_seconds)]
+    #[arg(long, default_value_t = 10.0, value_parser = tandem_runtime::cli::timeout_seconds)]
     wait_timeout: f64,
     /// Lockstep: how long an answer may take before the slave counts as lost (ms).
     #[arg(long, default_value_t = 2000, value_parser = clap::value_parser!(u64).range(1..=86_400_000))]
@@ -43,7 +43,8 @@ struct Args {
 
 /// Counts allocations, so the stats can show the loop makes none.
 #[global_allocator]
-static ALLOCATOR: tandem::alloc_count::CountingAllocator = tandem::alloc_count::CountingAllocator;
+static ALLOCATOR: tandem_runtime::alloc_count::CountingAllocator =
+    tandem_runtime::alloc_count::CountingAllocator;
 
 fn main() -> std::process::ExitCode {
     run_main("tandem-master", || run(Args::parse()))
@@ -85,7 +86,7 @@ impl Ports {
 struct Ticker {
     master: MasterSide,
     stats: LoopStats,
-    resources: tandem::alloc_count::LoopResources,
+    resources: tandem_runtime::alloc_count::LoopResources,
     period_ns: u64,
     spin_ns: u64,
     start_ns: u64,
@@ -100,12 +101,14 @@ struct Ticker {
 impl Ticker {
     fn new(config: &tandem::Config, args: &Args) -> Self {
         let period_ns = (1e9 / config.timing.rate_hz).round() as u64;
-        let start_ns =
-            tandem::clock::align_up(monotonic_ns() + 2 * period_ns.max(1_000_000), period_ns);
+        let start_ns = tandem_runtime::clock::align_up(
+            monotonic_ns() + 2 * period_ns.max(1_000_000),
+            period_ns,
+        );
         Self {
             master: MasterSide::new(config),
             stats: LoopStats::new(ROLE_MASTER),
-            resources: tandem::alloc_count::LoopResources::default(),
+            resources: tandem_runtime::alloc_count::LoopResources::default(),
             period_ns,
             spin_ns: args.run.spin_us * 1000,
             start_ns,
@@ -113,7 +116,7 @@ impl Ticker {
             scenario: config.scenario_id(),
             lockstep: args.lockstep,
             crossed: false,
-            warm_ticks: tandem::alloc_count::warm_cycles(config.timing.rate_hz),
+            warm_ticks: tandem_runtime::alloc_count::warm_cycles(config.timing.rate_hz),
             next_stats_ns: start_ns + 1_000_000_000,
         }
     }
@@ -213,12 +216,12 @@ fn run(args: Args) -> Result<(), Failure> {
     let stop =
         StopFlag::install().map_err(|e| Failure::runtime(format!("signal handlers: {e}")))?;
     tighten_timer_slack();
-    tandem::realtime::apply("tandem-master", &args.run.realtime);
+    tandem_runtime::realtime::apply("tandem-master", &args.run.realtime);
     let transport = Transport::open(&run_id, "tandem-master")?;
     let mut ports = Ports::open(&transport)?;
     wait_for_subscribers(&ports.service, &args, &stop)?;
     let mut ticker = Ticker::new(&config, &args);
-    tandem::alloc_count::prefault_stack();
+    tandem_runtime::alloc_count::prefault_stack();
 
     let ended = tick_loop(&mut ticker, &mut ports, &args, &stop);
     let usage = ticker.resources.usage();
@@ -255,7 +258,7 @@ fn wait_for_subscribers(
     args: &Args,
     stop: &StopFlag,
 ) -> Result<(), Failure> {
-    let give_up = monotonic_ns() + tandem::cli::seconds_to_ns(args.wait_timeout);
+    let give_up = monotonic_ns() + tandem_runtime::cli::seconds_to_ns(args.wait_timeout);
     let wanted = args.wait_subscribers as usize;
     while transport::subscriber_count(service) < wanted {
         if stop.requested() {
@@ -351,7 +354,7 @@ fn report(
     args: &Args,
     config: &tandem::Config,
     stats: &LoopStats,
-    usage: tandem::alloc_count::LoopUsage,
+    usage: tandem_runtime::alloc_count::LoopUsage,
     stopped_by_signal: bool,
     peer_lost: bool,
     recorder_dropped: bool,

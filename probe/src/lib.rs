@@ -1,15 +1,15 @@
 //! `tandem-probe`: qualifies a machine before its loop figures are trusted,
 //! in the spirit of cyclictest. One thread per CPU, pinned, waits for
 //! absolute deadlines at the loop's rate with the loop's own code path
-//! ([`tandem::clock::wait_until`]: sleep, then spin) and records how late
+//! ([`tandem_runtime::clock::wait_until`]: sleep, then spin) and records how late
 //! it got control: a 1 µs histogram up to 20 ms and a list of stalls with
 //! their CLOCK_MONOTONIC times, so a loop's miss can be laid beside them.
 
 pub mod platform;
 
 use serde::{Deserialize, Serialize};
-use tandem::clock::{monotonic_ns, tighten_timer_slack, wait_until};
-use tandem::shutdown::StopFlag;
+use tandem_runtime::clock::{monotonic_ns, tighten_timer_slack, wait_until};
+use tandem_runtime::shutdown::StopFlag;
 
 /// Histogram bins: 1 µs each, up to this many; later wake-ups overflow.
 pub const HISTOGRAM_BINS: usize = 20_000;
@@ -25,7 +25,7 @@ pub struct ProbeOptions {
     /// Sleep until this long before each deadline, then spin (the loop's `--spin-us`).
     pub spin_us: u64,
     /// Deadlines offset by this fraction of the period from the grid the
-    /// master's ticks are on ([`tandem::clock::align_up`]), so that beside
+    /// master's ticks are on ([`tandem_runtime::clock::align_up`]), so that beside
     /// a running loop the probe's spin never overlaps the loop's own.
     pub phase: f64,
     /// Wake-ups later than this are listed as stalls (µs).
@@ -260,7 +260,8 @@ pub fn run(options: &ProbeOptions, mlocked: bool, stop: &StopFlag) -> ProbeRepor
     let phase_ns = (options.phase * period_ns as f64) as u64;
     let cycles = (options.seconds * options.rate_hz).ceil() as u64;
     // A common start, so every CPU's deadlines fall at the same instants.
-    let start_ns = tandem::clock::align_up(monotonic_ns() + 20_000_000, period_ns) + phase_ns;
+    let start_ns =
+        tandem_runtime::clock::align_up(monotonic_ns() + 20_000_000, period_ns) + phase_ns;
     let steal_before = platform::steal_ms();
     let threads: Vec<_> = options
         .cpus

@@ -14,10 +14,10 @@ use tandem_probe::{ProbeOptions, ProbeReport, platform};
 )]
 struct Args {
     /// Rate of the deadlines (Hz): the loop's rate.
-    #[arg(long, default_value_t = 1000.0, value_parser = tandem::cli::rate_hz)]
+    #[arg(long, default_value_t = 1000.0, value_parser = tandem_runtime::cli::rate_hz)]
     rate: f64,
     /// How long to probe (s).
-    #[arg(long, default_value_t = 30.0, value_parser = tandem::cli::timeout_seconds)]
+    #[arg(long, default_value_t = 30.0, value_parser = tandem_runtime::cli::timeout_seconds)]
     seconds: f64,
     /// Sleep until this long before each deadline, then spin (µs): as the loop's --spin-us.
     #[arg(long, default_value_t = 300, value_parser = clap::value_parser!(u64).range(0..=100_000))]
@@ -65,7 +65,7 @@ fn main() -> std::process::ExitCode {
 
 fn probe(args: Args) -> Result<(), Failure> {
     if let Some(path) = &args.json {
-        tandem::cli::check_output("--json", path)?;
+        tandem_runtime::cli::check_output("--json", path)?;
     }
     let allowed = platform::allowed_cpus();
     let cpus = if args.cpus.is_empty() {
@@ -80,11 +80,11 @@ fn probe(args: Args) -> Result<(), Failure> {
     };
     let mlocked = !args.no_mlock && lock_memory();
     let dma_held = args.hold_cpu_dma_latency
-        && tandem::realtime::hold_cpu_dma_latency()
+        && tandem_runtime::realtime::hold_cpu_dma_latency()
             .map_err(|warning| eprintln!("tandem-probe: warning: {warning}"))
             .is_ok();
     // SIGINT/SIGTERM end the probe early, with its figures so far.
-    let stop = tandem::shutdown::StopFlag::install()
+    let stop = tandem_runtime::shutdown::StopFlag::install()
         .map_err(|e| Failure::runtime(format!("signal handlers: {e}")))?;
     let options = ProbeOptions {
         rate_hz: args.rate,
@@ -100,7 +100,7 @@ fn probe(args: Args) -> Result<(), Failure> {
     print(&report);
     if let Some(path) = &args.json {
         let value = serde_json::to_value(&report).expect("the report serializes");
-        tandem::cli::write_json(path, &value)?;
+        tandem_runtime::cli::write_json(path, &value)?;
     }
     Ok(())
 }

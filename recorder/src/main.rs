@@ -5,15 +5,15 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 use tandem::Config;
-use tandem::cli::GainArgs;
 use tandem::exit::{Failure, run_main};
-use tandem::shutdown::StopFlag;
-use tandem::wire::RunId;
 use tandem_recorder::read::Recording;
 use tandem_recorder::record::{RecordOptions, record};
 use tandem_recorder::report::{Metrics, markdown};
 use tandem_recorder::sink::McapSink;
 use tandem_recorder::{plots, read::ReadError};
+use tandem_runtime::cli::GainArgs;
+use tandem_runtime::shutdown::StopFlag;
+use tandem_runtime::wire::RunId;
 
 #[derive(Parser)]
 #[command(
@@ -51,7 +51,7 @@ struct RecordArgs {
     #[command(flatten)]
     gain: GainArgs,
     /// Once samples have arrived, stop after this long without any (s).
-    #[arg(long, default_value_t = 5.0, value_parser = tandem::cli::timeout_seconds)]
+    #[arg(long, default_value_t = 5.0, value_parser = tandem_runtime::cli::timeout_seconds)]
     idle_timeout: f64,
 }
 
@@ -104,11 +104,11 @@ fn record_command(args: RecordArgs) -> Result<(), Failure> {
             ("config".to_string(), config.to_toml()),
             (
                 "master_sample_type".to_string(),
-                tandem::wire::MASTER_SAMPLE_TYPE.to_string(),
+                tandem_runtime::wire::MASTER_SAMPLE_TYPE.to_string(),
             ),
             (
                 "slave_sample_type".to_string(),
-                tandem::wire::SLAVE_SAMPLE_TYPE.to_string(),
+                tandem_runtime::wire::SLAVE_SAMPLE_TYPE.to_string(),
             ),
         ]),
     )];

@@ -8,11 +8,11 @@ use crate::schema::{LOG_ERROR, LOG_INFO, LOG_WARNING};
 use crate::sink::{McapSink, SinkError, unix_ns};
 use std::collections::BTreeMap;
 use std::time::Duration;
-use tandem::clock::monotonic_ns;
 use tandem::exit::Failure;
-use tandem::shutdown::StopFlag;
-use tandem::transport::{self, Transport};
-use tandem::wire::{
+use tandem_runtime::clock::monotonic_ns;
+use tandem_runtime::shutdown::StopFlag;
+use tandem_runtime::transport::{self, Transport};
+use tandem_runtime::wire::{
     FLAG_DEADLINE_MISS, FLAG_FINAL, FLAG_GAP, FLAG_SAFE_MODE, ROLE_MASTER, ROLE_SLAVE, RunId,
 };
 
@@ -131,7 +131,7 @@ pub fn record(
     sink.flush()?;
 
     let mut counts = RecordCounts::default();
-    let cpu = tandem::stats::CpuMeter::start();
+    let cpu = tandem_runtime::stats::CpuMeter::start();
     let mut next_master: Option<u64> = None;
     let mut next_slave: Option<u64> = None;
     let mut master_final = false;
@@ -262,7 +262,7 @@ pub fn record(
         }
         let now = monotonic_ns();
         if got {
-            let written = tandem::wire::RecorderProgress {
+            let written = tandem_runtime::wire::RecorderProgress {
                 master_ticks: next_master.unwrap_or(0),
                 publish_ns: now,
             };

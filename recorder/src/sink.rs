@@ -10,7 +10,7 @@ use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
-use tandem::wire::{
+use tandem_runtime::wire::{
     FLAG_DEADLINE_MISS, FLAG_FINAL, FLAG_GAP, FLAG_SAFE_MODE, MasterSample, ROLE_MASTER,
     SlaveSample, StatsSample,
 };
@@ -115,7 +115,7 @@ impl McapSink {
                 .map_err(write_error)?;
             channels.insert(topic, Channel { id, sequence: 0 });
         }
-        let epoch_offset_ns = unix_ns() as i128 - tandem::clock::monotonic_ns() as i128;
+        let epoch_offset_ns = unix_ns() as i128 - tandem_runtime::clock::monotonic_ns() as i128;
         Ok(Self {
             writer,
             path: path.to_path_buf(),

@@ -7,8 +7,8 @@ mod processes;
 use processes::{exclusive, read_json, run, run_id, scratch, spawn, wait_for};
 use std::os::unix::fs::PermissionsExt;
 use std::time::Duration;
-use tandem::wire::{FLAG_SAFE_MODE, RunId};
 use tandem_recorder::read::Recording;
+use tandem_runtime::wire::{FLAG_SAFE_MODE, RunId};
 
 const LIMIT: Duration = Duration::from_secs(120);
 
@@ -318,7 +318,7 @@ fn shared_memory_of_a_run_is_not_writable_by_others() {
     std::thread::sleep(Duration::from_millis(800));
     let prefix = RunId::new(&id).unwrap().prefix();
     let mut checked = 0;
-    for entry in std::fs::read_dir(tandem::transport::SHM_DIR)
+    for entry in std::fs::read_dir(tandem_runtime::transport::SHM_DIR)
         .unwrap()
         .flatten()
     {
@@ -352,7 +352,7 @@ fn incompatible_builds_fail_naming_both_sides() {
 
     let id = run_id("fault-types");
     let run_id_ = RunId::new(&id).unwrap();
-    let config = tandem::transport::run_config(&run_id_).unwrap();
+    let config = tandem_runtime::transport::run_config(&run_id_).unwrap();
     let node = NodeBuilder::new()
         .config(&config)
         .create::<ipc::Service>()
@@ -372,7 +372,7 @@ fn incompatible_builds_fail_naming_both_sides() {
         let stderr = String::from_utf8_lossy(&out.stderr);
         assert_eq!(out.status.code(), Some(2), "{binary}: {stderr}");
         assert!(
-            stderr.contains(tandem::wire::MASTER_SAMPLE_TYPE),
+            stderr.contains(tandem_runtime::wire::MASTER_SAMPLE_TYPE),
             "{binary}: {stderr}"
         );
         assert!(

@@ -4,9 +4,9 @@
 use proptest::prelude::*;
 use std::path::Path;
 use std::sync::OnceLock;
-use tandem::wire::{MasterSample, SlaveSample};
 use tandem_recorder::read::Recording;
 use tandem_recorder::sink::McapSink;
+use tandem_runtime::wire::{MasterSample, SlaveSample};
 
 /// A small but complete recording, made once.
 fn valid_file() -> &'static [u8] {

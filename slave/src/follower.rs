@@ -7,12 +7,12 @@
 
 use tandem::model::Gain;
 use tandem::sim::SlaveSide;
-use tandem::stats::{LoopStats, Miss, MissLog};
-use tandem::wire::{
+use tandem::{Config, State};
+use tandem_runtime::stats::{LoopStats, Miss, MissLog};
+use tandem_runtime::wire::{
     FLAG_CROSSED, FLAG_DEADLINE_MISS, FLAG_FINAL, FLAG_GAP, FLAG_LOCKSTEP, FLAG_SAFE_MODE,
     MasterSample, ROLE_SLAVE, SlaveSample,
 };
-use tandem::{Config, State};
 
 /// The input held in safe mode: zero force, or the last v.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -335,7 +335,7 @@ impl Follower {
 mod tests {
     use super::*;
     use tandem::sim::{MasterSide, Simulation};
-    use tandem::wire::FLAG_FINAL;
+    use tandem_runtime::wire::FLAG_FINAL;
 
     const PERIOD: u64 = 1_000_000;
     /// CLOCK_MONOTONIC of tick 0 in these tests.

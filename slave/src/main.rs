@@ -9,15 +9,15 @@ use follower::{Action, Follower, Params, SafeInput, StopReason};
 use serde_json::json;
 use std::io::Write;
 use std::path::PathBuf;
-use tandem::alloc_count::{LoopResources, LoopUsage};
-use tandem::cli::{GainArgs, RunArgs, write_json};
-use tandem::clock::{monotonic_ns, sleep_until, tighten_timer_slack};
 use tandem::exit::{Exit, Failure, run_main};
-use tandem::shutdown::StopFlag;
 use tandem::sim::Tick;
-use tandem::transport::{self, Transport, TransportError};
-use tandem::wire::{FLAG_FINAL, FLAG_LOCKSTEP, MasterSample, SlaveSample};
 use tandem::{Config, Mode, State};
+use tandem_runtime::alloc_count::{LoopResources, LoopUsage};
+use tandem_runtime::cli::{GainArgs, RunArgs, write_json};
+use tandem_runtime::clock::{monotonic_ns, sleep_until, tighten_timer_slack};
+use tandem_runtime::shutdown::StopFlag;
+use tandem_runtime::transport::{self, Transport, TransportError};
+use tandem_runtime::wire::{FLAG_FINAL, FLAG_LOCKSTEP, MasterSample, SlaveSample};
 
 #[derive(Parser)]
 #[command(
@@ -43,7 +43,7 @@ struct Args {
     #[arg(long)]
     trace: Option<PathBuf>,
     /// How long to wait for the first master sample (s).
-    #[arg(long, default_value_t = 30.0, value_parser = tandem::cli::timeout_seconds)]
+    #[arg(long, default_value_t = 30.0, value_parser = tandem_runtime::cli::timeout_seconds)]
     start_timeout: f64,
     /// Real time: no master sample for this many periods puts the slave in safe mode.
     #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u64).range(1..=1_000_000))]
@@ -59,7 +59,8 @@ struct Args {
 
 /// Counts allocations, so the stats can show the loop makes none.
 #[global_allocator]
-static ALLOCATOR: tandem::alloc_count::CountingAllocator = tandem::alloc_count::CountingAllocator;
+static ALLOCATOR: tandem_runtime::alloc_count::CountingAllocator =
+    tandem_runtime::alloc_count::CountingAllocator;
 
 fn main() -> std::process::ExitCode {
     run_main("tandem-slave", || run(Args::parse()))
@@ -145,7 +146,7 @@ fn params(args: &Args, config: &Config) -> Params {
         period_ns,
         deadline_ns: args.deadline_us.map_or(period_ns / 2, |us| us * 1000),
         watchdog_ns: args.watchdog_periods * period_ns,
-        start_timeout_ns: tandem::cli::seconds_to_ns(args.start_timeout),
+        start_timeout_ns: tandem_runtime::cli::seconds_to_ns(args.start_timeout),
         peer_timeout_ns: args.peer_timeout_ms * 1_000_000,
         safe_input: args.safe_input,
     }
@@ -198,7 +199,7 @@ impl Postprocess {
                 .map(|_| Vec::with_capacity(config.timing.last_tick() as usize + 1)),
             trace_overflow: 0,
             resources: LoopResources::default(),
-            warm_cycles: tandem::alloc_count::warm_cycles(config.timing.rate_hz),
+            warm_cycles: tandem_runtime::alloc_count::warm_cycles(config.timing.rate_hz),
             next_stats_ns: monotonic_ns() + 1_000_000_000,
         }
     }
@@ -304,12 +305,12 @@ fn run(args: Args) -> Result<(), Failure> {
     let stop =
         StopFlag::install().map_err(|e| Failure::runtime(format!("signal handlers: {e}")))?;
     tighten_timer_slack();
-    tandem::realtime::apply("tandem-slave", &args.run.realtime);
+    tandem_runtime::realtime::apply("tandem-slave", &args.run.realtime);
     let transport = Transport::open(&run_id, "tandem-slave")?;
     let ports = Ports::open(&transport, &args)?;
     let mut post = Postprocess::new(&args, &config);
     let mut follower = Follower::new(params, &config, gains.k, monotonic_ns());
-    tandem::alloc_count::prefault_stack();
+    tandem_runtime::alloc_count::prefault_stack();
     eprintln!("tandem-slave: ready (run {run_id}, gain {})", gains.origin);
 
     let ended = follow(&mut follower, &mut post, &ports, &stop);
@@ -372,7 +373,7 @@ const MAX_TRACE_TICKS: u64 = 10_000_000;
 fn check_outputs(args: &Args, config: &Config) -> Result<(), Failure> {
     args.run.check_outputs()?;
     if let Some(path) = &args.trace {
-        tandem::cli::check_output("--trace", path)?;
+        tandem_runtime::cli::check_output("--trace", path)?;
         let ticks = config.timing.last_tick() + 1;
         if ticks > MAX_TRACE_TICKS {
             return Err(Failure::usage(format!(

@@ -3,8 +3,8 @@
 //! host's; one it does not explain is the code's.
 
 use serde::Serialize;
-use tandem::stats::Miss;
 use tandem_probe::ProbeReport;
+use tandem_runtime::stats::Miss;
 
 /// Consecutive late answers: one cause, counted once.
 #[derive(Debug, Clone, PartialEq, Serialize)]

@@ -19,10 +19,10 @@ use tandem::exit::{Exit, Failure, run_main};
 )]
 pub struct Args {
     /// Length of the run (s).
-    #[arg(long, env = "SOAK_SECONDS", default_value_t = 120.0, value_parser = tandem::cli::timeout_seconds)]
+    #[arg(long, env = "SOAK_SECONDS", default_value_t = 120.0, value_parser = tandem_runtime::cli::timeout_seconds)]
     pub seconds: f64,
     /// Loop rate (Hz).
-    #[arg(long, env = "SOAK_RATE", default_value_t = 1000.0, value_parser = tandem::cli::rate_hz)]
+    #[arg(long, env = "SOAK_RATE", default_value_t = 1000.0, value_parser = tandem_runtime::cli::rate_hz)]
     pub rate: f64,
     /// Directory for the recording, the processes' stats and the probe's report.
     #[arg(long, env = "SOAK_OUT", default_value = "target/soak")]
@@ -77,13 +77,14 @@ fn soak(args: Args) -> Result<(), Failure> {
     std::fs::create_dir_all(&args.out)
         .map_err(|e| Failure::usage(format!("--out {}: {e}", args.out.display())))?;
     if let Some(path) = &args.json {
-        tandem::cli::check_output("--json", path)?;
+        tandem_runtime::cli::check_output("--json", path)?;
     }
     let run_id = args
         .run_id
         .clone()
         .unwrap_or_else(|| format!("soak-{}", std::process::id()));
-    tandem::wire::RunId::new(&run_id).map_err(|e| Failure::usage(format!("--run-id: {e}")))?;
+    tandem_runtime::wire::RunId::new(&run_id)
+        .map_err(|e| Failure::usage(format!("--run-id: {e}")))?;
     let outputs = processes::run(&args, &run_id)?;
     let figures = report::Figures::gather(&args, &outputs)?;
     let gates = report::gates(&args, &figures);

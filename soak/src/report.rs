@@ -8,10 +8,10 @@ use crate::processes::Outputs;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 use tandem::exit::Failure;
-use tandem::stats::{Miss, Percentiles};
 use tandem_probe::ProbeReport;
 use tandem_recorder::read::Recording;
 use tandem_recorder::report::Metrics;
+use tandem_runtime::stats::{Miss, Percentiles};
 
 /// |e| at the end of the run must be below this (the paper gain reaches
 /// ~1e-12 by 20 s).
@@ -412,5 +412,5 @@ pub fn write_json(
         "gates": gates,
         "passed": !gates.iter().any(|g| g.verdict == Verdict::Fail),
     });
-    tandem::cli::write_json(path, &value)
+    tandem_runtime::cli::write_json(path, &value)
 }

@@ -298,3 +298,35 @@ fn decay_rates_and_gain_bounds_past_the_solvers_range_are_usage_errors() {
         assert!(stderr(&out).contains(flag), "{args:?}: {}", stderr(&out));
     }
 }
+
+#[test]
+fn the_synthesis_builds_on_the_math_alone() {
+    // The README's claim: `cargo tree -p tandem-synth` shows no runtime.
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    let out = Command::new(cargo)
+        .args([
+            "tree",
+            "-p",
+            "tandem-synth",
+            "-e",
+            "normal",
+            "--prefix",
+            "none",
+        ])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", stderr(&out));
+    let tree = String::from_utf8_lossy(&out.stdout);
+    for runtime in [
+        "iceoryx2 ",
+        "tandem-runtime ",
+        "hdrhistogram ",
+        "signal-hook ",
+    ] {
+        assert!(
+            !tree.lines().any(|l| l.starts_with(runtime)),
+            "{runtime}in:\n{tree}"
+        );
+    }
+    assert!(tree.lines().any(|l| l.starts_with("tandem ")), "{tree}");
+}

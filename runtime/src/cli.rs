@@ -1,10 +1,10 @@
 //! Command-line pieces every loop process shares, so the flags mean the same
 //! everywhere.
 
-use crate::config::Config;
-use crate::exit::Failure;
 use crate::wire::RunId;
 use std::path::{Path, PathBuf};
+use tandem::config::Config;
+use tandem::exit::Failure;
 
 /// Flags common to the loop processes.
 #[derive(Debug, Clone, clap::Args)]
@@ -79,22 +79,22 @@ pub struct GainArgs {
 
 impl GainArgs {
     /// The gains named by the flags, if any, for `plant`.
-    pub fn resolve(&self, plant: &crate::PlantParams) -> Result<Option<crate::Gains>, Failure> {
+    pub fn resolve(&self, plant: &tandem::PlantParams) -> Result<Option<tandem::Gains>, Failure> {
         let check = if self.allow_plant_mismatch {
-            crate::FingerprintCheck::Override
+            tandem::FingerprintCheck::Override
         } else {
-            crate::FingerprintCheck::Enforce
+            tandem::FingerprintCheck::Enforce
         };
         let source = match (&self.gains, &self.preset) {
-            (Some(path), _) => crate::gains::GainSource::File(path.clone()),
-            (None, Some(name)) => crate::gains::GainSource::Preset(name.clone()),
+            (Some(path), _) => tandem::gains::GainSource::File(path.clone()),
+            (None, Some(name)) => tandem::gains::GainSource::Preset(name.clone()),
             (None, None) => return Ok(None),
         };
-        Ok(Some(crate::gains::resolve(&source, plant, check)?))
+        Ok(Some(tandem::gains::resolve(&source, plant, check)?))
     }
 
     /// Like [`GainArgs::resolve`], for a process that cannot run without a gain.
-    pub fn require(&self, plant: &crate::PlantParams) -> Result<crate::Gains, Failure> {
+    pub fn require(&self, plant: &tandem::PlantParams) -> Result<tandem::Gains, Failure> {
         self.resolve(plant)?
             .ok_or_else(|| Failure::usage("give one of --gains FILE or --preset NAME"))
     }
@@ -164,7 +164,7 @@ pub fn rate_hz(text: &str) -> Result<f64, String> {
     let value: f64 = text
         .parse()
         .map_err(|_| format!("{text:?} is not a rate"))?;
-    let (min, max) = (crate::config::MIN_RATE_HZ, crate::config::MAX_RATE_HZ);
+    let (min, max) = (tandem::config::MIN_RATE_HZ, tandem::config::MAX_RATE_HZ);
     if (min..=max).contains(&value) {
         Ok(value)
     } else {

@@ -69,7 +69,7 @@ impl TransportError {
     }
 }
 
-impl From<TransportError> for crate::exit::Failure {
+impl From<TransportError> for tandem::exit::Failure {
     fn from(e: TransportError) -> Self {
         match e {
             TransportError::IncompatibleType { .. }

@@ -37,7 +37,7 @@ pub struct MasterSample {
     pub t: f64,
     /// CLOCK_MONOTONIC at publish (ns).
     pub publish_ns: u64,
-    /// [`crate::Config::scenario_id`] of the master's scenario, so a slave
+    /// [`tandem::Config::scenario_id`] of the master's scenario, so a slave
     /// with another config refuses to pair with it.
     pub scenario: u64,
     /// Identity of this master's run (its start time): a restarted master
