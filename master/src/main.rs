@@ -2,11 +2,11 @@
 //! the loop rate, paced by absolute CLOCK_MONOTONIC deadlines.
 
 use clap::Parser;
-use serde_json::json;
 use tandem::exit::{Exit, Failure, run_main};
 use tandem::sim::MasterSide;
-use tandem_runtime::cli::{RunArgs, write_json};
+use tandem_runtime::cli::RunArgs;
 use tandem_runtime::clock::{monotonic_ns, tighten_timer_slack, wait_until};
+use tandem_runtime::report::MasterReport;
 use tandem_runtime::shutdown::StopFlag;
 use tandem_runtime::stats::LoopStats;
 use tandem_runtime::transport::{self, Transport};
@@ -383,19 +383,22 @@ fn report(
         usage.page_faults,
     );
     if let Some(path) = &args.run.stats_json {
-        write_json(
-            path,
-            &json!({
-                "role": "master", "run_id": args.run.run_id, "rate_hz": config.timing.rate_hz,
-                "lockstep": args.lockstep, "cycles": stats.cycles, "overruns": stats.overruns,
-                "crossings": stats.crossings, "jitter_us": jitter, "cpu_percent": cpu,
-                "stopped_by_signal": stopped_by_signal, "peer_lost": peer_lost,
-                "recorder_dropped": recorder_dropped,
-                "loop_allocations": usage.allocations, "loop_page_faults": usage.page_faults,
-                "loop_transport_allocations": usage.transport_allocations,
-                "loop_page_fault_times_ns": usage.page_fault_times_ns,
-            }),
-        )?;
+        let report = MasterReport {
+            role: "master".into(),
+            run_id: args.run.run_id.clone(),
+            rate_hz: config.timing.rate_hz,
+            lockstep: args.lockstep,
+            cycles: stats.cycles,
+            overruns: stats.overruns,
+            crossings: stats.crossings,
+            jitter_us: jitter,
+            cpu_percent: cpu,
+            stopped_by_signal,
+            peer_lost,
+            recorder_dropped,
+            usage: usage.into(),
+        };
+        tandem_runtime::report::write(path, &report)?;
     }
     Ok(())
 }

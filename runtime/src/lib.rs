@@ -7,6 +7,7 @@ pub mod alloc_count;
 pub mod cli;
 pub mod clock;
 pub mod realtime;
+pub mod report;
 pub mod shutdown;
 pub mod stats;
 pub mod transport;

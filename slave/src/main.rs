@@ -6,15 +6,15 @@ mod follower;
 
 use clap::Parser;
 use follower::{Action, Follower, Params, SafeInput, StopReason};
-use serde_json::json;
 use std::io::Write;
 use std::path::PathBuf;
 use tandem::exit::{Exit, Failure, run_main};
 use tandem::sim::Tick;
 use tandem::{Config, Mode, State};
 use tandem_runtime::alloc_count::{LoopResources, LoopUsage};
-use tandem_runtime::cli::{GainArgs, RunArgs, write_json};
+use tandem_runtime::cli::{GainArgs, RunArgs};
 use tandem_runtime::clock::{monotonic_ns, sleep_until, tighten_timer_slack};
+use tandem_runtime::report::SlaveReport;
 use tandem_runtime::shutdown::StopFlag;
 use tandem_runtime::transport::{self, Transport, TransportError};
 use tandem_runtime::wire::{FLAG_FINAL, FLAG_LOCKSTEP, MasterSample, SlaveSample};
@@ -438,23 +438,29 @@ fn report(
     let Some(path) = &args.run.stats_json else {
         return Ok(());
     };
-    write_json(
-        path,
-        &json!({
-            "role": "slave", "run_id": run_id, "rate_hz": config.timing.rate_hz,
-            "cycles": stats.cycles, "lost_samples": stats.lost_samples,
-            "deadline_misses": stats.deadline_misses, "deadline_us": deadline_ns as f64 / 1e3,
-            "stale_samples": stats.stale_samples, "safe_ticks": stats.safe_ticks,
-            "watchdog_trips": stats.watchdog_trips, "resyncs": stats.resyncs,
-            "crossings": stats.crossings,
-            "latency_us": latency, "receive_latency_us": receive, "cpu_percent": cpu,
-            "final_t": last.map(|m| m.t), "final_error_norm": error_norm,
-            "stopped_by_signal": stopped_by_signal, "peer_lost": peer_lost,
-            "loop_allocations": usage.allocations,
-            "loop_page_faults": usage.page_faults,
-            "loop_transport_allocations": usage.transport_allocations,
-            "loop_page_fault_times_ns": usage.page_fault_times_ns,
-            "misses": follower.misses.entries(), "misses_not_listed": follower.misses.dropped,
-        }),
-    )
+    let report = SlaveReport {
+        role: "slave".into(),
+        run_id: run_id.into(),
+        rate_hz: config.timing.rate_hz,
+        cycles: stats.cycles,
+        lost_samples: stats.lost_samples,
+        deadline_misses: stats.deadline_misses,
+        deadline_us: deadline_ns as f64 / 1e3,
+        stale_samples: stats.stale_samples,
+        safe_ticks: stats.safe_ticks,
+        watchdog_trips: stats.watchdog_trips,
+        resyncs: stats.resyncs,
+        crossings: stats.crossings,
+        latency_us: latency,
+        receive_latency_us: receive,
+        cpu_percent: cpu,
+        final_t: last.map(|m| m.t),
+        final_error_norm: error_norm,
+        stopped_by_signal,
+        peer_lost,
+        usage: usage.clone().into(),
+        misses: follower.misses.entries().to_vec(),
+        misses_not_listed: follower.misses.dropped,
+    };
+    tandem_runtime::report::write(path, &report)
 }

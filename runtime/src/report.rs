@@ -1,0 +1,157 @@
+//! The statistics files master and slave write with `--stats-json`, as
+//! types: the binaries serialize them and the tests, the soak and the
+//! benches read them back, so a renamed field breaks the build, not a
+//! string lookup at run time.
+
+use crate::stats::{Miss, Percentiles};
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+use tandem::exit::Failure;
+
+/// What the loop used after warm-up, as the JSON names it.
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct LoopUsageReport {
+    pub loop_allocations: u64,
+    pub loop_transport_allocations: u64,
+    pub loop_page_faults: u64,
+    #[serde(default)]
+    pub loop_page_fault_times_ns: Vec<u64>,
+}
+
+impl From<crate::alloc_count::LoopUsage> for LoopUsageReport {
+    fn from(usage: crate::alloc_count::LoopUsage) -> Self {
+        Self {
+            loop_allocations: usage.allocations,
+            loop_transport_allocations: usage.transport_allocations,
+            loop_page_faults: usage.page_faults,
+            loop_page_fault_times_ns: usage.page_fault_times_ns,
+        }
+    }
+}
+
+/// `tandem-master --stats-json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MasterReport {
+    pub role: String,
+    pub run_id: String,
+    pub rate_hz: f64,
+    pub lockstep: bool,
+    pub cycles: u64,
+    pub overruns: u64,
+    pub crossings: u64,
+    pub jitter_us: Percentiles,
+    pub cpu_percent: f64,
+    pub stopped_by_signal: bool,
+    pub peer_lost: bool,
+    pub recorder_dropped: bool,
+    #[serde(flatten)]
+    pub usage: LoopUsageReport,
+}
+
+/// `tandem-slave --stats-json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SlaveReport {
+    pub role: String,
+    pub run_id: String,
+    pub rate_hz: f64,
+    pub cycles: u64,
+    pub lost_samples: u64,
+    pub deadline_misses: u64,
+    pub deadline_us: f64,
+    pub stale_samples: u64,
+    pub safe_ticks: u64,
+    pub watchdog_trips: u64,
+    pub resyncs: u64,
+    pub crossings: u64,
+    /// Master publish to slave publish.
+    pub latency_us: Percentiles,
+    /// Master publish to the slave's receipt.
+    pub receive_latency_us: Percentiles,
+    pub cpu_percent: f64,
+    /// The time of the last master sample answered (None: none came).
+    pub final_t: Option<f64>,
+    pub final_error_norm: Option<f64>,
+    pub stopped_by_signal: bool,
+    pub peer_lost: bool,
+    #[serde(flatten)]
+    pub usage: LoopUsageReport,
+    /// The first misses, with the times the soak attributes them by.
+    pub misses: Vec<Miss>,
+    pub misses_not_listed: u64,
+}
+
+/// Writes a report as pretty JSON; the error names the file.
+pub fn write<T: Serialize>(path: &Path, report: &T) -> Result<(), Failure> {
+    let text = serde_json::to_string_pretty(report)
+        .map_err(|e| Failure::runtime(format!("cannot serialize {}: {e}", path.display())))?;
+    std::fs::write(path, text + "\n")
+        .map_err(|e| Failure::runtime(format!("cannot write {}: {e}", path.display())))
+}
+
+/// Reads a report back; the error names the file and the field.
+pub fn read<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T, Failure> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| Failure::runtime(format!("cannot read {}: {e}", path.display())))?;
+    serde_json::from_str(&text).map_err(|e| Failure::runtime(format!("{}: {e}", path.display())))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_slave_report_round_trips_with_flat_usage_fields() {
+        let report = SlaveReport {
+            role: "slave".into(),
+            run_id: "r".into(),
+            rate_hz: 1000.0,
+            cycles: 3,
+            lost_samples: 0,
+            deadline_misses: 1,
+            deadline_us: 1000.0,
+            stale_samples: 0,
+            safe_ticks: 0,
+            watchdog_trips: 0,
+            resyncs: 0,
+            crossings: 0,
+            latency_us: Percentiles::default(),
+            receive_latency_us: Percentiles::default(),
+            cpu_percent: 1.0,
+            final_t: Some(0.002),
+            final_error_norm: None,
+            stopped_by_signal: false,
+            peer_lost: false,
+            usage: LoopUsageReport {
+                loop_allocations: 7,
+                ..Default::default()
+            },
+            misses: vec![Miss {
+                master_seq: 1,
+                master_publish_ns: 2,
+                publish_ns: 3,
+            }],
+            misses_not_listed: 0,
+        };
+        let json = serde_json::to_value(&report).unwrap();
+        assert_eq!(
+            json["loop_allocations"], 7,
+            "flat, as the files always had it"
+        );
+        let back: SlaveReport = serde_json::from_value(json).unwrap();
+        assert_eq!(back, report);
+    }
+
+    #[test]
+    fn a_missing_field_is_named_with_the_file() {
+        let dir = std::env::temp_dir().join(format!("tandem-report-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("master.json");
+        std::fs::write(&path, "{\"role\": \"master\"}").unwrap();
+        let err = read::<MasterReport>(&path).unwrap_err().message;
+        assert!(
+            err.contains("master.json") && err.contains("run_id"),
+            "{err}"
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}

@@ -1,0 +1,55 @@
+//! The release binaries, the ones users run: timing faults (a wait that
+//! hangs on a sub-microsecond timeout) showed only there.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::OnceLock;
+
+/// Every binary a test may start.
+const PACKAGES: [&str; 5] = [
+    "tandem-master",
+    "tandem-slave",
+    "tandem-recorder",
+    "tandem-probe",
+    "tandem-soak",
+];
+
+/// `target/release`, after building the binaries once per test process (a
+/// no-op when they are fresh), so a test never runs a stale binary.
+pub fn release_dir() -> &'static Path {
+    static BUILT: OnceLock<PathBuf> = OnceLock::new();
+    BUILT.get_or_init(|| {
+        let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+        let mut build = Command::new(cargo);
+        build.args(["build", "--release", "--bins"]);
+        for package in PACKAGES {
+            build.args(["-p", package]);
+        }
+        let status = build.status().expect("cargo runs");
+        assert!(status.success(), "building the binaries failed");
+        target_dir().join("release")
+    })
+}
+
+/// The target directory of the running test or bench executable
+/// (`target/<profile>/deps/<exe>`).
+fn target_dir() -> PathBuf {
+    let exe = std::env::current_exe().expect("test executable path");
+    exe.ancestors()
+        .nth(3)
+        .expect("target/<profile>/deps/<exe>")
+        .to_path_buf()
+}
+
+/// A release binary by name.
+pub fn path(name: &str) -> PathBuf {
+    release_dir().join(name)
+}
+
+/// The directory of the running executable: where the soak finds its siblings.
+pub fn beside_current_exe() -> PathBuf {
+    std::env::current_exe()
+        .ok()
+        .and_then(|exe| exe.parent().map(Path::to_path_buf))
+        .unwrap_or_else(|| PathBuf::from("."))
+}
