@@ -1,74 +1,109 @@
 //! The real loop: tandem-slave and tandem-master (release binaries) at
-//! 1 kHz and 10 kHz for LOOP_BENCH_SECONDS each (default 10; the targets
-//! speak of 600 s at 1 kHz and 60 s at 10 kHz). Prints end-to-end latency
-//! percentiles, master jitter, deadline misses, lost samples and CPU.
+//! 1 kHz and 10 kHz for LOOP_BENCH_SECONDS each (default 10), once per wait
+//! policy, side by side in one run: fixed 300 µs spin and adaptive, each
+//! without and with /dev/cpu_dma_latency held at 0 (root only; refused, it
+//! warns and runs on). Prints end-to-end latency percentiles, master
+//! jitter, deadline misses, lost samples and CPU of each process.
 //!
-//! `LOOP_BENCH_SECONDS=60 cargo bench --bench loop` (LOOP_BENCH_RATES=1000,10000).
+//! `LOOP_BENCH_SECONDS=60 cargo bench --bench loop` (LOOP_BENCH_RATES=1000,10000,
+//! LOOP_BENCH_WAITS=fixed,adaptive,fixed+dma,adaptive+dma).
 
-#[path = "../tests/common/processes.rs"]
-mod processes;
-
-use processes::{read_json, run_id, scratch, spawn, wait_for};
 use std::time::Duration;
+use tandem_testkit::launch::WaitKind;
+use tandem_testkit::{Launch, Master, MasterReport, Scratch, Slave, SlaveReport, read_report};
 
-fn main() {
-    let seconds: f64 = std::env::var("LOOP_BENCH_SECONDS")
+/// A wait policy as the bench names it: `fixed`, `adaptive`, `+dma`.
+struct Variant {
+    name: String,
+    wait: WaitKind,
+    hold_dma: bool,
+}
+
+impl Variant {
+    fn parse(name: &str) -> Option<Self> {
+        let (wait, hold_dma) = match name.strip_suffix("+dma") {
+            Some(base) => (base, true),
+            None => (name, false),
+        };
+        let wait = match wait {
+            "fixed" => WaitKind::Fixed,
+            "adaptive" => WaitKind::Adaptive,
+            _ => return None,
+        };
+        Some(Self {
+            name: name.into(),
+            wait,
+            hold_dma,
+        })
+    }
+
+    fn apply(&self, run: &mut tandem_testkit::LoopFlags) {
+        run.wait = Some(self.wait);
+        run.hold_cpu_dma_latency = self.hold_dma;
+    }
+}
+
+/// One run of the pair at `rate` for `seconds`; the reports of both.
+fn run_pair(rate: f64, seconds: f64, variant: &Variant) -> (SlaveReport, MasterReport) {
+    let scratch = Scratch::new(&format!(
+        "loop-bench-{}-{}",
+        rate as u64,
+        variant.name.replace('+', "-")
+    ));
+    let (slave_json, master_json) = (scratch.path("slave.json"), scratch.path("master.json"));
+    let mut slave = Slave {
+        rate: Some(rate),
+        duration: Some(seconds),
+        watchdog_periods: Some(1000),
+        ..Slave::paper(&scratch).writing_stats(&slave_json)
+    };
+    variant.apply(&mut slave.run);
+    let mut slave = slave.spawn();
+    let mut master = Master {
+        rate: Some(rate),
+        duration: Some(seconds),
+        ..Master::new(&scratch).writing_stats(&master_json)
+    };
+    variant.apply(&mut master.run);
+    let mut master = master.spawn();
+    let limit = Duration::from_secs_f64(seconds + 60.0);
+    assert!(master.wait(limit).success());
+    assert!(slave.wait(limit).success());
+    (read_report(&slave_json), read_report(&master_json))
+}
+
+fn env_or<T: std::str::FromStr>(name: &str, default: T) -> T {
+    std::env::var(name)
         .ok()
         .and_then(|s| s.parse().ok())
-        .unwrap_or(10.0);
+        .unwrap_or(default)
+}
+
+fn main() {
+    let seconds: f64 = env_or("LOOP_BENCH_SECONDS", 10.0);
     let rates: Vec<f64> = std::env::var("LOOP_BENCH_RATES")
         .unwrap_or_else(|_| "1000,10000".into())
         .split(',')
         .filter_map(|r| r.trim().parse().ok())
         .collect();
+    let variants: Vec<Variant> = std::env::var("LOOP_BENCH_WAITS")
+        .unwrap_or_else(|_| "fixed,adaptive,fixed+dma,adaptive+dma".into())
+        .split(',')
+        .filter_map(|name| Variant::parse(name.trim()))
+        .collect();
     let mut rows = Vec::new();
     for rate in rates {
-        let tag = format!("loop-bench-{}", rate as u64);
-        let dir = scratch(&tag);
-        let id = run_id(&tag);
-        let (slave_json, master_json) = (dir.join("slave.json"), dir.join("master.json"));
-        let (rate_s, seconds_s) = (rate.to_string(), seconds.to_string());
-        let mut slave = spawn(
-            "tandem-slave",
-            &[
-                "--preset",
-                "paper",
-                "--run-id",
-                &id,
-                "--rate",
-                &rate_s,
-                "--duration",
-                &seconds_s,
-                "--watchdog-periods",
-                "1000",
-                "--stats-json",
-                slave_json.to_str().unwrap(),
-            ],
-        );
-        let mut master = spawn(
-            "tandem-master",
-            &[
-                "--run-id",
-                &id,
-                "--rate",
-                &rate_s,
-                "--duration",
-                &seconds_s,
-                "--stats-json",
-                master_json.to_str().unwrap(),
-            ],
-        );
-        let limit = Duration::from_secs_f64(seconds + 60.0);
-        assert!(wait_for(&mut master, limit).success());
-        assert!(wait_for(&mut slave, limit).success());
-        rows.push((rate, read_json(&slave_json), read_json(&master_json)));
+        for variant in &variants {
+            rows.push((rate, variant.name.clone(), run_pair(rate, seconds, variant)));
+        }
     }
     println!(
-        "\nloop benchmark: {seconds} s per rate, paper scenario, defaults (--spin-us 300, deadline T/2)"
+        "\nloop benchmark: {seconds} s per rate and wait policy, paper scenario, deadline T/2"
     );
     println!(
-        "{:>8} {:>9} {:>9} {:>9} {:>9} {:>10} {:>10} {:>12} {:>6} {:>9} {:>9}",
+        "{:>8} {:>13} {:>9} {:>9} {:>9} {:>9} {:>10} {:>10} {:>12} {:>6} {:>9} {:>9}",
         "rate Hz",
+        "wait",
         "lat p50",
         "lat p99",
         "lat p99.9",
@@ -80,25 +115,30 @@ fn main() {
         "CPU mstr",
         "CPU slave"
     );
-    for (rate, slave, master) in rows {
-        let f = |v: &serde_json::Value| v.as_f64().unwrap_or(f64::NAN);
-        let cycles = slave["cycles"].as_u64().unwrap_or(0).max(1);
-        let misses = slave["deadline_misses"].as_u64().unwrap_or(0);
+    for (rate, name, (slave, master)) in &rows {
+        let (latency, jitter) = (slave.latency_us, master.jitter_us);
         println!(
-            "{:>8} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>10.1} {:>10.1} {:>5} ({:.0e}) {:>6} {:>8.1}% {:>8.1}%",
+            "{:>8} {:>13} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>10.1} {:>10.1} {:>5} ({:.0e}) {:>6} {:>8.1}% {:>8.1}%",
             rate,
-            f(&slave["latency_us"]["p50_us"]),
-            f(&slave["latency_us"]["p99_us"]),
-            f(&slave["latency_us"]["p999_us"]),
-            f(&slave["latency_us"]["max_us"]),
-            f(&master["jitter_us"]["p99_us"]),
-            f(&master["jitter_us"]["max_us"]),
-            misses,
-            misses as f64 / cycles as f64,
-            slave["lost_samples"],
-            f(&master["cpu_percent"]),
-            f(&slave["cpu_percent"]),
+            name,
+            latency.p50_us,
+            latency.p99_us,
+            latency.p999_us,
+            latency.max_us,
+            jitter.p99_us,
+            jitter.max_us,
+            slave.deadline_misses,
+            slave.deadline_misses as f64 / slave.cycles.max(1) as f64,
+            slave.lost_samples,
+            master.cpu_percent,
+            slave.cpu_percent,
         );
     }
     println!("(latency: master publish -> slave publish, µs; jitter: master tick lateness, µs)");
+    for (rate, name, (slave, master)) in &rows {
+        println!(
+            "{rate} Hz {name}: master {}; slave {}",
+            master.wait, slave.wait
+        );
+    }
 }

@@ -1,59 +1,46 @@
 //! Faults of the loop on the flags a user gets by default: a master that
 //! dies or stalls, a second master on the same run id, signals in safe mode.
 
-mod common;
-
-use common::processes::{read_json, run_id, scratch, spawn, wait_for};
-use std::process::{Child, Command, Stdio};
+use std::path::Path;
 use std::time::Duration;
+use tandem_testkit::{
+    Launch, Master, Recorder, Scratch, Slave, SlaveReport, assert_refused, edited, read_report,
+};
 
 /// Long enough for any run here to end by itself; a process still running
 /// then is a hang, and the test fails on it.
 const LIMIT: Duration = Duration::from_secs(60);
 
-fn signal(child: &Child, signal: i32) {
-    // SAFETY: kill(2) on our own child.
-    unsafe { libc::kill(child.id() as i32, signal) };
+/// The slave a user gets, writing its statistics.
+fn default_slave(scratch: &Scratch, stats: &Path) -> Slave {
+    Slave::paper(scratch).writing_stats(stats)
 }
 
-fn default_slave(id: &str, stats: &std::path::Path) -> Child {
-    spawn(
-        "tandem-slave",
-        &[
-            "--preset",
-            "paper",
-            "--run-id",
-            id,
-            "--stats-json",
-            stats.to_str().unwrap(),
-        ],
-    )
-}
-
-fn master(id: &str, duration: &str) -> Child {
-    spawn("tandem-master", &["--run-id", id, "--duration", duration])
+fn master(scratch: &Scratch, duration: f64) -> Master {
+    Master {
+        duration: Some(duration),
+        ..Master::new(scratch)
+    }
 }
 
 #[test]
 fn a_killed_master_means_safe_ticks_once_a_period_then_exit_5() {
-    let dir = scratch("fault-dead-master");
-    let id = run_id("fault-dead-master");
-    let stats_path = dir.join("slave.json");
-    let mut slave = default_slave(&id, &stats_path);
-    let mut master = master(&id, "20");
+    let scratch = Scratch::new("fault-dead-master");
+    let stats_path = scratch.path("slave.json");
+    let mut slave = default_slave(&scratch, &stats_path).spawn();
+    let mut master = master(&scratch, 20.0).spawn();
     std::thread::sleep(Duration::from_millis(1500));
-    signal(&master, libc::SIGKILL);
-    let _ = wait_for(&mut master, LIMIT);
-    let status = wait_for(&mut slave, LIMIT);
+    master.signal(libc::SIGKILL);
+    let _ = master.wait(LIMIT);
+    let status = slave.wait(LIMIT);
     assert_eq!(status.code(), Some(5), "the slave reports its lost master");
-    let stats = read_json(&stats_path);
-    assert_eq!(stats["peer_lost"], true);
+    let stats: SlaveReport = read_report(&stats_path);
+    assert!(stats.peer_lost);
     // The default --peer-timeout-ms 2000 at 1 kHz: 2000 safe ticks on the
     // slave's own clock (it catches up after a late wake-up), one more for
     // the tick that finds the timeout passed. A VM stall before the kill
     // may have tripped the watchdog earlier too: that adds its own ticks.
-    let safe_ticks = stats["safe_ticks"].as_u64().unwrap();
-    let trips = stats["watchdog_trips"].as_u64().unwrap();
+    let (safe_ticks, trips) = (stats.safe_ticks, stats.watchdog_trips);
     assert!(trips >= 1);
     assert!(
         (2000..=2001 + 100 * (trips - 1)).contains(&safe_ticks),
@@ -63,77 +50,69 @@ fn a_killed_master_means_safe_ticks_once_a_period_then_exit_5() {
 
 #[test]
 fn sigterm_in_safe_mode_stops_the_slave_with_its_figures() {
-    let dir = scratch("fault-safe-sigterm");
-    let id = run_id("fault-safe-sigterm");
-    let stats_path = dir.join("slave.json");
-    let mut slave = default_slave(&id, &stats_path);
-    let mut master = master(&id, "20");
+    let scratch = Scratch::new("fault-safe-sigterm");
+    let stats_path = scratch.path("slave.json");
+    let mut slave = default_slave(&scratch, &stats_path).spawn();
+    let mut master = master(&scratch, 20.0).spawn();
     std::thread::sleep(Duration::from_millis(1000));
-    signal(&master, libc::SIGKILL);
-    let _ = wait_for(&mut master, LIMIT);
+    master.signal(libc::SIGKILL);
+    let _ = master.wait(LIMIT);
     std::thread::sleep(Duration::from_millis(500));
-    signal(&slave, libc::SIGTERM);
-    let status = wait_for(&mut slave, LIMIT);
-    assert!(status.success(), "SIGTERM in safe mode is a clean stop");
-    let stats = read_json(&stats_path);
-    assert_eq!(stats["stopped_by_signal"], true);
-    assert_eq!(stats["peer_lost"], false, "stopped before the peer timeout");
-    assert!(stats["safe_ticks"].as_u64().unwrap() >= 400);
+    slave.signal(libc::SIGTERM);
+    assert!(
+        slave.wait(LIMIT).success(),
+        "SIGTERM in safe mode is a clean stop"
+    );
+    let stats: SlaveReport = read_report(&stats_path);
+    assert!(stats.stopped_by_signal);
+    assert!(!stats.peer_lost, "stopped before the peer timeout");
+    assert!(stats.safe_ticks >= 400);
 }
 
 #[test]
 fn a_stalled_master_is_ridden_out_in_safe_mode() {
-    let dir = scratch("fault-stall");
-    let id = run_id("fault-stall");
-    let stats_path = dir.join("slave.json");
-    let mut slave = default_slave(&id, &stats_path);
-    let mut master = master(&id, "6");
+    let scratch = Scratch::new("fault-stall");
+    let stats_path = scratch.path("slave.json");
+    let mut slave = default_slave(&scratch, &stats_path).spawn();
+    let mut master = master(&scratch, 6.0).spawn();
     std::thread::sleep(Duration::from_millis(1500));
-    signal(&master, libc::SIGSTOP);
+    master.signal(libc::SIGSTOP);
     std::thread::sleep(Duration::from_millis(200));
-    signal(&master, libc::SIGCONT);
-    assert!(wait_for(&mut master, LIMIT).success());
-    assert!(
-        wait_for(&mut slave, LIMIT).success(),
-        "the slave follows on"
-    );
-    let stats = read_json(&stats_path);
-    assert!(stats["watchdog_trips"].as_u64().unwrap() >= 1);
+    master.signal(libc::SIGCONT);
+    assert!(master.wait(LIMIT).success());
+    assert!(slave.wait(LIMIT).success(), "the slave follows on");
+    let stats: SlaveReport = read_report(&stats_path);
+    assert!(stats.watchdog_trips >= 1);
     // The stall's ticks were covered by safe ticks; the master's late
     // samples for them are recognised, not applied twice: every tick is
     // answered exactly once, by an answer or a safe tick.
-    let safe_ticks = stats["safe_ticks"].as_u64().unwrap();
+    let safe_ticks = stats.safe_ticks;
     assert!(safe_ticks >= 150, "safe ticks {safe_ticks}");
-    assert!(stats["stale_samples"].as_u64().unwrap() >= 1);
-    assert_eq!(stats["cycles"].as_u64().unwrap() + safe_ticks, 6001);
-    assert_eq!(stats["lost_samples"], 0);
-    assert_eq!(stats["final_t"], 6.0, "it answered the final tick");
+    assert!(stats.stale_samples >= 1);
+    assert_eq!(stats.cycles + safe_ticks, 6001);
+    assert_eq!(stats.lost_samples, 0);
+    assert_eq!(stats.final_t, Some(6.0), "it answered the final tick");
 }
 
 #[test]
 fn a_second_master_on_the_same_run_id_is_refused_naming_the_first() {
-    let id = run_id("fault-two-masters");
-    let dir = scratch("fault-two-masters");
-    let stats_path = dir.join("slave.json");
-    let mut slave = default_slave(&id, &stats_path);
-    let mut first = master(&id, "4");
+    let scratch = Scratch::new("fault-two-masters");
+    let stats_path = scratch.path("slave.json");
+    let mut slave = default_slave(&scratch, &stats_path).spawn();
+    let mut first = master(&scratch, 4.0).spawn();
     std::thread::sleep(Duration::from_millis(800));
-    let second = Command::new(common::processes::binary("tandem-master"))
-        .args(["--run-id", &id, "--duration", "4"])
-        .stdout(Stdio::null())
-        .output()
-        .unwrap();
+    let second = master(&scratch, 4.0).output();
     let stderr = String::from_utf8_lossy(&second.stderr);
     assert_eq!(second.status.code(), Some(2), "{stderr}");
     assert!(
         stderr.contains(&format!("pid {}", first.id())),
         "names the running master: {stderr}"
     );
-    assert!(wait_for(&mut first, LIMIT).success());
-    assert!(wait_for(&mut slave, LIMIT).success());
-    let stats = read_json(&stats_path);
-    assert_eq!(stats["resyncs"], 0, "one stream only");
-    assert_eq!(stats["final_t"], 4.0, "it followed the first to its end");
+    assert!(first.wait(LIMIT).success());
+    assert!(slave.wait(LIMIT).success());
+    let stats: SlaveReport = read_report(&stats_path);
+    assert_eq!(stats.resyncs, 0, "one stream only");
+    assert_eq!(stats.final_t, Some(4.0), "it followed the first to its end");
 }
 
 /// Shared-memory files of a run id, to show a refused start left none.
@@ -149,230 +128,139 @@ fn shared_memory_of(id: &str) -> Vec<String> {
 
 #[test]
 fn absurd_flags_exit_2_naming_the_flag_before_anything_is_created() {
-    let dir = scratch("absurd-flags");
-    let id = run_id("absurd-flags");
-    let missing = dir.join("no-such-dir").join("out");
-    let missing = missing.to_str().unwrap();
-    let trace = dir.join("t.csv");
-    let trace = trace.to_str().unwrap();
-    let mcap = dir.join("x.mcap");
-    let mcap = mcap.to_str().unwrap();
-    let huge = dir.join("huge.toml");
-    std::fs::write(
-        &huge,
-        tandem::config::PAPER_TOML.replace("k = 10.0 ", "k = 1e300 "),
-    )
-    .unwrap();
-    let tiny = dir.join("tiny.toml");
-    std::fs::write(
-        &tiny,
-        tandem::config::PAPER_TOML.replace("m2 = 1.0", "m2 = 1e-320"),
-    )
-    .unwrap();
-    let slave = |extra: &[&'static str]| -> Vec<String> {
-        ["--preset", "paper", "--run-id", &id]
-            .iter()
-            .chain(extra)
-            .map(|s| s.to_string())
-            .collect()
-    };
-    let master = |extra: &[&str]| -> Vec<String> {
-        ["--run-id", &id]
-            .iter()
-            .chain(extra)
-            .map(|s| s.to_string())
-            .collect()
-    };
-    let cases: Vec<(&str, Vec<String>, &str)> = vec![
-        (
-            "tandem-master",
-            master(&["--wait-timeout", "inf"]),
-            "--wait-timeout",
-        ),
-        (
-            "tandem-master",
-            master(&["--wait-timeout", "1e30"]),
-            "--wait-timeout",
-        ),
-        (
-            "tandem-master",
-            master(&["--wait-timeout=-1"]),
-            "--wait-timeout",
-        ),
-        (
-            "tandem-master",
-            master(&["--wait-timeout", "NaN"]),
-            "--wait-timeout",
-        ),
-        (
-            "tandem-master",
-            master(&["--stats-json", missing]),
-            "--stats-json",
-        ),
-        (
-            "tandem-master",
-            master(&["--config", huge.to_str().unwrap()]),
-            "plant",
-        ),
-        (
-            "tandem-slave",
-            slave(&["--start-timeout", "inf"]),
-            "--start-timeout",
-        ),
-        (
-            "tandem-slave",
-            slave(&["--watchdog-periods", "0"]),
-            "--watchdog-periods",
-        ),
-        (
-            "tandem-slave",
-            slave(&["--deadline-us", "1e30"]),
-            "--deadline-us",
-        ),
-        (
-            "tandem-slave",
-            slave(&["--peer-timeout-ms=-1"]),
-            "--peer-timeout-ms",
-        ),
-        (
-            "tandem-slave",
-            slave(&["--duration", "1e7"])
-                .into_iter()
-                .chain(["--trace".to_string(), trace.to_string()])
-                .collect(),
-            "--trace",
-        ),
-        (
-            "tandem-slave",
-            slave(&[])
-                .into_iter()
-                .chain(["--trace".into(), missing.into()])
-                .collect(),
-            "--trace",
-        ),
-        (
-            "tandem-slave",
-            slave(&[])
-                .into_iter()
-                .chain(["--config".into(), tiny.to_str().unwrap().into()])
-                .collect(),
-            "plant",
-        ),
-        (
-            "tandem-recorder",
-            [
-                "record",
-                "-o",
-                mcap,
-                "--run-id",
-                &id,
-                "--idle-timeout",
-                "1e20",
-            ]
-            .map(String::from)
-            .to_vec(),
-            "--idle-timeout",
-        ),
-    ];
-    for (binary, args, needle) in cases {
-        let out = Command::new(common::processes::binary(binary))
-            .args(&args)
-            .output()
-            .unwrap();
-        let stderr = String::from_utf8_lossy(&out.stderr);
-        assert_eq!(out.status.code(), Some(2), "{binary} {args:?}: {stderr}");
-        assert!(stderr.contains(needle), "{binary} {args:?}: {stderr}");
-    }
-    assert!(!std::path::Path::new(trace).exists());
-    assert!(
-        !std::path::Path::new(mcap).exists(),
-        "refused before creating the file"
+    let scratch = Scratch::new("absurd-flags");
+    let missing = scratch.path("no-such-dir").join("out");
+    let trace = scratch.path("t.csv");
+    let mcap = scratch.path("x.mcap");
+    let huge = scratch.file(
+        "huge.toml",
+        &tandem::config::PAPER_TOML.replace("k = 10.0 ", "k = 1e300 "),
     );
+    let tiny = scratch.file(
+        "tiny.toml",
+        &tandem::config::PAPER_TOML.replace("m2 = 1.0", "m2 = 1e-320"),
+    );
+    let master = |edit: &dyn Fn(&mut Master)| edited(Master::new(&scratch), edit);
+    let slave = |edit: &dyn Fn(&mut Slave)| edited(Slave::paper(&scratch), edit);
+    for timeout in [f64::INFINITY, 1e30, -1.0, f64::NAN] {
+        assert_refused(
+            &master(&|m| m.wait_timeout = Some(timeout)),
+            "--wait-timeout",
+        );
+    }
+    assert_refused(
+        &master(&|m| m.run.stats_json = Some(missing.clone())),
+        "--stats-json",
+    );
+    assert_refused(&master(&|m| m.run.config = Some(huge.clone())), "plant");
+    assert_refused(
+        &slave(&|s| s.start_timeout = Some(f64::INFINITY)),
+        "--start-timeout",
+    );
+    assert_refused(
+        &slave(&|s| s.watchdog_periods = Some(0)),
+        "--watchdog-periods",
+    );
+    // Text no typed field can hold: the binary's parser must name the flag.
+    assert_refused(
+        &slave(&|s| s.run.raw = vec!["--deadline-us=1e30".into()]),
+        "--deadline-us",
+    );
+    assert_refused(
+        &slave(&|s| s.run.raw = vec!["--peer-timeout-ms=-1".into()]),
+        "--peer-timeout-ms",
+    );
+    assert_refused(
+        &slave(&|s| {
+            s.duration = Some(1e7);
+            s.trace = Some(trace.clone());
+        }),
+        "--trace",
+    );
+    assert_refused(&slave(&|s| s.trace = Some(missing.clone())), "--trace");
+    assert_refused(&slave(&|s| s.run.config = Some(tiny.clone())), "plant");
+    assert_refused(
+        &Recorder {
+            idle_timeout: Some(1e20),
+            ..Recorder::new(&scratch, mcap.clone())
+        },
+        "--idle-timeout",
+    );
+    assert!(!trace.exists());
+    assert!(!mcap.exists(), "refused before creating the file");
     assert_eq!(
-        shared_memory_of(&id),
+        shared_memory_of(&scratch.id),
         Vec::<String>::new(),
         "no shared memory left"
     );
 }
-
 #[test]
 fn gains_is_always_a_file_and_preset_always_a_name() {
-    let dir = scratch("gains-rule");
+    let scratch = Scratch::new("gains-rule");
     // A file named like a preset, holding no gains: --gains must read it
     // (and refuse it), never take the preset of that name.
-    std::fs::write(dir.join("comparison"), "not a gains file\n").unwrap();
-    let out = Command::new(common::processes::binary("tandem-slave"))
-        .current_dir(&dir)
-        .args(["--gains", "comparison", "--run-id", &run_id("gains-rule")])
+    scratch.file("comparison", "not a gains file\n");
+    let by_file = Slave {
+        gains: Some("comparison".into()),
+        ..Slave::new(&scratch)
+    };
+    let out = by_file
+        .command()
+        .current_dir(&scratch.dir)
         .output()
         .unwrap();
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(2), "{stderr}");
     assert!(stderr.contains("gains file comparison"), "{stderr}");
-    let out = Command::new(common::processes::binary("tandem-slave"))
-        .args([
-            "--preset",
-            "./comparison",
-            "--run-id",
-            &run_id("gains-rule"),
-        ])
-        .output()
-        .unwrap();
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(2), "{stderr}");
-    assert!(stderr.contains("--preset must be one of"), "{stderr}");
+    assert_refused(
+        &Slave::preset(&scratch, "./comparison"),
+        "--preset must be one of",
+    );
 }
 
 #[test]
 fn a_recording_over_an_open_file_is_narrowed_to_0640() {
     use std::os::unix::fs::PermissionsExt;
-    let dir = scratch("rec-perm");
-    let id = run_id("rec-perm");
-    let file = dir.join("run.mcap");
-    std::fs::write(&file, b"old").unwrap();
+    let scratch = Scratch::new("rec-perm");
+    let file = scratch.file("run.mcap", "old");
     std::fs::set_permissions(&file, std::fs::Permissions::from_mode(0o666)).unwrap();
-    let mut recorder = spawn(
-        "tandem-recorder",
-        &["record", "-o", file.to_str().unwrap(), "--run-id", &id],
-    );
-    let mut master = master(&id, "1");
-    assert!(wait_for(&mut master, LIMIT).success());
-    assert!(wait_for(&mut recorder, LIMIT).success());
+    let mut recorder = Recorder::new(&scratch, file.clone()).spawn();
+    let mut master = master(&scratch, 1.0).spawn();
+    assert!(master.wait(LIMIT).success());
+    assert!(recorder.wait(LIMIT).success());
     let mode = std::fs::metadata(&file).unwrap().permissions().mode() & 0o777;
     assert_eq!(mode, 0o640, "{mode:o}");
 }
 
 #[test]
 fn a_clean_run_leaves_nothing_in_shared_memory() {
-    let id = run_id("clean-shm");
-    let dir = scratch("clean-shm");
-    let mut slave = default_slave(&id, &dir.join("slave.json"));
-    let mut master = master(&id, "1");
-    assert!(wait_for(&mut master, LIMIT).success());
-    assert!(wait_for(&mut slave, LIMIT).success());
-    assert_eq!(shared_memory_of(&id), Vec::<String>::new());
+    let scratch = Scratch::new("clean-shm");
+    let mut slave = default_slave(&scratch, &scratch.path("slave.json")).spawn();
+    let mut master = master(&scratch, 1.0).spawn();
+    assert!(master.wait(LIMIT).success());
+    assert!(slave.wait(LIMIT).success());
+    assert_eq!(shared_memory_of(&scratch.id), Vec::<String>::new());
 }
 
 #[test]
 fn a_diverging_gain_stops_the_slave_before_nan_is_sent() {
-    let dir = scratch("diverge");
-    let id = run_id("diverge");
+    let scratch = Scratch::new("diverge");
     // A finite, destabilizing gain: |v| overflows within seconds.
-    let gains = dir.join("unstable.toml");
     let fingerprint = tandem::PlantParams::PAPER.fingerprint();
-    std::fs::write(
-        &gains,
-        format!("method = \"theorem\"\nK = [1e6, 1e6, 1e6, 1e6]\nplant_fingerprint = \"{fingerprint}\"\n"),
-    )
-    .unwrap();
-    let mut master = spawn(
-        "tandem-master",
-        &["--run-id", &id, "--duration", "20", "--lockstep"],
+    let gains = scratch.file(
+        "unstable.toml",
+        &format!("method = \"theorem\"\nK = [1e6, 1e6, 1e6, 1e6]\nplant_fingerprint = \"{fingerprint}\"\n"),
     );
-    let out = Command::new(common::processes::binary("tandem-slave"))
-        .args(["--gains", gains.to_str().unwrap(), "--run-id", &id])
-        .output()
-        .unwrap();
+    let mut master = Master {
+        lockstep: true,
+        ..master(&scratch, 20.0)
+    }
+    .spawn();
+    let out = Slave {
+        gains: Some(gains),
+        ..Slave::new(&scratch)
+    }
+    .output();
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert_eq!(
         out.status.code(),
@@ -380,11 +268,12 @@ fn a_diverging_gain_stops_the_slave_before_nan_is_sent() {
         "a diverged loop is a runtime failure: {stderr}"
     );
     assert!(stderr.contains("diverged at tick"), "{stderr}");
-    let _ = wait_for(&mut master, LIMIT);
+    let _ = master.wait(LIMIT);
 }
 
 #[test]
 fn another_users_run_id_is_refused_naming_the_owner() {
+    use std::os::unix::fs::PermissionsExt;
     // Needs a second user: root runs the test and starts the master as
     // `nobody` with runuser (both on this VM and in CI).
     // SAFETY: geteuid has no preconditions.
@@ -393,19 +282,17 @@ fn another_users_run_id_is_refused_naming_the_owner() {
         0,
         "this test runs as root (it switches user)"
     );
-    let id = run_id("other-user");
-    let dir = scratch("other-user");
-    let mut slave = default_slave(&id, &dir.join("slave.json"));
+    let scratch = Scratch::new("other-user");
+    let mut slave = default_slave(&scratch, &scratch.path("slave.json")).spawn();
     std::thread::sleep(Duration::from_millis(500));
     // A copy `nobody` can reach, wherever the checkout lives.
-    let shared = std::env::temp_dir().join(format!("tandem-master-{id}"));
-    std::fs::copy(common::processes::binary("tandem-master"), &shared).unwrap();
-    use std::os::unix::fs::PermissionsExt;
+    let shared = std::env::temp_dir().join(format!("tandem-master-{}", scratch.id));
+    std::fs::copy(tandem_testkit::binaries::path("tandem-master"), &shared).unwrap();
     std::fs::set_permissions(&shared, std::fs::Permissions::from_mode(0o755)).unwrap();
-    let out = Command::new("runuser")
+    let out = std::process::Command::new("runuser")
         .args(["-u", "nobody", "--"])
         .arg(&shared)
-        .args(["--run-id", &id, "--duration", "1"])
+        .args(master(&scratch, 1.0).argv())
         .output()
         .unwrap();
     let stderr = String::from_utf8_lossy(&out.stderr);
@@ -415,6 +302,6 @@ fn another_users_run_id_is_refused_naming_the_owner() {
         "{stderr}"
     );
     let _ = std::fs::remove_file(&shared);
-    signal(&slave, libc::SIGTERM);
-    assert!(wait_for(&mut slave, LIMIT).success());
+    slave.signal(libc::SIGTERM);
+    assert!(slave.wait(LIMIT).success());
 }

@@ -1,13 +1,13 @@
 //! The real master and slave processes over iceoryx2, against the in-process
 //! reference simulation: equal sample for sample.
 
-mod common;
-
-use common::processes::{read_json, run, run_id, scratch, spawn, wait_for};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::time::Duration;
 use tandem::sim::{Simulation, Tick};
 use tandem::{Config, FingerprintCheck};
+use tandem_testkit::{
+    Launch, Master, MasterReport, Scratch, Slave, SlaveReport, assert_refused, edited, read_report,
+};
 
 const LIMIT: Duration = Duration::from_secs(120);
 
@@ -33,170 +33,140 @@ fn assert_trace_equals_reference(trace: &Path, config: &Config, gains: &str) {
     }
 }
 
-/// Runs a slave and a master with the given extra master flags; returns the
-/// slave's stats JSON.
+/// Runs a slave and a master (the given master flags on the scratch's run
+/// id); returns the slave's report and its trace.
 fn run_pair(
-    test: &str,
+    scratch: &Scratch,
     gains: &str,
-    master_flags: &[&str],
-    duration: &str,
-) -> (serde_json::Value, std::path::PathBuf) {
-    let dir = scratch(test);
-    let id = run_id(test);
-    let trace = dir.join("trace.csv");
-    let slave_stats = dir.join("slave.json");
-    let master_stats = dir.join("master.json");
-    let mut slave = spawn(
-        "tandem-slave",
-        &[
-            "--preset",
-            gains,
-            "--run-id",
-            &id,
-            "--duration",
-            duration,
-            "--watchdog-periods",
-            "1000",
-            "--trace",
-            trace.to_str().unwrap(),
-            "--stats-json",
-            slave_stats.to_str().unwrap(),
-        ],
-    );
-    let mut args = vec![
-        "--run-id",
-        &id,
-        "--duration",
-        duration,
-        "--stats-json",
-        master_stats.to_str().unwrap(),
-    ];
-    args.extend_from_slice(master_flags);
-    let mut master = spawn("tandem-master", &args);
-    assert!(wait_for(&mut master, LIMIT).success(), "master failed");
-    assert!(wait_for(&mut slave, LIMIT).success(), "slave failed");
-    let master_json = read_json(&master_stats);
-    assert_eq!(master_json["peer_lost"], false);
-    (read_json(&slave_stats), trace)
+    master: Master,
+    duration: f64,
+) -> (SlaveReport, PathBuf) {
+    let trace = scratch.path("trace.csv");
+    let slave_json = scratch.path("slave.json");
+    let master_json = scratch.path("master.json");
+    let mut slave = Slave {
+        duration: Some(duration),
+        watchdog_periods: Some(1000),
+        trace: Some(trace.clone()),
+        ..Slave::preset(scratch, gains).writing_stats(&slave_json)
+    }
+    .spawn();
+    let mut master = Master {
+        duration: Some(duration),
+        ..master.writing_stats(&master_json)
+    }
+    .spawn();
+    assert!(master.wait(LIMIT).success(), "master failed");
+    assert!(slave.wait(LIMIT).success(), "slave failed");
+    let master_report: MasterReport = read_report(&master_json);
+    assert!(!master_report.peer_lost);
+    (read_report(&slave_json), trace)
+}
+
+fn lockstep(scratch: &Scratch) -> Master {
+    Master {
+        lockstep: true,
+        ..Master::new(scratch)
+    }
 }
 
 #[test]
 fn lockstep_run_equals_the_reference_sample_for_sample() {
-    let (stats, trace) = run_pair("lockstep", "paper", &["--lockstep"], "20");
-    assert_eq!(stats["cycles"], 20_001);
-    assert_eq!(stats["lost_samples"], 0);
+    let scratch = Scratch::new("lockstep");
+    let (stats, trace) = run_pair(&scratch, "paper", lockstep(&scratch), 20.0);
+    assert_eq!(stats.cycles, 20_001);
+    assert_eq!(stats.lost_samples, 0);
     assert_trace_equals_reference(&trace, &Config::default(), "paper");
 }
 
 #[test]
 fn real_time_run_loses_nothing_and_equals_the_reference() {
-    let (stats, trace) = run_pair("realtime", "comparison", &[], "2");
-    assert_eq!(stats["cycles"], 2_001);
-    assert_eq!(stats["lost_samples"], 0, "{stats}");
+    let scratch = Scratch::new("realtime");
+    let (stats, trace) = run_pair(&scratch, "comparison", Master::new(&scratch), 2.0);
+    assert_eq!(stats.cycles, 2_001);
+    assert_eq!(stats.lost_samples, 0, "{stats:?}");
     let mut config = Config::default();
     config.timing.duration_s = 2.0;
     assert_trace_equals_reference(&trace, &config, "comparison");
-    let latency = &stats["latency_us"];
-    assert_eq!(latency["count"], 2_001);
-    assert!(latency["p50_us"].as_f64().unwrap() > 0.0);
-    assert!(stats["cpu_percent"].as_f64().unwrap() > 0.0);
+    assert_eq!(stats.latency_us.count, 2_001);
+    assert!(stats.latency_us.p50_us > 0.0);
+    assert!(stats.cpu_percent > 0.0);
 }
 
 #[test]
 fn concurrent_runs_with_different_ids_do_not_collide() {
-    let a = std::thread::spawn(|| run_pair("concurrent-a", "paper", &["--lockstep"], "5"));
-    let b = std::thread::spawn(|| run_pair("concurrent-b", "comparison", &["--lockstep"], "5"));
-    let (stats_a, trace_a) = a.join().unwrap();
-    let (stats_b, trace_b) = b.join().unwrap();
+    let pair = |name: &'static str, gains: &'static str| {
+        std::thread::spawn(move || {
+            let scratch = Scratch::new(name);
+            let (stats, trace) = run_pair(&scratch, gains, lockstep(&scratch), 5.0);
+            (scratch, stats, trace)
+        })
+    };
+    let (a, b) = (
+        pair("concurrent-a", "paper"),
+        pair("concurrent-b", "comparison"),
+    );
+    let (_scratch_a, stats_a, trace_a) = a.join().unwrap();
+    let (_scratch_b, stats_b, trace_b) = b.join().unwrap();
     let mut config = Config::default();
     config.timing.duration_s = 5.0;
-    assert_eq!(stats_a["cycles"], 5_001);
-    assert_eq!(stats_b["cycles"], 5_001);
+    assert_eq!(stats_a.cycles, 5_001);
+    assert_eq!(stats_b.cycles, 5_001);
     assert_trace_equals_reference(&trace_a, &config, "paper");
     assert_trace_equals_reference(&trace_b, &config, "comparison");
 }
 
 #[test]
 fn sigterm_finishes_the_cycle_and_exits_zero() {
-    let dir = scratch("sigterm");
-    let id = run_id("sigterm");
-    let slave_stats = dir.join("slave.json");
-    let master_stats = dir.join("master.json");
-    let mut slave = spawn(
-        "tandem-slave",
-        &[
-            "--preset",
-            "paper",
-            "--run-id",
-            &id,
-            "--stats-json",
-            slave_stats.to_str().unwrap(),
-            // Every tick answered needs no spurious safe mode on a VM stall.
-            "--watchdog-periods",
-            "1000",
-        ],
-    );
-    let mut master = spawn(
-        "tandem-master",
-        &[
-            "--run-id",
-            &id,
-            "--stats-json",
-            master_stats.to_str().unwrap(),
-        ],
-    );
+    let scratch = Scratch::new("sigterm");
+    let slave_json = scratch.path("slave.json");
+    let master_json = scratch.path("master.json");
+    let mut slave = Slave {
+        // Every tick answered needs no spurious safe mode on a VM stall.
+        watchdog_periods: Some(1000),
+        ..Slave::paper(&scratch).writing_stats(&slave_json)
+    }
+    .spawn();
+    let mut master = Master::new(&scratch).writing_stats(&master_json).spawn();
     std::thread::sleep(Duration::from_millis(1500));
-    // SAFETY: plain kill(2) on our own child.
-    unsafe { libc::kill(master.id() as i32, libc::SIGTERM) };
-    assert!(wait_for(&mut master, LIMIT).success());
+    master.signal(libc::SIGTERM);
+    assert!(master.wait(LIMIT).success());
     assert!(
-        wait_for(&mut slave, LIMIT).success(),
+        slave.wait(LIMIT).success(),
         "slave ends on the master's final sample"
     );
-    let master_json = read_json(&master_stats);
-    assert_eq!(master_json["stopped_by_signal"], true);
-    let cycles = master_json["cycles"].as_u64().unwrap();
+    let master_report: MasterReport = read_report(&master_json);
+    assert!(master_report.stopped_by_signal);
+    let cycles = master_report.cycles;
     assert!(cycles > 100 && cycles < 20_001, "{cycles}");
-    let slave_json = read_json(&slave_stats);
-    assert_eq!(
-        slave_json["cycles"].as_u64().unwrap(),
-        cycles,
-        "the slave answered every tick"
-    );
+    let slave_report: SlaveReport = read_report(&slave_json);
+    assert_eq!(slave_report.cycles, cycles, "the slave answered every tick");
 
     // SIGINT to a waiting slave: statistics, exit 0.
-    let id2 = run_id("sigint-slave");
-    let mut lone = spawn("tandem-slave", &["--preset", "paper", "--run-id", &id2]);
+    let lone_run = Scratch::new("sigint-slave");
+    let mut lone = Slave::paper(&lone_run).spawn();
     std::thread::sleep(Duration::from_millis(500));
-    unsafe { libc::kill(lone.id() as i32, libc::SIGINT) };
-    assert!(wait_for(&mut lone, LIMIT).success());
+    lone.signal(libc::SIGINT);
+    assert!(lone.wait(LIMIT).success());
 }
 
 #[test]
 fn a_missing_master_is_peer_lost() {
-    let id = run_id("no-master");
-    let out = run(
-        "tandem-slave",
-        &[
-            "--preset",
-            "paper",
-            "--run-id",
-            &id,
-            "--start-timeout",
-            "0.3",
-        ],
-    );
-    assert_eq!(
-        out.status.code(),
-        Some(5),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    assert!(String::from_utf8_lossy(&out.stderr).contains("no master sample"));
-    let out = run(
-        "tandem-master",
-        &["--run-id", &id, "--lockstep", "--wait-timeout", "0.3"],
-    );
+    let scratch = Scratch::new("no-master");
+    let out = Slave {
+        start_timeout: Some(0.3),
+        ..Slave::paper(&scratch)
+    }
+    .output();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(5), "{stderr}");
+    assert!(stderr.contains("no master sample"));
+    let out = Master {
+        lockstep: true,
+        wait_timeout: Some(0.3),
+        ..Master::new(&scratch)
+    }
+    .output();
     assert_eq!(
         out.status.code(),
         Some(5),
@@ -207,107 +177,58 @@ fn a_missing_master_is_peer_lost() {
 
 #[test]
 fn bad_input_exits_2_with_the_reason() {
-    let dir = scratch("bad-input");
-    let other_plant = dir.join("other.toml");
-    std::fs::write(
-        &other_plant,
+    let scratch = Scratch::new("bad-input");
+    let other_plant = scratch.file(
+        "other.toml",
         "[plant]\nm1 = 50.0\nm2 = 1.0\nc = 2.0\nc1 = 2.0\nk = 10.0\nk2 = 10.0\nd2 = 0.01\n",
-    )
-    .unwrap();
-    let malformed = dir.join("malformed.toml");
-    std::fs::write(&malformed, "[loop\nrate_hz = 1000.0\n").unwrap();
-    let unknown = dir.join("unknown.toml");
-    std::fs::write(
-        &unknown,
+    );
+    let malformed = scratch.file("malformed.toml", "[loop\nrate_hz = 1000.0\n");
+    let unknown = scratch.file(
+        "unknown.toml",
         "[loop]\nrate_hz = 1000.0\nduration_s = 1.0\nturbo = true\n",
-    )
-    .unwrap();
-    let id = run_id("bad-input");
-    let cases: Vec<(&str, Vec<&str>, &str)> = vec![
-        (
-            "tandem-slave",
-            vec!["--preset", "fast", "--run-id", &id],
-            "--preset",
-        ),
-        ("tandem-slave", vec!["--run-id", &id], "--gains"),
-        (
-            "tandem-slave",
-            vec!["--gains", "no/such.toml", "--run-id", &id],
-            "no/such.toml",
-        ),
-        (
-            "tandem-slave",
-            vec![
-                "--preset",
-                "paper",
-                "--config",
-                other_plant.to_str().unwrap(),
-                "--run-id",
-                &id,
-            ],
-            "made for plant",
-        ),
-        (
-            "tandem-slave",
-            vec!["--preset", "paper", "--run-id", "a/b"],
-            "--run-id",
-        ),
-        (
-            "tandem-master",
-            vec!["--rate", "0", "--run-id", &id],
-            "loop.rate_hz",
-        ),
-        (
-            "tandem-master",
-            vec!["--duration=-1", "--run-id", &id],
-            "loop.duration_s",
-        ),
-        (
-            "tandem-master",
-            vec!["--config", "no/such/config.toml"],
-            "no/such/config.toml",
-        ),
-        (
-            "tandem-master",
-            vec!["--config", malformed.to_str().unwrap()],
-            "malformed.toml",
-        ),
-        (
-            "tandem-slave",
-            vec!["--preset", "paper", "--config", unknown.to_str().unwrap()],
-            "turbo",
-        ),
-    ];
-    for (binary, args, needle) in cases {
-        let out = run(binary, &args);
-        let stderr = String::from_utf8_lossy(&out.stderr);
-        assert_eq!(out.status.code(), Some(2), "{binary} {args:?}: {stderr}");
-        assert!(stderr.contains(needle), "{binary} {args:?}: {stderr}");
-    }
+    );
+    let slave = |edit: &dyn Fn(&mut Slave)| edited(Slave::paper(&scratch), edit);
+    let master = |edit: &dyn Fn(&mut Master)| edited(Master::new(&scratch), edit);
+    assert_refused(&slave(&|s| s.preset = Some("fast".into())), "--preset");
+    assert_refused(&slave(&|s| s.preset = None), "--gains");
+    assert_refused(
+        &slave(&|s| {
+            s.preset = None;
+            s.gains = Some("no/such.toml".into());
+        }),
+        "no/such.toml",
+    );
+    assert_refused(
+        &slave(&|s| s.run.config = Some(other_plant.clone())),
+        "made for plant",
+    );
+    assert_refused(&slave(&|s| s.run.run_id = Some("a/b".into())), "--run-id");
+    assert_refused(&master(&|m| m.rate = Some(0.0)), "loop.rate_hz");
+    assert_refused(&master(&|m| m.duration = Some(-1.0)), "loop.duration_s");
+    assert_refused(
+        &master(&|m| m.run.config = Some("no/such/config.toml".into())),
+        "no/such/config.toml",
+    );
+    assert_refused(
+        &master(&|m| m.run.config = Some(malformed.clone())),
+        "malformed.toml",
+    );
+    assert_refused(&slave(&|s| s.run.config = Some(unknown.clone())), "turbo");
 }
 
 #[test]
 fn a_slave_with_another_scenario_refuses_the_master() {
-    let dir = scratch("scenario");
-    let id = run_id("scenario");
-    let faster = dir.join("fast.toml");
-    std::fs::write(&faster, "[loop]\nrate_hz = 2000.0\nduration_s = 1.0\n").unwrap();
-    let mut slave = spawn(
-        "tandem-slave",
-        &[
-            "--preset",
-            "paper",
-            "--run-id",
-            &id,
-            "--config",
-            faster.to_str().unwrap(),
-        ],
-    );
-    let mut master = spawn("tandem-master", &["--run-id", &id, "--duration", "1"]);
-    let status = wait_for(&mut slave, LIMIT);
-    assert_eq!(status.code(), Some(2));
+    let scratch = Scratch::new("scenario");
+    let faster = scratch.file("fast.toml", "[loop]\nrate_hz = 2000.0\nduration_s = 1.0\n");
+    let mut slave = edited(Slave::paper(&scratch), |s| s.run.config = Some(faster)).spawn();
+    let mut master = Master {
+        duration: Some(1.0),
+        ..Master::new(&scratch)
+    }
+    .spawn();
+    assert_eq!(slave.wait(LIMIT).code(), Some(2));
     assert!(
-        wait_for(&mut master, LIMIT).success(),
+        master.wait(LIMIT).success(),
         "the master never depends on the slave"
     );
 }

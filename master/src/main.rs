@@ -5,11 +5,12 @@ use clap::Parser;
 use tandem::exit::{Exit, Failure, run_main};
 use tandem::sim::MasterSide;
 use tandem_runtime::cli::RunArgs;
-use tandem_runtime::clock::{monotonic_ns, tighten_timer_slack, wait_until};
+use tandem_runtime::clock::{monotonic_ns, tighten_timer_slack};
 use tandem_runtime::report::MasterReport;
 use tandem_runtime::shutdown::StopFlag;
 use tandem_runtime::stats::LoopStats;
 use tandem_runtime::transport::{self, Transport};
+use tandem_runtime::wait::Spin;
 use tandem_runtime::wire::{FLAG_CROSSED, FLAG_FINAL, FLAG_LOCKSTEP, MasterSample, ROLE_MASTER};
 
 #[derive(Parser)]
@@ -88,7 +89,9 @@ struct Ticker {
     stats: LoopStats,
     resources: tandem_runtime::alloc_count::LoopResources,
     period_ns: u64,
-    spin_ns: u64,
+    /// How long to spin before each deadline, learned from this process's
+    /// own wake-ups when adaptive.
+    spin: Spin,
     start_ns: u64,
     last_tick: u64,
     scenario: u64,
@@ -99,7 +102,7 @@ struct Ticker {
 }
 
 impl Ticker {
-    fn new(config: &tandem::Config, args: &Args) -> Self {
+    fn new(config: &tandem::Config, args: &Args, spin: Spin) -> Self {
         let period_ns = (1e9 / config.timing.rate_hz).round() as u64;
         let start_ns = tandem_runtime::clock::align_up(
             monotonic_ns() + 2 * period_ns.max(1_000_000),
@@ -110,7 +113,7 @@ impl Ticker {
             stats: LoopStats::new(ROLE_MASTER),
             resources: tandem_runtime::alloc_count::LoopResources::default(),
             period_ns,
-            spin_ns: args.run.spin_us * 1000,
+            spin,
             start_ns,
             last_tick: config.timing.last_tick(),
             scenario: config.scenario_id(),
@@ -127,7 +130,7 @@ impl Ticker {
             return monotonic_ns();
         }
         let deadline = self.start_ns + k * self.period_ns;
-        let now = wait_until(deadline, self.spin_ns);
+        let now = self.spin.wait_until(deadline);
         let late = now - deadline;
         self.stats.latency.record(late);
         if late > self.period_ns {
@@ -213,6 +216,9 @@ fn run(args: Args) -> Result<(), Failure> {
     let config = args.run.config(args.rate, args.duration)?;
     let run_id = args.run.run_id()?;
     args.run.check_outputs()?;
+    let spin = args
+        .run
+        .spin((1e9 / config.timing.rate_hz).round() as u64)?;
     let stop =
         StopFlag::install().map_err(|e| Failure::runtime(format!("signal handlers: {e}")))?;
     tighten_timer_slack();
@@ -220,7 +226,7 @@ fn run(args: Args) -> Result<(), Failure> {
     let transport = Transport::open(&run_id, "tandem-master")?;
     let mut ports = Ports::open(&transport)?;
     wait_for_subscribers(&ports.service, &args, &stop)?;
-    let mut ticker = Ticker::new(&config, &args);
+    let mut ticker = Ticker::new(&config, &args, spin);
     tandem_runtime::alloc_count::prefault_stack();
 
     let ended = tick_loop(&mut ticker, &mut ports, &args, &stop);
@@ -233,7 +239,7 @@ fn run(args: Args) -> Result<(), Failure> {
     report(
         &args,
         &config,
-        stats,
+        &ticker,
         usage,
         stop.requested(),
         peer_lost,
@@ -353,12 +359,14 @@ fn await_answer(
 fn report(
     args: &Args,
     config: &tandem::Config,
-    stats: &LoopStats,
+    ticker: &Ticker,
     usage: tandem_runtime::alloc_count::LoopUsage,
     stopped_by_signal: bool,
     peer_lost: bool,
     recorder_dropped: bool,
 ) -> Result<(), Failure> {
+    let stats = &ticker.stats;
+    let wait = ticker.spin.describe();
     if recorder_dropped {
         eprintln!(
             "tandem-master: warning: the recorder stopped keeping up; lockstep stopped waiting for it"
@@ -367,7 +375,7 @@ fn report(
     let jitter = stats.latency.summary();
     let cpu = stats.cpu_percent();
     eprintln!(
-        "tandem-master: {} ticks at {} Hz{}{}; tick jitter {jitter}; overruns {}; crossings {}; CPU {cpu:.1} %; loop allocations {} (+{} in iceoryx2 publish), page faults {}",
+        "tandem-master: {} ticks at {} Hz{}{}; tick jitter {jitter}; overruns {}; crossings {}; CPU {cpu:.1} %; loop allocations {} (+{} in iceoryx2 publish), page faults {}; {wait}",
         stats.cycles,
         config.timing.rate_hz,
         if args.lockstep { " (lockstep)" } else { "" },
@@ -396,6 +404,7 @@ fn report(
             stopped_by_signal,
             peer_lost,
             recorder_dropped,
+            wait,
             usage: usage.into(),
         };
         tandem_runtime::report::write(path, &report)?;

@@ -1,15 +1,16 @@
 //! `tandem-probe`: qualifies a machine before its loop figures are trusted,
 //! in the spirit of cyclictest. One thread per CPU, pinned, waits for
 //! absolute deadlines at the loop's rate with the loop's own code path
-//! ([`tandem_runtime::clock::wait_until`]: sleep, then spin) and records how late
+//! ([`tandem_runtime::wait::Spin::wait_until`]: sleep, then spin) and records how late
 //! it got control: a 1 µs histogram up to 20 ms and a list of stalls with
 //! their CLOCK_MONOTONIC times, so a loop's miss can be laid beside them.
 
 pub mod platform;
 
 use serde::{Deserialize, Serialize};
-use tandem_runtime::clock::{monotonic_ns, tighten_timer_slack, wait_until};
+use tandem_runtime::clock::{monotonic_ns, tighten_timer_slack};
 use tandem_runtime::shutdown::StopFlag;
+use tandem_runtime::wait::{Spin, WaitKind};
 
 /// Histogram bins: 1 µs each, up to this many; later wake-ups overflow.
 pub const HISTOGRAM_BINS: usize = 20_000;
@@ -22,8 +23,10 @@ pub const FIT_SHARE: f64 = 1e-4;
 pub struct ProbeOptions {
     pub rate_hz: f64,
     pub seconds: f64,
-    /// Sleep until this long before each deadline, then spin (the loop's `--spin-us`).
-    pub spin_us: u64,
+    /// The loop's wait policy (its `--wait`, `--spin-us`), checked by
+    /// [`tandem_runtime::wait::Spin::from_flags`] before the run.
+    pub wait: Option<WaitKind>,
+    pub spin_us: Option<u64>,
     /// Deadlines offset by this fraction of the period from the grid the
     /// master's ticks are on ([`tandem_runtime::clock::align_up`]), so that beside
     /// a running loop the probe's spin never overlaps the loop's own.
@@ -80,7 +83,11 @@ impl CpuFigures {
 pub struct ProbeReport {
     pub rate_hz: f64,
     pub seconds: f64,
+    /// The spin at the end (the fixed one, or the adaptive one's last), CPU 0.
     pub spin_us: u64,
+    /// The wait policy, as the loops report theirs.
+    #[serde(default)]
+    pub wait: String,
     pub phase: f64,
     pub stall_us: u64,
     pub mlocked: bool,
@@ -255,7 +262,6 @@ impl Lateness {
 /// Runs one pinned thread per CPU until `seconds` pass or `stop` is set.
 pub fn run(options: &ProbeOptions, mlocked: bool, stop: &StopFlag) -> ProbeReport {
     let period_ns = (1e9 / options.rate_hz).round() as u64;
-    let spin_ns = options.spin_us * 1000;
     let stall_ns = options.stall_us * 1000;
     let phase_ns = (options.phase * period_ns as f64) as u64;
     let cycles = (options.seconds * options.rate_hz).ceil() as u64;
@@ -269,6 +275,8 @@ pub fn run(options: &ProbeOptions, mlocked: bool, stop: &StopFlag) -> ProbeRepor
         .map(|&cpu| {
             let stop = stop.clone();
             let rt_priority = options.rt_priority;
+            let mut spin = Spin::from_flags(options.wait, options.spin_us, period_ns)
+                .expect("checked before the run");
             std::thread::spawn(move || {
                 let pinned = platform::pin_thread(cpu);
                 if let Some(priority) = rt_priority {
@@ -281,19 +289,21 @@ pub fn run(options: &ProbeOptions, mlocked: bool, stop: &StopFlag) -> ProbeRepor
                         break;
                     }
                     let deadline = start_ns + k * period_ns;
-                    let woke = wait_until(deadline, spin_ns);
+                    let woke = spin.wait_until(deadline);
                     lateness.record(cpu, deadline, woke, period_ns, stall_ns);
                 }
-                (lateness, pinned)
+                (lateness, pinned, spin)
             })
         })
         .collect();
+    let mut spins = Vec::new();
     let results: Vec<(usize, Lateness, bool)> = options
         .cpus
         .iter()
         .zip(threads)
         .map(|(&cpu, thread)| {
-            let (lateness, pinned) = thread.join().expect("probe thread");
+            let (lateness, pinned, spin) = thread.join().expect("probe thread");
+            spins.push(spin);
             (cpu, lateness, pinned)
         })
         .collect();
@@ -312,7 +322,8 @@ pub fn run(options: &ProbeOptions, mlocked: bool, stop: &StopFlag) -> ProbeRepor
     let mut report = ProbeReport {
         rate_hz: options.rate_hz,
         seconds: options.seconds,
-        spin_us: options.spin_us,
+        spin_us: spins.first().map_or(0, |s| s.ns() / 1000),
+        wait: spins.first().map(Spin::describe).unwrap_or_default(),
         phase: options.phase,
         stall_us: options.stall_us,
         mlocked,
@@ -422,6 +433,7 @@ mod tests {
             rate_hz: 1000.0,
             seconds: 10.0,
             spin_us: 300,
+            wait: "fixed spin 300 µs".into(),
             phase: 0.5,
             stall_us: 100,
             mlocked: false,

@@ -18,10 +18,14 @@ pub struct RunArgs {
     /// Write the final statistics as JSON to this file.
     #[arg(long)]
     pub stats_json: Option<PathBuf>,
-    /// Sleep until this long before each expected event, then spin (µs):
-    /// this VM's timer wake-ups land up to ~100 µs late at p99.
-    #[arg(long, default_value_t = 300, value_parser = clap::value_parser!(u64).range(0..=100_000))]
-    pub spin_us: u64,
+    /// How long to spin before each expected event: adaptive (a running p99
+    /// of this machine's wake-up lateness, +10 µs, within 10 µs..the period)
+    /// or fixed (--spin-us, default 300).
+    #[arg(long, value_enum)]
+    pub wait: Option<crate::wait::WaitKind>,
+    /// The fixed policy's spin (µs); alone it means --wait fixed.
+    #[arg(long, value_parser = clap::value_parser!(u64).range(0..=100_000))]
+    pub spin_us: Option<u64>,
     #[command(flatten)]
     pub realtime: crate::realtime::RealtimeArgs,
 }
@@ -33,6 +37,11 @@ impl RunArgs {
             Some(path) => check_output("--stats-json", path),
             None => Ok(()),
         }
+    }
+
+    /// The wait policy for a loop of `period_ns`.
+    pub fn spin(&self, period_ns: u64) -> Result<crate::wait::Spin, Failure> {
+        crate::wait::Spin::from_flags(self.wait, self.spin_us, period_ns).map_err(Failure::usage)
     }
 
     pub fn run_id(&self) -> Result<RunId, Failure> {

@@ -11,4 +11,5 @@ pub mod report;
 pub mod shutdown;
 pub mod stats;
 pub mod transport;
+pub mod wait;
 pub mod wire;

@@ -44,6 +44,8 @@ pub struct MasterReport {
     pub stopped_by_signal: bool,
     pub peer_lost: bool,
     pub recorder_dropped: bool,
+    /// The wait policy and, if adaptive, its spin at the end.
+    pub wait: String,
     #[serde(flatten)]
     pub usage: LoopUsageReport,
 }
@@ -73,6 +75,8 @@ pub struct SlaveReport {
     pub final_error_norm: Option<f64>,
     pub stopped_by_signal: bool,
     pub peer_lost: bool,
+    /// The wait policy and, if adaptive, its spin at the end.
+    pub wait: String,
     #[serde(flatten)]
     pub usage: LoopUsageReport,
     /// The first misses, with the times the soak attributes them by.
@@ -121,6 +125,7 @@ mod tests {
             final_error_norm: None,
             stopped_by_signal: false,
             peer_lost: false,
+            wait: "fixed spin 300 µs".into(),
             usage: LoopUsageReport {
                 loop_allocations: 7,
                 ..Default::default()

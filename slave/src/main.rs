@@ -13,10 +13,11 @@ use tandem::sim::Tick;
 use tandem::{Config, Mode, State};
 use tandem_runtime::alloc_count::{LoopResources, LoopUsage};
 use tandem_runtime::cli::{GainArgs, RunArgs};
-use tandem_runtime::clock::{monotonic_ns, sleep_until, tighten_timer_slack};
+use tandem_runtime::clock::{monotonic_ns, tighten_timer_slack};
 use tandem_runtime::report::SlaveReport;
 use tandem_runtime::shutdown::StopFlag;
 use tandem_runtime::transport::{self, Transport, TransportError};
+use tandem_runtime::wait::Spin;
 use tandem_runtime::wire::{FLAG_FINAL, FLAG_LOCKSTEP, MasterSample, SlaveSample};
 
 #[derive(Parser)]
@@ -82,13 +83,15 @@ enum Next {
 struct MasterInbox {
     samples: transport::MasterSubscriber,
     events: transport::EventListener,
-    spin_ns: u64,
+    /// How long to spin around the expected sample, learned from this
+    /// process's own wake-ups when adaptive.
+    spin: Spin,
 }
 
 impl MasterInbox {
     /// The next sample, or `Timeout` at `deadline_ns`, or `Stopped`.
     fn next(
-        &self,
+        &mut self,
         expected_ns: Option<u64>,
         deadline_ns: u64,
         stop: &StopFlag,
@@ -97,11 +100,10 @@ impl MasterInbox {
             return Ok(Next::Sample(sample));
         }
         if let Some(expected) = expected_ns {
-            let wake = expected.saturating_sub(self.spin_ns);
-            if monotonic_ns() < wake {
-                sleep_until(wake.min(deadline_ns));
-            }
-            let spin_end = (expected + self.spin_ns).min(deadline_ns);
+            let spin_ns = self.spin.ns();
+            self.spin
+                .sleep_until(expected.saturating_sub(spin_ns).min(deadline_ns));
+            let spin_end = (expected + spin_ns).min(deadline_ns);
             while monotonic_ns() < spin_end {
                 if let Some(sample) = transport::take(&self.samples)? {
                     return Ok(Next::Sample(sample));
@@ -161,7 +163,7 @@ struct Ports {
 }
 
 impl Ports {
-    fn open(transport: &Transport, args: &Args) -> Result<Self, Failure> {
+    fn open(transport: &Transport, spin: Spin) -> Result<Self, Failure> {
         // The largest buffer the services allow (10 s at 1 kHz, 1 s at
         // 10 kHz): this VM's host has stalled both vCPUs for 110 ms, and a
         // stall must delay answers, not lose them. It costs queue entries
@@ -171,7 +173,7 @@ impl Ports {
             inbox: MasterInbox {
                 samples: transport::subscriber(&transport.master_service()?, buffer)?,
                 events: transport::listener(&transport.master_event()?)?,
-                spin_ns: args.run.spin_us * 1000,
+                spin,
             },
             answers: transport::publisher(&transport.slave_service()?)?,
             notifier: transport::notifier(&transport.slave_event()?)?,
@@ -269,7 +271,7 @@ fn handle_sample(
 fn follow(
     follower: &mut Follower,
     post: &mut Postprocess,
-    ports: &Ports,
+    ports: &mut Ports,
     stop: &StopFlag,
 ) -> Ended {
     loop {
@@ -302,18 +304,19 @@ fn run(args: Args) -> Result<(), Failure> {
     let gains = args.gain.require(&config.plant)?;
     check_outputs(&args, &config)?;
     let params = params(&args, &config);
+    let spin = args.run.spin(params.period_ns)?;
     let stop =
         StopFlag::install().map_err(|e| Failure::runtime(format!("signal handlers: {e}")))?;
     tighten_timer_slack();
     tandem_runtime::realtime::apply("tandem-slave", &args.run.realtime);
     let transport = Transport::open(&run_id, "tandem-slave")?;
-    let ports = Ports::open(&transport, &args)?;
+    let mut ports = Ports::open(&transport, spin)?;
     let mut post = Postprocess::new(&args, &config);
     let mut follower = Follower::new(params, &config, gains.k, monotonic_ns());
     tandem_runtime::alloc_count::prefault_stack();
     eprintln!("tandem-slave: ready (run {run_id}, gain {})", gains.origin);
 
-    let ended = follow(&mut follower, &mut post, &ports, &stop);
+    let ended = follow(&mut follower, &mut post, &mut ports, &stop);
     let usage = post.resources.usage();
     // Reported on every path, a failed one included: its figures explain it.
     let final_stats = transport::publish(&ports.stats, follower.stats.wire(FLAG_FINAL));
@@ -333,7 +336,7 @@ fn run(args: Args) -> Result<(), Failure> {
         &follower,
         &usage,
         &ended,
-        params.deadline_ns,
+        &ports.inbox.spin,
     )?;
     final_stats?;
     outcome(ended, &follower, &args)
@@ -404,8 +407,10 @@ fn report(
     follower: &Follower,
     usage: &LoopUsage,
     ended: &Ended,
-    deadline_ns: u64,
+    spin: &Spin,
 ) -> Result<(), Failure> {
+    let deadline_ns = params(args, config).deadline_ns;
+    let wait = spin.describe();
     let stats = &follower.stats;
     let latency = stats.latency.summary();
     let receive = stats.receive.summary();
@@ -417,7 +422,7 @@ fn report(
     eprintln!(
         "tandem-slave: {} cycles; lost samples {}; deadline misses {} (deadline {} µs); \
          latency master publish -> slave publish {latency}; receive {receive}; CPU {cpu:.1} %; \
-         watchdog trips {}, safe ticks {}, resyncs {}, stale {}; loop allocations {} (+{} in iceoryx2 publish), page faults {}{}",
+         watchdog trips {}, safe ticks {}, resyncs {}, stale {}; loop allocations {} (+{} in iceoryx2 publish), page faults {}; {wait}{}",
         stats.cycles,
         stats.lost_samples,
         stats.deadline_misses,
@@ -458,6 +463,7 @@ fn report(
         final_error_norm: error_norm,
         stopped_by_signal,
         peer_lost,
+        wait,
         usage: usage.clone().into(),
         misses: follower.misses.entries().to_vec(),
         misses_not_listed: follower.misses.dropped,

@@ -76,6 +76,7 @@ mod tests {
             rate_hz: 1000.0,
             seconds: 1.0,
             spin_us: 300,
+            wait: "fixed spin 300 µs".into(),
             phase: 0.5,
             stall_us: 100,
             mlocked: false,

@@ -5,61 +5,25 @@ use crate::Args;
 use crate::attribution::{Episode, episodes};
 use crate::gates::{Gate, Verdict, bulk_gate, tail_gate};
 use crate::processes::Outputs;
-use serde::{Deserialize, Serialize};
 use std::path::Path;
 use tandem::exit::Failure;
 use tandem_probe::ProbeReport;
 use tandem_recorder::read::Recording;
 use tandem_recorder::report::Metrics;
-use tandem_runtime::stats::{Miss, Percentiles};
+use tandem_runtime::report::{MasterReport, SlaveReport};
 
 /// |e| at the end of the run must be below this (the paper gain reaches
 /// ~1e-12 by 20 s).
 const CONVERGED: f64 = 1e-6;
 
-/// The fields of the slave's `--stats-json` the soak judges.
-#[derive(Debug, Clone, Deserialize, Serialize)]
-pub struct SlaveStats {
-    pub cycles: u64,
-    pub lost_samples: u64,
-    pub deadline_misses: u64,
-    pub watchdog_trips: u64,
-    pub final_error_norm: Option<f64>,
-    pub latency_us: Percentiles,
-    pub cpu_percent: f64,
-    pub loop_allocations: u64,
-    pub loop_transport_allocations: u64,
-    pub loop_page_faults: u64,
-    #[serde(default)]
-    pub loop_page_fault_times_ns: Vec<u64>,
-    pub misses: Vec<Miss>,
-    pub misses_not_listed: u64,
-}
-
-/// The fields of the master's `--stats-json` the soak judges.
-#[derive(Debug, Clone, Deserialize, Serialize)]
-pub struct MasterStats {
-    pub cycles: u64,
-    pub overruns: u64,
-    pub jitter_us: Percentiles,
-    pub cpu_percent: f64,
-    pub loop_allocations: u64,
-    pub loop_transport_allocations: u64,
-    pub loop_page_faults: u64,
-    #[serde(default)]
-    pub loop_page_fault_times_ns: Vec<u64>,
-}
-
 fn read<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T, Failure> {
-    let text = std::fs::read_to_string(path)
-        .map_err(|e| Failure::runtime(format!("{}: {e}", path.display())))?;
-    serde_json::from_str(&text).map_err(|e| Failure::runtime(format!("{}: {e}", path.display())))
+    tandem_runtime::report::read(path)
 }
 
 pub struct Figures {
     pub expected: u64,
-    pub slave: SlaveStats,
-    pub master: MasterStats,
+    pub slave: SlaveReport,
+    pub master: MasterReport,
     pub probe: ProbeReport,
     pub episodes: Vec<Episode>,
     pub recorded_master: u64,
@@ -71,8 +35,8 @@ pub struct Figures {
 
 impl Figures {
     pub fn gather(args: &Args, outputs: &Outputs) -> Result<Self, Failure> {
-        let slave: SlaveStats = read(&outputs.slave_json)?;
-        let master: MasterStats = read(&outputs.master_json)?;
+        let slave: SlaveReport = read(&outputs.slave_json)?;
+        let master: MasterReport = read(&outputs.master_json)?;
         let probe: ProbeReport = read(&outputs.probe_json)?;
         let recording =
             Recording::load(&outputs.mcap).map_err(|e| Failure::runtime(e.to_string()))?;
@@ -180,19 +144,22 @@ fn deterministic_gates(f: &Figures, period_ns: u64) -> Vec<Gate> {
             "0 + 0",
             format!(
                 "master {} + slave {}",
-                m.loop_allocations, s.loop_allocations
+                m.usage.loop_allocations, s.usage.loop_allocations
             ),
-            m.loop_allocations + s.loop_allocations == 0,
+            m.usage.loop_allocations + s.usage.loop_allocations == 0,
         ),
         g(
             "iceoryx2 publish allocations",
             "<= 1 per published sample",
             format!(
                 "master {} for {} ticks, slave {} for {} answers",
-                m.loop_transport_allocations, m.cycles, s.loop_transport_allocations, s.cycles
+                m.usage.loop_transport_allocations,
+                m.cycles,
+                s.usage.loop_transport_allocations,
+                s.cycles
             ),
-            m.loop_transport_allocations <= published_bound(m.cycles)
-                && s.loop_transport_allocations <= published_bound(s.cycles),
+            m.usage.loop_transport_allocations <= published_bound(m.cycles)
+                && s.usage.loop_transport_allocations <= published_bound(s.cycles),
         ),
         fault_gate(f, period_ns),
     ]
@@ -204,20 +171,20 @@ fn deterministic_gates(f: &Figures, period_ns: u64) -> Vec<Gate> {
 /// kernel-side cause apart when one appears.
 fn fault_gate(f: &Figures, period_ns: u64) -> Gate {
     let (m, s) = (&f.master, &f.slave);
-    let in_stalls = f.faults_in_stalls(&m.loop_page_fault_times_ns, period_ns)
-        + f.faults_in_stalls(&s.loop_page_fault_times_ns, period_ns);
+    let in_stalls = f.faults_in_stalls(&m.usage.loop_page_fault_times_ns, period_ns)
+        + f.faults_in_stalls(&s.usage.loop_page_fault_times_ns, period_ns);
     Gate::check(
         "G0",
         "page faults in the loops after warm-up",
         "0 + 0".into(),
         format!(
             "master {} + slave {} (cycles with faults: {} + {}, {in_stalls} during a host stall)",
-            m.loop_page_faults,
-            s.loop_page_faults,
-            m.loop_page_fault_times_ns.len(),
-            s.loop_page_fault_times_ns.len()
+            m.usage.loop_page_faults,
+            s.usage.loop_page_faults,
+            m.usage.loop_page_fault_times_ns.len(),
+            s.usage.loop_page_fault_times_ns.len()
         ),
-        m.loop_page_faults + s.loop_page_faults == 0,
+        m.usage.loop_page_faults + s.usage.loop_page_faults == 0,
     )
 }
 
@@ -309,9 +276,9 @@ pub fn print(args: &Args, run_id: &str, f: &Figures, gates: &[Gate]) {
             .map_or("not reported".into(), |ms| format!("{ms} ms over the run"))
     );
     println!(
-        "probe (phase {}, spin {} µs, memory {}):",
+        "probe (phase {}, {}, memory {}):",
         p.phase,
-        p.spin_us,
+        p.wait,
         if p.mlocked { "locked" } else { "not locked" }
     );
     for c in &p.cpus {
@@ -358,6 +325,10 @@ fn print_loop(f: &Figures) {
     println!(
         "  CPU                     master {:.1} %, slave {:.1} %, recorder {} %",
         m.cpu_percent, s.cpu_percent, f.recorder_cpu
+    );
+    println!(
+        "  wait                    master {}; slave {}",
+        m.wait, s.wait
     );
     let explained = f.episodes.len() as u64 - f.unexplained();
     println!(

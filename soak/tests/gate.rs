@@ -2,39 +2,9 @@
 //! hook in the product) fails the soak with unexplained misses; bad flags
 //! are exit 2, and --help is help, not a soak.
 
-use std::path::PathBuf;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
-
-/// The release binaries, built once: the soak starts its siblings.
-fn release_bin(name: &str) -> PathBuf {
-    static BUILT: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
-    let dir = BUILT.get_or_init(|| {
-        let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-        let status = Command::new(cargo)
-            .args(["build", "--release", "--bins"])
-            .args([
-                "-p",
-                "tandem-master",
-                "-p",
-                "tandem-slave",
-                "-p",
-                "tandem-recorder",
-            ])
-            .args(["-p", "tandem-probe", "-p", "tandem-soak"])
-            .status()
-            .expect("cargo runs");
-        assert!(status.success(), "building the binaries failed");
-        let exe = std::env::current_exe().unwrap();
-        let target = exe
-            .ancestors()
-            .nth(3)
-            .expect("target/<profile>/deps/x")
-            .to_path_buf();
-        target.join("release")
-    });
-    dir.join(name)
-}
+use tandem_testkit::binaries;
 
 /// The pid of the process whose command line holds `program` and `run_id`.
 fn find_process(program: &str, run_id: &str) -> Option<i32> {
@@ -49,7 +19,9 @@ fn find_process(program: &str, run_id: &str) -> Option<i32> {
             .split(|b| *b == 0)
             .map(|a| String::from_utf8_lossy(a).into_owned())
             .collect();
-        if args.first().is_some_and(|a| a.ends_with(program)) && args.iter().any(|a| a == run_id) {
+        if args.first().is_some_and(|a| a.ends_with(program))
+            && args.iter().any(|a| a.contains(run_id))
+        {
             return Some(pid);
         }
     }
@@ -60,7 +32,7 @@ fn find_process(program: &str, run_id: &str) -> Option<i32> {
 fn a_slave_stalled_from_outside_fails_the_soak_with_unexplained_misses() {
     let run_id = format!("soak-stalled-{}", std::process::id());
     let out = std::env::temp_dir().join(&run_id);
-    let soak = Command::new(release_bin("tandem-soak"))
+    let soak = Command::new(binaries::path("tandem-soak"))
         .args(["--seconds", "30", "--run-id", &run_id])
         .arg("--out")
         .arg(&out)
@@ -129,7 +101,7 @@ fn a_slave_stalled_from_outside_fails_the_soak_with_unexplained_misses() {
 #[test]
 fn help_is_help_and_bad_values_are_exit_2() {
     let started = Instant::now();
-    let help = Command::new(release_bin("tandem-soak"))
+    let help = Command::new(binaries::path("tandem-soak"))
         .arg("--help")
         .output()
         .unwrap();
@@ -144,7 +116,7 @@ fn help_is_help_and_bad_values_are_exit_2() {
         ("SOAK_RATE", "0"),
         ("SOAK_MISS_BUDGET", "2"),
     ] {
-        let out = Command::new(release_bin("tandem-soak"))
+        let out = Command::new(binaries::path("tandem-soak"))
             .env(env, value)
             .output()
             .unwrap();

@@ -9,6 +9,7 @@ use std::ffi::OsString;
 use std::fmt::Display;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
+pub use tandem_runtime::wait::WaitKind;
 
 /// Builds an argv from fields.
 #[derive(Default)]
@@ -87,11 +88,15 @@ pub struct LoopFlags {
     pub run_id: Option<String>,
     pub config: Option<PathBuf>,
     pub stats_json: Option<PathBuf>,
+    pub wait: Option<WaitKind>,
     pub spin_us: Option<u64>,
     pub rt_priority: Option<u8>,
     pub cpu: Option<usize>,
     pub no_mlockall: bool,
     pub hold_cpu_dma_latency: bool,
+    /// Words passed as they are, after the typed flags: only for tests of
+    /// text no typed field can hold (`--peer-timeout-ms=-1`).
+    pub raw: Vec<String>,
 }
 
 impl LoopFlags {
@@ -106,11 +111,15 @@ impl LoopFlags {
         argv.value("run-id", &self.run_id)
             .path("config", &self.config)
             .path("stats-json", &self.stats_json)
+            .value("wait", &self.wait)
             .value("spin-us", &self.spin_us)
             .value("rt-priority", &self.rt_priority)
             .value("cpu", &self.cpu)
             .switch("no-mlockall", self.no_mlockall)
             .switch("hold-cpu-dma-latency", self.hold_cpu_dma_latency);
+        for word in &self.raw {
+            argv.word(word);
+        }
     }
 }
 
@@ -133,6 +142,12 @@ impl Master {
             run: LoopFlags::run(scratch),
             ..Self::default()
         }
+    }
+
+    /// The same launch, writing `--stats-json` to `path`.
+    pub fn writing_stats(mut self, path: &Path) -> Self {
+        self.run.stats_json = Some(path.to_path_buf());
+        self
     }
 }
 
@@ -170,6 +185,14 @@ pub struct Slave {
 }
 
 impl Slave {
+    /// The defaults on the scratch's run id, no gain chosen yet.
+    pub fn new(scratch: &Scratch) -> Self {
+        Self {
+            run: LoopFlags::run(scratch),
+            ..Self::default()
+        }
+    }
+
     /// The defaults with the paper's gain, on the scratch's run id.
     pub fn paper(scratch: &Scratch) -> Self {
         Self::preset(scratch, "paper")
@@ -181,6 +204,12 @@ impl Slave {
             preset: Some(preset.into()),
             ..Self::default()
         }
+    }
+
+    /// The same launch, writing `--stats-json` to `path`.
+    pub fn writing_stats(mut self, path: &Path) -> Self {
+        self.run.stats_json = Some(path.to_path_buf());
+        self
     }
 }
 
@@ -275,6 +304,7 @@ impl Launch for Report {
 pub struct Probe {
     pub rate: Option<f64>,
     pub seconds: Option<f64>,
+    pub wait: Option<WaitKind>,
     pub spin_us: Option<u64>,
     pub phase: Option<f64>,
     pub stall_us: Option<u64>,
@@ -296,6 +326,7 @@ impl Launch for Probe {
         let mut argv = Argv::default();
         argv.value("rate", &self.rate)
             .value("seconds", &self.seconds)
+            .value("wait", &self.wait)
             .value("spin-us", &self.spin_us)
             .value("phase", &self.phase)
             .value("stall-us", &self.stall_us)

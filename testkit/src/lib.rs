@@ -19,3 +19,18 @@ pub use tandem_runtime::report::{MasterReport, SlaveReport};
 pub fn read_report<T: serde::de::DeserializeOwned>(path: &std::path::Path) -> T {
     tandem_runtime::report::read(path).unwrap_or_else(|e| panic!("{}", e.message))
 }
+
+/// A launch that must be refused with exit 2 and `needle` in its message.
+pub fn assert_refused(launch: &impl Launch, needle: &str) {
+    let out = launch.output();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    let argv = launch.argv();
+    assert_eq!(out.status.code(), Some(2), "{argv:?}: {stderr}");
+    assert!(stderr.contains(needle), "{argv:?}: {stderr}");
+}
+
+/// `value` after `edit`: one changed field of a launcher, in an expression.
+pub fn edited<T>(mut value: T, edit: impl FnOnce(&mut T)) -> T {
+    edit(&mut value);
+    value
+}

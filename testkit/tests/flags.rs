@@ -3,7 +3,7 @@
 
 use std::ffi::OsString;
 use std::path::PathBuf;
-use tandem_testkit::launch::{Launch, LoopFlags, Master, Probe, Recorder, Report, Slave};
+use tandem_testkit::launch::{Launch, LoopFlags, Master, Probe, Recorder, Report, Slave, WaitKind};
 
 fn flag_names(argv: &[OsString]) -> Vec<String> {
     argv.iter()
@@ -40,11 +40,13 @@ fn every_loop_flag() -> LoopFlags {
         run_id: Some("x".into()),
         config: Some(PathBuf::from("c.toml")),
         stats_json: Some(PathBuf::from("s.json")),
+        wait: Some(WaitKind::Fixed),
         spin_us: Some(1),
         rt_priority: Some(1),
         cpu: Some(0),
         no_mlockall: true,
         hold_cpu_dma_latency: true,
+        raw: Vec::new(),
     }
 }
 
@@ -99,6 +101,7 @@ fn every_recorder_and_probe_field_is_a_flag_of_the_binary() {
     let probe = Probe {
         rate: Some(1.0),
         seconds: Some(1.0),
+        wait: Some(WaitKind::Fixed),
         spin_us: Some(1),
         phase: Some(0.5),
         stall_us: Some(1),

@@ -1,91 +1,55 @@
 //! Faults end to end, with real processes: dead peers, restarts, signals,
 //! incompatible builds, file permissions.
 
-#[path = "../../tests/common/processes.rs"]
-mod processes;
-
-use processes::{exclusive, read_json, run, run_id, scratch, spawn, wait_for};
 use std::os::unix::fs::PermissionsExt;
 use std::time::Duration;
 use tandem_recorder::read::Recording;
 use tandem_runtime::wire::{FLAG_SAFE_MODE, RunId};
+use tandem_testkit::{
+    Launch, Master, MasterReport, Recorder, Scratch, Slave, SlaveReport, exclusive, read_report,
+};
 
 const LIMIT: Duration = Duration::from_secs(120);
 
-fn kill(child: &std::process::Child, signal: i32) {
-    // SAFETY: kill(2) on our own child.
-    unsafe { libc::kill(child.id() as i32, signal) };
+/// A master of `duration` s waiting for slave and recorder.
+fn recorded_master(scratch: &Scratch, duration: Option<f64>) -> Master {
+    Master {
+        duration,
+        wait_subscribers: Some(2),
+        ..Master::new(scratch)
+    }
 }
 
 #[test]
 fn sigkill_master_means_safe_mode_then_restart_resynchronizes() {
     let _machine = exclusive();
-    let dir = scratch("fault-master");
-    let id = run_id("fault-master");
-    let file = dir.join("run.mcap");
-    let slave_json = dir.join("slave.json");
-    let mut recorder = spawn(
-        "tandem-recorder",
-        &[
-            "record",
-            "-o",
-            file.to_str().unwrap(),
-            "--run-id",
-            &id,
-            "--idle-timeout",
-            "30",
-        ],
-    );
-    let mut slave = spawn(
-        "tandem-slave",
-        &[
-            "--preset",
-            "paper",
-            "--run-id",
-            &id,
-            "--stats-json",
-            slave_json.to_str().unwrap(),
-            "--peer-timeout-ms",
-            "0",
-        ],
-    );
-    let mut master = spawn(
-        "tandem-master",
-        &[
-            "--run-id",
-            &id,
-            "--duration",
-            "20",
-            "--wait-subscribers",
-            "2",
-        ],
-    );
+    let scratch = Scratch::new("fault-master");
+    let file = scratch.path("run.mcap");
+    let slave_json = scratch.path("slave.json");
+    let mut recorder = Recorder {
+        idle_timeout: Some(30.0),
+        ..Recorder::new(&scratch, file.clone())
+    }
+    .spawn();
+    let mut slave = Slave {
+        peer_timeout_ms: Some(0),
+        ..Slave::paper(&scratch).writing_stats(&slave_json)
+    }
+    .spawn();
+    let mut master = recorded_master(&scratch, Some(20.0)).spawn();
     std::thread::sleep(Duration::from_millis(1500));
-    kill(&master, libc::SIGKILL);
-    let _ = wait_for(&mut master, LIMIT);
+    master.signal(libc::SIGKILL);
+    let _ = master.wait(LIMIT);
     std::thread::sleep(Duration::from_millis(500));
     // A new master with no manual cleanup: iceoryx2 removes the dead node's resources.
-    let mut restarted = spawn(
-        "tandem-master",
-        &[
-            "--run-id",
-            &id,
-            "--duration",
-            "8",
-            "--wait-subscribers",
-            "2",
-        ],
-    );
+    let mut restarted = recorded_master(&scratch, Some(8.0)).spawn();
+    assert!(restarted.wait(LIMIT).success(), "the restarted master runs");
     assert!(
-        wait_for(&mut restarted, LIMIT).success(),
-        "the restarted master runs"
-    );
-    assert!(
-        wait_for(&mut slave, LIMIT).success(),
+        slave.wait(LIMIT).success(),
         "the slave ends with the new master's final tick"
     );
     assert!(
-        wait_for(&mut recorder, LIMIT).success(),
+        recorder.wait(LIMIT).success(),
         "the recorder survives the master's death"
     );
 
@@ -141,9 +105,9 @@ fn sigkill_master_means_safe_mode_then_restart_resynchronizes() {
             .iter()
             .any(|e| e.message.contains("resynchronized"))
     );
-    let stats = read_json(&slave_json);
-    assert!(stats["watchdog_trips"].as_u64().unwrap() >= 1);
-    assert_eq!(stats["resyncs"], 1);
+    let stats: SlaveReport = read_report(&slave_json);
+    assert!(stats.watchdog_trips >= 1);
+    assert_eq!(stats.resyncs, 1);
     // The report counts both streams and keeps safe ticks apart.
     let metrics = tandem_recorder::report::Metrics::of(&recording);
     assert_eq!(metrics.streams, 2);
@@ -176,83 +140,49 @@ fn sigkill_master_means_safe_mode_then_restart_resynchronizes() {
 #[test]
 fn sigkill_slave_leaves_the_master_alone_and_a_new_slave_takes_over() {
     let _machine = exclusive();
-    let dir = scratch("fault-slave");
-    let id = run_id("fault-slave");
-    let master_json = dir.join("master.json");
-    let slave_json = dir.join("slave2.json");
-    let mut slave = spawn("tandem-slave", &["--preset", "paper", "--run-id", &id]);
-    let mut master = spawn(
-        "tandem-master",
-        &[
-            "--run-id",
-            &id,
-            "--duration",
-            "6",
-            "--stats-json",
-            master_json.to_str().unwrap(),
-        ],
-    );
+    let scratch = Scratch::new("fault-slave");
+    let master_json = scratch.path("master.json");
+    let slave_json = scratch.path("slave2.json");
+    let mut slave = Slave::paper(&scratch).spawn();
+    let mut master = Master {
+        duration: Some(6.0),
+        ..Master::new(&scratch).writing_stats(&master_json)
+    }
+    .spawn();
     std::thread::sleep(Duration::from_millis(1500));
-    kill(&slave, libc::SIGKILL);
-    let _ = wait_for(&mut slave, LIMIT);
+    slave.signal(libc::SIGKILL);
+    let _ = slave.wait(LIMIT);
     std::thread::sleep(Duration::from_millis(300));
-    let mut second = spawn(
-        "tandem-slave",
-        &[
-            "--preset",
-            "paper",
-            "--run-id",
-            &id,
-            "--stats-json",
-            slave_json.to_str().unwrap(),
-        ],
-    );
-    assert!(wait_for(&mut master, LIMIT).success());
-    assert!(wait_for(&mut second, LIMIT).success());
-    let master_stats = read_json(&master_json);
-    assert_eq!(master_stats["cycles"], 6001, "the master ran every tick");
-    let slave_stats = read_json(&slave_json);
-    let cycles = slave_stats["cycles"].as_u64().unwrap();
+    let mut second = Slave::paper(&scratch).writing_stats(&slave_json).spawn();
+    assert!(master.wait(LIMIT).success());
+    assert!(second.wait(LIMIT).success());
+    let master_stats: MasterReport = read_report(&master_json);
+    assert_eq!(master_stats.cycles, 6001, "the master ran every tick");
+    let slave_stats: SlaveReport = read_report(&slave_json);
+    let cycles = slave_stats.cycles;
     assert!(
         cycles > 2000 && cycles < 6001,
         "the new slave joined mid-run: {cycles}"
     );
-    assert_eq!(slave_stats["lost_samples"], 0);
+    assert_eq!(slave_stats.lost_samples, 0);
 }
 
 #[test]
 fn sigkill_recorder_keeps_its_file_and_a_new_recorder_records_the_rest() {
     let _machine = exclusive();
-    let dir = scratch("fault-recorder");
-    let id = run_id("fault-recorder");
-    let first = dir.join("first.mcap");
-    let second = dir.join("second.mcap");
-    let mut recorder = spawn(
-        "tandem-recorder",
-        &["record", "-o", first.to_str().unwrap(), "--run-id", &id],
-    );
-    let mut slave = spawn("tandem-slave", &["--preset", "paper", "--run-id", &id]);
-    let mut master = spawn(
-        "tandem-master",
-        &[
-            "--run-id",
-            &id,
-            "--duration",
-            "5",
-            "--wait-subscribers",
-            "2",
-        ],
-    );
+    let scratch = Scratch::new("fault-recorder");
+    let first = scratch.path("first.mcap");
+    let second = scratch.path("second.mcap");
+    let mut recorder = Recorder::new(&scratch, first.clone()).spawn();
+    let mut slave = Slave::paper(&scratch).spawn();
+    let mut master = recorded_master(&scratch, Some(5.0)).spawn();
     std::thread::sleep(Duration::from_millis(1500));
-    kill(&recorder, libc::SIGKILL);
-    let _ = wait_for(&mut recorder, LIMIT);
-    let mut again = spawn(
-        "tandem-recorder",
-        &["record", "-o", second.to_str().unwrap(), "--run-id", &id],
-    );
-    assert!(wait_for(&mut master, LIMIT).success());
-    assert!(wait_for(&mut slave, LIMIT).success());
-    assert!(wait_for(&mut again, LIMIT).success());
+    recorder.signal(libc::SIGKILL);
+    let _ = recorder.wait(LIMIT);
+    let mut again = Recorder::new(&scratch, second.clone()).spawn();
+    assert!(master.wait(LIMIT).success());
+    assert!(slave.wait(LIMIT).success());
+    assert!(again.wait(LIMIT).success());
     let a = Recording::load(&first).unwrap();
     let b = Recording::load(&second).unwrap();
     assert!(!a.complete() && a.master.len() > 500);
@@ -277,31 +207,20 @@ fn sigkill_recorder_keeps_its_file_and_a_new_recorder_records_the_rest() {
 #[test]
 fn sigterm_to_all_gives_complete_files_and_exit_zero() {
     let _machine = exclusive();
-    let dir = scratch("fault-sigterm");
-    let id = run_id("fault-sigterm");
-    let file = dir.join("run.mcap");
-    let mut recorder = spawn(
-        "tandem-recorder",
-        &["record", "-o", file.to_str().unwrap(), "--run-id", &id],
-    );
-    let mut slave = spawn("tandem-slave", &["--preset", "paper", "--run-id", &id]);
-    let mut master = spawn(
-        "tandem-master",
-        &["--run-id", &id, "--wait-subscribers", "2"],
-    );
+    let scratch = Scratch::new("fault-sigterm");
+    let file = scratch.path("run.mcap");
+    let mut processes = [
+        Recorder::new(&scratch, file.clone()).spawn(),
+        Slave::paper(&scratch).spawn(),
+        recorded_master(&scratch, None).spawn(),
+    ];
     std::thread::sleep(Duration::from_millis(1500));
-    for child in [&master, &slave, &recorder] {
-        kill(child, libc::SIGTERM);
+    for process in &processes {
+        process.signal(libc::SIGTERM);
     }
-    for (name, child) in [
-        ("master", &mut master),
-        ("slave", &mut slave),
-        ("recorder", &mut recorder),
-    ] {
-        assert!(
-            wait_for(child, LIMIT).success(),
-            "{name} exits 0 on SIGTERM"
-        );
+    for process in &mut processes {
+        let name = process.name;
+        assert!(process.wait(LIMIT).success(), "{name} exits 0 on SIGTERM");
     }
     let recording = Recording::load(&file).unwrap();
     assert!(recording.complete(), "{:?}", recording.damage);
@@ -310,13 +229,14 @@ fn sigterm_to_all_gives_complete_files_and_exit_zero() {
 
 #[test]
 fn shared_memory_of_a_run_is_not_writable_by_others() {
-    let id = run_id("fault-perm");
-    let mut slave = spawn(
-        "tandem-slave",
-        &["--preset", "paper", "--run-id", &id, "--start-timeout", "3"],
-    );
+    let scratch = Scratch::new("fault-perm");
+    let mut slave = Slave {
+        start_timeout: Some(3.0),
+        ..Slave::paper(&scratch)
+    }
+    .spawn();
     std::thread::sleep(Duration::from_millis(800));
-    let prefix = RunId::new(&id).unwrap().prefix();
+    let prefix = RunId::new(&scratch.id).unwrap().prefix();
     let mut checked = 0;
     for entry in std::fs::read_dir(tandem_runtime::transport::SHM_DIR)
         .unwrap()
@@ -334,8 +254,8 @@ fn shared_memory_of_a_run_is_not_writable_by_others() {
         }
     }
     assert!(checked > 0, "no shared memory found for {prefix}");
-    kill(&slave, libc::SIGTERM);
-    assert!(wait_for(&mut slave, LIMIT).success());
+    slave.signal(libc::SIGTERM);
+    assert!(slave.wait(LIMIT).success());
 }
 
 #[test]
@@ -350,8 +270,8 @@ fn incompatible_builds_fail_naming_both_sides() {
         seq: u64,
     }
 
-    let id = run_id("fault-types");
-    let run_id_ = RunId::new(&id).unwrap();
+    let scratch = Scratch::new("fault-types");
+    let run_id_ = RunId::new(&scratch.id).unwrap();
     let config = tandem_runtime::transport::run_config(&run_id_).unwrap();
     let node = NodeBuilder::new()
         .config(&config)
@@ -362,13 +282,11 @@ fn incompatible_builds_fail_naming_both_sides() {
         .publish_subscribe::<OldMasterSample>()
         .open_or_create()
         .unwrap();
-    for binary in ["tandem-slave", "tandem-master"] {
-        let args: Vec<&str> = if binary == "tandem-slave" {
-            vec!["--preset", "paper", "--run-id", &id]
-        } else {
-            vec!["--run-id", &id]
-        };
-        let out = run(binary, &args);
+    let outputs = [
+        ("tandem-slave", Slave::paper(&scratch).output()),
+        ("tandem-master", Master::new(&scratch).output()),
+    ];
+    for (binary, out) in outputs {
         let stderr = String::from_utf8_lossy(&out.stderr);
         assert_eq!(out.status.code(), Some(2), "{binary}: {stderr}");
         assert!(
@@ -385,38 +303,20 @@ fn incompatible_builds_fail_naming_both_sides() {
 #[test]
 fn a_killed_slave_is_reported_as_unanswered_ticks_and_an_event() {
     let _machine = exclusive();
-    let dir = scratch("fault-dead-slave");
-    let id = run_id("fault-dead-slave");
-    let file = dir.join("run.mcap");
-    let mut recorder = spawn(
-        "tandem-recorder",
-        &[
-            "record",
-            "-o",
-            file.to_str().unwrap(),
-            "--run-id",
-            &id,
-            "--idle-timeout",
-            "1",
-        ],
-    );
-    let mut slave = spawn("tandem-slave", &["--preset", "paper", "--run-id", &id]);
-    let mut master = spawn(
-        "tandem-master",
-        &[
-            "--run-id",
-            &id,
-            "--duration",
-            "4",
-            "--wait-subscribers",
-            "2",
-        ],
-    );
+    let scratch = Scratch::new("fault-dead-slave");
+    let file = scratch.path("run.mcap");
+    let mut recorder = Recorder {
+        idle_timeout: Some(1.0),
+        ..Recorder::new(&scratch, file.clone())
+    }
+    .spawn();
+    let mut slave = Slave::paper(&scratch).spawn();
+    let mut master = recorded_master(&scratch, Some(4.0)).spawn();
     std::thread::sleep(Duration::from_millis(1500));
-    kill(&slave, libc::SIGKILL);
-    let _ = wait_for(&mut slave, LIMIT);
-    assert!(wait_for(&mut master, LIMIT).success());
-    assert!(wait_for(&mut recorder, LIMIT).success());
+    slave.signal(libc::SIGKILL);
+    let _ = slave.wait(LIMIT);
+    assert!(master.wait(LIMIT).success());
+    assert!(recorder.wait(LIMIT).success());
     let recording = Recording::load(&file).unwrap();
     let metrics = tandem_recorder::report::Metrics::of(&recording);
     assert_eq!(metrics.lost_samples, 0, "the recorder missed nothing");
@@ -445,7 +345,8 @@ fn a_killed_slave_is_reported_as_unanswered_ticks_and_an_event() {
 fn a_full_disk_is_named_with_the_file() {
     // A 128 KiB tmpfs stands in for a full disk (needs root, as in CI).
     let _machine = exclusive();
-    let dir = scratch("fault-enospc").join("small");
+    let scratch = Scratch::new("fault-enospc");
+    let dir = scratch.path("small");
     std::fs::create_dir_all(&dir).unwrap();
     let mounted = std::process::Command::new("mount")
         .args(["-t", "tmpfs", "-o", "size=128k", "tmpfs"])
@@ -456,28 +357,17 @@ fn a_full_disk_is_named_with_the_file() {
         mounted.success(),
         "mounting a small tmpfs (this test runs as root)"
     );
-    let id = run_id("fault-enospc");
     let file = dir.join("run.mcap");
-    let recorder = std::process::Command::new(processes::binary("tandem-recorder"))
-        .args(["record", "-o", file.to_str().unwrap(), "--run-id", &id])
+    let recorder = Recorder::new(&scratch, file)
+        .command()
         .stderr(std::process::Stdio::piped())
         .spawn()
         .unwrap();
-    let mut slave = spawn("tandem-slave", &["--preset", "paper", "--run-id", &id]);
-    let mut master = spawn(
-        "tandem-master",
-        &[
-            "--run-id",
-            &id,
-            "--duration",
-            "10",
-            "--wait-subscribers",
-            "2",
-        ],
-    );
+    let mut slave = Slave::paper(&scratch).spawn();
+    let mut master = recorded_master(&scratch, Some(10.0)).spawn();
     let out = recorder.wait_with_output().unwrap();
-    let _ = wait_for(&mut master, LIMIT);
-    let _ = wait_for(&mut slave, LIMIT);
+    let _ = master.wait(LIMIT);
+    let _ = slave.wait(LIMIT);
     let _ = std::process::Command::new("umount").arg(&dir).status();
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(1), "{stderr}");

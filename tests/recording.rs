@@ -1,67 +1,60 @@
 //! The recorder end to end: real master, slave and recorder processes.
 
-#[path = "../../tests/common/processes.rs"]
-mod processes;
-
-use processes::{exclusive, run, run_id, scratch, spawn, wait_for};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::time::Duration;
 use tandem::sim::Simulation;
 use tandem::{Config, FingerprintCheck};
 use tandem_recorder::read::Recording;
 use tandem_recorder::schema;
+use tandem_testkit::{Launch, Master, Recorder, Report, Scratch, Slave, exclusive};
 
 const LIMIT: Duration = Duration::from_secs(120);
 
-/// Recorder, slave, master (waiting for both subscribers); returns the file.
-fn record_run(
-    test: &str,
-    gains: &str,
-    master_flags: &[&str],
-    duration: &str,
-) -> std::path::PathBuf {
+/// Recorder, slave, master (waiting for both subscribers) on `duration`
+/// seconds of the scenario; returns the scratch (it holds the file) and the file.
+fn record_run(test: &str, gains: &str, lockstep: bool, duration: f64) -> (Scratch, PathBuf) {
     let _machine = exclusive();
-    let dir = scratch(test);
-    let id = run_id(test);
-    let file = dir.join(format!("{gains}.mcap"));
-    let mut recorder = spawn(
-        "tandem-recorder",
-        &[
-            "record",
-            "-o",
-            file.to_str().unwrap(),
-            "--run-id",
-            &id,
-            "--preset",
-            gains,
-        ],
-    );
-    let mut slave = spawn(
-        "tandem-slave",
-        &["--preset", gains, "--run-id", &id, "--duration", duration],
-    );
-    let mut args = vec![
-        "--run-id",
-        &id,
-        "--duration",
-        duration,
-        "--wait-subscribers",
-        "2",
-    ];
-    args.extend_from_slice(master_flags);
-    let mut master = spawn("tandem-master", &args);
-    assert!(wait_for(&mut master, LIMIT).success());
-    assert!(wait_for(&mut slave, LIMIT).success());
-    assert!(
-        wait_for(&mut recorder, LIMIT).success(),
-        "recorder ends with the run"
-    );
-    file
+    let scratch = Scratch::new(test);
+    let file = scratch.path(&format!("{gains}.mcap"));
+    let mut recorder = Recorder {
+        preset: Some(gains.into()),
+        ..Recorder::new(&scratch, file.clone())
+    }
+    .spawn();
+    let mut slave = Slave {
+        duration: Some(duration),
+        ..Slave::preset(&scratch, gains)
+    }
+    .spawn();
+    let mut master = Master {
+        duration: Some(duration),
+        wait_subscribers: Some(2),
+        lockstep,
+        ..Master::new(&scratch)
+    }
+    .spawn();
+    assert!(master.wait(LIMIT).success());
+    assert!(slave.wait(LIMIT).success());
+    assert!(recorder.wait(LIMIT).success(), "recorder ends with the run");
+    (scratch, file)
+}
+
+/// The real-time defaults, recorded, the master waiting for both subscribers.
+fn recorded_defaults(scratch: &Scratch, file: &Path, duration: f64) -> [tandem_testkit::Proc; 3] {
+    let recorder = Recorder::new(scratch, file.to_path_buf()).spawn();
+    let slave = Slave::paper(scratch).spawn();
+    let master = Master {
+        duration: Some(duration),
+        wait_subscribers: Some(2),
+        ..Master::new(scratch)
+    }
+    .spawn();
+    [recorder, slave, master]
 }
 
 #[test]
 fn a_recorded_lockstep_run_equals_the_reference() {
-    let file = record_run("rec-lockstep", "paper", &["--lockstep"], "5");
+    let (_scratch, file) = record_run("rec-lockstep", "paper", true, 5.0);
     let recording = Recording::load(&file).unwrap();
     assert!(recording.complete(), "{:?}", recording.damage);
     let mut config = Config::default();
@@ -119,7 +112,7 @@ fn a_recorded_lockstep_run_equals_the_reference() {
 
 #[test]
 fn every_message_validates_against_its_channel_schema() {
-    let file = record_run("rec-schema", "comparison", &["--lockstep"], "2");
+    let (_scratch, file) = record_run("rec-schema", "comparison", true, 2.0);
     let recording = Recording::load(&file).unwrap();
     let validators: std::collections::BTreeMap<&str, jsonschema::Validator> = schema::channels()
         .into_iter()
@@ -149,35 +142,15 @@ fn every_message_validates_against_its_channel_schema() {
 #[test]
 fn sigkill_loses_at_most_250_ms_and_the_rest_stays_readable() {
     let _machine = exclusive();
-    let dir = scratch("rec-kill");
-    let id = run_id("rec-kill");
-    let file = dir.join("killed.mcap");
-    let mut recorder = spawn(
-        "tandem-recorder",
-        &["record", "-o", file.to_str().unwrap(), "--run-id", &id],
-    );
-    let mut slave = spawn("tandem-slave", &["--preset", "paper", "--run-id", &id]);
-    let mut master = spawn(
-        "tandem-master",
-        &[
-            "--run-id",
-            &id,
-            "--duration",
-            "4",
-            "--wait-subscribers",
-            "2",
-        ],
-    );
+    let scratch = Scratch::new("rec-kill");
+    let file = scratch.path("killed.mcap");
+    let [mut recorder, mut slave, mut master] = recorded_defaults(&scratch, &file, 4.0);
     std::thread::sleep(Duration::from_millis(2500));
     let killed_at = tandem_recorder::sink::unix_ns();
-    // SAFETY: kill(2) on our own child.
-    unsafe { libc::kill(recorder.id() as i32, libc::SIGKILL) };
-    let _ = wait_for(&mut recorder, LIMIT);
-    assert!(
-        wait_for(&mut master, LIMIT).success(),
-        "the loop does not care"
-    );
-    assert!(wait_for(&mut slave, LIMIT).success());
+    recorder.signal(libc::SIGKILL);
+    let _ = recorder.wait(LIMIT);
+    assert!(master.wait(LIMIT).success(), "the loop does not care");
+    assert!(slave.wait(LIMIT).success());
 
     let recording = Recording::load(&file).unwrap();
     assert!(!recording.complete());
@@ -192,15 +165,12 @@ fn sigkill_loses_at_most_250_ms_and_the_rest_stays_readable() {
     for (k, m) in recording.master.iter().enumerate() {
         assert_eq!(m.seq, k as u64);
     }
-    let out = run(
-        "tandem-recorder",
-        &[
-            "report",
-            file.to_str().unwrap(),
-            "--out",
-            dir.join("report").to_str().unwrap(),
-        ],
-    );
+    let out = Report {
+        files: vec![file.clone()],
+        out: Some(scratch.path("report")),
+        json: false,
+    }
+    .output();
     assert!(
         out.status.success(),
         "{}",
@@ -215,20 +185,15 @@ fn sigkill_loses_at_most_250_ms_and_the_rest_stays_readable() {
 
 #[test]
 fn report_writes_the_table_and_the_papers_figures() {
-    let paper = record_run("rec-report-a", "paper", &["--lockstep"], "20");
-    let comparison = record_run("rec-report-b", "comparison", &["--lockstep"], "20");
-    let out_dir = paper.parent().unwrap().join("report");
-    let out = run(
-        "tandem-recorder",
-        &[
-            "report",
-            paper.to_str().unwrap(),
-            comparison.to_str().unwrap(),
-            "--out",
-            out_dir.to_str().unwrap(),
-            "--json",
-        ],
-    );
+    let (scratch, paper) = record_run("rec-report-a", "paper", true, 20.0);
+    let (_other, comparison) = record_run("rec-report-b", "comparison", true, 20.0);
+    let out_dir = scratch.path("report");
+    let out = Report {
+        files: vec![paper, comparison],
+        out: Some(out_dir.clone()),
+        json: true,
+    }
+    .output();
     assert!(
         out.status.success(),
         "{}",
@@ -266,39 +231,31 @@ fn report_writes_the_table_and_the_papers_figures() {
 
 #[test]
 fn report_rejects_bad_files_with_exit_2() {
-    let dir = scratch("rec-bad");
-    let not_mcap = dir.join("not.mcap");
-    std::fs::write(&not_mcap, b"hello, this is not an mcap file").unwrap();
-    let empty = dir.join("empty.mcap");
-    std::fs::write(&empty, b"").unwrap();
+    let scratch = Scratch::new("rec-bad");
+    let not_mcap = scratch.file("not.mcap", "hello, this is not an mcap file");
+    let empty = scratch.file("empty.mcap", "");
     for (path, needle) in [
         (not_mcap.as_path(), "not an MCAP file"),
         (empty.as_path(), "not an MCAP file"),
         (Path::new("no/such/run.mcap"), "no/such/run.mcap"),
     ] {
-        let out = run(
-            "tandem-recorder",
-            &[
-                "report",
-                path.to_str().unwrap(),
-                "--out",
-                dir.to_str().unwrap(),
-            ],
-        );
+        let out = Report {
+            files: vec![path.to_path_buf()],
+            out: Some(scratch.dir.clone()),
+            json: false,
+        }
+        .output();
         assert_eq!(out.status.code(), Some(2));
         assert!(String::from_utf8_lossy(&out.stderr).contains(needle));
     }
-    let out = run(
-        "tandem-recorder",
-        &["record", "-o", "/no/such/dir/x.mcap", "--run-id", "x"],
-    );
+    let out = Recorder::new(&scratch, "/no/such/dir/x.mcap".into()).output();
     assert_ne!(out.status.code(), Some(0));
     assert!(String::from_utf8_lossy(&out.stderr).contains("/no/such/dir/x.mcap"));
 }
 
 #[test]
 fn a_file_missing_its_last_byte_is_reported_cut_short() {
-    let file = record_run("rec-last-byte", "paper", &["--lockstep"], "1");
+    let (_scratch, file) = record_run("rec-last-byte", "paper", true, 1.0);
     let mut bytes = std::fs::read(&file).unwrap();
     assert!(Recording::parse(&bytes, &file).unwrap().complete());
     bytes.pop();
