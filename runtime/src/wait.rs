@@ -49,7 +49,12 @@ pub struct AdaptiveParams {
     pub quantile: f64,
     pub margin_ns: u64,
     pub floor_ns: u64,
-    /// Never more than this (the period: spinning all the time).
+    /// Never more than this. Not the period: lateness from CPU contention
+    /// grows with every spinning process, so a spin that followed it up
+    /// would feed it (measured: master, slave and probe all climbed to the
+    /// whole period, the recorder starved and wake-ups went 4.5 ms late at
+    /// p99 on 2 vCPUs). Capped at the fixed policy's spin, adaptive never
+    /// costs more CPU than fixed.
     pub ceiling_ns: u64,
     /// The spin until the window has enough samples.
     pub start_ns: u64,
@@ -59,15 +64,15 @@ pub struct AdaptiveParams {
 
 impl AdaptiveParams {
     /// The defaults for a loop of `period_ns`: p99 over ~2 s (at least 2000
-    /// wake-ups), +10 µs, at least 10 µs, at most the period, starting at
-    /// the fixed policy's 300 µs.
+    /// wake-ups), +10 µs, at least 10 µs, at most the fixed policy's 300 µs
+    /// (or the period, if shorter), starting there.
     pub fn for_period(period_ns: u64) -> Self {
         let per_second = (1e9 / period_ns.max(1) as f64).ceil() as usize;
         Self {
             quantile: 0.99,
             margin_ns: 10_000,
             floor_ns: 10_000.min(period_ns),
-            ceiling_ns: period_ns,
+            ceiling_ns: FIXED_SPIN_NS.min(period_ns),
             start_ns: FIXED_SPIN_NS.min(period_ns),
             window: (2 * per_second).clamp(2_000, 200_000),
         }
@@ -260,7 +265,16 @@ mod tests {
         for i in 0..2000u64 {
             spin.record(if i % 20 == 0 { 400_000 } else { 20_000 });
         }
-        assert_eq!(spin.spin_ns(), 411_000, "5 % of wake-ups at 400 µs");
+        let mut moderate = one_ms();
+        for i in 0..2000u64 {
+            moderate.record(if i % 20 == 0 { 150_000 } else { 20_000 });
+        }
+        assert_eq!(moderate.spin_ns(), 161_000, "5 % of wake-ups at 150 µs");
+        assert_eq!(
+            spin.spin_ns(),
+            FIXED_SPIN_NS,
+            "5 % of wake-ups at 400 µs: capped"
+        );
         for _ in 0..2000 {
             spin.record(20_000);
         }
@@ -277,7 +291,12 @@ mod tests {
         for _ in 0..3000 {
             spin.record(50_000_000);
         }
-        assert_eq!(spin.spin_ns(), 1_000_000, "never past the period");
+        assert_eq!(spin.spin_ns(), FIXED_SPIN_NS, "never past the fixed spin");
+        let mut ten_khz = AdaptiveSpin::new(AdaptiveParams::for_period(100_000));
+        for _ in 0..3000 {
+            ten_khz.record(50_000_000);
+        }
+        assert_eq!(ten_khz.spin_ns(), 100_000, "nor past a shorter period");
         let mut fast = AdaptiveSpin::new(AdaptiveParams {
             margin_ns: 0,
             ..AdaptiveParams::for_period(1_000_000)

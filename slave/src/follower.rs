@@ -149,11 +149,15 @@ impl Follower {
     }
 
     /// When the next sample is due, if the master paces itself: the wait
-    /// sleeps until just before it and spins around it.
+    /// sleeps until just before it and spins around it. The master's
+    /// deadlines lie on the period grid of CLOCK_MONOTONIC and it publishes
+    /// at them, so the next one is the grid point after the last sample's
+    /// own: a late sample does not push the wait late too.
     pub fn expected_ns(&self) -> Option<u64> {
+        let period = self.params.period_ns.max(1);
         match (self.phase, &self.last) {
             (Phase::Following { lockstep: false }, Some(last)) => {
-                Some(last.publish_ns + self.params.period_ns)
+                Some(last.publish_ns / period * period + period)
             }
             _ => None,
         }
@@ -458,6 +462,22 @@ mod tests {
         assert_eq!(f.on_sample(&samples[1], T0 + 3 * PERIOD), Action::Skip);
         assert_eq!(f.stats.stale_samples, 1);
         assert_eq!(answer(&mut f, &samples[2]).seq, 2);
+    }
+
+    #[test]
+    fn the_next_sample_is_expected_on_the_masters_grid_not_after_a_late_one() {
+        let config = Config::default();
+        let mut samples = master_samples(&config, 2, 0);
+        samples[1].publish_ns += 300_000;
+        let mut f = follower(&config);
+        answer(&mut f, &samples[0]);
+        assert_eq!(f.expected_ns(), Some(T0 + PERIOD));
+        answer(&mut f, &samples[1]);
+        assert_eq!(
+            f.expected_ns(),
+            Some(T0 + 2 * PERIOD),
+            "tick 2's deadline, not 300 µs after it"
+        );
     }
 
     #[test]
