@@ -50,8 +50,8 @@ fn ingest(c: &mut Criterion) {
         b.iter(|| {
             let mut sink = McapSink::create(&path).unwrap();
             for (k, (m, s)) in data.iter().enumerate() {
-                sink.master(m, k as u64).unwrap();
-                sink.slave(s, k as u64).unwrap();
+                sink.master(m).unwrap();
+                sink.slave(s).unwrap();
                 if k % 100 == 99 {
                     sink.flush().unwrap();
                 }

@@ -105,9 +105,14 @@ fn a_recorded_lockstep_run_equals_the_reference() {
             .iter()
             .any(|e| e.message.contains("run complete"))
     );
-    assert!(!recording.stats.is_empty(), "final stats of both processes");
-    assert!(recording.stats.iter().any(|s| s.role == "master" && s.last));
-    assert!(recording.stats.iter().any(|s| s.role == "slave" && s.last));
+    assert!(
+        recording.master_stats.iter().any(|s| s.last),
+        "master's final stats"
+    );
+    assert!(
+        recording.slave_stats.iter().any(|s| s.last),
+        "slave's final stats"
+    );
 }
 
 #[test]
@@ -124,8 +129,9 @@ fn every_message_validates_against_its_channel_schema() {
         })
         .collect();
     let mut seen = std::collections::BTreeSet::new();
-    for (topic, raw) in &recording.raw {
-        let value: serde_json::Value = serde_json::from_slice(raw).unwrap();
+    for message in &recording.raw {
+        let topic = &message.topic;
+        let value: serde_json::Value = serde_json::from_slice(&message.data).unwrap();
         let validator = validators
             .get(topic.as_str())
             .unwrap_or_else(|| panic!("unknown topic {topic}"));
@@ -263,4 +269,52 @@ fn a_file_missing_its_last_byte_is_reported_cut_short() {
     assert!(!cut.complete(), "one byte short is not complete");
     assert!(cut.damage.unwrap().contains("end magic"));
     assert_eq!(cut.master.len(), 1001, "the intact part is still read");
+}
+
+/// Foxglove plots by log time: each sample needs its own, ordered on its
+/// channel, and never before its publish time (a real-time run with the
+/// defaults, where the recorder drains only every 10 ms).
+#[test]
+fn every_sample_has_its_own_ordered_log_time() {
+    let _machine = exclusive();
+    let scratch = Scratch::new("rec-times");
+    let file = scratch.path("times.mcap");
+    for mut process in recorded_defaults(&scratch, &file, 3.0) {
+        assert!(process.wait(LIMIT).success());
+    }
+    let recording = Recording::load(&file).unwrap();
+    let mut by_topic: std::collections::BTreeMap<&str, Vec<u64>> = Default::default();
+    for message in &recording.raw {
+        assert!(
+            message.publish_time <= message.log_time,
+            "{}: published at {} after its log time {}",
+            message.topic,
+            message.publish_time,
+            message.log_time
+        );
+        by_topic
+            .entry(message.topic.as_str())
+            .or_default()
+            .push(message.log_time);
+    }
+    let per_tick = [
+        schema::MASTER_STATE,
+        schema::SLAVE_STATE,
+        schema::SYNC_ERROR,
+        schema::SLAVE_CONTROL,
+        schema::LOOP_TIMING,
+    ];
+    for topic in per_tick {
+        let times = &by_topic[topic];
+        assert!(times.len() >= 3000, "{topic}: {} messages", times.len());
+        let mut distinct = times.clone();
+        distinct.dedup();
+        assert_eq!(distinct.len(), times.len(), "{topic}: shared log times");
+    }
+    for (topic, times) in &by_topic {
+        assert!(
+            times.windows(2).all(|w| w[0] <= w[1]),
+            "{topic}: log times go backwards"
+        );
+    }
 }

@@ -36,15 +36,25 @@ pub struct Recording {
     pub error: Vec<SyncError>,
     pub control: Vec<SlaveControl>,
     pub timing: Vec<LoopTiming>,
-    pub stats: Vec<LoopStatsMessage>,
+    pub master_stats: Vec<MasterStats>,
+    pub slave_stats: Vec<SlaveStats>,
     pub events: Vec<Log>,
-    /// (topic, raw JSON) of every message in file order, for schema checks.
-    pub raw: Vec<(String, Vec<u8>)>,
+    /// Every message in file order, for schema and time checks.
+    pub raw: Vec<RawMessage>,
     pub metadata: BTreeMap<String, BTreeMap<String, String>>,
     /// Publish time (Unix ns) of the last message read.
     pub last_publish_ns: u64,
     /// Why reading stopped early, if it did (a file cut short).
     pub damage: Option<String>,
+}
+
+/// One message as stored: its topic, JSON and the two MCAP times.
+#[derive(Debug, Clone)]
+pub struct RawMessage {
+    pub topic: String,
+    pub data: Vec<u8>,
+    pub log_time: u64,
+    pub publish_time: u64,
 }
 
 impl Recording {
@@ -121,12 +131,22 @@ impl Recording {
                 SYNC_ERROR => run.error.push(serde_json::from_slice(data).map_err(bad)?),
                 SLAVE_CONTROL => run.control.push(serde_json::from_slice(data).map_err(bad)?),
                 LOOP_TIMING => run.timing.push(serde_json::from_slice(data).map_err(bad)?),
-                LOOP_STATS => run.stats.push(serde_json::from_slice(data).map_err(bad)?),
+                MASTER_STATS => run
+                    .master_stats
+                    .push(serde_json::from_slice(data).map_err(bad)?),
+                SLAVE_STATS => run
+                    .slave_stats
+                    .push(serde_json::from_slice(data).map_err(bad)?),
                 EVENTS => run.events.push(serde_json::from_slice(data).map_err(bad)?),
                 _ => {}
             }
             run.last_publish_ns = run.last_publish_ns.max(message.publish_time);
-            run.raw.push((topic, data.to_vec()));
+            run.raw.push(RawMessage {
+                topic,
+                data: data.to_vec(),
+                log_time: message.log_time,
+                publish_time: message.publish_time,
+            });
         }
         Ok(run)
     }

@@ -186,7 +186,7 @@ pub fn record(
             }
             next_master = Some(s.seq + 1);
             answers.master(s.seq);
-            sink.master(&s, log_time)?;
+            sink.master(&s)?;
             if s.flags & FLAG_FINAL != 0 {
                 master_final = true;
                 sink.event(
@@ -245,7 +245,7 @@ pub fn record(
                 };
                 sink.event(level, text, log_time)?;
             }
-            sink.slave(&s, log_time)?;
+            sink.slave(&s)?;
             if s.flags & FLAG_FINAL != 0 {
                 slave_final = true;
             }
@@ -258,7 +258,7 @@ pub fn record(
             if s.flags & FLAG_FINAL != 0 {
                 final_stats |= s.role;
             }
-            sink.stats(&s, log_time)?;
+            sink.stats(&s)?;
         }
         let now = monotonic_ns();
         if got {

@@ -114,9 +114,8 @@ impl Metrics {
             unanswered_ticks: (run.master.len() as u64).saturating_sub(answers),
             safe_ticks,
             stale_samples: run
-                .stats
+                .slave_stats
                 .iter()
-                .filter(|s| s.role == "slave")
                 .map(|s| s.stale_samples)
                 .max()
                 .unwrap_or(0),

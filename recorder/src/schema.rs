@@ -9,7 +9,8 @@ pub const SLAVE_STATE: &str = "/slave/state";
 pub const SYNC_ERROR: &str = "/sync/error";
 pub const SLAVE_CONTROL: &str = "/slave/control";
 pub const LOOP_TIMING: &str = "/loop/timing";
-pub const LOOP_STATS: &str = "/loop/stats";
+pub const MASTER_STATS: &str = "/master/stats";
+pub const SLAVE_STATS: &str = "/slave/stats";
 pub const EVENTS: &str = "/events";
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -72,28 +73,39 @@ pub struct LoopTiming {
     pub safe_mode: bool,
 }
 
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct LoopStatsMessage {
+/// The master's running statistics: its figure is tick jitter (how late a
+/// tick started), so it has a topic of its own and never zigzags with the
+/// slave's latency on one plot.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct MasterStats {
     pub t: f64,
     pub seq: u64,
-    pub role: String,
+    pub cycles: u64,
+    pub overruns: u64,
+    pub cpu_percent: f64,
+    pub jitter_p50_us: f64,
+    pub jitter_p99_us: f64,
+    pub jitter_p999_us: f64,
+    pub jitter_max_us: f64,
+    pub last: bool,
+}
+
+/// The slave's running statistics: latency is master publish -> slave publish.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct SlaveStats {
+    pub t: f64,
+    pub seq: u64,
     pub cycles: u64,
     pub lost_samples: u64,
     pub deadline_misses: u64,
-    pub overruns: u64,
     pub cpu_percent: f64,
     pub latency_p50_us: f64,
     pub latency_p99_us: f64,
     pub latency_p999_us: f64,
     pub latency_max_us: f64,
-    /// Slave only (0 for the master).
-    #[serde(default)]
     pub stale_samples: u64,
-    #[serde(default)]
     pub safe_ticks: u64,
-    #[serde(default)]
     pub watchdog_trips: u64,
-    #[serde(default)]
     pub resyncs: u64,
     pub last: bool,
 }
@@ -113,7 +125,8 @@ impl Time {
     }
 }
 
-/// Foxglove's `foxglove.Log` (levels 1 debug, 2 info, 3 warning, 4 error, 5 fatal).
+/// Foxglove's `foxglove.Log` (levels 1 debug, 2 info, 3 warning, 4 error, 5
+/// fatal); `file` and `line` are where in Tandem's source the event was raised.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Log {
     pub timestamp: Time,
@@ -134,8 +147,9 @@ fn object(title: &str, fields: &[(&str, &str, &str)]) -> Value {
         .map(|(name, kind, doc)| (name.to_string(), json!({"type": kind, "description": doc})))
         .collect();
     let required: Vec<&str> = fields.iter().map(|(name, _, _)| *name).collect();
+    // No "$schema": Foxglove's own schemas carry none, and draft-07 tools
+    // (ajv's default) reject a 2020-12 declaration.
     json!({
-        "$schema": "https://json-schema.org/draft/2020-12/schema",
         "title": title, "type": "object", "properties": properties,
         "required": required, "additionalProperties": false,
     })
@@ -236,31 +250,60 @@ pub fn channels() -> Vec<(&'static str, &'static str, Value)> {
             ),
         ),
         (
-            LOOP_STATS,
-            "tandem.LoopStats",
+            MASTER_STATS,
+            "tandem.MasterStats",
             object(
-                "tandem.LoopStats",
+                "tandem.MasterStats",
                 &[
                     T,
                     SEQ,
-                    ("role", "string", "master or slave"),
-                    ("cycles", "integer", "cycles so far"),
-                    ("lost_samples", "integer", "sequence gaps seen"),
-                    ("deadline_misses", "integer", "late answers"),
-                    ("overruns", "integer", "master ticks over one period late"),
+                    ("cycles", "integer", "ticks so far"),
+                    ("overruns", "integer", "ticks started over one period late"),
                     ("cpu_percent", "number", "CPU share of one core"),
-                    ("latency_p50_us", "number", "master: jitter; slave: latency"),
-                    ("latency_p99_us", "number", "p99"),
-                    ("latency_p999_us", "number", "p99.9"),
-                    ("latency_max_us", "number", "max"),
+                    ("jitter_p50_us", "number", "tick start lateness, p50 (µs)"),
+                    ("jitter_p99_us", "number", "tick start lateness, p99 (µs)"),
+                    (
+                        "jitter_p999_us",
+                        "number",
+                        "tick start lateness, p99.9 (µs)",
+                    ),
+                    ("jitter_max_us", "number", "tick start lateness, max (µs)"),
+                    ("last", "boolean", "final statistics of the process"),
+                ],
+            ),
+        ),
+        (
+            SLAVE_STATS,
+            "tandem.SlaveStats",
+            object(
+                "tandem.SlaveStats",
+                &[
+                    T,
+                    SEQ,
+                    ("cycles", "integer", "answers so far"),
+                    ("lost_samples", "integer", "master samples never seen"),
+                    (
+                        "deadline_misses",
+                        "integer",
+                        "answers later than the deadline",
+                    ),
+                    ("cpu_percent", "number", "CPU share of one core"),
+                    (
+                        "latency_p50_us",
+                        "number",
+                        "master publish -> slave publish, p50 (µs)",
+                    ),
+                    ("latency_p99_us", "number", "p99 (µs)"),
+                    ("latency_p999_us", "number", "p99.9 (µs)"),
+                    ("latency_max_us", "number", "max (µs)"),
                     (
                         "stale_samples",
                         "integer",
-                        "slave: late samples of ticks safe mode covered",
+                        "late samples of ticks safe mode covered",
                     ),
-                    ("safe_ticks", "integer", "slave: ticks sent in safe mode"),
-                    ("watchdog_trips", "integer", "slave: entries into safe mode"),
-                    ("resyncs", "integer", "slave: new master streams followed"),
+                    ("safe_ticks", "integer", "ticks sent in safe mode"),
+                    ("watchdog_trips", "integer", "entries into safe mode"),
+                    ("resyncs", "integer", "new master streams followed"),
                     ("last", "boolean", "final statistics of the process"),
                 ],
             ),
@@ -269,28 +312,11 @@ pub fn channels() -> Vec<(&'static str, &'static str, Value)> {
     ]
 }
 
+/// `foxglove.Log` exactly as Foxglove publishes it (@foxglove/schemas 2.1.0,
+/// MIT), so the Log panel shows level names; a check under foxglove/check
+/// compares it with the package.
+pub const FOXGLOVE_LOG_SCHEMA: &str = include_str!("foxglove_log.schema.json");
+
 fn log_schema() -> Value {
-    json!({
-        "$schema": "https://json-schema.org/draft/2020-12/schema",
-        "title": "foxglove.Log",
-        "description": "A log message",
-        "type": "object",
-        "properties": {
-            "timestamp": {
-                "type": "object", "title": "time",
-                "properties": {
-                    "sec": {"type": "integer", "minimum": 0},
-                    "nsec": {"type": "integer", "minimum": 0, "maximum": 999999999}
-                },
-                "required": ["sec", "nsec"]
-            },
-            "level": {"type": "integer", "minimum": 0, "maximum": 5,
-                      "description": "0 unknown, 1 debug, 2 info, 3 warning, 4 error, 5 fatal"},
-            "message": {"type": "string"},
-            "name": {"type": "string"},
-            "file": {"type": "string"},
-            "line": {"type": "integer", "minimum": 0}
-        },
-        "required": ["timestamp", "level", "message", "name", "file", "line"]
-    })
+    serde_json::from_str(FOXGLOVE_LOG_SCHEMA).expect("the vendored foxglove.Log schema is JSON")
 }

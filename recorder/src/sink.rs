@@ -138,6 +138,20 @@ impl McapSink {
         (monotonic_ns as i128 + self.epoch_offset_ns).max(0) as u64
     }
 
+    /// A sample is logged at its sender's publish time: iceoryx2 puts it in
+    /// the recorder's queue at that instant (zero copy), while the recorder
+    /// takes it out only at its next drain. So log and publish time are
+    /// per sample, ordered on each channel, never log before publish.
+    fn put_sample<T: Serialize>(
+        &mut self,
+        topic: &'static str,
+        message: &T,
+        sender_publish_ns: u64,
+    ) -> Result<(), SinkError> {
+        let time = self.epoch_of(sender_publish_ns);
+        self.put(topic, message, time, time)
+    }
+
     fn put<T: Serialize>(
         &mut self,
         topic: &'static str,
@@ -161,7 +175,7 @@ impl McapSink {
         Ok(())
     }
 
-    pub fn master(&mut self, s: &MasterSample, log_time: u64) -> Result<(), SinkError> {
+    pub fn master(&mut self, s: &MasterSample) -> Result<(), SinkError> {
         let message = MasterState {
             t: s.t,
             seq: s.seq,
@@ -173,12 +187,10 @@ impl McapSink {
             mode: s.mode,
             flags: s.flags,
         };
-        let publish = self.epoch_of(s.publish_ns);
-        self.put(MASTER_STATE, &message, log_time, publish)
+        self.put_sample(MASTER_STATE, &message, s.publish_ns)
     }
 
-    pub fn slave(&mut self, s: &SlaveSample, log_time: u64) -> Result<(), SinkError> {
-        let publish = self.epoch_of(s.publish_ns);
+    pub fn slave(&mut self, s: &SlaveSample) -> Result<(), SinkError> {
         let state = SlaveState {
             t: s.t,
             seq: s.seq,
@@ -190,7 +202,7 @@ impl McapSink {
             mode: s.mode,
             flags: s.flags,
         };
-        self.put(SLAVE_STATE, &state, log_time, publish)?;
+        self.put_sample(SLAVE_STATE, &state, s.publish_ns)?;
         let e = s.error;
         let norm = e.iter().map(|v| v * v).sum::<f64>().sqrt();
         let error = SyncError {
@@ -202,13 +214,13 @@ impl McapSink {
             e4: e[3],
             norm,
         };
-        self.put(SYNC_ERROR, &error, log_time, publish)?;
+        self.put_sample(SYNC_ERROR, &error, s.publish_ns)?;
         let control = SlaveControl {
             t: s.t,
             seq: s.master_seq,
             v: s.input,
         };
-        self.put(SLAVE_CONTROL, &control, log_time, publish)?;
+        self.put_sample(SLAVE_CONTROL, &control, s.publish_ns)?;
         let since_master = |ns: u64| ns.saturating_sub(s.master_publish_ns) as f64 / 1e3;
         let timing = LoopTiming {
             t: s.t,
@@ -219,29 +231,40 @@ impl McapSink {
             gap: s.flags & FLAG_GAP != 0,
             safe_mode: s.flags & FLAG_SAFE_MODE != 0,
         };
-        self.put(LOOP_TIMING, &timing, log_time, publish)
+        self.put_sample(LOOP_TIMING, &timing, s.publish_ns)
     }
 
-    pub fn stats(&mut self, s: &StatsSample, log_time: u64) -> Result<(), SinkError> {
+    /// Running statistics, on the topic of the process that sent them.
+    pub fn stats(&mut self, s: &StatsSample) -> Result<(), SinkError> {
         let us = |ns: u64| ns as f64 / 1e3;
-        let message = LoopStatsMessage {
+        let cpu_percent = if s.wall_ns == 0 {
+            0.0
+        } else {
+            100.0 * s.cpu_ns as f64 / s.wall_ns as f64
+        };
+        let last = s.flags & FLAG_FINAL != 0;
+        if s.role == ROLE_MASTER {
+            let message = MasterStats {
+                t: s.t,
+                seq: s.cycles,
+                cycles: s.cycles,
+                overruns: s.overruns,
+                cpu_percent,
+                jitter_p50_us: us(s.latency.p50_ns),
+                jitter_p99_us: us(s.latency.p99_ns),
+                jitter_p999_us: us(s.latency.p999_ns),
+                jitter_max_us: us(s.latency.max_ns),
+                last,
+            };
+            return self.put_sample(MASTER_STATS, &message, s.publish_ns);
+        }
+        let message = SlaveStats {
             t: s.t,
             seq: s.cycles,
-            role: if s.role == ROLE_MASTER {
-                "master"
-            } else {
-                "slave"
-            }
-            .to_string(),
             cycles: s.cycles,
             lost_samples: s.lost_samples,
             deadline_misses: s.deadline_misses,
-            overruns: s.overruns,
-            cpu_percent: if s.wall_ns == 0 {
-                0.0
-            } else {
-                100.0 * s.cpu_ns as f64 / s.wall_ns as f64
-            },
+            cpu_percent,
             latency_p50_us: us(s.latency.p50_ns),
             latency_p99_us: us(s.latency.p99_ns),
             latency_p999_us: us(s.latency.p999_ns),
@@ -250,21 +273,22 @@ impl McapSink {
             safe_ticks: s.safe_ticks,
             watchdog_trips: s.watchdog_trips,
             resyncs: s.resyncs,
-            last: s.flags & FLAG_FINAL != 0,
+            last,
         };
-        let publish = self.epoch_of(s.publish_ns);
-        self.put(LOOP_STATS, &message, log_time, publish)
+        self.put_sample(SLAVE_STATS, &message, s.publish_ns)
     }
 
-    /// A `foxglove.Log` event on `/events`.
+    /// A `foxglove.Log` event on `/events`, naming the line that raised it.
+    #[track_caller]
     pub fn event(&mut self, level: u8, message: String, log_time: u64) -> Result<(), SinkError> {
+        let caller = std::panic::Location::caller();
         let log = Log {
             timestamp: Time::from_ns(log_time),
             level,
             message,
             name: "tandem-recorder".into(),
-            file: String::new(),
-            line: 0,
+            file: caller.file().to_string(),
+            line: caller.line(),
         };
         self.put(EVENTS, &log, log_time, log_time)
     }

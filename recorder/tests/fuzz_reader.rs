@@ -31,8 +31,8 @@ fn valid_file() -> &'static [u8] {
                 error: [1e-3, 0.0, 0.0, 0.0],
                 ..Default::default()
             };
-            sink.master(&master, k).unwrap();
-            sink.slave(&slave, k).unwrap();
+            sink.master(&master).unwrap();
+            sink.slave(&slave).unwrap();
             if k % 50 == 0 {
                 sink.flush().unwrap();
             }
