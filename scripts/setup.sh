@@ -2,6 +2,7 @@
 # Installs the system packages Tandem needs, only when they are missing.
 # Sourced-safe: run it as a script; it exits non-zero if an install fails.
 set -euo pipefail
+cd "$(dirname "$0")/.."
 
 need=()
 # OpenBLAS for Clarabel's SDP path (tandem-synth).
@@ -9,6 +10,9 @@ dpkg -s libopenblas-dev >/dev/null 2>&1 || need+=(libopenblas-dev)
 dpkg -s pkg-config >/dev/null 2>&1 || need+=(pkg-config)
 # A font for the report's plot labels (tandem-recorder report).
 dpkg -s fonts-dejavu-core >/dev/null 2>&1 || need+=(fonts-dejavu-core)
+# Node for the Foxglove checks (foxglove/check: the app's own libraries).
+command -v node >/dev/null 2>&1 || need+=(nodejs)
+command -v npm >/dev/null 2>&1 || need+=(npm)
 
 if ((${#need[@]})); then
     echo "setup: installing ${need[*]}"
@@ -27,3 +31,13 @@ for component in rustfmt clippy; do
         rustup component add "$component"
     fi
 done
+
+# The Foxglove checks' packages, pinned by package-lock.json, from the npm
+# registry; reinstalled when the lock file changes.
+check=foxglove/check
+if [ ! -f "$check/node_modules/.package-lock.json" ] \
+    || ! cmp -s "$check/package-lock.json" "$check/node_modules/.tandem-lock"; then
+    echo "setup: npm ci in $check"
+    (cd "$check" && npm ci --no-audit --no-fund --loglevel=error)
+    cp "$check/package-lock.json" "$check/node_modules/.tandem-lock"
+fi

@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 use std::time::Duration;
 use tandem::Config;
 use tandem::exit::{Failure, run_main};
+use tandem_recorder::live::Live;
 use tandem_recorder::read::Recording;
 use tandem_recorder::record::{RecordOptions, record};
 use tandem_recorder::report::{Metrics, markdown};
@@ -53,6 +54,11 @@ struct RecordArgs {
     /// Once samples have arrived, stop after this long without any (s).
     #[arg(long, default_value_t = 5.0, value_parser = tandem_runtime::cli::timeout_seconds)]
     idle_timeout: f64,
+    /// Also serve the run live over the Foxglove WebSocket protocol (open it
+    /// in Foxglove with "Open connection"); ADDR defaults to 127.0.0.1:8765.
+    #[arg(long, value_name = "ADDR", num_args = 0..=1,
+          default_missing_value = tandem_recorder::live::DEFAULT_ADDR)]
+    live: Option<std::net::SocketAddr>,
 }
 
 #[derive(Args)]
@@ -146,7 +152,22 @@ fn record_command(args: RecordArgs) -> Result<(), Failure> {
     }
     let stop =
         StopFlag::install().map_err(|e| Failure::runtime(format!("signal handlers: {e}")))?;
+    // Before the live server's threads start, so they inherit the idle priority.
+    tandem_recorder::record::yield_to_the_loop();
+    // Before the file: a taken address leaves no half-written recording.
+    let live = args
+        .live
+        .map(Live::start)
+        .transpose()
+        .map_err(Failure::usage)?;
     let mut sink = McapSink::create(&args.output)?;
+    if let Some(live) = live {
+        eprintln!(
+            "tandem-recorder: live view on ws://{} (Foxglove: Open connection)",
+            live.addr
+        );
+        sink.serve_live(live);
+    }
     let options = RecordOptions {
         run,
         idle_timeout: Duration::from_secs_f64(args.idle_timeout),

@@ -88,7 +88,8 @@ fn log_answer_news(sink: &mut McapSink, news: &AnswerNews, log_time: u64) -> Res
 /// it at once. Its buffers hold seconds of samples, so it can afford to wait.
 pub const NICE: i32 = 19;
 
-fn yield_to_the_loop() {
+/// Called before any thread starts: threads inherit the policy.
+pub fn yield_to_the_loop() {
     let param = libc::sched_param { sched_priority: 0 };
     // SAFETY: plain syscalls on this process with valid arguments.
     let idle = unsafe { libc::sched_setscheduler(0, libc::SCHED_IDLE, &param) } == 0;

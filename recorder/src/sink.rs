@@ -2,6 +2,7 @@
 //! `schema.rs`, zstd chunks small enough that a flush every 100 ms bounds
 //! what a SIGKILL can lose.
 
+use crate::live::Live;
 use crate::schema::{self, *};
 use mcap::records::MessageHeader;
 use mcap::{Attachment, WriteOptions, Writer};
@@ -57,6 +58,8 @@ pub struct McapSink {
     buffer: Vec<u8>,
     /// Unix-epoch ns minus CLOCK_MONOTONIC ns, for publish times.
     epoch_offset_ns: i128,
+    /// Serves every message to Foxglove clients as it is written.
+    live: Option<Live>,
     pub messages: u64,
 }
 
@@ -122,8 +125,14 @@ impl McapSink {
             channels,
             buffer: Vec::with_capacity(512),
             epoch_offset_ns,
+            live: None,
             messages: 0,
         })
+    }
+
+    /// From now on every message also goes to `live`'s clients.
+    pub fn serve_live(&mut self, live: Live) {
+        self.live = Some(live);
     }
 
     fn error(&self, source: mcap::McapError) -> SinkError {
@@ -172,6 +181,9 @@ impl McapSink {
         let result = self.writer.write_to_known_channel(&header, &self.buffer);
         result.map_err(|e| self.error(e))?;
         self.messages += 1;
+        if let Some(live) = &self.live {
+            live.log(topic, &self.buffer, log_time);
+        }
         Ok(())
     }
 

@@ -245,6 +245,8 @@ pub struct Recorder {
     pub preset: Option<String>,
     pub allow_plant_mismatch: bool,
     pub idle_timeout: Option<f64>,
+    /// `--live ADDR`: serve the run over the Foxglove WebSocket protocol.
+    pub live: Option<String>,
 }
 
 impl Recorder {
@@ -271,7 +273,8 @@ impl Launch for Recorder {
             .path("gains", &self.gains)
             .value("preset", &self.preset)
             .switch("allow-plant-mismatch", self.allow_plant_mismatch)
-            .value("idle-timeout", &self.idle_timeout);
+            .value("idle-timeout", &self.idle_timeout)
+            .value("live", &self.live);
         argv.0
     }
 }

@@ -7,6 +7,7 @@
 
 pub mod binaries;
 pub mod launch;
+pub mod node;
 pub mod process;
 pub mod scratch;
 

@@ -90,6 +90,7 @@ fn every_recorder_and_probe_field_is_a_flag_of_the_binary() {
         preset: Some("paper".into()),
         allow_plant_mismatch: true,
         idle_timeout: Some(1.0),
+        live: Some("127.0.0.1:8765".into()),
     };
     assert_known("tandem-recorder", Some("record"), recorder.argv());
     let report = Report {

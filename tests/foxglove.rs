@@ -1,0 +1,200 @@
+//! Foxglove as its users meet it, checked with the libraries the app itself
+//! uses (node scripts under foxglove/check): a recorded file, and the live
+//! view with real protocol clients, one of them stalled and one killed.
+
+use std::io::{BufRead, BufReader};
+use std::process::{Command, Stdio};
+use std::sync::mpsc::{Receiver, channel};
+use std::time::Duration;
+use tandem_recorder::read::Recording;
+use tandem_recorder::schema;
+use tandem_testkit::{Launch, Master, Proc, Recorder, Scratch, Slave, exclusive, node};
+
+const LIMIT: Duration = Duration::from_secs(120);
+/// The run of the live test: 5 s at the default 1 kHz.
+const SECONDS: f64 = 5.0;
+const TICKS: u64 = 5001;
+
+fn workspace_file(relative: &str) -> std::path::PathBuf {
+    std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(relative)
+}
+
+/// Slave and master on the defaults for `SECONDS`, the master waiting for
+/// the slave and the recorder.
+fn run_loop(scratch: &Scratch) {
+    let mut slave = Slave::paper(scratch).spawn();
+    let mut master = Master {
+        duration: Some(SECONDS),
+        wait_subscribers: Some(2),
+        ..Master::new(scratch)
+    }
+    .spawn();
+    assert!(master.wait(LIMIT).success());
+    assert!(slave.wait(LIMIT).success());
+}
+
+#[test]
+fn a_real_time_recording_passes_foxglove_s_own_reader_and_schemas() {
+    let _machine = exclusive();
+    let scratch = Scratch::new("fox-file");
+    let file = scratch.path("run.mcap");
+    let mut recorder = Recorder::new(&scratch, file.clone()).spawn();
+    run_loop(&scratch);
+    assert!(recorder.wait(LIMIT).success());
+    let out = node::script("check_recording.mjs")
+        .arg(&file)
+        .arg(workspace_file("foxglove/tandem-layout.json"))
+        .arg(workspace_file("recorder/src/foxglove_log.schema.json"))
+        .output()
+        .expect("node runs");
+    assert!(
+        out.status.success(),
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+/// A live client: its stdout lines arrive on the receiver.
+struct Client {
+    process: Proc,
+    lines: Receiver<String>,
+}
+
+fn client(port: u16) -> Client {
+    let mut child = node::script("live_client.mjs")
+        .arg(format!("ws://127.0.0.1:{port}"))
+        .stdout(Stdio::piped())
+        .spawn()
+        .expect("node runs");
+    let stdout = child.stdout.take().unwrap();
+    let (send, lines) = channel();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stdout).lines().map_while(Result::ok) {
+            let _ = send.send(line);
+        }
+    });
+    Client {
+        process: Proc::new("live_client.mjs", child),
+        lines,
+    }
+}
+
+impl Client {
+    fn next_line(&self) -> String {
+        self.lines
+            .recv_timeout(Duration::from_secs(30))
+            .expect("a line from the live client")
+    }
+}
+
+fn free_port() -> u16 {
+    let listener = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    listener.local_addr().unwrap().port()
+}
+
+/// The scheduling policy of every thread of `pid` (field 41 of its stat).
+fn thread_policies(pid: u32) -> Vec<u32> {
+    let mut policies = Vec::new();
+    for task in std::fs::read_dir(format!("/proc/{pid}/task")).unwrap() {
+        let stat = std::fs::read_to_string(task.unwrap().path().join("stat")).unwrap();
+        let after_name = &stat[stat.rfind(')').unwrap() + 2..];
+        let policy = after_name.split(' ').nth(41 - 3).unwrap().parse().unwrap();
+        policies.push(policy);
+    }
+    policies
+}
+
+#[test]
+fn a_live_client_sees_every_channel_while_a_stalled_and_a_dead_one_cost_nothing() {
+    let _machine = exclusive();
+    let scratch = Scratch::new("fox-live");
+    let file = scratch.path("live.mcap");
+    let port = free_port();
+    let mut recorder = Recorder {
+        live: Some(format!("127.0.0.1:{port}")),
+        ..Recorder::new(&scratch, file.clone())
+    }
+    .spawn();
+    let watcher = client(port);
+    let stalled = client(port);
+    let mut vanished = client(port);
+    for c in [&watcher, &stalled, &vanished] {
+        assert!(c.next_line().starts_with("subscribed 8"));
+    }
+    stalled.process.signal(libc::SIGSTOP);
+    vanished.process.signal(libc::SIGKILL);
+    let _ = vanished.process.wait(LIMIT);
+    let policies = thread_policies(recorder.id());
+    assert!(
+        policies.iter().all(|&p| p == libc::SCHED_IDLE as u32),
+        "recorder thread policies {policies:?}, all should be SCHED_IDLE"
+    );
+
+    run_loop(&scratch);
+    assert!(
+        recorder.wait(LIMIT).success(),
+        "the recorder ends with the run"
+    );
+    stalled.process.signal(libc::SIGCONT);
+    let summary: serde_json::Value = serde_json::from_str(&watcher.next_line()).unwrap();
+
+    let advertised: Vec<(String, String, String)> = summary["advertised"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| {
+            let field = |k: &str| c[k].as_str().unwrap().to_string();
+            (field("topic"), field("schemaName"), field("schemaEncoding"))
+        })
+        .collect();
+    for (topic, name, _) in schema::channels() {
+        assert!(
+            advertised.contains(&(topic.into(), name.into(), "jsonschema".into())),
+            "{topic} not advertised as {name}: {advertised:?}"
+        );
+    }
+    let errors = summary["received"]["/sync/error"].as_u64().unwrap_or(0);
+    assert!(
+        errors * 100 >= TICKS * 95,
+        "{errors} of {TICKS} /sync/error samples live: {summary}"
+    );
+    assert_eq!(summary["invalid"], serde_json::json!({}), "{summary}");
+    assert_eq!(summary["backwards"], serde_json::json!({}), "{summary}");
+
+    let recording = Recording::load(&file).unwrap();
+    assert!(recording.complete());
+    let counts = &recording.metadata["tandem.recorder"];
+    assert_eq!(counts["recorder_lost_master"], "0");
+    assert_eq!(counts["recorder_lost_slave"], "0");
+    assert_eq!(recording.error.len() as u64, TICKS);
+}
+
+#[test]
+fn a_live_address_that_is_taken_is_refused_naming_the_flag() {
+    let scratch = Scratch::new("fox-taken");
+    let listener = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let port = listener.local_addr().unwrap().port();
+    let out = Recorder {
+        live: Some(format!("127.0.0.1:{port}")),
+        idle_timeout: Some(1.0),
+        ..Recorder::new(&scratch, scratch.path("taken.mcap"))
+    }
+    .output();
+    assert_eq!(out.status.code(), Some(2), "{out:?}");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("--live"), "{stderr}");
+}
+
+#[test]
+fn a_live_address_that_does_not_parse_is_refused() {
+    let scratch = Scratch::new("fox-bad");
+    let out = Command::new(tandem_testkit::binaries::path("tandem-recorder"))
+        .args(["record", "-o"])
+        .arg(scratch.path("x.mcap"))
+        .args(["--live", "localhost:port"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--live"));
+}
