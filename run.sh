@@ -1,23 +1,30 @@
 #!/usr/bin/env bash
-# The main job: synthesize K by the paper's Theorem 4.1, then run the paper's
-# scenario in real time as separate processes (tandem-recorder,
-# tandem-slave, tandem-master over iceoryx2) twice: with the synthesized gain
-# and with the comparison gain. Ends with the report comparing the two runs
-# (table and the paper's Fig. 4-6 as PNG) and the paths of the MCAP files.
+# The main job: synthesize K by the paper's Theorem 4.1 (certified as it is
+# made), certify the two published gains, then run the paper's scenario in real time as
+# separate processes (tandem-recorder, tandem-slave, tandem-master over
+# iceoryx2) three times: the paper's published K, our synthesized theorem K
+# and the comparison gain. Ends with the report comparing the three runs
+# (table with each certified rate, the paper's Fig. 4-6 as PNG) and the
+# paths of the MCAP files.
 #
-#   ./run.sh [--duration S] [--rate HZ] [--out DIR]
+#   ./run.sh [--duration S] [--rate HZ] [--out DIR] [--live]
+#
+# --live also serves each run over the Foxglove WebSocket protocol on
+# ws://127.0.0.1:8765 (Foxglove: Open connection); see the README.
 set -euo pipefail
 cd "$(dirname "$0")"
 
 duration=20
 rate=1000
 out=target/tandem-run
+live=()
 while (($#)); do
     case "$1" in
         --duration) duration=$2; shift 2 ;;
         --rate) rate=$2; shift 2 ;;
         --out) out=$2; shift 2 ;;
-        -h|--help) sed -n '2,9p' "$0"; exit 0 ;;
+        --live) live=(--live); shift ;;
+        -h|--help) sed -n '2,15p' "$0"; exit 0 ;;
         *) echo "run.sh: unknown argument $1 (see --help)" >&2; exit 2 ;;
     esac
 done
@@ -37,6 +44,10 @@ trap 'echo "run.sh: interrupted, stopping processes" >&2; stop_all; exit 130' IN
 
 echo "== synthesis: Theorem 4.1, alpha1 = 1e-4 (the paper's setting)"
 "$bin/tandem-synth" solve --method theorem -o "$out/theorem.toml" | grep -v '^  '
+for preset in paper comparison; do
+    echo "== certificate of the published $preset gain"
+    "$bin/tandem-synth" certify --preset "$preset" -o "$out/$preset.toml"
+done
 
 # run_pair NAME GAIN-FLAGS...: recorder, slave, then master (which waits for
 # both); stopped in that order by their own ends; all must exit 0.
@@ -44,7 +55,8 @@ run_pair() {
     local name=$1; shift
     local id="run-$name-$$"
     echo "== run $name: $duration s at $rate Hz (run id $id)"
-    "$bin/tandem-recorder" record -o "$out/$name.mcap" --run-id "$id" --rate "$rate" "$@" &
+    "$bin/tandem-recorder" record -o "$out/$name.mcap" --run-id "$id" --rate "$rate" "$@" \
+        --progress --duration "$duration" ${live[@]+"${live[@]}"} &
     local recorder=$!
     # Watchdog at 50 periods: this VM stalls a few ms now and then.
     "$bin/tandem-slave" "$@" --run-id "$id" --rate "$rate" --duration "$duration" \
@@ -63,11 +75,12 @@ run_pair() {
     if ((failed)); then exit 1; fi
 }
 
-run_pair theorem --gains "$out/theorem.toml"
-run_pair comparison --preset comparison
+for name in paper theorem comparison; do
+    run_pair "$name" --gains "$out/$name.toml"
+done
 
 echo "== report"
-"$bin/tandem-recorder" report "$out/theorem.mcap" "$out/comparison.mcap" --out "$out/report"
-echo "mcap: $out/theorem.mcap"
-echo "mcap: $out/comparison.mcap"
+"$bin/tandem-recorder" report "$out/paper.mcap" "$out/theorem.mcap" "$out/comparison.mcap" \
+    --out "$out/report"
+for name in paper theorem comparison; do echo "mcap: $out/$name.mcap"; done
 echo "open them in Foxglove with the layout foxglove/tandem-layout.json (README, 'Inspecting a run')"

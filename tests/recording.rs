@@ -318,3 +318,48 @@ fn every_sample_has_its_own_ordered_log_time() {
         );
     }
 }
+
+/// `./run.sh` is never a silent terminal: the recorder's status line, plain
+/// in a log (stderr is a pipe here), ends with the run's last sim time.
+#[test]
+fn progress_lines_say_sim_time_of_total_error_and_misses() {
+    let _machine = exclusive();
+    let scratch = Scratch::new("rec-progress");
+    let recorder = Recorder {
+        progress: true,
+        duration: Some(2.0),
+        ..Recorder::new(&scratch, scratch.path("progress.mcap"))
+    }
+    .command()
+    .stdout(std::process::Stdio::null())
+    .stderr(std::process::Stdio::piped())
+    .spawn()
+    .unwrap();
+    let mut slave = Slave::paper(&scratch).spawn();
+    let mut master = Master {
+        duration: Some(2.0),
+        wait_subscribers: Some(2),
+        ..Master::new(&scratch)
+    }
+    .spawn();
+    assert!(master.wait(LIMIT).success());
+    assert!(slave.wait(LIMIT).success());
+    let out = recorder.wait_with_output().unwrap();
+    assert!(out.status.success());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    let lines: Vec<&str> = stderr
+        .lines()
+        .filter(|l| l.starts_with("progress: t = "))
+        .collect();
+    assert!(lines.len() >= 2, "a first and a last line: {stderr}");
+    let last = lines.last().unwrap();
+    assert!(
+        last.starts_with("progress: t = 2.0 of 2 s, |e| = "),
+        "{last}"
+    );
+    assert!(last.contains("deadline misses ") && last.contains("recorder lost 0"));
+    assert!(
+        !stderr.contains('\r'),
+        "no in-place redraw outside a terminal"
+    );
+}

@@ -4,6 +4,7 @@
 pub mod answers;
 pub mod live;
 pub mod plots;
+pub mod progress;
 pub mod read;
 pub mod record;
 pub mod report;

@@ -59,6 +59,13 @@ struct RecordArgs {
     #[arg(long, value_name = "ADDR", num_args = 0..=1,
           default_missing_value = tandem_recorder::live::DEFAULT_ADDR)]
     live: Option<std::net::SocketAddr>,
+    /// Show a status line while recording (sim time, |e|, misses): in place
+    /// on a terminal, every 5 s otherwise.
+    #[arg(long)]
+    progress: bool,
+    /// The run's duration (s) for the status line, if not the config's.
+    #[arg(long, value_parser = tandem_runtime::cli::timeout_seconds)]
+    duration: Option<f64>,
 }
 
 #[derive(Args)]
@@ -174,6 +181,11 @@ fn record_command(args: RecordArgs) -> Result<(), Failure> {
         metadata,
         attachments,
         rate_hz: config.timing.rate_hz,
+        progress: args.progress.then(|| {
+            let label = args.output.file_stem().unwrap_or_default();
+            let total = args.duration.unwrap_or(config.timing.duration_s);
+            (label.to_string_lossy().into_owned(), Some(total))
+        }),
     };
     let counts = record(&mut sink, &options, &stop)?;
     let messages = sink.messages;

@@ -4,6 +4,7 @@
 //! misses it counts and logs.
 
 use crate::answers::{AnswerNews, AnswerWatch};
+use crate::progress::{Progress, Status};
 use crate::schema::{LOG_ERROR, LOG_INFO, LOG_WARNING};
 use crate::sink::{McapSink, SinkError, unix_ns};
 use std::collections::BTreeMap;
@@ -39,6 +40,8 @@ pub struct RecordOptions {
     pub attachments: Vec<(String, String, Vec<u8>)>,
     /// The run's loop rate: 100 ms of unanswered master ticks is news.
     pub rate_hz: f64,
+    /// A status line under this label, of this many seconds in total.
+    pub progress: Option<(String, Option<f64>)>,
 }
 
 /// Counts the recorder keeps about itself.
@@ -113,7 +116,7 @@ pub fn record(
     // there, and by then every stream must already reach us.
     let slave = transport::subscriber(&transport.slave_service()?, buffer)?;
     let stats = transport::subscriber(&transport.stats_service()?, 64)?;
-    let progress = transport::publisher(&transport.recorder_progress()?)?;
+    let progress_port = transport::publisher(&transport.recorder_progress()?)?;
     let master = transport::subscriber(&transport.master_service()?, buffer)?;
     for (name, entries) in &options.metadata {
         sink.metadata(name, entries.clone())?;
@@ -142,6 +145,11 @@ pub fn record(
     let mut final_stats = 0u32;
     let mut finals_ns: Option<u64> = None;
     let mut answers = AnswerWatch::new((options.rate_hz / 10.0).ceil() as u64);
+    let mut status_line = options
+        .progress
+        .as_ref()
+        .map(|(label, total)| Progress::new(label, *total));
+    let mut status = Status::default();
     let mut pending = Pending {
         misses: 0,
         gaps: 0,
@@ -247,6 +255,9 @@ pub fn record(
                 sink.event(level, text, log_time)?;
             }
             sink.slave(&s)?;
+            status.started = true;
+            status.t = s.t;
+            status.error_norm = s.error.iter().map(|v| v * v).sum::<f64>().sqrt();
             if s.flags & FLAG_FINAL != 0 {
                 slave_final = true;
             }
@@ -262,12 +273,17 @@ pub fn record(
             sink.stats(&s)?;
         }
         let now = monotonic_ns();
+        if let Some(line) = &mut status_line {
+            status.deadline_misses = counts.deadline_misses;
+            status.lost = counts.master_lost + counts.slave_lost;
+            line.update(&status, now);
+        }
         if got {
             let written = tandem_runtime::wire::RecorderProgress {
                 master_ticks: next_master.unwrap_or(0),
                 publish_ns: now,
             };
-            transport::publish(&progress, written)?;
+            transport::publish(&progress_port, written)?;
         }
         if (pending.misses > 0 || pending.gaps > 0)
             && now >= pending.last_event_ns + EVENT_PERIOD_NS
@@ -333,6 +349,9 @@ pub fn record(
         if drained < buffer as u64 / 4 {
             std::thread::sleep(DRAIN_PERIOD);
         }
+    }
+    if let Some(line) = &mut status_line {
+        line.finish(&status);
     }
     let (cpu_ns, wall_ns) = cpu.elapsed();
     counts.cpu_percent = 100.0 * cpu_ns as f64 / wall_ns.max(1) as f64;

@@ -10,6 +10,8 @@ pub struct Metrics {
     pub path: String,
     pub gain: Option<String>,
     pub method: Option<String>,
+    /// The gain's certified decay rate (1/s) as recorded with it, if any.
+    pub certified_decay_rate: Option<f64>,
     pub samples: usize,
     pub duration_s: f64,
     pub initial_error: f64,
@@ -100,6 +102,9 @@ impl Metrics {
             path: run.path.display().to_string(),
             gain: gains.and_then(|g| g.get("K").cloned()),
             method: gains.and_then(|g| g.get("method").cloned()),
+            certified_decay_rate: gains
+                .and_then(|g| g.get("certified_decay_rate"))
+                .and_then(|r| r.parse().ok()),
             samples: errors.len(),
             duration_s: spans_of_streams(errors.iter().map(|e| e.t)),
             initial_error: initial,
@@ -185,6 +190,10 @@ pub fn markdown(metrics: &[Metrics]) -> String {
             "gain method",
             Box::new(|m| m.method.clone().unwrap_or("–".into())),
         ),
+        (
+            "certified decay rate (1/s)",
+            Box::new(|m| opt(m.certified_decay_rate, 4)),
+        ),
         ("samples", Box::new(|m| m.samples.to_string())),
         ("duration (s)", Box::new(|m| format!("{:.3}", m.duration_s))),
         (
@@ -266,6 +275,7 @@ pub fn markdown(metrics: &[Metrics]) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::collections::BTreeMap;
 
     #[test]
     fn a_run_without_samples_shows_dashes_not_zero_error() {
@@ -276,6 +286,21 @@ mod tests {
             let line = table.lines().find(|l| l.contains(row)).unwrap();
             assert!(line.ends_with("| – |"), "{line}");
         }
+    }
+
+    #[test]
+    fn the_table_shows_the_recorded_certified_rate() {
+        let mut run = Recording::default();
+        run.metadata.insert(
+            "tandem.gains".into(),
+            BTreeMap::from([("certified_decay_rate".into(), "0.786".into())]),
+        );
+        let table = markdown(&[Metrics::of(&run), Metrics::of(&Recording::default())]);
+        let row = table
+            .lines()
+            .find(|l| l.contains("certified decay rate"))
+            .unwrap();
+        assert_eq!(row, "| certified decay rate (1/s) | 0.7860 | – |");
     }
 
     #[test]

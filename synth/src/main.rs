@@ -94,6 +94,10 @@ struct CertifyArgs {
     /// alpha1 for the Theorem 4.1 feasibility test.
     #[arg(long, default_value_t = 1e-4)]
     alpha: f64,
+    /// Also write K with its certified decay rate as a gains file, so a run
+    /// of a published gain records its certificate as a synthesized one does.
+    #[arg(short = 'o', long)]
+    output: Option<PathBuf>,
     #[command(flatten)]
     common: Common,
 }
@@ -425,7 +429,7 @@ fn certify(args: CertifyArgs) -> Result<(), Failure> {
     } else {
         FingerprintCheck::Enforce
     };
-    let (k, origin) = match (&args.preset, &args.gain, &args.gains) {
+    let mut given = match (&args.preset, &args.gain, &args.gains) {
         (Some(name), None, None) => {
             if !gains::PRESET_NAMES.contains(&name.as_str()) {
                 return Err(Failure::usage(format!(
@@ -433,12 +437,11 @@ fn certify(args: CertifyArgs) -> Result<(), Failure> {
                     gains::PRESET_NAMES
                 )));
             }
-            let g = gains::resolve(
+            gains::resolve(
                 &gains::GainSource::Preset(name.clone()),
                 &plant.params,
                 check,
-            )?;
-            (g.k, g.origin)
+            )?
         }
         (None, Some(values), None) => {
             if values.len() != 4 || values.iter().any(|v| !v.is_finite()) {
@@ -446,24 +449,27 @@ fn certify(args: CertifyArgs) -> Result<(), Failure> {
                     "--gain needs 4 finite numbers k1,k2,k3,k4, got {values:?}"
                 )));
             }
-            (
-                Gain::from_iterator(values.iter().copied()),
-                "--gain".to_string(),
-            )
+            let k = Gain::from_iterator(values.iter().copied());
+            Gains {
+                origin: "--gain".to_string(),
+                ..Gains::new(k, "given", &plant.params)
+            }
         }
-        (None, None, Some(path)) => {
-            let g = Gains::load(Path::new(path), &plant.params, check)?;
-            (g.k, g.origin)
-        }
+        (None, None, Some(path)) => Gains::load(Path::new(path), &plant.params, check)?,
         _ => {
             return Err(Failure::usage(
                 "give exactly one of --preset, --gain, --gains",
             ));
         }
     };
+    let (k, origin) = (given.k, given.origin.clone());
     let alpha = positive("alpha", args.alpha)?;
     let started = std::time::Instant::now();
     let rate = incremental::certified_decay_rate(&plant, &k).map_err(solver_failure)?;
+    if let Some(path) = &args.output {
+        given.certified_decay_rate = rate.map(|(r, _)| r);
+        given.save(path)?;
+    }
     let rate_time = started.elapsed().as_secs_f64();
     let abscissa = spectral_abscissae(&plant, &k);
     let radii = sampled_spectral_radii(&plant, &k, config.timing.period());

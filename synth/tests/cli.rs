@@ -330,3 +330,29 @@ fn the_synthesis_builds_on_the_math_alone() {
     }
     assert!(tree.lines().any(|l| l.starts_with("tandem ")), "{tree}");
 }
+
+/// A published gain, certified into a gains file: a run of it records the
+/// certificate as a run of a synthesized gain does.
+#[test]
+fn certify_writes_the_gain_with_its_certified_rate() {
+    let dir = scratch("certify-o");
+    let path = dir.join("paper.toml");
+    let out = synth(&[
+        "certify",
+        "--preset",
+        "paper",
+        "--json",
+        "-o",
+        path.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let json: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let written: toml::Value = toml::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+    assert_eq!(written["method"].as_str(), Some("preset:paper"));
+    assert_eq!(
+        written["certified_decay_rate"].as_float(),
+        json["certified_decay_rate"].as_f64()
+    );
+    let reloaded = synth(&["certify", "--gains", path.to_str().unwrap(), "--json"]);
+    assert!(reloaded.status.success(), "{}", stderr(&reloaded));
+}

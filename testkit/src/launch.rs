@@ -247,6 +247,8 @@ pub struct Recorder {
     pub idle_timeout: Option<f64>,
     /// `--live ADDR`: serve the run over the Foxglove WebSocket protocol.
     pub live: Option<String>,
+    pub progress: bool,
+    pub duration: Option<f64>,
 }
 
 impl Recorder {
@@ -274,7 +276,9 @@ impl Launch for Recorder {
             .value("preset", &self.preset)
             .switch("allow-plant-mismatch", self.allow_plant_mismatch)
             .value("idle-timeout", &self.idle_timeout)
-            .value("live", &self.live);
+            .value("live", &self.live)
+            .switch("progress", self.progress)
+            .value("duration", &self.duration);
         argv.0
     }
 }
