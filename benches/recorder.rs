@@ -1,9 +1,18 @@
 //! Recorder ingest: master + slave samples into MCAP with zstd chunks, the
 //! recorder's whole per-sample work but the shared-memory receive.
 //! Target: ≥ 200k samples/s.
+//!
+//! Side by side, the same messages through the `foxglove` crate's own MCAP
+//! writer (a sink on a context, as its live server is) with the same write
+//! options: the figures behind keeping our writer or moving to the SDK's.
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
-use tandem_recorder::sink::McapSink;
+use foxglove::{ChannelBuilder, Context, McapWriter, PartialMetadata, RawChannel, Schema};
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::sync::Arc;
+use tandem_recorder::schema::{self, MasterState, SlaveMessages};
+use tandem_recorder::sink::{CHUNK_BYTES, McapSink};
 use tandem_runtime::wire::{MasterSample, SlaveSample};
 
 const SAMPLES: u64 = 20_000;
@@ -59,10 +68,82 @@ fn ingest(c: &mut Criterion) {
             sink.finish().unwrap();
         })
     });
-    group.finish();
     let size = std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0);
-    println!("file for {SAMPLES} ticks: {size} bytes");
+    let sdk_path = dir.join("ingest-sdk.mcap");
+    group.bench_function("ingest_20k_ticks_zstd_foxglove_sdk", |b| {
+        b.iter(|| {
+            let _ = std::fs::remove_file(&sdk_path);
+            let context = Context::new();
+            let channels = sdk_channels(&context);
+            let writer = McapWriter::with_options(write_options())
+                .context(&context)
+                .create_new_buffered_file(&sdk_path)
+                .unwrap();
+            let mut buffer = Vec::with_capacity(512);
+            for (k, (m, s)) in data.iter().enumerate() {
+                let slave = SlaveMessages::of(s);
+                let log = |topic: &str, message: &dyn erased::Json, buffer: &mut Vec<u8>| {
+                    buffer.clear();
+                    message.write(buffer);
+                    channels[topic]
+                        .log_with_meta(buffer, PartialMetadata::with_log_time(m.publish_ns));
+                };
+                log(schema::MASTER_STATE, &MasterState::of(m), &mut buffer);
+                log(schema::SLAVE_STATE, &slave.state, &mut buffer);
+                log(schema::SYNC_ERROR, &slave.error, &mut buffer);
+                log(schema::SLAVE_CONTROL, &slave.control, &mut buffer);
+                log(schema::LOOP_TIMING, &slave.timing, &mut buffer);
+                if k % 100 == 99 {
+                    writer.flush().unwrap();
+                }
+            }
+            writer.close().unwrap();
+        })
+    });
+    group.finish();
+    let sdk_size = std::fs::metadata(&sdk_path).map(|m| m.len()).unwrap_or(0);
+    println!("file for {SAMPLES} ticks: ours {size} bytes, foxglove SDK {sdk_size} bytes");
     std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// The recorder's write options (zstd level 1, 64 KiB chunks, no threads).
+fn write_options() -> mcap::WriteOptions {
+    mcap::WriteOptions::new()
+        .compression(Some(mcap::Compression::Zstd))
+        .chunk_size(Some(CHUNK_BYTES))
+        .compression_level(1)
+        .compression_threads(0)
+}
+
+fn sdk_channels(context: &Arc<Context>) -> BTreeMap<&'static str, Arc<RawChannel>> {
+    schema::channels()
+        .into_iter()
+        .map(|(topic, name, json)| {
+            let channel = ChannelBuilder::new(topic)
+                .schema(Schema::new(
+                    name,
+                    "jsonschema",
+                    serde_json::to_vec(&json).unwrap(),
+                ))
+                .message_encoding("json")
+                .context(context)
+                .build_raw()
+                .unwrap();
+            (topic, channel)
+        })
+        .collect()
+}
+
+/// JSON of any message into a buffer, through one function pointer type.
+mod erased {
+    pub trait Json {
+        fn write(&self, buffer: &mut Vec<u8>);
+    }
+    impl<T: super::Serialize> Json for T {
+        fn write(&self, buffer: &mut Vec<u8>) {
+            serde_json::to_writer(buffer, self).unwrap();
+        }
+    }
 }
 
 criterion_group!(benches, ingest);

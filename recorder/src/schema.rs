@@ -3,6 +3,9 @@
 
 use serde::{Deserialize, Serialize};
 use serde_json::{Value, json};
+use tandem_runtime::wire::{
+    FLAG_DEADLINE_MISS, FLAG_GAP, FLAG_SAFE_MODE, MasterSample, SlaveSample,
+};
 
 pub const MASTER_STATE: &str = "/master/state";
 pub const SLAVE_STATE: &str = "/slave/state";
@@ -25,6 +28,22 @@ pub struct MasterState {
     pub u: f64,
     pub mode: u32,
     pub flags: u32,
+}
+
+impl MasterState {
+    pub fn of(s: &MasterSample) -> Self {
+        Self {
+            t: s.t,
+            seq: s.seq,
+            p1: s.state[0],
+            v1: s.state[1],
+            p2: s.state[2],
+            v2: s.state[3],
+            u: s.input,
+            mode: s.mode,
+            flags: s.flags,
+        }
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -71,6 +90,57 @@ pub struct LoopTiming {
     /// The slave saw lost master samples just before this one.
     pub gap: bool,
     pub safe_mode: bool,
+}
+
+/// The four messages of one slave sample.
+pub struct SlaveMessages {
+    pub state: SlaveState,
+    pub error: SyncError,
+    pub control: SlaveControl,
+    pub timing: LoopTiming,
+}
+
+impl SlaveMessages {
+    pub fn of(s: &SlaveSample) -> Self {
+        let e = s.error;
+        let since_master = |ns: u64| ns.saturating_sub(s.master_publish_ns) as f64 / 1e3;
+        Self {
+            state: SlaveState {
+                t: s.t,
+                seq: s.seq,
+                master_seq: s.master_seq,
+                p1: s.state[0],
+                v1: s.state[1],
+                p2: s.state[2],
+                v2: s.state[3],
+                mode: s.mode,
+                flags: s.flags,
+            },
+            error: SyncError {
+                t: s.t,
+                seq: s.master_seq,
+                e1: e[0],
+                e2: e[1],
+                e3: e[2],
+                e4: e[3],
+                norm: e.iter().map(|v| v * v).sum::<f64>().sqrt(),
+            },
+            control: SlaveControl {
+                t: s.t,
+                seq: s.master_seq,
+                v: s.input,
+            },
+            timing: LoopTiming {
+                t: s.t,
+                seq: s.master_seq,
+                latency_us: since_master(s.publish_ns),
+                receive_latency_us: since_master(s.receive_ns),
+                deadline_miss: s.flags & FLAG_DEADLINE_MISS != 0,
+                gap: s.flags & FLAG_GAP != 0,
+                safe_mode: s.flags & FLAG_SAFE_MODE != 0,
+            },
+        }
+    }
 }
 
 /// The master's running statistics: its figure is tick jitter (how late a

@@ -11,10 +11,7 @@ use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
-use tandem_runtime::wire::{
-    FLAG_DEADLINE_MISS, FLAG_FINAL, FLAG_GAP, FLAG_SAFE_MODE, MasterSample, ROLE_MASTER,
-    SlaveSample, StatsSample,
-};
+use tandem_runtime::wire::{FLAG_FINAL, MasterSample, ROLE_MASTER, SlaveSample, StatsSample};
 
 /// Chunks close at this size or at the periodic flush, whichever is first.
 pub const CHUNK_BYTES: u64 = 64 * 1024;
@@ -188,62 +185,16 @@ impl McapSink {
     }
 
     pub fn master(&mut self, s: &MasterSample) -> Result<(), SinkError> {
-        let message = MasterState {
-            t: s.t,
-            seq: s.seq,
-            p1: s.state[0],
-            v1: s.state[1],
-            p2: s.state[2],
-            v2: s.state[3],
-            u: s.input,
-            mode: s.mode,
-            flags: s.flags,
-        };
-        self.put_sample(MASTER_STATE, &message, s.publish_ns)
+        self.put_sample(MASTER_STATE, &MasterState::of(s), s.publish_ns)
     }
 
+    /// One slave sample is four messages: state, error, control, timing.
     pub fn slave(&mut self, s: &SlaveSample) -> Result<(), SinkError> {
-        let state = SlaveState {
-            t: s.t,
-            seq: s.seq,
-            master_seq: s.master_seq,
-            p1: s.state[0],
-            v1: s.state[1],
-            p2: s.state[2],
-            v2: s.state[3],
-            mode: s.mode,
-            flags: s.flags,
-        };
-        self.put_sample(SLAVE_STATE, &state, s.publish_ns)?;
-        let e = s.error;
-        let norm = e.iter().map(|v| v * v).sum::<f64>().sqrt();
-        let error = SyncError {
-            t: s.t,
-            seq: s.master_seq,
-            e1: e[0],
-            e2: e[1],
-            e3: e[2],
-            e4: e[3],
-            norm,
-        };
-        self.put_sample(SYNC_ERROR, &error, s.publish_ns)?;
-        let control = SlaveControl {
-            t: s.t,
-            seq: s.master_seq,
-            v: s.input,
-        };
-        self.put_sample(SLAVE_CONTROL, &control, s.publish_ns)?;
-        let since_master = |ns: u64| ns.saturating_sub(s.master_publish_ns) as f64 / 1e3;
-        let timing = LoopTiming {
-            t: s.t,
-            seq: s.master_seq,
-            latency_us: since_master(s.publish_ns),
-            receive_latency_us: since_master(s.receive_ns),
-            deadline_miss: s.flags & FLAG_DEADLINE_MISS != 0,
-            gap: s.flags & FLAG_GAP != 0,
-            safe_mode: s.flags & FLAG_SAFE_MODE != 0,
-        };
-        self.put_sample(LOOP_TIMING, &timing, s.publish_ns)
+        let m = SlaveMessages::of(s);
+        self.put_sample(SLAVE_STATE, &m.state, s.publish_ns)?;
+        self.put_sample(SYNC_ERROR, &m.error, s.publish_ns)?;
+        self.put_sample(SLAVE_CONTROL, &m.control, s.publish_ns)?;
+        self.put_sample(LOOP_TIMING, &m.timing, s.publish_ns)
     }
 
     /// Running statistics, on the topic of the process that sent them.

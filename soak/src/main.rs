@@ -56,6 +56,10 @@ pub struct Args {
     /// The real-time knobs for master and slave (SCHED_FIFO 50, one CPU each).
     #[arg(long, env = "SOAK_RT", value_parser = clap::builder::BoolishValueParser::new(), default_value_t = false)]
     pub rt: bool,
+    /// The recorder also serves the run over the Foxglove WebSocket protocol
+    /// at ADDR (connect a client to check it costs the loop nothing).
+    #[arg(long, value_name = "ADDR")]
+    pub live: Option<String>,
 }
 
 fn share(text: &str) -> Result<f64, String> {

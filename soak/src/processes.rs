@@ -120,6 +120,7 @@ pub fn run(args: &Args, run_id: &str) -> Result<Outputs, Failure> {
         run_id: Some(run_id.into()),
         preset: Some("paper".into()),
         rate: Some(args.rate),
+        live: args.live.clone(),
         ..Recorder::default()
     };
     let mut recorder = start(&recorder, false)?;
