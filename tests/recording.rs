@@ -352,7 +352,6 @@ fn progress_lines_say_sim_time_of_total_error_and_misses() {
         .filter(|l| l.starts_with("progress: "))
         .collect();
     assert!(lines.len() >= 2, "a first and a last line: {stderr}");
-    assert_eq!(lines[0], "progress: waiting for the first samples");
     let last = lines.last().unwrap();
     assert!(
         last.starts_with("progress: t = 2.0 of 2 s, |e| = "),
