@@ -6,16 +6,19 @@
 //! jitter, deadline misses, lost samples and CPU of each process.
 //!
 //! `LOOP_BENCH_SECONDS=60 cargo bench --bench loop` (LOOP_BENCH_RATES=1000,10000,
-//! LOOP_BENCH_WAITS=fixed,adaptive,fixed+dma,adaptive+dma).
+//! LOOP_BENCH_WAITS=fixed,adaptive,fixed+dma,adaptive+dma; `adaptive@0.99`
+//! sets the adaptive policy's quantile).
 
 use std::time::Duration;
 use tandem_testkit::launch::WaitKind;
 use tandem_testkit::{Launch, Master, MasterReport, Scratch, Slave, SlaveReport, read_report};
 
-/// A wait policy as the bench names it: `fixed`, `adaptive`, `+dma`.
+/// A wait policy as the bench names it: `fixed`, `adaptive`, `adaptive@Q`
+/// (quantile Q of wake-up lateness), each with an optional `+dma`.
 struct Variant {
     name: String,
     wait: WaitKind,
+    quantile: Option<f64>,
     hold_dma: bool,
 }
 
@@ -25,6 +28,10 @@ impl Variant {
             Some(base) => (base, true),
             None => (name, false),
         };
+        let (wait, quantile) = match wait.split_once('@') {
+            Some((wait, q)) => (wait, Some(q.parse().ok()?)),
+            None => (wait, None),
+        };
         let wait = match wait {
             "fixed" => WaitKind::Fixed,
             "adaptive" => WaitKind::Adaptive,
@@ -33,12 +40,14 @@ impl Variant {
         Some(Self {
             name: name.into(),
             wait,
+            quantile,
             hold_dma,
         })
     }
 
     fn apply(&self, run: &mut tandem_testkit::LoopFlags) {
         run.wait = Some(self.wait);
+        run.wait_quantile = self.quantile;
         run.hold_cpu_dma_latency = self.hold_dma;
     }
 }
@@ -48,7 +57,7 @@ fn run_pair(rate: f64, seconds: f64, variant: &Variant) -> (SlaveReport, MasterR
     let scratch = Scratch::new(&format!(
         "loop-bench-{}-{}",
         rate as u64,
-        variant.name.replace('+', "-")
+        variant.name.replace(['+', '@', '.'], "-")
     ));
     let (slave_json, master_json) = (scratch.path("slave.json"), scratch.path("master.json"));
     let mut slave = Slave {
@@ -89,7 +98,10 @@ fn main() {
     let variants: Vec<Variant> = std::env::var("LOOP_BENCH_WAITS")
         .unwrap_or_else(|_| "fixed,adaptive,fixed+dma,adaptive+dma".into())
         .split(',')
-        .filter_map(|name| Variant::parse(name.trim()))
+        .map(|name| {
+            Variant::parse(name.trim())
+                .unwrap_or_else(|| panic!("LOOP_BENCH_WAITS: no wait policy {name:?}"))
+        })
         .collect();
     let mut rows = Vec::new();
     for rate in rates {

@@ -152,6 +152,19 @@ fn absurd_flags_exit_2_naming_the_flag_before_anything_is_created() {
         &master(&|m| m.run.stats_json = Some(missing.clone())),
         "--stats-json",
     );
+    for quantile in [0.2, 1.0, f64::NAN] {
+        assert_refused(
+            &slave(&|s| s.run.wait_quantile = Some(quantile)),
+            "--wait-quantile",
+        );
+    }
+    assert_refused(
+        &master(&|m| {
+            m.run.spin_us = Some(100);
+            m.run.wait_quantile = Some(0.9);
+        }),
+        "--wait-quantile",
+    );
     assert_refused(&master(&|m| m.run.config = Some(huge.clone())), "plant");
     assert_refused(
         &slave(&|s| s.start_timeout = Some(f64::INFINITY)),

@@ -10,7 +10,7 @@ pub mod platform;
 use serde::{Deserialize, Serialize};
 use tandem_runtime::clock::{monotonic_ns, tighten_timer_slack};
 use tandem_runtime::shutdown::StopFlag;
-use tandem_runtime::wait::{Spin, WaitKind};
+use tandem_runtime::wait::Spin;
 
 /// Histogram bins: 1 µs each, up to this many; later wake-ups overflow.
 pub const HISTOGRAM_BINS: usize = 20_000;
@@ -23,10 +23,9 @@ pub const FIT_SHARE: f64 = 1e-4;
 pub struct ProbeOptions {
     pub rate_hz: f64,
     pub seconds: f64,
-    /// The loop's wait policy (its `--wait`, `--spin-us`), checked by
-    /// [`tandem_runtime::wait::Spin::from_flags`] before the run.
-    pub wait: Option<WaitKind>,
-    pub spin_us: Option<u64>,
+    /// The loop's wait policy (its `--wait`, `--spin-us`, `--wait-quantile`),
+    /// checked before the run.
+    pub wait: tandem_runtime::cli::WaitArgs,
     /// Deadlines offset by this fraction of the period from the grid the
     /// master's ticks are on ([`tandem_runtime::clock::align_up`]), so that beside
     /// a running loop the probe's spin never overlaps the loop's own.
@@ -275,7 +274,9 @@ pub fn run(options: &ProbeOptions, mlocked: bool, stop: &StopFlag) -> ProbeRepor
         .map(|&cpu| {
             let stop = stop.clone();
             let rt_priority = options.rt_priority;
-            let mut spin = Spin::from_flags(options.wait, options.spin_us, period_ns)
+            let mut spin = options
+                .wait
+                .spin(period_ns)
                 .expect("checked before the run");
             std::thread::spawn(move || {
                 let pinned = platform::pin_thread(cpu);

@@ -19,12 +19,9 @@ struct Args {
     /// How long to probe (s).
     #[arg(long, default_value_t = 30.0, value_parser = tandem_runtime::cli::timeout_seconds)]
     seconds: f64,
-    /// The loop's wait policy: adaptive (the default) or fixed, as the loops' --wait.
-    #[arg(long, value_enum)]
-    wait: Option<tandem_runtime::wait::WaitKind>,
-    /// The fixed policy's spin (µs), as the loops' --spin-us; alone it means --wait fixed.
-    #[arg(long, value_parser = clap::value_parser!(u64).range(0..=100_000))]
-    spin_us: Option<u64>,
+    /// The loop's wait policy, with the loops' own flags.
+    #[command(flatten)]
+    wait: tandem_runtime::cli::WaitArgs,
     /// Offset of the deadlines within the period (0..1); 0.5 keeps the spin
     /// clear of a loop running beside the probe.
     #[arg(long, default_value_t = 0.5, value_parser = phase)]
@@ -82,8 +79,7 @@ fn probe(args: Args) -> Result<(), Failure> {
         args.cpus.clone()
     };
     let period_ns = (1e9 / args.rate).round() as u64;
-    tandem_runtime::wait::Spin::from_flags(args.wait, args.spin_us, period_ns)
-        .map_err(Failure::usage)?;
+    args.wait.spin(period_ns).map_err(Failure::usage)?;
     let mlocked = !args.no_mlock && lock_memory();
     let dma_held = args.hold_cpu_dma_latency
         && tandem_runtime::realtime::hold_cpu_dma_latency()
@@ -96,7 +92,6 @@ fn probe(args: Args) -> Result<(), Failure> {
         rate_hz: args.rate,
         seconds: args.seconds,
         wait: args.wait,
-        spin_us: args.spin_us,
         phase: args.phase,
         stall_us: args.stall_us,
         cpus,

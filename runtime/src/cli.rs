@@ -18,16 +18,46 @@ pub struct RunArgs {
     /// Write the final statistics as JSON to this file.
     #[arg(long)]
     pub stats_json: Option<PathBuf>,
-    /// How long to spin before each expected event: adaptive (a running p99
-    /// of this machine's wake-up lateness, +10 µs, within 10 µs..the period)
-    /// or fixed (--spin-us, default 300).
+    #[command(flatten)]
+    pub wait: WaitArgs,
+    #[command(flatten)]
+    pub realtime: crate::realtime::RealtimeArgs,
+}
+
+/// The wait policy of a loop (master, slave, and the probe that stands in
+/// for them).
+#[derive(clap::Args, Debug, Clone, Copy, Default)]
+pub struct WaitArgs {
+    /// How long to spin before each expected event: adaptive (a running
+    /// quantile of this machine's wake-up lateness, +10 µs, within 10 µs..
+    /// 300 µs) or fixed (--spin-us, default 300).
     #[arg(long, value_enum)]
     pub wait: Option<crate::wait::WaitKind>,
     /// The fixed policy's spin (µs); alone it means --wait fixed.
     #[arg(long, value_parser = clap::value_parser!(u64).range(0..=100_000))]
     pub spin_us: Option<u64>,
-    #[command(flatten)]
-    pub realtime: crate::realtime::RealtimeArgs,
+    /// The adaptive policy's quantile of wake-up lateness to cover
+    /// (0.5..=0.999; default 0.9).
+    #[arg(long, value_parser = wait_quantile)]
+    pub wait_quantile: Option<f64>,
+}
+
+impl WaitArgs {
+    /// The policy for a loop of `period_ns`, or which flags clash.
+    pub fn spin(&self, period_ns: u64) -> Result<crate::wait::Spin, String> {
+        crate::wait::Spin::from_flags(self, period_ns)
+    }
+}
+
+fn wait_quantile(text: &str) -> Result<f64, String> {
+    let value: f64 = text
+        .parse()
+        .map_err(|_| format!("{text:?} is not a number"))?;
+    if (0.5..=0.999).contains(&value) {
+        Ok(value)
+    } else {
+        Err(format!("must be within 0.5..=0.999, got {text}"))
+    }
 }
 
 impl RunArgs {
@@ -41,7 +71,7 @@ impl RunArgs {
 
     /// The wait policy for a loop of `period_ns`.
     pub fn spin(&self, period_ns: u64) -> Result<crate::wait::Spin, Failure> {
-        crate::wait::Spin::from_flags(self.wait, self.spin_us, period_ns).map_err(Failure::usage)
+        self.wait.spin(period_ns).map_err(Failure::usage)
     }
 
     pub fn run_id(&self) -> Result<RunId, Failure> {

@@ -45,7 +45,7 @@ impl std::fmt::Display for WaitKind {
 /// What the adaptive policy aims at.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct AdaptiveParams {
-    /// Share of wake-ups the spin should cover (0.99: all but 1 in 100).
+    /// Share of wake-ups the spin should cover (0.9: all but 1 in 10).
     pub quantile: f64,
     pub margin_ns: u64,
     pub floor_ns: u64,
@@ -63,13 +63,15 @@ pub struct AdaptiveParams {
 }
 
 impl AdaptiveParams {
-    /// The defaults for a loop of `period_ns`: p99 over ~2 s (at least 2000
+    /// The defaults for a loop of `period_ns`: p90 over ~2 s (at least 2000
     /// wake-ups), +10 µs, at least 10 µs, at most the fixed policy's 300 µs
-    /// (or the period, if shorter), starting there.
+    /// (or the period, if shorter), starting there. p90, not p99: measured
+    /// side by side at 1 kHz (`benches/loop.rs`), p99 saved a tenth of the
+    /// fixed spin's CPU, p90 more than half, with p50 latency within 1.25x.
     pub fn for_period(period_ns: u64) -> Self {
         let per_second = (1e9 / period_ns.max(1) as f64).ceil() as usize;
         Self {
-            quantile: 0.99,
+            quantile: 0.9,
             margin_ns: 10_000,
             floor_ns: 10_000.min(period_ns),
             ceiling_ns: FIXED_SPIN_NS.min(period_ns),
@@ -124,18 +126,20 @@ impl Spin {
 
     /// The policy the flags ask for: `--spin-us` alone means fixed, as it
     /// always did; no flag means adaptive.
-    pub fn from_flags(
-        wait: Option<WaitKind>,
-        spin_us: Option<u64>,
-        period_ns: u64,
-    ) -> Result<Self, String> {
-        match (wait, spin_us) {
+    pub fn from_flags(flags: &crate::cli::WaitArgs, period_ns: u64) -> Result<Self, String> {
+        let fixed = matches!(flags.wait, Some(WaitKind::Fixed)) || flags.spin_us.is_some();
+        if fixed && flags.wait_quantile.is_some() {
+            return Err("--wait-quantile belongs to --wait adaptive, not the fixed spin".into());
+        }
+        match (flags.wait, flags.spin_us) {
             (Some(WaitKind::Adaptive), Some(_)) => {
                 Err("--spin-us sets the fixed policy's spin: drop it, or say --wait fixed".into())
             }
-            (None | Some(WaitKind::Adaptive), None) => Ok(Spin::Adaptive(AdaptiveSpin::new(
-                AdaptiveParams::for_period(period_ns),
-            ))),
+            (None | Some(WaitKind::Adaptive), None) => {
+                let mut params = AdaptiveParams::for_period(period_ns);
+                params.quantile = flags.wait_quantile.unwrap_or(params.quantile);
+                Ok(Spin::Adaptive(AdaptiveSpin::new(params)))
+            }
             (None | Some(WaitKind::Fixed), Some(us)) => Ok(Spin::Fixed(us * 1000)),
             (Some(WaitKind::Fixed), None) => Ok(Spin::Fixed(FIXED_SPIN_NS)),
         }
@@ -225,23 +229,52 @@ impl AdaptiveSpin {
 mod tests {
     use super::*;
 
+    /// A 1 kHz loop covering p99, where the tails below are easy to read.
     fn one_ms() -> AdaptiveSpin {
-        AdaptiveSpin::new(AdaptiveParams::for_period(1_000_000))
+        AdaptiveSpin::new(AdaptiveParams {
+            quantile: 0.99,
+            ..AdaptiveParams::for_period(1_000_000)
+        })
+    }
+
+    #[test]
+    fn the_default_p90_leaves_a_5_percent_tail_and_covers_a_20_percent_one() {
+        let default = || AdaptiveSpin::new(AdaptiveParams::for_period(1_000_000));
+        let (mut rare, mut common) = (default(), default());
+        for i in 0..2000u64 {
+            rare.record(if i % 20 == 0 { 150_000 } else { 20_000 });
+            common.record(if i % 5 == 0 { 150_000 } else { 20_000 });
+        }
+        assert_eq!(
+            rare.spin_ns(),
+            31_000,
+            "1 in 20 at 150 µs: not worth spinning for"
+        );
+        assert_eq!(common.spin_ns(), 161_000, "1 in 5 at 150 µs: covered");
     }
 
     #[test]
     fn the_flags_choose_the_policy() {
         let period = 1_000_000;
-        let adaptive = Spin::from_flags(None, None, period).unwrap();
-        assert!(matches!(adaptive, Spin::Adaptive(_)));
-        assert_eq!(
-            Spin::from_flags(None, Some(150), period).unwrap().ns(),
-            150_000
-        );
-        let fixed = Spin::from_flags(Some(WaitKind::Fixed), None, period).unwrap();
+        let flags = |wait, spin_us, wait_quantile| crate::cli::WaitArgs {
+            wait,
+            spin_us,
+            wait_quantile,
+        };
+        let adaptive = Spin::from_flags(&flags(None, None, None), period).unwrap();
+        let default = AdaptiveParams::for_period(period).quantile;
+        assert!(matches!(adaptive, Spin::Adaptive(ref a) if a.params.quantile == default));
+        let p99 = Spin::from_flags(&flags(None, None, Some(0.99)), period).unwrap();
+        assert!(matches!(p99, Spin::Adaptive(ref a) if a.params.quantile == 0.99));
+        let spin = Spin::from_flags(&flags(None, Some(150), None), period).unwrap();
+        assert_eq!(spin.ns(), 150_000);
+        let fixed = Spin::from_flags(&flags(Some(WaitKind::Fixed), None, None), period).unwrap();
         assert_eq!(fixed.ns(), FIXED_SPIN_NS);
-        let err = Spin::from_flags(Some(WaitKind::Adaptive), Some(1), period).unwrap_err();
+        let adaptive = Some(WaitKind::Adaptive);
+        let err = Spin::from_flags(&flags(adaptive, Some(1), None), period).unwrap_err();
         assert!(err.contains("--spin-us"), "{err}");
+        let err = Spin::from_flags(&flags(None, Some(100), Some(0.9)), period).unwrap_err();
+        assert!(err.contains("--wait-quantile"), "{err}");
     }
 
     #[test]

@@ -90,6 +90,7 @@ pub struct LoopFlags {
     pub stats_json: Option<PathBuf>,
     pub wait: Option<WaitKind>,
     pub spin_us: Option<u64>,
+    pub wait_quantile: Option<f64>,
     pub rt_priority: Option<u8>,
     pub cpu: Option<usize>,
     pub no_mlockall: bool,
@@ -113,6 +114,7 @@ impl LoopFlags {
             .path("stats-json", &self.stats_json)
             .value("wait", &self.wait)
             .value("spin-us", &self.spin_us)
+            .value("wait-quantile", &self.wait_quantile)
             .value("rt-priority", &self.rt_priority)
             .value("cpu", &self.cpu)
             .switch("no-mlockall", self.no_mlockall)
@@ -313,6 +315,7 @@ pub struct Probe {
     pub seconds: Option<f64>,
     pub wait: Option<WaitKind>,
     pub spin_us: Option<u64>,
+    pub wait_quantile: Option<f64>,
     pub phase: Option<f64>,
     pub stall_us: Option<u64>,
     pub cpus: Vec<usize>,
@@ -335,6 +338,7 @@ impl Launch for Probe {
             .value("seconds", &self.seconds)
             .value("wait", &self.wait)
             .value("spin-us", &self.spin_us)
+            .value("wait-quantile", &self.wait_quantile)
             .value("phase", &self.phase)
             .value("stall-us", &self.stall_us)
             .value("cpus", &cpus)
