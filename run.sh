@@ -30,7 +30,8 @@ while (($#)); do
 done
 
 ./scripts/setup.sh
-cargo build --release --workspace --bins
+# The binaries run.sh starts (not tandem-bridge: only two hosts need Zenoh).
+cargo build --release -p tandem-synth -p tandem-master -p tandem-slave -p tandem-recorder
 bin=target/release
 mkdir -p "$out"
 

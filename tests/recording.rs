@@ -1,9 +1,9 @@
 //! The recorder end to end: real master, slave and recorder processes.
 
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::time::Duration;
-use tandem::sim::Simulation;
-use tandem::{Config, FingerprintCheck};
 use tandem_recorder::read::Recording;
 use tandem_recorder::schema;
 use tandem_testkit::{Launch, Master, Recorder, Report, Scratch, Slave, exclusive};
@@ -56,42 +56,7 @@ fn recorded_defaults(scratch: &Scratch, file: &Path, duration: f64) -> [tandem_t
 fn a_recorded_lockstep_run_equals_the_reference() {
     let (_scratch, file) = record_run("rec-lockstep", "paper", true, 5.0);
     let recording = Recording::load(&file).unwrap();
-    assert!(recording.complete(), "{:?}", recording.damage);
-    let mut config = Config::default();
-    config.timing.duration_s = 5.0;
-    let gains = tandem::gains::resolve(
-        &tandem::gains::GainSource::Preset("paper".into()),
-        &config.plant,
-        FingerprintCheck::Enforce,
-    )
-    .unwrap();
-    let reference: Vec<_> = Simulation::new(&config, gains.k).collect();
-    assert_eq!(recording.master.len(), reference.len());
-    assert_eq!(recording.slave.len(), reference.len());
-    assert_eq!(recording.error.len(), reference.len());
-    assert_eq!(recording.control.len(), reference.len());
-    assert_eq!(recording.timing.len(), reference.len());
-    for (k, tick) in reference.iter().enumerate() {
-        let m = &recording.master[k];
-        assert_eq!((m.seq, m.t), (tick.k, tick.t));
-        assert_eq!(
-            [m.p1, m.v1, m.p2, m.v2],
-            <[f64; 4]>::from(tick.x),
-            "master at {k}"
-        );
-        assert_eq!(m.u, tick.u);
-        assert_eq!(m.mode, tick.mode_x.number());
-        let s = &recording.slave[k];
-        assert_eq!(s.master_seq, tick.k);
-        assert_eq!(
-            [s.p1, s.v1, s.p2, s.v2],
-            <[f64; 4]>::from(tick.y),
-            "slave at {k}"
-        );
-        assert_eq!(recording.control[k].v, tick.v);
-        let e = &recording.error[k];
-        assert_eq!([e.e1, e.e2, e.e3, e.e4], <[f64; 4]>::from(tick.error()));
-    }
+    common::recorded::assert_equals_reference(&recording, "paper", 5.0);
     let gains_meta = &recording.metadata["tandem.gains"];
     assert_eq!(gains_meta["method"], "preset:paper");
     assert!(recording.metadata["tandem"].contains_key("config"));

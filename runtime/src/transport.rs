@@ -28,6 +28,13 @@ pub type StatsService = publish_subscribe::PortFactory<ipc::Service, StatsSample
 pub type EventService = event::PortFactory<ipc::Service>;
 pub type ProgressService = publish_subscribe::PortFactory<ipc::Service, RecorderProgress, ()>;
 pub type EventListener = Listener<ipc::Service>;
+/// Ports of any sample type, for code generic over them (the bridge).
+pub type Sub<T> = Subscriber<ipc::Service, T, ()>;
+pub type Pub<T> = Publisher<ipc::Service, T, ()>;
+
+/// What a sample type needs to cross iceoryx2 by copy.
+pub trait Payload: ZeroCopySend + std::fmt::Debug + Copy + 'static {}
+impl<T: ZeroCopySend + std::fmt::Debug + Copy + 'static> Payload for T {}
 
 /// Largest subscriber buffer any process may ask for: 100 ms at 100 kHz,
 /// the highest rate a config accepts.

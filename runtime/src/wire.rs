@@ -1,7 +1,9 @@
 //! Fixed-layout samples exchanged over iceoryx2, and the service names of a run.
 //!
 //! The type names carry a version: a process built with another layout fails
-//! to open the service instead of misreading bytes.
+//! to open the service instead of misreading bytes. The samples are also
+//! `bytemuck::Pod` (checked at compile time: no padding), so the bridge
+//! sends their bytes between hosts without serializing them.
 
 use iceoryx2::prelude::*;
 
@@ -21,13 +23,16 @@ pub const FLAG_LOCKSTEP: u32 = 1 << 5;
 pub const MASTER_SAMPLE_TYPE: &str = "tandem.MasterSample.v3";
 pub const SLAVE_SAMPLE_TYPE: &str = "tandem.SlaveSample.v2";
 pub const STATS_SAMPLE_TYPE: &str = "tandem.StatsSample.v2";
+pub const RECORDER_PROGRESS_TYPE: &str = "tandem.RecorderProgress.v1";
 
 /// Which process a [`StatsSample`] is from.
 pub const ROLE_MASTER: u32 = 1;
 pub const ROLE_SLAVE: u32 = 2;
 
 /// The master's state at tick `seq`.
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable,
+)]
 #[repr(C)]
 #[type_name("tandem.MasterSample.v3")]
 pub struct MasterSample {
@@ -53,7 +58,9 @@ pub struct MasterSample {
 }
 
 /// The slave's answer to master tick `master_seq`.
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable,
+)]
 #[repr(C)]
 #[type_name("tandem.SlaveSample.v2")]
 pub struct SlaveSample {
@@ -78,7 +85,9 @@ pub struct SlaveSample {
 }
 
 /// Percentiles of one latency distribution, in nanoseconds.
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable,
+)]
 #[repr(C)]
 pub struct WirePercentiles {
     pub count: u64,
@@ -89,7 +98,9 @@ pub struct WirePercentiles {
 }
 
 /// Running statistics of one process, published once a second.
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable,
+)]
 #[repr(C)]
 #[type_name("tandem.StatsSample.v2")]
 pub struct StatsSample {
@@ -119,7 +130,9 @@ pub struct StatsSample {
 
 /// How far the recorder has written, so a lockstep master (and only a
 /// lockstep master: real time never waits) can keep it in step.
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable,
+)]
 #[repr(C)]
 #[type_name("tandem.RecorderProgress.v1")]
 pub struct RecorderProgress {

@@ -5,26 +5,17 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::OnceLock;
 
-/// Every binary a test may start.
-const PACKAGES: [&str; 5] = [
-    "tandem-master",
-    "tandem-slave",
-    "tandem-recorder",
-    "tandem-probe",
-    "tandem-soak",
-];
-
 /// `target/release`, after building the binaries once per test process (a
-/// no-op when they are fresh), so a test never runs a stale binary.
+/// no-op when they are fresh), so a test never runs a stale binary. The
+/// whole workspace, as `./test.sh` builds it: another package set unifies
+/// features differently and would rebuild shared dependencies (Zenoh's
+/// among them) a second time.
 pub fn release_dir() -> &'static Path {
     static BUILT: OnceLock<PathBuf> = OnceLock::new();
     BUILT.get_or_init(|| {
         let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
         let mut build = Command::new(cargo);
-        build.args(["build", "--release", "--bins"]);
-        for package in PACKAGES {
-            build.args(["-p", package]);
-        }
+        build.args(["build", "--release", "--workspace", "--bins"]);
         let status = build.status().expect("cargo runs");
         assert!(status.success(), "building the binaries failed");
         target_dir().join("release")

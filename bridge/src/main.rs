@@ -1,0 +1,81 @@
+//! `tandem-bridge`: one per host, it relays a run's iceoryx2 services over
+//! Zenoh so master and slave can run on different machines, unchanged, with
+//! their local path still zero-copy shared memory.
+
+mod frame;
+mod net;
+mod relay;
+
+use clap::Parser;
+use std::path::PathBuf;
+use std::sync::Arc;
+use tandem::exit::{Failure, run_main};
+use tandem_runtime::shutdown::StopFlag;
+use tandem_runtime::wire::RunId;
+
+#[derive(Parser)]
+#[command(
+    name = "tandem-bridge",
+    version,
+    about = "Relay a Tandem run between two hosts over Zenoh"
+)]
+struct Args {
+    /// Which host this is: the master's, or the slave's (and recorder's).
+    #[arg(long, value_enum)]
+    side: relay::Side,
+    /// The local run (iceoryx2 prefix and services), as the processes here use it.
+    #[arg(long, default_value = "default")]
+    run_id: String,
+    /// The run's name on the network; both bridges must use the same
+    /// (default: the run id).
+    #[arg(long)]
+    key: Option<String>,
+    /// Zenoh endpoint to listen on, tcp/HOST:PORT (repeatable).
+    #[arg(long)]
+    listen: Vec<String>,
+    /// Zenoh endpoint of the other host's bridge, tcp/HOST:PORT (repeatable).
+    #[arg(long)]
+    connect: Vec<String>,
+    /// A Zenoh config file (JSON5); --listen and --connect apply on top.
+    #[arg(long)]
+    zenoh_config: Option<PathBuf>,
+    /// Slave's host: how many local subscribers of master samples (the
+    /// slave, and the recorder if any) to wait for before the master starts.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..=64))]
+    wait_subscribers: u64,
+    /// Once samples have passed, stop after this long without any (s).
+    #[arg(long, default_value_t = 5.0, value_parser = tandem_runtime::cli::timeout_seconds)]
+    idle_timeout: f64,
+}
+
+fn main() -> std::process::ExitCode {
+    run_main("tandem-bridge", || bridge(Args::parse()))
+}
+
+fn bridge(args: Args) -> Result<(), Failure> {
+    let run = RunId::new(&args.run_id).map_err(|e| Failure::usage(format!("--run-id: {e}")))?;
+    let key = args.key.clone().unwrap_or_else(|| args.run_id.clone());
+    RunId::new(&key).map_err(|e| Failure::usage(format!("--key: {e}")))?;
+    let endpoints = net::Endpoints {
+        listen: args.listen.clone(),
+        connect: args.connect.clone(),
+        config: args.zenoh_config.clone(),
+    };
+    let stop =
+        StopFlag::install().map_err(|e| Failure::runtime(format!("signal handlers: {e}")))?;
+    let net = Arc::new(net::Net::open(args.side, &key, &endpoints)?);
+    eprintln!(
+        "tandem-bridge: {:?} side of run {} as tandem/{key}/** (listen {:?}, connect {:?})",
+        args.side, args.run_id, args.listen, args.connect
+    );
+    let state = Arc::new(relay::RunState::new(stop));
+    let options = Arc::new(relay::Options {
+        side: args.side,
+        run,
+        idle_timeout_ns: (args.idle_timeout * 1e9) as u64,
+        wait_subscribers: args.wait_subscribers as usize,
+    });
+    relay::run(options, net, state)?;
+    eprintln!("tandem-bridge: run over, stopping");
+    Ok(())
+}

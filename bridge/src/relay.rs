@@ -1,0 +1,328 @@
+//! The two directions of one bridge. Outbound: the local services this
+//! host's processes publish, drained on their wake-up event, sent to Zenoh.
+//! Inbound: what the other host sends, published into the local services
+//! (and their wake-up event), so the processes on each side run unchanged.
+//!
+//! iceoryx2 ports stay on the thread that made them: each direction opens
+//! its own node.
+
+use crate::frame::{self, FrameError, Wire};
+use crate::net::Net;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::time::Duration;
+use tandem::exit::Failure;
+use tandem_runtime::clock::monotonic_ns;
+use tandem_runtime::shutdown::StopFlag;
+use tandem_runtime::transport::{self, Transport};
+use tandem_runtime::wire::{
+    FLAG_FINAL, MasterSample, RecorderProgress, RunId, SlaveSample, StatsSample,
+};
+
+impl Wire for MasterSample {
+    const NAME: &'static str = tandem_runtime::wire::MASTER_SAMPLE_TYPE;
+}
+impl Wire for SlaveSample {
+    const NAME: &'static str = tandem_runtime::wire::SLAVE_SAMPLE_TYPE;
+}
+impl Wire for StatsSample {
+    const NAME: &'static str = tandem_runtime::wire::STATS_SAMPLE_TYPE;
+}
+impl Wire for RecorderProgress {
+    const NAME: &'static str = tandem_runtime::wire::RECORDER_PROGRESS_TYPE;
+}
+
+/// The slave's host is ready for the master's samples: its local
+/// subscribers (slave, recorder) are there and its Zenoh subscriber is
+/// declared. Until then the master's host does not subscribe locally, so
+/// the master (waiting for its subscribers) does not start into the void.
+#[derive(Debug, Clone, Copy, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+#[repr(C)]
+pub struct PeerReady {
+    pub subscribers: u64,
+}
+impl Wire for PeerReady {
+    const NAME: &'static str = "tandem.BridgeReady.v1";
+}
+
+/// Every type a bridge relays, for the message that refuses another build.
+const KNOWN: [&str; 5] = [
+    MasterSample::NAME,
+    SlaveSample::NAME,
+    StatsSample::NAME,
+    RecorderProgress::NAME,
+    PeerReady::NAME,
+];
+
+/// How often the slave's host says it is ready, until the master starts.
+const READY_PERIOD_NS: u64 = 100_000_000;
+
+/// Which host a bridge serves.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Side {
+    /// The master's host: master samples and its stats go out, answers and
+    /// the recorder's progress come in.
+    Master,
+    /// The slave's host (and the recorder's): the reverse.
+    Slave,
+}
+
+/// What both directions share: whether the run is over.
+pub struct RunState {
+    pub stop: StopFlag,
+    master_final: AtomicBool,
+    slave_final: AtomicBool,
+    /// CLOCK_MONOTONIC of the last sample either way (0: none yet).
+    last_sample_ns: AtomicU64,
+    /// Set when a direction fails: the other ends too.
+    failed: AtomicBool,
+    /// Master's host: the slave's host said it is ready.
+    peer_ready: AtomicBool,
+    /// Slave's host: the first master sample arrived.
+    master_started: AtomicBool,
+}
+
+/// How long a bridge stays up after both final samples passed, so the
+/// final statistics and progress reach the other side too.
+const LINGER_NS: u64 = 500_000_000;
+
+impl RunState {
+    pub fn new(stop: StopFlag) -> Self {
+        Self {
+            stop,
+            master_final: AtomicBool::new(false),
+            slave_final: AtomicBool::new(false),
+            last_sample_ns: AtomicU64::new(0),
+            failed: AtomicBool::new(false),
+            peer_ready: AtomicBool::new(false),
+            master_started: AtomicBool::new(false),
+        }
+    }
+
+    fn saw(&self, flags: u32, final_flag: &AtomicBool) {
+        self.last_sample_ns.store(monotonic_ns(), Ordering::Relaxed);
+        if flags & FLAG_FINAL != 0 {
+            final_flag.store(true, Ordering::Relaxed);
+        }
+    }
+
+    /// Over: stopped, failed, both finals passed a while ago, or idle.
+    pub fn over(&self, idle_timeout_ns: u64) -> bool {
+        let last = self.last_sample_ns.load(Ordering::Relaxed);
+        let since = monotonic_ns().saturating_sub(last);
+        let finals =
+            self.master_final.load(Ordering::Relaxed) && self.slave_final.load(Ordering::Relaxed);
+        self.stop.requested()
+            || self.failed.load(Ordering::Relaxed)
+            || (finals && since > LINGER_NS)
+            || (last != 0 && since > idle_timeout_ns)
+    }
+
+    pub fn fail(&self) {
+        self.failed.store(true, Ordering::Relaxed);
+    }
+}
+
+/// Sends every sample waiting on `subscriber`; how many it sent.
+fn drain<T: Wire + tandem_runtime::transport::Payload>(
+    subscriber: &transport::Sub<T>,
+    net: &Net,
+    buffer: &mut Vec<u8>,
+    mut seen: impl FnMut(&T),
+) -> Result<usize, Failure> {
+    let mut sent = 0;
+    while let Some(sample) = transport::take(subscriber)? {
+        seen(&sample);
+        frame::encode(&sample, buffer);
+        net.send(buffer)?;
+        sent += 1;
+    }
+    Ok(sent)
+}
+
+/// What the outbound direction needs to know of the run.
+pub struct Options {
+    pub side: Side,
+    pub run: RunId,
+    pub idle_timeout_ns: u64,
+    /// Slave's host: local subscribers of master samples to wait for.
+    pub wait_subscribers: usize,
+}
+
+/// Local services to Zenoh, until the run is over.
+pub fn outbound(options: &Options, net: &Net, state: &RunState) -> Result<(), Failure> {
+    let transport = Transport::open(&options.run, "tandem-bridge-out")?;
+    let mut buffer = Vec::with_capacity(256);
+    let idle_timeout_ns = options.idle_timeout_ns;
+    match options.side {
+        Side::Master => {
+            while !state.peer_ready.load(Ordering::Relaxed) {
+                if state.over(idle_timeout_ns) {
+                    return Ok(());
+                }
+                std::thread::sleep(Duration::from_millis(5));
+            }
+            let samples =
+                transport::subscriber(&transport.master_service()?, transport::MAX_BUFFER)?;
+            let stats = transport::subscriber(&transport.stats_service()?, 64)?;
+            let wake = transport::listener(&transport.master_event()?)?;
+            while !state.over(idle_timeout_ns) {
+                transport::wait_for_event(&wake, 1_000_000);
+                drain(&samples, net, &mut buffer, |s: &MasterSample| {
+                    state.saw(s.flags, &state.master_final)
+                })?;
+                drain(&stats, net, &mut buffer, |_: &StatsSample| {})?;
+            }
+        }
+        Side::Slave => {
+            let answers =
+                transport::subscriber(&transport.slave_service()?, transport::MAX_BUFFER)?;
+            let progress = transport::subscriber(&transport.recorder_progress()?, 64)?;
+            let wake = transport::listener(&transport.slave_event()?)?;
+            let master_service = transport.master_service()?;
+            let mut next_ready_ns = 0;
+            while !state.over(idle_timeout_ns) {
+                transport::wait_for_event(&wake, 1_000_000);
+                let now = monotonic_ns();
+                let subscribers = transport::subscriber_count(&master_service);
+                if !state.master_started.load(Ordering::Relaxed)
+                    && now >= next_ready_ns
+                    && subscribers >= options.wait_subscribers
+                {
+                    let ready = PeerReady {
+                        subscribers: subscribers as u64,
+                    };
+                    frame::encode(&ready, &mut buffer);
+                    net.send(&buffer)?;
+                    next_ready_ns = now + READY_PERIOD_NS;
+                }
+                drain(&answers, net, &mut buffer, |s: &SlaveSample| {
+                    state.saw(s.flags, &state.slave_final)
+                })?;
+                drain(&progress, net, &mut buffer, |_: &RecorderProgress| {})?;
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The local ports the other host's samples go into.
+enum Inbound {
+    /// On the master's host: answers (waking the master) and progress.
+    Master {
+        answers: transport::Pub<SlaveSample>,
+        answered: transport::EventNotifier,
+        /// Made on the first progress frame: a lockstep master waits for a
+        /// recorder whenever the progress service has a publisher, and the
+        /// other host may run none.
+        progress: Option<transport::Pub<RecorderProgress>>,
+        progress_service: transport::ProgressService,
+    },
+    /// On the slave's host: master samples (waking the slave) and stats.
+    Slave {
+        samples: transport::Pub<MasterSample>,
+        published: transport::EventNotifier,
+        stats: transport::Pub<StatsSample>,
+    },
+}
+
+impl Inbound {
+    fn open(side: Side, transport: &Transport) -> Result<Self, Failure> {
+        Ok(match side {
+            Side::Master => Inbound::Master {
+                answers: transport::publisher(&transport.slave_service()?)?,
+                answered: transport::notifier(&transport.slave_event()?)?,
+                progress: None,
+                progress_service: transport.recorder_progress()?,
+            },
+            Side::Slave => Inbound::Slave {
+                samples: transport::publisher(&transport.master_service()?)?,
+                published: transport::notifier(&transport.master_event()?)?,
+                stats: transport::publisher(&transport.stats_service()?)?,
+            },
+        })
+    }
+
+    /// Publishes one frame locally; a frame of another build is refused.
+    fn deliver(&mut self, bytes: &[u8], state: &RunState) -> Result<(), Failure> {
+        let refused = |e: FrameError| Failure::usage(format!("refusing the peer: {e}"));
+        let frame = frame::split(bytes).map_err(refused)?;
+        match self {
+            Inbound::Master {
+                answers,
+                answered,
+                progress,
+                progress_service,
+            } => {
+                if let Some(s) = frame.decode::<SlaveSample>().map_err(refused)? {
+                    state.saw(s.flags, &state.slave_final);
+                    transport::publish(answers, s)?;
+                    let _ = answered.notify();
+                } else if let Some(p) = frame.decode::<RecorderProgress>().map_err(refused)? {
+                    if progress.is_none() {
+                        *progress = Some(transport::publisher(progress_service)?);
+                    }
+                    transport::publish(progress.as_ref().expect("made above"), p)?;
+                } else if frame.decode::<PeerReady>().map_err(refused)?.is_some() {
+                    state.peer_ready.store(true, Ordering::Relaxed);
+                } else {
+                    return Err(refused(frame.unknown(&KNOWN)));
+                }
+            }
+            Inbound::Slave {
+                samples,
+                published,
+                stats,
+            } => {
+                if let Some(s) = frame.decode::<MasterSample>().map_err(refused)? {
+                    state.saw(s.flags, &state.master_final);
+                    state.master_started.store(true, Ordering::Relaxed);
+                    transport::publish(samples, s)?;
+                    let _ = published.notify();
+                } else if let Some(s) = frame.decode::<StatsSample>().map_err(refused)? {
+                    transport::publish(stats, s)?;
+                } else {
+                    return Err(refused(frame.unknown(&KNOWN)));
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Zenoh to the local services, until the run is over.
+pub fn inbound(options: &Options, net: &Net, state: &RunState) -> Result<(), Failure> {
+    let transport = Transport::open(&options.run, "tandem-bridge-in")?;
+    let mut ports = Inbound::open(options.side, &transport)?;
+    while !state.over(options.idle_timeout_ns) {
+        if let Some(bytes) = net.receive(Duration::from_millis(20))? {
+            ports.deliver(&bytes, state)?;
+        }
+    }
+    Ok(())
+}
+
+/// Runs both directions; the first failure ends both and is returned.
+pub fn run(options: Arc<Options>, net: Arc<Net>, state: Arc<RunState>) -> Result<(), Failure> {
+    let outbound_thread = {
+        let (options, net, state) = (options.clone(), net.clone(), state.clone());
+        std::thread::Builder::new()
+            .name("tandem-bridge-out".into())
+            .spawn(move || {
+                let result = outbound(&options, &net, &state);
+                if result.is_err() {
+                    state.fail();
+                }
+                result
+            })
+            .map_err(|e| Failure::runtime(format!("starting the outbound thread: {e}")))?
+    };
+    let inbound_result = inbound(&options, &net, &state);
+    if inbound_result.is_err() {
+        state.fail();
+    }
+    let outbound_result = outbound_thread
+        .join()
+        .unwrap_or_else(|_| Err(Failure::runtime("the outbound thread panicked")));
+    inbound_result.and(outbound_result)
+}

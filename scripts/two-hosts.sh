@@ -1,0 +1,113 @@
+#!/usr/bin/env bash
+# Two hosts on one machine: network namespaces A and B joined by a veth
+# pair, nothing else shared (each "host" has its own iceoryx2 run id, so its
+# own /dev/shm segments). Host A runs tandem-master and its tandem-bridge;
+# host B runs tandem-slave, tandem-recorder and theirs. The bridges talk
+# Zenoh over TCP on the veth pair, exactly as on two machines.
+#
+#   sudo ./scripts/two-hosts.sh [--duration S] [--rate HZ] [--lockstep]
+#                               [--out DIR] [--run-id ID] [--gains-preset NAME]
+#
+# Writes DIR/two-hosts.mcap (recorded on B) and DIR/master.json, DIR/slave.json.
+# Needs root (ip netns); exit 3 when namespaces cannot be made.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+duration=10
+rate=1000
+lockstep=()
+out=target/two-hosts
+id="two$$"
+preset=paper
+bin=target/release
+while (($#)); do
+    case "$1" in
+        --duration) duration=$2; shift 2 ;;
+        --rate) rate=$2; shift 2 ;;
+        --lockstep) lockstep=(--lockstep); shift ;;
+        --out) out=$2; shift 2 ;;
+        --run-id) id=$2; shift 2 ;;
+        --gains-preset) preset=$2; shift 2 ;;
+        --bin) bin=$2; shift 2 ;;
+        -h|--help) sed -n '2,12p' "$0"; exit 0 ;;
+        *) echo "two-hosts.sh: unknown argument $1 (see --help)" >&2; exit 2 ;;
+    esac
+done
+if [ ! -x "$bin/tandem-bridge" ]; then
+    cargo build --release -p tandem-bridge -p tandem-master -p tandem-slave -p tandem-recorder
+fi
+mkdir -p "$out"
+
+num=$(( $$ % 60000 + 1000 ))
+ns_a="tandem-a-$num"
+ns_b="tandem-b-$num"
+veth_a="tva$num"
+veth_b="tvb$num"
+subnet="10.$(( 200 + num % 50 )).$(( num % 250 )).0"
+addr_a="${subnet%.0}.1"
+addr_b="${subnet%.0}.2"
+port=7447
+
+pids=()
+cleanup() {
+    for pid in "${pids[@]}"; do kill -TERM "$pid" 2>/dev/null || true; done
+    for pid in "${pids[@]}"; do wait "$pid" 2>/dev/null || true; done
+    ip netns del "$ns_a" 2>/dev/null || true
+    ip netns del "$ns_b" 2>/dev/null || true
+}
+trap cleanup EXIT
+trap 'exit 130' INT TERM
+
+if ! ip netns add "$ns_a" 2>/tmp/two-hosts-$num.err; then
+    echo "two-hosts.sh: cannot create network namespaces: $(cat /tmp/two-hosts-$num.err)" >&2
+    rm -f "/tmp/two-hosts-$num.err"
+    exit 3
+fi
+rm -f "/tmp/two-hosts-$num.err"
+ip netns add "$ns_b"
+ip link add "$veth_a" type veth peer name "$veth_b"
+ip link set "$veth_a" netns "$ns_a"
+ip link set "$veth_b" netns "$ns_b"
+ip -n "$ns_a" addr add "$addr_a/24" dev "$veth_a"
+ip -n "$ns_b" addr add "$addr_b/24" dev "$veth_b"
+for ns in "$ns_a" "$ns_b"; do ip -n "$ns" link set lo up; done
+ip -n "$ns_a" link set "$veth_a" up
+ip -n "$ns_b" link set "$veth_b" up
+echo "== two hosts: A $addr_a ($ns_a: master), B $addr_b ($ns_b: slave, recorder), run $id"
+
+on_a() { ip netns exec "$ns_a" "$@"; }
+on_b() { ip netns exec "$ns_b" "$@"; }
+
+bridges=()
+on_b "$bin/tandem-bridge" --side slave --run-id "$id-b" --key "$id" \
+    --listen "tcp/$addr_b:$port" --wait-subscribers 2 &
+bridges+=($!)
+pids+=($!)
+on_b "$bin/tandem-recorder" record -o "$out/two-hosts.mcap" --run-id "$id-b" \
+    --rate "$rate" --preset "$preset" &
+recorder=$!
+pids+=($recorder)
+on_b "$bin/tandem-slave" --run-id "$id-b" --preset "$preset" --rate "$rate" \
+    --duration "$duration" --stats-json "$out/slave.json" &
+slave=$!
+pids+=($slave)
+on_a "$bin/tandem-bridge" --side master --run-id "$id-a" --key "$id" \
+    --connect "tcp/$addr_b:$port" &
+bridges+=($!)
+pids+=($!)
+on_a "$bin/tandem-master" --run-id "$id-a" --rate "$rate" --duration "$duration" \
+    --wait-subscribers 1 ${lockstep[@]+"${lockstep[@]}"} --stats-json "$out/master.json" &
+master=$!
+pids+=($master)
+
+failed=0
+for pid in "$master" "$slave" "$recorder"; do
+    wait "$pid" || { echo "two-hosts.sh: process $pid failed with exit $?" >&2; failed=1; }
+done
+# The bridges end by themselves once both final samples have crossed.
+for pid in "${bridges[@]}"; do
+    wait "$pid" || { echo "two-hosts.sh: bridge $pid failed with exit $?" >&2; failed=1; }
+done
+pids=()
+echo "mcap: $out/two-hosts.mcap"
+exit "$failed"

@@ -1,0 +1,96 @@
+//! Master and slave on two hosts over tandem-bridge (Zenoh): a real
+//! two-host setup on one machine, made by scripts/two-hosts.sh (network
+//! namespaces joined by a veth pair, a run id per host so nothing is shared
+//! through /dev/shm). Needs root; where namespaces cannot be made the tests
+//! say so and pass, never silently.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use tandem_recorder::read::Recording;
+use tandem_testkit::{MasterReport, SlaveReport};
+use tandem_testkit::{Scratch, binaries, exclusive, read_report};
+
+/// Exit of two-hosts.sh when it cannot make network namespaces.
+const NO_NAMESPACES: i32 = 3;
+
+fn script() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("scripts/two-hosts.sh")
+}
+
+/// Runs the two hosts; None (with the reason printed) without namespaces.
+fn two_hosts(scratch: &Scratch, args: &[&str]) -> Option<PathBuf> {
+    let bin = binaries::path("tandem-bridge");
+    let bin_dir = bin.parent().unwrap();
+    let out = Command::new("bash")
+        .arg(script())
+        .args(["--out", scratch.dir.to_str().unwrap()])
+        .args(["--run-id", &scratch.id])
+        .args(["--bin", bin_dir.to_str().unwrap()])
+        .args(args)
+        .output()
+        .expect("bash runs");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    if out.status.code() == Some(NO_NAMESPACES) {
+        eprintln!("SKIPPED: no network namespaces here (needs root): {stderr}");
+        return None;
+    }
+    assert!(
+        out.status.success(),
+        "two-hosts.sh {args:?} failed: {}\n{stderr}",
+        String::from_utf8_lossy(&out.stdout)
+    );
+    Some(scratch.path("two-hosts.mcap"))
+}
+
+fn reports(dir: &Path) -> (MasterReport, SlaveReport) {
+    (
+        read_report(&dir.join("master.json")),
+        read_report(&dir.join("slave.json")),
+    )
+}
+
+#[test]
+fn a_lockstep_run_across_two_hosts_equals_the_reference() {
+    let _machine = exclusive();
+    let scratch = Scratch::new("two-lockstep");
+    let Some(file) = two_hosts(&scratch, &["--lockstep", "--duration", "5"]) else {
+        return;
+    };
+    let recording = Recording::load(&file).unwrap();
+    common::recorded::assert_equals_reference(&recording, "paper", 5.0);
+}
+
+#[test]
+fn a_real_time_run_across_two_hosts_loses_nothing() {
+    let _machine = exclusive();
+    let scratch = Scratch::new("two-realtime");
+    let Some(file) = two_hosts(&scratch, &["--duration", "20"]) else {
+        return;
+    };
+    let recording = Recording::load(&file).unwrap();
+    assert!(recording.complete(), "{:?}", recording.damage);
+    let counts = &recording.metadata["tandem.recorder"];
+    assert_eq!(counts["recorder_lost_master"], "0");
+    assert_eq!(counts["recorder_lost_slave"], "0");
+    assert_eq!(recording.master.len(), 20_001);
+    let (master, slave) = reports(&scratch.dir);
+    assert_eq!(master.cycles, 20_001);
+    assert_eq!(slave.lost_samples, 0);
+    // Every master sample reached the slave: answered, or (arriving after
+    // safe mode had covered its tick) counted stale.
+    assert_eq!(slave.cycles + slave.stale_samples, 20_001);
+    // Safe mode is the slave's answer to a gap of 3 periods, and across the
+    // bridge this VM has such gaps (README, "Two hosts"): counted, not hidden.
+    // Each safe tick (zero force) kicks the error, so how far it has
+    // converged by 20 s depends on the last one: printed, not gated.
+    eprintln!(
+        "two hosts, 20 s at 1 kHz: {} deadline misses, {} watchdog trips, {} safe ticks, \
+         final |e| {:.2e}",
+        slave.deadline_misses,
+        slave.watchdog_trips,
+        slave.safe_ticks,
+        recording.error.last().unwrap().norm
+    );
+}
