@@ -8,7 +8,8 @@
 #   sudo ./scripts/two-hosts.sh [--duration S] [--rate HZ] [--lockstep]
 #                               [--out DIR] [--run-id ID] [--gains-preset NAME]
 #
-# Writes DIR/two-hosts.mcap (recorded on B) and DIR/master.json, DIR/slave.json.
+# Writes DIR/two-hosts.mcap (recorded on B), DIR/master.json, DIR/slave.json
+# and the bridges' figures DIR/bridge-a.json, DIR/bridge-b.json.
 # Needs root (ip netns); exit 3 when namespaces cannot be made.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -80,7 +81,7 @@ on_b() { ip netns exec "$ns_b" "$@"; }
 
 bridges=()
 on_b "$bin/tandem-bridge" --side slave --run-id "$id-b" --key "$id" \
-    --listen "tcp/$addr_b:$port" --wait-subscribers 2 &
+    --listen "tcp/$addr_b:$port" --wait-subscribers 2 --stats-json "$out/bridge-b.json" &
 bridges+=($!)
 pids+=($!)
 on_b "$bin/tandem-recorder" record -o "$out/two-hosts.mcap" --run-id "$id-b" \
@@ -92,7 +93,7 @@ on_b "$bin/tandem-slave" --run-id "$id-b" --preset "$preset" --rate "$rate" \
 slave=$!
 pids+=($slave)
 on_a "$bin/tandem-bridge" --side master --run-id "$id-a" --key "$id" \
-    --connect "tcp/$addr_b:$port" &
+    --connect "tcp/$addr_b:$port" --stats-json "$out/bridge-a.json" &
 bridges+=($!)
 pids+=($!)
 on_a "$bin/tandem-master" --run-id "$id-a" --rate "$rate" --duration "$duration" \

@@ -83,6 +83,20 @@ fn a_real_time_run_across_two_hosts_loses_nothing() {
     assert_eq!(slave.cycles + slave.stale_samples, 20_001);
     // Safe mode is the slave's answer to a gap of 3 periods, and across the
     // bridge this VM has such gaps (README, "Two hosts"): counted, not hidden.
+    // The round trip, measured by the master's bridge on the master's clock.
+    let bridge: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(scratch.path("bridge-a.json")).unwrap())
+            .unwrap();
+    let round_trip = &bridge["round_trip_us"];
+    assert_eq!(
+        round_trip["count"].as_u64(),
+        Some(slave.cycles),
+        "every answer came back"
+    );
+    eprintln!(
+        "round trip on the master's host: {round_trip}; bridge CPU {}",
+        bridge["cpu_percent"]
+    );
     // Each safe tick (zero force) kicks the error, so how far it has
     // converged by 20 s depends on the last one: printed, not gated.
     eprintln!(

@@ -43,6 +43,9 @@ struct Args {
     /// slave, and the recorder if any) to wait for before the master starts.
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..=64))]
     wait_subscribers: u64,
+    /// Write the bridge's figures (frames, round trip, CPU) as JSON here.
+    #[arg(long)]
+    stats_json: Option<PathBuf>,
     /// Once samples have passed, stop after this long without any (s).
     #[arg(long, default_value_t = 5.0, value_parser = tandem_runtime::cli::timeout_seconds)]
     idle_timeout: f64,
@@ -75,7 +78,19 @@ fn bridge(args: Args) -> Result<(), Failure> {
         idle_timeout_ns: (args.idle_timeout * 1e9) as u64,
         wait_subscribers: args.wait_subscribers as usize,
     });
-    relay::run(options, net, state)?;
-    eprintln!("tandem-bridge: run over, stopping");
+    let figures = relay::run(options, net, state)?;
+    let round_trip = match &figures.round_trip_us {
+        Some(p) => format!("; round trip master publish -> answer back (this host's clock) {p}"),
+        None => String::new(),
+    };
+    eprintln!(
+        "tandem-bridge: run over: {} frames out, {} in{round_trip}; CPU {:.1} %",
+        figures.frames_out, figures.frames_in, figures.cpu_percent
+    );
+    if let Some(path) = &args.stats_json {
+        let text = serde_json::to_string_pretty(&figures).expect("figures serialize");
+        std::fs::write(path, text)
+            .map_err(|e| Failure::runtime(format!("--stats-json {}: {e}", path.display())))?;
+    }
     Ok(())
 }

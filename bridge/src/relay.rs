@@ -14,9 +14,10 @@ use std::time::Duration;
 use tandem::exit::Failure;
 use tandem_runtime::clock::monotonic_ns;
 use tandem_runtime::shutdown::StopFlag;
+use tandem_runtime::stats::{LatencyHistogram, Percentiles};
 use tandem_runtime::transport::{self, Transport};
 use tandem_runtime::wire::{
-    FLAG_FINAL, MasterSample, RecorderProgress, RunId, SlaveSample, StatsSample,
+    FLAG_FINAL, FLAG_SAFE_MODE, MasterSample, RecorderProgress, RunId, SlaveSample, StatsSample,
 };
 
 impl Wire for MasterSample {
@@ -149,16 +150,29 @@ pub struct Options {
     pub wait_subscribers: usize,
 }
 
-/// Local services to Zenoh, until the run is over.
-pub fn outbound(options: &Options, net: &Net, state: &RunState) -> Result<(), Failure> {
+/// What a bridge did, for its report.
+#[derive(Debug, Clone, Default, serde::Serialize)]
+pub struct Figures {
+    pub frames_out: u64,
+    pub frames_in: u64,
+    /// Master's host: master publish -> the slave's answer back here, on
+    /// this host's clock alone (the two hosts' clocks need not agree).
+    pub round_trip_us: Option<Percentiles>,
+    /// CPU share of one core the bridge used.
+    pub cpu_percent: f64,
+}
+
+/// Local services to Zenoh, until the run is over; the frames sent.
+pub fn outbound(options: &Options, net: &Net, state: &RunState) -> Result<u64, Failure> {
     let transport = Transport::open(&options.run, "tandem-bridge-out")?;
     let mut buffer = Vec::with_capacity(256);
+    let mut sent = 0;
     let idle_timeout_ns = options.idle_timeout_ns;
     match options.side {
         Side::Master => {
             while !state.peer_ready.load(Ordering::Relaxed) {
                 if state.over(idle_timeout_ns) {
-                    return Ok(());
+                    return Ok(0);
                 }
                 std::thread::sleep(Duration::from_millis(5));
             }
@@ -168,10 +182,10 @@ pub fn outbound(options: &Options, net: &Net, state: &RunState) -> Result<(), Fa
             let wake = transport::listener(&transport.master_event()?)?;
             while !state.over(idle_timeout_ns) {
                 transport::wait_for_event(&wake, 1_000_000);
-                drain(&samples, net, &mut buffer, |s: &MasterSample| {
+                sent += drain(&samples, net, &mut buffer, |s: &MasterSample| {
                     state.saw(s.flags, &state.master_final)
                 })?;
-                drain(&stats, net, &mut buffer, |_: &StatsSample| {})?;
+                sent += drain(&stats, net, &mut buffer, |_: &StatsSample| {})?;
             }
         }
         Side::Slave => {
@@ -196,14 +210,14 @@ pub fn outbound(options: &Options, net: &Net, state: &RunState) -> Result<(), Fa
                     net.send(&buffer)?;
                     next_ready_ns = now + READY_PERIOD_NS;
                 }
-                drain(&answers, net, &mut buffer, |s: &SlaveSample| {
+                sent += drain(&answers, net, &mut buffer, |s: &SlaveSample| {
                     state.saw(s.flags, &state.slave_final)
                 })?;
-                drain(&progress, net, &mut buffer, |_: &RecorderProgress| {})?;
+                sent += drain(&progress, net, &mut buffer, |_: &RecorderProgress| {})?;
             }
         }
     }
-    Ok(())
+    Ok(sent as u64)
 }
 
 /// The local ports the other host's samples go into.
@@ -217,6 +231,7 @@ enum Inbound {
         /// other host may run none.
         progress: Option<transport::Pub<RecorderProgress>>,
         progress_service: transport::ProgressService,
+        round_trip: LatencyHistogram,
     },
     /// On the slave's host: master samples (waking the slave) and stats.
     Slave {
@@ -234,6 +249,7 @@ impl Inbound {
                 answered: transport::notifier(&transport.slave_event()?)?,
                 progress: None,
                 progress_service: transport.recorder_progress()?,
+                round_trip: LatencyHistogram::new(),
             },
             Side::Slave => Inbound::Slave {
                 samples: transport::publisher(&transport.master_service()?)?,
@@ -253,9 +269,15 @@ impl Inbound {
                 answered,
                 progress,
                 progress_service,
+                round_trip,
             } => {
                 if let Some(s) = frame.decode::<SlaveSample>().map_err(refused)? {
                     state.saw(s.flags, &state.slave_final);
+                    // The master published on this host: one clock. A safe
+                    // tick answers no sample, so it has no round trip.
+                    if s.flags & FLAG_SAFE_MODE == 0 {
+                        round_trip.record(monotonic_ns().saturating_sub(s.master_publish_ns));
+                    }
                     transport::publish(answers, s)?;
                     let _ = answered.notify();
                 } else if let Some(p) = frame.decode::<RecorderProgress>().map_err(refused)? {
@@ -291,19 +313,32 @@ impl Inbound {
 }
 
 /// Zenoh to the local services, until the run is over.
-pub fn inbound(options: &Options, net: &Net, state: &RunState) -> Result<(), Failure> {
+/// Zenoh to the local services, until the run is over; the frames
+/// delivered, and the round trip on the master's host.
+pub fn inbound(
+    options: &Options,
+    net: &Net,
+    state: &RunState,
+) -> Result<(u64, Option<Percentiles>), Failure> {
     let transport = Transport::open(&options.run, "tandem-bridge-in")?;
     let mut ports = Inbound::open(options.side, &transport)?;
+    let mut delivered = 0;
     while !state.over(options.idle_timeout_ns) {
         if let Some(bytes) = net.receive(Duration::from_millis(20))? {
             ports.deliver(&bytes, state)?;
+            delivered += 1;
         }
     }
-    Ok(())
+    let round_trip = match &ports {
+        Inbound::Master { round_trip, .. } => Some(round_trip.summary()),
+        Inbound::Slave { .. } => None,
+    };
+    Ok((delivered, round_trip))
 }
 
 /// Runs both directions; the first failure ends both and is returned.
-pub fn run(options: Arc<Options>, net: Arc<Net>, state: Arc<RunState>) -> Result<(), Failure> {
+pub fn run(options: Arc<Options>, net: Arc<Net>, state: Arc<RunState>) -> Result<Figures, Failure> {
+    let cpu = tandem_runtime::stats::CpuMeter::start();
     let outbound_thread = {
         let (options, net, state) = (options.clone(), net.clone(), state.clone());
         std::thread::Builder::new()
@@ -324,5 +359,13 @@ pub fn run(options: Arc<Options>, net: Arc<Net>, state: Arc<RunState>) -> Result
     let outbound_result = outbound_thread
         .join()
         .unwrap_or_else(|_| Err(Failure::runtime("the outbound thread panicked")));
-    inbound_result.and(outbound_result)
+    let (frames_in, round_trip_us) = inbound_result?;
+    let frames_out = outbound_result?;
+    let (cpu_ns, wall_ns) = cpu.elapsed();
+    Ok(Figures {
+        frames_out,
+        frames_in,
+        round_trip_us,
+        cpu_percent: 100.0 * cpu_ns as f64 / wall_ns.max(1) as f64,
+    })
 }

@@ -69,6 +69,8 @@ pub struct SlaveReport {
     pub latency_us: Percentiles,
     /// Master publish to the slave's receipt.
     pub receive_latency_us: Percentiles,
+    /// The slave's receipt to its answer, on its own clock.
+    pub compute_us: Percentiles,
     pub cpu_percent: f64,
     /// The time of the last master sample answered (None: none came).
     pub final_t: Option<f64>,
@@ -120,6 +122,7 @@ mod tests {
             crossings: 0,
             latency_us: Percentiles::default(),
             receive_latency_us: Percentiles::default(),
+            compute_us: Percentiles::default(),
             cpu_percent: 1.0,
             final_t: Some(0.002),
             final_error_norm: None,

@@ -134,6 +134,9 @@ pub struct LoopStats {
     pub latency: LatencyHistogram,
     /// Slave: master publish -> slave receive.
     pub receive: LatencyHistogram,
+    /// Slave: its own receive -> publish (the answer's compute time), on
+    /// the slave's clock alone, so it means the same across hosts.
+    pub compute: LatencyHistogram,
     pub cpu: CpuMeter,
     pub last_t: f64,
 }
@@ -153,6 +156,7 @@ impl LoopStats {
             resyncs: 0,
             latency: LatencyHistogram::new(),
             receive: LatencyHistogram::new(),
+            compute: LatencyHistogram::new(),
             cpu: CpuMeter::start(),
             last_t: 0.0,
         }

@@ -317,6 +317,9 @@ impl Follower {
         self.stats
             .receive
             .record(answer.receive_ns.saturating_sub(answer.master_publish_ns));
+        self.stats
+            .compute
+            .record(publish_ns.saturating_sub(answer.receive_ns));
         self.stats.cycles += 1;
         self.stats.last_t = answer.t;
     }

@@ -18,7 +18,7 @@ use tandem_runtime::report::SlaveReport;
 use tandem_runtime::shutdown::StopFlag;
 use tandem_runtime::transport::{self, Transport, TransportError};
 use tandem_runtime::wait::Spin;
-use tandem_runtime::wire::{FLAG_FINAL, FLAG_LOCKSTEP, MasterSample, SlaveSample};
+use tandem_runtime::wire::{FLAG_FINAL, MasterSample, SlaveSample};
 
 #[derive(Parser)]
 #[command(
@@ -257,10 +257,9 @@ fn handle_sample(
     };
     follower.stamp(&mut answer, monotonic_ns());
     transport::publish(&ports.answers, answer)?;
-    if master.flags & FLAG_LOCKSTEP != 0 {
-        // Only a lockstep master sleeps on our answers.
-        let _ = ports.notifier.notify();
-    }
+    // A lockstep master sleeps on our answers, and so does the bridge of a
+    // two-host run (without the wake-up its answers waited for its poll).
+    let _ = ports.notifier.notify();
     ports.inbox.clear_events();
     post.after_answer(follower, master, &answer, &ports.stats)?;
     Ok(follower.advance(&answer))
@@ -414,6 +413,7 @@ fn report(
     let stats = &follower.stats;
     let latency = stats.latency.summary();
     let receive = stats.receive.summary();
+    let compute = stats.compute.summary();
     let cpu = stats.cpu_percent();
     let last = follower.last();
     let error_norm = last.map(|m| follower.slave().error(&State::from(m.state)).norm());
@@ -421,7 +421,7 @@ fn report(
     let peer_lost = matches!(ended, Ended::Follower(StopReason::PeerLost));
     eprintln!(
         "tandem-slave: {} cycles; lost samples {}; deadline misses {} (deadline {} µs); \
-         latency master publish -> slave publish {latency}; receive {receive}; CPU {cpu:.1} %; \
+         latency master publish -> slave publish {latency}; receive {receive}; compute {compute}; CPU {cpu:.1} %; \
          watchdog trips {}, safe ticks {}, resyncs {}, stale {}; loop allocations {} (+{} in iceoryx2 publish), page faults {}; {wait}{}",
         stats.cycles,
         stats.lost_samples,
@@ -458,6 +458,7 @@ fn report(
         crossings: stats.crossings,
         latency_us: latency,
         receive_latency_us: receive,
+        compute_us: compute,
         cpu_percent: cpu,
         final_t: last.map(|m| m.t),
         final_error_norm: error_norm,
