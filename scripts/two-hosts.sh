@@ -7,6 +7,7 @@
 #
 #   sudo ./scripts/two-hosts.sh [--duration S] [--rate HZ] [--lockstep]
 #                               [--out DIR] [--run-id ID] [--gains-preset NAME]
+#                               [--link-fault-at S]   (link down 100 ms at S s)
 #
 # Writes DIR/two-hosts.mcap (recorded on B), DIR/master.json, DIR/slave.json
 # and the bridges' figures DIR/bridge-a.json, DIR/bridge-b.json.
@@ -21,6 +22,7 @@ out=target/two-hosts
 id="two$$"
 preset=paper
 bin=target/release
+fault_at=
 while (($#)); do
     case "$1" in
         --duration) duration=$2; shift 2 ;;
@@ -30,6 +32,7 @@ while (($#)); do
         --run-id) id=$2; shift 2 ;;
         --gains-preset) preset=$2; shift 2 ;;
         --bin) bin=$2; shift 2 ;;
+        --link-fault-at) fault_at=$2; shift 2 ;;
         -h|--help) sed -n '2,12p' "$0"; exit 0 ;;
         *) echo "two-hosts.sh: unknown argument $1 (see --help)" >&2; exit 2 ;;
     esac
@@ -100,6 +103,15 @@ on_a "$bin/tandem-master" --run-id "$id-a" --rate "$rate" --duration "$duration"
     --wait-subscribers 1 ${lockstep[@]+"${lockstep[@]}"} --stats-json "$out/master.json" &
 master=$!
 pids+=($master)
+
+if [ -n "$fault_at" ]; then
+    # The link between the hosts goes down for 100 ms and comes back.
+    sleep "$fault_at"
+    ip -n "$ns_a" link set "$veth_a" down
+    sleep 0.1
+    ip -n "$ns_a" link set "$veth_a" up
+    echo "== link down for 100 ms at ${fault_at} s"
+fi
 
 failed=0
 for pid in "$master" "$slave" "$recorder"; do

@@ -108,3 +108,41 @@ fn a_real_time_run_across_two_hosts_loses_nothing() {
         recording.error.last().unwrap().norm
     );
 }
+
+#[test]
+fn a_link_down_for_100_ms_means_safe_mode_then_following_again() {
+    let _machine = exclusive();
+    let scratch = Scratch::new("two-linkdown");
+    let args = ["--duration", "10", "--link-fault-at", "4"];
+    let Some(file) = two_hosts(&scratch, &args) else {
+        return;
+    };
+    let recording = Recording::load(&file).unwrap();
+    assert!(recording.complete(), "{:?}", recording.damage);
+    let (_, slave) = reports(&scratch.dir);
+    // 100 ms at 1 kHz, less the 3 periods the watchdog waits.
+    assert!(slave.safe_ticks >= 90, "{} safe ticks", slave.safe_ticks);
+    assert_eq!(slave.lost_samples, 0, "the link came back, nothing lost");
+    assert_eq!(slave.cycles + slave.stale_samples, 10_001);
+    let said = |needle: &str| recording.events.iter().any(|e| e.message.contains(needle));
+    assert!(said("slave in safe mode"), "the recorder logs safe mode");
+    assert!(said("slave resynchronized"), "and the return");
+    // Following again after the fault (at tick ~4000): real answers to the
+    // run's last second.
+    let safe = tandem_runtime::wire::FLAG_SAFE_MODE;
+    let answered_late = recording
+        .slave
+        .iter()
+        .filter(|s| s.flags & safe == 0 && s.master_seq >= 9_000)
+        .count();
+    assert!(
+        answered_late >= 900,
+        "{answered_late} answers in the last second"
+    );
+    eprintln!(
+        "link down 100 ms: {} safe ticks, {} watchdog trips, final |e| {:.2e}",
+        slave.safe_ticks,
+        slave.watchdog_trips,
+        recording.error.last().unwrap().norm
+    );
+}
