@@ -30,6 +30,10 @@ pub struct ProbeOptions {
     /// master's ticks are on ([`tandem_runtime::clock::align_up`]), so that beside
     /// a running loop the probe's spin never overlaps the loop's own.
     pub phase: f64,
+    /// One deadline every this many periods (1: every period). Beside a
+    /// fast loop the probe's spin would otherwise take the CPU the loop and
+    /// the recorder need; the spin and the verdict stay the period's.
+    pub every: u64,
     /// Wake-ups later than this are listed as stalls (µs).
     pub stall_us: u64,
     pub cpus: Vec<usize>,
@@ -88,6 +92,9 @@ pub struct ProbeReport {
     #[serde(default)]
     pub wait: String,
     pub phase: f64,
+    /// One deadline every this many periods.
+    #[serde(default = "every_period")]
+    pub every: u64,
     pub stall_us: u64,
     pub mlocked: bool,
     /// /dev/cpu_dma_latency was held at 0 while probing.
@@ -134,6 +141,10 @@ impl ProbeReport {
             .filter(|s| s.from_ns <= to_ns && s.to_ns >= from_ns)
             .max_by_key(|s| s.to_ns - s.from_ns)
     }
+}
+
+fn every_period() -> u64 {
+    1
 }
 
 /// Stalls are sorted by end; one may start this long before its end.
@@ -263,7 +274,8 @@ pub fn run(options: &ProbeOptions, mlocked: bool, stop: &StopFlag) -> ProbeRepor
     let period_ns = (1e9 / options.rate_hz).round() as u64;
     let stall_ns = options.stall_us * 1000;
     let phase_ns = (options.phase * period_ns as f64) as u64;
-    let cycles = (options.seconds * options.rate_hz).ceil() as u64;
+    let every = options.every.max(1);
+    let cycles = (options.seconds * options.rate_hz / every as f64).ceil() as u64;
     // A common start, so every CPU's deadlines fall at the same instants.
     let start_ns =
         tandem_runtime::clock::align_up(monotonic_ns() + 20_000_000, period_ns) + phase_ns;
@@ -289,7 +301,7 @@ pub fn run(options: &ProbeOptions, mlocked: bool, stop: &StopFlag) -> ProbeRepor
                     if stop.requested() {
                         break;
                     }
-                    let deadline = start_ns + k * period_ns;
+                    let deadline = start_ns + k * every * period_ns;
                     let woke = spin.wait_until(deadline);
                     lateness.record(cpu, deadline, woke, period_ns, stall_ns);
                 }
@@ -326,6 +338,7 @@ pub fn run(options: &ProbeOptions, mlocked: bool, stop: &StopFlag) -> ProbeRepor
         spin_us: spins.first().map_or(0, |s| s.ns() / 1000),
         wait: spins.first().map(Spin::describe).unwrap_or_default(),
         phase: options.phase,
+        every,
         stall_us: options.stall_us,
         mlocked,
         cpu_dma_latency_held: false,
@@ -436,6 +449,7 @@ mod tests {
             spin_us: 300,
             wait: "fixed spin 300 µs".into(),
             phase: 0.5,
+            every: 1,
             stall_us: 100,
             mlocked: false,
             cpu_dma_latency_held: false,

@@ -26,6 +26,11 @@ struct Args {
     /// clear of a loop running beside the probe.
     #[arg(long, default_value_t = 0.5, value_parser = phase)]
     phase: f64,
+    /// One deadline every N periods (each thread then wakes at rate / N):
+    /// beside a loop faster than the probe's spin can share the CPU with,
+    /// e.g. 10 kHz on 2 vCPUs. The spin and the verdict stay the rate's.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..=1_000_000))]
+    every: u64,
     /// List wake-ups later than this as stalls (µs).
     #[arg(long, default_value_t = 100, value_parser = clap::value_parser!(u64).range(1..=10_000_000))]
     stall_us: u64,
@@ -93,6 +98,7 @@ fn probe(args: Args) -> Result<(), Failure> {
         seconds: args.seconds,
         wait: args.wait,
         phase: args.phase,
+        every: args.every,
         stall_us: args.stall_us,
         cpus,
         rt_priority: args.rt_priority,
@@ -132,8 +138,13 @@ fn print(report: &ProbeReport) {
             .map_or("not reported".to_string(), |ms| format!("{ms} ms"))
     );
     println!(
-        "probe: {} Hz for {} s, {}, phase {}, memory {}",
+        "probe: {} Hz{} for {} s, {}, phase {}, memory {}",
         report.rate_hz,
+        if report.every > 1 {
+            format!(" (one deadline in {})", report.every)
+        } else {
+            String::new()
+        },
         report.seconds,
         report.wait,
         report.phase,

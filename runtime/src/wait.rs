@@ -54,7 +54,10 @@ pub struct AdaptiveParams {
     /// would feed it (measured: master, slave and probe all climbed to the
     /// whole period, the recorder starved and wake-ups went 4.5 ms late at
     /// p99 on 2 vCPUs). Capped at the fixed policy's spin, adaptive never
-    /// costs more CPU than fixed.
+    /// costs more CPU than fixed; capped at half the period, every cycle
+    /// still sleeps and so still measures (a spin of the whole period never
+    /// woke from a sleep again: at 10 kHz it stayed there, master and slave
+    /// took 99 % of a CPU each and the recorder lost 86 % of the samples).
     pub ceiling_ns: u64,
     /// The spin until the window has enough samples.
     pub start_ns: u64,
@@ -65,7 +68,7 @@ pub struct AdaptiveParams {
 impl AdaptiveParams {
     /// The defaults for a loop of `period_ns`: p90 over ~2 s (at least 2000
     /// wake-ups), +10 µs, at least 10 µs, at most the fixed policy's 300 µs
-    /// (or the period, if shorter), starting there. p90, not p99: measured
+    /// (or half the period, if shorter), starting there. p90, not p99: measured
     /// side by side at 1 kHz (`benches/loop.rs`), p99 saved a tenth of the
     /// fixed spin's CPU, p90 more than half, with p50 latency within 1.25x.
     pub fn for_period(period_ns: u64) -> Self {
@@ -73,9 +76,9 @@ impl AdaptiveParams {
         Self {
             quantile: 0.9,
             margin_ns: 10_000,
-            floor_ns: 10_000.min(period_ns),
-            ceiling_ns: FIXED_SPIN_NS.min(period_ns),
-            start_ns: FIXED_SPIN_NS.min(period_ns),
+            floor_ns: 10_000.min(period_ns / 4),
+            ceiling_ns: FIXED_SPIN_NS.min(period_ns / 2),
+            start_ns: FIXED_SPIN_NS.min(period_ns / 2),
             window: (2 * per_second).clamp(2_000, 200_000),
         }
     }
@@ -315,7 +318,7 @@ mod tests {
     }
 
     #[test]
-    fn the_spin_stays_between_the_floor_and_the_period() {
+    fn the_spin_stays_between_the_floor_and_half_the_period() {
         let mut spin = one_ms();
         for _ in 0..3000 {
             spin.record(0);
@@ -326,10 +329,11 @@ mod tests {
         }
         assert_eq!(spin.spin_ns(), FIXED_SPIN_NS, "never past the fixed spin");
         let mut ten_khz = AdaptiveSpin::new(AdaptiveParams::for_period(100_000));
+        assert_eq!(ten_khz.spin_ns(), 50_000, "it starts below a short period");
         for _ in 0..3000 {
             ten_khz.record(50_000_000);
         }
-        assert_eq!(ten_khz.spin_ns(), 100_000, "nor past a shorter period");
+        assert_eq!(ten_khz.spin_ns(), 50_000, "nor past half a short period");
         let mut fast = AdaptiveSpin::new(AdaptiveParams {
             margin_ns: 0,
             ..AdaptiveParams::for_period(1_000_000)
@@ -338,6 +342,22 @@ mod tests {
             fast.record(0);
         }
         assert_eq!(fast.spin_ns(), 10_000, "the floor");
+    }
+
+    #[test]
+    fn a_10_khz_loop_keeps_sleeping_and_so_keeps_measuring() {
+        let period = 100_000;
+        let mut spin = Spin::Adaptive(AdaptiveSpin::new(AdaptiveParams::for_period(period)));
+        let mut deadline = monotonic_ns() + period;
+        for _ in 0..1000 {
+            spin.wait_until(deadline);
+            deadline += period;
+        }
+        let Spin::Adaptive(adaptive) = spin else {
+            unreachable!()
+        };
+        // A spin of the whole period would leave the window empty.
+        assert!(adaptive.ring.len() >= 100, "{} sleeps", adaptive.ring.len());
     }
 
     #[test]

@@ -78,6 +78,7 @@ mod tests {
             spin_us: 300,
             wait: "fixed spin 300 µs".into(),
             phase: 0.5,
+            every: 1,
             stall_us: 100,
             mlocked: false,
             cpu_dma_latency_held: false,

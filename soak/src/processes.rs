@@ -16,6 +16,11 @@ pub struct Outputs {
     pub probe_json: PathBuf,
 }
 
+/// The probe wakes at most this often per CPU. Faster, its spin takes the
+/// CPU that master, slave and recorder need: at 10 kHz on 2 vCPUs, probing
+/// every period starved the recorder (86 % of the samples lost).
+const PROBE_MAX_HZ: f64 = 1000.0;
+
 /// Starts a launcher's binary beside this one (target/release/ in CI).
 fn start<L: Launch>(launch: &L, quiet: bool) -> Result<Proc, Failure> {
     let dir = binaries::beside_current_exe();
@@ -110,6 +115,7 @@ pub fn run(args: &Args, run_id: &str) -> Result<Outputs, Failure> {
     let probe = Probe {
         rate: Some(args.rate),
         seconds: Some(args.seconds + 120.0),
+        every: Some((args.rate / PROBE_MAX_HZ).ceil().max(1.0) as u64),
         json: Some(outputs.probe_json.clone()),
         ..Probe::default()
     };

@@ -276,8 +276,9 @@ pub fn print(args: &Args, run_id: &str, f: &Figures, gates: &[Gate]) {
             .map_or("not reported".into(), |ms| format!("{ms} ms over the run"))
     );
     println!(
-        "probe (phase {}, {}, memory {}):",
+        "probe (phase {}, one deadline in {} periods, {}, memory {}):",
         p.phase,
+        p.every,
         p.wait,
         if p.mlocked { "locked" } else { "not locked" }
     );

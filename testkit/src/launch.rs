@@ -317,6 +317,7 @@ pub struct Probe {
     pub spin_us: Option<u64>,
     pub wait_quantile: Option<f64>,
     pub phase: Option<f64>,
+    pub every: Option<u64>,
     pub stall_us: Option<u64>,
     pub cpus: Vec<usize>,
     pub no_mlock: bool,
@@ -340,6 +341,7 @@ impl Launch for Probe {
             .value("spin-us", &self.spin_us)
             .value("wait-quantile", &self.wait_quantile)
             .value("phase", &self.phase)
+            .value("every", &self.every)
             .value("stall-us", &self.stall_us)
             .value("cpus", &cpus)
             .switch("no-mlock", self.no_mlock)

@@ -109,6 +109,7 @@ fn every_recorder_and_probe_field_is_a_flag_of_the_binary() {
         spin_us: Some(1),
         wait_quantile: Some(0.9),
         phase: Some(0.5),
+        every: Some(2),
         stall_us: Some(1),
         cpus: vec![0, 1],
         no_mlock: true,
