@@ -8,6 +8,8 @@
 #   sudo ./scripts/two-hosts.sh [--duration S] [--rate HZ] [--lockstep]
 #                               [--out DIR] [--run-id ID] [--gains-preset NAME]
 #                               [--link-fault-at S]   (link down 100 ms at S s)
+#                               [--restart-bridge-at S:a|b]  (that host's bridge
+#                                SIGKILLed at S s, started again 100 ms later)
 #
 # Writes DIR/two-hosts.mcap (recorded on B), DIR/master.json, DIR/slave.json
 # and the bridges' figures DIR/bridge-a.json, DIR/bridge-b.json.
@@ -23,6 +25,8 @@ id="two$$"
 preset=paper
 bin=target/release
 fault_at=
+restart_at=
+restart_side=
 while (($#)); do
     case "$1" in
         --duration) duration=$2; shift 2 ;;
@@ -33,7 +37,13 @@ while (($#)); do
         --gains-preset) preset=$2; shift 2 ;;
         --bin) bin=$2; shift 2 ;;
         --link-fault-at) fault_at=$2; shift 2 ;;
-        -h|--help) sed -n '2,12p' "$0"; exit 0 ;;
+        --restart-bridge-at)
+            restart_at=${2%%:*}; restart_side=${2##*:}; shift 2
+            case "$restart_side" in a|b) ;; *)
+                echo "two-hosts.sh: --restart-bridge-at S:a or S:b, got ${restart_at}:$restart_side" >&2
+                exit 2 ;;
+            esac ;;
+        -h|--help) sed -n '2,14p' "$0"; exit 0 ;;
         *) echo "two-hosts.sh: unknown argument $1 (see --help)" >&2; exit 2 ;;
     esac
 done
@@ -79,25 +89,34 @@ ip -n "$ns_a" link set "$veth_a" up
 ip -n "$ns_b" link set "$veth_b" up
 echo "== two hosts: A $addr_a ($ns_a: master), B $addr_b ($ns_b: slave, recorder), run $id"
 
-on_a() { ip netns exec "$ns_a" "$@"; }
-on_b() { ip netns exec "$ns_b" "$@"; }
+# Always run in the background: exec makes $! the process itself (ip netns
+# exec execs it too), so a signal sent to $! reaches it.
+on_a() { exec ip netns exec "$ns_a" "$@"; }
+on_b() { exec ip netns exec "$ns_b" "$@"; }
 
-bridges=()
-on_b "$bin/tandem-bridge" --side slave --run-id "$id-b" --key "$id" \
-    --listen "tcp/$addr_b:$port" --wait-subscribers 2 --stats-json "$out/bridge-b.json" &
-bridges+=($!)
+bridge_b() {
+    on_b "$bin/tandem-bridge" --side slave --run-id "$id-b" --key "$id" \
+        --listen "tcp/$addr_b:$port" --wait-subscribers 2 --stats-json "$out/bridge-b.json" &
+}
+bridge_a() {
+    on_a "$bin/tandem-bridge" --side master --run-id "$id-a" --key "$id" \
+        --connect "tcp/$addr_b:$port" --stats-json "$out/bridge-a.json" &
+}
+
+declare -A bridge
+bridge_b
+bridge[b]=$!
 pids+=($!)
 on_b "$bin/tandem-recorder" record -o "$out/two-hosts.mcap" --run-id "$id-b" \
     --rate "$rate" --preset "$preset" &
 recorder=$!
 pids+=($recorder)
 on_b "$bin/tandem-slave" --run-id "$id-b" --preset "$preset" --rate "$rate" \
-    --duration "$duration" --stats-json "$out/slave.json" &
+    --duration "$duration" --deadline-us $(( 1000000 / rate )) --stats-json "$out/slave.json" &
 slave=$!
 pids+=($slave)
-on_a "$bin/tandem-bridge" --side master --run-id "$id-a" --key "$id" \
-    --connect "tcp/$addr_b:$port" --stats-json "$out/bridge-a.json" &
-bridges+=($!)
+bridge_a
+bridge[a]=$!
 pids+=($!)
 on_a "$bin/tandem-master" --run-id "$id-a" --rate "$rate" --duration "$duration" \
     --wait-subscribers 1 ${lockstep[@]+"${lockstep[@]}"} --stats-json "$out/master.json" &
@@ -112,13 +131,24 @@ if [ -n "$fault_at" ]; then
     ip -n "$ns_a" link set "$veth_a" up
     echo "== link down for 100 ms at ${fault_at} s"
 fi
+if [ -n "$restart_at" ]; then
+    # One host's bridge dies without a word and is started again.
+    sleep "$restart_at"
+    kill -KILL "${bridge[$restart_side]}"
+    wait "${bridge[$restart_side]}" 2>/dev/null || true
+    sleep 0.1
+    "bridge_$restart_side"
+    bridge[$restart_side]=$!
+    pids+=($!)
+    echo "== bridge $restart_side killed at ${restart_at} s and started again"
+fi
 
 failed=0
 for pid in "$master" "$slave" "$recorder"; do
     wait "$pid" || { echo "two-hosts.sh: process $pid failed with exit $?" >&2; failed=1; }
 done
 # The bridges end by themselves once both final samples have crossed.
-for pid in "${bridges[@]}"; do
+for pid in "${bridge[a]}" "${bridge[b]}"; do
     wait "$pid" || { echo "two-hosts.sh: bridge $pid failed with exit $?" >&2; failed=1; }
 done
 pids=()

@@ -119,8 +119,10 @@ fn a_live_client_sees_every_channel_while_a_stalled_and_a_dead_one_cost_nothing(
     let watcher = client(port);
     let stalled = client(port);
     let mut vanished = client(port);
+    let subscribed = format!("subscribed {}", schema::channels().len());
     for c in [&watcher, &stalled, &vanished] {
-        assert!(c.next_line().starts_with("subscribed 8"));
+        let line = c.next_line();
+        assert!(line.starts_with(&subscribed), "{line}");
     }
     stalled.process.signal(libc::SIGSTOP);
     vanished.process.signal(libc::SIGKILL);

@@ -106,7 +106,9 @@ fn every_message_validates_against_its_channel_schema() {
         seen.insert(topic.clone());
     }
     for (topic, _, _) in schema::channels() {
-        assert!(seen.contains(topic), "no message on {topic}");
+        if !schema::OPTIONAL_TOPICS.contains(&topic) {
+            assert!(seen.contains(topic), "no message on {topic}");
+        }
     }
 }
 

@@ -97,6 +97,12 @@ fn a_real_time_run_across_two_hosts_loses_nothing() {
         "round trip on the master's host: {round_trip}; bridge CPU {}",
         bridge["cpu_percent"]
     );
+    // And in the recording, made on the other host: once a second.
+    let recorded = &recording.bridge_stats;
+    assert!(recorded.len() >= 15, "{} bridge statistics", recorded.len());
+    let last = recorded.last().unwrap();
+    assert!(last.answers >= 19_000, "{last:?}");
+    assert!(last.round_trip_p50_us > 0.0, "{last:?}");
     // Each safe tick (zero force) kicks the error, so how far it has
     // converged by 20 s depends on the last one: printed, not gated.
     eprintln!(
@@ -145,4 +151,73 @@ fn a_link_down_for_100_ms_means_safe_mode_then_following_again() {
         slave.watchdog_trips,
         recording.error.last().unwrap().norm
     );
+}
+
+/// One host's bridge SIGKILLed at 4 s of a 10 s run and started again
+/// 100 ms later: what crossed in between is lost, and counted; the slave
+/// covers the gap in safe mode, follows the master again once the new
+/// bridge is up, and the recorder logs both.
+fn a_bridge_restarted_mid_run(side: &str) {
+    let scratch = Scratch::new(&format!("two-restart-{side}"));
+    let restart = format!("4:{side}");
+    let args = ["--duration", "10", "--restart-bridge-at", &restart];
+    let Some(file) = two_hosts(&scratch, &args) else {
+        return;
+    };
+    let recording = Recording::load(&file).unwrap();
+    assert!(recording.complete(), "{:?}", recording.damage);
+    let (master, slave) = reports(&scratch.dir);
+    assert_eq!(master.cycles, 10_001);
+    assert!(slave.watchdog_trips >= 1, "safe mode was entered");
+    assert!(slave.safe_ticks >= 90, "{} safe ticks", slave.safe_ticks);
+    // Every tick is accounted for once: answered, covered by a safe tick
+    // (its sample came late, stale, or never), or lost while following.
+    assert_eq!(
+        slave.cycles + slave.safe_ticks + slave.lost_samples,
+        10_001,
+        "{} answers + {} safe ticks + {} lost",
+        slave.cycles,
+        slave.safe_ticks,
+        slave.lost_samples
+    );
+    assert!(slave.stale_samples <= slave.safe_ticks);
+    let said = |needle: &str| recording.events.iter().any(|e| e.message.contains(needle));
+    assert!(said("slave in safe mode"), "the recorder logs safe mode");
+    assert!(said("slave resynchronized"), "and the return");
+    let safe = tandem_runtime::wire::FLAG_SAFE_MODE;
+    let answered_late = recording
+        .slave
+        .iter()
+        .filter(|s| s.flags & safe == 0 && s.master_seq >= 9_000)
+        .count();
+    assert!(
+        answered_late >= 900,
+        "{answered_late} answers in the last second"
+    );
+    // The restarted bridge wrote its own figures.
+    let figures = format!("bridge-{side}.json");
+    let bridge: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(scratch.path(&figures)).unwrap()).unwrap();
+    assert!(bridge["frames_out"].as_u64().unwrap() > 1000, "{bridge}");
+    eprintln!(
+        "bridge {side} restarted: {} safe ticks, {} lost, {} stale, {} watchdog trips, \
+         final |e| {:.2e}",
+        slave.safe_ticks,
+        slave.lost_samples,
+        slave.stale_samples,
+        slave.watchdog_trips,
+        recording.error.last().unwrap().norm
+    );
+}
+
+#[test]
+fn the_master_hosts_bridge_restarted_mid_run_means_safe_mode_then_following_again() {
+    let _machine = exclusive();
+    a_bridge_restarted_mid_run("a");
+}
+
+#[test]
+fn the_slave_hosts_bridge_restarted_mid_run_means_safe_mode_then_following_again() {
+    let _machine = exclusive();
+    a_bridge_restarted_mid_run("b");
 }

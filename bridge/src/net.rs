@@ -21,6 +21,9 @@ pub struct Endpoints {
     pub config: Option<PathBuf>,
 }
 
+/// Retry a lost peer after 50 ms, doubling to at most 500 ms.
+const RECONNECT: &str = "{period_init_ms: 50, period_max_ms: 500, period_increase_factor: 2}";
+
 /// Samples queued from Zenoh before the bridge takes them: 1 s at 10 kHz.
 const INBOUND_QUEUE: usize = 10_000;
 
@@ -63,6 +66,9 @@ fn config(endpoints: &Endpoints) -> Result<zenoh::Config, Failure> {
         None => {
             let mut config = zenoh::Config::default();
             insert(&mut config, "scouting/multicast/enabled", "false")?;
+            // Zenoh retries a lost peer after 1 s, then slower: a bridge
+            // restarted mid-run left the slave in safe mode for a second.
+            insert(&mut config, "connect/retry", RECONNECT)?;
             config
         }
     };

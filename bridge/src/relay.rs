@@ -17,7 +17,8 @@ use tandem_runtime::shutdown::StopFlag;
 use tandem_runtime::stats::{LatencyHistogram, Percentiles};
 use tandem_runtime::transport::{self, Transport};
 use tandem_runtime::wire::{
-    FLAG_FINAL, FLAG_SAFE_MODE, MasterSample, RecorderProgress, RunId, SlaveSample, StatsSample,
+    FLAG_FINAL, FLAG_SAFE_MODE, MasterSample, ROLE_BRIDGE, RecorderProgress, RunId, SlaveSample,
+    StatsSample,
 };
 
 impl Wire for MasterSample {
@@ -55,8 +56,12 @@ const KNOWN: [&str; 5] = [
     PeerReady::NAME,
 ];
 
-/// How often the slave's host says it is ready, until the master starts.
+/// How often the slave's host says it is ready: all run long, so a master's
+/// bridge restarted mid-run hears it too.
 const READY_PERIOD_NS: u64 = 100_000_000;
+/// How often the master's bridge sends its round-trip figures to the
+/// recorder's host, as the processes send their statistics.
+const STATS_PERIOD_NS: u64 = 1_000_000_000;
 
 /// Which host a bridge serves.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -79,8 +84,9 @@ pub struct RunState {
     failed: AtomicBool,
     /// Master's host: the slave's host said it is ready.
     peer_ready: AtomicBool,
-    /// Slave's host: the first master sample arrived.
-    master_started: AtomicBool,
+    /// Master's host: the loop's period, from the master's samples (0:
+    /// not known yet), the deadline a round trip is measured against.
+    period_ns: AtomicU64,
 }
 
 /// How long a bridge stays up after both final samples passed, so the
@@ -96,7 +102,7 @@ impl RunState {
             last_sample_ns: AtomicU64::new(0),
             failed: AtomicBool::new(false),
             peer_ready: AtomicBool::new(false),
-            master_started: AtomicBool::new(false),
+            period_ns: AtomicU64::new(0),
         }
     }
 
@@ -121,6 +127,14 @@ impl RunState {
 
     pub fn fail(&self) {
         self.failed.store(true, Ordering::Relaxed);
+    }
+
+    /// Learns the period from a master sample: t_k = k T.
+    fn learn_period(&self, sample: &MasterSample) {
+        if sample.seq > 0 && self.period_ns.load(Ordering::Relaxed) == 0 {
+            let period_ns = (sample.t * 1e9 / sample.seq as f64).round() as u64;
+            self.period_ns.store(period_ns, Ordering::Relaxed);
+        }
     }
 }
 
@@ -158,6 +172,9 @@ pub struct Figures {
     /// Master's host: master publish -> the slave's answer back here, on
     /// this host's clock alone (the two hosts' clocks need not agree).
     pub round_trip_us: Option<Percentiles>,
+    /// Master's host: round trips longer than one period, the deadline an
+    /// answer has when the network is in the loop.
+    pub round_trips_over_period: Option<u64>,
     /// CPU share of one core the bridge used.
     pub cpu_percent: f64,
 }
@@ -183,6 +200,7 @@ pub fn outbound(options: &Options, net: &Net, state: &RunState) -> Result<u64, F
             while !state.over(idle_timeout_ns) {
                 transport::wait_for_event(&wake, 1_000_000);
                 sent += drain(&samples, net, &mut buffer, |s: &MasterSample| {
+                    state.learn_period(s);
                     state.saw(s.flags, &state.master_final)
                 })?;
                 sent += drain(&stats, net, &mut buffer, |_: &StatsSample| {})?;
@@ -199,10 +217,7 @@ pub fn outbound(options: &Options, net: &Net, state: &RunState) -> Result<u64, F
                 transport::wait_for_event(&wake, 1_000_000);
                 let now = monotonic_ns();
                 let subscribers = transport::subscriber_count(&master_service);
-                if !state.master_started.load(Ordering::Relaxed)
-                    && now >= next_ready_ns
-                    && subscribers >= options.wait_subscribers
-                {
+                if now >= next_ready_ns && subscribers >= options.wait_subscribers {
                     let ready = PeerReady {
                         subscribers: subscribers as u64,
                     };
@@ -231,7 +246,7 @@ enum Inbound {
         /// other host may run none.
         progress: Option<transport::Pub<RecorderProgress>>,
         progress_service: transport::ProgressService,
-        round_trip: LatencyHistogram,
+        round_trip: RoundTrip,
     },
     /// On the slave's host: master samples (waking the slave) and stats.
     Slave {
@@ -249,7 +264,7 @@ impl Inbound {
                 answered: transport::notifier(&transport.slave_event()?)?,
                 progress: None,
                 progress_service: transport.recorder_progress()?,
-                round_trip: LatencyHistogram::new(),
+                round_trip: RoundTrip::new(),
             },
             Side::Slave => Inbound::Slave {
                 samples: transport::publisher(&transport.master_service()?)?,
@@ -260,7 +275,7 @@ impl Inbound {
     }
 
     /// Publishes one frame locally; a frame of another build is refused.
-    fn deliver(&mut self, bytes: &[u8], state: &RunState) -> Result<(), Failure> {
+    fn deliver(&mut self, bytes: &[u8], state: &RunState, net: &Net) -> Result<(), Failure> {
         let refused = |e: FrameError| Failure::usage(format!("refusing the peer: {e}"));
         let frame = frame::split(bytes).map_err(refused)?;
         match self {
@@ -273,13 +288,10 @@ impl Inbound {
             } => {
                 if let Some(s) = frame.decode::<SlaveSample>().map_err(refused)? {
                     state.saw(s.flags, &state.slave_final);
-                    // The master published on this host: one clock. A safe
-                    // tick answers no sample, so it has no round trip.
-                    if s.flags & FLAG_SAFE_MODE == 0 {
-                        round_trip.record(monotonic_ns().saturating_sub(s.master_publish_ns));
-                    }
+                    round_trip.answered(&s, state);
                     transport::publish(answers, s)?;
                     let _ = answered.notify();
+                    round_trip.report_when_due(&s, net)?;
                 } else if let Some(p) = frame.decode::<RecorderProgress>().map_err(refused)? {
                     if progress.is_none() {
                         *progress = Some(transport::publisher(progress_service)?);
@@ -298,7 +310,6 @@ impl Inbound {
             } => {
                 if let Some(s) = frame.decode::<MasterSample>().map_err(refused)? {
                     state.saw(s.flags, &state.master_final);
-                    state.master_started.store(true, Ordering::Relaxed);
                     transport::publish(samples, s)?;
                     let _ = published.notify();
                 } else if let Some(s) = frame.decode::<StatsSample>().map_err(refused)? {
@@ -312,28 +323,96 @@ impl Inbound {
     }
 }
 
-/// Zenoh to the local services, until the run is over.
 /// Zenoh to the local services, until the run is over; the frames
 /// delivered, and the round trip on the master's host.
-pub fn inbound(
-    options: &Options,
-    net: &Net,
-    state: &RunState,
-) -> Result<(u64, Option<Percentiles>), Failure> {
+pub fn inbound(options: &Options, net: &Net, state: &RunState) -> Result<Delivered, Failure> {
     let transport = Transport::open(&options.run, "tandem-bridge-in")?;
     let mut ports = Inbound::open(options.side, &transport)?;
     let mut delivered = 0;
     while !state.over(options.idle_timeout_ns) {
         if let Some(bytes) = net.receive(Duration::from_millis(20))? {
-            ports.deliver(&bytes, state)?;
+            ports.deliver(&bytes, state, net)?;
             delivered += 1;
         }
     }
     let round_trip = match &ports {
-        Inbound::Master { round_trip, .. } => Some(round_trip.summary()),
+        Inbound::Master { round_trip, .. } => Some(round_trip),
         Inbound::Slave { .. } => None,
     };
-    Ok((delivered, round_trip))
+    Ok(Delivered {
+        frames: delivered,
+        round_trip_us: round_trip.map(|r| r.histogram.summary()),
+        round_trips_over_period: round_trip.map(|r| r.over_period),
+    })
+}
+
+/// What the inbound direction did.
+pub struct Delivered {
+    frames: u64,
+    round_trip_us: Option<Percentiles>,
+    round_trips_over_period: Option<u64>,
+}
+
+/// The master's host's view of the loop across the network: each answer's
+/// round trip on this host's clock, and those later than one period.
+struct RoundTrip {
+    histogram: LatencyHistogram,
+    over_period: u64,
+    cpu: tandem_runtime::stats::CpuMeter,
+    next_report_ns: u64,
+    buffer: Vec<u8>,
+}
+
+impl RoundTrip {
+    fn new() -> Self {
+        Self {
+            histogram: LatencyHistogram::new(),
+            over_period: 0,
+            cpu: tandem_runtime::stats::CpuMeter::start(),
+            next_report_ns: monotonic_ns() + STATS_PERIOD_NS,
+            buffer: Vec::with_capacity(256),
+        }
+    }
+
+    /// The master published on this host: one clock. A safe tick answers
+    /// no sample, so it has no round trip.
+    fn answered(&mut self, answer: &SlaveSample, state: &RunState) {
+        if answer.flags & FLAG_SAFE_MODE != 0 {
+            return;
+        }
+        let round_trip_ns = monotonic_ns().saturating_sub(answer.master_publish_ns);
+        self.histogram.record(round_trip_ns);
+        let period_ns = state.period_ns.load(Ordering::Relaxed);
+        if period_ns > 0 && round_trip_ns > period_ns {
+            self.over_period += 1;
+        }
+    }
+
+    /// Once a second, and with the slave's final answer, the figures go to
+    /// the recorder's host as statistics of their own ([`ROLE_BRIDGE`]).
+    fn report_when_due(&mut self, answer: &SlaveSample, net: &Net) -> Result<(), Failure> {
+        let now = monotonic_ns();
+        let last = answer.flags & FLAG_FINAL != 0;
+        if now < self.next_report_ns && !last {
+            return Ok(());
+        }
+        self.next_report_ns = now + STATS_PERIOD_NS;
+        let (cpu_ns, wall_ns) = self.cpu.elapsed();
+        let stats = StatsSample {
+            role: ROLE_BRIDGE,
+            flags: if last { FLAG_FINAL } else { 0 },
+            t: answer.t,
+            publish_ns: now,
+            cycles: self.histogram.count(),
+            deadline_misses: self.over_period,
+            cpu_ns,
+            wall_ns,
+            latency: self.histogram.wire(),
+            ..StatsSample::default()
+        };
+        frame::encode(&stats, &mut self.buffer);
+        net.send(&self.buffer)
+    }
 }
 
 /// Runs both directions; the first failure ends both and is returned.
@@ -359,13 +438,14 @@ pub fn run(options: Arc<Options>, net: Arc<Net>, state: Arc<RunState>) -> Result
     let outbound_result = outbound_thread
         .join()
         .unwrap_or_else(|_| Err(Failure::runtime("the outbound thread panicked")));
-    let (frames_in, round_trip_us) = inbound_result?;
+    let delivered = inbound_result?;
     let frames_out = outbound_result?;
     let (cpu_ns, wall_ns) = cpu.elapsed();
     Ok(Figures {
         frames_out,
-        frames_in,
-        round_trip_us,
+        frames_in: delivered.frames,
+        round_trip_us: delivered.round_trip_us,
+        round_trips_over_period: delivered.round_trips_over_period,
         cpu_percent: 100.0 * cpu_ns as f64 / wall_ns.max(1) as f64,
     })
 }

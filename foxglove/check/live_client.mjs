@@ -23,7 +23,7 @@ const deadline = Date.now() + Number(connectTimeout) * 1000;
 // The foxglove crate's server speaks foxglove.sdk.v1 besides the classic one.
 const SUBPROTOCOLS = [FoxgloveClient.SUPPORTED_SUBPROTOCOL, "foxglove.sdk.v1"];
 /** Channels the recorder writes; subscribing waits until all are advertised. */
-const EXPECTED_CHANNELS = 8;
+const EXPECTED_CHANNELS = 9;
 
 const ajv = new Ajv({ allErrors: true, strict: false });
 const channels = new Map(); // channel id -> { topic, schemaName, ... }

@@ -38,6 +38,7 @@ pub struct Recording {
     pub timing: Vec<LoopTiming>,
     pub master_stats: Vec<MasterStats>,
     pub slave_stats: Vec<SlaveStats>,
+    pub bridge_stats: Vec<BridgeStats>,
     pub events: Vec<Log>,
     /// Every message in file order, for schema and time checks.
     pub raw: Vec<RawMessage>,
@@ -136,6 +137,9 @@ impl Recording {
                     .push(serde_json::from_slice(data).map_err(bad)?),
                 SLAVE_STATS => run
                     .slave_stats
+                    .push(serde_json::from_slice(data).map_err(bad)?),
+                BRIDGE_STATS => run
+                    .bridge_stats
                     .push(serde_json::from_slice(data).map_err(bad)?),
                 EVENTS => run.events.push(serde_json::from_slice(data).map_err(bad)?),
                 _ => {}

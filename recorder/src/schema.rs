@@ -14,6 +14,11 @@ pub const SLAVE_CONTROL: &str = "/slave/control";
 pub const LOOP_TIMING: &str = "/loop/timing";
 pub const MASTER_STATS: &str = "/master/stats";
 pub const SLAVE_STATS: &str = "/slave/stats";
+/// The round trip across two hosts, from the master host's bridge: only a
+/// bridged run has messages here.
+pub const BRIDGE_STATS: &str = "/bridge/stats";
+/// Topics that only some runs fill.
+pub const OPTIONAL_TOPICS: [&str; 1] = [BRIDGE_STATS];
 pub const EVENTS: &str = "/events";
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -177,6 +182,22 @@ pub struct SlaveStats {
     pub safe_ticks: u64,
     pub watchdog_trips: u64,
     pub resyncs: u64,
+    pub last: bool,
+}
+
+/// The master host's bridge, once a second: the loop across the network as
+/// the master's host sees it (the hosts' clocks need not agree).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct BridgeStats {
+    pub t: f64,
+    pub seq: u64,
+    pub answers: u64,
+    pub round_trip_p50_us: f64,
+    pub round_trip_p99_us: f64,
+    pub round_trip_p999_us: f64,
+    pub round_trip_max_us: f64,
+    pub round_trips_over_period: u64,
+    pub cpu_percent: f64,
     pub last: bool,
 }
 
@@ -375,6 +396,37 @@ pub fn channels() -> Vec<(&'static str, &'static str, Value)> {
                     ("watchdog_trips", "integer", "entries into safe mode"),
                     ("resyncs", "integer", "new master streams followed"),
                     ("last", "boolean", "final statistics of the process"),
+                ],
+            ),
+        ),
+        (
+            BRIDGE_STATS,
+            "tandem.BridgeStats",
+            object(
+                "tandem.BridgeStats",
+                &[
+                    T,
+                    SEQ,
+                    ("answers", "integer", "answers back on the master's host"),
+                    (
+                        "round_trip_p50_us",
+                        "number",
+                        "master publish -> answer back on the master's host, p50 (µs)",
+                    ),
+                    ("round_trip_p99_us", "number", "p99 (µs)"),
+                    ("round_trip_p999_us", "number", "p99.9 (µs)"),
+                    ("round_trip_max_us", "number", "max (µs)"),
+                    (
+                        "round_trips_over_period",
+                        "integer",
+                        "round trips longer than one period",
+                    ),
+                    (
+                        "cpu_percent",
+                        "number",
+                        "the bridge's CPU share of one core",
+                    ),
+                    ("last", "boolean", "final statistics of the bridge"),
                 ],
             ),
         ),

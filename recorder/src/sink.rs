@@ -11,7 +11,9 @@ use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
-use tandem_runtime::wire::{FLAG_FINAL, MasterSample, ROLE_MASTER, SlaveSample, StatsSample};
+use tandem_runtime::wire::{
+    FLAG_FINAL, MasterSample, ROLE_BRIDGE, ROLE_MASTER, SlaveSample, StatsSample,
+};
 
 /// Chunks close at this size or at the periodic flush, whichever is first.
 pub const CHUNK_BYTES: u64 = 64 * 1024;
@@ -220,6 +222,21 @@ impl McapSink {
                 last,
             };
             return self.put_sample(MASTER_STATS, &message, s.publish_ns);
+        }
+        if s.role == ROLE_BRIDGE {
+            let message = BridgeStats {
+                t: s.t,
+                seq: s.cycles,
+                answers: s.cycles,
+                round_trip_p50_us: us(s.latency.p50_ns),
+                round_trip_p99_us: us(s.latency.p99_ns),
+                round_trip_p999_us: us(s.latency.p999_ns),
+                round_trip_max_us: us(s.latency.max_ns),
+                round_trips_over_period: s.deadline_misses,
+                cpu_percent,
+                last,
+            };
+            return self.put_sample(BRIDGE_STATS, &message, s.publish_ns);
         }
         let message = SlaveStats {
             t: s.t,

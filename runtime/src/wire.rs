@@ -28,6 +28,11 @@ pub const RECORDER_PROGRESS_TYPE: &str = "tandem.RecorderProgress.v1";
 /// Which process a [`StatsSample`] is from.
 pub const ROLE_MASTER: u32 = 1;
 pub const ROLE_SLAVE: u32 = 2;
+/// The master host's bridge: `latency` is the round trip (master publish ->
+/// answer back on the master's host), `deadline_misses` the round trips
+/// over one period, `cycles` the answers. A bit of its own, as the roles
+/// are or-ed together where the recorder waits for final statistics.
+pub const ROLE_BRIDGE: u32 = 4;
 
 /// The master's state at tick `seq`.
 #[derive(
@@ -104,7 +109,7 @@ pub struct WirePercentiles {
 #[repr(C)]
 #[type_name("tandem.StatsSample.v2")]
 pub struct StatsSample {
-    /// [`ROLE_MASTER`] or [`ROLE_SLAVE`].
+    /// [`ROLE_MASTER`], [`ROLE_SLAVE`] or [`ROLE_BRIDGE`].
     pub role: u32,
     pub flags: u32,
     /// Sim time of the last cycle (s).

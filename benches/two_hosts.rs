@@ -1,0 +1,200 @@
+//! The loop across two hosts against the loop on one, side by side in one
+//! run: the round trip (master publish -> the slave's answer back on the
+//! master's host, one clock) over local iceoryx2 and across tandem-bridge on
+//! scripts/two-hosts.sh's veth pair, the CPU of each bridge, and for each
+//! rate the one-period deadline misses (the slave's one-way latency: the two
+//! namespaces share one clock here, two real hosts do not) and the round
+//! trips over one period (what two real hosts can measure).
+//!
+//! `TWO_HOSTS_BENCH_SECONDS=60 TWO_HOSTS_BENCH_RATES=1000,2000,5000 cargo
+//! bench --bench two_hosts` (defaults 10 s, 1000,2000). Needs root for the
+//! namespaces; without them it says so and measures the local loop only.
+
+use std::path::Path;
+use std::process::Command;
+use std::time::Duration;
+use tandem_runtime::clock::monotonic_ns;
+use tandem_runtime::stats::{LatencyHistogram, Percentiles};
+use tandem_runtime::transport::{self, Transport};
+use tandem_runtime::wire::{FLAG_FINAL, FLAG_SAFE_MODE, RunId, SlaveSample};
+use tandem_testkit::{Launch, Master, Scratch, Slave, SlaveReport, binaries, read_report};
+
+/// One configuration's figures.
+struct Row {
+    name: String,
+    rate: f64,
+    round_trip: Percentiles,
+    over_period: u64,
+    slave: SlaveReport,
+    bridge_cpu: Option<(f64, f64)>,
+}
+
+fn env_or<T: std::str::FromStr>(name: &str, default: T) -> T {
+    std::env::var(name)
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(default)
+}
+
+/// The slave's deadline for a one-period budget, in µs.
+fn period_us(rate: f64) -> u64 {
+    (1e6 / rate).round() as u64
+}
+
+/// Master and slave on this host; this process stands where the master's
+/// bridge would, woken by the slave's event as that bridge is by Zenoh.
+fn local(rate: f64, seconds: f64) -> Row {
+    let scratch = Scratch::new(&format!("two-bench-local-{}", rate as u64));
+    let run = RunId::new(&scratch.id).unwrap();
+    let transport = Transport::open(&run, "two-hosts-bench").unwrap();
+    let answers =
+        transport::subscriber(&transport.slave_service().unwrap(), transport::MAX_BUFFER).unwrap();
+    let wake = transport::listener(&transport.slave_event().unwrap()).unwrap();
+    let slave_json = scratch.path("slave.json");
+    let mut slave = Slave {
+        rate: Some(rate),
+        duration: Some(seconds),
+        deadline_us: Some(period_us(rate)),
+        ..Slave::paper(&scratch).writing_stats(&slave_json)
+    }
+    .spawn();
+    let mut master = Master {
+        rate: Some(rate),
+        duration: Some(seconds),
+        ..Master::new(&scratch)
+    }
+    .spawn();
+    let mut histogram = LatencyHistogram::new();
+    let mut over_period = 0;
+    let period_ns = period_us(rate) * 1000;
+    let give_up = monotonic_ns() + ((seconds + 30.0) * 1e9) as u64;
+    'run: while monotonic_ns() < give_up {
+        transport::wait_for_event(&wake, 1_000_000);
+        while let Some(answer) = transport::take::<SlaveSample>(&answers).unwrap() {
+            if answer.flags & FLAG_SAFE_MODE == 0 {
+                let round_trip = monotonic_ns().saturating_sub(answer.master_publish_ns);
+                histogram.record(round_trip);
+                over_period += u64::from(round_trip > period_ns);
+            }
+            if answer.flags & FLAG_FINAL != 0 {
+                break 'run;
+            }
+        }
+    }
+    let limit = Duration::from_secs(30);
+    assert!(master.wait(limit).success());
+    assert!(slave.wait(limit).success());
+    Row {
+        name: "local iceoryx2".into(),
+        rate,
+        round_trip: histogram.summary(),
+        over_period,
+        slave: read_report(&slave_json),
+        bridge_cpu: None,
+    }
+}
+
+fn read_json(path: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+}
+
+/// The same across scripts/two-hosts.sh; None without namespaces.
+fn bridged(rate: f64, seconds: f64) -> Option<Row> {
+    let scratch = Scratch::new(&format!("two-bench-{}", rate as u64));
+    let bin = binaries::path("tandem-bridge");
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("scripts/two-hosts.sh");
+    let out = Command::new("bash")
+        .arg(script)
+        .args(["--out", scratch.dir.to_str().unwrap()])
+        .args(["--run-id", &scratch.id])
+        .args(["--bin", bin.parent().unwrap().to_str().unwrap()])
+        .args([
+            "--rate",
+            &rate.to_string(),
+            "--duration",
+            &seconds.to_string(),
+        ])
+        .output()
+        .unwrap();
+    if out.status.code() == Some(3) {
+        eprintln!(
+            "no network namespaces here (needs root): {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        return None;
+    }
+    assert!(
+        out.status.success(),
+        "two-hosts.sh failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let a = read_json(&scratch.path("bridge-a.json"));
+    let b = read_json(&scratch.path("bridge-b.json"));
+    let round_trip: Percentiles = serde_json::from_value(a["round_trip_us"].clone()).unwrap();
+    Some(Row {
+        name: "across the bridge".into(),
+        rate,
+        round_trip,
+        over_period: a["round_trips_over_period"].as_u64().unwrap(),
+        slave: read_report(&scratch.path("slave.json")),
+        bridge_cpu: Some((
+            a["cpu_percent"].as_f64().unwrap(),
+            b["cpu_percent"].as_f64().unwrap(),
+        )),
+    })
+}
+
+fn print(rows: &[Row], seconds: f64) {
+    println!("\ntwo hosts: {seconds} s per rate, paper scenario, one-period deadline");
+    println!(
+        "{:>7} {:>18} {:>8} {:>8} {:>8} {:>8} {:>16} {:>16} {:>6} {:>6} {:>15}",
+        "rate Hz",
+        "path",
+        "rt p50",
+        "rt p99",
+        "rt p99.9",
+        "rt max",
+        "one-way misses",
+        "rt > 1 period",
+        "safe",
+        "lost",
+        "CPU bridge A/B",
+    );
+    for row in rows {
+        let share = |n: u64| n as f64 / row.slave.cycles.max(1) as f64;
+        let rt = &row.round_trip;
+        println!(
+            "{:>7} {:>18} {:>8.1} {:>8.1} {:>8.1} {:>8.1} {:>7} ({:.1e}) {:>7} ({:.1e}) {:>6} {:>6} {:>15}",
+            row.rate,
+            row.name,
+            rt.p50_us,
+            rt.p99_us,
+            rt.p999_us,
+            rt.max_us,
+            row.slave.deadline_misses,
+            share(row.slave.deadline_misses),
+            row.over_period,
+            share(row.over_period),
+            row.slave.safe_ticks,
+            row.slave.lost_samples,
+            row.bridge_cpu
+                .map_or("-".into(), |(a, b)| format!("{a:.1} % / {b:.1} %")),
+        );
+    }
+    println!("(rt: round trip master publish -> answer back on the master's host, µs)");
+}
+
+fn main() {
+    let seconds: f64 = env_or("TWO_HOSTS_BENCH_SECONDS", 10.0);
+    let rates: Vec<f64> = std::env::var("TWO_HOSTS_BENCH_RATES")
+        .unwrap_or_else(|_| "1000,2000".into())
+        .split(',')
+        .filter_map(|r| r.trim().parse().ok())
+        .collect();
+    let mut rows = Vec::new();
+    for rate in rates {
+        rows.push(local(rate, seconds));
+        rows.extend(bridged(rate, seconds));
+    }
+    print(&rows, seconds);
+}
