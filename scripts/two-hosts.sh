@@ -11,6 +11,7 @@
 #                               [--restart-bridge-at S:a|b]  (that host's bridge
 #                                SIGKILLed at S s, started again 100 ms later)
 #
+# The slave's deadline is one period, as in the soak. Rates in whole Hz.
 # Writes DIR/two-hosts.mcap (recorded on B), DIR/master.json, DIR/slave.json
 # and the bridges' figures DIR/bridge-a.json, DIR/bridge-b.json.
 # Needs root (ip netns); exit 3 when namespaces cannot be made.
@@ -43,7 +44,7 @@ while (($#)); do
                 echo "two-hosts.sh: --restart-bridge-at S:a or S:b, got ${restart_at}:$restart_side" >&2
                 exit 2 ;;
             esac ;;
-        -h|--help) sed -n '2,14p' "$0"; exit 0 ;;
+        -h|--help) sed -n '2,17p' "$0"; exit 0 ;;
         *) echo "two-hosts.sh: unknown argument $1 (see --help)" >&2; exit 2 ;;
     esac
 done

@@ -1,6 +1,8 @@
 //! One exit-code scheme for every Tandem binary, so scripts and CI can tell
 //! failures apart without parsing messages.
 
+use std::path::Path;
+
 /// Process exit status.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[repr(u8)]
@@ -94,4 +96,39 @@ fn restore_default_sigpipe() {
     unsafe {
         libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
+}
+
+/// Checks before a run that an output file can be created: its directory
+/// exists and is writable. A run that would end in "cannot write" after
+/// minutes of work fails at once instead, naming the flag.
+pub fn check_output(flag: &str, path: &Path) -> Result<(), Failure> {
+    let dir = match path.parent() {
+        Some(dir) if !dir.as_os_str().is_empty() => dir,
+        _ => Path::new("."),
+    };
+    if !dir.is_dir() {
+        return Err(Failure::usage(format!(
+            "{flag} {}: directory {} does not exist",
+            path.display(),
+            dir.display()
+        )));
+    }
+    if path.is_dir() {
+        return Err(Failure::usage(format!(
+            "{flag} {}: is a directory",
+            path.display()
+        )));
+    }
+    let c_dir = std::ffi::CString::new(dir.as_os_str().as_encoded_bytes())
+        .map_err(|_| Failure::usage(format!("{flag} {}: NUL in path", path.display())))?;
+    // SAFETY: a valid NUL-terminated path; access(2) only reads it.
+    if unsafe { libc::access(c_dir.as_ptr(), libc::W_OK) } != 0 {
+        return Err(Failure::usage(format!(
+            "{flag} {}: directory {} is not writable ({})",
+            path.display(),
+            dir.display(),
+            std::io::Error::last_os_error()
+        )));
+    }
+    Ok(())
 }

@@ -163,40 +163,9 @@ pub fn seconds_to_ns(seconds: f64) -> u64 {
     (seconds * 1e9).round() as u64
 }
 
-/// Checks before a run that an output file can be created: its directory
-/// exists and is writable. A run that would end in "cannot write" after
-/// minutes of work fails at once instead, naming the flag.
-pub fn check_output(flag: &str, path: &Path) -> Result<(), Failure> {
-    let dir = match path.parent() {
-        Some(dir) if !dir.as_os_str().is_empty() => dir,
-        _ => Path::new("."),
-    };
-    if !dir.is_dir() {
-        return Err(Failure::usage(format!(
-            "{flag} {}: directory {} does not exist",
-            path.display(),
-            dir.display()
-        )));
-    }
-    if path.is_dir() {
-        return Err(Failure::usage(format!(
-            "{flag} {}: is a directory",
-            path.display()
-        )));
-    }
-    let c_dir = std::ffi::CString::new(dir.as_os_str().as_encoded_bytes())
-        .map_err(|_| Failure::usage(format!("{flag} {}: NUL in path", path.display())))?;
-    // SAFETY: a valid NUL-terminated path; access(2) only reads it.
-    if unsafe { libc::access(c_dir.as_ptr(), libc::W_OK) } != 0 {
-        return Err(Failure::usage(format!(
-            "{flag} {}: directory {} is not writable ({})",
-            path.display(),
-            dir.display(),
-            std::io::Error::last_os_error()
-        )));
-    }
-    Ok(())
-}
+/// Checks before a run that an output file can be created (moved to the
+/// core crate, so tools without the runtime share it).
+pub use tandem::exit::check_output;
 
 /// A loop rate flag (Hz), within the rates a config accepts.
 pub fn rate_hz(text: &str) -> Result<f64, String> {

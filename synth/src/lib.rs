@@ -8,5 +8,6 @@ extern crate lapack_src;
 
 pub mod certificate;
 pub mod incremental;
+pub mod sampled;
 pub mod sdp;
 pub mod theorem;

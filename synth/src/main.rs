@@ -1,5 +1,8 @@
 //! `tandem-synth`: gains by LMIs (Clarabel), and certificates for any gain.
 
+mod loop_cli;
+mod robustness;
+
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use serde_json::{Value, json};
 use std::path::{Path, PathBuf};
@@ -32,6 +35,9 @@ enum Command {
     Certify(CertifyArgs),
     /// Gain bound -> largest certified decay rate, as a table.
     Tradeoff(TradeoffArgs),
+    /// Certified rate vs consecutive late (held) answers for the paper's,
+    /// the comparison, the theorem and the incremental K: table and PNG.
+    Robustness(robustness::RobustnessArgs),
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -43,13 +49,13 @@ enum Method {
 }
 
 #[derive(Args)]
-struct Common {
+pub struct Common {
     /// Scenario TOML (default: the paper's §4.2).
     #[arg(long)]
-    config: Option<PathBuf>,
+    pub config: Option<PathBuf>,
     /// Print JSON instead of text.
     #[arg(long)]
-    json: bool,
+    pub json: bool,
 }
 
 #[derive(Args)]
@@ -99,6 +105,8 @@ struct CertifyArgs {
     #[arg(short = 'o', long)]
     output: Option<PathBuf>,
     #[command(flatten)]
+    loop_args: loop_cli::LoopArgs,
+    #[command(flatten)]
     common: Common,
 }
 
@@ -121,11 +129,12 @@ fn main() -> std::process::ExitCode {
             Command::Solve(args) => solve(args),
             Command::Certify(args) => certify(args),
             Command::Tradeoff(args) => tradeoff(args),
+            Command::Robustness(args) => robustness::run(args),
         }
     })
 }
 
-fn solver_failure(e: SdpError) -> Failure {
+pub fn solver_failure(e: SdpError) -> Failure {
     Failure::runtime(format!("solver: {e}"))
 }
 
@@ -143,7 +152,7 @@ const MAX_ALPHA: f64 = tandem::config::MAX_RATE_HZ;
 /// Largest gain bound: G² = 1e10 stays well inside the solver's range.
 const MAX_GAIN_BOUND: f64 = 1e5;
 
-fn positive(name: &str, value: f64) -> Result<f64, Failure> {
+pub fn positive(name: &str, value: f64) -> Result<f64, Failure> {
     let max = if name == "alpha" {
         MAX_ALPHA
     } else {
@@ -165,7 +174,7 @@ fn print_json(value: &Value) {
     );
 }
 
-fn vector(k: &Gain) -> Vec<f64> {
+pub fn vector(k: &Gain) -> Vec<f64> {
     k.iter().copied().collect()
 }
 
@@ -475,8 +484,19 @@ fn certify(args: CertifyArgs) -> Result<(), Failure> {
     let radii = sampled_spectral_radii(&plant, &k, config.timing.period());
     let (theorem_feasible, _) =
         theorem::feasible_for_gain(&plant, alpha, &k).map_err(solver_failure)?;
+    let running = if args.loop_args.asked() {
+        let config_rate = config.timing.rate_hz;
+        Some(loop_cli::certify_loop(
+            &plant,
+            &k,
+            &args.loop_args,
+            config_rate,
+        )?)
+    } else {
+        None
+    };
     if args.common.json {
-        print_json(&json!({
+        let mut out = json!({
             "K": vector(&k), "origin": origin,
             "certified_decay_rate": rate.map(|(r, _)| r),
             "certificate_P": rate.map(|(_, p)| rows(&p)),
@@ -484,7 +504,11 @@ fn certify(args: CertifyArgs) -> Result<(), Failure> {
             "sampled_spectral_radius": radii, "rate_hz": config.timing.rate_hz,
             "theorem_feasible": theorem_feasible, "theorem_alpha": alpha,
             "bisection_time_s": rate_time,
-        }));
+        });
+        if let (Some(Value::Object(extra)), Value::Object(out)) = (running, &mut out) {
+            out.extend(extra);
+        }
+        print_json(&out);
     } else {
         println!("K = {:?} ({origin})", vector(&k));
         match rate {
@@ -510,6 +534,9 @@ fn certify(args: CertifyArgs) -> Result<(), Failure> {
                 "infeasible"
             }
         );
+        if let Some(running) = &running {
+            loop_cli::print_loop(running);
+        }
     }
     Ok(())
 }

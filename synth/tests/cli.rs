@@ -356,3 +356,83 @@ fn certify_writes_the_gain_with_its_certified_rate() {
     let reloaded = synth(&["certify", "--gains", path.to_str().unwrap(), "--json"]);
     assert!(reloaded.status.success(), "{}", stderr(&reloaded));
 }
+
+#[test]
+fn certify_reports_the_loop_as_it_runs_sampled_held_and_max_held() {
+    let out = synth(&[
+        "certify",
+        "--preset",
+        "paper",
+        "--sampled",
+        "--held",
+        "10,0",
+        "--max-held-for-rate",
+        "0.5",
+        "--json",
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let json: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(json["loop_rate_hz"], 1000.0);
+    let continuous = json["certified_decay_rate"].as_f64().unwrap();
+    let sampled = json["sampled_decay_rate"].as_f64().unwrap();
+    assert!((sampled - continuous).abs() < 0.01 * continuous, "{json}");
+    assert_eq!(json["sampled_certificate_P"].as_array().unwrap().len(), 4);
+    let held = json["held"].as_array().unwrap();
+    assert_eq!(held[0]["max_held"], 10, "in the order asked");
+    let rate = |i: usize| held[i]["certified_rate"].as_f64().unwrap();
+    assert!(rate(0) <= rate(1), "{json}");
+    let max_held = json["max_held_for_rate"]["max_held"].as_u64().unwrap();
+    assert!((10..2000).contains(&max_held), "{json}");
+}
+
+#[test]
+fn loop_certificate_flags_refuse_bad_values_by_name() {
+    for (args, needle) in [
+        (vec!["--held", "5000"], "--held"),
+        (vec!["--sampled", "--rate", "0"], "--rate"),
+        (vec!["--max-held-for-rate", "-1"], "--max-held-for-rate"),
+    ] {
+        let mut all = vec!["certify", "--preset", "paper"];
+        all.extend(args);
+        let out = synth(&all);
+        assert_eq!(out.status.code(), Some(2), "{all:?}: {}", stderr(&out));
+        assert!(stderr(&out).contains(needle), "{all:?}: {}", stderr(&out));
+    }
+}
+
+#[test]
+fn robustness_compares_the_four_gains_in_a_table_a_csv_and_a_png() {
+    let dir = scratch("robustness");
+    let (png, csv) = (dir.join("curve.png"), dir.join("curve.csv"));
+    let out = synth(&[
+        "robustness",
+        "--held",
+        "0,5",
+        "--png",
+        png.to_str().unwrap(),
+        "--csv",
+        csv.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let json: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let names: Vec<&str> = json["gains"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|g| g["name"].as_str().unwrap())
+        .collect();
+    assert_eq!(names, ["paper", "comparison", "theorem", "incremental"]);
+    for gain in json["gains"].as_array().unwrap() {
+        let rates = gain["rates"].as_array().unwrap();
+        assert!(rates[0]["certified_rate"].as_f64().unwrap() > 0.0, "{gain}");
+    }
+    let table = std::fs::read_to_string(&csv).unwrap();
+    assert!(table.starts_with("max_held,paper,comparison,theorem,incremental\n0,"));
+    assert_eq!(table.lines().count(), 3);
+    let bytes = std::fs::read(&png).unwrap();
+    assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n");
+    let bad = synth(&["robustness", "--png", "/nonexistent-dir/curve.png"]);
+    assert_eq!(bad.status.code(), Some(2));
+    assert!(stderr(&bad).contains("--png"), "{}", stderr(&bad));
+}

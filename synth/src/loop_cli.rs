@@ -1,0 +1,147 @@
+//! The loop-as-it-runs certificates on the command line: `certify
+//! --sampled`, `--held N,...`, `--max-held-for-rate R` for one gain, and
+//! `robustness` for the four gains side by side.
+
+use crate::{positive, solver_failure, vector};
+use serde_json::{Value, json};
+use tandem::exit::Failure;
+use tandem::{Gain, Plant};
+use tandem_synth::sampled;
+
+/// Largest N a flag takes: the held certificate has 2 (N + 1) LMIs.
+pub const MAX_HELD: usize = 2000;
+
+#[derive(clap::Args)]
+pub struct LoopArgs {
+    /// Also certify the sampled loop: the decay rate of on-time answers at
+    /// --rate, from the zero-order-hold error maps (MODEL.md, "The loop as
+    /// it runs").
+    #[arg(long)]
+    pub sampled: bool,
+    /// Loop rate for --sampled, --held and --max-held-for-rate (Hz;
+    /// default: the config's).
+    #[arg(long, allow_hyphen_values = true)]
+    pub rate: Option<f64>,
+    /// The rate certified when at most N consecutive answers are late and
+    /// their ticks hold the previous input, for each N given.
+    #[arg(long, value_delimiter = ',')]
+    pub held: Vec<usize>,
+    /// The most consecutive held ticks that still certify this decay rate
+    /// (1/s), by bisection on N up to 2000.
+    #[arg(long, allow_hyphen_values = true)]
+    pub max_held_for_rate: Option<f64>,
+}
+
+impl LoopArgs {
+    pub fn asked(&self) -> bool {
+        self.sampled || !self.held.is_empty() || self.max_held_for_rate.is_some()
+    }
+}
+
+/// The loop rate a flag or the config gives, checked.
+pub fn loop_rate(flag: Option<f64>, config_rate: f64) -> Result<f64, Failure> {
+    match flag {
+        Some(hz) if hz.is_finite() && hz > 0.0 && hz <= tandem::config::MAX_RATE_HZ => Ok(hz),
+        Some(hz) => Err(Failure::usage(format!(
+            "--rate must be > 0 and at most {} Hz, got {hz}",
+            tandem::config::MAX_RATE_HZ
+        ))),
+        None => Ok(config_rate),
+    }
+}
+
+pub fn check_held(held: &[usize]) -> Result<(), Failure> {
+    match held.iter().find(|&&n| n > MAX_HELD) {
+        Some(n) => Err(Failure::usage(format!(
+            "--held: at most {MAX_HELD} consecutive held ticks, got {n}"
+        ))),
+        None => Ok(()),
+    }
+}
+
+fn p_rows(p: &nalgebra::DMatrix<f64>) -> Vec<Vec<f64>> {
+    (0..p.nrows())
+        .map(|i| (0..p.ncols()).map(|j| p[(i, j)]).collect())
+        .collect()
+}
+
+/// The certificates `args` asks for, as JSON.
+pub fn certify_loop(
+    plant: &Plant,
+    k: &Gain,
+    args: &LoopArgs,
+    config_rate: f64,
+) -> Result<Value, Failure> {
+    let rate_hz = loop_rate(args.rate, config_rate)?;
+    check_held(&args.held)?;
+    let period = 1.0 / rate_hz;
+    let mut out = json!({ "loop_rate_hz": rate_hz });
+    if args.sampled {
+        let found = sampled::sampled_decay_rate(plant, k, period).map_err(solver_failure)?;
+        out["sampled_decay_rate"] = json!(found.as_ref().map(|(r, _)| *r));
+        out["sampled_certificate_P"] = json!(found.as_ref().map(|(_, p)| p_rows(p)));
+    }
+    if !args.held.is_empty() {
+        let rates = sampled::held_curve(plant, k, period, &args.held).map_err(solver_failure)?;
+        let rows: Vec<Value> = args
+            .held
+            .iter()
+            .zip(rates)
+            .map(|(n, r)| json!({"max_held": n, "certified_rate": r}))
+            .collect();
+        out["held"] = Value::Array(rows);
+    }
+    if let Some(rate) = args.max_held_for_rate {
+        let rate = positive("alpha", rate)
+            .map_err(|_| Failure::usage(format!("--max-held-for-rate must be > 0, got {rate}")))?;
+        let n =
+            sampled::max_held_for_rate(plant, k, period, rate, MAX_HELD).map_err(solver_failure)?;
+        out["max_held_for_rate"] = json!({"rate": rate, "max_held": n, "limit": MAX_HELD});
+    }
+    Ok(out)
+}
+
+/// The same, for people.
+pub fn print_loop(value: &Value) {
+    let hz = &value["loop_rate_hz"];
+    let rate = |v: &Value| match v.as_f64() {
+        Some(r) => format!("{r:.6} 1/s"),
+        None => "none (no common quadratic P even at rate 0)".into(),
+    };
+    if let Some(r) = value.get("sampled_decay_rate") {
+        println!(
+            "sampled loop at {hz} Hz, answers on time: certified decay rate {}",
+            rate(r)
+        );
+    }
+    if let Some(rows) = value["held"].as_array() {
+        for row in rows {
+            println!(
+                "at most {} consecutive held ticks at {hz} Hz: certified rate {}",
+                row["max_held"],
+                rate(&row["certified_rate"])
+            );
+        }
+    }
+    if let Some(m) = value.get("max_held_for_rate") {
+        match m["max_held"].as_u64() {
+            Some(n) if n as usize == MAX_HELD => println!(
+                "rate {} 1/s holds with {n} or more consecutive held ticks (searched up to {MAX_HELD})",
+                m["rate"]
+            ),
+            Some(n) => println!(
+                "rate {} 1/s holds with at most {n} consecutive held ticks",
+                m["rate"]
+            ),
+            None => println!(
+                "rate {} 1/s is not certified even with every answer on time",
+                m["rate"]
+            ),
+        }
+    }
+}
+
+/// `vector` for JSON of a gain, re-exported for the robustness table.
+pub fn gain_json(k: &Gain) -> Value {
+    json!(vector(k))
+}

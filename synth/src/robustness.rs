@@ -1,0 +1,237 @@
+//! `tandem-synth robustness`: how many consecutive late answers each gain
+//! tolerates, as the certified rate against N (at most N consecutive held
+//! ticks), for the paper's K, the comparison K, the theorem K and the
+//! incremental K, at the configured rate.
+
+use crate::loop_cli::{check_held, gain_json, loop_rate};
+use crate::{Common, positive, solver_failure};
+use serde_json::{Value, json};
+use std::path::{Path, PathBuf};
+use tandem::exit::Failure;
+use tandem::{Config, Gain, Plant};
+use tandem_synth::{incremental, sampled, theorem};
+
+#[derive(clap::Args)]
+pub struct RobustnessArgs {
+    /// Loop rate (Hz; default: the config's).
+    #[arg(long)]
+    rate: Option<f64>,
+    /// The N of the curve: at most N consecutive held ticks.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "0,1,2,5,10,20,50,100,200"
+    )]
+    held: Vec<usize>,
+    /// |K| bound of the incremental K (default: |K| of the paper's K, so the
+    /// two are compared at the same gain size).
+    #[arg(long)]
+    max_gain: Option<f64>,
+    /// Theorem 4.1's alpha1 for the theorem K.
+    #[arg(long, default_value_t = 1e-4)]
+    alpha: f64,
+    /// Draw the curves as a PNG here.
+    #[arg(long)]
+    png: Option<PathBuf>,
+    /// Write the table as CSV here.
+    #[arg(long)]
+    csv: Option<PathBuf>,
+    #[command(flatten)]
+    common: Common,
+}
+
+/// One gain's curve: the certified rate at each N (None: not certified).
+pub struct Curve {
+    pub name: &'static str,
+    pub k: Gain,
+    pub rates: Vec<Option<f64>>,
+}
+
+/// The theorem K, solved and checked as `solve --method theorem` does.
+fn theorem_gain(plant: &Plant, alpha: f64) -> Result<Gain, Failure> {
+    let outcome = theorem::synthesize(plant, alpha).map_err(solver_failure)?;
+    outcome
+        .point
+        .gain()
+        .filter(|k| {
+            outcome.solution.solved() && theorem::check(plant, alpha, k, &outcome.point).passed()
+        })
+        .ok_or_else(|| {
+            Failure::runtime(format!(
+                "Theorem 4.1 with alpha1 = {alpha} gave no checked gain"
+            ))
+        })
+}
+
+fn incremental_gain(plant: &Plant, bound: f64) -> Result<Gain, Failure> {
+    incremental::maximize_decay(plant, bound)
+        .map_err(solver_failure)?
+        .map(|outcome| outcome.k)
+        .ok_or_else(|| Failure::runtime(format!("no incremental gain with |K| <= {bound}")))
+}
+
+/// The four gains of the comparison.
+fn gains(plant: &Plant, args: &RobustnessArgs) -> Result<Vec<(&'static str, Gain)>, Failure> {
+    let paper = Gain::from(tandem::gains::K_PAPER);
+    let bound = match args.max_gain {
+        Some(g) => positive("max-gain", g)?,
+        None => paper.norm().ceil(),
+    };
+    let alpha = positive("alpha", args.alpha)?;
+    Ok(vec![
+        ("paper", paper),
+        ("comparison", Gain::from(tandem::gains::K_COMPARISON)),
+        ("theorem", theorem_gain(plant, alpha)?),
+        ("incremental", incremental_gain(plant, bound)?),
+    ])
+}
+
+/// Each gain's curve, the gains shared among the CPUs (the solves are
+/// independent and single-threaded).
+pub fn curves(
+    plant: &Plant,
+    gains: Vec<(&'static str, Gain)>,
+    period: f64,
+    held: &[usize],
+) -> Result<Vec<Curve>, Failure> {
+    let workers = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let chunk = gains.len().div_ceil(workers).max(1);
+    let results: Vec<Result<Vec<Curve>, Failure>> = std::thread::scope(|scope| {
+        let handles: Vec<_> = gains
+            .chunks(chunk)
+            .map(|mine| {
+                scope.spawn(move || {
+                    mine.iter()
+                        .map(|&(name, k)| {
+                            let rates = sampled::held_curve(plant, &k, period, held)
+                                .map_err(solver_failure)?;
+                            Ok(Curve { name, k, rates })
+                        })
+                        .collect::<Result<Vec<Curve>, Failure>>()
+                })
+            })
+            .collect();
+        handles
+            .into_iter()
+            .map(|h| h.join().expect("a certification thread panicked"))
+            .collect()
+    });
+    let mut all = Vec::new();
+    for part in results {
+        all.extend(part?);
+    }
+    Ok(all)
+}
+
+fn csv(curves: &[Curve], held: &[usize]) -> String {
+    let names: Vec<&str> = curves.iter().map(|c| c.name).collect();
+    let mut out = format!("max_held,{}\n", names.join(","));
+    for (i, n) in held.iter().enumerate() {
+        let cells: Vec<String> = curves
+            .iter()
+            .map(|c| c.rates[i].map_or(String::new(), |r| r.to_string()))
+            .collect();
+        out.push_str(&format!("{n},{}\n", cells.join(",")));
+    }
+    out
+}
+
+fn write(path: &Path, text: &str) -> Result<(), Failure> {
+    std::fs::write(path, text)
+        .map_err(|e| Failure::runtime(format!("cannot write {}: {e}", path.display())))
+}
+
+fn print_table(curves: &[Curve], held: &[usize], rate_hz: f64) {
+    println!("certified decay rate (1/s) at {rate_hz} Hz with at most N consecutive held ticks");
+    print!("{:>6}", "N");
+    for c in curves {
+        print!("  {:>12}", c.name);
+    }
+    println!();
+    for (i, n) in held.iter().enumerate() {
+        print!("{n:>6}");
+        for c in curves {
+            match c.rates[i] {
+                Some(r) => print!("  {r:>12.6}"),
+                None => print!("  {:>12}", "none"),
+            }
+        }
+        println!();
+    }
+    for c in curves {
+        println!("{}: K = {:?}", c.name, crate::vector(&c.k));
+    }
+}
+
+/// The curves as a PNG: certified rate against N, one line per gain.
+fn draw(
+    path: &Path,
+    curves: &[Curve],
+    held: &[usize],
+    rate_hz: f64,
+) -> Result<(), tandem_plot::PlotError> {
+    use tandem_plot::plotters::prelude::*;
+    tandem_plot::register_font()?;
+    let root = BitMapBackend::new(path, (1000, 600)).into_drawing_area();
+    let fail = tandem_plot::draw_error(path);
+    root.fill(&WHITE).map_err(|e| fail(Box::new(e)))?;
+    let series: Vec<tandem_plot::Series> = curves
+        .iter()
+        .enumerate()
+        .map(|(i, c)| {
+            let points = held
+                .iter()
+                .zip(&c.rates)
+                .filter_map(|(&n, r)| r.map(|r| (n as f64, r)))
+                .collect();
+            let color = tandem_plot::COLORS[i % tandem_plot::COLORS.len()];
+            (c.name, points, color, false)
+        })
+        .collect();
+    let title = format!("Certified decay rate vs consecutive late answers, {rate_hz} Hz");
+    let x_label = "N: at most N consecutive held ticks";
+    tandem_plot::panel(&root, &title, x_label, "certified rate (1/s)", &series).map_err(&fail)?;
+    root.present().map_err(|e| fail(Box::new(e)))
+}
+
+pub fn run(args: RobustnessArgs) -> Result<(), Failure> {
+    let config = Config::load_or_paper(args.common.config.as_deref())?;
+    let plant = Plant::new(config.plant);
+    let rate_hz = loop_rate(args.rate, config.timing.rate_hz)?;
+    check_held(&args.held)?;
+    if args.held.is_empty() {
+        return Err(Failure::usage("--held needs at least one N"));
+    }
+    if let Some(path) = &args.png {
+        tandem::exit::check_output("--png", path)?;
+    }
+    if let Some(path) = &args.csv {
+        tandem::exit::check_output("--csv", path)?;
+    }
+    let gains = gains(&plant, &args)?;
+    let curves = curves(&plant, gains, 1.0 / rate_hz, &args.held)?;
+    if let Some(path) = &args.csv {
+        write(path, &csv(&curves, &args.held))?;
+    }
+    if let Some(path) = &args.png {
+        draw(path, &curves, &args.held, rate_hz).map_err(|e| Failure::runtime(e.to_string()))?;
+    }
+    if args.common.json {
+        let rows: Vec<Value> = curves
+            .iter()
+            .map(|c| {
+                let points: Vec<Value> = args
+                    .held
+                    .iter()
+                    .zip(&c.rates)
+                    .map(|(n, r)| json!({"max_held": n, "certified_rate": r}))
+                    .collect();
+                json!({"name": c.name, "K": gain_json(&c.k), "rates": points})
+            })
+            .collect();
+        crate::print_json(&json!({"rate_hz": rate_hz, "gains": rows}));
+    } else {
+        print_table(&curves, &args.held, rate_hz);
+    }
+    Ok(())
+}

@@ -1,0 +1,384 @@
+//! Certificates of the loop as it runs (`shared/MODEL.md`, "The loop as it
+//! runs"): the zero-order-hold error maps at the loop's period, the sampled
+//! decay rate of on-time answers, and the rate under at most N consecutive
+//! late answers whose ticks hold the previous input.
+//!
+//! Every inequality is written in the well-conditioned form
+//! `F^T P + P F + h F^T P F + g P <= 0` with `M = I + h F` and
+//! `g = (1 - exp(-2 alpha h)) / h`, exactly equivalent to
+//! `M^T P M <= exp(-2 alpha h) P`: at 1 kHz the margins of the latter are
+//! ~1e-4 of P, below the solver's tolerance.
+
+use crate::certificate::{CheckReport, MARGIN};
+use crate::incremental::COND_BOUND;
+use crate::sdp::{Constraint, Problem, SdpError};
+use nalgebra::DMatrix;
+use tandem::integrate::Discretization;
+use tandem::{Gain, Mode, Plant};
+
+/// One step map of a certificate: `M` over `h` seconds, in mode `mode`.
+#[derive(Debug, Clone)]
+pub struct Block {
+    pub name: String,
+    pub h: f64,
+    /// `(M - I) / h`.
+    pub f: DMatrix<f64>,
+}
+
+impl Block {
+    fn new(name: String, m: DMatrix<f64>, h: f64) -> Self {
+        let identity = DMatrix::identity(m.nrows(), m.ncols());
+        Self {
+            name,
+            h,
+            f: (m - identity) / h,
+        }
+    }
+
+    /// `F^T P + P F + h F^T P F + g(alpha) P`: negative semidefinite iff
+    /// `M^T P M <= exp(-2 alpha h) P`.
+    pub fn lmi(&self, p: &DMatrix<f64>, alpha: f64) -> DMatrix<f64> {
+        let g = -(-2.0 * alpha * self.h).exp_m1() / self.h;
+        let f = &self.f;
+        f.transpose() * p + p * f + (f.transpose() * p * f) * self.h + p * g
+    }
+}
+
+/// The symmetric `dim`×`dim` matrix whose upper triangle, row by row, is `x`.
+fn symmetric(dim: usize, x: &[f64]) -> DMatrix<f64> {
+    let mut m = DMatrix::zeros(dim, dim);
+    let mut next = 0;
+    for i in 0..dim {
+        for j in i..dim {
+            m[(i, j)] = x[next];
+            m[(j, i)] = x[next];
+            next += 1;
+        }
+    }
+    m
+}
+
+/// Phi_q and Gam_q at `period` (the plant's own exponential).
+fn zoh(plant: &Plant, mode: Mode, period: f64) -> (DMatrix<f64>, DMatrix<f64>) {
+    let step = Discretization::new(plant, mode, period);
+    (
+        DMatrix::from_fn(4, 4, |i, j| step.phi[(i, j)]),
+        DMatrix::from_fn(4, 1, |i, _| step.gamma_input[i]),
+    )
+}
+
+fn gain_row(k: &Gain) -> DMatrix<f64> {
+    DMatrix::from_fn(1, 4, |_, j| k[j])
+}
+
+/// On-time answers: e_{k+1} = (Phi_q + Gam_q K) e_k, per mode.
+pub fn on_time_blocks(plant: &Plant, k: &Gain, period: f64) -> Vec<Block> {
+    Mode::ALL
+        .iter()
+        .map(|&mode| {
+            let (phi, gam) = zoh(plant, mode, period);
+            let name = format!("on time, mode {}", mode.number());
+            Block::new(name, phi + gam * gain_row(k), period)
+        })
+        .collect()
+}
+
+/// The scale of the held correction in z = [e; s c]: s = 1 / max(1, |K|).
+pub fn correction_scale(k: &Gain) -> f64 {
+    1.0 / k.norm().max(1.0)
+}
+
+/// Held answers on z = [e_k; s c_{k-1}]: per mode, one on-time tick then n
+/// held ticks, M_n = H_q^n R_q, for n = 0..=max_held.
+pub fn held_blocks(plant: &Plant, k: &Gain, period: f64, max_held: usize) -> Vec<Block> {
+    let s = correction_scale(k);
+    let mut blocks = Vec::with_capacity(2 * (max_held + 1));
+    for mode in Mode::ALL {
+        let (phi, gam) = zoh(plant, mode, period);
+        let mut on_time = DMatrix::zeros(5, 5);
+        on_time
+            .view_mut((0, 0), (4, 4))
+            .copy_from(&(&phi + &gam * gain_row(k)));
+        on_time
+            .view_mut((4, 0), (1, 4))
+            .copy_from(&(gain_row(k) * s));
+        let mut held = DMatrix::zeros(5, 5);
+        held.view_mut((0, 0), (4, 4)).copy_from(&phi);
+        held.view_mut((0, 4), (4, 1)).copy_from(&(&gam / s));
+        held[(4, 4)] = 1.0;
+        let mut product = on_time;
+        for n in 0..=max_held {
+            let name = format!("{n} held after an on-time tick, mode {}", mode.number());
+            blocks.push(Block::new(name, product.clone(), (n + 1) as f64 * period));
+            product = &held * product;
+        }
+    }
+    blocks
+}
+
+/// `I <= P <= COND_BOUND I` and every block's LMI at `alpha`, on the
+/// decision vector (the upper triangle of P).
+fn constraints(blocks: &[Block], dim: usize, alpha: f64, x: &[f64]) -> Vec<Constraint> {
+    let p = symmetric(dim, x);
+    let identity = DMatrix::identity(dim, dim);
+    let mut out: Vec<Constraint> = blocks
+        .iter()
+        .map(|block| Constraint {
+            name: block.name.clone(),
+            matrix: block.lmi(&p, alpha),
+            margin: MARGIN,
+        })
+        .collect();
+    out.push(Constraint {
+        name: "P >= I".into(),
+        matrix: &identity - &p,
+        margin: 0.0,
+    });
+    out.push(Constraint {
+        name: format!("P <= {COND_BOUND:e} I"),
+        matrix: p - identity * COND_BOUND,
+        margin: 0.0,
+    });
+    out
+}
+
+/// The independent check of a returned P with nalgebra alone.
+pub fn check(blocks: &[Block], p: &DMatrix<f64>, alpha: f64) -> CheckReport {
+    let mut report = CheckReport::new();
+    let dim = p.nrows();
+    report.negative("I - P <= 0", &(DMatrix::identity(dim, dim) - p));
+    for block in blocks {
+        report.negative(block.name.clone(), &block.lmi(p, alpha));
+    }
+    report
+}
+
+/// A common P certifying every block at `alpha`, checked; None if the
+/// solver finds none or its P fails the check.
+pub fn certifies(blocks: &[Block], alpha: f64) -> Result<Option<DMatrix<f64>>, SdpError> {
+    let dim = blocks[0].f.nrows();
+    let n_vars = dim * (dim + 1) / 2;
+    let solution = Problem {
+        n_vars,
+        objective: vec![0.0; n_vars],
+        system: Box::new(move |x: &[f64]| constraints(blocks, dim, alpha, x)),
+        bound: None,
+    }
+    .solve()?;
+    if !solution.solved() {
+        return Ok(None);
+    }
+    let p = symmetric(dim, &solution.x);
+    Ok(check(blocks, &p, alpha).passed().then_some(p))
+}
+
+/// No quadratic certificate beats the slowest on-time mode: -ln(rho)/T.
+fn rate_ceiling(plant: &Plant, k: &Gain, period: f64) -> f64 {
+    let rho = crate::certificate::sampled_spectral_radii(plant, k, period)
+        .into_iter()
+        .fold(0.0, f64::max);
+    -rho.ln() / period
+}
+
+/// Relative tolerance of the rate bisections: a tenth of a percent, as
+/// the figures are reported (each step is a solve of up to 4002 LMIs).
+pub const RATE_TOLERANCE: f64 = 1e-3;
+
+/// The largest rate a given P certifies for every block: block n allows
+/// `g <= -lambda_max(P^{-1/2} (F^T P + P F + h F^T P F) P^{-1/2})`, i.e.
+/// `alpha = -ln(1 - h g) / (2 h)`; the least over the blocks, a hair
+/// below so the strict check passes. A solver's P usually certifies more
+/// than the rate it was asked for, which saves bisection steps.
+fn rate_of(blocks: &[Block], p: &DMatrix<f64>) -> Option<f64> {
+    let l = p.clone().cholesky()?.l();
+    let l_inv = l.try_inverse()?;
+    let mut alpha = f64::INFINITY;
+    for block in blocks {
+        let lmi = block.lmi(p, 0.0);
+        let scaled = &l_inv * lmi * l_inv.transpose();
+        let g = -((&scaled + scaled.transpose()) * 0.5)
+            .symmetric_eigenvalues()
+            .max();
+        let decay = 1.0 - block.h * g;
+        if decay <= 0.0 {
+            continue;
+        }
+        alpha = alpha.min(-decay.ln() / (2.0 * block.h));
+    }
+    (alpha.is_finite() && alpha > 0.0).then_some(alpha * (1.0 - 1e-9))
+}
+
+/// The largest rate the blocks certify (1/s) with its P, by bisection
+/// below the on-time ceiling; None if not even rate 0.
+pub fn largest_rate(
+    plant: &Plant,
+    k: &Gain,
+    period: f64,
+    blocks: &[Block],
+) -> Result<Option<(f64, DMatrix<f64>)>, SdpError> {
+    largest_rate_below(rate_ceiling(plant, k, period), blocks)
+}
+
+/// The same, below a known upper bound on the rate.
+fn largest_rate_below(
+    ceiling: f64,
+    blocks: &[Block],
+) -> Result<Option<(f64, DMatrix<f64>)>, SdpError> {
+    if !ceiling.is_finite() || ceiling <= 0.0 {
+        return Ok(None);
+    }
+    let Some(p) = certifies(blocks, 0.0)? else {
+        return Ok(None);
+    };
+    let mut best = improved(blocks, 0.0, p);
+    let mut hi = ceiling;
+    while hi - best.0 > RATE_TOLERANCE * best.0.max(1e-9) {
+        let mid = 0.5 * (best.0 + hi);
+        match certifies(blocks, mid)? {
+            Some(p) => best = improved(blocks, mid, p),
+            None => hi = mid,
+        }
+    }
+    Ok(Some(best))
+}
+
+/// The rate `p` certifies if it beats `alpha` and passes the check.
+fn improved(blocks: &[Block], alpha: f64, p: DMatrix<f64>) -> (f64, DMatrix<f64>) {
+    match rate_of(blocks, &p) {
+        Some(better) if better > alpha && check(blocks, &p, better).passed() => (better, p),
+        _ => (alpha, p),
+    }
+}
+
+/// The sampled decay rate of on-time answers at `period`.
+pub fn sampled_decay_rate(
+    plant: &Plant,
+    k: &Gain,
+    period: f64,
+) -> Result<Option<(f64, DMatrix<f64>)>, SdpError> {
+    largest_rate(plant, k, period, &on_time_blocks(plant, k, period))
+}
+
+/// The rate certified with at most `max_held` consecutive held ticks.
+pub fn held_decay_rate(
+    plant: &Plant,
+    k: &Gain,
+    period: f64,
+    max_held: usize,
+) -> Result<Option<(f64, DMatrix<f64>)>, SdpError> {
+    largest_rate(plant, k, period, &held_blocks(plant, k, period, max_held))
+}
+
+/// The held rate for each N of `held` (any order): ascending, each N's
+/// rate bounds the next one's from above (more blocks certify less), which
+/// narrows its bisection.
+pub fn held_curve(
+    plant: &Plant,
+    k: &Gain,
+    period: f64,
+    held: &[usize],
+) -> Result<Vec<Option<f64>>, SdpError> {
+    let mut order: Vec<usize> = (0..held.len()).collect();
+    order.sort_by_key(|&i| held[i]);
+    let mut rates = vec![None; held.len()];
+    let mut ceiling = rate_ceiling(plant, k, period);
+    for i in order {
+        if !(ceiling.is_finite() && ceiling > 0.0) {
+            break;
+        }
+        let blocks = held_blocks(plant, k, period, held[i]);
+        let found = largest_rate_below(ceiling, &blocks)?;
+        rates[i] = found.as_ref().map(|(r, _)| *r);
+        // A hair above: the bound came from a bisection, not exactly.
+        ceiling = found.map_or(0.0, |(r, _)| r * (1.0 + RATE_TOLERANCE));
+    }
+    // A P for N certifies every smaller N at its rate too (a subset of the
+    // blocks), so no smaller N reports less than a larger one.
+    let mut order: Vec<usize> = (0..held.len()).collect();
+    order.sort_by_key(|&i| std::cmp::Reverse(held[i]));
+    let mut floor: Option<f64> = None;
+    for i in order {
+        rates[i] = match (rates[i], floor) {
+            (Some(r), Some(f)) => Some(r.max(f)),
+            (r, f) => r.or(f),
+        };
+        floor = rates[i];
+    }
+    Ok(rates)
+}
+
+/// The most consecutive held ticks that still certify `rate`, up to
+/// `limit` (None: not even with every answer on time). Feasibility only
+/// shrinks as N grows (more blocks), so bisection on N is exact.
+pub fn max_held_for_rate(
+    plant: &Plant,
+    k: &Gain,
+    period: f64,
+    rate: f64,
+    limit: usize,
+) -> Result<Option<usize>, SdpError> {
+    let holds = |n: usize| -> Result<bool, SdpError> {
+        Ok(certifies(&held_blocks(plant, k, period, n), rate)?.is_some())
+    };
+    if !holds(0)? {
+        return Ok(None);
+    }
+    let (mut good, mut bad) = (0, 1);
+    while bad <= limit && holds(bad)? {
+        good = bad;
+        bad *= 2;
+    }
+    if bad > limit {
+        if holds(limit)? {
+            return Ok(Some(limit));
+        }
+        bad = limit;
+    }
+    while bad - good > 1 {
+        let mid = (good + bad) / 2;
+        if holds(mid)? {
+            good = mid;
+        } else {
+            bad = mid;
+        }
+    }
+    Ok(Some(good))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_block_lmi_is_the_discrete_lyapunov_inequality_divided_by_h() {
+        let m = DMatrix::from_row_slice(2, 2, &[0.9, 0.05, -0.02, 0.95]);
+        let p = DMatrix::from_row_slice(2, 2, &[2.0, 0.3, 0.3, 1.5]);
+        let (h, alpha) = (1e-3, 0.5);
+        let block = Block::new("test".into(), m.clone(), h);
+        let direct = m.transpose() * &p * &m - &p * (-2.0 * alpha * h).exp();
+        let scaled = block.lmi(&p, alpha) * h;
+        assert!((direct - scaled).abs().max() < 1e-12);
+    }
+
+    #[test]
+    fn held_ticks_keep_the_correction_and_advance_the_plant_with_it() {
+        let plant = Plant::new(tandem::Config::default().plant);
+        let k = Gain::from(tandem::gains::K_PAPER);
+        let period = 1e-3;
+        let blocks = held_blocks(&plant, &k, period, 2);
+        // Mode 1, n = 1: one on-time tick then one held tick.
+        let one_held = &blocks[1];
+        let m = &one_held.f * one_held.h + DMatrix::identity(5, 5);
+        let (phi, gam) = zoh(&plant, Mode::ALL[0], period);
+        let e0 = DMatrix::from_column_slice(4, 1, &[0.1, -0.2, 0.05, 0.3]);
+        let c = gain_row(&k) * &e0;
+        let e1 = &phi * &e0 + &gam * &c;
+        let e2 = &phi * &e1 + &gam * &c;
+        let mut z0 = DMatrix::zeros(5, 1);
+        z0.view_mut((0, 0), (4, 1)).copy_from(&e0);
+        let z2 = m * z0;
+        let s = correction_scale(&k);
+        assert!((z2.rows(0, 4) - e2).abs().max() < 1e-9);
+        assert!((z2[(4, 0)] - s * c[(0, 0)]).abs() < 1e-12);
+    }
+}
