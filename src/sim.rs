@@ -147,6 +147,12 @@ pub struct Simulation {
     slave: SlaveSide,
     last_tick: u64,
     done: bool,
+    /// Ticks on which the slave's plant keeps the input it has (a replay of
+    /// `tandem-slave --late-input hold`), ascending.
+    held: Vec<u64>,
+    next_held: usize,
+    /// The input the slave's plant got last.
+    applied: f64,
 }
 
 impl Simulation {
@@ -156,7 +162,35 @@ impl Simulation {
             slave: SlaveSide::new(config, gain),
             last_tick: config.timing.last_tick(),
             done: false,
+            held: Vec::new(),
+            next_held: 0,
+            applied: 0.0,
         }
+    }
+
+    /// The loop as a `--late-input hold` run went: on each tick of `held`
+    /// (a recording's FLAG_HELD answers) the slave's plant keeps the input
+    /// it already has instead of that tick's v.
+    pub fn replaying_held(
+        config: &Config,
+        gain: Gain,
+        held: impl IntoIterator<Item = u64>,
+    ) -> Self {
+        let mut held: Vec<u64> = held.into_iter().collect();
+        held.sort_unstable();
+        held.dedup();
+        Self {
+            held,
+            ..Self::new(config, gain)
+        }
+    }
+
+    /// Whether tick `k` is held; ticks come in order.
+    fn is_held(&mut self, k: u64) -> bool {
+        while self.held.get(self.next_held).is_some_and(|&h| h < k) {
+            self.next_held += 1;
+        }
+        self.held.get(self.next_held) == Some(&k)
     }
 
     /// The whole run at once.
@@ -200,8 +234,14 @@ impl Iterator for Simulation {
         if tick.k >= self.last_tick {
             self.done = true;
         } else {
+            let applied = if self.is_held(tick.k) {
+                self.applied
+            } else {
+                v
+            };
             self.master.advance();
-            self.slave.advance(v);
+            self.slave.advance(applied);
+            self.applied = applied;
         }
         Some(tick)
     }

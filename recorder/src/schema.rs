@@ -4,7 +4,7 @@
 use serde::{Deserialize, Serialize};
 use serde_json::{Value, json};
 use tandem_runtime::wire::{
-    FLAG_DEADLINE_MISS, FLAG_GAP, FLAG_SAFE_MODE, MasterSample, SlaveSample,
+    FLAG_DEADLINE_MISS, FLAG_GAP, FLAG_HELD, FLAG_SAFE_MODE, MasterSample, SlaveSample,
 };
 
 pub const MASTER_STATE: &str = "/master/state";
@@ -95,6 +95,8 @@ pub struct LoopTiming {
     /// The slave saw lost master samples just before this one.
     pub gap: bool,
     pub safe_mode: bool,
+    /// `--late-input hold`: the plant kept the previous v over this tick.
+    pub held: bool,
 }
 
 /// The four messages of one slave sample.
@@ -143,6 +145,7 @@ impl SlaveMessages {
                 deadline_miss: s.flags & FLAG_DEADLINE_MISS != 0,
                 gap: s.flags & FLAG_GAP != 0,
                 safe_mode: s.flags & FLAG_SAFE_MODE != 0,
+                held: s.flags & FLAG_HELD != 0,
             },
         }
     }
@@ -337,6 +340,11 @@ pub fn channels() -> Vec<(&'static str, &'static str, Value)> {
                     ),
                     ("gap", "boolean", "master samples were lost before this one"),
                     ("safe_mode", "boolean", "the slave is in safe mode"),
+                    (
+                        "held",
+                        "boolean",
+                        "late answer: the plant kept the previous v over this tick",
+                    ),
                 ],
             ),
         ),

@@ -84,6 +84,15 @@ pub struct SlaveReport {
     /// The first misses, with the times the soak attributes them by.
     pub misses: Vec<Miss>,
     pub misses_not_listed: u64,
+    /// `--late-input hold`: ticks on which the plant held the previous v,
+    /// and the longest run of them back to back.
+    #[serde(default)]
+    pub held_ticks: u64,
+    #[serde(default)]
+    pub longest_held_run: u64,
+    /// `ideal` or `hold`.
+    #[serde(default)]
+    pub late_input: String,
 }
 
 /// Writes a report as pretty JSON; the error names the file.

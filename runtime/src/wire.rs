@@ -19,6 +19,11 @@ pub const FLAG_DEADLINE_MISS: u32 = 1 << 3;
 pub const FLAG_GAP: u32 = 1 << 4;
 /// The master runs in lockstep: it waits for each answer, no pacing.
 pub const FLAG_LOCKSTEP: u32 = 1 << 5;
+/// `--late-input hold`: this answer came more than one period after the
+/// master's sample, so the slave's plant held the previously applied v over
+/// its tick (as an actuator keeps its last command); `input` is still the v
+/// computed.
+pub const FLAG_HELD: u32 = 1 << 6;
 
 pub const MASTER_SAMPLE_TYPE: &str = "tandem.MasterSample.v3";
 pub const SLAVE_SAMPLE_TYPE: &str = "tandem.SlaveSample.v2";

@@ -10,14 +10,26 @@ use tandem::sim::SlaveSide;
 use tandem::{Config, State};
 use tandem_runtime::stats::{LoopStats, Miss, MissLog};
 use tandem_runtime::wire::{
-    FLAG_CROSSED, FLAG_DEADLINE_MISS, FLAG_FINAL, FLAG_GAP, FLAG_LOCKSTEP, FLAG_SAFE_MODE,
-    MasterSample, ROLE_SLAVE, SlaveSample,
+    FLAG_CROSSED, FLAG_DEADLINE_MISS, FLAG_FINAL, FLAG_GAP, FLAG_HELD, FLAG_LOCKSTEP,
+    FLAG_SAFE_MODE, MasterSample, ROLE_SLAVE, SlaveSample,
 };
 
 /// The input held in safe mode: zero force, or the last v.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum SafeInput {
     Zero,
+    Hold,
+}
+
+/// When an answer is late, what the slave's plant gets over its tick.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum LateInput {
+    /// v_k, as if it had arrived on time: sim time, bit-identical to the
+    /// reference simulation whatever the host does.
+    Ideal,
+    /// Wall-clock actuator semantics: an answer more than one period after
+    /// the master's sample is too late for its tick, and the plant holds
+    /// the previously applied v (flagged [`FLAG_HELD`]).
     Hold,
 }
 
@@ -35,6 +47,7 @@ pub struct Params {
     /// mode after this long (0 = stay until a master returns).
     pub peer_timeout_ns: u64,
     pub safe_input: SafeInput,
+    pub late_input: LateInput,
 }
 
 /// Safe mode: the master is missing; the slave keeps its own clock.
@@ -90,7 +103,13 @@ pub struct Follower {
     last: Option<MasterSample>,
     stream: Option<u64>,
     last_receive_ns: u64,
+    /// The input the plant got last: what a lost sample's ticks, safe mode
+    /// (`--safe-input hold`) and a held tick keep.
     held_input: f64,
+    /// Held ticks so far, the current run of them and the longest.
+    pub held_ticks: u64,
+    held_run: u64,
+    pub longest_held_run: u64,
     crossed: bool,
     /// Our own sample sequence: answers and safe ticks, never reset.
     published: u64,
@@ -110,6 +129,9 @@ impl Follower {
             stream: None,
             last_receive_ns: now_ns,
             held_input: 0.0,
+            held_ticks: 0,
+            held_run: 0,
+            longest_held_run: 0,
             crossed: false,
             published: 0,
             stats: LoopStats::new(ROLE_SLAVE),
@@ -293,6 +315,19 @@ impl Follower {
         FLAG_GAP
     }
 
+    /// What the plant gets over the answer's tick: v, or on a held tick
+    /// the input it already has.
+    fn applied(&mut self, answer: &SlaveSample) -> f64 {
+        if answer.flags & FLAG_HELD == 0 {
+            self.held_run = 0;
+            return answer.input;
+        }
+        self.held_ticks += 1;
+        self.held_run += 1;
+        self.longest_held_run = self.longest_held_run.max(self.held_run);
+        self.held_input
+    }
+
     fn next_seq(&mut self) -> u64 {
         let seq = self.published;
         self.published += 1;
@@ -313,6 +348,9 @@ impl Follower {
                 publish_ns,
             });
         }
+        if self.params.late_input == LateInput::Hold && latency > self.params.period_ns {
+            answer.flags |= FLAG_HELD;
+        }
         self.stats.latency.record(latency);
         self.stats
             .receive
@@ -330,8 +368,9 @@ impl Follower {
         if answer.flags & FLAG_FINAL != 0 {
             return Some(StopReason::Final);
         }
-        let report = self.slave.advance(answer.input);
-        self.held_input = answer.input;
+        let input = self.applied(answer);
+        let report = self.slave.advance(input);
+        self.held_input = input;
         self.crossed = report.crossings > 0;
         self.stats.crossings += u64::from(report.crossings);
         None
@@ -356,6 +395,7 @@ mod tests {
             start_timeout_ns: 30_000_000_000,
             peer_timeout_ns: 2_000_000_000,
             safe_input: SafeInput::Zero,
+            late_input: LateInput::Ideal,
         }
     }
 
@@ -415,6 +455,54 @@ mod tests {
             assert_eq!(answer.input, tick.v);
         }
         assert_eq!(f.stats.cycles, 2001);
+    }
+
+    #[test]
+    fn late_answers_held_equal_the_reference_replaying_those_ticks() {
+        let mut config = Config::default();
+        config.timing.duration_s = 2.0;
+        let hold = Params {
+            late_input: LateInput::Hold,
+            ..params()
+        };
+        let mut f = Follower::new(hold, &config, gain(), T0 - 1_000_000);
+        // Ticks 100..=104 and 700 answered 1.5 periods late; the rest at 3 µs.
+        let late = |k: u64| (100..=104).contains(&k) || k == 700;
+        let held: Vec<u64> = (0..2001).filter(|&k| late(k)).collect();
+        let reference = Simulation::replaying_held(&config, gain(), held.clone());
+        let ideal = Simulation::run(&config, gain());
+        for (sample, tick) in master_samples(&config, 2001, 0).iter().zip(reference) {
+            let now = sample.publish_ns + 2_000;
+            let Action::Answer(mut answer) = f.on_sample(sample, now) else {
+                panic!("tick {}: no answer", sample.seq);
+            };
+            let publish = if late(sample.seq) {
+                sample.publish_ns + PERIOD * 3 / 2
+            } else {
+                now + 1_000
+            };
+            f.stamp(&mut answer, publish);
+            assert_eq!(answer.flags & FLAG_HELD != 0, late(sample.seq));
+            f.advance(&answer);
+            assert_eq!(State::from(answer.state), tick.y, "tick {}", tick.k);
+            assert_eq!(answer.input, tick.v, "v as computed, held or not");
+        }
+        assert_eq!((f.held_ticks, f.longest_held_run), (6, 5));
+        // Holding changed the run: the ideal reference differs after tick 100.
+        assert_ne!(f.slave().state(), &ideal.last().unwrap().y);
+    }
+
+    #[test]
+    fn ideal_late_input_never_holds() {
+        let config = Config::default();
+        let mut f = follower(&config);
+        let sample = master_samples(&config, 1, 0)[0];
+        let Action::Answer(mut answer) = f.on_sample(&sample, sample.publish_ns) else {
+            panic!("no answer");
+        };
+        f.stamp(&mut answer, sample.publish_ns + 10 * PERIOD);
+        assert_eq!(answer.flags & FLAG_HELD, 0);
+        assert_ne!(answer.flags & FLAG_DEADLINE_MISS, 0);
     }
 
     #[test]

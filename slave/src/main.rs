@@ -5,7 +5,7 @@
 mod follower;
 
 use clap::Parser;
-use follower::{Action, Follower, Params, SafeInput, StopReason};
+use follower::{Action, Follower, LateInput, Params, SafeInput, StopReason};
 use std::io::Write;
 use std::path::PathBuf;
 use tandem::exit::{Exit, Failure, run_main};
@@ -52,6 +52,11 @@ struct Args {
     /// The input held in safe mode: zero force, or the last v.
     #[arg(long, value_enum, default_value_t = SafeInput::Zero)]
     safe_input: SafeInput,
+    /// An answer later than one period: `ideal` applies it to its tick
+    /// anyway (sim time, equal to the reference bit for bit); `hold` keeps
+    /// the previous v over that tick, as a real actuator does, and flags it.
+    #[arg(long, value_enum, default_value_t = LateInput::Ideal)]
+    late_input: LateInput,
     /// Lockstep: no master sample for this long means the master is lost (ms).
     /// Real time: leave safe mode with exit 5 after this long (0 = stay until a master returns).
     #[arg(long, default_value_t = 2000, value_parser = clap::value_parser!(u64).range(0..=86_400_000))]
@@ -151,6 +156,7 @@ fn params(args: &Args, config: &Config) -> Params {
         start_timeout_ns: tandem_runtime::cli::seconds_to_ns(args.start_timeout),
         peer_timeout_ns: args.peer_timeout_ms * 1_000_000,
         safe_input: args.safe_input,
+        late_input: args.late_input,
     }
 }
 
@@ -440,6 +446,12 @@ fn report(
             ""
         },
     );
+    if args.late_input == LateInput::Hold {
+        eprintln!(
+            "tandem-slave: late input held on {} ticks (longest run {})",
+            follower.held_ticks, follower.longest_held_run
+        );
+    }
     let Some(path) = &args.run.stats_json else {
         return Ok(());
     };
@@ -468,6 +480,9 @@ fn report(
         usage: usage.clone().into(),
         misses: follower.misses.entries().to_vec(),
         misses_not_listed: follower.misses.dropped,
+        held_ticks: follower.held_ticks,
+        longest_held_run: follower.longest_held_run,
+        late_input: format!("{:?}", args.late_input).to_lowercase(),
     };
     tandem_runtime::report::write(path, &report)
 }

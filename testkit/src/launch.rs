@@ -183,6 +183,7 @@ pub struct Slave {
     pub start_timeout: Option<f64>,
     pub watchdog_periods: Option<u64>,
     pub safe_input: Option<String>,
+    pub late_input: Option<String>,
     pub peer_timeout_ms: Option<u64>,
 }
 
@@ -231,6 +232,7 @@ impl Launch for Slave {
             .value("start-timeout", &self.start_timeout)
             .value("watchdog-periods", &self.watchdog_periods)
             .value("safe-input", &self.safe_input)
+            .value("late-input", &self.late_input)
             .value("peer-timeout-ms", &self.peer_timeout_ms);
         argv.0
     }

@@ -8,7 +8,12 @@ use tandem_recorder::read::Recording;
 /// of the paper's scenario over `duration_s` with gain `preset` equals the
 /// reference simulation's.
 pub fn assert_equals_reference(recording: &Recording, preset: &str, duration_s: f64) {
-    assert!(recording.complete(), "{:?}", recording.damage);
+    let (config, k) = paper_scenario(preset, duration_s);
+    assert_equals_simulation(recording, Simulation::new(&config, k));
+}
+
+/// The paper's scenario over `duration_s`, and the gain of `preset`.
+pub fn paper_scenario(preset: &str, duration_s: f64) -> (Config, tandem::Gain) {
     let mut config = Config::default();
     config.timing.duration_s = duration_s;
     let gains = tandem::gains::resolve(
@@ -17,7 +22,13 @@ pub fn assert_equals_reference(recording: &Recording, preset: &str, duration_s: 
         FingerprintCheck::Enforce,
     )
     .unwrap();
-    let reference: Vec<_> = Simulation::new(&config, gains.k).collect();
+    (config, gains.k)
+}
+
+/// Every sample of a complete recording equals `simulation`'s, bit for bit.
+pub fn assert_equals_simulation(recording: &Recording, simulation: Simulation) {
+    assert!(recording.complete(), "{:?}", recording.damage);
+    let reference: Vec<_> = simulation.collect();
     assert_eq!(recording.master.len(), reference.len());
     assert_eq!(recording.slave.len(), reference.len());
     assert_eq!(recording.error.len(), reference.len());
