@@ -148,6 +148,9 @@ mod tests {
                 publish_ns: 3,
             }],
             misses_not_listed: 0,
+            held_ticks: 2,
+            longest_held_run: 1,
+            late_input: "hold".into(),
         };
         let json = serde_json::to_value(&report).unwrap();
         assert_eq!(
