@@ -4,6 +4,7 @@
 
 mod attribution;
 mod gates;
+mod held;
 mod processes;
 mod report;
 
@@ -60,6 +61,15 @@ pub struct Args {
     /// at ADDR (connect a client to check it costs the loop nothing).
     #[arg(long, value_name = "ADDR")]
     pub live: Option<String>,
+    /// The slave's `--late-input`: with `hold`, late answers leave the
+    /// previous v applied, and G4 checks the longest run of them against
+    /// the certificate (tandem-synth certify --max-held-for-rate).
+    #[arg(long, default_value = "ideal", value_parser = ["ideal", "hold"])]
+    pub late_input: String,
+    /// G4: the decay rate the hold run must keep (1/s; default half the
+    /// sampled rate with every answer on time).
+    #[arg(long, requires = "late_input")]
+    pub hold_rate: Option<f64>,
 }
 
 fn share(text: &str) -> Result<f64, String> {
@@ -89,8 +99,20 @@ fn soak(args: Args) -> Result<(), Failure> {
         .unwrap_or_else(|| format!("soak-{}", std::process::id()));
     tandem_runtime::wire::RunId::new(&run_id)
         .map_err(|e| Failure::usage(format!("--run-id: {e}")))?;
+    if let Some(rate) = args.hold_rate
+        && !(rate.is_finite() && rate > 0.0)
+    {
+        return Err(Failure::usage(format!(
+            "--hold-rate must be > 0, got {rate}"
+        )));
+    }
+    // Before the run: a missing tandem-synth is an error at once.
+    let budget = match args.late_input.as_str() {
+        "hold" => Some(held::budget(&args)?),
+        _ => None,
+    };
     let outputs = processes::run(&args, &run_id)?;
-    let figures = report::Figures::gather(&args, &outputs)?;
+    let figures = report::Figures::gather(&args, &outputs, budget)?;
     let gates = report::gates(&args, &figures);
     report::print(&args, &run_id, &figures, &gates);
     if let Some(path) = &args.json {

@@ -31,10 +31,16 @@ pub struct Figures {
     pub recorder_lost: u64,
     pub recording_complete: bool,
     pub recorder_cpu: String,
+    /// `--late-input hold`: the certificate's budget of held ticks.
+    pub held_budget: Option<crate::held::HeldBudget>,
 }
 
 impl Figures {
-    pub fn gather(args: &Args, outputs: &Outputs) -> Result<Self, Failure> {
+    pub fn gather(
+        args: &Args,
+        outputs: &Outputs,
+        held_budget: Option<crate::held::HeldBudget>,
+    ) -> Result<Self, Failure> {
         let slave: SlaveReport = read(&outputs.slave_json)?;
         let master: MasterReport = read(&outputs.master_json)?;
         let probe: ProbeReport = read(&outputs.probe_json)?;
@@ -59,6 +65,7 @@ impl Figures {
             master,
             probe,
             episodes,
+            held_budget,
         })
     }
 
@@ -90,11 +97,22 @@ impl Figures {
     }
 }
 
+/// G0: the error converged (on-time semantics: every run must).
+fn convergence_gate(s: &SlaveReport) -> Gate {
+    let final_error = s.final_error_norm.unwrap_or(f64::NAN);
+    Gate::check(
+        "G0",
+        "synchronization converged",
+        format!("|e| < {CONVERGED:.0e}"),
+        format!("{final_error:.3e}"),
+        final_error < CONVERGED,
+    )
+}
+
 /// G0: the counts that must be exact on any host.
 fn deterministic_gates(f: &Figures, period_ns: u64) -> Vec<Gate> {
     let s = &f.slave;
     let m = &f.master;
-    let final_error = s.final_error_norm.unwrap_or(f64::NAN);
     let every_sample = f.recording_complete
         && f.recorded_master == f.expected
         && f.recorded_slave == f.expected
@@ -132,12 +150,6 @@ fn deterministic_gates(f: &Figures, period_ns: u64) -> Vec<Gate> {
                 f.recorded_master, f.recorded_slave, f.recorder_lost, f.recording_complete
             ),
             every_sample,
-        ),
-        g(
-            "synchronization converged",
-            &format!("|e| < {CONVERGED:.0e}"),
-            format!("{final_error:.3e}"),
-            final_error < CONVERGED,
         ),
         g(
             "heap allocations in the loops (ours)",
@@ -191,6 +203,12 @@ fn fault_gate(f: &Figures, period_ns: u64) -> Gate {
 pub fn gates(args: &Args, f: &Figures) -> Vec<Gate> {
     let period_ns = (1e9 / args.rate).round() as u64;
     let mut gates = deterministic_gates(f, period_ns);
+    gates.push(match &f.held_budget {
+        // Held ticks kick the error whenever the host stalls the slave, up
+        // to the run's last second: the certificate judges them, not |e|.
+        Some(budget) => crate::held::gate(budget, &f.slave),
+        None => convergence_gate(&f.slave),
+    });
     let in_envelope = f.in_envelope(args);
     gates.push(tail_gate(
         f.unexplained(),
@@ -276,9 +294,13 @@ pub fn print(args: &Args, run_id: &str, f: &Figures, gates: &[Gate]) {
             .map_or("not reported".into(), |ms| format!("{ms} ms over the run"))
     );
     println!(
-        "probe (phase {}, one deadline in {} periods, {}, memory {}):",
+        "probe (phase {}, {}, {}, memory {}):",
         p.phase,
-        p.every,
+        if p.every > 1 {
+            format!("one deadline in {} periods", p.every)
+        } else {
+            "every period".to_string()
+        },
         p.wait,
         if p.mlocked { "locked" } else { "not locked" }
     );
@@ -381,6 +403,7 @@ pub fn write_json(
         "run_id": run_id, "seconds": args.seconds, "rate_hz": args.rate,
         "probe": probe, "slave": slave, "master": f.master,
         "episodes": f.episodes, "unexplained_episodes": f.unexplained(),
+        "held_budget": f.held_budget,
         "gates": gates,
         "passed": !gates.iter().any(|g| g.verdict == Verdict::Fail),
     });
