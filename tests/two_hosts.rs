@@ -51,6 +51,24 @@ fn reports(dir: &Path) -> (MasterReport, SlaveReport) {
     )
 }
 
+/// After a fault at 4 s of a 10 s run: the recorder logged safe mode and
+/// the return, and real answers fill the run's last second.
+fn following_again_after_a_fault_at_4_s(recording: &Recording) {
+    let said = |needle: &str| recording.events.iter().any(|e| e.message.contains(needle));
+    assert!(said("slave in safe mode"), "the recorder logs safe mode");
+    assert!(said("slave resynchronized"), "and the return");
+    let safe = tandem_runtime::wire::FLAG_SAFE_MODE;
+    let answered_late = recording
+        .slave
+        .iter()
+        .filter(|s| s.flags & safe == 0 && s.master_seq >= 9_000)
+        .count();
+    assert!(
+        answered_late >= 900,
+        "{answered_late} answers in the last second"
+    );
+}
+
 #[test]
 fn a_lockstep_run_across_two_hosts_equals_the_reference() {
     let _machine = exclusive();
@@ -130,21 +148,7 @@ fn a_link_down_for_100_ms_means_safe_mode_then_following_again() {
     assert!(slave.safe_ticks >= 90, "{} safe ticks", slave.safe_ticks);
     assert_eq!(slave.lost_samples, 0, "the link came back, nothing lost");
     assert_eq!(slave.cycles + slave.stale_samples, 10_001);
-    let said = |needle: &str| recording.events.iter().any(|e| e.message.contains(needle));
-    assert!(said("slave in safe mode"), "the recorder logs safe mode");
-    assert!(said("slave resynchronized"), "and the return");
-    // Following again after the fault (at tick ~4000): real answers to the
-    // run's last second.
-    let safe = tandem_runtime::wire::FLAG_SAFE_MODE;
-    let answered_late = recording
-        .slave
-        .iter()
-        .filter(|s| s.flags & safe == 0 && s.master_seq >= 9_000)
-        .count();
-    assert!(
-        answered_late >= 900,
-        "{answered_late} answers in the last second"
-    );
+    following_again_after_a_fault_at_4_s(&recording);
     eprintln!(
         "link down 100 ms: {} safe ticks, {} watchdog trips, final |e| {:.2e}",
         slave.safe_ticks,
@@ -181,19 +185,7 @@ fn a_bridge_restarted_mid_run(side: &str) {
         slave.lost_samples
     );
     assert!(slave.stale_samples <= slave.safe_ticks);
-    let said = |needle: &str| recording.events.iter().any(|e| e.message.contains(needle));
-    assert!(said("slave in safe mode"), "the recorder logs safe mode");
-    assert!(said("slave resynchronized"), "and the return");
-    let safe = tandem_runtime::wire::FLAG_SAFE_MODE;
-    let answered_late = recording
-        .slave
-        .iter()
-        .filter(|s| s.flags & safe == 0 && s.master_seq >= 9_000)
-        .count();
-    assert!(
-        answered_late >= 900,
-        "{answered_late} answers in the last second"
-    );
+    following_again_after_a_fault_at_4_s(&recording);
     // The restarted bridge wrote its own figures.
     let figures = format!("bridge-{side}.json");
     let bridge: serde_json::Value =

@@ -116,12 +116,6 @@ pub fn fig6(runs: &[Recording], path: &Path) -> Result<(), PlotError> {
                 PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
             });
     }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font(("sans-serif", 14))
-        .draw()
-        .map_err(|e| fail(Box::new(e)))?;
+    tandem_plot::legend(&mut chart).map_err(|e| fail(Box::new(e)))?;
     root.present().map_err(|e| fail(Box::new(e)))
 }
