@@ -155,7 +155,79 @@ pub fn check(blocks: &[Block], p: &DMatrix<f64>, alpha: f64) -> CheckReport {
 
 /// A common P certifying every block at `alpha`, checked; None if the
 /// solver finds none or its P fails the check.
+///
+/// Solved on a few blocks first (per mode the first, the last and powers
+/// of two between), then checked on all; the blocks the P violates join
+/// and it is solved again. A subset is a relaxation, so its infeasibility
+/// is the whole set's; a P that passes the check on every block is a
+/// certificate of the whole set. Most of a long hold's blocks never bind:
+/// a solve of 402 LMIs took ~0.3 s, one of a dozen a few ms.
 pub fn certifies(blocks: &[Block], alpha: f64) -> Result<Option<DMatrix<f64>>, SdpError> {
+    let mut active = seed(blocks.len());
+    for _ in 0..MAX_ROUNDS {
+        let subset: Vec<Block> = active.iter().map(|&i| blocks[i].clone()).collect();
+        let Some(p) = solve_blocks(&subset, alpha)? else {
+            return Ok(None);
+        };
+        let violated = violated(blocks, &p, alpha, &active);
+        if violated.is_empty() {
+            return Ok(check(blocks, &p, alpha).passed().then_some(p));
+        }
+        active.extend(violated);
+        active.sort_unstable();
+    }
+    // Still adding blocks: solve them all at once.
+    solve_blocks(blocks, alpha)
+}
+
+/// Rounds of adding violated blocks before solving them all.
+const MAX_ROUNDS: usize = 8;
+/// Violated blocks added per round, the worst first.
+const ADD_PER_ROUND: usize = 16;
+
+/// The first blocks to solve on: per mode (the blocks are grouped by mode,
+/// n ascending), n = 0, 1, 2, 4, ... and the last.
+fn seed(len: usize) -> Vec<usize> {
+    let per_mode = (len / 2).max(1);
+    let mut picks = Vec::new();
+    for start in (0..len).step_by(per_mode) {
+        let mut n = 0;
+        while n < per_mode {
+            picks.push(start + n);
+            n = if n == 0 { 1 } else { n * 2 };
+        }
+        picks.push(start + per_mode - 1);
+    }
+    picks.retain(|&i| i < len);
+    picks.sort_unstable();
+    picks.dedup();
+    picks
+}
+
+/// Blocks outside `active` whose LMI `p` does not keep negative, the worst
+/// first, at most [`ADD_PER_ROUND`].
+fn violated(blocks: &[Block], p: &DMatrix<f64>, alpha: f64, active: &[usize]) -> Vec<usize> {
+    let mut bad: Vec<(f64, usize)> = blocks
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| active.binary_search(i).is_err())
+        .filter_map(|(i, block)| {
+            let lmi = block.lmi(p, alpha);
+            let worst = ((&lmi + lmi.transpose()) * 0.5)
+                .symmetric_eigenvalues()
+                .max();
+            (worst >= 0.0).then_some((worst, i))
+        })
+        .collect();
+    bad.sort_by(|a, b| b.0.total_cmp(&a.0));
+    bad.into_iter()
+        .take(ADD_PER_ROUND)
+        .map(|(_, i)| i)
+        .collect()
+}
+
+/// One solve on exactly these blocks, checked on them.
+fn solve_blocks(blocks: &[Block], alpha: f64) -> Result<Option<DMatrix<f64>>, SdpError> {
     let dim = blocks[0].f.nrows();
     let n_vars = dim * (dim + 1) / 2;
     let solution = Problem {
@@ -358,6 +430,31 @@ mod tests {
         let direct = m.transpose() * &p * &m - &p * (-2.0 * alpha * h).exp();
         let scaled = block.lmi(&p, alpha) * h;
         assert!((direct - scaled).abs().max() < 1e-12);
+    }
+
+    #[test]
+    fn the_first_subset_has_both_ends_and_powers_of_two_per_mode() {
+        assert_eq!(seed(2), vec![0, 1]);
+        let picks = seed(402);
+        for i in [0, 1, 2, 4, 128, 200, 201, 202, 203, 205, 329, 401] {
+            assert!(picks.contains(&i), "{i} in {picks:?}");
+        }
+        assert!(picks.len() < 25, "{picks:?}");
+    }
+
+    #[test]
+    fn the_subset_solve_decides_as_the_whole_set_does() {
+        let plant = Plant::new(tandem::Config::default().plant);
+        let k = Gain::from(tandem::gains::K_PAPER);
+        let blocks = held_blocks(&plant, &k, 1e-3, 50);
+        for alpha in [0.5, 0.76, 0.78, 0.9] {
+            let subset = certifies(&blocks, alpha).unwrap();
+            let whole = solve_blocks(&blocks, alpha).unwrap();
+            assert_eq!(subset.is_some(), whole.is_some(), "alpha {alpha}");
+            if let Some(p) = subset {
+                assert!(check(&blocks, &p, alpha).passed());
+            }
+        }
     }
 
     #[test]
