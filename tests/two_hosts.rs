@@ -176,10 +176,18 @@ fn a_bridge_restarted_mid_run(side: &str) {
     assert!(slave.safe_ticks >= 90, "{} safe ticks", slave.safe_ticks);
     // Every tick is accounted for once: answered, covered by a safe tick
     // (its sample came late, stale, or never), or lost while following.
+    // A master late with its last samples can put the slave in safe mode
+    // at the very end, and safe mode, on the slave's own clock, cannot know
+    // the master stops at tick 10000: its ticks past the end count too.
+    let past_end = recording
+        .slave
+        .iter()
+        .filter(|s| s.flags & tandem_runtime::wire::FLAG_SAFE_MODE != 0 && s.t > 10.0 + 1e-9)
+        .count() as u64;
     assert_eq!(
         slave.cycles + slave.safe_ticks + slave.lost_samples,
-        10_001,
-        "{} answers + {} safe ticks + {} lost",
+        10_001 + past_end,
+        "{} answers + {} safe ticks ({past_end} past the end) + {} lost",
         slave.cycles,
         slave.safe_ticks,
         slave.lost_samples
