@@ -4,6 +4,7 @@ set -euo pipefail
 cd "$(dirname "$0")"
 
 ./scripts/setup.sh
+scripts/disk.sh check
 
 echo "== cargo fmt --check"
 cargo fmt --all -- --check
@@ -14,4 +15,5 @@ cargo test --workspace
 echo "== soak: master, slave, recorder for ${SOAK_SECONDS:-120} s at ${SOAK_RATE:-1000} Hz"
 cargo build --release --workspace --bins
 target/release/tandem-soak
+scripts/disk.sh report
 echo "== all tests passed"
