@@ -6,7 +6,12 @@ use std::path::{Path, PathBuf};
 use std::time::Duration;
 use tandem_recorder::read::Recording;
 use tandem_recorder::schema;
-use tandem_testkit::{Launch, Master, Recorder, Report, Scratch, Slave, exclusive};
+use tandem_runtime::transport::{self, Transport};
+use tandem_runtime::wire::RunId;
+use tandem_testkit::{
+    Launch, Master, MasterReport, Recorder, Report, Scratch, Slave, SlaveReport, exclusive,
+    read_report,
+};
 
 const LIMIT: Duration = Duration::from_secs(120);
 
@@ -78,6 +83,101 @@ fn a_recorded_lockstep_run_equals_the_reference() {
         recording.slave_stats.iter().any(|s| s.last),
         "slave's final stats"
     );
+}
+
+/// Waits until the recorder of `run` reports `ticks` master samples
+/// written: by then it has received on all its ports, so every peer is
+/// connected (a recorder stopped before that may never be, see
+/// `a_stopped_recorder_...`).
+fn await_recorder_progress(run: &str, ticks: u64) {
+    let observer = Transport::open(&RunId::new(run).unwrap(), "test-observer").unwrap();
+    let progress = transport::subscriber(&observer.recorder_progress().unwrap(), 16).unwrap();
+    let started = std::time::Instant::now();
+    loop {
+        while let Some(p) = transport::take(&progress).unwrap() {
+            if p.master_ticks >= ticks {
+                return;
+            }
+        }
+        assert!(
+            started.elapsed() < LIMIT,
+            "the recorder never wrote {ticks} ticks"
+        );
+        std::thread::sleep(Duration::from_millis(1));
+    }
+}
+
+/// A recorder stopped from outside for longer than the slave's patience:
+/// the lockstep master stops waiting for it while the slave still waits
+/// for the master, and the master's loop neither allocates nor faults
+/// (it connected to the recorder's progress reports before the loop), and
+/// the samples the recorder could not keep are counted as lost.
+#[test]
+fn a_stopped_recorder_costs_a_lockstep_run_neither_its_slave_nor_an_allocation() {
+    let _machine = exclusive();
+    let scratch = Scratch::new("rec-stopped");
+    let (master_json, slave_json) = (scratch.path("master.json"), scratch.path("slave.json"));
+    let file = scratch.path("stopped.mcap");
+    let mut recorder = Recorder::new(&scratch, file.clone()).spawn();
+    let run = scratch.id.clone();
+    let mut slave = Slave {
+        duration: Some(30.0),
+        ..Slave::paper(&scratch)
+    }
+    .writing_stats(&slave_json)
+    .spawn();
+    let mut master = Master {
+        duration: Some(30.0),
+        wait_subscribers: Some(2),
+        lockstep: true,
+        ..Master::new(&scratch)
+    }
+    .writing_stats(&master_json)
+    .spawn();
+    // Stopped early: a lockstep run is faster than real time, and the
+    // master waits for a recorder 2048 ticks behind.
+    await_recorder_progress(&run, 100);
+    recorder.signal(libc::SIGSTOP);
+    // Well over the default peer timeout (2 s) of master and slave, so the
+    // master's wait for the recorder runs out whenever it began.
+    std::thread::sleep(Duration::from_millis(5000));
+    recorder.signal(libc::SIGCONT);
+    assert!(master.wait(LIMIT).success(), "the master finishes the run");
+    assert!(slave.wait(LIMIT).success(), "the slave was not lost");
+    let _ = recorder.wait(LIMIT);
+    let master: MasterReport = read_report(&master_json);
+    let slave: SlaveReport = read_report(&slave_json);
+    assert_eq!(master.cycles, 30_001);
+    assert!(master.recorder_dropped, "the stopped recorder was let go");
+    assert_eq!(slave.safe_ticks, 0);
+    // Connecting to the recorder inside the loop faulted 1287 pages; a
+    // couple may remain, from chunks first touched while the stopped
+    // recorder holds its whole buffer (2 seen in 1 of 5 runs).
+    assert_eq!(master.usage.loop_allocations, 0);
+    assert!(
+        master.usage.loop_page_faults < 100,
+        "master loop page faults {}",
+        master.usage.loop_page_faults
+    );
+    // What the stopped recorder could not keep is counted, not hidden.
+    let recording = Recording::load(&file).unwrap();
+    let summary = &recording.metadata["tandem.recorder"];
+    for (stream, recorded) in [
+        ("master", recording.master.len()),
+        ("slave", recording.slave.len()),
+    ] {
+        let lost: u64 = summary[&format!("recorder_lost_{stream}")].parse().unwrap();
+        let events: Vec<&str> = recording
+            .events
+            .iter()
+            .map(|e| e.message.as_str())
+            .collect();
+        assert_eq!(
+            recorded as u64 + lost,
+            30_001,
+            "{stream}: recorded + lost; events {events:#?}"
+        );
+    }
 }
 
 #[test]

@@ -290,7 +290,7 @@ impl Inbound {
                     state.saw(s.flags, &state.slave_final);
                     round_trip.answered(&s, state);
                     transport::publish(answers, s)?;
-                    let _ = answered.notify();
+                    transport::notify(answered);
                     round_trip.report_when_due(&s, net)?;
                 } else if let Some(p) = frame.decode::<RecorderProgress>().map_err(refused)? {
                     if progress.is_none() {
@@ -311,7 +311,7 @@ impl Inbound {
                 if let Some(s) = frame.decode::<MasterSample>().map_err(refused)? {
                     state.saw(s.flags, &state.master_final);
                     transport::publish(samples, s)?;
-                    let _ = published.notify();
+                    transport::notify(published);
                 } else if let Some(s) = frame.decode::<StatsSample>().map_err(refused)? {
                     transport::publish(stats, s)?;
                 } else {

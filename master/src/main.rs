@@ -192,7 +192,7 @@ fn tick_loop(
         let sample = ticker.sample(k, now, last);
         transport::publish(&ports.samples, sample)?;
         // A failed wake-up only delays a listener; the sample itself is out.
-        let _ = ports.notifier.notify();
+        transport::notify(&ports.notifier);
         ticker.after_publish(sample.t);
         if args.lockstep {
             let timeout = args.peer_timeout_ms;
@@ -226,6 +226,7 @@ fn run(args: Args) -> Result<(), Failure> {
     let transport = Transport::open(&run_id, "tandem-master")?;
     let mut ports = Ports::open(&transport)?;
     wait_for_subscribers(&ports.service, &args, &stop)?;
+    ports.recorder.read_progress()?;
     let mut ticker = Ticker::new(&config, &args, spin);
     tandem_runtime::alloc_count::prefault_stack();
 
@@ -307,6 +308,17 @@ struct RecorderGate {
 const RECORDER_LAG: u64 = 2048;
 
 impl RecorderGate {
+    /// Takes the recorder's progress reports. Called once before the loop
+    /// too: the first receive connects to the recorder's publisher, which
+    /// allocated 81 times and faulted 1287 pages at tick 2048 of a
+    /// recorded lockstep run when it happened inside the loop.
+    fn read_progress(&mut self) -> Result<(), Failure> {
+        while let Some(p) = transport::take(&self.progress)? {
+            self.written = self.written.max(p.master_ticks);
+        }
+        Ok(())
+    }
+
     fn keep_in_step(&mut self, k: u64, timeout_ms: u64, stop: &StopFlag) -> Result<(), Failure> {
         if self.ignored || k < self.written + RECORDER_LAG || !k.is_multiple_of(64) {
             return Ok(());
@@ -314,11 +326,12 @@ impl RecorderGate {
         if transport::publisher_count(&self.service) == 0 {
             return Ok(());
         }
-        let give_up = monotonic_ns() + timeout_ms * 1_000_000;
+        // Half the peer timeout: a lockstep slave waits that whole timeout
+        // for our next sample, so a stalled recorder must not use it all
+        // (both at 2000 ms, a starved recorder cost the run its slave).
+        let give_up = monotonic_ns() + timeout_ms * 1_000_000 / 2;
         loop {
-            while let Some(p) = transport::take(&self.progress)? {
-                self.written = self.written.max(p.master_ticks);
-            }
+            self.read_progress()?;
             if k < self.written + RECORDER_LAG || stop.requested() {
                 return Ok(());
             }
@@ -375,7 +388,7 @@ fn report(
     let jitter = stats.latency.summary();
     let cpu = stats.cpu_percent();
     eprintln!(
-        "tandem-master: {} ticks at {} Hz{}{}; tick jitter {jitter}; overruns {}; crossings {}; CPU {cpu:.1} %; loop allocations {} (+{} in iceoryx2 publish), page faults {}; {wait}",
+        "tandem-master: {} ticks at {} Hz{}{}; tick jitter {jitter}; overruns {}; crossings {}; CPU {cpu:.1} %; loop allocations {} (+{} in iceoryx2), page faults {}; {wait}",
         stats.cycles,
         config.timing.rate_hz,
         if args.lockstep { " (lockstep)" } else { "" },

@@ -104,6 +104,13 @@ pub fn yield_to_the_loop() {
     }
 }
 
+/// The event for samples lost before the first one the recorder saw.
+fn lost_before(stream: &str, first_seq: u64) -> String {
+    format!(
+        "recorder lost the first {first_seq} {stream} samples (its stream starts at {first_seq}, not 0)"
+    )
+}
+
 pub fn record(
     sink: &mut McapSink,
     options: &RecordOptions,
@@ -170,6 +177,13 @@ pub fn record(
                     format!("master stream starts at tick {}", s.seq),
                     log_time,
                 )?;
+                // Ticks before the first one seen are not in the file: lost
+                // (a recorder stopped while its buffer overflowed, measured
+                // in tests/recording.rs), not to be reported as 0.
+                counts.master_lost += s.seq;
+                if s.seq > 0 {
+                    sink.event(LOG_WARNING, lost_before("master", s.seq), log_time)?;
+                }
             }
             if let Some(expected) = next_master
                 && s.seq != expected
@@ -223,11 +237,8 @@ pub fn record(
                 )?;
             }
             if next_slave.is_none() && s.seq > 0 {
-                sink.event(
-                    LOG_WARNING,
-                    format!("slave stream starts at {}, not 0", s.seq),
-                    log_time,
-                )?;
+                counts.slave_lost += s.seq;
+                sink.event(LOG_WARNING, lost_before("slave", s.seq), log_time)?;
             }
             next_slave = Some(s.seq + 1);
             if s.flags & FLAG_DEADLINE_MISS != 0 {

@@ -6,7 +6,7 @@ use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicU64, Ordering};
 
 static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
-/// Allocations made inside iceoryx2's publish path (see [`in_transport`]).
+/// Allocations made inside iceoryx2's calls (see [`in_transport`]).
 static TRANSPORT_ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
 
 /// The system allocator, counting every allocation and reallocation.
@@ -43,15 +43,17 @@ pub fn allocations() -> u64 {
     ALLOCATIONS.load(Ordering::Relaxed)
 }
 
-/// Allocations of the iceoryx2 publish path so far.
+/// Allocations inside iceoryx2's calls so far.
 pub fn transport_allocations() -> u64 {
     TRANSPORT_ALLOCATIONS.load(Ordering::Relaxed)
 }
 
 /// Runs `f` (an iceoryx2 call) and books its allocations to the transport:
-/// iceoryx2 0.10's `loan_uninit` allocates one small `Rc` per sample, which
-/// no caller can avoid. Kept apart so our own code's count stays exactly
-/// zero, and the transport's is checked to be one per published sample.
+/// iceoryx2 0.10's `loan_uninit` allocates one small `Rc` per sample, and a
+/// receive or notify that meets a new peer port allocates to connect to it;
+/// no caller can avoid either. Kept apart so our own code's count stays
+/// exactly zero, and the soak checks the transport's stays at one per
+/// published sample (no port is new after warm-up there).
 /// Exact for a single-threaded loop, which master and slave are.
 pub fn in_transport<T>(f: impl FnOnce() -> T) -> T {
     let before = allocations();
@@ -113,7 +115,7 @@ impl Marks {
 pub struct LoopUsage {
     /// Our own code's allocations (the transport's excluded).
     pub allocations: u64,
-    /// Allocations inside iceoryx2's publish path.
+    /// Allocations inside iceoryx2's calls (loans, new connections).
     pub transport_allocations: u64,
     pub page_faults: u64,
     /// When cycles saw new page faults (CLOCK_MONOTONIC ns).

@@ -421,13 +421,27 @@ pub fn publish<T: ZeroCopySend + std::fmt::Debug + Copy + 'static>(
 }
 
 /// The next sample, copied out of shared memory (it is small and fixed-size).
+/// Booked to the transport: a receive that meets a new publisher connects
+/// to it first, and that allocates (218 times for one new publisher here,
+/// `tests/transport_reconnect.rs`).
 pub fn take<T: ZeroCopySend + std::fmt::Debug + Copy + 'static>(
     subscriber: &Subscriber<ipc::Service, T, ()>,
 ) -> Result<Option<T>, TransportError> {
-    subscriber
-        .receive()
-        .map(|sample| sample.map(|s| *s.payload()))
-        .map_err(|e| TransportError::failed("receiving a sample", e))
+    crate::alloc_count::in_transport(|| {
+        subscriber
+            .receive()
+            .map(|sample| sample.map(|s| *s.payload()))
+            .map_err(|e| TransportError::failed("receiving a sample", e))
+    })
+}
+
+/// Wakes the event's listeners; a failed wake-up only delays a listener
+/// (the sample itself is out). Booked to the transport, as [`take`]: a
+/// notify that meets a new listener connects to it first.
+pub fn notify(notifier: &EventNotifier) {
+    crate::alloc_count::in_transport(|| {
+        let _ = notifier.notify();
+    });
 }
 
 /// Number of publishers currently attached to a service.
@@ -442,6 +456,13 @@ pub fn subscriber_count<T: ZeroCopySend + std::fmt::Debug + Copy + 'static>(
     service: &publish_subscribe::PortFactory<ipc::Service, T, ()>,
 ) -> usize {
     service.dynamic_config().number_of_subscribers()
+}
+
+/// Drops wake-ups already pending (booked to the transport, as [`take`]).
+pub fn drain_events(listener: &EventListener) {
+    crate::alloc_count::in_transport(|| {
+        let _ = listener.try_wait(|_| {});
+    });
 }
 
 /// Waits until `listener` has a wake-up or `timeout_ns` has passed, and
@@ -461,7 +482,7 @@ pub fn wait_for_event(listener: &EventListener, timeout_ns: u64) -> bool {
     // SAFETY: one valid pollfd, a valid timespec, no signal mask change.
     let ready = unsafe { libc::ppoll(&mut poll, 1, &timeout, std::ptr::null()) } > 0;
     if ready {
-        let _ = listener.try_wait(|_| {});
+        drain_events(listener);
     }
     ready
 }

@@ -135,7 +135,7 @@ impl MasterInbox {
 
     /// Drops wake-ups already consumed by a successful receive.
     fn clear_events(&self) {
-        let _ = self.events.try_wait(|_| {});
+        transport::drain_events(&self.events);
     }
 }
 
@@ -265,7 +265,7 @@ fn handle_sample(
     transport::publish(&ports.answers, answer)?;
     // A lockstep master sleeps on our answers, and so does the bridge of a
     // two-host run (without the wake-up its answers waited for its poll).
-    let _ = ports.notifier.notify();
+    transport::notify(&ports.notifier);
     ports.inbox.clear_events();
     post.after_answer(follower, master, &answer, &ports.stats)?;
     Ok(follower.advance(&answer))
@@ -428,7 +428,7 @@ fn report(
     eprintln!(
         "tandem-slave: {} cycles; lost samples {}; deadline misses {} (deadline {} µs); \
          latency master publish -> slave publish {latency}; receive {receive}; compute {compute}; CPU {cpu:.1} %; \
-         watchdog trips {}, safe ticks {}, resyncs {}, stale {}; loop allocations {} (+{} in iceoryx2 publish), page faults {}; {wait}{}",
+         watchdog trips {}, safe ticks {}, resyncs {}, stale {}; loop allocations {} (+{} in iceoryx2), page faults {}; {wait}{}",
         stats.cycles,
         stats.lost_samples,
         stats.deadline_misses,

@@ -161,7 +161,7 @@ fn deterministic_gates(f: &Figures, period_ns: u64) -> Vec<Gate> {
             m.usage.loop_allocations + s.usage.loop_allocations == 0,
         ),
         g(
-            "iceoryx2 publish allocations",
+            "iceoryx2 allocations",
             "<= 1 per published sample",
             format!(
                 "master {} for {} ticks, slave {} for {} answers",
