@@ -6,7 +6,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-# A clean clone's debug + release build measured 5 GB (see README, Tests).
+# A clean clone's whole test run left a 4.5 GB target/ (CI, 2026-12-15).
 need_gib=${TANDEM_DISK_NEED_GIB:-6}
 
 free_gib() { df -P --block-size=1G . | awk 'NR == 2 { print $4 }'; }

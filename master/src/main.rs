@@ -388,7 +388,7 @@ fn report(
     let jitter = stats.latency.summary();
     let cpu = stats.cpu_percent();
     eprintln!(
-        "tandem-master: {} ticks at {} Hz{}{}; tick jitter {jitter}; overruns {}; crossings {}; CPU {cpu:.1} %; loop allocations {} (+{} in iceoryx2), page faults {}; {wait}",
+        "tandem-master: {} ticks at {} Hz{}{}; tick jitter {jitter}; overruns {}; crossings {}; CPU {cpu:.1} %; loop allocations {} (+{} in iceoryx2), page faults {}, failed iceoryx2 connections {}; {wait}",
         stats.cycles,
         config.timing.rate_hz,
         if args.lockstep { " (lockstep)" } else { "" },
@@ -402,6 +402,7 @@ fn report(
         usage.allocations,
         usage.transport_allocations,
         usage.page_faults,
+        transport::failed_connections(),
     );
     if let Some(path) = &args.run.stats_json {
         let report = MasterReport {

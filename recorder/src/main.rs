@@ -192,7 +192,7 @@ fn record_command(args: RecordArgs) -> Result<(), Failure> {
     sink.finish()?;
     eprintln!(
         "tandem-recorder: {} -> {messages} messages ({} master, {} slave samples; recorder lost {} master, {} slave; \
-         {} deadline misses, {} slave gaps; CPU {:.1} %)",
+         {} deadline misses, {} slave gaps; CPU {:.1} %; failed iceoryx2 connections {})",
         args.output.display(),
         counts.master_samples,
         counts.slave_samples,
@@ -200,7 +200,8 @@ fn record_command(args: RecordArgs) -> Result<(), Failure> {
         counts.slave_lost,
         counts.deadline_misses,
         counts.slave_gaps,
-        counts.cpu_percent
+        counts.cpu_percent,
+        tandem_runtime::transport::failed_connections()
     );
     Ok(())
 }

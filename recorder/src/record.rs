@@ -364,6 +364,14 @@ pub fn record(
     if let Some(line) = &mut status_line {
         line.finish(&status);
     }
+    let failed = transport::failed_connections();
+    if failed > 0 {
+        sink.event(
+            LOG_WARNING,
+            format!("iceoryx2 gave up on {failed} connections to the run's ports: their samples were not received"),
+            unix_ns(),
+        )?;
+    }
     let (cpu_ns, wall_ns) = cpu.elapsed();
     counts.cpu_percent = 100.0 * cpu_ns as f64 / wall_ns.max(1) as f64;
     let mut summary = BTreeMap::new();
@@ -379,6 +387,7 @@ pub fn record(
         ("recorder_lost_slave", counts.slave_lost),
         ("deadline_misses", counts.deadline_misses),
         ("slave_gaps", counts.slave_gaps),
+        ("failed_connections", failed),
     ] {
         summary.insert(key.to_string(), value.to_string());
     }

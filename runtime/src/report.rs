@@ -16,6 +16,10 @@ pub struct LoopUsageReport {
     pub loop_page_faults: u64,
     #[serde(default)]
     pub loop_page_fault_times_ns: Vec<u64>,
+    /// Connections iceoryx2 gave up on over the whole process (their
+    /// samples are lost; see `transport::failed_connections`).
+    #[serde(default)]
+    pub failed_connections: u64,
 }
 
 impl From<crate::alloc_count::LoopUsage> for LoopUsageReport {
@@ -25,6 +29,7 @@ impl From<crate::alloc_count::LoopUsage> for LoopUsageReport {
             loop_transport_allocations: usage.transport_allocations,
             loop_page_faults: usage.page_faults,
             loop_page_fault_times_ns: usage.page_fault_times_ns,
+            failed_connections: crate::transport::failed_connections(),
         }
     }
 }

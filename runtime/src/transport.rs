@@ -336,13 +336,36 @@ impl Transport {
     }
 }
 
+/// Connections to peer ports that iceoryx2 gave up on, in this process.
+static FAILED_CONNECTIONS: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+
+/// iceoryx2 0.10 gives up on a connection whose peer does not finish
+/// creating it within its creation timeout (1 s: a recorder stopped or
+/// starved mid-way), warns at a level we do not print, and never retries:
+/// every sample on it is lost. Counted, so each process reports it.
+fn count_failed_connection(
+    _cause: iceoryx2::port::DegradationCause,
+    _info: &iceoryx2::port::DegradationInfo,
+) -> iceoryx2::port::DegradationAction {
+    FAILED_CONNECTIONS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    iceoryx2::port::DegradationAction::Ignore
+}
+
+/// How many connections iceoryx2 gave up on in this process so far.
+pub fn failed_connections() -> u64 {
+    FAILED_CONNECTIONS.load(std::sync::atomic::Ordering::Relaxed)
+}
+
 /// Publisher for a service, with a clear error; on a single-publisher
 /// service that already has one, [`TransportError::Occupied`] names the
 /// process that holds it.
 pub fn publisher<T: ZeroCopySend + std::fmt::Debug + Copy + 'static>(
     service: &publish_subscribe::PortFactory<ipc::Service, T, ()>,
 ) -> Result<Publisher<ipc::Service, T, ()>, TransportError> {
-    service.publisher_builder().create().map_err(|e| {
+    let builder = service
+        .publisher_builder()
+        .set_degradation_handler(count_failed_connection);
+    builder.create().map_err(|e| {
         if e == iceoryx2::port::publisher::PublisherCreateError::ExceedsMaxSupportedPublishers {
             TransportError::Occupied {
                 service: service.name().as_str().to_string(),
@@ -380,6 +403,7 @@ pub fn subscriber<T: ZeroCopySend + std::fmt::Debug + Copy + 'static>(
     service
         .subscriber_builder()
         .buffer_size(buffer.clamp(1, MAX_BUFFER))
+        .set_degradation_handler(count_failed_connection)
         .create()
         .map_err(|e| TransportError::failed("creating subscriber", e))
 }

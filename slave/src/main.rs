@@ -428,7 +428,7 @@ fn report(
     eprintln!(
         "tandem-slave: {} cycles; lost samples {}; deadline misses {} (deadline {} µs); \
          latency master publish -> slave publish {latency}; receive {receive}; compute {compute}; CPU {cpu:.1} %; \
-         watchdog trips {}, safe ticks {}, resyncs {}, stale {}; loop allocations {} (+{} in iceoryx2), page faults {}; {wait}{}",
+         watchdog trips {}, safe ticks {}, resyncs {}, stale {}; loop allocations {} (+{} in iceoryx2), page faults {}, failed iceoryx2 connections {}; {wait}{}",
         stats.cycles,
         stats.lost_samples,
         stats.deadline_misses,
@@ -440,6 +440,7 @@ fn report(
         usage.allocations,
         usage.transport_allocations,
         usage.page_faults,
+        transport::failed_connections(),
         if stopped_by_signal {
             "; stopped by signal"
         } else {

@@ -173,6 +173,15 @@ fn deterministic_gates(f: &Figures, period_ns: u64) -> Vec<Gate> {
             m.usage.loop_transport_allocations <= published_bound(m.cycles)
                 && s.usage.loop_transport_allocations <= published_bound(s.cycles),
         ),
+        g(
+            "iceoryx2 connections kept",
+            "0 given up",
+            format!(
+                "master {} + slave {}",
+                m.usage.failed_connections, s.usage.failed_connections
+            ),
+            m.usage.failed_connections + s.usage.failed_connections == 0,
+        ),
         fault_gate(f, period_ns),
     ]
 }
