@@ -151,15 +151,9 @@ fn deterministic_gates(f: &Figures, period_ns: u64) -> Vec<Gate> {
             ),
             every_sample,
         ),
-        g(
-            "heap allocations in the loops (ours)",
-            "0 + 0",
-            format!(
-                "master {} + slave {}",
-                m.usage.loop_allocations, s.usage.loop_allocations
-            ),
-            m.usage.loop_allocations + s.usage.loop_allocations == 0,
-        ),
+        zero_in_both("heap allocations in the loops (ours)", "0 + 0", f, |u| {
+            u.loop_allocations
+        }),
         g(
             "iceoryx2 allocations",
             "<= 1 per published sample",
@@ -173,17 +167,28 @@ fn deterministic_gates(f: &Figures, period_ns: u64) -> Vec<Gate> {
             m.usage.loop_transport_allocations <= published_bound(m.cycles)
                 && s.usage.loop_transport_allocations <= published_bound(s.cycles),
         ),
-        g(
-            "iceoryx2 connections kept",
-            "0 given up",
-            format!(
-                "master {} + slave {}",
-                m.usage.failed_connections, s.usage.failed_connections
-            ),
-            m.usage.failed_connections + s.usage.failed_connections == 0,
-        ),
+        zero_in_both("iceoryx2 connections kept", "0 given up", f, |u| {
+            u.failed_connections
+        }),
         fault_gate(f, period_ns),
     ]
+}
+
+/// G0: a count of master's and slave's usage that must be 0 in both.
+fn zero_in_both(
+    name: &str,
+    threshold: &str,
+    f: &Figures,
+    pick: impl Fn(&tandem_runtime::report::LoopUsageReport) -> u64,
+) -> Gate {
+    let (master, slave) = (pick(&f.master.usage), pick(&f.slave.usage));
+    Gate::check(
+        "G0",
+        name,
+        threshold.to_string(),
+        format!("master {master} + slave {slave}"),
+        master + slave == 0,
+    )
 }
 
 /// Page faults after warm-up: none. Master and slave lock their memory
