@@ -108,7 +108,7 @@ pub struct Config {
 impl Config {
     /// Reads and validates a config file.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
+        let text = crate::input::read_text(path).map_err(|source| ConfigError::Io {
             path: path.to_path_buf(),
             source,
         })?;
@@ -192,6 +192,7 @@ impl Config {
                 format!("must be within {MIN_RATE_HZ}..{MAX_RATE_HZ} Hz, got {rate}"),
             ));
         }
+        self.validate_drive_sampling()?;
         let duration = self.timing.duration_s;
         require_finite("loop.duration_s", duration)?;
         if duration <= 0.0 {
@@ -243,6 +244,27 @@ impl Config {
                     ),
                 ));
             }
+        }
+        Ok(())
+    }
+}
+
+impl Config {
+    /// The loop samples the drive once a period: at or above the Nyquist
+    /// frequency (pi * rate rad/s) the samples alias to another sine, and
+    /// the run no longer follows the scenario the config describes.
+    fn validate_drive_sampling(&self) -> Result<(), ConfigError> {
+        let nyquist = std::f64::consts::PI * self.timing.rate_hz;
+        let omega = self.drive.omega;
+        if omega.abs() >= nyquist {
+            return Err(ConfigError::invalid(
+                "drive.omega",
+                format!(
+                    "must be below the loop's Nyquist frequency pi * loop.rate_hz = \
+                     {nyquist:.6} rad/s at {} Hz, got {omega}",
+                    self.timing.rate_hz
+                ),
+            ));
         }
         Ok(())
     }

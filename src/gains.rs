@@ -136,7 +136,7 @@ impl Gains {
         plant: &PlantParams,
         check: FingerprintCheck,
     ) -> Result<Self, GainsError> {
-        let text = std::fs::read_to_string(path).map_err(|source| GainsError::Io {
+        let text = crate::input::read_text(path).map_err(|source| GainsError::Io {
             path: path.to_path_buf(),
             source,
         })?;

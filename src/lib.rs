@@ -10,6 +10,7 @@
 pub mod config;
 pub mod exit;
 pub mod gains;
+pub mod input;
 pub mod integrate;
 pub mod model;
 pub mod sim;

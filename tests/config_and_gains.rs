@@ -79,6 +79,16 @@ fn every_validation_names_its_field() {
         ),
         ("[drive]\namplitude = nan\nomega = 1.5", "drive.amplitude"),
         ("[drive]\namplitude = 1.5\nomega = -inf", "drive.omega"),
+        ("[drive]\namplitude = 1.5\nomega = 1e12", "drive.omega"),
+        // Exactly pi * 1000 rad/s, the Nyquist frequency of the 1 kHz loop.
+        (
+            "[drive]\namplitude = 1.5\nomega = -3141.592653589793",
+            "drive.omega",
+        ),
+        (
+            "[drive]\namplitude = 1.5\nomega = 300.0\n[loop]\nrate_hz = 95.0\nduration_s = 1.0",
+            "drive.omega",
+        ),
         (
             "[initial]\nmaster = [1.0, nan, 0.0, 0.0]\nslave = [0.0, 0.0, 0.0, 0.0]",
             "initial.master[1]",
@@ -125,6 +135,8 @@ fn unknown_fields_and_bad_syntax_are_parse_errors_naming_the_file() {
             other => panic!("{text}: {other:?}"),
         }
     }
+    let below_nyquist = parse("[drive]\namplitude = 1.5\nomega = 3141.59\n").unwrap();
+    assert_eq!(below_nyquist.drive.omega, 3141.59);
     let missing = Config::load(Path::new("no/such/config.toml")).unwrap_err();
     assert!(matches!(missing, ConfigError::Io { .. }));
     assert!(missing.to_string().contains("no/such/config.toml"));

@@ -286,26 +286,16 @@ fn a_diverging_gain_stops_the_slave_before_nan_is_sent() {
 
 #[test]
 fn another_users_run_id_is_refused_naming_the_owner() {
-    use std::os::unix::fs::PermissionsExt;
     // Needs a second user: root runs the test and starts the master as
     // `nobody` with runuser (both on this VM and in CI).
-    // SAFETY: geteuid has no preconditions.
-    assert_eq!(
-        unsafe { libc::geteuid() },
-        0,
+    assert!(
+        tandem_testkit::users::is_root(),
         "this test runs as root (it switches user)"
     );
     let scratch = Scratch::new("other-user");
     let mut slave = default_slave(&scratch, &scratch.path("slave.json")).spawn();
     std::thread::sleep(Duration::from_millis(500));
-    // A copy `nobody` can reach, wherever the checkout lives.
-    let shared = std::env::temp_dir().join(format!("tandem-master-{}", scratch.id));
-    std::fs::copy(tandem_testkit::binaries::path("tandem-master"), &shared).unwrap();
-    std::fs::set_permissions(&shared, std::fs::Permissions::from_mode(0o755)).unwrap();
-    let out = std::process::Command::new("runuser")
-        .args(["-u", "nobody", "--"])
-        .arg(&shared)
-        .args(master(&scratch, 1.0).argv())
+    let out = tandem_testkit::users::command_as("nobody", &scratch.id, &master(&scratch, 1.0))
         .output()
         .unwrap();
     let stderr = String::from_utf8_lossy(&out.stderr);
@@ -314,7 +304,6 @@ fn another_users_run_id_is_refused_naming_the_owner() {
         stderr.contains("belongs to another user (uid 0)"),
         "{stderr}"
     );
-    let _ = std::fs::remove_file(&shared);
     slave.signal(libc::SIGTERM);
     assert!(slave.wait(LIMIT).success());
 }

@@ -54,6 +54,10 @@ struct RecordArgs {
     /// Once samples have arrived, stop after this long without any (s).
     #[arg(long, default_value_t = 5.0, value_parser = tandem_runtime::cli::timeout_seconds)]
     idle_timeout: f64,
+    /// Stop, with exit 5, when no sample has arrived this long after the
+    /// start (s): the run it waits for is not coming.
+    #[arg(long, default_value_t = 30.0, value_parser = tandem_runtime::cli::timeout_seconds)]
+    start_timeout: f64,
     /// Also serve the run live over the Foxglove WebSocket protocol (open it
     /// in Foxglove with "Open connection"); ADDR defaults to 127.0.0.1:8765.
     #[arg(long, value_name = "ADDR", num_args = 0..=1,
@@ -89,7 +93,8 @@ fn main() -> std::process::ExitCode {
 }
 
 fn read_file(path: &Path) -> Result<Vec<u8>, Failure> {
-    std::fs::read(path).map_err(|e| Failure::usage(format!("cannot read {}: {e}", path.display())))
+    tandem::input::read_regular(path, Some(tandem::input::MAX_TEXT_BYTES))
+        .map_err(|e| Failure::usage(format!("cannot read {}: {e}", path.display())))
 }
 
 fn record_command(args: RecordArgs) -> Result<(), Failure> {
@@ -178,6 +183,7 @@ fn record_command(args: RecordArgs) -> Result<(), Failure> {
     let options = RecordOptions {
         run,
         idle_timeout: Duration::from_secs_f64(args.idle_timeout),
+        start_timeout: Duration::from_secs_f64(args.start_timeout),
         metadata,
         attachments,
         rate_hz: config.timing.rate_hz,
@@ -203,6 +209,17 @@ fn record_command(args: RecordArgs) -> Result<(), Failure> {
         counts.cpu_percent,
         tandem_runtime::transport::failed_connections()
     );
+    if counts.nothing_arrived {
+        return Err(Failure::new(
+            tandem::Exit::PeerLost,
+            format!(
+                "no sample on run id {} within {} s (--start-timeout): {} holds no run",
+                args.run_id,
+                args.start_timeout,
+                args.output.display()
+            ),
+        ));
+    }
     Ok(())
 }
 

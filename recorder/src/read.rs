@@ -60,7 +60,7 @@ pub struct RawMessage {
 
 impl Recording {
     pub fn load(path: &Path) -> Result<Self, ReadError> {
-        let bytes = std::fs::read(path).map_err(|source| ReadError::Io {
+        let bytes = tandem::input::read_regular(path, None).map_err(|source| ReadError::Io {
             path: path.to_path_buf(),
             source,
         })?;

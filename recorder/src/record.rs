@@ -35,6 +35,8 @@ pub struct RecordOptions {
     pub run: RunId,
     /// Stop after this long without any sample, once one has arrived.
     pub idle_timeout: Duration,
+    /// Stop after this long from the start when no sample has arrived.
+    pub start_timeout: Duration,
     /// Metadata records (name -> entries) and attachments (name, media type, bytes).
     pub metadata: Vec<(String, BTreeMap<String, String>)>,
     pub attachments: Vec<(String, String, Vec<u8>)>,
@@ -57,6 +59,8 @@ pub struct RecordCounts {
     pub slave_gaps: u64,
     /// CPU share of one core the recorder used while recording.
     pub cpu_percent: f64,
+    /// No sample arrived within the start timeout.
+    pub nothing_arrived: bool,
 }
 
 /// Subscriber buffer: the largest the services allow, 100 ms at the highest
@@ -142,6 +146,7 @@ pub fn record(
     sink.flush()?;
 
     let mut counts = RecordCounts::default();
+    let started_ns = monotonic_ns();
     let cpu = tandem_runtime::stats::CpuMeter::start();
     let mut next_master: Option<u64> = None;
     let mut next_slave: Option<u64> = None;
@@ -350,6 +355,20 @@ pub fn record(
                 format!(
                     "no samples for {:?}: peers gone, stopping",
                     options.idle_timeout
+                ),
+                unix_ns(),
+            )?;
+            break;
+        }
+        if last_sample_ns.is_none()
+            && now.saturating_sub(started_ns) > options.start_timeout.as_nanos() as u64
+        {
+            counts.nothing_arrived = true;
+            sink.event(
+                LOG_ERROR,
+                format!(
+                    "no sample within {:?} of the start: no run on this run id",
+                    options.start_timeout
                 ),
                 unix_ns(),
             )?;

@@ -14,8 +14,9 @@ pub struct RealtimeArgs {
     pub cpu: Option<usize>,
     /// Do not lock memory. By default all current and future memory is
     /// locked (mlockall), so the loop takes no page faults (the soak counts
-    /// them); without CAP_IPC_LOCK or a large RLIMIT_MEMLOCK the kernel
-    /// refuses, and the loop runs on with a warning.
+    /// them); without CAP_IPC_LOCK or an unlimited RLIMIT_MEMLOCK it is not
+    /// tried (past the limit every later mapping would fail), and the loop
+    /// runs on with a warning.
     #[arg(long)]
     pub no_mlockall: bool,
     /// Hold /dev/cpu_dma_latency at 0 for the process's life: idle CPUs stay
@@ -42,6 +43,56 @@ pub fn hold_cpu_dma_latency() -> Result<(), String> {
         .map_err(|e| format!("writing /dev/cpu_dma_latency failed ({e})"))?;
     let _ = DMA_LATENCY.set(file);
     Ok(())
+}
+
+/// How much memory this process may lock.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MemoryLockLimit {
+    Unlimited,
+    Bytes(u64),
+}
+
+/// RLIMIT_MEMLOCK, or unlimited with CAP_IPC_LOCK (root has it). The soft
+/// limit is raised to the hard one first.
+pub fn memory_lock_limit() -> MemoryLockLimit {
+    if has_ipc_lock_capability() {
+        return MemoryLockLimit::Unlimited;
+    }
+    let mut limit = libc::rlimit {
+        rlim_cur: 0,
+        rlim_max: 0,
+    };
+    // SAFETY: getrlimit and setrlimit on a valid struct.
+    unsafe {
+        if libc::getrlimit(libc::RLIMIT_MEMLOCK, &mut limit) != 0 {
+            return MemoryLockLimit::Bytes(0);
+        }
+        if limit.rlim_cur < limit.rlim_max {
+            let raised = libc::rlimit {
+                rlim_cur: limit.rlim_max,
+                rlim_max: limit.rlim_max,
+            };
+            if libc::setrlimit(libc::RLIMIT_MEMLOCK, &raised) == 0 {
+                limit = raised;
+            }
+        }
+    }
+    if limit.rlim_cur == libc::RLIM_INFINITY {
+        MemoryLockLimit::Unlimited
+    } else {
+        MemoryLockLimit::Bytes(limit.rlim_cur)
+    }
+}
+
+/// CAP_IPC_LOCK (bit 14) in this process's effective capabilities.
+fn has_ipc_lock_capability() -> bool {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|status| {
+            let hex = status.lines().find_map(|l| l.strip_prefix("CapEff:"))?;
+            u64::from_str_radix(hex.trim(), 16).ok()
+        })
+        .is_some_and(|caps| caps & (1 << 14) != 0)
 }
 
 /// Applies the requested knobs; returns one warning per knob that was refused.
@@ -78,12 +129,23 @@ pub fn apply(program: &str, args: &RealtimeArgs) -> Vec<String> {
         }
     }
     if !args.no_mlockall {
-        // SAFETY: mlockall takes flags only.
-        if unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) } != 0 {
-            warnings.push(format!(
-                "mlockall refused ({}); memory may page",
-                std::io::Error::last_os_error()
-            ));
+        match memory_lock_limit() {
+            MemoryLockLimit::Unlimited => {
+                // SAFETY: mlockall takes flags only.
+                if unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) } != 0 {
+                    warnings.push(format!(
+                        "mlockall refused ({}); memory may page",
+                        std::io::Error::last_os_error()
+                    ));
+                }
+            }
+            MemoryLockLimit::Bytes(limit) => warnings.push(format!(
+                "memory not locked: RLIMIT_MEMLOCK is {} KiB (ulimit -l), less than the \
+                 shared memory a loop process maps (11-15 MiB), and under mlockall's \
+                 MCL_FUTURE every mapping past it fails; memory may page (to lock it: \
+                 ulimit -l unlimited, or run as root)",
+                limit / 1024
+            )),
         }
     }
     if args.hold_cpu_dma_latency

@@ -110,7 +110,7 @@ pub fn write<T: Serialize>(path: &Path, report: &T) -> Result<(), Failure> {
 
 /// Reads a report back; the error names the file and the field.
 pub fn read<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T, Failure> {
-    let text = std::fs::read_to_string(path)
+    let text = tandem::input::read_text(path)
         .map_err(|e| Failure::runtime(format!("cannot read {}: {e}", path.display())))?;
     serde_json::from_str(&text).map_err(|e| Failure::runtime(format!("{}: {e}", path.display())))
 }

@@ -39,6 +39,12 @@ impl<T: ZeroCopySend + std::fmt::Debug + Copy + 'static> Payload for T {}
 /// Largest subscriber buffer any process may ask for: 100 ms at 100 kHz,
 /// the highest rate a config accepts.
 pub const MAX_BUFFER: usize = 10_240;
+/// Largest subscriber buffer on the services published about once a
+/// second or less often (statistics, the recorder's progress): every
+/// publisher's segment holds max subscribers × this many samples, and at
+/// [`MAX_BUFFER`] the two statistics publishers alone took 31 of a run's
+/// 62 MB of /dev/shm.
+pub const MAX_SLOW_BUFFER: usize = 64;
 const MAX_PORTS: usize = 8;
 const MAX_NODES: usize = 16;
 
@@ -63,6 +69,10 @@ pub enum TransportError {
          (README, Security); choose another --run-id"
     )]
     OtherUser { run: String, uid: u32 },
+    #[error(transparent)]
+    Directory(#[from] crate::user_root::RootError),
+    #[error(transparent)]
+    SharedMemory(#[from] crate::shm_space::ShortOfSpace),
     #[error("{what}: {detail}")]
     Failed { what: String, detail: String },
 }
@@ -81,16 +91,25 @@ impl From<TransportError> for tandem::exit::Failure {
         match e {
             TransportError::IncompatibleType { .. }
             | TransportError::Occupied { .. }
-            | TransportError::OtherUser { .. } => Self::usage(e),
+            | TransportError::OtherUser { .. }
+            | TransportError::Directory(_)
+            | TransportError::SharedMemory(_) => Self::usage(e),
             TransportError::Failed { .. } => Self::runtime(e),
         }
     }
 }
 
 /// The iceoryx2 config of a run: its own prefix, so concurrent runs and
-/// parallel tests share no files or shared memory.
+/// parallel tests share no files or shared memory, under this user's own
+/// root directory, so users do not lock each other out.
 pub fn run_config(run: &RunId) -> Result<Config, TransportError> {
     let mut config = Config::default();
+    let root = crate::user_root::prepare()?;
+    let root_text = root.to_string_lossy();
+    config.global.set_root_path(
+        &Path::new(root_text.as_bytes())
+            .map_err(|e| TransportError::failed(format!("{root_text} as iceoryx2 root"), e))?,
+    );
     config.global.prefix = FileName::new(run.prefix().as_bytes())
         .map_err(|e| TransportError::failed(format!("run id {run} as iceoryx2 prefix"), e))?;
     Ok(config)
@@ -177,7 +196,7 @@ impl Drop for Transport {
 
 /// Removes a run's `…global_mgmt` segments (only those: data segments
 /// belong to iceoryx2's own cleanup of dead nodes).
-fn remove_management_segments(prefix: &str) {
+pub(crate) fn remove_management_segments(prefix: &str) {
     let Ok(entries) = std::fs::read_dir(SHM_DIR) else {
         return;
     };
@@ -193,7 +212,19 @@ fn remove_management_segments(prefix: &str) {
 impl Transport {
     pub fn open(run: &RunId, role: &str) -> Result<Self, TransportError> {
         set_log_level(LogLevel::Error);
+        crate::shm_space::report_bus_errors(role, SHM_DIR);
         let config = run_config(run)?;
+        let other_user = |run: &RunId| {
+            foreign_owner(&run.prefix()).map(|uid| TransportError::OtherUser {
+                run: run.to_string(),
+                uid,
+            })
+        };
+        // Each user's services are listed in their own directory: another
+        // user's run of this id shows only in /dev/shm.
+        if let Some(e) = other_user(run) {
+            return Err(e);
+        }
         let name = NodeName::new(role).map_err(|e| TransportError::failed("node name", e))?;
         let node = NodeBuilder::new()
             .name(&name)
@@ -201,18 +232,28 @@ impl Transport {
             // Our own handlers (shutdown.rs) decide what a signal means.
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<ipc::Service>()
-            .map_err(|e| match foreign_owner(&run.prefix()) {
-                Some(uid) => TransportError::OtherUser {
-                    run: run.to_string(),
-                    uid,
-                },
-                None => TransportError::failed("creating iceoryx2 node", e),
+            .map_err(|e| {
+                other_user(run)
+                    .unwrap_or_else(|| TransportError::failed("creating iceoryx2 node", e))
             })?;
         restrict_shared_memory(&run.prefix());
+        crate::sweep::sweep_dead_runs(&config, &run.prefix());
         Ok(Self {
             node: Some(node),
             run: run.clone(),
         })
+    }
+
+    /// A failed open: another user's run that took this id meanwhile, or
+    /// what iceoryx2 said.
+    fn failure(&self, what: String, detail: impl std::fmt::Debug) -> TransportError {
+        match foreign_owner(&self.run.prefix()) {
+            Some(uid) => TransportError::OtherUser {
+                run: self.run.to_string(),
+                uid,
+            },
+            None => TransportError::failed(what, detail),
+        }
     }
 
     fn node(&self) -> &Node<ipc::Service> {
@@ -233,6 +274,7 @@ impl Transport {
         name: &str,
         type_name: &'static str,
         publishers: Publishers,
+        max_buffer: usize,
     ) -> Result<publish_subscribe::PortFactory<ipc::Service, T, ()>, TransportError> {
         let max_publishers = match publishers {
             Publishers::One => 1,
@@ -241,7 +283,7 @@ impl Transport {
         self.node()
             .service_builder(&Self::service_name(name)?)
             .publish_subscribe::<T>()
-            .subscriber_max_buffer_size(MAX_BUFFER)
+            .subscriber_max_buffer_size(max_buffer)
             .history_size(0)
             .max_subscribers(MAX_PORTS)
             .max_publishers(max_publishers)
@@ -258,7 +300,7 @@ impl Transport {
                         theirs: self.payload_type_of(name),
                     }
                 } else {
-                    TransportError::failed(format!("opening service {name}"), e)
+                    self.failure(format!("opening service {name}"), e)
                 }
             })
     }
@@ -292,7 +334,7 @@ impl Transport {
             .max_listeners(MAX_PORTS)
             .max_nodes(MAX_NODES)
             .open_or_create()
-            .map_err(|e| TransportError::failed(format!("opening event service {name}"), e))
+            .map_err(|e| self.failure(format!("opening event service {name}"), e))
     }
 
     pub fn master_service(&self) -> Result<MasterService, TransportError> {
@@ -300,6 +342,7 @@ impl Transport {
             &self.run.master_service(),
             crate::wire::MASTER_SAMPLE_TYPE,
             Publishers::One,
+            MAX_BUFFER,
         )
     }
 
@@ -308,6 +351,7 @@ impl Transport {
             &self.run.slave_service(),
             crate::wire::SLAVE_SAMPLE_TYPE,
             Publishers::One,
+            MAX_BUFFER,
         )
     }
 
@@ -316,6 +360,7 @@ impl Transport {
             &self.run.stats_service(),
             crate::wire::STATS_SAMPLE_TYPE,
             Publishers::Many,
+            MAX_SLOW_BUFFER,
         )
     }
 
@@ -324,6 +369,7 @@ impl Transport {
             &self.run.recorder_progress_service(),
             "tandem.RecorderProgress.v1",
             Publishers::One,
+            MAX_SLOW_BUFFER,
         )
     }
 
@@ -362,6 +408,11 @@ pub fn failed_connections() -> u64 {
 pub fn publisher<T: ZeroCopySend + std::fmt::Debug + Copy + 'static>(
     service: &publish_subscribe::PortFactory<ipc::Service, T, ()>,
 ) -> Result<Publisher<ipc::Service, T, ()>, TransportError> {
+    crate::shm_space::require(
+        &format!("publisher of {}", service.name().as_str()),
+        SHM_DIR,
+        data_segment_bytes(service),
+    )?;
     let builder = service
         .publisher_builder()
         .set_degradation_handler(count_failed_connection);
@@ -375,6 +426,33 @@ pub fn publisher<T: ZeroCopySend + std::fmt::Debug + Copy + 'static>(
             TransportError::failed("creating publisher", e)
         }
     })
+}
+
+/// The bytes of the data segment a new publisher of `service` creates and
+/// fills at once: iceoryx2 0.10's own count of samples (every subscriber's
+/// buffer and borrows, the history, the publisher's loans) times a sample
+/// with its header, aligned, and its allocator entry. Checked against the
+/// files iceoryx2 creates in `tests/hostile.rs`.
+pub fn data_segment_bytes<T: ZeroCopySend + std::fmt::Debug + Copy + 'static>(
+    service: &publish_subscribe::PortFactory<ipc::Service, T, ()>,
+) -> u64 {
+    let config = service.static_config();
+    let samples = config.max_subscribers()
+        * (config.subscriber_max_buffer_size() + config.subscriber_max_borrowed_samples())
+        + config.history_size()
+        + Config::default()
+            .defaults
+            .publish_subscribe
+            .publisher_max_loaned_samples;
+    let details = config.message_type_details();
+    let align = details
+        .header
+        .alignment()
+        .max(details.payload.alignment())
+        .max(1);
+    let chunk = (details.header.size() + details.payload.size()).div_ceil(align) * align;
+    // The pool allocator keeps a u32 free-list entry per chunk.
+    (samples * (chunk + std::mem::size_of::<u32>())) as u64
 }
 
 /// The process ids of a service's current publishers, for error messages.

@@ -191,6 +191,18 @@ fn bad_flags_and_files_exit_2() {
     .unwrap();
     let bad_config = dir.join("bad.toml");
     std::fs::write(&bad_config, "[loop]\nrate_hz = 0.0\nduration_s = 1.0\n").unwrap();
+    // Far above the 1 kHz loop's Nyquist frequency (pi * 1000 rad/s).
+    let aliased = dir.join("aliased.toml");
+    std::fs::write(
+        &aliased,
+        tandem::config::PAPER_TOML.replace("omega = 1.5", "omega = 1e12"),
+    )
+    .unwrap();
+    // A named pipe no one writes to: opening it to read would wait forever.
+    let pipe = dir.join("pipe.toml");
+    let c_pipe = std::ffi::CString::new(pipe.to_str().unwrap()).unwrap();
+    // SAFETY: a valid NUL-terminated path.
+    assert_eq!(unsafe { libc::mkfifo(c_pipe.as_ptr(), 0o600) }, 0);
     let cases: Vec<(Vec<&str>, &str)> = vec![
         (vec!["solve", "--method", "nope"], "nope"),
         (
@@ -220,6 +232,24 @@ fn bad_flags_and_files_exit_2() {
             "loop.rate_hz",
         ),
         (vec!["tradeoff", "--max-gain", "0"], "--max-gain"),
+        (
+            vec![
+                "certify",
+                "--preset",
+                "paper",
+                "--config",
+                aliased.to_str().unwrap(),
+            ],
+            "drive.omega",
+        ),
+        (
+            vec!["certify", "--gains", pipe.to_str().unwrap()],
+            "named pipe (FIFO)",
+        ),
+        (
+            vec!["certify", "--preset", "paper", "--config", "/dev/zero"],
+            "character device",
+        ),
     ];
     for (args, needle) in cases {
         let out = synth(&args);

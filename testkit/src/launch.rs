@@ -249,6 +249,7 @@ pub struct Recorder {
     pub preset: Option<String>,
     pub allow_plant_mismatch: bool,
     pub idle_timeout: Option<f64>,
+    pub start_timeout: Option<f64>,
     /// `--live ADDR`: serve the run over the Foxglove WebSocket protocol.
     pub live: Option<String>,
     pub progress: bool,
@@ -280,6 +281,7 @@ impl Launch for Recorder {
             .value("preset", &self.preset)
             .switch("allow-plant-mismatch", self.allow_plant_mismatch)
             .value("idle-timeout", &self.idle_timeout)
+            .value("start-timeout", &self.start_timeout)
             .value("live", &self.live)
             .switch("progress", self.progress)
             .value("duration", &self.duration);

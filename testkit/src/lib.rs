@@ -10,6 +10,7 @@ pub mod launch;
 pub mod node;
 pub mod process;
 pub mod scratch;
+pub mod users;
 
 pub use launch::{Launch, LoopFlags, Master, Probe, Recorder, Report, Slave};
 pub use process::{Proc, exclusive};
@@ -22,13 +23,29 @@ pub fn read_report<T: serde::de::DeserializeOwned>(path: &std::path::Path) -> T 
 }
 
 /// A launch that must be refused with exit 2 and `needle` in its message.
+/// A refusal comes at once: one that takes longer than [`REFUSAL_LIMIT`]
+/// is a hang (a FIFO opened for reading waits for a writer forever).
 pub fn assert_refused(launch: &impl Launch, needle: &str) {
-    let out = launch.output();
-    let stderr = String::from_utf8_lossy(&out.stderr);
     let argv = launch.argv();
-    assert_eq!(out.status.code(), Some(2), "{argv:?}: {stderr}");
+    let child = launch
+        .command()
+        .stdin(std::process::Stdio::null())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap_or_else(|e| panic!("{argv:?}: {e}"));
+    let mut proc = Proc::new("refused launch", child);
+    let status = proc
+        .wait_within(REFUSAL_LIMIT)
+        .unwrap_or_else(|e| panic!("{argv:?}: {e}"));
+    let stderr = proc.stderr_text();
+    assert_eq!(status.code(), Some(2), "{argv:?}: {stderr}");
     assert!(stderr.contains(needle), "{argv:?}: {stderr}");
 }
+
+/// How long a refused launch may take: it creates nothing and reads only
+/// its flags and small files.
+pub const REFUSAL_LIMIT: std::time::Duration = std::time::Duration::from_secs(20);
 
 /// `value` after `edit`: one changed field of a launcher, in an expression.
 pub fn edited<T>(mut value: T, edit: impl FnOnce(&mut T)) -> T {

@@ -23,6 +23,16 @@ impl Proc {
         unsafe { libc::kill(self.child.id() as i32, signal) };
     }
 
+    /// What the process wrote to a piped stderr (empty when not piped).
+    pub fn stderr_text(&mut self) -> String {
+        use std::io::Read;
+        let mut text = String::new();
+        if let Some(stderr) = self.child.stderr.as_mut() {
+            let _ = stderr.read_to_string(&mut text);
+        }
+        text
+    }
+
     /// Waits for the exit; past `limit` the process is a hang: killed, and
     /// the test fails naming it.
     pub fn wait(&mut self, limit: Duration) -> ExitStatus {

@@ -92,6 +92,7 @@ fn every_recorder_and_probe_field_is_a_flag_of_the_binary() {
         preset: Some("paper".into()),
         allow_plant_mismatch: true,
         idle_timeout: Some(1.0),
+        start_timeout: Some(1.0),
         live: Some("127.0.0.1:8765".into()),
         progress: true,
         duration: Some(2.0),

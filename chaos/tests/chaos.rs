@@ -1,0 +1,50 @@
+//! The chaos test on its defaults (30 runs of 5 s, a seed from the clock,
+//! printed): seeded faults on master, slave and recorder, and every run's
+//! invariants. A failing seed replays with `tandem-chaos --seed S --only N`.
+
+use std::process::Command;
+
+#[test]
+fn thirty_runs_of_seeded_faults_keep_every_invariant() {
+    let out = std::env::temp_dir().join(format!("tandem-chaos-test-{}", std::process::id()));
+    let json = out.join("summary.json");
+    std::fs::create_dir_all(&out).unwrap();
+    let status = Command::new(env!("CARGO_BIN_EXE_tandem-chaos"))
+        .arg("--bin-dir")
+        .arg(tandem_testkit::binaries::release_dir())
+        .arg("--out")
+        .arg(&out)
+        .arg("--json")
+        .arg(&json)
+        .status()
+        .expect("tandem-chaos runs");
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).expect("the summary")).unwrap();
+    assert!(
+        status.success(),
+        "seed {}: runs {} failed (their files are in {})",
+        summary["seed"],
+        summary["failed_runs"],
+        out.display()
+    );
+    assert_eq!(summary["runs"], 30);
+    let by_kind = summary["faults_by_kind"].as_object().unwrap();
+    for kind in ["kill", "stop", "restart"] {
+        assert!(
+            by_kind.keys().any(|k| k.ends_with(kind)),
+            "30 runs make every kind of fault: {by_kind:?}"
+        );
+    }
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
+fn a_bad_binary_directory_is_exit_2_naming_it() {
+    let out = Command::new(env!("CARGO_BIN_EXE_tandem-chaos"))
+        .args(["--bin-dir", "/nonexistent/bin", "--runs", "1"])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("--bin-dir /nonexistent/bin"), "{stderr}");
+}
