@@ -5,6 +5,7 @@ use std::path::Path;
 use std::time::Duration;
 use tandem_testkit::{
     Launch, Master, Recorder, Scratch, Slave, SlaveReport, assert_refused, edited, read_report,
+    shared_memory_of,
 };
 
 /// Long enough for any run here to end by itself; a process still running
@@ -113,17 +114,6 @@ fn a_second_master_on_the_same_run_id_is_refused_naming_the_first() {
     let stats: SlaveReport = read_report(&stats_path);
     assert_eq!(stats.resyncs, 0, "one stream only");
     assert_eq!(stats.final_t, Some(4.0), "it followed the first to its end");
-}
-
-/// Shared-memory files of a run id, to show a refused start left none.
-fn shared_memory_of(id: &str) -> Vec<String> {
-    let prefix = tandem_runtime::wire::RunId::new(id).unwrap().prefix();
-    std::fs::read_dir(tandem_runtime::transport::SHM_DIR)
-        .unwrap()
-        .flatten()
-        .map(|e| e.file_name().to_string_lossy().into_owned())
-        .filter(|name| name.starts_with(&prefix))
-        .collect()
 }
 
 #[test]

@@ -2,11 +2,15 @@
 //! files, a drive the loop cannot sample, a second user after root, a
 //! planted iceoryx2 directory, a small /dev/shm.
 
+use iceoryx2::prelude::PortFactory;
 use std::os::unix::fs::PermissionsExt;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
+use tandem_testkit::process::spawn_piped;
 use tandem_testkit::users::{command_as, ensure_user, is_root};
-use tandem_testkit::{Launch, Master, Recorder, Report, Scratch, Slave, assert_refused, edited};
+use tandem_testkit::{
+    Launch, Master, Recorder, Report, Scratch, Slave, assert_refused, edited, shared_memory_of,
+};
 
 const LIMIT: Duration = Duration::from_secs(60);
 
@@ -133,23 +137,12 @@ fn run_loop_as(user: Option<&str>, scratch: &Scratch, seconds: f64) {
         duration: Some(seconds),
         ..Master::new(scratch)
     };
-    let spawn = |mut command: std::process::Command, name: &'static str| {
-        let child = command
-            .stdout(std::process::Stdio::null())
-            .stderr(std::process::Stdio::piped())
-            .spawn()
-            .unwrap();
-        tandem_testkit::Proc::new(name, child)
-    };
     let (mut slave, mut master) = match user {
         Some(user) => (
-            spawn(command_as(user, &scratch.id, &slave), "tandem-slave"),
-            spawn(command_as(user, &scratch.id, &master), "tandem-master"),
+            spawn_piped("tandem-slave", command_as(user, &scratch.id, &slave)),
+            spawn_piped("tandem-master", command_as(user, &scratch.id, &master)),
         ),
-        None => (
-            spawn(slave.command(), "tandem-slave"),
-            spawn(master.command(), "tandem-master"),
-        ),
+        None => (slave.spawn_piped(), master.spawn_piped()),
     };
     for proc in [&mut master, &mut slave] {
         let status = proc.wait(LIMIT);
@@ -196,17 +189,6 @@ fn an_iceoryx2_directory_planted_by_another_user_is_refused_naming_it() {
     let named = planted.to_string_lossy();
     assert!(stderr.contains(named.as_ref()), "{stderr}");
     assert!(stderr.contains("belongs to uid 0"), "{stderr}");
-}
-
-/// Shared-memory files of a run id.
-fn shared_memory_of(id: &str) -> Vec<String> {
-    let prefix = tandem_runtime::wire::RunId::new(id).unwrap().prefix();
-    std::fs::read_dir(tandem_runtime::transport::SHM_DIR)
-        .unwrap()
-        .flatten()
-        .map(|e| e.file_name().to_string_lossy().into_owned())
-        .filter(|name| name.starts_with(&prefix))
-        .collect()
 }
 
 /// A word for `sh -c`, quoted.
@@ -336,11 +318,7 @@ fn a_bus_error_is_exit_2_naming_the_shared_memory() {
         wait_subscribers: Some(0),
         ..Master::new(&scratch)
     }
-    .command()
-    .stderr(std::process::Stdio::piped())
-    .spawn()
-    .map(|child| tandem_testkit::Proc::new("tandem-master", child))
-    .unwrap();
+    .spawn_piped();
     std::thread::sleep(Duration::from_millis(500));
     master.signal(libc::SIGBUS);
     let status = master.wait(LIMIT);
@@ -353,52 +331,60 @@ fn a_bus_error_is_exit_2_naming_the_shared_memory() {
     assert!(stderr.contains("KiB"), "{stderr}");
 }
 
-#[test]
-fn the_data_segment_estimate_is_the_size_iceoryx2_creates() {
-    use tandem_runtime::transport::{self, Transport, data_segment_bytes};
-    let scratch = Scratch::new("segment-size");
-    let run = tandem_runtime::wire::RunId::new(&scratch.id).unwrap();
-    let transport = Transport::open(&run, "segment-test").unwrap();
-    let data_segments = || -> std::collections::BTreeMap<String, u64> {
-        std::fs::read_dir(transport::SHM_DIR)
-            .unwrap()
-            .flatten()
-            .filter_map(|e| {
-                let name = e.file_name().to_string_lossy().into_owned();
-                (name.starts_with(&run.prefix()) && name.ends_with(".data"))
-                    .then(|| (name, e.metadata().unwrap().len()))
-            })
-            .collect()
-    };
-    let new_segment = |before: &std::collections::BTreeMap<String, u64>| -> u64 {
-        let after = data_segments();
-        let new: Vec<u64> = after
-            .iter()
-            .filter(|(name, _)| !before.contains_key(*name))
-            .map(|(_, size)| *size)
-            .collect();
-        assert_eq!(new.len(), 1, "one new segment: {after:?}");
-        new[0]
-    };
-    let master = transport.master_service().unwrap();
-    let before = data_segments();
-    let _samples = transport::publisher(&master).unwrap();
-    let (estimate, actual) = (data_segment_bytes(&master), new_segment(&before));
-    eprintln!("master samples: estimate {estimate} B, created {actual} B");
-    assert!(
-        estimate.abs_diff(actual) * 100 <= actual,
-        "{estimate} vs {actual}"
+/// The `.data` segments of a run and their sizes.
+fn data_segments(run: &tandem_runtime::wire::RunId) -> std::collections::BTreeMap<String, u64> {
+    std::fs::read_dir(tandem_runtime::transport::SHM_DIR)
+        .unwrap()
+        .flatten()
+        .filter_map(|e| {
+            let name = e.file_name().to_string_lossy().into_owned();
+            (name.starts_with(&run.prefix()) && name.ends_with(".data"))
+                .then(|| (name, e.metadata().unwrap().len()))
+        })
+        .collect()
+}
+
+/// A new publisher of `service`'s segment against its estimate: within
+/// 1 %, and the allocator's fixed few KiB on small segments.
+fn assert_estimate<T: tandem_runtime::transport::Payload>(
+    run: &tandem_runtime::wire::RunId,
+    service: &iceoryx2::service::port_factory::publish_subscribe::PortFactory<
+        iceoryx2::prelude::ipc::Service,
+        T,
+        (),
+    >,
+) {
+    let before = data_segments(run);
+    let _publisher = tandem_runtime::transport::publisher(service).unwrap();
+    let after = data_segments(run);
+    let new: Vec<u64> = after
+        .iter()
+        .filter(|(name, _)| !before.contains_key(*name))
+        .map(|(_, size)| *size)
+        .collect();
+    assert_eq!(new.len(), 1, "one new segment: {after:?}");
+    let (estimate, actual) = (
+        tandem_runtime::transport::data_segment_bytes(service),
+        new[0],
     );
-    let stats = transport.stats_service().unwrap();
-    let before = data_segments();
-    let _stats = transport::publisher(&stats).unwrap();
-    let (estimate, actual) = (data_segment_bytes(&stats), new_segment(&before));
-    eprintln!("statistics: estimate {estimate} B, created {actual} B");
-    // Small segments carry a fixed allocator overhead beside the samples.
+    eprintln!(
+        "{}: estimate {estimate} B, created {actual} B",
+        service.name().as_str()
+    );
     assert!(
         estimate.abs_diff(actual) <= actual / 100 + 8192,
         "{estimate} vs {actual}"
     );
+}
+
+#[test]
+fn the_data_segment_estimate_is_the_size_iceoryx2_creates() {
+    let scratch = Scratch::new("segment-size");
+    let run = tandem_runtime::wire::RunId::new(&scratch.id).unwrap();
+    let transport = tandem_runtime::transport::Transport::open(&run, "segment-test").unwrap();
+    assert_estimate(&run, &transport.master_service().unwrap());
+    assert_estimate(&run, &transport.slave_service().unwrap());
+    assert_estimate(&run, &transport.stats_service().unwrap());
 }
 
 #[test]
@@ -408,12 +394,7 @@ fn a_recorder_with_no_run_to_record_ends_by_itself_with_a_readable_file() {
     // start never ended.
     let scratch = Scratch::new("lonely-recorder");
     let mcap = scratch.path("empty.mcap");
-    let mut recorder = Recorder::new(&scratch, mcap.clone())
-        .command()
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .map(|child| tandem_testkit::Proc::new("tandem-recorder", child))
-        .unwrap();
+    let mut recorder = Recorder::new(&scratch, mcap.clone()).spawn_piped();
     let status = recorder.wait(LIMIT);
     let stderr = recorder.stderr_text();
     assert_eq!(status.code(), Some(5), "{stderr}");

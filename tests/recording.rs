@@ -160,12 +160,16 @@ fn a_stopped_recorder_costs_a_lockstep_run_neither_its_slave_nor_an_allocation()
         master.usage.loop_page_faults
     );
     // What the stopped recorder could not keep is counted, not hidden.
-    let recording = Recording::load(&file).unwrap();
+    assert_every_tick_recorded_or_lost(&file, 30_001);
+}
+
+/// On both streams, every one of `ticks` is in the file or counted lost.
+/// Returns the samples recorded per stream.
+fn assert_every_tick_recorded_or_lost(file: &Path, ticks: u64) -> [u64; 2] {
+    let recording = Recording::load(file).unwrap();
     let summary = &recording.metadata["tandem.recorder"];
-    for (stream, recorded) in [
-        ("master", recording.master.len()),
-        ("slave", recording.slave.len()),
-    ] {
+    let recorded = [recording.master.len() as u64, recording.slave.len() as u64];
+    for (stream, recorded) in ["master", "slave"].into_iter().zip(recorded) {
         let lost: u64 = summary[&format!("recorder_lost_{stream}")].parse().unwrap();
         let events: Vec<&str> = recording
             .events
@@ -173,11 +177,53 @@ fn a_stopped_recorder_costs_a_lockstep_run_neither_its_slave_nor_an_allocation()
             .map(|e| e.message.as_str())
             .collect();
         assert_eq!(
-            recorded as u64 + lost,
-            30_001,
+            recorded + lost,
+            ticks,
             "{stream}: recorded + lost; events {events:#?}"
         );
     }
+    recorded
+}
+
+#[test]
+fn a_recorder_stopped_as_it_starts_still_gets_both_streams_of_a_short_lockstep_run() {
+    let _machine = exclusive();
+    let scratch = Scratch::new("rec-stopped-at-start");
+    let file = scratch.path("stopped-at-start.mcap");
+    let mut recorder = Recorder::new(&scratch, file.clone()).spawn();
+    // Its master subscriber is the last port it opens: once it is there,
+    // the recorder is stopped before it ever receives.
+    let observer = Transport::open(&RunId::new(&scratch.id).unwrap(), "test-observer").unwrap();
+    let master_service = observer.master_service().unwrap();
+    let started = std::time::Instant::now();
+    while transport::subscriber_count(&master_service) < 1 {
+        assert!(started.elapsed() < LIMIT, "the recorder never subscribed");
+        std::thread::sleep(Duration::from_micros(200));
+    }
+    recorder.signal(libc::SIGSTOP);
+    let mut slave = Slave {
+        duration: Some(2.0),
+        ..Slave::paper(&scratch)
+    }
+    .spawn();
+    let mut master = Master {
+        duration: Some(2.0),
+        wait_subscribers: Some(2),
+        lockstep: true,
+        ..Master::new(&scratch)
+    }
+    .spawn();
+    // Longer than the whole lockstep run takes when nothing holds it back
+    // (well under a second here), shorter than the master's --wait-timeout.
+    std::thread::sleep(Duration::from_millis(3000));
+    recorder.signal(libc::SIGCONT);
+    assert!(master.wait(LIMIT).success());
+    assert!(slave.wait(LIMIT).success());
+    assert!(recorder.wait(LIMIT).success());
+    // Before the master waited for the recorder, its publishers and the
+    // slave's came and went while it was stopped: 0 slave samples, 0 lost.
+    let recorded = assert_every_tick_recorded_or_lost(&file, 2001);
+    assert_eq!(recorded, [2001, 2001], "nothing lost: the master waited");
 }
 
 #[test]

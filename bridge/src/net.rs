@@ -59,8 +59,13 @@ fn config(endpoints: &Endpoints) -> Result<zenoh::Config, Failure> {
         check_endpoint("--connect", endpoint)?;
     }
     let mut config = match &endpoints.config {
-        Some(path) => zenoh::Config::from_file(path)
-            .map_err(|e| Failure::usage(format!("--zenoh-config {}: {e}", path.display())))?,
+        Some(path) => {
+            // Zenoh opens the file as it is: a named pipe would hang it.
+            tandem::input::read_text(path)
+                .map_err(|e| Failure::usage(format!("--zenoh-config {}: {e}", path.display())))?;
+            zenoh::Config::from_file(path)
+                .map_err(|e| Failure::usage(format!("--zenoh-config {}: {e}", path.display())))?
+        }
         // No multicast scouting unless a config file asks for it: the peer
         // is named, and a second run on the network must not join this one.
         None => {

@@ -59,6 +59,7 @@ struct Ports {
     stats: transport::StatsPublisher,
     answers: transport::SlaveSubscriber,
     answer_events: transport::EventListener,
+    slave_service: transport::SlaveService,
     recorder: RecorderGate,
 }
 
@@ -66,12 +67,14 @@ impl Ports {
     fn open(transport: &Transport) -> Result<Self, Failure> {
         let service = transport.master_service()?;
         let recorder_service = transport.recorder_progress()?;
+        let slave_service = transport.slave_service()?;
         Ok(Self {
             samples: transport::publisher(&service)?,
             service,
             notifier: transport::notifier(&transport.master_event()?)?,
             stats: transport::publisher(&transport.stats_service()?)?,
-            answers: transport::subscriber(&transport.slave_service()?, 64)?,
+            answers: transport::subscriber(&slave_service, 64)?,
+            slave_service,
             answer_events: transport::listener(&transport.slave_event()?)?,
             recorder: RecorderGate {
                 progress: transport::subscriber(&recorder_service, 16)?,
@@ -227,6 +230,9 @@ fn run(args: Args) -> Result<(), Failure> {
     let mut ports = Ports::open(&transport)?;
     wait_for_subscribers(&ports.service, &args, &stop)?;
     ports.recorder.read_progress()?;
+    ports
+        .recorder
+        .await_connected(&ports.slave_service, &args, &stop)?;
     let mut ticker = Ticker::new(&config, &args, spin);
     tandem_runtime::alloc_count::prefault_stack();
 
@@ -315,6 +321,54 @@ impl RecorderGate {
     fn read_progress(&mut self) -> Result<(), Failure> {
         while let Some(p) = transport::take(&self.progress)? {
             self.written = self.written.max(p.master_ticks);
+        }
+        Ok(())
+    }
+
+    /// With a recorder on the run, waits (at most --wait-timeout) until it
+    /// has drained its ports after our publisher and the slave's were up:
+    /// a publisher that ends before a subscriber ever received from it
+    /// takes every sample it sent with it. A recorder stopped at its start
+    /// lost the whole slave stream of a short lockstep run that way, and
+    /// counted none of it lost.
+    fn await_connected(
+        &mut self,
+        slave: &transport::SlaveService,
+        args: &Args,
+        stop: &StopFlag,
+    ) -> Result<(), Failure> {
+        if transport::publisher_count(&self.service) == 0 {
+            return Ok(());
+        }
+        let give_up = monotonic_ns() + tandem_runtime::cli::seconds_to_ns(args.wait_timeout);
+        // The slave's publisher comes just after its subscriber.
+        while args.wait_subscribers >= 2 && transport::publisher_count(slave) == 0 {
+            if stop.requested() || monotonic_ns() > give_up {
+                return Ok(());
+            }
+            std::thread::sleep(std::time::Duration::from_millis(1));
+        }
+        // Two reports from now on: the second comes from a drain that
+        // started after the first was sent, so after both publishers were up.
+        self.read_progress()?;
+        let mut fresh = 0;
+        while fresh < 2 {
+            if stop.requested() {
+                return Ok(());
+            }
+            if monotonic_ns() > give_up {
+                eprintln!(
+                    "tandem-master: warning: the recorder did not report within {} s; \
+                     starting anyway (it may miss samples)",
+                    args.wait_timeout
+                );
+                return Ok(());
+            }
+            while let Some(p) = transport::take(&self.progress)? {
+                self.written = self.written.max(p.master_ticks);
+                fresh += 1;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(1));
         }
         Ok(())
     }

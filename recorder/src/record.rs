@@ -294,13 +294,14 @@ pub fn record(
             status.lost = counts.master_lost + counts.slave_lost;
             line.update(&status, now);
         }
-        if got {
-            let written = tandem_runtime::wire::RecorderProgress {
-                master_ticks: next_master.unwrap_or(0),
-                publish_ns: now,
-            };
-            transport::publish(&progress_port, written)?;
-        }
+        // Every drain, samples or not: a master waits for two of these,
+        // after its own and the slave's publishers are up, before its first
+        // tick (`RecorderGate::await_connected`).
+        let written = tandem_runtime::wire::RecorderProgress {
+            master_ticks: next_master.unwrap_or(0),
+            publish_ns: now,
+        };
+        transport::publish(&progress_port, written)?;
         if (pending.misses > 0 || pending.gaps > 0)
             && now >= pending.last_event_ns + EVENT_PERIOD_NS
         {

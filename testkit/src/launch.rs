@@ -74,6 +74,11 @@ pub trait Launch {
         Proc::new(Self::BINARY, child)
     }
 
+    /// Started with stderr piped, to read once it has ended.
+    fn spawn_piped(&self) -> Proc {
+        crate::process::spawn_piped(Self::BINARY, self.command())
+    }
+
     /// Run to the end, output captured.
     fn output(&self) -> Output {
         self.command()

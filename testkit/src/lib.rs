@@ -23,18 +23,22 @@ pub fn read_report<T: serde::de::DeserializeOwned>(path: &std::path::Path) -> T 
 }
 
 /// A launch that must be refused with exit 2 and `needle` in its message.
+/// Shared-memory files of a run id, to show what a run left there.
+pub fn shared_memory_of(id: &str) -> Vec<String> {
+    let prefix = tandem_runtime::wire::RunId::new(id).unwrap().prefix();
+    std::fs::read_dir(tandem_runtime::transport::SHM_DIR)
+        .unwrap()
+        .flatten()
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|name| name.starts_with(&prefix))
+        .collect()
+}
+
 /// A refusal comes at once: one that takes longer than [`REFUSAL_LIMIT`]
 /// is a hang (a FIFO opened for reading waits for a writer forever).
 pub fn assert_refused(launch: &impl Launch, needle: &str) {
     let argv = launch.argv();
-    let child = launch
-        .command()
-        .stdin(std::process::Stdio::null())
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap_or_else(|e| panic!("{argv:?}: {e}"));
-    let mut proc = Proc::new("refused launch", child);
+    let mut proc = launch.spawn_piped();
     let status = proc
         .wait_within(REFUSAL_LIMIT)
         .unwrap_or_else(|e| panic!("{argv:?}: {e}"));

@@ -74,6 +74,19 @@ impl Drop for Proc {
     }
 }
 
+/// Starts `command` with stdout dropped and stderr piped, for
+/// [`Proc::stderr_text`] once it has ended (a process that writes more than
+/// a pipe holds, 64 KiB, would block: only for short runs).
+pub fn spawn_piped(name: &'static str, mut command: std::process::Command) -> Proc {
+    let child = command
+        .stdin(std::process::Stdio::null())
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap_or_else(|e| panic!("spawning {name}: {e}"));
+    Proc::new(name, child)
+}
+
 /// Serializes the tests of one test binary that need the machine to
 /// themselves (a lockstep run goes as fast as the cores allow, and a
 /// recorder starved of CPU would count losses instead of recording).
