@@ -11,10 +11,6 @@ pub type State = Vector4<f64>;
 /// A 1×4 state-feedback gain `K`.
 pub type Gain = RowVector4<f64>;
 
-/// Index of the position of mass m1.
-pub const P1: usize = 0;
-/// Index of the velocity of mass m1.
-pub const V1: usize = 1;
 /// Index of the position of mass m2, the coordinate the cells switch on.
 pub const P2: usize = 2;
 /// Index of the velocity of mass m2.

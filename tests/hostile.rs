@@ -211,9 +211,21 @@ fn shell_line(launch: &impl Launch, background: bool) -> String {
 }
 
 /// Runs `script` in a mount namespace of its own whose /dev/shm is a
-/// fresh tmpfs of `mib` MiB (as a container's `--shm-size`).
+/// fresh tmpfs of `mib` MiB (as a container's `--shm-size`), and whose
+/// iceoryx2 directory is its own too, as a container's /tmp would be:
+/// iceoryx2's files there must not be seen by processes whose /dev/shm
+/// is another.
 fn with_shm_of(mib: u64, script: &str) -> std::process::Output {
-    let mount = format!("mount -t tmpfs -o size={mib}m tmpfs /dev/shm && {script}");
+    // SAFETY: geteuid has no preconditions.
+    let root = tandem_runtime::user_root::path_for(unsafe { libc::geteuid() });
+    std::fs::create_dir_all(&root).unwrap();
+    // The mounts first, on their own: `mount && mount && a & b` would run
+    // the mounts in the background beside `b`.
+    let mount = format!(
+        "mount -t tmpfs -o size={mib}m tmpfs /dev/shm || exit 9; \
+         mount -t tmpfs -o mode=0700 tmpfs {} || exit 9; {script}",
+        root.display()
+    );
     let child = std::process::Command::new("unshare")
         .args(["-m", "sh", "-c", &mount])
         .stdout(std::process::Stdio::piped())

@@ -198,6 +198,10 @@ fn print_result(result: &RunResult) {
 /// A process of a fresh run id sweeps its user's dead runs; after it,
 /// nothing of any run may be left.
 fn final_sweep(seed: u64, results: &[RunResult]) -> Vec<String> {
+    if results.iter().any(|r| r.left_for_sweep > 0) {
+        // A sweep leaves a run alone until its files have settled.
+        std::thread::sleep(tandem_runtime::sweep::SETTLED + std::time::Duration::from_secs(1));
+    }
     let sweeper = format!("chaos-{}-sweep", std::process::id());
     if let Ok(run) = tandem_runtime::wire::RunId::new(&sweeper)
         && let Ok(transport) = tandem_runtime::transport::Transport::open(&run, "tandem-chaos")

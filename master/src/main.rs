@@ -3,15 +3,16 @@
 
 use clap::Parser;
 use tandem::exit::{Exit, Failure, run_main};
-use tandem::sim::MasterSide;
 use tandem_runtime::cli::RunArgs;
 use tandem_runtime::clock::{monotonic_ns, tighten_timer_slack};
 use tandem_runtime::report::MasterReport;
 use tandem_runtime::shutdown::StopFlag;
-use tandem_runtime::stats::LoopStats;
 use tandem_runtime::transport::{self, Transport};
 use tandem_runtime::wait::Spin;
-use tandem_runtime::wire::{FLAG_CROSSED, FLAG_FINAL, FLAG_LOCKSTEP, MasterSample, ROLE_MASTER};
+use tandem_runtime::wire::FLAG_FINAL;
+
+mod decisions;
+use crate::decisions::{MasterCore, RecorderLag, StartGate};
 
 #[derive(Parser)]
 #[command(
@@ -79,104 +80,50 @@ impl Ports {
             recorder: RecorderGate {
                 progress: transport::subscriber(&recorder_service, 16)?,
                 service: recorder_service,
-                written: 0,
-                ignored: false,
+                lag: RecorderLag::default(),
             },
         })
     }
 }
 
-/// The master's tick: pacing on the period grid, the sample, the plant.
+/// The master's core, with the clock, the wait and the loop's resource
+/// counters around it.
 struct Ticker {
-    master: MasterSide,
-    stats: LoopStats,
+    core: MasterCore,
     resources: tandem_runtime::alloc_count::LoopResources,
-    period_ns: u64,
     /// How long to spin before each deadline, learned from this process's
     /// own wake-ups when adaptive.
     spin: Spin,
-    start_ns: u64,
-    last_tick: u64,
-    scenario: u64,
-    lockstep: bool,
-    crossed: bool,
     warm_ticks: u64,
-    next_stats_ns: u64,
 }
 
 impl Ticker {
     fn new(config: &tandem::Config, args: &Args, spin: Spin) -> Self {
-        let period_ns = (1e9 / config.timing.rate_hz).round() as u64;
-        let start_ns = tandem_runtime::clock::align_up(
-            monotonic_ns() + 2 * period_ns.max(1_000_000),
-            period_ns,
-        );
         Self {
-            master: MasterSide::new(config),
-            stats: LoopStats::new(ROLE_MASTER),
+            core: MasterCore::new(config, args.lockstep, monotonic_ns()),
             resources: tandem_runtime::alloc_count::LoopResources::default(),
-            period_ns,
             spin,
-            start_ns,
-            last_tick: config.timing.last_tick(),
-            scenario: config.scenario_id(),
-            lockstep: args.lockstep,
-            crossed: false,
             warm_ticks: tandem_runtime::alloc_count::warm_cycles(config.timing.rate_hz),
-            next_stats_ns: start_ns + 1_000_000_000,
         }
     }
 
-    /// Waits for tick k's deadline (real time) and counts its lateness.
+    /// Waits for tick k's deadline (real time: lockstep runs unpaced).
     fn pace(&mut self, k: u64) -> u64 {
-        if self.lockstep {
-            return monotonic_ns();
-        }
-        let deadline = self.start_ns + k * self.period_ns;
-        let now = self.spin.wait_until(deadline);
-        let late = now - deadline;
-        self.stats.latency.record(late);
-        if late > self.period_ns {
-            self.stats.overruns += 1;
-        }
+        let now = match self.core.deadline(k) {
+            Some(deadline) => self.spin.wait_until(deadline),
+            None => monotonic_ns(),
+        };
+        self.core.woke(k, now);
         now
     }
 
-    fn sample(&self, k: u64, now: u64, last: bool) -> MasterSample {
-        let mut flags = if self.lockstep { FLAG_LOCKSTEP } else { 0 };
-        if last {
-            flags |= FLAG_FINAL;
-        }
-        if self.crossed {
-            flags |= FLAG_CROSSED;
-        }
-        MasterSample {
-            seq: k,
-            t: self.master.time(),
-            publish_ns: now,
-            scenario: self.scenario,
-            stream: self.start_ns,
-            state: (*self.master.state()).into(),
-            input: self.master.input(),
-            mode: self.master.mode().number(),
-            flags,
-        }
-    }
-
-    /// Counting after a publish, then the plant's step to the next tick.
+    /// Counting after a publish.
     fn after_publish(&mut self, t: f64) {
-        self.stats.cycles += 1;
-        if self.stats.cycles == self.warm_ticks {
+        self.core.published(t);
+        if self.core.stats.cycles == self.warm_ticks {
             self.resources.mark_warm();
         }
         self.resources.check_faults(monotonic_ns());
-        self.stats.last_t = t;
-    }
-
-    fn advance(&mut self) {
-        let report = self.master.advance();
-        self.crossed = report.crossings > 0;
-        self.stats.crossings += u64::from(report.crossings);
     }
 }
 
@@ -189,10 +136,10 @@ fn tick_loop(
     stop: &StopFlag,
 ) -> Result<bool, Failure> {
     loop {
-        let k = ticker.master.tick();
+        let k = ticker.core.tick();
         let now = ticker.pace(k);
-        let last = k >= ticker.last_tick || stop.requested();
-        let sample = ticker.sample(k, now, last);
+        let last = ticker.core.is_last(k, stop.requested());
+        let sample = ticker.core.sample(k, now, last);
         transport::publish(&ports.samples, sample)?;
         // A failed wake-up only delays a listener; the sample itself is out.
         transport::notify(&ports.notifier);
@@ -207,10 +154,9 @@ fn tick_loop(
         if last {
             return Ok(true);
         }
-        ticker.advance();
-        if now >= ticker.next_stats_ns {
-            transport::publish(&ports.stats, ticker.stats.wire(0))?;
-            ticker.next_stats_ns += 1_000_000_000;
+        ticker.core.advance();
+        if ticker.core.stats_due(now) {
+            transport::publish(&ports.stats, ticker.core.stats.wire(0))?;
         }
     }
 }
@@ -238,11 +184,11 @@ fn run(args: Args) -> Result<(), Failure> {
 
     let ended = tick_loop(&mut ticker, &mut ports, &args, &stop);
     let usage = ticker.resources.usage();
-    let stats = &ticker.stats;
+    let stats = &ticker.core.stats;
     // Reported on every path, a failed one included: its figures explain it.
     let final_stats = transport::publish(&ports.stats, stats.wire(FLAG_FINAL));
     let peer_lost = matches!(ended, Ok(false));
-    let recorder_dropped = ports.recorder.ignored;
+    let recorder_dropped = ports.recorder.lag.ignored;
     report(
         &args,
         &config,
@@ -260,7 +206,7 @@ fn run(args: Args) -> Result<(), Failure> {
         Exit::PeerLost,
         format!(
             "the slave did not answer tick {} within {} ms",
-            ticker.master.tick(),
+            ticker.core.tick(),
             args.peer_timeout_ms
         ),
     ))
@@ -300,29 +246,27 @@ fn wait_for_subscribers(
     Ok(())
 }
 
-/// Lockstep only: keeps a recorder, if one runs, within [`RECORDER_LAG`]
-/// ticks, so "as fast as the machine allows" includes writing the log. A
-/// recorder that stops reporting is ignored from then on.
+/// A recorder on the run, if one runs: waited for before tick 0, and in
+/// lockstep kept within [`decisions::RECORDER_LAG`] ticks, so "as fast as the
+/// machine allows" includes writing the log.
 struct RecorderGate {
     service: transport::ProgressService,
     progress: transport::ProgressSubscriber,
-    written: u64,
-    ignored: bool,
+    lag: RecorderLag,
 }
 
-/// Well inside the recorder's buffer.
-const RECORDER_LAG: u64 = 2048;
-
 impl RecorderGate {
-    /// Takes the recorder's progress reports. Called once before the loop
-    /// too: the first receive connects to the recorder's publisher, which
-    /// allocated 81 times and faulted 1287 pages at tick 2048 of a
-    /// recorded lockstep run when it happened inside the loop.
-    fn read_progress(&mut self) -> Result<(), Failure> {
+    /// Takes the recorder's progress reports; how many there were. Called
+    /// once before the loop too: the first receive connects to the
+    /// recorder's publisher, which allocated 81 times and faulted 1287
+    /// pages at tick 2048 of a recorded lockstep run inside the loop.
+    fn read_progress(&mut self) -> Result<u32, Failure> {
+        let mut reports = 0;
         while let Some(p) = transport::take(&self.progress)? {
-            self.written = self.written.max(p.master_ticks);
+            self.lag.reported(p.master_ticks);
+            reports += 1;
         }
-        Ok(())
+        Ok(reports)
     }
 
     /// With a recorder on the run, waits (at most --wait-timeout) until it
@@ -348,11 +292,9 @@ impl RecorderGate {
             }
             std::thread::sleep(std::time::Duration::from_millis(1));
         }
-        // Two reports from now on: the second comes from a drain that
-        // started after the first was sent, so after both publishers were up.
         self.read_progress()?;
-        let mut fresh = 0;
-        while fresh < 2 {
+        let mut gate = StartGate::default();
+        while !gate.open() {
             if stop.requested() {
                 return Ok(());
             }
@@ -364,9 +306,8 @@ impl RecorderGate {
                 );
                 return Ok(());
             }
-            while let Some(p) = transport::take(&self.progress)? {
-                self.written = self.written.max(p.master_ticks);
-                fresh += 1;
+            for _ in 0..self.read_progress()? {
+                gate.report();
             }
             std::thread::sleep(std::time::Duration::from_millis(1));
         }
@@ -374,10 +315,7 @@ impl RecorderGate {
     }
 
     fn keep_in_step(&mut self, k: u64, timeout_ms: u64, stop: &StopFlag) -> Result<(), Failure> {
-        if self.ignored || k < self.written + RECORDER_LAG || !k.is_multiple_of(64) {
-            return Ok(());
-        }
-        if transport::publisher_count(&self.service) == 0 {
+        if !self.lag.must_wait(k) || transport::publisher_count(&self.service) == 0 {
             return Ok(());
         }
         // Half the peer timeout: a lockstep slave waits that whole timeout
@@ -386,12 +324,12 @@ impl RecorderGate {
         let give_up = monotonic_ns() + timeout_ms * 1_000_000 / 2;
         loop {
             self.read_progress()?;
-            if k < self.written + RECORDER_LAG || stop.requested() {
+            if self.lag.caught_up(k) || stop.requested() {
                 return Ok(());
             }
             if monotonic_ns() > give_up {
                 // Reported at exit, not logged from inside the loop.
-                self.ignored = true;
+                self.lag.give_up();
                 return Ok(());
             }
             std::thread::sleep(std::time::Duration::from_micros(200));
@@ -432,50 +370,31 @@ fn report(
     peer_lost: bool,
     recorder_dropped: bool,
 ) -> Result<(), Failure> {
-    let stats = &ticker.stats;
-    let wait = ticker.spin.describe();
+    let stats = &ticker.core.stats;
     if recorder_dropped {
         eprintln!(
             "tandem-master: warning: the recorder stopped keeping up; lockstep stopped waiting for it"
         );
     }
-    let jitter = stats.latency.summary();
-    let cpu = stats.cpu_percent();
-    eprintln!(
-        "tandem-master: {} ticks at {} Hz{}{}; tick jitter {jitter}; overruns {}; crossings {}; CPU {cpu:.1} %; loop allocations {} (+{} in iceoryx2), page faults {}, failed iceoryx2 connections {}; {wait}",
-        stats.cycles,
-        config.timing.rate_hz,
-        if args.lockstep { " (lockstep)" } else { "" },
-        if stopped_by_signal {
-            ", stopped by signal"
-        } else {
-            ""
-        },
-        stats.overruns,
-        stats.crossings,
-        usage.allocations,
-        usage.transport_allocations,
-        usage.page_faults,
-        transport::failed_connections(),
-    );
-    if let Some(path) = &args.run.stats_json {
-        let report = MasterReport {
-            role: "master".into(),
-            run_id: args.run.run_id.clone(),
-            rate_hz: config.timing.rate_hz,
-            lockstep: args.lockstep,
-            cycles: stats.cycles,
-            overruns: stats.overruns,
-            crossings: stats.crossings,
-            jitter_us: jitter,
-            cpu_percent: cpu,
-            stopped_by_signal,
-            peer_lost,
-            recorder_dropped,
-            wait,
-            usage: usage.into(),
-        };
-        tandem_runtime::report::write(path, &report)?;
+    let report = MasterReport {
+        role: "master".into(),
+        run_id: args.run.run_id.clone(),
+        rate_hz: config.timing.rate_hz,
+        lockstep: args.lockstep,
+        cycles: stats.cycles,
+        overruns: stats.overruns,
+        crossings: stats.crossings,
+        jitter_us: stats.latency.summary(),
+        cpu_percent: stats.cpu_percent(),
+        stopped_by_signal,
+        peer_lost,
+        recorder_dropped,
+        wait: ticker.spin.describe(),
+        usage: usage.into(),
+    };
+    eprintln!("{}", report.summary());
+    match &args.run.stats_json {
+        Some(path) => tandem_runtime::report::write(path, &report),
+        None => Ok(()),
     }
-    Ok(())
 }

@@ -269,44 +269,76 @@ impl Lateness {
     }
 }
 
+/// The deadlines one probe thread keeps: `cycles` of them, every
+/// `every` periods from `start_ns`.
+#[derive(Debug, Clone, Copy)]
+struct Schedule {
+    start_ns: u64,
+    period_ns: u64,
+    every: u64,
+    cycles: u64,
+    stall_ns: u64,
+}
+
+/// One CPU's probe thread: pinned (and SCHED_FIFO when asked), waking at
+/// each deadline with the loop's wait. Returns its lateness, whether the
+/// pin held, and the wait (it learned this CPU's lateness).
+fn probe_cpu(
+    cpu: usize,
+    schedule: Schedule,
+    rt_priority: Option<u8>,
+    mut spin: Spin,
+    stop: StopFlag,
+) -> std::thread::JoinHandle<(Lateness, bool, Spin)> {
+    std::thread::spawn(move || {
+        let pinned = platform::pin_thread(cpu);
+        if let Some(priority) = rt_priority {
+            platform::fifo_thread(priority);
+        }
+        tighten_timer_slack();
+        let mut lateness = Lateness::new();
+        let Schedule {
+            start_ns,
+            period_ns,
+            every,
+            cycles,
+            stall_ns,
+        } = schedule;
+        for k in 0..cycles {
+            if stop.requested() {
+                break;
+            }
+            let deadline = start_ns + k * every * period_ns;
+            let woke = spin.wait_until(deadline);
+            lateness.record(cpu, deadline, woke, period_ns, stall_ns);
+        }
+        (lateness, pinned, spin)
+    })
+}
+
 /// Runs one pinned thread per CPU until `seconds` pass or `stop` is set.
 pub fn run(options: &ProbeOptions, mlocked: bool, stop: &StopFlag) -> ProbeReport {
     let period_ns = (1e9 / options.rate_hz).round() as u64;
-    let stall_ns = options.stall_us * 1000;
-    let phase_ns = (options.phase * period_ns as f64) as u64;
     let every = options.every.max(1);
-    let cycles = (options.seconds * options.rate_hz / every as f64).ceil() as u64;
     // A common start, so every CPU's deadlines fall at the same instants.
-    let start_ns =
-        tandem_runtime::clock::align_up(monotonic_ns() + 20_000_000, period_ns) + phase_ns;
+    let schedule = Schedule {
+        start_ns: tandem_runtime::clock::align_up(monotonic_ns() + 20_000_000, period_ns)
+            + (options.phase * period_ns as f64) as u64,
+        period_ns,
+        every,
+        cycles: (options.seconds * options.rate_hz / every as f64).ceil() as u64,
+        stall_ns: options.stall_us * 1000,
+    };
     let steal_before = platform::steal_ms();
     let threads: Vec<_> = options
         .cpus
         .iter()
         .map(|&cpu| {
-            let stop = stop.clone();
-            let rt_priority = options.rt_priority;
-            let mut spin = options
+            let spin = options
                 .wait
                 .spin(period_ns)
                 .expect("checked before the run");
-            std::thread::spawn(move || {
-                let pinned = platform::pin_thread(cpu);
-                if let Some(priority) = rt_priority {
-                    platform::fifo_thread(priority);
-                }
-                tighten_timer_slack();
-                let mut lateness = Lateness::new();
-                for k in 0..cycles {
-                    if stop.requested() {
-                        break;
-                    }
-                    let deadline = start_ns + k * every * period_ns;
-                    let woke = spin.wait_until(deadline);
-                    lateness.record(cpu, deadline, woke, period_ns, stall_ns);
-                }
-                (lateness, pinned, spin)
-            })
+            probe_cpu(cpu, schedule, options.rt_priority, spin, stop.clone())
         })
         .collect();
     let mut spins = Vec::new();
@@ -328,10 +360,6 @@ pub fn run(options: &ProbeOptions, mlocked: bool, stop: &StopFlag) -> ProbeRepor
         .flat_map(|(_, l, _)| l.stalls.iter().copied())
         .collect();
     stalls.sort_by_key(|s| s.to_ns);
-    let cpus: Vec<CpuFigures> = results
-        .iter()
-        .map(|(cpu, l, pinned)| l.figures(*cpu, *pinned))
-        .collect();
     let mut report = ProbeReport {
         rate_hz: options.rate_hz,
         seconds: options.seconds,
@@ -345,7 +373,10 @@ pub fn run(options: &ProbeOptions, mlocked: bool, stop: &StopFlag) -> ProbeRepor
         rt_priority: options.rt_priority,
         platform: platform::Platform::read(),
         steal_ms,
-        cpus,
+        cpus: results
+            .iter()
+            .map(|(cpu, l, pinned)| l.figures(*cpu, *pinned))
+            .collect(),
         stalls,
         fit: false,
         verdict: String::new(),

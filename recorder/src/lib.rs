@@ -7,6 +7,7 @@ pub mod plots;
 pub mod progress;
 pub mod read;
 pub mod record;
+pub mod recording;
 pub mod report;
 pub mod schema;
 pub mod sink;

@@ -97,56 +97,44 @@ fn read_file(path: &Path) -> Result<Vec<u8>, Failure> {
         .map_err(|e| Failure::usage(format!("cannot read {}: {e}", path.display())))
 }
 
-fn record_command(args: RecordArgs) -> Result<(), Failure> {
-    let run = RunId::new(&args.run_id).map_err(|e| Failure::usage(format!("--run-id: {e}")))?;
-    let mut config = Config::load_or_paper(args.config.as_deref())?;
-    if let Some(rate) = args.rate {
-        config.timing.rate_hz = rate;
-        config.validate()?;
-    }
+/// Metadata records and attachments.
+type Records = (
+    Vec<(String, BTreeMap<String, String>)>,
+    Vec<(String, String, Vec<u8>)>,
+);
+
+/// What a recording says about its run before any sample: the scenario,
+/// the versions and sample types, and the gain with its file.
+fn run_records(args: &RecordArgs, run: &RunId, config: &Config) -> Result<Records, Failure> {
     let config_text = match &args.config {
         Some(path) => read_file(path)?,
         None => tandem::config::PAPER_TOML.as_bytes().to_vec(),
     };
-    let mut metadata = vec![(
-        "tandem".to_string(),
-        BTreeMap::from([
-            ("version".to_string(), env!("CARGO_PKG_VERSION").to_string()),
-            ("run_id".to_string(), run.to_string()),
-            (
-                "scenario_id".to_string(),
-                format!("{:016x}", config.scenario_id()),
-            ),
-            ("rate_hz".to_string(), config.timing.rate_hz.to_string()),
-            ("plant_fingerprint".to_string(), config.plant.fingerprint()),
-            ("config".to_string(), config.to_toml()),
-            (
-                "master_sample_type".to_string(),
-                tandem_runtime::wire::MASTER_SAMPLE_TYPE.to_string(),
-            ),
-            (
-                "slave_sample_type".to_string(),
-                tandem_runtime::wire::SLAVE_SAMPLE_TYPE.to_string(),
-            ),
-        ]),
-    )];
-    let mut attachments = vec![(
-        "config.toml".to_string(),
-        "application/toml".to_string(),
-        config_text,
-    )];
+    let entries = [
+        ("version", env!("CARGO_PKG_VERSION").to_string()),
+        ("run_id", run.to_string()),
+        ("scenario_id", format!("{:016x}", config.scenario_id())),
+        ("rate_hz", config.timing.rate_hz.to_string()),
+        ("plant_fingerprint", config.plant.fingerprint()),
+        ("config", config.to_toml()),
+        (
+            "master_sample_type",
+            tandem_runtime::wire::MASTER_SAMPLE_TYPE.to_string(),
+        ),
+        (
+            "slave_sample_type",
+            tandem_runtime::wire::SLAVE_SAMPLE_TYPE.to_string(),
+        ),
+    ];
+    let mut metadata = vec![("tandem".to_string(), owned(entries))];
+    let toml = "application/toml".to_string();
+    let mut attachments = vec![("config.toml".to_string(), toml.clone(), config_text)];
     if let Some(gains) = args.gain.resolve(&config.plant)? {
-        let mut entries = BTreeMap::from([
-            (
-                "K".to_string(),
-                format!("{:?}", gains.k.iter().collect::<Vec<_>>()),
-            ),
-            ("method".to_string(), gains.method.clone()),
-            (
-                "plant_fingerprint".to_string(),
-                gains.plant_fingerprint.clone(),
-            ),
-            ("origin".to_string(), gains.origin.clone()),
+        let mut entries = owned([
+            ("K", format!("{:?}", gains.k.iter().collect::<Vec<_>>())),
+            ("method", gains.method.clone()),
+            ("plant_fingerprint", gains.plant_fingerprint.clone()),
+            ("origin", gains.origin.clone()),
         ]);
         if let Some(rate) = gains.certified_decay_rate {
             entries.insert("certified_decay_rate".to_string(), rate.to_string());
@@ -156,17 +144,21 @@ fn record_command(args: RecordArgs) -> Result<(), Failure> {
             Some(path) => read_file(path)?,
             None => gains.to_toml().into_bytes(),
         };
-        attachments.push((
-            "gains.toml".to_string(),
-            "application/toml".to_string(),
-            text,
-        ));
+        attachments.push(("gains.toml".to_string(), toml, text));
     }
-    let stop =
-        StopFlag::install().map_err(|e| Failure::runtime(format!("signal handlers: {e}")))?;
-    // Before the live server's threads start, so they inherit the idle priority.
-    tandem_recorder::record::yield_to_the_loop();
-    // Before the file: a taken address leaves no half-written recording.
+    Ok((metadata, attachments))
+}
+
+fn owned<const N: usize>(entries: [(&str, String); N]) -> BTreeMap<String, String> {
+    entries
+        .into_iter()
+        .map(|(k, v)| (k.to_string(), v))
+        .collect()
+}
+
+/// The file, with the live view on it when asked for (started first: a
+/// taken address leaves no half-written recording).
+fn open_sink(args: &RecordArgs) -> Result<McapSink, Failure> {
     let live = args
         .live
         .map(Live::start)
@@ -180,6 +172,22 @@ fn record_command(args: RecordArgs) -> Result<(), Failure> {
         );
         sink.serve_live(live);
     }
+    Ok(sink)
+}
+
+fn record_command(args: RecordArgs) -> Result<(), Failure> {
+    let run = RunId::new(&args.run_id).map_err(|e| Failure::usage(format!("--run-id: {e}")))?;
+    let mut config = Config::load_or_paper(args.config.as_deref())?;
+    if let Some(rate) = args.rate {
+        config.timing.rate_hz = rate;
+        config.validate()?;
+    }
+    let (metadata, attachments) = run_records(&args, &run, &config)?;
+    let stop =
+        StopFlag::install().map_err(|e| Failure::runtime(format!("signal handlers: {e}")))?;
+    // Before the live server's threads start, so they inherit the idle priority.
+    tandem_recorder::record::yield_to_the_loop();
+    let mut sink = open_sink(&args)?;
     let options = RecordOptions {
         run,
         idle_timeout: Duration::from_secs_f64(args.idle_timeout),

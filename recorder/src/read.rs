@@ -117,42 +117,50 @@ impl Recording {
                     break;
                 }
             };
-            let topic = message.channel.topic.clone();
-            let index = run.raw.len();
-            let bad = |e: serde_json::Error| ReadError::BadMessage {
-                path: path.to_path_buf(),
-                index,
-                topic: topic.clone(),
-                reason: e.to_string(),
-            };
-            let data = &message.data;
-            match topic.as_str() {
-                MASTER_STATE => run.master.push(serde_json::from_slice(data).map_err(bad)?),
-                SLAVE_STATE => run.slave.push(serde_json::from_slice(data).map_err(bad)?),
-                SYNC_ERROR => run.error.push(serde_json::from_slice(data).map_err(bad)?),
-                SLAVE_CONTROL => run.control.push(serde_json::from_slice(data).map_err(bad)?),
-                LOOP_TIMING => run.timing.push(serde_json::from_slice(data).map_err(bad)?),
-                MASTER_STATS => run
-                    .master_stats
-                    .push(serde_json::from_slice(data).map_err(bad)?),
-                SLAVE_STATS => run
-                    .slave_stats
-                    .push(serde_json::from_slice(data).map_err(bad)?),
-                BRIDGE_STATS => run
-                    .bridge_stats
-                    .push(serde_json::from_slice(data).map_err(bad)?),
-                EVENTS => run.events.push(serde_json::from_slice(data).map_err(bad)?),
-                _ => {}
-            }
-            run.last_publish_ns = run.last_publish_ns.max(message.publish_time);
-            run.raw.push(RawMessage {
-                topic,
-                data: data.to_vec(),
-                log_time: message.log_time,
-                publish_time: message.publish_time,
-            });
+            run.take(&message)?;
         }
         Ok(run)
+    }
+
+    /// One message into its topic's list, and into `raw`.
+    fn take(&mut self, message: &mcap::Message) -> Result<(), ReadError> {
+        let topic = message.channel.topic.clone();
+        let index = self.raw.len();
+        let bad = |e: serde_json::Error| ReadError::BadMessage {
+            path: self.path.clone(),
+            index,
+            topic: topic.clone(),
+            reason: e.to_string(),
+        };
+        let data = &message.data;
+        match topic.as_str() {
+            MASTER_STATE => self.master.push(serde_json::from_slice(data).map_err(bad)?),
+            SLAVE_STATE => self.slave.push(serde_json::from_slice(data).map_err(bad)?),
+            SYNC_ERROR => self.error.push(serde_json::from_slice(data).map_err(bad)?),
+            SLAVE_CONTROL => self
+                .control
+                .push(serde_json::from_slice(data).map_err(bad)?),
+            LOOP_TIMING => self.timing.push(serde_json::from_slice(data).map_err(bad)?),
+            MASTER_STATS => self
+                .master_stats
+                .push(serde_json::from_slice(data).map_err(bad)?),
+            SLAVE_STATS => self
+                .slave_stats
+                .push(serde_json::from_slice(data).map_err(bad)?),
+            BRIDGE_STATS => self
+                .bridge_stats
+                .push(serde_json::from_slice(data).map_err(bad)?),
+            EVENTS => self.events.push(serde_json::from_slice(data).map_err(bad)?),
+            _ => {}
+        }
+        self.last_publish_ns = self.last_publish_ns.max(message.publish_time);
+        self.raw.push(RawMessage {
+            topic,
+            data: data.to_vec(),
+            log_time: message.log_time,
+            publish_time: message.publish_time,
+        });
+        Ok(())
     }
 
     /// Whether the file ended with its summary (a clean finish).

@@ -63,16 +63,6 @@ impl Metrics {
             _ => 0.0,
         };
         let initial = errors.first().map_or(0.0, |e| e.norm);
-        let threshold = 0.02 * initial;
-        let settling_time_s = if errors.is_empty() {
-            None
-        } else {
-            match errors.iter().rposition(|e| e.norm >= threshold) {
-                None => Some(errors[0].t),
-                Some(i) if i + 1 < errors.len() => Some(errors[i + 1].t),
-                Some(_) => None,
-            }
-        };
         // fold from +0.0: an empty f64 `sum()` is -0.0, printed "-0.0000e0".
         let ise: f64 = errors.iter().fold(0.0, |a, e| a + e.norm * e.norm * dt);
         let rms_error = if errors.is_empty() {
@@ -87,15 +77,9 @@ impl Metrics {
             .windows(2)
             .map(|w| w[1].seq.saturating_sub(w[0].seq + 1))
             .sum();
-        let mut latencies: Vec<f64> = run
-            .timing
-            .iter()
-            .filter(|t| !t.safe_mode)
-            .map(|t| t.latency_us)
-            .collect();
+        let latencies = answer_latencies(run);
         let safe_ticks = run.timing.iter().filter(|t| t.safe_mode).count() as u64;
         let answers = run.slave.len() as u64 - safe_ticks.min(run.slave.len() as u64);
-        latencies.sort_by(f64::total_cmp);
         let gains = run.metadata.get("tandem.gains");
         Self {
             label: run.label.clone(),
@@ -108,7 +92,7 @@ impl Metrics {
             samples: errors.len(),
             duration_s: spans_of_streams(errors.iter().map(|e| e.t)),
             initial_error: initial,
-            settling_time_s,
+            settling_time_s: settling_time(errors),
             ise,
             rms_error,
             final_error: errors.last().map_or(0.0, |e| e.norm),
@@ -124,12 +108,7 @@ impl Metrics {
                 .map(|s| s.stale_samples)
                 .max()
                 .unwrap_or(0),
-            streams: run
-                .master
-                .windows(2)
-                .filter(|w| w[1].seq < w[0].seq)
-                .count() as u64
-                + u64::from(!run.master.is_empty()),
+            streams: streams(run),
             deadline_misses: run.timing.iter().filter(|t| t.deadline_miss).count() as u64,
             latency_p50_us: percentile(&latencies, 0.5),
             latency_p99_us: percentile(&latencies, 0.99),
@@ -139,6 +118,39 @@ impl Metrics {
             damage: run.damage.clone(),
         }
     }
+}
+
+/// When |e| last fell below 2 % of its initial value for good (None: it
+/// never did, or there is no sample).
+fn settling_time(errors: &[crate::schema::SyncError]) -> Option<f64> {
+    let threshold = 0.02 * errors.first()?.norm;
+    match errors.iter().rposition(|e| e.norm >= threshold) {
+        None => Some(errors[0].t),
+        Some(i) if i + 1 < errors.len() => Some(errors[i + 1].t),
+        Some(_) => None,
+    }
+}
+
+/// The latencies of the slave's answers (safe-mode samples left out), sorted.
+fn answer_latencies(run: &Recording) -> Vec<f64> {
+    let mut latencies: Vec<f64> = run
+        .timing
+        .iter()
+        .filter(|t| !t.safe_mode)
+        .map(|t| t.latency_us)
+        .collect();
+    latencies.sort_by(f64::total_cmp);
+    latencies
+}
+
+/// Master streams in the file: each step back in its ticks is a restart.
+fn streams(run: &Recording) -> u64 {
+    let restarts = run
+        .master
+        .windows(2)
+        .filter(|w| w[1].seq < w[0].seq)
+        .count() as u64;
+    restarts + u64::from(!run.master.is_empty())
 }
 
 /// Total sim time covered: a restarted master starts t again at 0, so the
@@ -176,16 +188,18 @@ fn if_samples(m: &Metrics, value: f64, precision: usize) -> String {
 /// How one row of the table shows a run.
 type Cell = Box<dyn Fn(&Metrics) -> String>;
 
-/// The runs side by side, one column each.
-pub fn markdown(metrics: &[Metrics]) -> String {
-    let mut out = String::from("| figure |");
-    for m in metrics {
-        out.push_str(&format!(" {} |", m.label));
-    }
-    out.push_str("\n|---|");
-    out.push_str(&"---|".repeat(metrics.len()));
-    out.push('\n');
-    let rows: Vec<(&str, Cell)> = vec![
+/// The rows on the run's error and effort.
+fn error_rows() -> Vec<(&'static str, Cell)> {
+    let unless_empty = |precision: usize, value: fn(&Metrics) -> f64| -> Cell {
+        Box::new(move |m| {
+            if m.samples == 0 {
+                "–".into()
+            } else {
+                format!("{:.precision$}", value(m))
+            }
+        })
+    };
+    vec![
         (
             "gain method",
             Box::new(|m| m.method.clone().unwrap_or("–".into())),
@@ -196,16 +210,7 @@ pub fn markdown(metrics: &[Metrics]) -> String {
         ),
         ("samples", Box::new(|m| m.samples.to_string())),
         ("duration (s)", Box::new(|m| format!("{:.3}", m.duration_s))),
-        (
-            "initial error",
-            Box::new(|m| {
-                if m.samples == 0 {
-                    "–".into()
-                } else {
-                    format!("{:.4}", m.initial_error)
-                }
-            }),
-        ),
+        ("initial error", unless_empty(4, |m| m.initial_error)),
         (
             "settling time, 2 % (s)",
             Box::new(|m| opt(m.settling_time_s, 3)),
@@ -213,39 +218,25 @@ pub fn markdown(metrics: &[Metrics]) -> String {
         ("ISE ∫|e|² dt", Box::new(|m| if_samples(m, m.ise, 4))),
         ("RMS error", Box::new(|m| if_samples(m, m.rms_error, 4))),
         ("final error", Box::new(|m| if_samples(m, m.final_error, 3))),
-        (
-            "peak abs v (N)",
-            Box::new(|m| {
-                if m.samples == 0 {
-                    "–".into()
-                } else {
-                    format!("{:.2}", m.peak_abs_v)
-                }
-            }),
-        ),
+        ("peak abs v (N)", unless_empty(2, |m| m.peak_abs_v)),
         (
             "control energy ∫v² dt (N²s)",
             Box::new(|m| if_samples(m, m.control_energy, 4)),
         ),
-        ("lost samples", Box::new(|m| m.lost_samples.to_string())),
-        (
-            "slave-reported gaps",
-            Box::new(|m| m.slave_gaps.to_string()),
-        ),
-        (
-            "unanswered master ticks",
-            Box::new(|m| m.unanswered_ticks.to_string()),
-        ),
-        ("safe-mode ticks", Box::new(|m| m.safe_ticks.to_string())),
-        (
-            "stale samples (skipped)",
-            Box::new(|m| m.stale_samples.to_string()),
-        ),
-        ("master streams", Box::new(|m| m.streams.to_string())),
-        (
-            "deadline misses",
-            Box::new(|m| m.deadline_misses.to_string()),
-        ),
+    ]
+}
+
+/// The rows on how the loop ran and what the file holds.
+fn loop_rows() -> Vec<(&'static str, Cell)> {
+    let count = |value: fn(&Metrics) -> u64| -> Cell { Box::new(move |m| value(m).to_string()) };
+    vec![
+        ("lost samples", count(|m| m.lost_samples)),
+        ("slave-reported gaps", count(|m| m.slave_gaps)),
+        ("unanswered master ticks", count(|m| m.unanswered_ticks)),
+        ("safe-mode ticks", count(|m| m.safe_ticks)),
+        ("stale samples (skipped)", count(|m| m.stale_samples)),
+        ("master streams", count(|m| m.streams)),
+        ("deadline misses", count(|m| m.deadline_misses)),
         ("latency p50 (µs)", Box::new(|m| opt(m.latency_p50_us, 1))),
         ("latency p99 (µs)", Box::new(|m| opt(m.latency_p99_us, 1))),
         (
@@ -261,8 +252,19 @@ pub fn markdown(metrics: &[Metrics]) -> String {
                 Some(_) => "cut short (intact part read)".into(),
             }),
         ),
-    ];
-    for (name, cell) in rows {
+    ]
+}
+
+/// The runs side by side, one column each.
+pub fn markdown(metrics: &[Metrics]) -> String {
+    let mut out = String::from("| figure |");
+    for m in metrics {
+        out.push_str(&format!(" {} |", m.label));
+    }
+    out.push_str("\n|---|");
+    out.push_str(&"---|".repeat(metrics.len()));
+    out.push('\n');
+    for (name, cell) in error_rows().into_iter().chain(loop_rows()) {
         out.push_str(&format!("| {name} |"));
         for m in metrics {
             out.push_str(&format!(" {} |", cell(m)));

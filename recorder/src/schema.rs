@@ -1,8 +1,9 @@
 //! The recorded channels: one message type each, serialized as JSON, with a
 //! JSON Schema so Foxglove's plot panel can offer every field.
 
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
-use serde_json::{Value, json};
+use serde_json::Value;
 use tandem_runtime::wire::{
     FLAG_DEADLINE_MISS, FLAG_GAP, FLAG_HELD, FLAG_SAFE_MODE, MasterSample, SlaveSample,
 };
@@ -21,17 +22,26 @@ pub const BRIDGE_STATS: &str = "/bridge/stats";
 pub const OPTIONAL_TOPICS: [&str; 1] = [BRIDGE_STATS];
 pub const EVENTS: &str = "/events";
 
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[schemars(title = "tandem.MasterState", deny_unknown_fields)]
 pub struct MasterState {
+    /// sim time t_k (s)
     pub t: f64,
+    /// sequence number
     pub seq: u64,
+    /// position of m1 (m)
     pub p1: f64,
+    /// velocity of m1 (m/s)
     pub v1: f64,
+    /// position of m2 (m)
     pub p2: f64,
+    /// velocity of m2 (m/s)
     pub v2: f64,
-    /// The drive u_k held over the tick.
+    /// drive u_k (N), held over the tick
     pub u: f64,
+    /// PWA mode, 1 or 2
     pub mode: u32,
+    /// tandem_runtime::wire FLAG_* bits
     pub flags: u32,
 }
 
@@ -51,51 +61,77 @@ impl MasterState {
     }
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[schemars(title = "tandem.SlaveState", deny_unknown_fields)]
 pub struct SlaveState {
+    /// sim time t_k (s)
     pub t: f64,
+    /// sequence number
     pub seq: u64,
+    /// master tick answered
     pub master_seq: u64,
+    /// position of m1 (m)
     pub p1: f64,
+    /// velocity of m1 (m/s)
     pub v1: f64,
+    /// position of m2 (m)
     pub p2: f64,
+    /// velocity of m2 (m/s)
     pub v2: f64,
+    /// PWA mode, 1 or 2
     pub mode: u32,
+    /// tandem_runtime::wire FLAG_* bits
     pub flags: u32,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[schemars(title = "tandem.SyncError", deny_unknown_fields)]
 pub struct SyncError {
+    /// sim time t_k (s)
     pub t: f64,
+    /// sequence number
     pub seq: u64,
+    /// p1 error y - x (m)
     pub e1: f64,
+    /// v1 error (m/s)
     pub e2: f64,
+    /// p2 error (m)
     pub e3: f64,
+    /// v2 error (m/s)
     pub e4: f64,
+    /// |e|
     pub norm: f64,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[schemars(title = "tandem.SlaveControl", deny_unknown_fields)]
 pub struct SlaveControl {
+    /// sim time t_k (s)
     pub t: f64,
+    /// sequence number
     pub seq: u64,
-    /// v_k = u_k + K (y_k - x_k).
+    /// control v_k = u_k + K e_k (N)
     pub v: f64,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[schemars(title = "tandem.LoopTiming", deny_unknown_fields)]
 pub struct LoopTiming {
+    /// sim time t_k (s)
     pub t: f64,
+    /// sequence number
     pub seq: u64,
-    /// Master publish -> slave publish.
+    /// master publish -> slave publish (µs)
     pub latency_us: f64,
-    /// Master publish -> slave receive.
+    /// master publish -> slave receive (µs)
     pub receive_latency_us: f64,
+    /// slave answer later than its deadline
     pub deadline_miss: bool,
-    /// The slave saw lost master samples just before this one.
+    /// master samples were lost before this one
     pub gap: bool,
+    /// the slave is in safe mode
     pub safe_mode: bool,
-    /// `--late-input hold`: the plant kept the previous v over this tick.
+    /// late answer: the plant kept the previous v over this tick
     pub held: bool,
 }
 
@@ -154,53 +190,91 @@ impl SlaveMessages {
 /// The master's running statistics: its figure is tick jitter (how late a
 /// tick started), so it has a topic of its own and never zigzags with the
 /// slave's latency on one plot.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[schemars(title = "tandem.MasterStats", deny_unknown_fields)]
 pub struct MasterStats {
+    /// sim time t_k (s)
     pub t: f64,
+    /// sequence number
     pub seq: u64,
+    /// ticks so far
     pub cycles: u64,
+    /// ticks started over one period late
     pub overruns: u64,
+    /// CPU share of one core
     pub cpu_percent: f64,
+    /// tick start lateness, p50 (µs)
     pub jitter_p50_us: f64,
+    /// tick start lateness, p99 (µs)
     pub jitter_p99_us: f64,
+    /// tick start lateness, p99.9 (µs)
     pub jitter_p999_us: f64,
+    /// tick start lateness, max (µs)
     pub jitter_max_us: f64,
+    /// final statistics of the process
     pub last: bool,
 }
 
 /// The slave's running statistics: latency is master publish -> slave publish.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[schemars(title = "tandem.SlaveStats", deny_unknown_fields)]
 pub struct SlaveStats {
+    /// sim time t_k (s)
     pub t: f64,
+    /// sequence number
     pub seq: u64,
+    /// answers so far
     pub cycles: u64,
+    /// master samples never seen
     pub lost_samples: u64,
+    /// answers later than the deadline
     pub deadline_misses: u64,
+    /// CPU share of one core
     pub cpu_percent: f64,
+    /// master publish -> slave publish, p50 (µs)
     pub latency_p50_us: f64,
+    /// p99 (µs)
     pub latency_p99_us: f64,
+    /// p99.9 (µs)
     pub latency_p999_us: f64,
+    /// max (µs)
     pub latency_max_us: f64,
+    /// late samples of ticks safe mode covered
     pub stale_samples: u64,
+    /// ticks sent in safe mode
     pub safe_ticks: u64,
+    /// entries into safe mode
     pub watchdog_trips: u64,
+    /// new master streams followed
     pub resyncs: u64,
+    /// final statistics of the process
     pub last: bool,
 }
 
 /// The master host's bridge, once a second: the loop across the network as
 /// the master's host sees it (the hosts' clocks need not agree).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[schemars(title = "tandem.BridgeStats", deny_unknown_fields)]
 pub struct BridgeStats {
+    /// sim time t_k (s)
     pub t: f64,
+    /// sequence number
     pub seq: u64,
+    /// answers back on the master's host
     pub answers: u64,
+    /// master publish -> answer back on the master's host, p50 (µs)
     pub round_trip_p50_us: f64,
+    /// p99 (µs)
     pub round_trip_p99_us: f64,
+    /// p99.9 (µs)
     pub round_trip_p999_us: f64,
+    /// max (µs)
     pub round_trip_max_us: f64,
+    /// round trips longer than one period
     pub round_trips_over_period: u64,
+    /// the bridge's CPU share of one core
     pub cpu_percent: f64,
+    /// final statistics of the bridge
     pub last: bool,
 }
 
@@ -235,22 +309,24 @@ pub const LOG_INFO: u8 = 2;
 pub const LOG_WARNING: u8 = 3;
 pub const LOG_ERROR: u8 = 4;
 
-fn object(title: &str, fields: &[(&str, &str, &str)]) -> Value {
-    let properties: serde_json::Map<String, Value> = fields
-        .iter()
-        .map(|(name, kind, doc)| (name.to_string(), json!({"type": kind, "description": doc})))
-        .collect();
-    let required: Vec<&str> = fields.iter().map(|(name, _, _)| *name).collect();
-    // No "$schema": Foxglove's own schemas carry none, and draft-07 tools
-    // (ajv's default) reject a 2020-12 declaration.
-    json!({
-        "title": title, "type": "object", "properties": properties,
-        "required": required, "additionalProperties": false,
-    })
+/// The JSON Schema of a message type, derived from the type and its field
+/// docs: draft-07 as Foxglove's tools read it, with no "$schema" (they carry
+/// none, and a declaration of another draft is rejected) and no "format"
+/// (ajv knows no `uint64`).
+pub fn schema_of<T: JsonSchema>() -> Value {
+    let mut settings = schemars::generate::SchemaSettings::draft07();
+    settings.meta_schema = None;
+    let mut schema = settings
+        .into_generator()
+        .into_root_schema_for::<T>()
+        .to_value();
+    if let Some(properties) = schema.get_mut("properties").and_then(Value::as_object_mut) {
+        for property in properties.values_mut().filter_map(Value::as_object_mut) {
+            property.remove("format");
+        }
+    }
+    schema
 }
-
-const T: (&str, &str, &str) = ("t", "number", "sim time t_k (s)");
-const SEQ: (&str, &str, &str) = ("seq", "integer", "sequence number");
 
 /// (topic, schema name, JSON Schema) of every channel.
 pub fn channels() -> Vec<(&'static str, &'static str, Value)> {
@@ -258,185 +334,26 @@ pub fn channels() -> Vec<(&'static str, &'static str, Value)> {
         (
             MASTER_STATE,
             "tandem.MasterState",
-            object(
-                "tandem.MasterState",
-                &[
-                    T,
-                    SEQ,
-                    ("p1", "number", "position of m1 (m)"),
-                    ("v1", "number", "velocity of m1 (m/s)"),
-                    ("p2", "number", "position of m2 (m)"),
-                    ("v2", "number", "velocity of m2 (m/s)"),
-                    ("u", "number", "drive u_k (N)"),
-                    ("mode", "integer", "PWA mode, 1 or 2"),
-                    ("flags", "integer", "tandem_runtime::wire FLAG_* bits"),
-                ],
-            ),
+            schema_of::<MasterState>(),
         ),
-        (
-            SLAVE_STATE,
-            "tandem.SlaveState",
-            object(
-                "tandem.SlaveState",
-                &[
-                    T,
-                    SEQ,
-                    ("master_seq", "integer", "master tick answered"),
-                    ("p1", "number", "position of m1 (m)"),
-                    ("v1", "number", "velocity of m1 (m/s)"),
-                    ("p2", "number", "position of m2 (m)"),
-                    ("v2", "number", "velocity of m2 (m/s)"),
-                    ("mode", "integer", "PWA mode, 1 or 2"),
-                    ("flags", "integer", "tandem_runtime::wire FLAG_* bits"),
-                ],
-            ),
-        ),
-        (
-            SYNC_ERROR,
-            "tandem.SyncError",
-            object(
-                "tandem.SyncError",
-                &[
-                    T,
-                    SEQ,
-                    ("e1", "number", "p1 error y - x (m)"),
-                    ("e2", "number", "v1 error (m/s)"),
-                    ("e3", "number", "p2 error (m)"),
-                    ("e4", "number", "v2 error (m/s)"),
-                    ("norm", "number", "|e|"),
-                ],
-            ),
-        ),
+        (SLAVE_STATE, "tandem.SlaveState", schema_of::<SlaveState>()),
+        (SYNC_ERROR, "tandem.SyncError", schema_of::<SyncError>()),
         (
             SLAVE_CONTROL,
             "tandem.SlaveControl",
-            object(
-                "tandem.SlaveControl",
-                &[T, SEQ, ("v", "number", "control v_k = u_k + K e_k (N)")],
-            ),
+            schema_of::<SlaveControl>(),
         ),
-        (
-            LOOP_TIMING,
-            "tandem.LoopTiming",
-            object(
-                "tandem.LoopTiming",
-                &[
-                    T,
-                    SEQ,
-                    (
-                        "latency_us",
-                        "number",
-                        "master publish -> slave publish (µs)",
-                    ),
-                    (
-                        "receive_latency_us",
-                        "number",
-                        "master publish -> slave receive (µs)",
-                    ),
-                    (
-                        "deadline_miss",
-                        "boolean",
-                        "slave answer later than its deadline",
-                    ),
-                    ("gap", "boolean", "master samples were lost before this one"),
-                    ("safe_mode", "boolean", "the slave is in safe mode"),
-                    (
-                        "held",
-                        "boolean",
-                        "late answer: the plant kept the previous v over this tick",
-                    ),
-                ],
-            ),
-        ),
+        (LOOP_TIMING, "tandem.LoopTiming", schema_of::<LoopTiming>()),
         (
             MASTER_STATS,
             "tandem.MasterStats",
-            object(
-                "tandem.MasterStats",
-                &[
-                    T,
-                    SEQ,
-                    ("cycles", "integer", "ticks so far"),
-                    ("overruns", "integer", "ticks started over one period late"),
-                    ("cpu_percent", "number", "CPU share of one core"),
-                    ("jitter_p50_us", "number", "tick start lateness, p50 (µs)"),
-                    ("jitter_p99_us", "number", "tick start lateness, p99 (µs)"),
-                    (
-                        "jitter_p999_us",
-                        "number",
-                        "tick start lateness, p99.9 (µs)",
-                    ),
-                    ("jitter_max_us", "number", "tick start lateness, max (µs)"),
-                    ("last", "boolean", "final statistics of the process"),
-                ],
-            ),
+            schema_of::<MasterStats>(),
         ),
-        (
-            SLAVE_STATS,
-            "tandem.SlaveStats",
-            object(
-                "tandem.SlaveStats",
-                &[
-                    T,
-                    SEQ,
-                    ("cycles", "integer", "answers so far"),
-                    ("lost_samples", "integer", "master samples never seen"),
-                    (
-                        "deadline_misses",
-                        "integer",
-                        "answers later than the deadline",
-                    ),
-                    ("cpu_percent", "number", "CPU share of one core"),
-                    (
-                        "latency_p50_us",
-                        "number",
-                        "master publish -> slave publish, p50 (µs)",
-                    ),
-                    ("latency_p99_us", "number", "p99 (µs)"),
-                    ("latency_p999_us", "number", "p99.9 (µs)"),
-                    ("latency_max_us", "number", "max (µs)"),
-                    (
-                        "stale_samples",
-                        "integer",
-                        "late samples of ticks safe mode covered",
-                    ),
-                    ("safe_ticks", "integer", "ticks sent in safe mode"),
-                    ("watchdog_trips", "integer", "entries into safe mode"),
-                    ("resyncs", "integer", "new master streams followed"),
-                    ("last", "boolean", "final statistics of the process"),
-                ],
-            ),
-        ),
+        (SLAVE_STATS, "tandem.SlaveStats", schema_of::<SlaveStats>()),
         (
             BRIDGE_STATS,
             "tandem.BridgeStats",
-            object(
-                "tandem.BridgeStats",
-                &[
-                    T,
-                    SEQ,
-                    ("answers", "integer", "answers back on the master's host"),
-                    (
-                        "round_trip_p50_us",
-                        "number",
-                        "master publish -> answer back on the master's host, p50 (µs)",
-                    ),
-                    ("round_trip_p99_us", "number", "p99 (µs)"),
-                    ("round_trip_p999_us", "number", "p99.9 (µs)"),
-                    ("round_trip_max_us", "number", "max (µs)"),
-                    (
-                        "round_trips_over_period",
-                        "integer",
-                        "round trips longer than one period",
-                    ),
-                    (
-                        "cpu_percent",
-                        "number",
-                        "the bridge's CPU share of one core",
-                    ),
-                    ("last", "boolean", "final statistics of the bridge"),
-                ],
-            ),
+            schema_of::<BridgeStats>(),
         ),
         (EVENTS, "foxglove.Log", log_schema()),
     ]
@@ -449,4 +366,53 @@ pub const FOXGLOVE_LOG_SCHEMA: &str = include_str!("foxglove_log.schema.json");
 
 fn log_schema() -> Value {
     serde_json::from_str(FOXGLOVE_LOG_SCHEMA).expect("the vendored foxglove.Log schema is JSON")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn each_derived_schema_lists_every_field_in_message_order_with_its_description() {
+        for (topic, name, schema) in channels() {
+            if topic == EVENTS {
+                continue;
+            }
+            assert_eq!(schema["title"], name, "{topic}");
+            assert_eq!(schema["type"], "object");
+            assert_eq!(schema["additionalProperties"], false, "{topic}");
+            assert!(schema.get("$schema").is_none(), "{topic}: no $schema");
+            let properties = schema["properties"].as_object().unwrap();
+            let names: Vec<&str> = properties.keys().map(String::as_str).collect();
+            assert_eq!(names[..2], ["t", "seq"], "{topic}: t and seq first");
+            let required: Vec<&str> = schema["required"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|v| v.as_str().unwrap())
+                .collect();
+            assert_eq!(required, names, "{topic}: every field required");
+            for (field, property) in properties {
+                assert!(property.get("format").is_none(), "{topic}.{field}");
+                let description = property["description"].as_str().unwrap_or("");
+                assert!(
+                    !description.is_empty(),
+                    "{topic}.{field} has no description"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn a_recorded_message_has_exactly_its_schemas_fields() {
+        let state = MasterState::of(&MasterSample::default());
+        let value = serde_json::to_value(state).unwrap();
+        let schema = schema_of::<MasterState>();
+        let fields: Vec<&String> = value.as_object().unwrap().keys().collect();
+        let properties: Vec<&String> = schema["properties"].as_object().unwrap().keys().collect();
+        assert_eq!(fields, properties);
+        assert_eq!(schema["properties"]["seq"]["type"], "integer");
+        assert_eq!(schema["properties"]["seq"]["minimum"], 0);
+        assert_eq!(schema["properties"]["t"]["type"], "number");
+    }
 }

@@ -45,22 +45,6 @@ pub fn timespec(ns: u64) -> libc::timespec {
     }
 }
 
-/// Sleeps until `lead_ns` before the deadline, then spins to it: the
-/// kernel's wake-up latency lands in the spin instead of the jitter.
-pub fn wait_until(deadline_ns: u64, lead_ns: u64) -> u64 {
-    let wake = deadline_ns.saturating_sub(lead_ns);
-    if monotonic_ns() < wake {
-        sleep_until(wake);
-    }
-    loop {
-        let now = monotonic_ns();
-        if now >= deadline_ns {
-            return now;
-        }
-        std::hint::spin_loop();
-    }
-}
-
 /// Asks the kernel for 1 ns timer slack (the default 50 µs would show up
 /// as jitter on every sleep).
 pub fn tighten_timer_slack() {

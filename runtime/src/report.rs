@@ -34,6 +34,80 @@ impl From<crate::alloc_count::LoopUsage> for LoopUsageReport {
     }
 }
 
+impl LoopUsageReport {
+    /// The usage clause of the stderr summaries.
+    pub fn summary(&self) -> String {
+        format!(
+            "loop allocations {} (+{} in iceoryx2), page faults {}, failed iceoryx2 connections {}",
+            self.loop_allocations,
+            self.loop_transport_allocations,
+            self.loop_page_faults,
+            self.failed_connections
+        )
+    }
+}
+
+impl MasterReport {
+    /// The line `tandem-master` prints at exit, from the report it writes.
+    pub fn summary(&self) -> String {
+        format!(
+            "tandem-master: {} ticks at {} Hz{}{}; tick jitter {}; overruns {}; crossings {}; \
+             CPU {:.1} %; {}; {}",
+            self.cycles,
+            self.rate_hz,
+            if self.lockstep { " (lockstep)" } else { "" },
+            if self.stopped_by_signal {
+                ", stopped by signal"
+            } else {
+                ""
+            },
+            self.jitter_us,
+            self.overruns,
+            self.crossings,
+            self.cpu_percent,
+            self.usage.summary(),
+            self.wait
+        )
+    }
+}
+
+impl SlaveReport {
+    /// The lines `tandem-slave` prints at exit, from the report it writes.
+    pub fn summary(&self) -> String {
+        let mut text = format!(
+            "tandem-slave: {} cycles; lost samples {}; deadline misses {} (deadline {} µs); \
+             latency master publish -> slave publish {}; receive {}; compute {}; CPU {:.1} %; \
+             watchdog trips {}, safe ticks {}, resyncs {}, stale {}; {}; {}{}",
+            self.cycles,
+            self.lost_samples,
+            self.deadline_misses,
+            self.deadline_us.round(),
+            self.latency_us,
+            self.receive_latency_us,
+            self.compute_us,
+            self.cpu_percent,
+            self.watchdog_trips,
+            self.safe_ticks,
+            self.resyncs,
+            self.stale_samples,
+            self.usage.summary(),
+            self.wait,
+            if self.stopped_by_signal {
+                "; stopped by signal"
+            } else {
+                ""
+            },
+        );
+        if self.late_input == "hold" {
+            text.push_str(&format!(
+                "\ntandem-slave: late input held on {} ticks (longest run {})",
+                self.held_ticks, self.longest_held_run
+            ));
+        }
+        text
+    }
+}
+
 /// `tandem-master --stats-json`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct MasterReport {

@@ -21,9 +21,9 @@ pub fn prefixes_in<'a>(names: impl IntoIterator<Item = &'a str>) -> BTreeSet<Str
         .collect()
 }
 
-/// Removes the resources of the dead nodes of every run in `config`'s
-/// root but `own_prefix`, and the management segment of each run left
-/// with no node. Returns how many dead nodes were removed.
+/// Removes the resources of every run in `config`'s root but `own_prefix`
+/// whose nodes are all dead and settled, and its management segment.
+/// Returns how many dead nodes were removed.
 pub fn sweep_dead_runs(config: &Config, own_prefix: &str) -> usize {
     let node_dir = config.global.node_dir();
     let node_dir = std::path::PathBuf::from(String::from_utf8_lossy(node_dir.as_bytes()).as_ref());
@@ -36,7 +36,7 @@ pub fn sweep_dead_runs(config: &Config, own_prefix: &str) -> usize {
         .collect();
     let mut removed = 0;
     for prefix in prefixes_in(names.iter().map(String::as_str)) {
-        if prefix == own_prefix {
+        if prefix == own_prefix || !settled(&node_dir, &names, &prefix) {
             continue;
         }
         let mut run_config = config.clone();
@@ -44,23 +44,43 @@ pub fn sweep_dead_runs(config: &Config, own_prefix: &str) -> usize {
             continue;
         };
         run_config.global.prefix = name;
-        let mut alive = 0;
+        // Only a run whose every node is dead: a node in any other state
+        // (alive, being created, not ours to see) belongs to a run that may
+        // still be going, and is left to that run.
+        let mut dead = Vec::new();
+        let mut others = 0;
         let listed = Node::<ipc::Service>::list(&run_config, |state| {
             match state {
-                NodeState::Dead(view) => {
-                    if view.try_remove_stale_resources().is_ok() {
-                        removed += 1;
-                    }
-                }
-                _ => alive += 1,
+                NodeState::Dead(view) => dead.push(view),
+                _ => others += 1,
             }
             CallbackProgression::Continue
         });
-        if listed.is_ok() && alive == 0 {
-            crate::transport::remove_management_segments(&prefix);
+        if listed.is_err() || others > 0 {
+            continue;
         }
+        for view in dead {
+            if view.try_remove_stale_resources().is_ok() {
+                removed += 1;
+            }
+        }
+        crate::transport::remove_management_segments(&prefix);
     }
     removed
+}
+
+/// A run is swept only when its node files have not changed for
+/// [`SETTLED`]: a run that is starting is never touched.
+pub const SETTLED: std::time::Duration = std::time::Duration::from_secs(10);
+
+fn settled(node_dir: &std::path::Path, names: &[String], prefix: &str) -> bool {
+    names.iter().filter(|n| n.starts_with(prefix)).all(|name| {
+        std::fs::metadata(node_dir.join(name))
+            .and_then(|m| m.modified())
+            .ok()
+            .and_then(|t| t.elapsed().ok())
+            .is_some_and(|age| age >= SETTLED)
+    })
 }
 
 #[cfg(test)]

@@ -25,7 +25,6 @@ pub type EventNotifier = Notifier<ipc::Service>;
 pub type MasterService = publish_subscribe::PortFactory<ipc::Service, MasterSample, ()>;
 pub type SlaveService = publish_subscribe::PortFactory<ipc::Service, SlaveSample, ()>;
 pub type StatsService = publish_subscribe::PortFactory<ipc::Service, StatsSample, ()>;
-pub type EventService = event::PortFactory<ipc::Service>;
 pub type ProgressService = publish_subscribe::PortFactory<ipc::Service, RecorderProgress, ()>;
 pub type EventListener = Listener<ipc::Service>;
 /// Ports of any sample type, for code generic over them (the bridge).
@@ -109,6 +108,17 @@ pub fn run_config(run: &RunId) -> Result<Config, TransportError> {
     config.global.set_root_path(
         &Path::new(root_text.as_bytes())
             .map_err(|e| TransportError::failed(format!("{root_text} as iceoryx2 root"), e))?,
+    );
+    debug_assert!(
+        crate::user_root::SUBDIRECTORIES.iter().all(|sub| {
+            let dirs = [config.global.node_dir(), config.global.service_dir()];
+            dirs.iter().any(|d| {
+                String::from_utf8_lossy(d.as_bytes())
+                    .trim_end_matches('/')
+                    .ends_with(sub)
+            })
+        }),
+        "iceoryx2 keeps its nodes and services where user_root makes them"
     );
     config.global.prefix = FileName::new(run.prefix().as_bytes())
         .map_err(|e| TransportError::failed(format!("run id {run} as iceoryx2 prefix"), e))?;
@@ -367,7 +377,7 @@ impl Transport {
     pub fn recorder_progress(&self) -> Result<ProgressService, TransportError> {
         self.pubsub(
             &self.run.recorder_progress_service(),
-            "tandem.RecorderProgress.v1",
+            crate::wire::RECORDER_PROGRESS_TYPE,
             Publishers::One,
             MAX_SLOW_BUFFER,
         )

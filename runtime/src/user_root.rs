@@ -100,8 +100,26 @@ pub fn prepare() -> Result<PathBuf, RootError> {
         remedy: REMOVE,
     })?;
     check(&path, Found::of(&meta), uid)?;
+    // iceoryx2 makes these on first use; made here, where one already there
+    // is fine, processes starting together on a fresh root do not race
+    // each other to make them.
+    for sub in SUBDIRECTORIES {
+        std::fs::DirBuilder::new()
+            .mode(0o750)
+            .recursive(true)
+            .create(path.join(sub))
+            .map_err(|e| RootError {
+                path: path.join(sub),
+                problem: format!("cannot be created: {e}"),
+                remedy: REMOVE,
+            })?;
+    }
     Ok(path)
 }
+
+/// The directories iceoryx2 0.10 keeps under its root (`Global::node_dir`,
+/// `Global::service_dir`).
+pub const SUBDIRECTORIES: [&str; 2] = ["nodes", "services"];
 
 #[cfg(test)]
 mod tests {

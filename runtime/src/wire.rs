@@ -233,6 +233,10 @@ mod tests {
         assert_eq!(unsafe { MasterSample::type_name() }, MASTER_SAMPLE_TYPE);
         assert_eq!(unsafe { SlaveSample::type_name() }, SLAVE_SAMPLE_TYPE);
         assert_eq!(unsafe { StatsSample::type_name() }, STATS_SAMPLE_TYPE);
+        assert_eq!(
+            unsafe { RecorderProgress::type_name() },
+            RECORDER_PROGRESS_TYPE
+        );
     }
 
     #[test]

@@ -414,76 +414,53 @@ fn report(
     ended: &Ended,
     spin: &Spin,
 ) -> Result<(), Failure> {
-    let deadline_ns = params(args, config).deadline_ns;
-    let wait = spin.describe();
-    let stats = &follower.stats;
-    let latency = stats.latency.summary();
-    let receive = stats.receive.summary();
-    let compute = stats.compute.summary();
-    let cpu = stats.cpu_percent();
-    let last = follower.last();
-    let error_norm = last.map(|m| follower.slave().error(&State::from(m.state)).norm());
-    let stopped_by_signal = matches!(ended, Ended::Signal);
-    let peer_lost = matches!(ended, Ended::Follower(StopReason::PeerLost));
-    eprintln!(
-        "tandem-slave: {} cycles; lost samples {}; deadline misses {} (deadline {} µs); \
-         latency master publish -> slave publish {latency}; receive {receive}; compute {compute}; CPU {cpu:.1} %; \
-         watchdog trips {}, safe ticks {}, resyncs {}, stale {}; loop allocations {} (+{} in iceoryx2), page faults {}, failed iceoryx2 connections {}; {wait}{}",
-        stats.cycles,
-        stats.lost_samples,
-        stats.deadline_misses,
-        deadline_ns / 1000,
-        stats.watchdog_trips,
-        stats.safe_ticks,
-        stats.resyncs,
-        stats.stale_samples,
-        usage.allocations,
-        usage.transport_allocations,
-        usage.page_faults,
-        transport::failed_connections(),
-        if stopped_by_signal {
-            "; stopped by signal"
-        } else {
-            ""
-        },
-    );
-    if args.late_input == LateInput::Hold {
-        eprintln!(
-            "tandem-slave: late input held on {} ticks (longest run {})",
-            follower.held_ticks, follower.longest_held_run
-        );
+    let report = slave_report(args, config, run_id, follower, usage, ended, spin);
+    eprintln!("{}", report.summary());
+    match &args.run.stats_json {
+        Some(path) => tandem_runtime::report::write(path, &report),
+        None => Ok(()),
     }
-    let Some(path) = &args.run.stats_json else {
-        return Ok(());
-    };
-    let report = SlaveReport {
+}
+
+/// The run's figures, as `--stats-json` writes them and stderr prints them.
+fn slave_report(
+    args: &Args,
+    config: &Config,
+    run_id: &str,
+    follower: &Follower,
+    usage: &LoopUsage,
+    ended: &Ended,
+    spin: &Spin,
+) -> SlaveReport {
+    let stats = &follower.stats;
+    let last = follower.last();
+    SlaveReport {
         role: "slave".into(),
         run_id: run_id.into(),
         rate_hz: config.timing.rate_hz,
         cycles: stats.cycles,
         lost_samples: stats.lost_samples,
         deadline_misses: stats.deadline_misses,
-        deadline_us: deadline_ns as f64 / 1e3,
+        deadline_us: params(args, config).deadline_ns as f64 / 1e3,
         stale_samples: stats.stale_samples,
         safe_ticks: stats.safe_ticks,
         watchdog_trips: stats.watchdog_trips,
         resyncs: stats.resyncs,
         crossings: stats.crossings,
-        latency_us: latency,
-        receive_latency_us: receive,
-        compute_us: compute,
-        cpu_percent: cpu,
+        latency_us: stats.latency.summary(),
+        receive_latency_us: stats.receive.summary(),
+        compute_us: stats.compute.summary(),
+        cpu_percent: stats.cpu_percent(),
         final_t: last.map(|m| m.t),
-        final_error_norm: error_norm,
-        stopped_by_signal,
-        peer_lost,
-        wait,
+        final_error_norm: last.map(|m| follower.slave().error(&State::from(m.state)).norm()),
+        stopped_by_signal: matches!(ended, Ended::Signal),
+        peer_lost: matches!(ended, Ended::Follower(StopReason::PeerLost)),
+        wait: spin.describe(),
         usage: usage.clone().into(),
         misses: follower.misses.entries().to_vec(),
         misses_not_listed: follower.misses.dropped,
         held_ticks: follower.held_ticks,
         longest_held_run: follower.longest_held_run,
         late_input: format!("{:?}", args.late_input).to_lowercase(),
-    };
-    tandem_runtime::report::write(path, &report)
+    }
 }

@@ -430,15 +430,14 @@ fn solve_incremental(
     Ok((gains, report))
 }
 
-fn certify(args: CertifyArgs) -> Result<(), Failure> {
-    let config = Config::load_or_paper(args.common.config.as_deref())?;
-    let plant = Plant::new(config.plant);
+/// The gain `certify` is asked about: exactly one of --preset, --gain, --gains.
+fn given_gain(args: &CertifyArgs, plant: &Plant) -> Result<Gains, Failure> {
     let check = if args.allow_plant_mismatch {
         FingerprintCheck::Override
     } else {
         FingerprintCheck::Enforce
     };
-    let mut given = match (&args.preset, &args.gain, &args.gains) {
+    match (&args.preset, &args.gain, &args.gains) {
         (Some(name), None, None) => {
             if !gains::PRESET_NAMES.contains(&name.as_str()) {
                 return Err(Failure::usage(format!(
@@ -446,11 +445,8 @@ fn certify(args: CertifyArgs) -> Result<(), Failure> {
                     gains::PRESET_NAMES
                 )));
             }
-            gains::resolve(
-                &gains::GainSource::Preset(name.clone()),
-                &plant.params,
-                check,
-            )?
+            let source = gains::GainSource::Preset(name.clone());
+            Ok(gains::resolve(&source, &plant.params, check)?)
         }
         (None, Some(values), None) => {
             if values.len() != 4 || values.iter().any(|v| !v.is_finite()) {
@@ -459,19 +455,37 @@ fn certify(args: CertifyArgs) -> Result<(), Failure> {
                 )));
             }
             let k = Gain::from_iterator(values.iter().copied());
-            Gains {
+            Ok(Gains {
                 origin: "--gain".to_string(),
                 ..Gains::new(k, "given", &plant.params)
-            }
+            })
         }
-        (None, None, Some(path)) => Gains::load(Path::new(path), &plant.params, check)?,
-        _ => {
-            return Err(Failure::usage(
-                "give exactly one of --preset, --gain, --gains",
-            ));
-        }
-    };
-    let (k, origin) = (given.k, given.origin.clone());
+        (None, None, Some(path)) => Ok(Gains::load(Path::new(path), &plant.params, check)?),
+        _ => Err(Failure::usage(
+            "give exactly one of --preset, --gain, --gains",
+        )),
+    }
+}
+
+/// What `certify` found about one gain.
+struct Certificate {
+    k: Gain,
+    origin: String,
+    rate: Option<(f64, nalgebra::Matrix4<f64>)>,
+    rate_time: f64,
+    abscissa: [f64; 2],
+    radii: [f64; 2],
+    rate_hz: f64,
+    theorem_feasible: bool,
+    alpha: f64,
+    running: Option<Value>,
+}
+
+fn certify(args: CertifyArgs) -> Result<(), Failure> {
+    let config = Config::load_or_paper(args.common.config.as_deref())?;
+    let plant = Plant::new(config.plant);
+    let mut given = given_gain(&args, &plant)?;
+    let k = given.k;
     let alpha = positive("alpha", args.alpha)?;
     let started = std::time::Instant::now();
     let rate = incremental::certified_decay_rate(&plant, &k).map_err(solver_failure)?;
@@ -480,8 +494,6 @@ fn certify(args: CertifyArgs) -> Result<(), Failure> {
         given.save(path)?;
     }
     let rate_time = started.elapsed().as_secs_f64();
-    let abscissa = spectral_abscissae(&plant, &k);
-    let radii = sampled_spectral_radii(&plant, &k, config.timing.period());
     let (theorem_feasible, _) =
         theorem::feasible_for_gain(&plant, alpha, &k).map_err(solver_failure)?;
     let running = if args.loop_args.asked() {
@@ -495,50 +507,71 @@ fn certify(args: CertifyArgs) -> Result<(), Failure> {
     } else {
         None
     };
+    let found = Certificate {
+        k,
+        origin: given.origin,
+        rate,
+        rate_time,
+        abscissa: spectral_abscissae(&plant, &k),
+        radii: sampled_spectral_radii(&plant, &k, config.timing.period()),
+        rate_hz: config.timing.rate_hz,
+        theorem_feasible,
+        alpha,
+        running,
+    };
     if args.common.json {
-        let mut out = json!({
-            "K": vector(&k), "origin": origin,
-            "certified_decay_rate": rate.map(|(r, _)| r),
-            "certificate_P": rate.map(|(_, p)| rows(&p)),
-            "spectral_abscissa": abscissa,
-            "sampled_spectral_radius": radii, "rate_hz": config.timing.rate_hz,
-            "theorem_feasible": theorem_feasible, "theorem_alpha": alpha,
-            "bisection_time_s": rate_time,
-        });
-        if let (Some(Value::Object(extra)), Value::Object(out)) = (running, &mut out) {
-            out.extend(extra);
-        }
-        print_json(&out);
+        print_certificate_json(found);
     } else {
-        println!("K = {:?} ({origin})", vector(&k));
-        match rate {
-            Some((r, _)) => println!(
-                "certified decay rate: {r:.6} 1/s (common quadratic P, bisection to 1e-4 relative, {:.1} ms)",
-                rate_time * 1e3
-            ),
-            None => println!("certified decay rate: none (no common quadratic P even at rate 0)"),
-        }
-        println!(
-            "spectral abscissa of A_q + BK: mode 1 {:.4}, mode 2 {:.4}",
-            abscissa[0], abscissa[1]
-        );
-        println!(
-            "sampled loop at {} Hz: spectral radii of Phi_q + Gamma_q K {:.6}, {:.6}",
-            config.timing.rate_hz, radii[0], radii[1]
-        );
-        println!(
-            "Theorem 4.1 LMIs (11)(12) with R = K S, alpha1 = {alpha}: {}",
-            if theorem_feasible {
-                "feasible"
-            } else {
-                "infeasible"
-            }
-        );
-        if let Some(running) = &running {
-            loop_cli::print_loop(running);
-        }
+        print_certificate(&found);
     }
     Ok(())
+}
+
+fn print_certificate_json(found: Certificate) {
+    let mut out = json!({
+        "K": vector(&found.k), "origin": found.origin,
+        "certified_decay_rate": found.rate.map(|(r, _)| r),
+        "certificate_P": found.rate.map(|(_, p)| rows(&p)),
+        "spectral_abscissa": found.abscissa,
+        "sampled_spectral_radius": found.radii, "rate_hz": found.rate_hz,
+        "theorem_feasible": found.theorem_feasible, "theorem_alpha": found.alpha,
+        "bisection_time_s": found.rate_time,
+    });
+    if let (Some(Value::Object(extra)), Value::Object(out)) = (found.running, &mut out) {
+        out.extend(extra);
+    }
+    print_json(&out);
+}
+
+fn print_certificate(found: &Certificate) {
+    println!("K = {:?} ({})", vector(&found.k), found.origin);
+    match found.rate {
+        Some((r, _)) => println!(
+            "certified decay rate: {r:.6} 1/s (common quadratic P, bisection to 1e-4 relative, {:.1} ms)",
+            found.rate_time * 1e3
+        ),
+        None => println!("certified decay rate: none (no common quadratic P even at rate 0)"),
+    }
+    println!(
+        "spectral abscissa of A_q + BK: mode 1 {:.4}, mode 2 {:.4}",
+        found.abscissa[0], found.abscissa[1]
+    );
+    println!(
+        "sampled loop at {} Hz: spectral radii of Phi_q + Gamma_q K {:.6}, {:.6}",
+        found.rate_hz, found.radii[0], found.radii[1]
+    );
+    println!(
+        "Theorem 4.1 LMIs (11)(12) with R = K S, alpha1 = {}: {}",
+        found.alpha,
+        if found.theorem_feasible {
+            "feasible"
+        } else {
+            "infeasible"
+        }
+    );
+    if let Some(running) = &found.running {
+        loop_cli::print_loop(running);
+    }
 }
 
 fn tradeoff(args: TradeoffArgs) -> Result<(), Failure> {

@@ -1,0 +1,322 @@
+//! Every decision of the master, with time passed in and no I/O: the
+//! deadline grid and how late each tick woke, the sample of each tick and
+//! which one is final, when statistics are due, how far a lockstep run lets
+//! a recorder fall behind, and when a recorder at the start has caught up.
+//! `main.rs` only waits, publishes and reads the clock around it.
+
+use tandem::sim::MasterSide;
+use tandem_runtime::stats::LoopStats;
+use tandem_runtime::wire::{FLAG_CROSSED, FLAG_FINAL, FLAG_LOCKSTEP, MasterSample, ROLE_MASTER};
+
+const SECOND_NS: u64 = 1_000_000_000;
+
+/// Tick k is due at `start_ns + k * period_ns` (absolute, so lateness never
+/// accumulates).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Grid {
+    pub start_ns: u64,
+    pub period_ns: u64,
+}
+
+impl Grid {
+    /// The first tick on a multiple of the period, at least two periods
+    /// (and 2 ms) after `now_ns`: time to get to the first wait.
+    pub fn after(now_ns: u64, period_ns: u64) -> Self {
+        let start_ns =
+            tandem_runtime::clock::align_up(now_ns + 2 * period_ns.max(1_000_000), period_ns);
+        Self {
+            start_ns,
+            period_ns,
+        }
+    }
+
+    pub fn deadline(&self, k: u64) -> u64 {
+        self.start_ns + k * self.period_ns
+    }
+}
+
+/// The master's loop state between ticks.
+pub struct MasterCore {
+    pub master: MasterSide,
+    pub stats: LoopStats,
+    pub grid: Grid,
+    last_tick: u64,
+    scenario: u64,
+    lockstep: bool,
+    crossed: bool,
+    next_stats_ns: u64,
+}
+
+impl MasterCore {
+    pub fn new(config: &tandem::Config, lockstep: bool, now_ns: u64) -> Self {
+        let period_ns = (1e9 / config.timing.rate_hz).round() as u64;
+        let grid = Grid::after(now_ns, period_ns);
+        Self {
+            master: MasterSide::new(config),
+            stats: LoopStats::new(ROLE_MASTER),
+            grid,
+            last_tick: config.timing.last_tick(),
+            scenario: config.scenario_id(),
+            lockstep,
+            crossed: false,
+            next_stats_ns: grid.start_ns + SECOND_NS,
+        }
+    }
+
+    /// The tick to publish next.
+    pub fn tick(&self) -> u64 {
+        self.master.tick()
+    }
+
+    /// When tick `k` is due; a lockstep run is not paced.
+    pub fn deadline(&self, k: u64) -> Option<u64> {
+        (!self.lockstep).then(|| self.grid.deadline(k))
+    }
+
+    /// Tick `k` woke at `now_ns`: its lateness, and an overrun when it is
+    /// more than one period late.
+    pub fn woke(&mut self, k: u64, now_ns: u64) {
+        let Some(deadline) = self.deadline(k) else {
+            return;
+        };
+        let late = now_ns.saturating_sub(deadline);
+        self.stats.latency.record(late);
+        if late > self.grid.period_ns {
+            self.stats.overruns += 1;
+        }
+    }
+
+    /// Whether tick `k` is the run's last: the configured end, or a stop
+    /// request (the slave then ends on it too).
+    pub fn is_last(&self, k: u64, stop_requested: bool) -> bool {
+        k >= self.last_tick || stop_requested
+    }
+
+    /// Tick `k`'s sample, published at `now_ns`.
+    pub fn sample(&self, k: u64, now_ns: u64, last: bool) -> MasterSample {
+        let mut flags = if self.lockstep { FLAG_LOCKSTEP } else { 0 };
+        if last {
+            flags |= FLAG_FINAL;
+        }
+        if self.crossed {
+            flags |= FLAG_CROSSED;
+        }
+        MasterSample {
+            seq: k,
+            t: self.master.time(),
+            publish_ns: now_ns,
+            scenario: self.scenario,
+            stream: self.grid.start_ns,
+            state: (*self.master.state()).into(),
+            input: self.master.input(),
+            mode: self.master.mode().number(),
+            flags,
+        }
+    }
+
+    /// Counts a published sample of time `t`.
+    pub fn published(&mut self, t: f64) {
+        self.stats.cycles += 1;
+        self.stats.last_t = t;
+    }
+
+    /// The plant's step to the next tick.
+    pub fn advance(&mut self) {
+        let report = self.master.advance();
+        self.crossed = report.crossings > 0;
+        self.stats.crossings += u64::from(report.crossings);
+    }
+
+    /// Whether the once-a-second statistics are due at `now_ns` (then the
+    /// next are a second later on the grid's clock, not `now`'s).
+    pub fn stats_due(&mut self, now_ns: u64) -> bool {
+        if now_ns < self.next_stats_ns {
+            return false;
+        }
+        self.next_stats_ns += SECOND_NS;
+        true
+    }
+}
+
+/// Well inside the recorder's buffer.
+pub const RECORDER_LAG: u64 = 2048;
+
+/// Lockstep only: how far a running recorder may fall behind before the
+/// master waits for it. A recorder that lets a wait run out is ignored
+/// from then on.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct RecorderLag {
+    pub written: u64,
+    pub ignored: bool,
+}
+
+impl RecorderLag {
+    /// The recorder says it has written `master_ticks` ticks.
+    pub fn reported(&mut self, master_ticks: u64) {
+        self.written = self.written.max(master_ticks);
+    }
+
+    /// Whether the master waits before tick `k` (checked every 64 ticks).
+    pub fn must_wait(&self, k: u64) -> bool {
+        !self.ignored && k >= self.written + RECORDER_LAG && k.is_multiple_of(64)
+    }
+
+    /// Whether a wait before tick `k` may end: the recorder caught up.
+    pub fn caught_up(&self, k: u64) -> bool {
+        k < self.written + RECORDER_LAG
+    }
+
+    /// The wait ran out: the loop no longer waits for this recorder.
+    pub fn give_up(&mut self) {
+        self.ignored = true;
+    }
+}
+
+/// Before tick 0: a recorder has received from every publisher once it
+/// sent two reports after they were all up (the second comes from a drain
+/// that started after the first was sent).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct StartGate {
+    fresh: u32,
+}
+
+impl StartGate {
+    pub fn report(&mut self) {
+        self.fresh += 1;
+    }
+
+    pub fn open(&self) -> bool {
+        self.fresh >= 2
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const MS: u64 = 1_000_000;
+    const NOW: u64 = 5_000 * MS + 123_456;
+
+    fn core(lockstep: bool) -> MasterCore {
+        MasterCore::new(&tandem::Config::default(), lockstep, NOW)
+    }
+
+    #[test]
+    fn the_grid_starts_on_a_period_two_periods_ahead_and_never_drifts() {
+        let grid = Grid::after(NOW, MS);
+        assert_eq!(grid.start_ns % MS, 0);
+        assert!(grid.start_ns >= NOW + 2 * MS && grid.start_ns < NOW + 3 * MS);
+        assert_eq!(grid.deadline(1_000_000), grid.start_ns + 1_000_000 * MS);
+        // 10 kHz: still at least 2 ms ahead, on a 100 µs multiple.
+        let fast = Grid::after(NOW, 100_000);
+        assert_eq!(fast.start_ns % 100_000, 0);
+        assert!(fast.start_ns >= NOW + 2 * MS);
+    }
+
+    #[test]
+    fn a_tick_later_than_one_period_is_an_overrun_and_every_lateness_is_recorded() {
+        let mut c = core(false);
+        let due = c.grid.deadline(0);
+        c.woke(0, due + 30_000);
+        c.woke(1, c.grid.deadline(1) + MS);
+        assert_eq!(
+            c.stats.overruns, 0,
+            "exactly one period late is not an overrun"
+        );
+        c.woke(2, c.grid.deadline(2) + MS + 1);
+        assert_eq!(c.stats.overruns, 1);
+        // Early (a spin that ended before the deadline) counts as on time.
+        c.woke(3, c.grid.deadline(3) - 5);
+        assert_eq!(c.stats.latency.count(), 4);
+        assert_eq!(c.stats.overruns, 1);
+    }
+
+    #[test]
+    fn lockstep_is_not_paced_and_counts_no_lateness() {
+        let mut c = core(true);
+        assert_eq!(c.deadline(5), None);
+        c.woke(5, NOW + 10_000 * MS);
+        assert_eq!((c.stats.latency.count(), c.stats.overruns), (0, 0));
+        assert_ne!(c.sample(0, NOW, false).flags & FLAG_LOCKSTEP, 0);
+    }
+
+    #[test]
+    fn the_last_tick_or_a_stop_request_makes_the_sample_final() {
+        let c = core(false);
+        let last_tick = tandem::Config::default().timing.last_tick();
+        assert!(!c.is_last(last_tick - 1, false));
+        assert!(c.is_last(last_tick, false));
+        assert!(
+            c.is_last(7, true),
+            "a stop request ends the run on this tick"
+        );
+        let sample = c.sample(last_tick, NOW, true);
+        assert_ne!(sample.flags & FLAG_FINAL, 0);
+        assert_eq!(c.sample(3, NOW, false).flags & FLAG_FINAL, 0);
+    }
+
+    #[test]
+    fn samples_follow_the_reference_master_and_name_their_stream() {
+        let config = tandem::Config::default();
+        let mut c = core(false);
+        let mut reference = MasterSide::new(&config);
+        for k in 0..500 {
+            let sample = c.sample(k, NOW, false);
+            assert_eq!(sample.seq, k);
+            assert_eq!(sample.t, reference.time());
+            assert_eq!(sample.state, <[f64; 4]>::from(*reference.state()));
+            assert_eq!(sample.stream, c.grid.start_ns, "a restart is a new stream");
+            assert_eq!(sample.scenario, config.scenario_id());
+            c.published(sample.t);
+            c.advance();
+            reference.advance();
+        }
+        assert_eq!(c.stats.cycles, 500);
+        assert_eq!(c.tick(), 500);
+    }
+
+    #[test]
+    fn statistics_are_due_once_a_second_on_the_grid() {
+        let mut c = core(false);
+        let first = c.grid.start_ns + SECOND_NS;
+        assert!(!c.stats_due(first - 1));
+        assert!(c.stats_due(first));
+        assert!(!c.stats_due(first + 1), "not again at once");
+        // Late by 1.5 s: one now, the next still a second after the last due.
+        assert!(c.stats_due(first + 2_500 * MS));
+        assert!(c.stats_due(first + 2_500 * MS), "the one it missed");
+        assert!(!c.stats_due(first + 2_500 * MS));
+    }
+
+    #[test]
+    fn a_lockstep_master_waits_for_a_recorder_2048_ticks_behind_until_it_gives_up() {
+        let mut lag = RecorderLag::default();
+        assert!(!lag.must_wait(2047));
+        assert!(!lag.must_wait(2049), "checked every 64 ticks only");
+        assert!(lag.must_wait(2048));
+        lag.reported(100);
+        assert!(!lag.caught_up(2148));
+        assert!(lag.caught_up(2147));
+        assert!(!lag.must_wait(2112));
+        lag.reported(50);
+        assert_eq!(lag.written, 100, "a stale report does not go back");
+        lag.give_up();
+        assert!(
+            !lag.must_wait(64 * 1000),
+            "a recorder let go is not waited for again"
+        );
+    }
+
+    #[test]
+    fn the_start_gate_opens_on_the_second_report() {
+        let mut gate = StartGate::default();
+        assert!(!gate.open());
+        gate.report();
+        assert!(
+            !gate.open(),
+            "the first may come from a drain that began before"
+        );
+        gate.report();
+        assert!(gate.open());
+    }
+}
