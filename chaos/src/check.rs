@@ -7,6 +7,7 @@ use crate::run::{Instance, Outcome, tail};
 use std::collections::BTreeMap;
 use std::os::unix::process::ExitStatusExt;
 use std::path::Path;
+use tandem_recorder::metadata;
 use tandem_runtime::report::{MasterReport, SlaveReport};
 
 /// Exit codes a process may end with when its peers were killed or
@@ -121,8 +122,8 @@ pub fn stream_failures(outcome: &Outcome) -> Vec<String> {
         };
         let get = |key: &str| counts.get(key).copied().unwrap_or(0);
         let master_side = Accounting {
-            recorded: get("master_samples"),
-            lost: get("recorder_lost_master"),
+            recorded: get(metadata::MASTER_SAMPLES),
+            lost: get(metadata::LOST_MASTER),
             published: master_report.cycles,
         };
         failures.extend(
@@ -131,8 +132,8 @@ pub fn stream_failures(outcome: &Outcome) -> Vec<String> {
         );
         if let Some(slave) = &slave_report {
             let slave_side = Accounting {
-                recorded: get("slave_samples"),
-                lost: get("recorder_lost_slave"),
+                recorded: get(metadata::SLAVE_SAMPLES),
+                lost: get(metadata::LOST_SLAVE),
                 // Each answer and each safe tick is one sample.
                 published: slave.cycles + slave.safe_ticks,
             };
@@ -150,7 +151,7 @@ fn recorded_counts(path: &Path) -> Result<BTreeMap<String, u64>, String> {
     let recording = tandem_recorder::read::Recording::load(path).map_err(|e| e.to_string())?;
     let summary = recording
         .metadata
-        .get("tandem.recorder")
+        .get(tandem_recorder::metadata::RECORDER)
         .ok_or_else(|| format!("{} has no tandem.recorder metadata", path.display()))?;
     Ok(summary
         .iter()

@@ -3,6 +3,7 @@
 
 pub mod answers;
 pub mod live;
+pub mod metadata;
 pub mod plots;
 pub mod progress;
 pub mod read;

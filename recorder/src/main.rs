@@ -7,6 +7,7 @@ use std::time::Duration;
 use tandem::Config;
 use tandem::exit::{Failure, run_main};
 use tandem_recorder::live::Live;
+use tandem_recorder::metadata;
 use tandem_recorder::read::Recording;
 use tandem_recorder::record::{RecordOptions, record};
 use tandem_recorder::report::{Metrics, markdown};
@@ -126,20 +127,26 @@ fn run_records(args: &RecordArgs, run: &RunId, config: &Config) -> Result<Record
             tandem_runtime::wire::SLAVE_SAMPLE_TYPE.to_string(),
         ),
     ];
-    let mut metadata = vec![("tandem".to_string(), owned(entries))];
+    let mut metadata = vec![(metadata::RUN.to_string(), owned(entries))];
     let toml = "application/toml".to_string();
     let mut attachments = vec![("config.toml".to_string(), toml.clone(), config_text)];
     if let Some(gains) = args.gain.resolve(&config.plant)? {
         let mut entries = owned([
-            ("K", format!("{:?}", gains.k.iter().collect::<Vec<_>>())),
-            ("method", gains.method.clone()),
+            (
+                metadata::GAIN_K,
+                format!("{:?}", gains.k.iter().collect::<Vec<_>>()),
+            ),
+            (metadata::GAIN_METHOD, gains.method.clone()),
             ("plant_fingerprint", gains.plant_fingerprint.clone()),
             ("origin", gains.origin.clone()),
         ]);
         if let Some(rate) = gains.certified_decay_rate {
-            entries.insert("certified_decay_rate".to_string(), rate.to_string());
+            entries.insert(
+                metadata::GAIN_CERTIFIED_DECAY_RATE.to_string(),
+                rate.to_string(),
+            );
         }
-        metadata.push(("tandem.gains".to_string(), entries));
+        metadata.push((metadata::GAINS.to_string(), entries));
         let text = match &args.gain.gains {
             Some(path) => read_file(path)?,
             None => gains.to_toml().into_bytes(),

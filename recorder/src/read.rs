@@ -165,7 +165,7 @@ impl Recording {
 
     /// Whether the file ended with its summary (a clean finish).
     pub fn complete(&self) -> bool {
-        self.damage.is_none() && self.metadata.contains_key("tandem.recorder")
+        self.damage.is_none() && self.metadata.contains_key(crate::metadata::RECORDER)
     }
 }
 

@@ -3,6 +3,7 @@
 //! buffers for well over 100 ms, so it can never slow the loop; what it
 //! misses it counts and logs.
 
+use crate::metadata;
 use crate::progress::Progress;
 use crate::recording::{Ending, Recording};
 use crate::schema::{LOG_INFO, LOG_WARNING};
@@ -230,21 +231,21 @@ fn write_summary(sink: &mut McapSink, counts: &RecordCounts) -> Result<(), Failu
     }
     let mut summary = BTreeMap::new();
     summary.insert(
-        "cpu_percent".to_string(),
+        metadata::CPU_PERCENT.to_string(),
         format!("{:.2}", counts.cpu_percent),
     );
     for (key, value) in [
-        ("master_samples", counts.master_samples),
-        ("slave_samples", counts.slave_samples),
-        ("stats_samples", counts.stats_samples),
-        ("recorder_lost_master", counts.master_lost),
-        ("recorder_lost_slave", counts.slave_lost),
-        ("deadline_misses", counts.deadline_misses),
-        ("slave_gaps", counts.slave_gaps),
-        ("failed_connections", failed),
+        (metadata::MASTER_SAMPLES, counts.master_samples),
+        (metadata::SLAVE_SAMPLES, counts.slave_samples),
+        (metadata::STATS_SAMPLES, counts.stats_samples),
+        (metadata::LOST_MASTER, counts.master_lost),
+        (metadata::LOST_SLAVE, counts.slave_lost),
+        (metadata::DEADLINE_MISSES, counts.deadline_misses),
+        (metadata::SLAVE_GAPS, counts.slave_gaps),
+        (metadata::FAILED_CONNECTIONS, failed),
     ] {
         summary.insert(key.to_string(), value.to_string());
     }
-    sink.metadata("tandem.recorder", summary)?;
+    sink.metadata(metadata::RECORDER, summary)?;
     Ok(())
 }

@@ -8,7 +8,7 @@ use crate::progress::Status;
 use crate::schema::{LOG_ERROR, LOG_INFO, LOG_WARNING};
 use tandem_runtime::wire::{
     FLAG_DEADLINE_MISS, FLAG_FINAL, FLAG_GAP, FLAG_SAFE_MODE, MasterSample, ROLE_MASTER,
-    ROLE_SLAVE, RecorderProgress, SlaveSample, StatsSample,
+    ROLE_SLAVE, RecorderProgress, Role, SlaveSample, StatsSample,
 };
 
 /// Events about misses and gaps are summarized at most this often.
@@ -240,7 +240,8 @@ impl Recording {
 
     pub fn on_stats(&mut self, s: &StatsSample) {
         self.stats_samples += 1;
-        if s.flags & FLAG_FINAL != 0 {
+        let known = matches!(Role::of(s.role), Some(Role::Master | Role::Slave));
+        if s.flags & FLAG_FINAL != 0 && known {
             self.final_stats |= s.role;
         }
     }
@@ -419,6 +420,24 @@ mod tests {
         assert!(
             texts(&mut r).contains(&"run complete: master and slave final samples recorded".into())
         );
+    }
+
+    #[test]
+    fn final_statistics_of_an_unknown_role_do_not_stand_in_for_master_and_slave() {
+        let mut r = recording();
+        let mut last = master(0, 1);
+        last.flags = FLAG_FINAL;
+        r.on_master(&last, T0);
+        let mut final_answer = answer(0, 0);
+        final_answer.flags = FLAG_FINAL;
+        r.on_slave(&final_answer, T0);
+        r.on_stats(&StatsSample {
+            role: ROLE_MASTER | ROLE_SLAVE,
+            flags: FLAG_FINAL,
+            ..StatsSample::default()
+        });
+        assert_eq!(r.after_drain(T0 + MS), None, "3 is no role: still waiting");
+        assert_eq!(r.stats_samples, 1);
     }
 
     #[test]

@@ -80,14 +80,14 @@ impl Metrics {
         let latencies = answer_latencies(run);
         let safe_ticks = run.timing.iter().filter(|t| t.safe_mode).count() as u64;
         let answers = run.slave.len() as u64 - safe_ticks.min(run.slave.len() as u64);
-        let gains = run.metadata.get("tandem.gains");
+        let gains = run.metadata.get(crate::metadata::GAINS);
         Self {
             label: run.label.clone(),
             path: run.path.display().to_string(),
-            gain: gains.and_then(|g| g.get("K").cloned()),
-            method: gains.and_then(|g| g.get("method").cloned()),
+            gain: gains.and_then(|g| g.get(crate::metadata::GAIN_K).cloned()),
+            method: gains.and_then(|g| g.get(crate::metadata::GAIN_METHOD).cloned()),
             certified_decay_rate: gains
-                .and_then(|g| g.get("certified_decay_rate"))
+                .and_then(|g| g.get(crate::metadata::GAIN_CERTIFIED_DECAY_RATE))
                 .and_then(|r| r.parse().ok()),
             samples: errors.len(),
             duration_s: spans_of_streams(errors.iter().map(|e| e.t)),

@@ -11,9 +11,7 @@ use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
-use tandem_runtime::wire::{
-    FLAG_FINAL, MasterSample, ROLE_BRIDGE, ROLE_MASTER, SlaveSample, StatsSample,
-};
+use tandem_runtime::wire::{FLAG_FINAL, MasterSample, Role, SlaveSample, StatsSample};
 
 /// Chunks close at this size or at the periodic flush, whichever is first.
 pub const CHUNK_BYTES: u64 = 64 * 1024;
@@ -208,7 +206,11 @@ impl McapSink {
             100.0 * s.cpu_ns as f64 / s.wall_ns as f64
         };
         let last = s.flags & FLAG_FINAL != 0;
-        if s.role == ROLE_MASTER {
+        let Some(role) = Role::of(s.role) else {
+            // Statistics of a role this build does not know: not a slave's.
+            return Ok(());
+        };
+        if role == Role::Master {
             let message = MasterStats {
                 t: s.t,
                 seq: s.cycles,
@@ -223,7 +225,7 @@ impl McapSink {
             };
             return self.put_sample(MASTER_STATS, &message, s.publish_ns);
         }
-        if s.role == ROLE_BRIDGE {
+        if role == Role::Bridge {
             let message = BridgeStats {
                 t: s.t,
                 seq: s.cycles,

@@ -39,6 +39,26 @@ pub const ROLE_SLAVE: u32 = 2;
 /// are or-ed together where the recorder waits for final statistics.
 pub const ROLE_BRIDGE: u32 = 4;
 
+/// The process a [`StatsSample`] says it is from; another number (a build
+/// with more roles) is none of them, never taken for one.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Role {
+    Master,
+    Slave,
+    Bridge,
+}
+
+impl Role {
+    pub fn of(role: u32) -> Option<Self> {
+        match role {
+            ROLE_MASTER => Some(Self::Master),
+            ROLE_SLAVE => Some(Self::Slave),
+            ROLE_BRIDGE => Some(Self::Bridge),
+            _ => None,
+        }
+    }
+}
+
 /// The master's state at tick `seq`.
 #[derive(
     Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable,
@@ -237,6 +257,16 @@ mod tests {
             unsafe { RecorderProgress::type_name() },
             RECORDER_PROGRESS_TYPE
         );
+    }
+
+    #[test]
+    fn a_role_is_one_of_three_and_nothing_else() {
+        assert_eq!(Role::of(ROLE_MASTER), Some(Role::Master));
+        assert_eq!(Role::of(ROLE_SLAVE), Some(Role::Slave));
+        assert_eq!(Role::of(ROLE_BRIDGE), Some(Role::Bridge));
+        for unknown in [0, 3, 8, u32::MAX] {
+            assert_eq!(Role::of(unknown), None, "{unknown}");
+        }
     }
 
     #[test]

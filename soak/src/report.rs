@@ -50,8 +50,8 @@ impl Figures {
         let episodes = episodes(&slave.misses, &probe, period_ns);
         let recorder_cpu = recording
             .metadata
-            .get("tandem.recorder")
-            .and_then(|m| m.get("cpu_percent"))
+            .get(tandem_recorder::metadata::RECORDER)
+            .and_then(|m| m.get(tandem_recorder::metadata::CPU_PERCENT))
             .cloned()
             .unwrap_or_else(|| "?".into());
         Ok(Self {

@@ -1,0 +1,25 @@
+//! The names of a recording's metadata records and of their entries: the
+//! recorder writes them, `report`, the soak and the chaos test read them.
+
+/// The run: versions, run id, scenario, rate, sample types.
+pub const RUN: &str = "tandem";
+/// The gain: K, method, certified decay rate, plant fingerprint, origin.
+pub const GAINS: &str = "tandem.gains";
+/// The recorder's own counts, written last: a file that has it is complete.
+pub const RECORDER: &str = "tandem.recorder";
+
+/// Entries of [`GAINS`].
+pub const GAIN_K: &str = "K";
+pub const GAIN_METHOD: &str = "method";
+pub const GAIN_CERTIFIED_DECAY_RATE: &str = "certified_decay_rate";
+
+/// Entries of [`RECORDER`].
+pub const MASTER_SAMPLES: &str = "master_samples";
+pub const SLAVE_SAMPLES: &str = "slave_samples";
+pub const STATS_SAMPLES: &str = "stats_samples";
+pub const LOST_MASTER: &str = "recorder_lost_master";
+pub const LOST_SLAVE: &str = "recorder_lost_slave";
+pub const DEADLINE_MISSES: &str = "deadline_misses";
+pub const SLAVE_GAPS: &str = "slave_gaps";
+pub const FAILED_CONNECTIONS: &str = "failed_connections";
+pub const CPU_PERCENT: &str = "cpu_percent";
