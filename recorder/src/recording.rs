@@ -383,6 +383,16 @@ mod tests {
         r.take_events().into_iter().map(|(_, text)| text).collect()
     }
 
+    /// The master's final tick `k` and the slave's final answer to it.
+    fn finals(r: &mut Recording, k: u64, now: u64) {
+        let mut last = master(k, 1);
+        last.flags = FLAG_FINAL;
+        r.on_master(&last, now);
+        let mut final_answer = answer(k, k);
+        final_answer.flags = FLAG_FINAL;
+        r.on_slave(&final_answer, now);
+    }
+
     /// Master and slave ticks `ticks`, answered one for one, at 1 ms each.
     fn run_ticks(r: &mut Recording, ticks: std::ops::Range<u64>, stream: u64) {
         for k in ticks {
@@ -396,12 +406,7 @@ mod tests {
     fn a_whole_run_is_recorded_and_ends_complete_with_the_final_statistics() {
         let mut r = recording();
         run_ticks(&mut r, 0..100, 1);
-        let mut last = master(100, 1);
-        last.flags = FLAG_FINAL;
-        r.on_master(&last, T0 + 100 * MS);
-        let mut final_answer = answer(100, 100);
-        final_answer.flags = FLAG_FINAL;
-        r.on_slave(&final_answer, T0 + 100 * MS);
+        finals(&mut r, 100, T0 + 100 * MS);
         assert_eq!(
             r.after_drain(T0 + 101 * MS),
             None,
@@ -425,12 +430,7 @@ mod tests {
     #[test]
     fn final_statistics_of_an_unknown_role_do_not_stand_in_for_master_and_slave() {
         let mut r = recording();
-        let mut last = master(0, 1);
-        last.flags = FLAG_FINAL;
-        r.on_master(&last, T0);
-        let mut final_answer = answer(0, 0);
-        final_answer.flags = FLAG_FINAL;
-        r.on_slave(&final_answer, T0);
+        finals(&mut r, 0, T0);
         r.on_stats(&StatsSample {
             role: ROLE_MASTER | ROLE_SLAVE,
             flags: FLAG_FINAL,
@@ -443,12 +443,7 @@ mod tests {
     #[test]
     fn without_final_statistics_the_recording_ends_half_a_second_after_both_finals() {
         let mut r = recording();
-        let mut last = master(0, 1);
-        last.flags = FLAG_FINAL;
-        r.on_master(&last, T0);
-        let mut final_answer = answer(0, 0);
-        final_answer.flags = FLAG_FINAL;
-        r.on_slave(&final_answer, T0);
+        finals(&mut r, 0, T0);
         assert_eq!(r.after_drain(T0 + MS), None);
         assert_eq!(r.after_drain(T0 + MS + FINAL_STATS_WAIT_NS), None);
         assert_eq!(
