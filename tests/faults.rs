@@ -297,3 +297,30 @@ fn another_users_run_id_is_refused_naming_the_owner() {
     slave.signal(libc::SIGTERM);
     assert!(slave.wait(LIMIT).success());
 }
+
+#[test]
+fn a_lockstep_master_short_of_subscribers_says_how_many_it_has() {
+    // The slave subscribes; the recorder it also waits for never comes.
+    let scratch = Scratch::new("lockstep-short");
+    let mut slave = default_slave(&scratch, &scratch.path("slave.json")).spawn();
+    let run = tandem_runtime::wire::RunId::new(&scratch.id).unwrap();
+    let observer = tandem_runtime::transport::Transport::open(&run, "test-observer").unwrap();
+    let service = observer.master_service().unwrap();
+    let started = std::time::Instant::now();
+    while tandem_runtime::transport::subscriber_count(&service) < 1 {
+        assert!(started.elapsed() < LIMIT, "the slave never subscribed");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let out = Master {
+        lockstep: true,
+        wait_subscribers: Some(2),
+        wait_timeout: Some(1.0),
+        ..master(&scratch, 1.0)
+    }
+    .output();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(5), "{stderr}");
+    assert!(stderr.contains("1 of 2 subscribers within 1 s"), "{stderr}");
+    slave.signal(libc::SIGTERM);
+    assert!(slave.wait(LIMIT).success());
+}

@@ -228,7 +228,10 @@ fn wait_for_subscribers(
                 return Err(Failure::new(
                     Exit::PeerLost,
                     format!(
-                        "no slave subscribed within {} s (lockstep needs one)",
+                        "{} of {} subscribers within {} s (--wait-subscribers); a lockstep \
+                         run needs them all: the slave, and the recorder if one runs",
+                        transport::subscriber_count(service),
+                        args.wait_subscribers,
                         args.wait_timeout
                     ),
                 ));

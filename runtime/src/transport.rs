@@ -68,6 +68,12 @@ pub enum TransportError {
          (README, Security); choose another --run-id"
     )]
     OtherUser { run: String, uid: u32 },
+    #[error(
+        "service {service}: another process of this run began creating it and has not \
+         finished within iceoryx2's creation timeout (stopped or starved while starting?); \
+         start again once that process runs, or stop it"
+    )]
+    HangsInCreation { service: String },
     #[error(transparent)]
     Directory(#[from] crate::user_root::RootError),
     #[error(transparent)]
@@ -93,6 +99,7 @@ impl From<TransportError> for tandem::exit::Failure {
             | TransportError::OtherUser { .. }
             | TransportError::Directory(_)
             | TransportError::SharedMemory(_) => Self::usage(e),
+            TransportError::HangsInCreation { .. } => Self::new(tandem::Exit::PeerLost, e),
             TransportError::Failed { .. } => Self::runtime(e),
         }
     }
@@ -309,6 +316,14 @@ impl Transport {
                         ours: type_name,
                         theirs: self.payload_type_of(name),
                     }
+                } else if e
+                    == PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(
+                        PublishSubscribeOpenError::HangsInCreation,
+                    )
+                {
+                    TransportError::HangsInCreation {
+                        service: name.to_string(),
+                    }
                 } else {
                     self.failure(format!("opening service {name}"), e)
                 }
@@ -344,7 +359,16 @@ impl Transport {
             .max_listeners(MAX_PORTS)
             .max_nodes(MAX_NODES)
             .open_or_create()
-            .map_err(|e| self.failure(format!("opening event service {name}"), e))
+            .map_err(|e| {
+                use iceoryx2::service::builder::event::{EventOpenError, EventOpenOrCreateError};
+                if e == EventOpenOrCreateError::EventOpenError(EventOpenError::HangsInCreation) {
+                    TransportError::HangsInCreation {
+                        service: name.to_string(),
+                    }
+                } else {
+                    self.failure(format!("opening event service {name}"), e)
+                }
+            })
     }
 
     pub fn master_service(&self) -> Result<MasterService, TransportError> {
