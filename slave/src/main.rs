@@ -334,7 +334,7 @@ fn run(args: Args) -> Result<(), Failure> {
             );
         }
     }
-    report(
+    let figures = slave_report(
         &args,
         &config,
         &run_id.to_string(),
@@ -342,7 +342,8 @@ fn run(args: Args) -> Result<(), Failure> {
         &usage,
         &ended,
         &ports.inbox.spin,
-    )?;
+    );
+    report(&args, &figures)?;
     final_stats?;
     outcome(ended, &follower, &args)
 }
@@ -405,19 +406,11 @@ fn write_trace(path: &std::path::Path, trace: &[Tick]) -> Result<(), Failure> {
     out.flush().map_err(fail)
 }
 
-fn report(
-    args: &Args,
-    config: &Config,
-    run_id: &str,
-    follower: &Follower,
-    usage: &LoopUsage,
-    ended: &Ended,
-    spin: &Spin,
-) -> Result<(), Failure> {
-    let report = slave_report(args, config, run_id, follower, usage, ended, spin);
-    eprintln!("{}", report.summary());
+/// Prints the run's figures, and writes them to `--stats-json` if asked.
+fn report(args: &Args, figures: &SlaveReport) -> Result<(), Failure> {
+    eprintln!("{}", figures.summary());
     match &args.run.stats_json {
-        Some(path) => tandem_runtime::report::write(path, &report),
+        Some(path) => tandem_runtime::report::write(path, figures),
         None => Ok(()),
     }
 }
