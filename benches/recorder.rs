@@ -13,7 +13,7 @@ use std::collections::BTreeMap;
 use std::sync::Arc;
 use tandem_recorder::schema::{self, MasterState, SlaveMessages};
 use tandem_recorder::sink::{CHUNK_BYTES, McapSink};
-use tandem_runtime::wire::{MasterSample, SlaveSample};
+use tandem_runtime::wire::{Flags, MasterSample, SlaveSample};
 
 const SAMPLES: u64 = 20_000;
 
@@ -28,7 +28,7 @@ fn samples(k: u64) -> (MasterSample, SlaveSample) {
         state: [1.0 + t, (t * 3.0).sin(), 0.01 + t * 0.5, (t * 2.0).cos()],
         input: 1.5 * (1.5 * t).sin(),
         mode: 1 + (k % 2) as u32,
-        flags: 0,
+        flags: Flags::empty(),
     };
     let slave = SlaveSample {
         seq: k,
@@ -41,7 +41,7 @@ fn samples(k: u64) -> (MasterSample, SlaveSample) {
         input: 12.0 * t.sin(),
         error: [1e-3 * t, 2e-3, -3e-3 * t, 4e-4],
         mode: 1,
-        flags: 0,
+        flags: Flags::empty(),
     };
     (master, slave)
 }

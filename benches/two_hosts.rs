@@ -16,7 +16,7 @@ use std::time::Duration;
 use tandem_runtime::clock::monotonic_ns;
 use tandem_runtime::stats::{LatencyHistogram, Percentiles};
 use tandem_runtime::transport::{self, Transport};
-use tandem_runtime::wire::{FLAG_FINAL, FLAG_SAFE_MODE, RunId, SlaveSample};
+use tandem_runtime::wire::{Flags, RunId, SlaveSample};
 use tandem_testkit::{Launch, Master, Scratch, Slave, SlaveReport, binaries, read_report};
 
 /// One configuration's figures.
@@ -71,12 +71,12 @@ fn local(rate: f64, seconds: f64) -> Row {
     'run: while monotonic_ns() < give_up {
         transport::wait_for_event(&wake, 1_000_000);
         while let Some(answer) = transport::take::<SlaveSample>(&answers).unwrap() {
-            if answer.flags & FLAG_SAFE_MODE == 0 {
+            if !answer.flags.contains(Flags::SAFE_MODE) {
                 let round_trip = monotonic_ns().saturating_sub(answer.master_publish_ns);
                 histogram.record(round_trip);
                 over_period += u64::from(round_trip > period_ns);
             }
-            if answer.flags & FLAG_FINAL != 0 {
+            if answer.flags.contains(Flags::FINAL) {
                 break 'run;
             }
         }

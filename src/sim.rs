@@ -169,7 +169,7 @@ impl Simulation {
     }
 
     /// The loop as a `--late-input hold` run went: on each tick of `held`
-    /// (a recording's FLAG_HELD answers) the slave's plant keeps the input
+    /// (a recording's held answers) the slave's plant keeps the input
     /// it already has instead of that tick's v.
     pub fn replaying_held(
         config: &Config,

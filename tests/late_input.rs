@@ -8,7 +8,7 @@ mod common;
 use std::time::Duration;
 use tandem::sim::Simulation;
 use tandem_recorder::read::Recording;
-use tandem_runtime::wire::FLAG_HELD;
+use tandem_runtime::wire::Flags;
 use tandem_testkit::{
     Launch, Master, Recorder, Scratch, Slave, SlaveReport, exclusive, read_report,
 };
@@ -60,7 +60,7 @@ fn a_stalled_hold_run_equals_the_simulation_replaying_its_held_ticks() {
     let held: Vec<u64> = recording
         .slave
         .iter()
-        .filter(|s| s.flags & FLAG_HELD != 0)
+        .filter(|s| s.flags().contains(Flags::HELD))
         .map(|s| s.master_seq)
         .collect();
     assert_eq!(held.len() as u64, report.held_ticks);

@@ -4,7 +4,7 @@
 use std::os::unix::fs::PermissionsExt;
 use std::time::Duration;
 use tandem_recorder::read::Recording;
-use tandem_runtime::wire::{FLAG_SAFE_MODE, RunId};
+use tandem_runtime::wire::{Flags, RunId};
 use tandem_testkit::{
     Launch, Master, MasterReport, Recorder, Scratch, Slave, SlaveReport, exclusive, read_report,
 };
@@ -72,14 +72,14 @@ fn sigkill_master_means_safe_mode_then_restart_resynchronizes() {
     let first_safe = recording
         .slave
         .iter()
-        .position(|s| s.master_seq == last_tick && s.flags & FLAG_SAFE_MODE != 0)
+        .position(|s| s.master_seq == last_tick && s.flags().contains(Flags::SAFE_MODE))
         .expect("the slave went to safe mode after the master died");
     let before = &recording.slave[first_safe - 1];
     assert_eq!(
         before.master_seq, last_tick,
         "safe mode right after the last answer"
     );
-    assert_eq!(before.flags & FLAG_SAFE_MODE, 0);
+    assert!(!before.flags().contains(Flags::SAFE_MODE));
     // Its latency is the time since the last master sample: N = 3 periods,
     // plus slack: here the first safe tick lands ~8 ms after the last
     // sample (receiving from a just-killed publisher is slow; see README).

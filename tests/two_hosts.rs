@@ -57,11 +57,11 @@ fn following_again_after_a_fault_at_4_s(recording: &Recording) {
     let said = |needle: &str| recording.events.iter().any(|e| e.message.contains(needle));
     assert!(said("slave in safe mode"), "the recorder logs safe mode");
     assert!(said("slave resynchronized"), "and the return");
-    let safe = tandem_runtime::wire::FLAG_SAFE_MODE;
+    let safe = tandem_runtime::wire::Flags::SAFE_MODE;
     let answered_late = recording
         .slave
         .iter()
-        .filter(|s| s.flags & safe == 0 && s.master_seq >= 9_000)
+        .filter(|s| !s.flags().contains(safe) && s.master_seq >= 9_000)
         .count();
     assert!(
         answered_late >= 900,
@@ -187,7 +187,7 @@ fn a_bridge_restarted_mid_run(side: &str) {
     let past_end = recording
         .slave
         .iter()
-        .filter(|s| s.flags & tandem_runtime::wire::FLAG_SAFE_MODE != 0 && s.t > 10.0 + 1e-9)
+        .filter(|s| s.flags().contains(tandem_runtime::wire::Flags::SAFE_MODE) && s.t > 10.0 + 1e-9)
         .count() as u64;
     assert_eq!(
         slave.cycles + slave.safe_ticks + slave.lost_samples,

@@ -17,8 +17,7 @@ use tandem_runtime::shutdown::StopFlag;
 use tandem_runtime::stats::{LatencyHistogram, Percentiles};
 use tandem_runtime::transport::{self, Transport};
 use tandem_runtime::wire::{
-    FLAG_FINAL, FLAG_SAFE_MODE, MasterSample, ROLE_BRIDGE, RecorderProgress, RunId, SlaveSample,
-    StatsSample,
+    Flags, MasterSample, ROLE_BRIDGE, RecorderProgress, RunId, SlaveSample, StatsSample,
 };
 
 impl Wire for MasterSample {
@@ -106,9 +105,9 @@ impl RunState {
         }
     }
 
-    fn saw(&self, flags: u32, final_flag: &AtomicBool) {
+    fn saw(&self, flags: Flags, final_flag: &AtomicBool) {
         self.last_sample_ns.store(monotonic_ns(), Ordering::Relaxed);
-        if flags & FLAG_FINAL != 0 {
+        if flags.contains(Flags::FINAL) {
             final_flag.store(true, Ordering::Relaxed);
         }
     }
@@ -377,7 +376,7 @@ impl RoundTrip {
     /// The master published on this host: one clock. A safe tick answers
     /// no sample, so it has no round trip.
     fn answered(&mut self, answer: &SlaveSample, state: &RunState) {
-        if answer.flags & FLAG_SAFE_MODE != 0 {
+        if answer.flags.contains(Flags::SAFE_MODE) {
             return;
         }
         let round_trip_ns = monotonic_ns().saturating_sub(answer.master_publish_ns);
@@ -392,7 +391,7 @@ impl RoundTrip {
     /// the recorder's host as statistics of their own ([`ROLE_BRIDGE`]).
     fn report_when_due(&mut self, answer: &SlaveSample, net: &Net) -> Result<(), Failure> {
         let now = monotonic_ns();
-        let last = answer.flags & FLAG_FINAL != 0;
+        let last = answer.flags.contains(Flags::FINAL);
         if now < self.next_report_ns && !last {
             return Ok(());
         }
@@ -400,7 +399,7 @@ impl RoundTrip {
         let (cpu_ns, wall_ns) = self.cpu.elapsed();
         let stats = StatsSample {
             role: ROLE_BRIDGE,
-            flags: if last { FLAG_FINAL } else { 0 },
+            flags: if last { Flags::FINAL } else { Flags::empty() },
             t: answer.t,
             publish_ns: now,
             cycles: self.histogram.count(),

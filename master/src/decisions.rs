@@ -6,7 +6,7 @@
 
 use tandem::sim::MasterSide;
 use tandem_runtime::stats::LoopStats;
-use tandem_runtime::wire::{FLAG_CROSSED, FLAG_FINAL, FLAG_LOCKSTEP, MasterSample, ROLE_MASTER};
+use tandem_runtime::wire::{Flags, MasterSample, ROLE_MASTER};
 
 const SECOND_NS: u64 = 1_000_000_000;
 
@@ -94,12 +94,16 @@ impl MasterCore {
 
     /// Tick `k`'s sample, published at `now_ns`.
     pub fn sample(&self, k: u64, now_ns: u64, last: bool) -> MasterSample {
-        let mut flags = if self.lockstep { FLAG_LOCKSTEP } else { 0 };
+        let mut flags = if self.lockstep {
+            Flags::LOCKSTEP
+        } else {
+            Flags::empty()
+        };
         if last {
-            flags |= FLAG_FINAL;
+            flags |= Flags::FINAL;
         }
         if self.crossed {
-            flags |= FLAG_CROSSED;
+            flags |= Flags::CROSSED;
         }
         MasterSample {
             seq: k,
@@ -237,7 +241,7 @@ mod tests {
         assert_eq!(c.deadline(5), None);
         c.woke(5, NOW + 10_000 * MS);
         assert_eq!((c.stats.latency.count(), c.stats.overruns), (0, 0));
-        assert_ne!(c.sample(0, NOW, false).flags & FLAG_LOCKSTEP, 0);
+        assert!(c.sample(0, NOW, false).flags.contains(Flags::LOCKSTEP));
     }
 
     #[test]
@@ -251,8 +255,8 @@ mod tests {
             "a stop request ends the run on this tick"
         );
         let sample = c.sample(last_tick, NOW, true);
-        assert_ne!(sample.flags & FLAG_FINAL, 0);
-        assert_eq!(c.sample(3, NOW, false).flags & FLAG_FINAL, 0);
+        assert!(sample.flags.contains(Flags::FINAL));
+        assert!(!c.sample(3, NOW, false).flags.contains(Flags::FINAL));
     }
 
     #[test]

@@ -9,7 +9,7 @@ use tandem_runtime::report::MasterReport;
 use tandem_runtime::shutdown::StopFlag;
 use tandem_runtime::transport::{self, Transport};
 use tandem_runtime::wait::Spin;
-use tandem_runtime::wire::FLAG_FINAL;
+use tandem_runtime::wire::Flags;
 
 mod decisions;
 use crate::decisions::{MasterCore, RecorderLag, StartGate};
@@ -156,7 +156,7 @@ fn tick_loop(
         }
         ticker.core.advance();
         if ticker.core.stats_due(now) {
-            transport::publish(&ports.stats, ticker.core.stats.wire(0))?;
+            transport::publish(&ports.stats, ticker.core.stats.wire(Flags::empty()))?;
         }
     }
 }
@@ -186,7 +186,7 @@ fn run(args: Args) -> Result<(), Failure> {
     let usage = ticker.resources.usage();
     let stats = &ticker.core.stats;
     // Reported on every path, a failed one included: its figures explain it.
-    let final_stats = transport::publish(&ports.stats, stats.wire(FLAG_FINAL));
+    let final_stats = transport::publish(&ports.stats, stats.wire(Flags::FINAL));
     let peer_lost = matches!(ended, Ok(false));
     let recorder_dropped = ports.recorder.lag.ignored;
     report(

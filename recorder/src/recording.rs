@@ -7,8 +7,7 @@ use crate::answers::{AnswerNews, AnswerWatch};
 use crate::progress::Status;
 use crate::schema::{LOG_ERROR, LOG_INFO, LOG_WARNING};
 use tandem_runtime::wire::{
-    FLAG_DEADLINE_MISS, FLAG_FINAL, FLAG_GAP, FLAG_SAFE_MODE, MasterSample, ROLE_MASTER,
-    ROLE_SLAVE, RecorderProgress, Role, SlaveSample, StatsSample,
+    Flags, MasterSample, ROLE_MASTER, ROLE_SLAVE, RecorderProgress, Role, SlaveSample, StatsSample,
 };
 
 /// Events about misses and gaps are summarized at most this often.
@@ -168,7 +167,7 @@ impl Recording {
 
     pub fn on_master(&mut self, s: &MasterSample, now_ns: u64) {
         self.last_sample_ns = Some(now_ns);
-        let last = s.flags & FLAG_FINAL != 0;
+        let last = s.flags.contains(Flags::FINAL);
         match self.master.arrive(s.seq, Some(s.stream), last) {
             Arrival::First { seq } => {
                 self.event(LOG_INFO, format!("master stream starts at tick {seq}"));
@@ -199,7 +198,10 @@ impl Recording {
 
     pub fn on_slave(&mut self, s: &SlaveSample, now_ns: u64) {
         self.last_sample_ns = Some(now_ns);
-        match self.slave.arrive(s.seq, None, s.flags & FLAG_FINAL != 0) {
+        match self
+            .slave
+            .arrive(s.seq, None, s.flags.contains(Flags::FINAL))
+        {
             Arrival::First { seq } if seq > 0 => self.event(LOG_WARNING, lost_before("slave", seq)),
             Arrival::Gap { lost, seq } => self.event(
                 LOG_WARNING,
@@ -210,15 +212,15 @@ impl Recording {
             }
             _ => {}
         }
-        if s.flags & FLAG_DEADLINE_MISS != 0 {
+        if s.flags.contains(Flags::DEADLINE_MISS) {
             self.deadline_misses += 1;
             self.pending.misses += 1;
         }
-        if s.flags & FLAG_GAP != 0 {
+        if s.flags.contains(Flags::GAP) {
             self.slave_gaps += 1;
             self.pending.gaps += 1;
         }
-        let safe = s.flags & FLAG_SAFE_MODE != 0;
+        let safe = s.flags.contains(Flags::SAFE_MODE);
         if !safe && let Some(news) = self.answers.answer(s.master_seq) {
             self.answer_news(news);
         }
@@ -241,7 +243,7 @@ impl Recording {
     pub fn on_stats(&mut self, s: &StatsSample) {
         self.stats_samples += 1;
         let known = matches!(Role::of(s.role), Some(Role::Master | Role::Slave));
-        if s.flags & FLAG_FINAL != 0 && known {
+        if s.flags.contains(Flags::FINAL) && known {
             self.final_stats |= s.role;
         }
     }
@@ -386,10 +388,10 @@ mod tests {
     /// The master's final tick `k` and the slave's final answer to it.
     fn finals(r: &mut Recording, k: u64, now: u64) {
         let mut last = master(k, 1);
-        last.flags = FLAG_FINAL;
+        last.flags = Flags::FINAL;
         r.on_master(&last, now);
         let mut final_answer = answer(k, k);
-        final_answer.flags = FLAG_FINAL;
+        final_answer.flags = Flags::FINAL;
         r.on_slave(&final_answer, now);
     }
 
@@ -415,7 +417,7 @@ mod tests {
         for role in [ROLE_MASTER, ROLE_SLAVE] {
             r.on_stats(&StatsSample {
                 role,
-                flags: FLAG_FINAL,
+                flags: Flags::FINAL,
                 ..StatsSample::default()
             });
         }
@@ -433,7 +435,7 @@ mod tests {
         finals(&mut r, 0, T0);
         r.on_stats(&StatsSample {
             role: ROLE_MASTER | ROLE_SLAVE,
-            flags: FLAG_FINAL,
+            flags: Flags::FINAL,
             ..StatsSample::default()
         });
         assert_eq!(r.after_drain(T0 + MS), None, "3 is no role: still waiting");
@@ -552,7 +554,7 @@ mod tests {
     fn safe_mode_is_said_on_entry_and_on_resynchronization() {
         let mut r = recording();
         let mut safe = answer(0, 0);
-        safe.flags = FLAG_SAFE_MODE;
+        safe.flags = Flags::SAFE_MODE;
         r.on_slave(&safe, T0);
         r.on_slave(&answer(1, 1), T0 + MS);
         let events = texts(&mut r);
@@ -599,7 +601,7 @@ mod tests {
         let mut r = recording();
         for k in 0..5 {
             let mut late = answer(k, k);
-            late.flags = FLAG_DEADLINE_MISS | if k == 2 { FLAG_GAP } else { 0 };
+            late.flags = Flags::DEADLINE_MISS | if k == 2 { Flags::GAP } else { Flags::empty() };
             r.on_slave(&late, T0 + k * MS);
         }
         r.take_events();
@@ -612,7 +614,7 @@ mod tests {
             ]
         );
         let mut late = answer(5, 5);
-        late.flags = FLAG_DEADLINE_MISS;
+        late.flags = Flags::DEADLINE_MISS;
         r.on_slave(&late, T0 + 1500 * MS);
         r.after_drain(T0 + 1500 * MS);
         assert!(texts(&mut r).is_empty(), "not again within the period");

@@ -4,9 +4,7 @@
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
-use tandem_runtime::wire::{
-    FLAG_DEADLINE_MISS, FLAG_GAP, FLAG_HELD, FLAG_SAFE_MODE, MasterSample, SlaveSample,
-};
+use tandem_runtime::wire::{Flags, MasterSample, SlaveSample};
 
 pub const MASTER_STATE: &str = "/master/state";
 pub const SLAVE_STATE: &str = "/slave/state";
@@ -41,11 +39,16 @@ pub struct MasterState {
     pub u: f64,
     /// PWA mode, 1 or 2
     pub mode: u32,
-    /// tandem_runtime::wire FLAG_* bits
+    /// `tandem_runtime::wire::Flags` bits
     pub flags: u32,
 }
 
 impl MasterState {
+    /// The flags as the type the samples carry.
+    pub fn flags(&self) -> Flags {
+        Flags::from_bits_retain(self.flags)
+    }
+
     pub fn of(s: &MasterSample) -> Self {
         Self {
             t: s.t,
@@ -56,7 +59,7 @@ impl MasterState {
             v2: s.state[3],
             u: s.input,
             mode: s.mode,
-            flags: s.flags,
+            flags: s.flags.bits(),
         }
     }
 }
@@ -80,8 +83,15 @@ pub struct SlaveState {
     pub v2: f64,
     /// PWA mode, 1 or 2
     pub mode: u32,
-    /// tandem_runtime::wire FLAG_* bits
+    /// `tandem_runtime::wire::Flags` bits
     pub flags: u32,
+}
+
+impl SlaveState {
+    /// The flags as the type the samples carry.
+    pub fn flags(&self) -> Flags {
+        Flags::from_bits_retain(self.flags)
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
@@ -157,7 +167,7 @@ impl SlaveMessages {
                 p2: s.state[2],
                 v2: s.state[3],
                 mode: s.mode,
-                flags: s.flags,
+                flags: s.flags.bits(),
             },
             error: SyncError {
                 t: s.t,
@@ -178,10 +188,10 @@ impl SlaveMessages {
                 seq: s.master_seq,
                 latency_us: since_master(s.publish_ns),
                 receive_latency_us: since_master(s.receive_ns),
-                deadline_miss: s.flags & FLAG_DEADLINE_MISS != 0,
-                gap: s.flags & FLAG_GAP != 0,
-                safe_mode: s.flags & FLAG_SAFE_MODE != 0,
-                held: s.flags & FLAG_HELD != 0,
+                deadline_miss: s.flags.contains(Flags::DEADLINE_MISS),
+                gap: s.flags.contains(Flags::GAP),
+                safe_mode: s.flags.contains(Flags::SAFE_MODE),
+                held: s.flags.contains(Flags::HELD),
             },
         }
     }

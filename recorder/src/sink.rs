@@ -11,7 +11,7 @@ use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
-use tandem_runtime::wire::{FLAG_FINAL, MasterSample, Role, SlaveSample, StatsSample};
+use tandem_runtime::wire::{Flags, MasterSample, Role, SlaveSample, StatsSample};
 
 /// Chunks close at this size or at the periodic flush, whichever is first.
 pub const CHUNK_BYTES: u64 = 64 * 1024;
@@ -205,7 +205,7 @@ impl McapSink {
         } else {
             100.0 * s.cpu_ns as f64 / s.wall_ns as f64
         };
-        let last = s.flags & FLAG_FINAL != 0;
+        let last = s.flags.contains(Flags::FINAL);
         let Some(role) = Role::of(s.role) else {
             // Statistics of a role this build does not know: not a slave's.
             return Ok(());

@@ -163,7 +163,7 @@ impl LoopStats {
     }
 
     /// The once-a-second sample for the stats service.
-    pub fn wire(&self, flags: u32) -> StatsSample {
+    pub fn wire(&self, flags: crate::wire::Flags) -> StatsSample {
         let (cpu_ns, wall_ns) = self.cpu.elapsed();
         StatsSample {
             role: self.role,

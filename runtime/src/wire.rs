@@ -7,23 +7,36 @@
 
 use iceoryx2::prelude::*;
 
-/// The sample is the last of the run (the master's final tick).
-pub const FLAG_FINAL: u32 = 1 << 0;
-/// A crossing of p2 = d2 happened in the step that led to this sample.
-pub const FLAG_CROSSED: u32 = 1 << 1;
-/// The slave is in safe mode (its master is missing).
-pub const FLAG_SAFE_MODE: u32 = 1 << 2;
-/// The slave's answer missed its deadline.
-pub const FLAG_DEADLINE_MISS: u32 = 1 << 3;
-/// The slave saw a gap in the master's sequence before this sample.
-pub const FLAG_GAP: u32 = 1 << 4;
-/// The master runs in lockstep: it waits for each answer, no pacing.
-pub const FLAG_LOCKSTEP: u32 = 1 << 5;
-/// `--late-input hold`: this answer came more than one period after the
-/// master's sample, so the slave's plant held the previously applied v over
-/// its tick (as an actuator keeps its last command); `input` is still the v
-/// computed.
-pub const FLAG_HELD: u32 = 1 << 6;
+/// What a sample says of its tick, a bit each. Bits this build does not
+/// name (a newer peer's) are kept as they came, never dropped.
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable,
+)]
+#[repr(C)]
+pub struct Flags(u32);
+
+bitflags::bitflags! {
+    impl Flags: u32 {
+        /// The sample is the last of the run (the master's final tick).
+        const FINAL = 1 << 0;
+        /// A crossing of p2 = d2 happened in the step that led to this sample.
+        const CROSSED = 1 << 1;
+        /// The slave is in safe mode (its master is missing).
+        const SAFE_MODE = 1 << 2;
+        /// The slave's answer missed its deadline.
+        const DEADLINE_MISS = 1 << 3;
+        /// The slave saw a gap in the master's sequence before this sample.
+        const GAP = 1 << 4;
+        /// The master runs in lockstep: it waits for each answer, no pacing.
+        const LOCKSTEP = 1 << 5;
+        /// `--late-input hold`: this answer came more than one period after
+        /// the master's sample, so the slave's plant held the previously
+        /// applied v over its tick (as an actuator keeps its last command);
+        /// `input` is still the v computed.
+        const HELD = 1 << 6;
+        const _ = !0;
+    }
+}
 
 pub const MASTER_SAMPLE_TYPE: &str = "tandem.MasterSample.v3";
 pub const SLAVE_SAMPLE_TYPE: &str = "tandem.SlaveSample.v2";
@@ -84,7 +97,7 @@ pub struct MasterSample {
     pub input: f64,
     /// 1 or 2.
     pub mode: u32,
-    pub flags: u32,
+    pub flags: Flags,
 }
 
 /// The slave's answer to master tick `master_seq`.
@@ -111,7 +124,7 @@ pub struct SlaveSample {
     /// e_k = y_k - x_k.
     pub error: [f64; 4],
     pub mode: u32,
-    pub flags: u32,
+    pub flags: Flags,
 }
 
 /// Percentiles of one latency distribution, in nanoseconds.
@@ -136,7 +149,7 @@ pub struct WirePercentiles {
 pub struct StatsSample {
     /// [`ROLE_MASTER`], [`ROLE_SLAVE`] or [`ROLE_BRIDGE`].
     pub role: u32,
-    pub flags: u32,
+    pub flags: Flags,
     /// Sim time of the last cycle (s).
     pub t: f64,
     pub publish_ns: u64,
@@ -247,6 +260,25 @@ impl std::fmt::Display for RunId {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn flags_keep_their_wire_bits_and_pass_unknown_ones_through() {
+        let named = [
+            (Flags::FINAL, 1 << 0),
+            (Flags::CROSSED, 1 << 1),
+            (Flags::SAFE_MODE, 1 << 2),
+            (Flags::DEADLINE_MISS, 1 << 3),
+            (Flags::GAP, 1 << 4),
+            (Flags::LOCKSTEP, 1 << 5),
+            (Flags::HELD, 1 << 6),
+        ];
+        for (flag, bit) in named {
+            assert_eq!(flag.bits(), bit, "{flag:?}");
+        }
+        let from_a_newer_peer = Flags::from_bits_retain(1 << 31 | 1);
+        assert!(from_a_newer_peer.contains(Flags::FINAL));
+        assert_eq!(bytemuck::cast::<Flags, u32>(from_a_newer_peer), 1 << 31 | 1);
+    }
 
     #[test]
     fn type_names_are_versioned() {

@@ -9,10 +9,7 @@ use tandem::model::Gain;
 use tandem::sim::SlaveSide;
 use tandem::{Config, State};
 use tandem_runtime::stats::{LoopStats, Miss, MissLog};
-use tandem_runtime::wire::{
-    FLAG_CROSSED, FLAG_DEADLINE_MISS, FLAG_FINAL, FLAG_GAP, FLAG_HELD, FLAG_LOCKSTEP,
-    FLAG_SAFE_MODE, MasterSample, ROLE_SLAVE, SlaveSample,
-};
+use tandem_runtime::wire::{Flags, MasterSample, ROLE_SLAVE, SlaveSample};
 
 /// The input held in safe mode: zero force, or the last v.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -29,7 +26,7 @@ pub enum LateInput {
     Ideal,
     /// Wall-clock actuator semantics: an answer more than one period after
     /// the master's sample is too late for its tick, and the plant holds
-    /// the previously applied v (flagged [`FLAG_HELD`]).
+    /// the previously applied v (flagged [`Flags::HELD`]).
     Hold,
 }
 
@@ -224,7 +221,7 @@ impl Follower {
             input,
             error: self.slave.error(&x).into(),
             mode: self.slave.mode().number(),
-            flags: FLAG_SAFE_MODE,
+            flags: Flags::SAFE_MODE,
         };
         self.slave.advance(input);
         mode.ticks += 1;
@@ -251,7 +248,7 @@ impl Follower {
         } else if master.seq < self.expected_seq(master) {
             // Already covered: a late sample, or one safe mode ticked past.
             self.stats.stale_samples += 1;
-            if master.flags & FLAG_FINAL != 0 {
+            if master.flags.contains(Flags::FINAL) {
                 // The master's last word still ends the run.
                 self.last = Some(*master);
                 return Action::Stop(StopReason::Final);
@@ -266,10 +263,10 @@ impl Follower {
             return Action::Stop(StopReason::Diverged { tick: master.seq });
         }
         if self.crossed {
-            flags |= FLAG_CROSSED;
+            flags |= Flags::CROSSED;
         }
         self.phase = Phase::Following {
-            lockstep: master.flags & FLAG_LOCKSTEP != 0,
+            lockstep: master.flags.contains(Flags::LOCKSTEP),
         };
         self.last = Some(*master);
         Action::Answer(SlaveSample {
@@ -283,7 +280,7 @@ impl Follower {
             input: v,
             error: e.into(),
             mode: self.slave.mode().number(),
-            flags: flags | (master.flags & FLAG_FINAL),
+            flags: flags | (master.flags & Flags::FINAL),
         })
     }
 
@@ -298,27 +295,27 @@ impl Follower {
 
     /// Lost samples: the plant follows the master's clock with the input
     /// held over the missing ticks. Returns the flags for the answer.
-    fn catch_up(&mut self, master: &MasterSample, new_stream: bool) -> u32 {
+    fn catch_up(&mut self, master: &MasterSample, new_stream: bool) -> Flags {
         let expected = if new_stream {
             master.seq
         } else {
             self.expected_seq(master)
         };
         if master.seq <= expected {
-            return 0;
+            return Flags::empty();
         }
         let gap = master.seq - expected;
         self.stats.lost_samples += gap;
         for _ in 0..gap {
             self.slave.advance(self.held_input);
         }
-        FLAG_GAP
+        Flags::GAP
     }
 
     /// What the plant gets over the answer's tick: v, or on a held tick
     /// the input it already has.
     fn applied(&mut self, answer: &SlaveSample) -> f64 {
-        if answer.flags & FLAG_HELD == 0 {
+        if !answer.flags.contains(Flags::HELD) {
             self.held_run = 0;
             return answer.input;
         }
@@ -340,7 +337,7 @@ impl Follower {
         answer.publish_ns = publish_ns;
         let latency = publish_ns.saturating_sub(answer.master_publish_ns);
         if latency > self.params.deadline_ns {
-            answer.flags |= FLAG_DEADLINE_MISS;
+            answer.flags |= Flags::DEADLINE_MISS;
             self.stats.deadline_misses += 1;
             self.misses.push(Miss {
                 master_seq: answer.master_seq,
@@ -349,7 +346,7 @@ impl Follower {
             });
         }
         if self.params.late_input == LateInput::Hold && latency > self.params.period_ns {
-            answer.flags |= FLAG_HELD;
+            answer.flags |= Flags::HELD;
         }
         self.stats.latency.record(latency);
         self.stats
@@ -365,7 +362,7 @@ impl Follower {
     /// After an answer went out: the run ends on the final tick, otherwise
     /// the plant moves to the next tick with v held.
     pub fn advance(&mut self, answer: &SlaveSample) -> Option<StopReason> {
-        if answer.flags & FLAG_FINAL != 0 {
+        if answer.flags.contains(Flags::FINAL) {
             return Some(StopReason::Final);
         }
         let input = self.applied(answer);
@@ -381,7 +378,7 @@ impl Follower {
 mod tests {
     use super::*;
     use tandem::sim::{MasterSide, Simulation};
-    use tandem_runtime::wire::FLAG_FINAL;
+    use tandem_runtime::wire::Flags;
 
     const PERIOD: u64 = 1_000_000;
     /// CLOCK_MONOTONIC of tick 0 in these tests.
@@ -404,7 +401,7 @@ mod tests {
     }
 
     /// The master's real samples for ticks 0..n, published on time.
-    fn master_samples(config: &Config, n: u64, flags: u32) -> Vec<MasterSample> {
+    fn master_samples(config: &Config, n: u64, flags: Flags) -> Vec<MasterSample> {
         let mut master = MasterSide::new(config);
         let last_tick = config.timing.last_tick();
         (0..n)
@@ -418,7 +415,12 @@ mod tests {
                     state: (*master.state()).into(),
                     input: master.input(),
                     mode: master.mode().number(),
-                    flags: flags | if k == last_tick { FLAG_FINAL } else { 0 },
+                    flags: flags
+                        | if k == last_tick {
+                            Flags::FINAL
+                        } else {
+                            Flags::empty()
+                        },
                 };
                 master.advance();
                 sample
@@ -449,7 +451,10 @@ mod tests {
         config.timing.duration_s = 2.0;
         let mut f = follower(&config);
         let reference = Simulation::run(&config, gain());
-        for (sample, tick) in master_samples(&config, 2001, 0).iter().zip(&reference) {
+        for (sample, tick) in master_samples(&config, 2001, Flags::empty())
+            .iter()
+            .zip(&reference)
+        {
             let answer = answer(&mut f, sample);
             assert_eq!(State::from(answer.state), tick.y, "tick {}", tick.k);
             assert_eq!(answer.input, tick.v);
@@ -471,7 +476,10 @@ mod tests {
         let held: Vec<u64> = (0..2001).filter(|&k| late(k)).collect();
         let reference = Simulation::replaying_held(&config, gain(), held.clone());
         let ideal = Simulation::run(&config, gain());
-        for (sample, tick) in master_samples(&config, 2001, 0).iter().zip(reference) {
+        for (sample, tick) in master_samples(&config, 2001, Flags::empty())
+            .iter()
+            .zip(reference)
+        {
             let now = sample.publish_ns + 2_000;
             let Action::Answer(mut answer) = f.on_sample(sample, now) else {
                 panic!("tick {}: no answer", sample.seq);
@@ -482,7 +490,7 @@ mod tests {
                 now + 1_000
             };
             f.stamp(&mut answer, publish);
-            assert_eq!(answer.flags & FLAG_HELD != 0, late(sample.seq));
+            assert_eq!(answer.flags.contains(Flags::HELD), late(sample.seq));
             f.advance(&answer);
             assert_eq!(State::from(answer.state), tick.y, "tick {}", tick.k);
             assert_eq!(answer.input, tick.v, "v as computed, held or not");
@@ -496,13 +504,13 @@ mod tests {
     fn ideal_late_input_never_holds() {
         let config = Config::default();
         let mut f = follower(&config);
-        let sample = master_samples(&config, 1, 0)[0];
+        let sample = master_samples(&config, 1, Flags::empty())[0];
         let Action::Answer(mut answer) = f.on_sample(&sample, sample.publish_ns) else {
             panic!("no answer");
         };
         f.stamp(&mut answer, sample.publish_ns + 10 * PERIOD);
-        assert_eq!(answer.flags & FLAG_HELD, 0);
-        assert_ne!(answer.flags & FLAG_DEADLINE_MISS, 0);
+        assert!(!answer.flags.contains(Flags::HELD));
+        assert!(answer.flags.contains(Flags::DEADLINE_MISS));
     }
 
     #[test]
@@ -521,7 +529,7 @@ mod tests {
     #[test]
     fn lost_samples_hold_the_input_and_flag_the_gap() {
         let config = Config::default();
-        let samples = master_samples(&config, 10, 0);
+        let samples = master_samples(&config, 10, Flags::empty());
         let mut f = follower(&config);
         let mut side = SlaveSide::new(&config, gain());
         for s in &samples[..5] {
@@ -534,7 +542,7 @@ mod tests {
         side.advance(held);
         side.advance(held);
         assert_eq!(f.stats.lost_samples, 2);
-        assert_ne!(a.flags & FLAG_GAP, 0);
+        assert!(a.flags.contains(Flags::GAP));
         assert_eq!(
             State::from(a.state),
             *side.state(),
@@ -546,7 +554,7 @@ mod tests {
     #[test]
     fn a_repeated_sample_is_skipped_as_stale() {
         let config = Config::default();
-        let samples = master_samples(&config, 3, 0);
+        let samples = master_samples(&config, 3, Flags::empty());
         let mut f = follower(&config);
         answer(&mut f, &samples[0]);
         answer(&mut f, &samples[1]);
@@ -558,7 +566,7 @@ mod tests {
     #[test]
     fn the_next_sample_is_expected_on_the_masters_grid_not_after_a_late_one() {
         let config = Config::default();
-        let mut samples = master_samples(&config, 2, 0);
+        let mut samples = master_samples(&config, 2, Flags::empty());
         samples[1].publish_ns += 300_000;
         let mut f = follower(&config);
         answer(&mut f, &samples[0]);
@@ -574,7 +582,7 @@ mod tests {
     #[test]
     fn silence_past_the_watchdog_starts_safe_mode_on_our_own_clock() {
         let config = Config::default();
-        let samples = master_samples(&config, 5, 0);
+        let samples = master_samples(&config, 5, Flags::empty());
         let mut f = follower(&config);
         for s in &samples {
             answer(&mut f, s);
@@ -586,7 +594,7 @@ mod tests {
         let Action::SafeTick(first) = f.on_timeout(trip) else {
             panic!("safe mode expected");
         };
-        assert_ne!(first.flags & FLAG_SAFE_MODE, 0);
+        assert!(first.flags.contains(Flags::SAFE_MODE));
         assert_eq!((first.seq, first.master_seq), (5, 4));
         assert_eq!(f.stats.watchdog_trips, 1);
         // Then once a period, the sequence running on.
@@ -603,7 +611,7 @@ mod tests {
     #[test]
     fn a_late_sample_of_a_covered_tick_is_stale_and_the_next_one_is_answered() {
         let config = Config::default();
-        let samples = master_samples(&config, 12, 0);
+        let samples = master_samples(&config, 12, Flags::empty());
         let mut f = follower(&config);
         for s in &samples[..5] {
             answer(&mut f, s);
@@ -621,7 +629,7 @@ mod tests {
         }
         assert_eq!(f.stats.stale_samples, 3);
         let a = answer(&mut f, &samples[8]);
-        assert_eq!(a.flags & (FLAG_GAP | FLAG_SAFE_MODE), 0);
+        assert!(!a.flags.intersects(Flags::GAP | Flags::SAFE_MODE));
         assert_eq!(a.seq, 8, "answers and safe ticks share one sequence");
         assert_eq!(f.phase(), Phase::Following { lockstep: false });
         assert_eq!(f.stats.lost_samples, 0);
@@ -631,7 +639,7 @@ mod tests {
     fn safe_mode_ends_with_a_lost_master_after_the_peer_timeout() {
         let config = Config::default();
         let mut f = follower(&config);
-        answer(&mut f, &master_samples(&config, 1, 0)[0]);
+        answer(&mut f, &master_samples(&config, 1, Flags::empty())[0]);
         let since = f.deadline();
         assert!(matches!(f.on_timeout(since), Action::SafeTick(_)));
         let mut ticks = 1;
@@ -661,7 +669,7 @@ mod tests {
             gain(),
             T0,
         );
-        answer(&mut f, &master_samples(&config, 1, 0)[0]);
+        answer(&mut f, &master_samples(&config, 1, Flags::empty())[0]);
         for _ in 0..10_000 {
             let now = f.deadline();
             assert!(matches!(f.on_timeout(now), Action::SafeTick(_)));
@@ -671,7 +679,7 @@ mod tests {
     #[test]
     fn a_new_stream_is_followed_from_its_own_first_tick() {
         let config = Config::default();
-        let samples = master_samples(&config, 20, 0);
+        let samples = master_samples(&config, 20, Flags::empty());
         let mut f = follower(&config);
         for s in &samples[..10] {
             answer(&mut f, s);
@@ -688,7 +696,7 @@ mod tests {
     fn lockstep_silence_is_a_lost_master_without_safe_mode() {
         let config = Config::default();
         let mut f = follower(&config);
-        let s = master_samples(&config, 1, FLAG_LOCKSTEP)[0];
+        let s = master_samples(&config, 1, Flags::LOCKSTEP)[0];
         answer(&mut f, &s);
         assert_eq!(f.phase(), Phase::Following { lockstep: true });
         assert_eq!(f.expected_ns(), None, "lockstep is not paced");
@@ -704,7 +712,7 @@ mod tests {
     fn the_final_tick_ends_the_run_even_when_it_arrives_covered() {
         let mut config = Config::default();
         config.timing.duration_s = 0.005;
-        let samples = master_samples(&config, 6, 0);
+        let samples = master_samples(&config, 6, Flags::empty());
         let mut f = follower(&config);
         for s in &samples[..5] {
             answer(&mut f, s);
@@ -732,7 +740,7 @@ mod tests {
     fn a_master_of_another_scenario_is_refused() {
         let config = Config::default();
         let mut f = follower(&config);
-        let mut s = master_samples(&config, 1, 0)[0];
+        let mut s = master_samples(&config, 1, Flags::empty())[0];
         s.scenario ^= 1;
         assert_eq!(
             f.on_sample(&s, T0),
@@ -746,7 +754,7 @@ mod tests {
         config.timing.duration_s = 20.0;
         // Finite and destabilizing: |v| overflows within a few seconds.
         let mut f = Follower::new(params(), &config, Gain::from([1e6; 4]), T0);
-        for sample in master_samples(&config, 20_001, 0) {
+        for sample in master_samples(&config, 20_001, Flags::empty()) {
             match f.on_sample(&sample, sample.publish_ns) {
                 Action::Answer(mut answer) => {
                     assert!(answer.input.is_finite() && answer.error.iter().all(|e| e.is_finite()));
@@ -767,12 +775,12 @@ mod tests {
     fn a_late_answer_is_a_deadline_miss_with_its_times() {
         let config = Config::default();
         let mut f = follower(&config);
-        let s = master_samples(&config, 1, 0)[0];
+        let s = master_samples(&config, 1, Flags::empty())[0];
         let Action::Answer(mut a) = f.on_sample(&s, s.publish_ns + 10) else {
             panic!();
         };
         f.stamp(&mut a, s.publish_ns + PERIOD / 2 + 1);
-        assert_ne!(a.flags & FLAG_DEADLINE_MISS, 0);
+        assert!(a.flags.contains(Flags::DEADLINE_MISS));
         assert_eq!(f.stats.deadline_misses, 1);
         assert_eq!(
             f.misses.entries(),

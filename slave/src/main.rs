@@ -18,7 +18,7 @@ use tandem_runtime::report::SlaveReport;
 use tandem_runtime::shutdown::StopFlag;
 use tandem_runtime::transport::{self, Transport, TransportError};
 use tandem_runtime::wait::Spin;
-use tandem_runtime::wire::{FLAG_FINAL, MasterSample, SlaveSample};
+use tandem_runtime::wire::{Flags, MasterSample, SlaveSample};
 
 #[derive(Parser)]
 #[command(
@@ -242,7 +242,7 @@ impl Postprocess {
             }
         }
         if answer.publish_ns >= self.next_stats_ns {
-            transport::publish(stats_port, follower.stats.wire(0))?;
+            transport::publish(stats_port, follower.stats.wire(Flags::empty()))?;
             self.next_stats_ns += 1_000_000_000;
         }
         Ok(())
@@ -324,7 +324,7 @@ fn run(args: Args) -> Result<(), Failure> {
     let ended = follow(&mut follower, &mut post, &mut ports, &stop);
     let usage = post.resources.usage();
     // Reported on every path, a failed one included: its figures explain it.
-    let final_stats = transport::publish(&ports.stats, follower.stats.wire(FLAG_FINAL));
+    let final_stats = transport::publish(&ports.stats, follower.stats.wire(Flags::FINAL));
     if let (Some(path), Some(trace)) = (&args.trace, &post.trace) {
         write_trace(path, trace)?;
         if post.trace_overflow > 0 {
