@@ -6,8 +6,8 @@ use clap::Parser;
 use std::io::Write;
 use std::path::PathBuf;
 use tandem::Config;
-use tandem::exit::{Failure, run_main};
 use tandem::sim::{Simulation, Tick};
+use tandem_exit::{Failure, run_main};
 use tandem_runtime::cli::GainArgs;
 
 #[derive(Parser)]

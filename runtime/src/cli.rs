@@ -4,7 +4,7 @@
 use crate::wire::RunId;
 use std::path::{Path, PathBuf};
 use tandem::config::Config;
-use tandem::exit::Failure;
+use tandem_exit::Failure;
 
 /// Flags common to the loop processes.
 #[derive(Debug, Clone, clap::Args)]
@@ -165,7 +165,7 @@ pub fn seconds_to_ns(seconds: f64) -> u64 {
 
 /// Checks before a run that an output file can be created (moved to the
 /// core crate, so tools without the runtime share it).
-pub use tandem::exit::check_output;
+pub use tandem_exit::check_output;
 
 /// A loop rate flag (Hz), within the rates a config accepts.
 pub fn rate_hz(text: &str) -> Result<f64, String> {

@@ -4,7 +4,7 @@
 use crate::Args;
 use std::path::PathBuf;
 use std::time::Duration;
-use tandem::exit::Failure;
+use tandem_exit::Failure;
 use tandem_testkit::launch::{Launch, LoopFlags, Master, Probe, Recorder, Slave};
 use tandem_testkit::{Proc, binaries};
 

@@ -4,8 +4,8 @@
 
 use crate::{positive, solver_failure, vector};
 use serde_json::{Value, json};
-use tandem::exit::Failure;
 use tandem::{Gain, Plant};
+use tandem_exit::Failure;
 use tandem_synth::sampled;
 
 /// Largest N a flag takes: the held certificate has 2 (N + 1) LMIs.

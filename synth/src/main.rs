@@ -6,9 +6,9 @@ mod robustness;
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use serde_json::{Value, json};
 use std::path::{Path, PathBuf};
-use tandem::exit::{Exit, Failure, run_main};
 use tandem::gains::{self, SolverFigures};
 use tandem::{Config, FingerprintCheck, Gain, Gains, Plant};
+use tandem_exit::{Exit, Failure, run_main};
 use tandem_synth::certificate::{
     CheckReport, MARGIN, rows, sampled_spectral_radii, spectral_abscissae,
 };

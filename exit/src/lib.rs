@@ -62,16 +62,16 @@ impl Failure {
     }
 }
 
-impl From<crate::config::ConfigError> for Failure {
-    fn from(e: crate::config::ConfigError) -> Self {
+impl From<tandem::config::ConfigError> for Failure {
+    fn from(e: tandem::config::ConfigError) -> Self {
         Self::usage(e)
     }
 }
 
-impl From<crate::gains::GainsError> for Failure {
-    fn from(e: crate::gains::GainsError) -> Self {
+impl From<tandem::gains::GainsError> for Failure {
+    fn from(e: tandem::gains::GainsError) -> Self {
         match e {
-            crate::gains::GainsError::Write { .. } => Self::runtime(e),
+            tandem::gains::GainsError::Write { .. } => Self::runtime(e),
             _ => Self::usage(e),
         }
     }
