@@ -132,3 +132,48 @@ pub fn check_output(flag: &str, path: &Path) -> Result<(), Failure> {
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_codes_scripts_rely_on_do_not_move() {
+        let codes = [
+            Exit::Ok,
+            Exit::Runtime,
+            Exit::Usage,
+            Exit::Infeasible,
+            Exit::Budget,
+            Exit::PeerLost,
+        ]
+        .map(Exit::code);
+        assert_eq!(codes, [0, 1, 2, 3, 4, 5]);
+    }
+
+    #[test]
+    fn an_output_that_cannot_be_created_is_usage_naming_the_flag() {
+        let missing = check_output("--json", Path::new("/no/such/dir/out.json")).unwrap_err();
+        assert_eq!(missing.exit, Exit::Usage);
+        assert!(missing.message.starts_with("--json /no/such/dir/out.json"));
+        assert!(
+            missing.message.contains("does not exist"),
+            "{}",
+            missing.message
+        );
+        let dir = std::env::temp_dir();
+        let directory = check_output("--csv", &dir).unwrap_err();
+        assert!(
+            directory.message.contains("is a directory"),
+            "{}",
+            directory.message
+        );
+    }
+
+    #[test]
+    fn an_output_in_a_writable_directory_passes() {
+        let beside = std::env::temp_dir().join(format!("tandem-exit-{}.json", std::process::id()));
+        assert!(check_output("--json", &beside).is_ok());
+        assert!(!beside.exists(), "the check creates nothing");
+    }
+}
