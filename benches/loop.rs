@@ -64,14 +64,14 @@ fn run_pair(rate: f64, seconds: f64, variant: &Variant) -> (SlaveReport, MasterR
         rate: Some(rate),
         duration: Some(seconds),
         watchdog_periods: Some(1000),
-        ..Slave::paper(&scratch).writing_stats(&slave_json)
+        ..Slave::paper(&scratch.id).writing_stats(&slave_json)
     };
     variant.apply(&mut slave.run);
     let mut slave = slave.spawn();
     let mut master = Master {
         rate: Some(rate),
         duration: Some(seconds),
-        ..Master::new(&scratch).writing_stats(&master_json)
+        ..Master::new(&scratch.id).writing_stats(&master_json)
     };
     variant.apply(&mut master.run);
     let mut master = master.spawn();

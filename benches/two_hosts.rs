@@ -55,13 +55,13 @@ fn local(rate: f64, seconds: f64) -> Row {
         rate: Some(rate),
         duration: Some(seconds),
         deadline_us: Some(period_us(rate)),
-        ..Slave::paper(&scratch).writing_stats(&slave_json)
+        ..Slave::paper(&scratch.id).writing_stats(&slave_json)
     }
     .spawn();
     let mut master = Master {
         rate: Some(rate),
         duration: Some(seconds),
-        ..Master::new(&scratch)
+        ..Master::new(&scratch.id)
     }
     .spawn();
     let mut histogram = LatencyHistogram::new();

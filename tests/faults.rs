@@ -14,13 +14,13 @@ const LIMIT: Duration = Duration::from_secs(60);
 
 /// The slave a user gets, writing its statistics.
 fn default_slave(scratch: &Scratch, stats: &Path) -> Slave {
-    Slave::paper(scratch).writing_stats(stats)
+    Slave::paper(&scratch.id).writing_stats(stats)
 }
 
 fn master(scratch: &Scratch, duration: f64) -> Master {
     Master {
         duration: Some(duration),
-        ..Master::new(scratch)
+        ..Master::new(&scratch.id)
     }
 }
 
@@ -130,8 +130,8 @@ fn absurd_flags_exit_2_naming_the_flag_before_anything_is_created() {
         "tiny.toml",
         &tandem::config::PAPER_TOML.replace("m2 = 1.0", "m2 = 1e-320"),
     );
-    let master = |edit: &dyn Fn(&mut Master)| edited(Master::new(&scratch), edit);
-    let slave = |edit: &dyn Fn(&mut Slave)| edited(Slave::paper(&scratch), edit);
+    let master = |edit: &dyn Fn(&mut Master)| edited(Master::new(&scratch.id), edit);
+    let slave = |edit: &dyn Fn(&mut Slave)| edited(Slave::paper(&scratch.id), edit);
     for timeout in [f64::INFINITY, 1e30, -1.0, f64::NAN] {
         assert_refused(
             &master(&|m| m.wait_timeout = Some(timeout)),
@@ -185,7 +185,7 @@ fn absurd_flags_exit_2_naming_the_flag_before_anything_is_created() {
     assert_refused(
         &Recorder {
             idle_timeout: Some(1e20),
-            ..Recorder::new(&scratch, mcap.clone())
+            ..Recorder::new(&scratch.id, mcap.clone())
         },
         "--idle-timeout",
     );
@@ -205,7 +205,7 @@ fn gains_is_always_a_file_and_preset_always_a_name() {
     scratch.file("comparison", "not a gains file\n");
     let by_file = Slave {
         gains: Some("comparison".into()),
-        ..Slave::new(&scratch)
+        ..Slave::new(&scratch.id)
     };
     let out = by_file
         .command()
@@ -216,7 +216,7 @@ fn gains_is_always_a_file_and_preset_always_a_name() {
     assert_eq!(out.status.code(), Some(2), "{stderr}");
     assert!(stderr.contains("gains file comparison"), "{stderr}");
     assert_refused(
-        &Slave::preset(&scratch, "./comparison"),
+        &Slave::preset(&scratch.id, "./comparison"),
         "--preset must be one of",
     );
 }
@@ -227,7 +227,7 @@ fn a_recording_over_an_open_file_is_narrowed_to_0640() {
     let scratch = Scratch::new("rec-perm");
     let file = scratch.file("run.mcap", "old");
     std::fs::set_permissions(&file, std::fs::Permissions::from_mode(0o666)).unwrap();
-    let mut recorder = Recorder::new(&scratch, file.clone()).spawn();
+    let mut recorder = Recorder::new(&scratch.id, file.clone()).spawn();
     let mut master = master(&scratch, 1.0).spawn();
     assert!(master.wait(LIMIT).success());
     assert!(recorder.wait(LIMIT).success());
@@ -261,7 +261,7 @@ fn a_diverging_gain_stops_the_slave_before_nan_is_sent() {
     .spawn();
     let out = Slave {
         gains: Some(gains),
-        ..Slave::new(&scratch)
+        ..Slave::new(&scratch.id)
     }
     .output();
     let stderr = String::from_utf8_lossy(&out.stderr);

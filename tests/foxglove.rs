@@ -22,11 +22,11 @@ fn workspace_file(relative: &str) -> std::path::PathBuf {
 /// Slave and master on the defaults for `SECONDS`, the master waiting for
 /// the slave and the recorder.
 fn run_loop(scratch: &Scratch) {
-    let mut slave = Slave::paper(scratch).spawn();
+    let mut slave = Slave::paper(&scratch.id).spawn();
     let mut master = Master {
         duration: Some(SECONDS),
         wait_subscribers: Some(2),
-        ..Master::new(scratch)
+        ..Master::new(&scratch.id)
     }
     .spawn();
     assert!(master.wait(LIMIT).success());
@@ -38,7 +38,7 @@ fn a_real_time_recording_passes_foxglove_s_own_reader_and_schemas() {
     let _machine = exclusive();
     let scratch = Scratch::new("fox-file");
     let file = scratch.path("run.mcap");
-    let mut recorder = Recorder::new(&scratch, file.clone()).spawn();
+    let mut recorder = Recorder::new(&scratch.id, file.clone()).spawn();
     run_loop(&scratch);
     assert!(recorder.wait(LIMIT).success());
     let out = node::script("check_recording.mjs")
@@ -113,7 +113,7 @@ fn a_live_client_sees_every_channel_while_a_stalled_and_a_dead_one_cost_nothing(
     let port = free_port();
     let mut recorder = Recorder {
         live: Some(format!("127.0.0.1:{port}")),
-        ..Recorder::new(&scratch, file.clone())
+        ..Recorder::new(&scratch.id, file.clone())
     }
     .spawn();
     let watcher = client(port);
@@ -180,7 +180,7 @@ fn a_live_address_that_is_taken_is_refused_naming_the_flag() {
     let out = Recorder {
         live: Some(format!("127.0.0.1:{port}")),
         idle_timeout: Some(1.0),
-        ..Recorder::new(&scratch, scratch.path("taken.mcap"))
+        ..Recorder::new(&scratch.id, scratch.path("taken.mcap"))
     }
     .output();
     assert_eq!(out.status.code(), Some(2), "{out:?}");

@@ -36,17 +36,17 @@ fn inputs_that_are_not_regular_files_are_exit_2_saying_what_they_are() {
     for (path, what) in cases {
         let some = Some(path.clone());
         assert_refused(
-            &edited(Master::new(&scratch), |m| m.run.config = some.clone()),
+            &edited(Master::new(&scratch.id), |m| m.run.config = some.clone()),
             what,
         );
         assert_refused(
-            &edited(Slave::paper(&scratch), |s| s.run.config = some.clone()),
+            &edited(Slave::paper(&scratch.id), |s| s.run.config = some.clone()),
             what,
         );
         assert_refused(
             &Slave {
                 gains: some.clone(),
-                ..Slave::new(&scratch)
+                ..Slave::new(&scratch.id)
             },
             what,
         );
@@ -54,7 +54,10 @@ fn inputs_that_are_not_regular_files_are_exit_2_saying_what_they_are() {
             &(|r: &mut Recorder| r.config = some.clone()) as &dyn Fn(&mut Recorder),
             &|r: &mut Recorder| r.gains = some.clone(),
         ] {
-            assert_refused(&edited(Recorder::new(&scratch, mcap.clone()), edit), what);
+            assert_refused(
+                &edited(Recorder::new(&scratch.id, mcap.clone()), edit),
+                what,
+            );
         }
         assert_refused(
             &Report {
@@ -89,21 +92,21 @@ fn a_drive_the_loop_cannot_sample_is_refused_by_every_binary_naming_drive_omega(
     for (config, rate) in [(&aliased, None), (&fast, Some(300.0))] {
         let some = Some(config.clone());
         assert_refused(
-            &edited(Master::new(&scratch), |m| {
+            &edited(Master::new(&scratch.id), |m| {
                 m.run.config = some.clone();
                 m.rate = rate;
             }),
             "drive.omega",
         );
         assert_refused(
-            &edited(Slave::paper(&scratch), |s| {
+            &edited(Slave::paper(&scratch.id), |s| {
                 s.run.config = some.clone();
                 s.rate = rate;
             }),
             "drive.omega",
         );
         assert_refused(
-            &edited(Recorder::new(&scratch, mcap.clone()), |r| {
+            &edited(Recorder::new(&scratch.id, mcap.clone()), |r| {
                 r.config = some.clone();
                 r.rate = rate;
             }),
@@ -115,14 +118,16 @@ fn a_drive_the_loop_cannot_sample_is_refused_by_every_binary_naming_drive_omega(
     let mut slave = Slave {
         run: tandem_testkit::LoopFlags {
             config: Some(fast.clone()),
-            ..tandem_testkit::LoopFlags::run(&scratch)
+            ..tandem_testkit::LoopFlags::run(&scratch.id)
         },
-        ..Slave::paper(&scratch)
+        ..Slave::paper(&scratch.id)
     }
     .spawn();
     let mut master = Master {
         duration: Some(0.5),
-        ..edited(Master::new(&scratch), |m| m.run.config = Some(fast.clone()))
+        ..edited(Master::new(&scratch.id), |m| {
+            m.run.config = Some(fast.clone())
+        })
     }
     .spawn();
     assert!(master.wait(LIMIT).success());
@@ -132,10 +137,10 @@ fn a_drive_the_loop_cannot_sample_is_refused_by_every_binary_naming_drive_omega(
 /// Master and slave of `scratch`'s run, `seconds` long, as `user` (None:
 /// this test's own user); both must exit 0.
 fn run_loop_as(user: Option<&str>, scratch: &Scratch, seconds: f64) {
-    let slave = Slave::paper(scratch);
+    let slave = Slave::paper(&scratch.id);
     let master = Master {
         duration: Some(seconds),
-        ..Master::new(scratch)
+        ..Master::new(&scratch.id)
     };
     let (mut slave, mut master) = match user {
         Some(user) => (
@@ -180,7 +185,7 @@ fn an_iceoryx2_directory_planted_by_another_user_is_refused_naming_it() {
     let _ = std::fs::remove_dir_all(&planted);
     std::fs::create_dir(&planted).unwrap();
     let scratch = Scratch::new("planted");
-    let out = command_as("tandem-planted", &scratch.id, &Master::new(&scratch))
+    let out = command_as("tandem-planted", &scratch.id, &Master::new(&scratch.id))
         .output()
         .unwrap();
     std::fs::remove_dir_all(&planted).unwrap();
@@ -252,7 +257,7 @@ fn a_small_shared_memory_filesystem_is_exit_2_saying_how_much_is_needed() {
     let master = Master {
         duration: Some(0.5),
         wait_subscribers: Some(0),
-        ..Master::new(&scratch)
+        ..Master::new(&scratch.id)
     };
     // 8 MiB: less than the master's own sample segment (14 MB). It was
     // SIGBUS ("Bus error", exit 135) in iceoryx2's first touch of it.
@@ -277,17 +282,17 @@ fn a_whole_run_fits_in_the_shared_memory_the_docs_name_at_1_and_10_khz() {
         let scratch = Scratch::new(&format!("run-shm-{rate}"));
         let recorder = Recorder {
             rate: Some(rate),
-            ..Recorder::new(&scratch, scratch.path("run.mcap"))
+            ..Recorder::new(&scratch.id, scratch.path("run.mcap"))
         };
         let slave = Slave {
             rate: Some(rate),
-            ..Slave::paper(&scratch)
+            ..Slave::paper(&scratch.id)
         };
         let master = Master {
             rate: Some(rate),
             duration: Some(1.0),
             wait_subscribers: Some(2),
-            ..Master::new(&scratch)
+            ..Master::new(&scratch.id)
         };
         // Each exit status, and the most of /dev/shm the run used.
         let script = format!(
@@ -328,7 +333,7 @@ fn a_bus_error_is_exit_2_naming_the_shared_memory() {
     let mut master = Master {
         duration: Some(30.0),
         wait_subscribers: Some(0),
-        ..Master::new(&scratch)
+        ..Master::new(&scratch.id)
     }
     .spawn_piped();
     std::thread::sleep(Duration::from_millis(500));
@@ -406,7 +411,7 @@ fn a_recorder_with_no_run_to_record_ends_by_itself_with_a_readable_file() {
     // start never ended.
     let scratch = Scratch::new("lonely-recorder");
     let mcap = scratch.path("empty.mcap");
-    let mut recorder = Recorder::new(&scratch, mcap.clone()).spawn_piped();
+    let mut recorder = Recorder::new(&scratch.id, mcap.clone()).spawn_piped();
     let status = recorder.wait(LIMIT);
     let stderr = recorder.stderr_text();
     assert_eq!(status.code(), Some(5), "{stderr}");

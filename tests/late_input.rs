@@ -22,7 +22,7 @@ fn a_stalled_hold_run_equals_the_simulation_replaying_its_held_ticks() {
     let file = scratch.path("run.mcap");
     let slave_json = scratch.path("slave.json");
     let seconds = 20.0;
-    let mut recorder = Recorder::new(&scratch, file.clone()).spawn();
+    let mut recorder = Recorder::new(&scratch.id, file.clone()).spawn();
     let mut slave = Slave {
         late_input: Some("hold".into()),
         duration: Some(seconds),
@@ -30,13 +30,13 @@ fn a_stalled_hold_run_equals_the_simulation_replaying_its_held_ticks() {
         // own stalls of the master (tens of ms here) are not this test's
         // subject, and safe ticks are another path (tests/faults.rs).
         watchdog_periods: Some(1000),
-        ..Slave::paper(&scratch).writing_stats(&slave_json)
+        ..Slave::paper(&scratch.id).writing_stats(&slave_json)
     }
     .spawn();
     let mut master = Master {
         duration: Some(seconds),
         wait_subscribers: Some(2),
-        ..Master::new(&scratch)
+        ..Master::new(&scratch.id)
     }
     .spawn();
     // 5 ms stops every 400 ms: each leaves a backlog answered late.

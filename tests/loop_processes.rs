@@ -48,7 +48,7 @@ fn run_pair(
         duration: Some(duration),
         watchdog_periods: Some(1000),
         trace: Some(trace.clone()),
-        ..Slave::preset(scratch, gains).writing_stats(&slave_json)
+        ..Slave::preset(&scratch.id, gains).writing_stats(&slave_json)
     }
     .spawn();
     let mut master = Master {
@@ -66,7 +66,7 @@ fn run_pair(
 fn lockstep(scratch: &Scratch) -> Master {
     Master {
         lockstep: true,
-        ..Master::new(scratch)
+        ..Master::new(&scratch.id)
     }
 }
 
@@ -82,7 +82,7 @@ fn lockstep_run_equals_the_reference_sample_for_sample() {
 #[test]
 fn real_time_run_loses_nothing_and_equals_the_reference() {
     let scratch = Scratch::new("realtime");
-    let (stats, trace) = run_pair(&scratch, "comparison", Master::new(&scratch), 2.0);
+    let (stats, trace) = run_pair(&scratch, "comparison", Master::new(&scratch.id), 2.0);
     assert_eq!(stats.cycles, 2_001);
     assert_eq!(stats.lost_samples, 0, "{stats:?}");
     let mut config = Config::default();
@@ -124,10 +124,10 @@ fn sigterm_finishes_the_cycle_and_exits_zero() {
     let mut slave = Slave {
         // Every tick answered needs no spurious safe mode on a VM stall.
         watchdog_periods: Some(1000),
-        ..Slave::paper(&scratch).writing_stats(&slave_json)
+        ..Slave::paper(&scratch.id).writing_stats(&slave_json)
     }
     .spawn();
-    let mut master = Master::new(&scratch).writing_stats(&master_json).spawn();
+    let mut master = Master::new(&scratch.id).writing_stats(&master_json).spawn();
     std::thread::sleep(Duration::from_millis(1500));
     master.signal(libc::SIGTERM);
     assert!(master.wait(LIMIT).success());
@@ -144,7 +144,7 @@ fn sigterm_finishes_the_cycle_and_exits_zero() {
 
     // SIGINT to a waiting slave: statistics, exit 0.
     let lone_run = Scratch::new("sigint-slave");
-    let mut lone = Slave::paper(&lone_run).spawn();
+    let mut lone = Slave::paper(&lone_run.id).spawn();
     std::thread::sleep(Duration::from_millis(500));
     lone.signal(libc::SIGINT);
     assert!(lone.wait(LIMIT).success());
@@ -155,7 +155,7 @@ fn a_missing_master_is_peer_lost() {
     let scratch = Scratch::new("no-master");
     let out = Slave {
         start_timeout: Some(0.3),
-        ..Slave::paper(&scratch)
+        ..Slave::paper(&scratch.id)
     }
     .output();
     let stderr = String::from_utf8_lossy(&out.stderr);
@@ -164,7 +164,7 @@ fn a_missing_master_is_peer_lost() {
     let out = Master {
         lockstep: true,
         wait_timeout: Some(0.3),
-        ..Master::new(&scratch)
+        ..Master::new(&scratch.id)
     }
     .output();
     assert_eq!(
@@ -187,8 +187,8 @@ fn bad_input_exits_2_with_the_reason() {
         "unknown.toml",
         "[loop]\nrate_hz = 1000.0\nduration_s = 1.0\nturbo = true\n",
     );
-    let slave = |edit: &dyn Fn(&mut Slave)| edited(Slave::paper(&scratch), edit);
-    let master = |edit: &dyn Fn(&mut Master)| edited(Master::new(&scratch), edit);
+    let slave = |edit: &dyn Fn(&mut Slave)| edited(Slave::paper(&scratch.id), edit);
+    let master = |edit: &dyn Fn(&mut Master)| edited(Master::new(&scratch.id), edit);
     assert_refused(&slave(&|s| s.preset = Some("fast".into())), "--preset");
     assert_refused(&slave(&|s| s.preset = None), "--gains");
     assert_refused(
@@ -220,10 +220,10 @@ fn bad_input_exits_2_with_the_reason() {
 fn a_slave_with_another_scenario_refuses_the_master() {
     let scratch = Scratch::new("scenario");
     let faster = scratch.file("fast.toml", "[loop]\nrate_hz = 2000.0\nduration_s = 1.0\n");
-    let mut slave = edited(Slave::paper(&scratch), |s| s.run.config = Some(faster)).spawn();
+    let mut slave = edited(Slave::paper(&scratch.id), |s| s.run.config = Some(faster)).spawn();
     let mut master = Master {
         duration: Some(1.0),
-        ..Master::new(&scratch)
+        ..Master::new(&scratch.id)
     }
     .spawn();
     assert_eq!(slave.wait(LIMIT).code(), Some(2));

@@ -16,7 +16,7 @@ fn recorded_master(scratch: &Scratch, duration: Option<f64>) -> Master {
     Master {
         duration,
         wait_subscribers: Some(2),
-        ..Master::new(scratch)
+        ..Master::new(&scratch.id)
     }
 }
 
@@ -28,12 +28,12 @@ fn sigkill_master_means_safe_mode_then_restart_resynchronizes() {
     let slave_json = scratch.path("slave.json");
     let mut recorder = Recorder {
         idle_timeout: Some(30.0),
-        ..Recorder::new(&scratch, file.clone())
+        ..Recorder::new(&scratch.id, file.clone())
     }
     .spawn();
     let mut slave = Slave {
         peer_timeout_ms: Some(0),
-        ..Slave::paper(&scratch).writing_stats(&slave_json)
+        ..Slave::paper(&scratch.id).writing_stats(&slave_json)
     }
     .spawn();
     let mut master = recorded_master(&scratch, Some(20.0)).spawn();
@@ -143,17 +143,17 @@ fn sigkill_slave_leaves_the_master_alone_and_a_new_slave_takes_over() {
     let scratch = Scratch::new("fault-slave");
     let master_json = scratch.path("master.json");
     let slave_json = scratch.path("slave2.json");
-    let mut slave = Slave::paper(&scratch).spawn();
+    let mut slave = Slave::paper(&scratch.id).spawn();
     let mut master = Master {
         duration: Some(6.0),
-        ..Master::new(&scratch).writing_stats(&master_json)
+        ..Master::new(&scratch.id).writing_stats(&master_json)
     }
     .spawn();
     std::thread::sleep(Duration::from_millis(1500));
     slave.signal(libc::SIGKILL);
     let _ = slave.wait(LIMIT);
     std::thread::sleep(Duration::from_millis(300));
-    let mut second = Slave::paper(&scratch).writing_stats(&slave_json).spawn();
+    let mut second = Slave::paper(&scratch.id).writing_stats(&slave_json).spawn();
     assert!(master.wait(LIMIT).success());
     assert!(second.wait(LIMIT).success());
     let master_stats: MasterReport = read_report(&master_json);
@@ -173,13 +173,13 @@ fn sigkill_recorder_keeps_its_file_and_a_new_recorder_records_the_rest() {
     let scratch = Scratch::new("fault-recorder");
     let first = scratch.path("first.mcap");
     let second = scratch.path("second.mcap");
-    let mut recorder = Recorder::new(&scratch, first.clone()).spawn();
-    let mut slave = Slave::paper(&scratch).spawn();
+    let mut recorder = Recorder::new(&scratch.id, first.clone()).spawn();
+    let mut slave = Slave::paper(&scratch.id).spawn();
     let mut master = recorded_master(&scratch, Some(5.0)).spawn();
     std::thread::sleep(Duration::from_millis(1500));
     recorder.signal(libc::SIGKILL);
     let _ = recorder.wait(LIMIT);
-    let mut again = Recorder::new(&scratch, second.clone()).spawn();
+    let mut again = Recorder::new(&scratch.id, second.clone()).spawn();
     assert!(master.wait(LIMIT).success());
     assert!(slave.wait(LIMIT).success());
     assert!(again.wait(LIMIT).success());
@@ -210,8 +210,8 @@ fn sigterm_to_all_gives_complete_files_and_exit_zero() {
     let scratch = Scratch::new("fault-sigterm");
     let file = scratch.path("run.mcap");
     let mut processes = [
-        Recorder::new(&scratch, file.clone()).spawn(),
-        Slave::paper(&scratch).spawn(),
+        Recorder::new(&scratch.id, file.clone()).spawn(),
+        Slave::paper(&scratch.id).spawn(),
         recorded_master(&scratch, None).spawn(),
     ];
     std::thread::sleep(Duration::from_millis(1500));
@@ -232,7 +232,7 @@ fn shared_memory_of_a_run_is_not_writable_by_others() {
     let scratch = Scratch::new("fault-perm");
     let mut slave = Slave {
         start_timeout: Some(3.0),
-        ..Slave::paper(&scratch)
+        ..Slave::paper(&scratch.id)
     }
     .spawn();
     std::thread::sleep(Duration::from_millis(800));
@@ -283,8 +283,8 @@ fn incompatible_builds_fail_naming_both_sides() {
         .open_or_create()
         .unwrap();
     let outputs = [
-        ("tandem-slave", Slave::paper(&scratch).output()),
-        ("tandem-master", Master::new(&scratch).output()),
+        ("tandem-slave", Slave::paper(&scratch.id).output()),
+        ("tandem-master", Master::new(&scratch.id).output()),
     ];
     for (binary, out) in outputs {
         let stderr = String::from_utf8_lossy(&out.stderr);
@@ -307,10 +307,10 @@ fn a_killed_slave_is_reported_as_unanswered_ticks_and_an_event() {
     let file = scratch.path("run.mcap");
     let mut recorder = Recorder {
         idle_timeout: Some(1.0),
-        ..Recorder::new(&scratch, file.clone())
+        ..Recorder::new(&scratch.id, file.clone())
     }
     .spawn();
-    let mut slave = Slave::paper(&scratch).spawn();
+    let mut slave = Slave::paper(&scratch.id).spawn();
     let mut master = recorded_master(&scratch, Some(4.0)).spawn();
     std::thread::sleep(Duration::from_millis(1500));
     slave.signal(libc::SIGKILL);
@@ -358,12 +358,12 @@ fn a_full_disk_is_named_with_the_file() {
         "mounting a small tmpfs (this test runs as root)"
     );
     let file = dir.join("run.mcap");
-    let recorder = Recorder::new(&scratch, file)
+    let recorder = Recorder::new(&scratch.id, file)
         .command()
         .stderr(std::process::Stdio::piped())
         .spawn()
         .unwrap();
-    let mut slave = Slave::paper(&scratch).spawn();
+    let mut slave = Slave::paper(&scratch.id).spawn();
     let mut master = recorded_master(&scratch, Some(10.0)).spawn();
     let out = recorder.wait_with_output().unwrap();
     let _ = master.wait(LIMIT);

@@ -23,19 +23,19 @@ fn record_run(test: &str, gains: &str, lockstep: bool, duration: f64) -> (Scratc
     let file = scratch.path(&format!("{gains}.mcap"));
     let mut recorder = Recorder {
         preset: Some(gains.into()),
-        ..Recorder::new(&scratch, file.clone())
+        ..Recorder::new(&scratch.id, file.clone())
     }
     .spawn();
     let mut slave = Slave {
         duration: Some(duration),
-        ..Slave::preset(&scratch, gains)
+        ..Slave::preset(&scratch.id, gains)
     }
     .spawn();
     let mut master = Master {
         duration: Some(duration),
         wait_subscribers: Some(2),
         lockstep,
-        ..Master::new(&scratch)
+        ..Master::new(&scratch.id)
     }
     .spawn();
     assert!(master.wait(LIMIT).success());
@@ -46,12 +46,12 @@ fn record_run(test: &str, gains: &str, lockstep: bool, duration: f64) -> (Scratc
 
 /// The real-time defaults, recorded, the master waiting for both subscribers.
 fn recorded_defaults(scratch: &Scratch, file: &Path, duration: f64) -> [tandem_testkit::Proc; 3] {
-    let recorder = Recorder::new(scratch, file.to_path_buf()).spawn();
-    let slave = Slave::paper(scratch).spawn();
+    let recorder = Recorder::new(&scratch.id, file.to_path_buf()).spawn();
+    let slave = Slave::paper(&scratch.id).spawn();
     let master = Master {
         duration: Some(duration),
         wait_subscribers: Some(2),
-        ..Master::new(scratch)
+        ..Master::new(&scratch.id)
     }
     .spawn();
     [recorder, slave, master]
@@ -118,11 +118,11 @@ fn a_stopped_recorder_costs_a_lockstep_run_neither_its_slave_nor_an_allocation()
     let scratch = Scratch::new("rec-stopped");
     let (master_json, slave_json) = (scratch.path("master.json"), scratch.path("slave.json"));
     let file = scratch.path("stopped.mcap");
-    let mut recorder = Recorder::new(&scratch, file.clone()).spawn();
+    let mut recorder = Recorder::new(&scratch.id, file.clone()).spawn();
     let run = scratch.id.clone();
     let mut slave = Slave {
         duration: Some(30.0),
-        ..Slave::paper(&scratch)
+        ..Slave::paper(&scratch.id)
     }
     .writing_stats(&slave_json)
     .spawn();
@@ -130,7 +130,7 @@ fn a_stopped_recorder_costs_a_lockstep_run_neither_its_slave_nor_an_allocation()
         duration: Some(30.0),
         wait_subscribers: Some(2),
         lockstep: true,
-        ..Master::new(&scratch)
+        ..Master::new(&scratch.id)
     }
     .writing_stats(&master_json)
     .spawn();
@@ -190,7 +190,7 @@ fn a_recorder_stopped_as_it_starts_still_gets_both_streams_of_a_short_lockstep_r
     let _machine = exclusive();
     let scratch = Scratch::new("rec-stopped-at-start");
     let file = scratch.path("stopped-at-start.mcap");
-    let mut recorder = Recorder::new(&scratch, file.clone()).spawn();
+    let mut recorder = Recorder::new(&scratch.id, file.clone()).spawn();
     // Its master subscriber is the last port it opens: once it is there,
     // the recorder is stopped before it ever receives.
     let observer = Transport::open(&RunId::new(&scratch.id).unwrap(), "test-observer").unwrap();
@@ -203,14 +203,14 @@ fn a_recorder_stopped_as_it_starts_still_gets_both_streams_of_a_short_lockstep_r
     recorder.signal(libc::SIGSTOP);
     let mut slave = Slave {
         duration: Some(2.0),
-        ..Slave::paper(&scratch)
+        ..Slave::paper(&scratch.id)
     }
     .spawn();
     let mut master = Master {
         duration: Some(2.0),
         wait_subscribers: Some(2),
         lockstep: true,
-        ..Master::new(&scratch)
+        ..Master::new(&scratch.id)
     }
     .spawn();
     // Longer than the whole lockstep run takes when nothing holds it back
@@ -367,7 +367,7 @@ fn report_rejects_bad_files_with_exit_2() {
         assert_eq!(out.status.code(), Some(2));
         assert!(String::from_utf8_lossy(&out.stderr).contains(needle));
     }
-    let out = Recorder::new(&scratch, "/no/such/dir/x.mcap".into()).output();
+    let out = Recorder::new(&scratch.id, "/no/such/dir/x.mcap".into()).output();
     assert_ne!(out.status.code(), Some(0));
     assert!(String::from_utf8_lossy(&out.stderr).contains("/no/such/dir/x.mcap"));
 }
@@ -441,18 +441,18 @@ fn progress_lines_say_sim_time_of_total_error_and_misses() {
     let recorder = Recorder {
         progress: true,
         duration: Some(2.0),
-        ..Recorder::new(&scratch, scratch.path("progress.mcap"))
+        ..Recorder::new(&scratch.id, scratch.path("progress.mcap"))
     }
     .command()
     .stdout(std::process::Stdio::null())
     .stderr(std::process::Stdio::piped())
     .spawn()
     .unwrap();
-    let mut slave = Slave::paper(&scratch).spawn();
+    let mut slave = Slave::paper(&scratch.id).spawn();
     let mut master = Master {
         duration: Some(2.0),
         wait_subscribers: Some(2),
-        ..Master::new(&scratch)
+        ..Master::new(&scratch.id)
     }
     .spawn();
     assert!(master.wait(LIMIT).success());

@@ -73,7 +73,7 @@ fn chaos(args: Args) -> Result<(), Failure> {
     let bin_dir = args
         .bin_dir
         .clone()
-        .unwrap_or_else(tandem_testkit::binaries::beside_current_exe);
+        .unwrap_or_else(tandem_launch::binaries::beside_current_exe);
     for name in ["tandem-master", "tandem-slave", "tandem-recorder"] {
         if !bin_dir.join(name).is_file() {
             return Err(Failure::usage(format!(

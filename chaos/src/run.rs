@@ -6,7 +6,7 @@ use crate::plan::{Action, Role, RunPlan};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
-use tandem_testkit::launch::{Launch, LoopFlags, Master, Recorder, Slave};
+use tandem_launch::launch::{Launch, LoopFlags, Master, Recorder, Slave};
 
 /// Where and how long a run goes.
 #[derive(Debug, Clone)]

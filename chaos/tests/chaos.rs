@@ -11,7 +11,7 @@ fn thirty_runs_of_seeded_faults_keep_every_invariant() {
     std::fs::create_dir_all(&out).unwrap();
     let status = Command::new(env!("CARGO_BIN_EXE_tandem-chaos"))
         .arg("--bin-dir")
-        .arg(tandem_testkit::binaries::release_dir())
+        .arg(tandem_launch::binaries::release_dir())
         .arg("--out")
         .arg(&out)
         .arg("--json")

@@ -22,7 +22,7 @@ pub struct HeldBudget {
 
 /// `tandem-synth certify --preset paper --rate HZ ARGS --json`, beside us.
 fn certify(args: &Args, extra: &[String]) -> Result<serde_json::Value, Failure> {
-    let synth = tandem_testkit::binaries::beside_current_exe().join("tandem-synth");
+    let synth = tandem_launch::binaries::beside_current_exe().join("tandem-synth");
     let out = Command::new(&synth)
         .args(["certify", "--preset", "paper", "--json", "--rate"])
         .arg(args.rate.to_string())

@@ -5,8 +5,8 @@ use crate::Args;
 use std::path::PathBuf;
 use std::time::Duration;
 use tandem_exit::Failure;
-use tandem_testkit::launch::{Launch, LoopFlags, Master, Probe, Recorder, Slave};
-use tandem_testkit::{Proc, binaries};
+use tandem_launch::launch::{Launch, LoopFlags, Master, Probe, Recorder, Slave};
+use tandem_launch::{Proc, binaries};
 
 /// Where each process of the soak left its figures.
 pub struct Outputs {

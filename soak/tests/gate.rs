@@ -4,7 +4,7 @@
 
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
-use tandem_testkit::binaries;
+use tandem_launch::binaries;
 
 /// The pid of the process whose command line holds `program` and `run_id`.
 fn find_process(program: &str, run_id: &str) -> Option<i32> {

@@ -1,20 +1,18 @@
-//! What Tandem's end-to-end tests, the soak and the benches share, so no
-//! one copies a launch as a list of strings: typed launchers whose flags
-//! are struct fields ([`launch`]), the release binaries built once
-//! ([`binaries`]), a scratch directory and run id per test ([`scratch`]),
-//! and a child that is killed if the test fails first ([`process`]).
-//! The statistics files are read back as `tandem_runtime::report` types.
+//! What Tandem's end-to-end tests and benches share beyond the launchers
+//! of `tandem-launch` (re-exported here): a scratch directory and run id
+//! per test ([`scratch`]), other users ([`users`]), the Foxglove checks
+//! ([`node`]) and assertions on refused launches. The statistics files are
+//! read back as `tandem_runtime::report` types.
 
-pub mod binaries;
-pub mod launch;
 pub mod node;
-pub mod process;
 pub mod scratch;
 pub mod users;
 
-pub use launch::{Launch, LoopFlags, Master, Probe, Recorder, Report, Slave};
-pub use process::{Proc, exclusive};
 pub use scratch::Scratch;
+pub use tandem_launch::{
+    Launch, LoopFlags, Master, Probe, Proc, Recorder, Report, Slave, binaries, exclusive, launch,
+    process,
+};
 pub use tandem_runtime::report::{MasterReport, SlaveReport};
 
 /// Reads a `--stats-json` file, panicking with the file and field: for tests.

@@ -4,7 +4,6 @@
 //! binary's own validation instead of clap's flag parsing.
 
 use crate::process::Proc;
-use crate::scratch::Scratch;
 use std::ffi::OsString;
 use std::fmt::Display;
 use std::path::{Path, PathBuf};
@@ -106,9 +105,9 @@ pub struct LoopFlags {
 }
 
 impl LoopFlags {
-    pub fn run(scratch: &Scratch) -> Self {
+    pub fn run(run_id: &str) -> Self {
         Self {
-            run_id: Some(scratch.id.clone()),
+            run_id: Some(run_id.into()),
             ..Self::default()
         }
     }
@@ -143,10 +142,10 @@ pub struct Master {
 }
 
 impl Master {
-    /// The defaults on the scratch's run id.
-    pub fn new(scratch: &Scratch) -> Self {
+    /// The defaults on run `run_id`.
+    pub fn new(run_id: &str) -> Self {
         Self {
-            run: LoopFlags::run(scratch),
+            run: LoopFlags::run(run_id),
             ..Self::default()
         }
     }
@@ -193,22 +192,22 @@ pub struct Slave {
 }
 
 impl Slave {
-    /// The defaults on the scratch's run id, no gain chosen yet.
-    pub fn new(scratch: &Scratch) -> Self {
+    /// The defaults on run `run_id`, no gain chosen yet.
+    pub fn new(run_id: &str) -> Self {
         Self {
-            run: LoopFlags::run(scratch),
+            run: LoopFlags::run(run_id),
             ..Self::default()
         }
     }
 
-    /// The defaults with the paper's gain, on the scratch's run id.
-    pub fn paper(scratch: &Scratch) -> Self {
-        Self::preset(scratch, "paper")
+    /// The defaults with the paper's gain, on run `run_id`.
+    pub fn paper(run_id: &str) -> Self {
+        Self::preset(run_id, "paper")
     }
 
-    pub fn preset(scratch: &Scratch, preset: &str) -> Self {
+    pub fn preset(run_id: &str, preset: &str) -> Self {
         Self {
-            run: LoopFlags::run(scratch),
+            run: LoopFlags::run(run_id),
             preset: Some(preset.into()),
             ..Self::default()
         }
@@ -262,11 +261,11 @@ pub struct Recorder {
 }
 
 impl Recorder {
-    /// Records the scratch's run id into `output`.
-    pub fn new(scratch: &Scratch, output: PathBuf) -> Self {
+    /// Records run `run_id` into `output`.
+    pub fn new(run_id: &str, output: PathBuf) -> Self {
         Self {
             output,
-            run_id: Some(scratch.id.clone()),
+            run_id: Some(run_id.into()),
             ..Self::default()
         }
     }

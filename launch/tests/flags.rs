@@ -3,7 +3,7 @@
 
 use std::ffi::OsString;
 use std::path::PathBuf;
-use tandem_testkit::launch::{Launch, LoopFlags, Master, Probe, Recorder, Report, Slave, WaitKind};
+use tandem_launch::launch::{Launch, LoopFlags, Master, Probe, Recorder, Report, Slave, WaitKind};
 
 fn flag_names(argv: &[OsString]) -> Vec<String> {
     argv.iter()
@@ -14,7 +14,7 @@ fn flag_names(argv: &[OsString]) -> Vec<String> {
 }
 
 fn help(binary: &str, subcommand: Option<&str>) -> String {
-    let mut command = std::process::Command::new(tandem_testkit::binaries::path(binary));
+    let mut command = std::process::Command::new(tandem_launch::binaries::path(binary));
     command.args(subcommand).arg("--help");
     let out = command.output().unwrap();
     assert!(out.status.success(), "{binary} --help");
