@@ -313,7 +313,7 @@ fn main() {
     let ratio = results[2].one_way.value_at_quantile(0.5) as f64
         / results[0].one_way.value_at_quantile(0.5).max(1) as f64;
     println!("one-way p50: unix domain socket / iceoryx2 busy-poll = {ratio:.1}x (target >= 3x)");
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("target/latency.csv");
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../target/latency.csv");
     std::fs::write(&path, csv).unwrap();
     println!("csv: {}", path.display());
 }

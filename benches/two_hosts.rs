@@ -102,7 +102,7 @@ fn read_json(path: &Path) -> serde_json::Value {
 fn bridged(rate: f64, seconds: f64) -> Option<Row> {
     let scratch = Scratch::new(&format!("two-bench-{}", rate as u64));
     let bin = binaries::path("tandem-bridge");
-    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("scripts/two-hosts.sh");
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scripts/two-hosts.sh");
     let out = Command::new("bash")
         .arg(script)
         .args(["--out", scratch.dir.to_str().unwrap()])

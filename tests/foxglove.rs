@@ -16,7 +16,9 @@ const SECONDS: f64 = 5.0;
 const TICKS: u64 = 5001;
 
 fn workspace_file(relative: &str) -> std::path::PathBuf {
-    std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(relative)
+    std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("..")
+        .join(relative)
 }
 
 /// Slave and master on the defaults for `SECONDS`, the master waiting for

@@ -16,7 +16,7 @@ use tandem_testkit::{Scratch, binaries, exclusive, read_report};
 const NO_NAMESPACES: i32 = 3;
 
 fn script() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("scripts/two-hosts.sh")
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../scripts/two-hosts.sh")
 }
 
 /// Runs the two hosts; None (with the reason printed) without namespaces.

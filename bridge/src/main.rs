@@ -9,7 +9,7 @@ mod relay;
 use clap::Parser;
 use std::path::PathBuf;
 use std::sync::Arc;
-use tandem_exit::{Failure, run_main};
+use tandem_cli::{Failure, run_main};
 use tandem_runtime::shutdown::StopFlag;
 use tandem_runtime::wire::RunId;
 

@@ -5,7 +5,7 @@
 use crate::relay::Side;
 use std::path::PathBuf;
 use std::time::Duration;
-use tandem_exit::Failure;
+use tandem_cli::Failure;
 use zenoh::Wait;
 use zenoh::handlers::FifoChannelHandler;
 use zenoh::pubsub::{Publisher, Subscriber};

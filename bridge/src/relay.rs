@@ -11,7 +11,7 @@ use crate::net::Net;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::Duration;
-use tandem_exit::Failure;
+use tandem_cli::Failure;
 use tandem_runtime::clock::monotonic_ns;
 use tandem_runtime::shutdown::StopFlag;
 use tandem_runtime::stats::{LatencyHistogram, Percentiles};

@@ -11,7 +11,7 @@ use clap::Parser;
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::time::Instant;
-use tandem_exit::{Failure, run_main};
+use tandem_cli::{Failure, run_main};
 
 #[derive(Parser, Debug)]
 #[command(

@@ -2,7 +2,7 @@
 //! the loop rate, paced by absolute CLOCK_MONOTONIC deadlines.
 
 use clap::Parser;
-use tandem_exit::{Exit, Failure, run_main};
+use tandem_cli::{Exit, Failure, run_main};
 use tandem_runtime::cli::RunArgs;
 use tandem_runtime::clock::{monotonic_ns, tighten_timer_slack};
 use tandem_runtime::report::MasterReport;

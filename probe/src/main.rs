@@ -3,7 +3,7 @@
 
 use clap::Parser;
 use std::path::PathBuf;
-use tandem_exit::{Failure, run_main};
+use tandem_cli::{Failure, run_main};
 use tandem_probe::{ProbeOptions, ProbeReport, platform};
 
 #[derive(Parser)]

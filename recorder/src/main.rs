@@ -5,7 +5,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 use tandem::Config;
-use tandem_exit::{Failure, run_main};
+use tandem_cli::{Failure, run_main};
 use tandem_recorder::live::Live;
 use tandem_recorder::metadata;
 use tandem_recorder::read::Recording;
@@ -226,7 +226,7 @@ fn record_command(args: RecordArgs) -> Result<(), Failure> {
     );
     if counts.nothing_arrived {
         return Err(Failure::new(
-            tandem_exit::Exit::PeerLost,
+            tandem_cli::Exit::PeerLost,
             format!(
                 "no sample on run id {} within {} s (--start-timeout): {} holds no run",
                 args.run_id,

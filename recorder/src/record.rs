@@ -10,7 +10,7 @@ use crate::schema::{LOG_INFO, LOG_WARNING};
 use crate::sink::{McapSink, SinkError, unix_ns};
 use std::collections::BTreeMap;
 use std::time::Duration;
-use tandem_exit::Failure;
+use tandem_cli::Failure;
 use tandem_runtime::clock::monotonic_ns;
 use tandem_runtime::shutdown::StopFlag;
 use tandem_runtime::transport::{self, Transport};

@@ -623,4 +623,75 @@ mod tests {
         assert_eq!(r.deadline_misses, 6);
         assert_eq!(r.slave_gaps, 1);
     }
+
+    #[test]
+    fn progress_tells_the_master_the_tick_the_recorder_waits_for() {
+        let mut r = recording();
+        assert_eq!(r.progress(T0).master_ticks, 0, "none yet");
+        run_ticks(&mut r, 0..42, 1);
+        let progress = r.progress(T0 + 50 * MS);
+        assert_eq!(
+            (progress.master_ticks, progress.publish_ns),
+            (42, T0 + 50 * MS)
+        );
+    }
+
+    #[test]
+    fn the_status_line_has_the_latest_answer_and_losses_of_both_streams() {
+        let mut r = recording();
+        assert!(!r.status().started);
+        r.on_master(&master(3, 1), T0);
+        let mut a = answer(0, 3);
+        a.t = 0.003;
+        a.error = [3.0, 4.0, 0.0, 0.0];
+        r.on_slave(&a, T0);
+        r.on_slave(&answer(2, 4), T0 + MS);
+        let status = r.status();
+        assert!(status.started);
+        assert_eq!((status.t, status.lost), (0.004, 3 + 1));
+        assert_eq!(status.error_norm, 0.0, "the latest answer's |e|");
+        a.seq = 3;
+        r.on_slave(&a, T0 + 2 * MS);
+        assert_eq!(r.status().error_norm, 5.0);
+    }
+
+    #[test]
+    fn a_master_restarted_after_its_final_tick_must_end_again() {
+        let mut r = recording();
+        finals(&mut r, 10, T0);
+        r.on_master(&master(0, 2), T0 + MS);
+        assert!(!r.master.final_seen, "the new stream has not ended");
+        assert_eq!(r.after_drain(T0 + 2 * MS + FINAL_STATS_WAIT_NS), None);
+        let mut last = master(1, 2);
+        last.flags = Flags::FINAL;
+        r.on_master(&last, T0 + 3 * MS);
+        assert!(r.after_drain(T0 + 4 * MS).is_none(), "waits for statistics");
+        assert_eq!(
+            r.after_drain(T0 + 5 * MS + FINAL_STATS_WAIT_NS),
+            Some(Ending::Complete)
+        );
+        assert_eq!((r.master.streams, r.master.recorded), (2, 3));
+    }
+
+    #[test]
+    fn every_tick_a_stream_sent_is_recorded_or_counted_lost() {
+        let mut account = StreamAccount::default();
+        let kept = (17..5_000u64).filter(|k| k % 7 != 0 && k % 11 != 3);
+        let mut highest = 0;
+        for seq in kept {
+            account.arrive(seq, Some(9), false);
+            highest = seq;
+        }
+        assert_eq!(account.recorded + account.lost, highest + 1);
+        assert_eq!((account.streams, account.duplicates), (1, 0));
+        assert_eq!(
+            account.arrive(highest, Some(9), false),
+            Arrival::Duplicate { seq: highest }
+        );
+        assert_eq!(
+            account.recorded + account.lost,
+            highest + 2,
+            "a duplicate is recorded"
+        );
+    }
 }

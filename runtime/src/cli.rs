@@ -4,7 +4,7 @@
 use crate::wire::RunId;
 use std::path::{Path, PathBuf};
 use tandem::config::Config;
-use tandem_exit::Failure;
+use tandem_cli::Failure;
 
 /// Flags common to the loop processes.
 #[derive(Debug, Clone, clap::Args)]
@@ -101,44 +101,6 @@ pub fn write_json(path: &Path, value: &serde_json::Value) -> Result<(), Failure>
         .map_err(|e| Failure::runtime(format!("cannot write {}: {e}", path.display())))
 }
 
-/// Where a process takes its gain from: a gains file or a preset, checked
-/// against the plant in use.
-#[derive(Debug, Clone, Default, clap::Args)]
-pub struct GainArgs {
-    /// A gains file (from tandem-synth).
-    #[arg(long, group = "gain_source")]
-    pub gains: Option<PathBuf>,
-    /// A published gain: paper or comparison.
-    #[arg(long, group = "gain_source")]
-    pub preset: Option<String>,
-    /// Accept gains made for other plant parameters.
-    #[arg(long)]
-    pub allow_plant_mismatch: bool,
-}
-
-impl GainArgs {
-    /// The gains named by the flags, if any, for `plant`.
-    pub fn resolve(&self, plant: &tandem::PlantParams) -> Result<Option<tandem::Gains>, Failure> {
-        let check = if self.allow_plant_mismatch {
-            tandem::FingerprintCheck::Override
-        } else {
-            tandem::FingerprintCheck::Enforce
-        };
-        let source = match (&self.gains, &self.preset) {
-            (Some(path), _) => tandem::gains::GainSource::File(path.clone()),
-            (None, Some(name)) => tandem::gains::GainSource::Preset(name.clone()),
-            (None, None) => return Ok(None),
-        };
-        Ok(Some(tandem::gains::resolve(&source, plant, check)?))
-    }
-
-    /// Like [`GainArgs::resolve`], for a process that cannot run without a gain.
-    pub fn require(&self, plant: &tandem::PlantParams) -> Result<tandem::Gains, Failure> {
-        self.resolve(plant)?
-            .ok_or_else(|| Failure::usage("give one of --gains FILE or --preset NAME"))
-    }
-}
-
 /// Longest timeout any flag takes (s): a day. Past it a deadline in
 /// nanoseconds is still exact, and nothing in a run waits that long.
 pub const MAX_TIMEOUT_S: f64 = 86_400.0;
@@ -163,9 +125,7 @@ pub fn seconds_to_ns(seconds: f64) -> u64 {
     (seconds * 1e9).round() as u64
 }
 
-/// Checks before a run that an output file can be created (moved to the
-/// core crate, so tools without the runtime share it).
-pub use tandem_exit::check_output;
+pub use tandem_cli::{GainArgs, check_output};
 
 /// A loop rate flag (Hz), within the rates a config accepts.
 pub fn rate_hz(text: &str) -> Result<f64, String> {

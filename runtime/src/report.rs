@@ -6,7 +6,7 @@
 use crate::stats::{Miss, Percentiles};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
-use tandem_exit::Failure;
+use tandem_cli::Failure;
 
 /// What the loop used after warm-up, as the JSON names it.
 #[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]

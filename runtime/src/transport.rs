@@ -91,7 +91,7 @@ impl TransportError {
     }
 }
 
-impl From<TransportError> for tandem_exit::Failure {
+impl From<TransportError> for tandem_cli::Failure {
     fn from(e: TransportError) -> Self {
         match e {
             TransportError::IncompatibleType { .. }
@@ -99,7 +99,7 @@ impl From<TransportError> for tandem_exit::Failure {
             | TransportError::OtherUser { .. }
             | TransportError::Directory(_)
             | TransportError::SharedMemory(_) => Self::usage(e),
-            TransportError::HangsInCreation { .. } => Self::new(tandem_exit::Exit::PeerLost, e),
+            TransportError::HangsInCreation { .. } => Self::new(tandem_cli::Exit::PeerLost, e),
             TransportError::Failed { .. } => Self::runtime(e),
         }
     }

@@ -10,7 +10,7 @@ use std::io::Write;
 use std::path::PathBuf;
 use tandem::sim::Tick;
 use tandem::{Config, Mode, State};
-use tandem_exit::{Exit, Failure, run_main};
+use tandem_cli::{Exit, Failure, run_main};
 use tandem_runtime::alloc_count::{LoopResources, LoopUsage};
 use tandem_runtime::cli::{GainArgs, RunArgs};
 use tandem_runtime::clock::{monotonic_ns, tighten_timer_slack};

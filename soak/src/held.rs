@@ -6,7 +6,7 @@ use crate::Args;
 use crate::gates::Gate;
 use serde::Serialize;
 use std::process::Command;
-use tandem_exit::Failure;
+use tandem_cli::Failure;
 use tandem_runtime::report::SlaveReport;
 
 /// The certificate's budget of held ticks.

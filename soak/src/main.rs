@@ -10,7 +10,7 @@ mod report;
 
 use clap::Parser;
 use std::path::PathBuf;
-use tandem_exit::{Exit, Failure, run_main};
+use tandem_cli::{Exit, Failure, run_main};
 
 #[derive(Parser, Debug, Clone)]
 #[command(

@@ -4,7 +4,7 @@
 use crate::Args;
 use std::path::PathBuf;
 use std::time::Duration;
-use tandem_exit::Failure;
+use tandem_cli::Failure;
 use tandem_launch::launch::{Launch, LoopFlags, Master, Probe, Recorder, Slave};
 use tandem_launch::{Proc, binaries};
 

@@ -6,7 +6,7 @@ use crate::attribution::{Episode, episodes};
 use crate::gates::{Gate, Verdict, bulk_gate, tail_gate};
 use crate::processes::Outputs;
 use std::path::Path;
-use tandem_exit::Failure;
+use tandem_cli::Failure;
 use tandem_probe::ProbeReport;
 use tandem_recorder::read::Recording;
 use tandem_recorder::report::Metrics;

@@ -5,7 +5,7 @@
 use crate::{positive, solver_failure, vector};
 use serde_json::{Value, json};
 use tandem::{Gain, Plant};
-use tandem_exit::Failure;
+use tandem_cli::Failure;
 use tandem_synth::sampled;
 
 /// Largest N a flag takes: the held certificate has 2 (N + 1) LMIs.

@@ -8,7 +8,7 @@ use serde_json::{Value, json};
 use std::path::{Path, PathBuf};
 use tandem::gains::{self, SolverFigures};
 use tandem::{Config, FingerprintCheck, Gain, Gains, Plant};
-use tandem_exit::{Exit, Failure, run_main};
+use tandem_cli::{Exit, Failure, run_main};
 use tandem_synth::certificate::{
     CheckReport, MARGIN, rows, sampled_spectral_radii, spectral_abscissae,
 };

@@ -8,7 +8,7 @@ use crate::{Common, positive, solver_failure};
 use serde_json::{Value, json};
 use std::path::{Path, PathBuf};
 use tandem::{Config, Gain, Plant};
-use tandem_exit::Failure;
+use tandem_cli::Failure;
 use tandem_synth::{incremental, sampled, theorem};
 
 #[derive(clap::Args)]
@@ -203,10 +203,10 @@ pub fn run(args: RobustnessArgs) -> Result<(), Failure> {
         return Err(Failure::usage("--held needs at least one N"));
     }
     if let Some(path) = &args.png {
-        tandem_exit::check_output("--png", path)?;
+        tandem_cli::check_output("--png", path)?;
     }
     if let Some(path) = &args.csv {
-        tandem_exit::check_output("--csv", path)?;
+        tandem_cli::check_output("--csv", path)?;
     }
     let gains = gains(&plant, &args)?;
     let curves = curves(&plant, gains, 1.0 / rate_hz, &args.held)?;

@@ -26,7 +26,8 @@ fn invalid_field(text: &str) -> String {
 #[test]
 fn shipped_paper_config_is_the_default() {
     assert_eq!(parse(PAPER_TOML).unwrap(), Config::default());
-    let on_disk = Config::load(Path::new("config/paper.toml")).unwrap();
+    let on_disk =
+        Config::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/paper.toml")).unwrap();
     assert_eq!(on_disk, Config::default());
     assert_eq!(Config::default().plant, PlantParams::PAPER);
     assert_eq!(Config::default().timing.last_tick(), 20_000);

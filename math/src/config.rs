@@ -11,7 +11,7 @@ pub const MIN_RATE_HZ: f64 = 1.0;
 /// The highest loop rate accepted.
 pub const MAX_RATE_HZ: f64 = 100_000.0;
 /// The paper's scenario, as shipped in `config/paper.toml`.
-pub const PAPER_TOML: &str = include_str!("../config/paper.toml");
+pub const PAPER_TOML: &str = include_str!("../../config/paper.toml");
 
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {

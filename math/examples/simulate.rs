@@ -7,8 +7,8 @@ use std::io::Write;
 use std::path::PathBuf;
 use tandem::Config;
 use tandem::sim::{Simulation, Tick};
-use tandem_exit::{Failure, run_main};
-use tandem_runtime::cli::GainArgs;
+use tandem_cli::GainArgs;
+use tandem_cli::{Failure, run_main};
 
 #[derive(Parser)]
 #[command(about = "Print the reference simulation of the digital loop as CSV")]

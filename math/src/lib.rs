@@ -4,7 +4,7 @@
 //!
 //! This crate is the math, with nothing of a process: the plant model, the
 //! exact integrator, the config and gains files and the in-process
-//! reference simulator. `tandem-synth` adds only `tandem-exit` (exit codes
+//! reference simulator. `tandem-synth` adds only `tandem-cli` (exit codes
 //! and `main`); the real-time processes add `tandem-runtime` (iceoryx2,
 //! clocks, stats).
 
