@@ -122,6 +122,7 @@ pub fn plan(seed: u64, index: u64, seconds: f64) -> RunPlan {
         })
         .collect();
     faults.sort_by_key(|f| f.at_ms);
+    one_at_a_time(&mut faults);
     let actions = actions_of(&faults);
     RunPlan {
         seed,
@@ -129,6 +130,29 @@ pub fn plan(seed: u64, index: u64, seconds: f64) -> RunPlan {
         faults,
         actions,
     }
+}
+
+/// How long a fault keeps its process from its normal course (ms).
+fn duration_ms(kind: FaultKind) -> u64 {
+    match kind {
+        FaultKind::Kill => 0,
+        FaultKind::Stop { ms } => ms,
+        FaultKind::Restart { after_ms } => after_ms,
+    }
+}
+
+/// One fault at a time per process: a fault waits until the one before it
+/// on the same process is over (its stop resumed, its restart started).
+/// Two overlapping restarts would start two instances on one run id, which
+/// the binaries rightly refuse (exit 2): a schedule's mistake, not a fault.
+fn one_at_a_time(faults: &mut [Fault]) {
+    let mut free_at = [0u64; Role::ALL.len()];
+    for fault in faults.iter_mut() {
+        let free = &mut free_at[fault.target as usize];
+        fault.at_ms = fault.at_ms.max(*free);
+        *free = fault.at_ms + duration_ms(fault.kind);
+    }
+    faults.sort_by_key(|f| f.at_ms);
 }
 
 /// The processes' starts at 0 (recorder, slave, then master, as `run.sh`
@@ -180,7 +204,8 @@ mod tests {
             assert!(faults.iter().any(|f| f.target == role), "{role:?}");
         }
         assert!(faults.iter().any(|f| f.at_ms < START_WINDOW_MS));
-        assert!(faults.iter().all(|f| f.at_ms < 6000));
+        let latest = 6000 + (MAX_FAULTS as u64 - 1) * STOP_MS.1 as u64;
+        assert!(faults.iter().all(|f| f.at_ms < latest));
         assert!(
             (0..200).any(|i| plan(7, i, 5.0).faults.is_empty()),
             "clean runs too"
@@ -213,5 +238,47 @@ mod tests {
                 (2600, Action::Resume(Role::Slave)),
             ]
         );
+    }
+
+    #[test]
+    fn no_schedule_starts_a_process_while_its_last_instance_may_run() {
+        for index in 0..2000 {
+            let plan = plan(11, index, 5.0);
+            let mut alive = [false; Role::ALL.len()];
+            for (at, action) in &plan.actions {
+                match *action {
+                    Action::Start(role) => {
+                        let was = std::mem::replace(&mut alive[role as usize], true);
+                        assert!(
+                            !was,
+                            "run {index}: {role:?} started twice at {at} ms: {plan:?}"
+                        );
+                    }
+                    Action::Kill(role) => alive[role as usize] = false,
+                    Action::Stop(_) | Action::Resume(_) => {}
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn a_second_restart_waits_for_the_first_to_start_its_process() {
+        // Two recorder restarts 90 ms apart (the CI failure of 2026-12-15).
+        let restart = |at_ms, after_ms| Fault {
+            at_ms,
+            target: Role::Recorder,
+            kind: FaultKind::Restart { after_ms },
+        };
+        let mut faults = [restart(5486, 190), restart(5576, 248)];
+        one_at_a_time(&mut faults);
+        assert_eq!(faults, [restart(5486, 190), restart(5676, 248)]);
+        let slave_stop = Fault {
+            at_ms: 5500,
+            target: Role::Slave,
+            kind: FaultKind::Stop { ms: 20 },
+        };
+        let mut mixed = [restart(5486, 190), slave_stop];
+        one_at_a_time(&mut mixed);
+        assert_eq!(mixed[1], slave_stop, "another process is not held back");
     }
 }
