@@ -1,18 +1,25 @@
 #!/usr/bin/env bash
 # The main job: synthesize K by the paper's Theorem 4.1 (certified as it is
-# made), certify the two published gains, then run the paper's scenario in real time as
-# separate processes (tandem-recorder, tandem-slave, tandem-master over
-# iceoryx2) three times: the paper's published K, our synthesized theorem K
-# and the comparison gain. Ends with the report comparing the three runs
-# (table with each certified rate, the paper's Fig. 4-6 as PNG) and the
-# paths of the MCAP files.
-#
-#   ./run.sh [--duration S] [--rate HZ] [--out DIR] [--live]
-#
-# --live also serves each run over the Foxglove WebSocket protocol on
-# ws://127.0.0.1:8765 (Foxglove: Open connection); see the README.
+# made), certify the two published gains, then run the paper's scenario in
+# real time as separate processes (tandem-recorder, tandem-slave,
+# tandem-master over iceoryx2) three times: the paper's published K, our
+# synthesized theorem K and the comparison gain. Ends with the report
+# comparing the three runs and the paths of the MCAP files.
 set -euo pipefail
 cd "$(dirname "$0")"
+
+usage() {
+    cat <<'USAGE'
+usage: ./run.sh [--duration S] [--rate HZ] [--out DIR] [--live]
+
+Synthesizes and certifies the gains, runs the paper's scenario three times
+(paper, theorem and comparison gain) and writes the report.
+  --duration S   length of each run in seconds (default 20)
+  --rate HZ      loop rate (default 1000)
+  --out DIR      where the recordings and the report go (default target/tandem-run)
+  --live         also serve each run to Foxglove on ws://127.0.0.1:8765
+USAGE
+}
 
 duration=20
 rate=1000
@@ -24,7 +31,7 @@ while (($#)); do
         --rate) rate=$2; shift 2 ;;
         --out) out=$2; shift 2 ;;
         --live) live=(--live); shift ;;
-        -h|--help) sed -n '2,15p' "$0"; exit 0 ;;
+        -h|--help) usage; exit 0 ;;
         *) echo "run.sh: unknown argument $1 (see --help)" >&2; exit 2 ;;
     esac
 done

@@ -4,19 +4,33 @@
 # own /dev/shm segments). Host A runs tandem-master and its tandem-bridge;
 # host B runs tandem-slave, tandem-recorder and theirs. The bridges talk
 # Zenoh over TCP on the veth pair, exactly as on two machines.
-#
-#   sudo ./scripts/two-hosts.sh [--duration S] [--rate HZ] [--lockstep]
-#                               [--out DIR] [--run-id ID] [--gains-preset NAME]
-#                               [--link-fault-at S]   (link down 100 ms at S s)
-#                               [--restart-bridge-at S:a|b]  (that host's bridge
-#                                SIGKILLed at S s, started again 100 ms later)
-#
-# The slave's deadline is one period, as in the soak. Rates in whole Hz.
-# Writes DIR/two-hosts.mcap (recorded on B), DIR/master.json, DIR/slave.json
-# and the bridges' figures DIR/bridge-a.json, DIR/bridge-b.json.
-# Needs root (ip netns); exit 3 when namespaces cannot be made.
+# Run with --help for the flags.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+
+usage() {
+    cat <<'USAGE'
+usage: sudo ./scripts/two-hosts.sh [--duration S] [--rate HZ] [--lockstep]
+                                   [--out DIR] [--run-id ID] [--gains-preset NAME]
+                                   [--bin DIR] [--link-fault-at S]
+                                   [--restart-bridge-at S:a|b]
+
+Two hosts on one machine: master and its bridge in one network namespace,
+slave, recorder and their bridge in another, joined by a veth pair.
+  --duration S               run length in seconds (default 10)
+  --rate HZ                  loop rate in whole Hz (default 1000)
+  --lockstep                 the master waits for each answer
+  --out DIR                  output directory (default target/two-hosts)
+  --run-id ID                run id prefix of both hosts (default two<pid>)
+  --gains-preset NAME        the slave's gain (default paper)
+  --bin DIR                  where the release binaries are (default target/release)
+  --link-fault-at S          the link down for 100 ms at S s
+  --restart-bridge-at S:a|b  that host's bridge SIGKILLed at S s, started again 100 ms later
+Writes DIR/two-hosts.mcap (recorded on B), DIR/master.json, DIR/slave.json,
+DIR/bridge-a.json and DIR/bridge-b.json. Needs root (ip netns); exit 3 when
+namespaces cannot be made. Build the binaries first, as your user.
+USAGE
+}
 
 duration=10
 rate=1000
@@ -44,13 +58,19 @@ while (($#)); do
                 echo "two-hosts.sh: --restart-bridge-at S:a or S:b, got ${restart_at}:$restart_side" >&2
                 exit 2 ;;
             esac ;;
-        -h|--help) sed -n '2,17p' "$0"; exit 0 ;;
+        -h|--help) usage; exit 0 ;;
         *) echo "two-hosts.sh: unknown argument $1 (see --help)" >&2; exit 2 ;;
     esac
 done
-if [ ! -x "$bin/tandem-bridge" ]; then
-    cargo build --release -p tandem-bridge -p tandem-master -p tandem-slave -p tandem-recorder
-fi
+# Never built here: under sudo, root's PATH may lack cargo, and a build
+# would leave root-owned files in the user's target/.
+for binary in tandem-bridge tandem-master tandem-slave tandem-recorder; do
+    if [ ! -x "$bin/$binary" ]; then
+        echo "two-hosts.sh: $bin/$binary is missing; build first, as your user:" >&2
+        echo "    cargo build --release -p tandem-bridge -p tandem-master -p tandem-slave -p tandem-recorder" >&2
+        exit 2
+    fi
+done
 mkdir -p "$out"
 
 num=$(( $$ % 60000 + 1000 ))

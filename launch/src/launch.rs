@@ -328,7 +328,7 @@ pub struct Probe {
     pub every: Option<u64>,
     pub stall_us: Option<u64>,
     pub cpus: Vec<usize>,
-    pub no_mlock: bool,
+    pub no_mlockall: bool,
     pub rt_priority: Option<u8>,
     pub hold_cpu_dma_latency: bool,
     pub json: Option<PathBuf>,
@@ -352,7 +352,7 @@ impl Launch for Probe {
             .value("every", &self.every)
             .value("stall-us", &self.stall_us)
             .value("cpus", &cpus)
-            .switch("no-mlock", self.no_mlock)
+            .switch("no-mlockall", self.no_mlockall)
             .value("rt-priority", &self.rt_priority)
             .switch("hold-cpu-dma-latency", self.hold_cpu_dma_latency)
             .path("json", &self.json);

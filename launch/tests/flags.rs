@@ -114,7 +114,7 @@ fn every_recorder_and_probe_field_is_a_flag_of_the_binary() {
         every: Some(2),
         stall_us: Some(1),
         cpus: vec![0, 1],
-        no_mlock: true,
+        no_mlockall: true,
         rt_priority: Some(1),
         hold_cpu_dma_latency: true,
         json: Some(PathBuf::from("p.json")),

@@ -37,9 +37,10 @@ struct Args {
     /// CPUs to probe, comma-separated (default: every CPU this process may use).
     #[arg(long, value_delimiter = ',')]
     cpus: Vec<usize>,
-    /// Do not lock memory (by default mlockall, with a warning if refused).
-    #[arg(long)]
-    no_mlock: bool,
+    /// Do not lock memory (by default mlockall, with a warning if refused);
+    /// spelled as master's and slave's (`--no-mlock` still works).
+    #[arg(long, alias = "no-mlock")]
+    no_mlockall: bool,
     /// Run each probe thread under SCHED_FIFO with this priority (1-99).
     #[arg(long, value_parser = clap::value_parser!(u8).range(1..=99))]
     rt_priority: Option<u8>,
@@ -85,7 +86,7 @@ fn probe(args: Args) -> Result<(), Failure> {
     };
     let period_ns = (1e9 / args.rate).round() as u64;
     args.wait.spin(period_ns).map_err(Failure::usage)?;
-    let mlocked = !args.no_mlock && lock_memory();
+    let mlocked = !args.no_mlockall && lock_memory();
     let dma_held = args.hold_cpu_dma_latency
         && tandem_runtime::realtime::hold_cpu_dma_latency()
             .map_err(|warning| eprintln!("tandem-probe: warning: {warning}"))
