@@ -104,9 +104,22 @@ fn main() {
         })
         .collect();
     let mut rows = Vec::new();
+    let (total, started) = (rates.len() * variants.len(), std::time::Instant::now());
+    let (mut misses, mut lost) = (0, 0);
     for rate in rates {
         for variant in &variants {
-            rows.push((rate, variant.name.clone(), run_pair(rate, seconds, variant)));
+            let (slave, master) = run_pair(rate, seconds, variant);
+            (misses, lost) = (misses + slave.deadline_misses, lost + slave.lost_samples);
+            rows.push((rate, variant.name.clone(), (slave, master)));
+            let detail = format!(
+                "{rate} Hz {}; misses so far {misses}, lost {lost}",
+                variant.name
+            );
+            let elapsed = started.elapsed().as_secs_f64();
+            eprintln!(
+                "{}",
+                tandem_cli::status::step_line("loop bench", rows.len(), total, elapsed, &detail)
+            );
         }
     }
     println!(

@@ -192,9 +192,19 @@ fn main() {
         .filter_map(|r| r.trim().parse().ok())
         .collect();
     let mut rows = Vec::new();
-    for rate in rates {
+    let started = std::time::Instant::now();
+    for (done, &rate) in rates.iter().enumerate() {
         rows.push(local(rate, seconds));
         rows.extend(bridged(rate, seconds));
+        let elapsed = started.elapsed().as_secs_f64();
+        let line = tandem_cli::status::step_line(
+            "two-hosts bench",
+            done + 1,
+            rates.len(),
+            elapsed,
+            &format!("{rate} Hz"),
+        );
+        eprintln!("{line}");
     }
     print(&rows, seconds);
 }

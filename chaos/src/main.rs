@@ -95,8 +95,9 @@ fn chaos(args: Args) -> Result<(), Failure> {
     let mut results = Vec::new();
     for &index in &indices {
         let result = one_run(&args, &bin_dir, seed, index)?;
-        print_result(&result);
         results.push(result);
+        let tally = Tally::of(&results, indices.len(), started.elapsed().as_secs_f64());
+        print_result(results.last().expect("just pushed"), &tally);
     }
     let swept = final_sweep(seed, &results);
     summarize(
@@ -164,7 +165,26 @@ fn one_run(
     })
 }
 
-fn print_result(result: &RunResult) {
+/// Where the whole chaos run stands after a run: its status line.
+struct Tally {
+    done: usize,
+    total: usize,
+    failed: usize,
+    elapsed_s: f64,
+}
+
+impl Tally {
+    fn of(results: &[RunResult], total: usize, elapsed_s: f64) -> Self {
+        Self {
+            done: results.len(),
+            total,
+            failed: results.iter().filter(|r| !r.failures.is_empty()).count(),
+            elapsed_s,
+        }
+    }
+}
+
+fn print_result(result: &RunResult, tally: &Tally) {
     let faults: Vec<String> = result
         .faults
         .iter()
@@ -188,8 +208,12 @@ fn print_result(result: &RunResult) {
         format!("FAILED:\n  - {}", result.failures.join("\n  - "))
     };
     eprintln!(
-        "run {}: [{}] {:.1} s: {verdict}",
+        "run {} ({} of {}, {:.0} s so far, {} failed): [{}] {:.1} s: {verdict}",
         result.index,
+        tally.done,
+        tally.total,
+        tally.elapsed_s,
+        tally.failed,
         faults.join("; "),
         result.seconds
     );

@@ -329,6 +329,7 @@ pub struct Probe {
     pub stall_us: Option<u64>,
     pub cpus: Vec<usize>,
     pub no_mlockall: bool,
+    pub quiet: bool,
     pub rt_priority: Option<u8>,
     pub hold_cpu_dma_latency: bool,
     pub json: Option<PathBuf>,
@@ -353,6 +354,7 @@ impl Launch for Probe {
             .value("stall-us", &self.stall_us)
             .value("cpus", &cpus)
             .switch("no-mlockall", self.no_mlockall)
+            .switch("quiet", self.quiet)
             .value("rt-priority", &self.rt_priority)
             .switch("hold-cpu-dma-latency", self.hold_cpu_dma_latency)
             .path("json", &self.json);

@@ -115,6 +115,7 @@ fn every_recorder_and_probe_field_is_a_flag_of_the_binary() {
         stall_us: Some(1),
         cpus: vec![0, 1],
         no_mlockall: true,
+        quiet: true,
         rt_priority: Some(1),
         hold_cpu_dma_latency: true,
         json: Some(PathBuf::from("p.json")),

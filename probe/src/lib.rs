@@ -8,6 +8,8 @@
 pub mod platform;
 
 use serde::{Deserialize, Serialize};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
 use tandem_runtime::clock::{monotonic_ns, tighten_timer_slack};
 use tandem_runtime::shutdown::StopFlag;
 use tandem_runtime::wait::Spin;
@@ -39,6 +41,9 @@ pub struct ProbeOptions {
     pub cpus: Vec<usize>,
     /// Run each thread under SCHED_FIFO at this priority.
     pub rt_priority: Option<u8>,
+    /// Print a status line while probing (elapsed of total, wake-ups a
+    /// period late so far per CPU).
+    pub status_line: bool,
 }
 
 /// An interval in which a probe thread wanted its CPU and did not get it.
@@ -289,6 +294,7 @@ fn probe_cpu(
     rt_priority: Option<u8>,
     mut spin: Spin,
     stop: StopFlag,
+    late_so_far: Arc<AtomicU64>,
 ) -> std::thread::JoinHandle<(Lateness, bool, Spin)> {
     std::thread::spawn(move || {
         let pinned = platform::pin_thread(cpu);
@@ -311,9 +317,40 @@ fn probe_cpu(
             let deadline = start_ns + k * every * period_ns;
             let woke = spin.wait_until(deadline);
             lateness.record(cpu, deadline, woke, period_ns, stall_ns);
+            late_so_far.store(lateness.over_period, Ordering::Relaxed);
         }
         (lateness, pinned, spin)
     })
+}
+
+/// The probe's status line until its threads end: elapsed of total, and
+/// the wake-ups a period late so far on each CPU.
+fn show_progress<T>(
+    options: &ProbeOptions,
+    threads: &[std::thread::JoinHandle<T>],
+    late: &[Arc<AtomicU64>],
+) {
+    let start = std::time::Instant::now();
+    let mut status = tandem_cli::StatusLine::on_stderr();
+    let line = || {
+        let per_cpu: Vec<String> = options
+            .cpus
+            .iter()
+            .zip(late)
+            .map(|(cpu, n)| format!("CPU {cpu} {}", n.load(Ordering::Relaxed)))
+            .collect();
+        format!(
+            "tandem-probe: {:.0} of {} s, wake-ups a period late: {}",
+            start.elapsed().as_secs_f64(),
+            options.seconds,
+            per_cpu.join(", ")
+        )
+    };
+    while !threads.iter().all(|t| t.is_finished()) {
+        status.update(tandem_cli::status::since(start), line);
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    status.finish(&line());
 }
 
 /// Runs one pinned thread per CPU until `seconds` pass or `stop` is set.
@@ -330,17 +367,29 @@ pub fn run(options: &ProbeOptions, mlocked: bool, stop: &StopFlag) -> ProbeRepor
         stall_ns: options.stall_us * 1000,
     };
     let steal_before = platform::steal_ms();
+    let late: Vec<Arc<AtomicU64>> = options.cpus.iter().map(|_| Arc::default()).collect();
     let threads: Vec<_> = options
         .cpus
         .iter()
-        .map(|&cpu| {
+        .zip(&late)
+        .map(|(&cpu, late)| {
             let spin = options
                 .wait
                 .spin(period_ns)
                 .expect("checked before the run");
-            probe_cpu(cpu, schedule, options.rt_priority, spin, stop.clone())
+            probe_cpu(
+                cpu,
+                schedule,
+                options.rt_priority,
+                spin,
+                stop.clone(),
+                late.clone(),
+            )
         })
         .collect();
+    if options.status_line {
+        show_progress(options, &threads, &late);
+    }
     let mut spins = Vec::new();
     let results: Vec<(usize, Lateness, bool)> = options
         .cpus

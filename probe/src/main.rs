@@ -41,6 +41,9 @@ struct Args {
     /// spelled as master's and slave's (`--no-mlock` still works).
     #[arg(long, alias = "no-mlock")]
     no_mlockall: bool,
+    /// No status line while probing (the soak's recorder has its own).
+    #[arg(long)]
+    quiet: bool,
     /// Run each probe thread under SCHED_FIFO with this priority (1-99).
     #[arg(long, value_parser = clap::value_parser!(u8).range(1..=99))]
     rt_priority: Option<u8>,
@@ -103,6 +106,7 @@ fn probe(args: Args) -> Result<(), Failure> {
         stall_us: args.stall_us,
         cpus,
         rt_priority: args.rt_priority,
+        status_line: !args.quiet,
     };
     let mut report = tandem_probe::run(&options, mlocked, &stop);
     report.cpu_dma_latency_held = dma_held;

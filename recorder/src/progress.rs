@@ -3,11 +3,7 @@
 //! log. Printed by the recorder, which runs at idle priority: the loop never
 //! waits for a terminal.
 
-use std::io::{IsTerminal, Write};
-
-/// How often the line is redrawn on a terminal, and written to a log.
-const TTY_PERIOD_NS: u64 = 250_000_000;
-const LOG_PERIOD_NS: u64 = 5_000_000_000;
+use tandem_cli::StatusLine;
 
 /// What the line says, from the samples drained so far.
 #[derive(Debug, Default, Clone, Copy, PartialEq)]
@@ -23,24 +19,15 @@ pub struct Status {
 pub struct Progress {
     label: String,
     total_s: Option<f64>,
-    in_place: bool,
-    period_ns: u64,
-    next_ns: u64,
+    status_line: StatusLine,
 }
 
 impl Progress {
     pub fn new(label: &str, total_s: Option<f64>) -> Self {
-        let in_place = std::io::stderr().is_terminal();
         Self {
             label: label.to_string(),
             total_s,
-            in_place,
-            period_ns: if in_place {
-                TTY_PERIOD_NS
-            } else {
-                LOG_PERIOD_NS
-            },
-            next_ns: 0,
+            status_line: StatusLine::on_stderr(),
         }
     }
 
@@ -58,30 +45,14 @@ impl Progress {
 
     /// Draws the line if its period has passed.
     pub fn update(&mut self, status: &Status, now_ns: u64) {
-        if now_ns < self.next_ns {
-            return;
+        if self.status_line.due(now_ns) {
+            self.status_line.draw(&self.line(status));
         }
-        self.next_ns = now_ns + self.period_ns;
-        self.draw(status);
-    }
-
-    fn draw(&mut self, status: &Status) {
-        let line = self.line(status);
-        let mut err = std::io::stderr().lock();
-        // A failed write to the terminal is no reason to stop recording.
-        let _ = if self.in_place {
-            write!(err, "\r\x1b[2K{line}")
-        } else {
-            writeln!(err, "{line}")
-        };
     }
 
     /// The last status, and the line ended.
     pub fn finish(&mut self, status: &Status) {
-        self.draw(status);
-        if self.in_place {
-            let _ = writeln!(std::io::stderr());
-        }
+        self.status_line.finish(&self.line(status));
     }
 }
 
@@ -108,19 +79,5 @@ mod tests {
             progress.line(&waiting),
             "theorem: waiting for the first samples"
         );
-    }
-
-    #[test]
-    fn it_draws_at_most_once_a_period() {
-        let mut progress = Progress::new("x", None);
-        progress.period_ns = 100;
-        progress.in_place = false;
-        let status = Status::default();
-        progress.update(&status, 1000);
-        assert_eq!(progress.next_ns, 1100);
-        progress.update(&status, 1050);
-        assert_eq!(progress.next_ns, 1100, "not redrawn within the period");
-        progress.update(&status, 1100);
-        assert_eq!(progress.next_ns, 1200);
     }
 }

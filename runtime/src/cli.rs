@@ -30,7 +30,7 @@ pub struct RunArgs {
 pub struct WaitArgs {
     /// How long to spin before each expected event: adaptive (a running
     /// quantile of this machine's wake-up lateness, +10 µs, within 10 µs..
-    /// 300 µs) or fixed (--spin-us, default 300).
+    /// 300 µs and at most half the period) or fixed (--spin-us, default 300).
     #[arg(long, value_enum)]
     pub wait: Option<crate::wait::WaitKind>,
     /// The fixed policy's spin (µs); alone it means --wait fixed.

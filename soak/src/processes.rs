@@ -118,6 +118,8 @@ pub fn run(args: &Args, run_id: &str) -> Result<Outputs, Failure> {
         seconds: Some(args.seconds + 120.0),
         every: Some((args.rate / PROBE_MAX_HZ).ceil().max(1.0) as u64),
         json: Some(outputs.probe_json.clone()),
+        // The recorder's status line speaks for the soak.
+        quiet: true,
         ..Probe::default()
     };
     let mut probe = start(&probe, true)?;
@@ -128,6 +130,8 @@ pub fn run(args: &Args, run_id: &str) -> Result<Outputs, Failure> {
         preset: Some("paper".into()),
         rate: Some(args.rate),
         live: args.live.clone(),
+        progress: true,
+        duration: Some(args.seconds),
         ..Recorder::default()
     };
     let mut recorder = start(&recorder, false)?;
