@@ -91,4 +91,4 @@ echo "== report"
 "$bin/tandem-recorder" report "$out/paper.mcap" "$out/theorem.mcap" "$out/comparison.mcap" \
     --out "$out/report"
 for name in paper theorem comparison; do echo "mcap: $out/$name.mcap"; done
-echo "open them in Foxglove with the layout foxglove/tandem-layout.json (README, 'Inspecting a run')"
+echo "open them in Foxglove with the layout foxglove/tandem-layout.json (docs/recording.md, 'Inspecting a run in Foxglove')"

@@ -82,7 +82,7 @@ fn sigkill_master_means_safe_mode_then_restart_resynchronizes() {
     assert!(!before.flags().contains(Flags::SAFE_MODE));
     // Its latency is the time since the last master sample: N = 3 periods,
     // plus slack: here the first safe tick lands ~8 ms after the last
-    // sample (receiving from a just-killed publisher is slow; see README).
+    // sample (receiving from a just-killed publisher is slow; see docs/recording.md).
     let timing = recording
         .timing
         .iter()

@@ -100,7 +100,7 @@ fn a_real_time_run_across_two_hosts_loses_nothing() {
     // safe mode had covered its tick) counted stale.
     assert_eq!(slave.cycles + slave.stale_samples, 20_001);
     // Safe mode is the slave's answer to a gap of 3 periods, and across the
-    // bridge this VM has such gaps (README, "Two hosts"): counted, not hidden.
+    // bridge this VM has such gaps (docs/performance.md, two hosts): counted, not hidden.
     // The round trip, measured by the master's bridge on the master's clock.
     let bridge: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(scratch.path("bridge-a.json")).unwrap())

@@ -65,7 +65,7 @@ pub enum TransportError {
     Occupied { service: String, holders: String },
     #[error(
         "run id {run} belongs to another user (uid {uid}): its shared memory is not ours \
-         (README, Security); choose another --run-id"
+         (docs/faults.md, permission model); choose another --run-id"
     )]
     OtherUser { run: String, uid: u32 },
     #[error(
@@ -137,7 +137,7 @@ pub const SHM_DIR: &str = "/dev/shm";
 
 /// Takes write permission from others on this run's shared-memory files:
 /// iceoryx2 creates a small management segment world-writable, and the
-/// permission model is "the run's user only" (README, Security).
+/// permission model is "the run's user only" (docs/faults.md).
 pub fn restrict_shared_memory(prefix: &str) {
     use std::os::unix::fs::PermissionsExt;
     let Ok(entries) = std::fs::read_dir(SHM_DIR) else {

@@ -1,6 +1,6 @@
 //! `tandem-soak`: runs master, slave and recorder for a while beside the
 //! platform probe, then judges the run with gates that tell the code's
-//! faults from the host's (README, "Tests"). Exit 4 when a gate fails.
+//! faults from the host's (docs/soak-and-probe.md). Exit 4 when a gate fails.
 
 mod attribution;
 mod gates;

@@ -331,7 +331,7 @@ fn decay_rates_and_gain_bounds_past_the_solvers_range_are_usage_errors() {
 
 #[test]
 fn the_synthesis_builds_on_the_math_alone() {
-    // The README's claim: `cargo tree -p tandem-synth` shows no runtime.
+    // DEVELOPERS.md's rule: `cargo tree -p tandem-synth` shows no runtime.
     let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
     let out = Command::new(cargo)
         .args([
