@@ -1,6 +1,6 @@
 //! Tandem: master–slave synchronization of two piecewise-affine
 //! mass–spring–damper systems (two robots carrying one object), after
-//! Mkaouar & Boubaker, as made consistent in `shared/MODEL.md`.
+//! Mkaouar & Boubaker, as made consistent in `docs/model.md`.
 //!
 //! This crate is the math, with nothing of a process: the plant model, the
 //! exact integrator, the config and gains files and the in-process

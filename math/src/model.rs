@@ -1,5 +1,5 @@
-//! The piecewise-affine plant of `shared/MODEL.md`: parameters, matrices, cells
-//! and the mode of a state. Everything here follows MODEL.md's state order
+//! The piecewise-affine plant of `docs/model.md`: parameters, matrices, cells
+//! and the mode of a state. Everything here follows docs/model.md's state order
 //! `s = [p1, v1, p2, v2]`, which is the order of the paper's matrices.
 
 use nalgebra::{Matrix4, RowVector4, Vector4};

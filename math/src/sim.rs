@@ -1,4 +1,4 @@
-//! The whole digital loop of MODEL.md in one process: the ground truth that
+//! The whole digital loop of docs/model.md in one process: the ground truth that
 //! the multi-process loop reproduces bit for bit. Master and slave processes
 //! use the same [`MasterSide`] and [`SlaveSide`], so equality is by
 //! construction of the arithmetic, and the tests check it sample for sample.

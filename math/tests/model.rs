@@ -1,4 +1,4 @@
-//! The plant's matrices and cells are MODEL.md's, for the paper's parameters.
+//! The plant's matrices and cells are docs/model.md's, for the paper's parameters.
 
 mod common;
 

@@ -1,4 +1,4 @@
-//! The incremental (polytopic) certificate of `shared/MODEL.md`: since g has
+//! The incremental (polytopic) certificate of `docs/model.md`: since g has
 //! slope in [0, 1], the error obeys a convex combination of A_1 + BK and
 //! A_2 + BK at every instant, so one P > 0 with
 //! (A_q + BK)^T P + P (A_q + BK) + 2 alpha P <= 0 for q = 1, 2 proves
@@ -224,13 +224,23 @@ pub fn maximize_decay(
 
 /// Whether P with I <= P <= COND_BOUND I certifies `k` at decay rate `alpha`.
 pub fn certifies(plant: &Plant, k: &Gain, alpha: f64) -> Result<Option<Matrix4<f64>>, SdpError> {
+    certifies_all(std::slice::from_ref(plant), k, alpha)
+}
+
+/// Whether one P, I <= P <= COND_BOUND I, certifies `k` at rate `alpha`
+/// for every plant given (a box's vertices) and both modes.
+pub fn certifies_all(
+    plants: &[Plant],
+    k: &Gain,
+    alpha: f64,
+) -> Result<Option<Matrix4<f64>>, SdpError> {
     let system = move |x: &[f64]| {
         let p = sym4(x);
-        let mut out: Vec<Constraint> = Mode::ALL
-            .iter()
-            .map(|&mode| Constraint {
-                name: format!("Lyapunov mode {}", mode.number()),
-                matrix: analysis_lmi(plant, mode, alpha, k, &p),
+        let mut out: Vec<Constraint> = lyapunov_blocks(plants, k, alpha, &p)
+            .into_iter()
+            .map(|(name, matrix)| Constraint {
+                name,
+                matrix,
                 margin: MARGIN,
             })
             .collect();
@@ -248,12 +258,41 @@ pub fn certifies(plant: &Plant, k: &Gain, alpha: f64) -> Result<Option<Matrix4<f
         return Ok(None);
     }
     let p = sym4(&solution.x);
+    Ok(check_over(plants, k, alpha, &p).passed().then_some(p))
+}
+
+/// The analysis LMI of every plant and mode, named by both.
+fn lyapunov_blocks(
+    plants: &[Plant],
+    k: &Gain,
+    alpha: f64,
+    p: &Matrix4<f64>,
+) -> Vec<(String, DMatrix<f64>)> {
+    plants
+        .iter()
+        .enumerate()
+        .flat_map(|(vertex, plant)| {
+            Mode::ALL.iter().map(move |&mode| {
+                let name = if plants.len() == 1 {
+                    format!("Lyapunov mode {}", mode.number())
+                } else {
+                    format!("Lyapunov vertex {vertex} mode {}", mode.number())
+                };
+                (name, analysis_lmi(plant, mode, alpha, k, p))
+            })
+        })
+        .collect()
+}
+
+/// The independent check of a P: positive, and every plant's and mode's
+/// LMI negative, each eigenvalue computed by nalgebra alone.
+pub fn check_over(plants: &[Plant], k: &Gain, alpha: f64, p: &Matrix4<f64>) -> CheckReport {
     let mut report = CheckReport::new();
-    report.negative("P > 0", &-to_dmatrix(&p));
-    for mode in Mode::ALL {
-        report.negative("Lyapunov", &analysis_lmi(plant, mode, alpha, k, &p));
+    report.negative("P > 0", &-to_dmatrix(p));
+    for (name, matrix) in lyapunov_blocks(plants, k, alpha, p) {
+        report.negative(&name, &matrix);
     }
-    Ok(report.passed().then_some(p))
+    report
 }
 
 /// The largest decay rate a common quadratic P certifies for this gain
@@ -262,12 +301,21 @@ pub fn certified_decay_rate(
     plant: &Plant,
     k: &Gain,
 ) -> Result<Option<(f64, Matrix4<f64>)>, SdpError> {
-    let abscissa = crate::certificate::spectral_abscissae(plant, k)
-        .into_iter()
+    certified_decay_rate_over(std::slice::from_ref(plant), k)
+}
+
+/// As [`certified_decay_rate`], with one P for every plant given.
+pub fn certified_decay_rate_over(
+    plants: &[Plant],
+    k: &Gain,
+) -> Result<Option<(f64, Matrix4<f64>)>, SdpError> {
+    let abscissa = plants
+        .iter()
+        .flat_map(|plant| crate::certificate::spectral_abscissae(plant, k))
         .fold(f64::NEG_INFINITY, f64::max);
     if abscissa >= 0.0 {
         return Ok(None);
     }
     // No quadratic certificate can beat the slowest eigenvalue.
-    bisect_largest(|alpha| certifies(plant, k, alpha), 0.0, -abscissa)
+    bisect_largest(|alpha| certifies_all(plants, k, alpha), 0.0, -abscissa)
 }

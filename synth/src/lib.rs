@@ -1,5 +1,5 @@
 //! Gain synthesis for Tandem: the paper's Theorem 4.1 and the incremental
-//! (polytopic) certificate of `shared/MODEL.md`, solved with Clarabel, and
+//! (polytopic) certificate of `docs/model.md`, solved with Clarabel, and
 //! checks of every certificate with nalgebra alone.
 
 // Link OpenBLAS/LAPACK for Clarabel's SDP path.
@@ -11,3 +11,4 @@ pub mod incremental;
 pub mod sampled;
 pub mod sdp;
 pub mod theorem;
+pub mod uncertain;

@@ -14,7 +14,7 @@ pub const MAX_HELD: usize = 2000;
 #[derive(clap::Args)]
 pub struct LoopArgs {
     /// Also certify the sampled loop: the decay rate of on-time answers at
-    /// --rate, from the zero-order-hold error maps (MODEL.md, "The loop as
+    /// --rate, from the zero-order-hold error maps (docs/model.md, "The loop as
     /// it runs").
     #[arg(long)]
     pub sampled: bool,

@@ -2,6 +2,7 @@
 
 mod loop_cli;
 mod robustness;
+mod uncertain_cli;
 
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use serde_json::{Value, json};
@@ -44,7 +45,7 @@ enum Command {
 enum Method {
     /// The paper's Theorem 4.1, LMIs (11) and (12).
     Theorem,
-    /// The incremental (polytopic) certificate of MODEL.md.
+    /// The incremental (polytopic) certificate of docs/model.md.
     Incremental,
 }
 
@@ -106,6 +107,8 @@ struct CertifyArgs {
     output: Option<PathBuf>,
     #[command(flatten)]
     loop_args: loop_cli::LoopArgs,
+    #[command(flatten)]
+    uncertain: uncertain_cli::UncertainArgs,
     #[command(flatten)]
     common: Common,
 }
@@ -507,6 +510,7 @@ fn certify(args: CertifyArgs) -> Result<(), Failure> {
     } else {
         None
     };
+    let robust = uncertain_cli::certify(&config.plant, &k, &args.uncertain)?;
     let found = Certificate {
         k,
         origin: given.origin,
@@ -519,15 +523,17 @@ fn certify(args: CertifyArgs) -> Result<(), Failure> {
         alpha,
         running,
     };
+    let (robust_json, robust_line) = robust.unzip();
     if args.common.json {
-        print_certificate_json(found);
+        print_certificate_json(found, robust_json);
     } else {
         print_certificate(&found);
+        robust_line.iter().for_each(|line| println!("{line}"));
     }
     Ok(())
 }
 
-fn print_certificate_json(found: Certificate) {
+fn print_certificate_json(found: Certificate, robust: Option<Value>) {
     let mut out = json!({
         "K": vector(&found.k), "origin": found.origin,
         "certified_decay_rate": found.rate.map(|(r, _)| r),
@@ -537,8 +543,10 @@ fn print_certificate_json(found: Certificate) {
         "theorem_feasible": found.theorem_feasible, "theorem_alpha": found.alpha,
         "bisection_time_s": found.rate_time,
     });
-    if let (Some(Value::Object(extra)), Value::Object(out)) = (found.running, &mut out) {
-        out.extend(extra);
+    for extra in [found.running, robust] {
+        if let (Some(Value::Object(extra)), Value::Object(out)) = (extra, &mut out) {
+            out.extend(extra);
+        }
     }
     print_json(&out);
 }

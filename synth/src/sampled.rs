@@ -1,4 +1,4 @@
-//! Certificates of the loop as it runs (`shared/MODEL.md`, "The loop as it
+//! Certificates of the loop as it runs (`docs/model.md`, "The loop as it
 //! runs"): the zero-order-hold error maps at the loop's period, the sampled
 //! decay rate of on-time answers, and the rate under at most N consecutive
 //! late answers whose ticks hold the previous input.

@@ -1,5 +1,5 @@
 //! Theorem 4.1 of the paper: LMIs (11) and (12) for the four mode pairs, with
-//! one common S and R, exactly as `shared/MODEL.md` writes them (M_i = I,
+//! one common S and R, exactly as `docs/model.md` writes them (M_i = I,
 //! |h_i||h_i|^T), and K = R S^{-1}.
 
 use crate::certificate::{CheckReport, MARGIN, SYM4, row4, sym4, to_dmatrix};

@@ -466,3 +466,54 @@ fn robustness_compares_the_four_gains_in_a_table_a_csv_and_a_png() {
     assert_eq!(bad.status.code(), Some(2));
     assert!(stderr(&bad).contains("--png"), "{}", stderr(&bad));
 }
+
+#[test]
+fn certify_over_a_box_of_objects_reports_the_robust_rate_or_why_not() {
+    let json = |args: &[&str]| -> serde_json::Value {
+        let out = synth(args);
+        assert!(out.status.success(), "{args:?}: {}", stderr(&out));
+        serde_json::from_slice(&out.stdout).unwrap()
+    };
+    let paper = json(&[
+        "certify",
+        "--preset",
+        "paper",
+        "--uncertain",
+        "k=5:20",
+        "--json",
+    ]);
+    let robust = paper["robust_decay_rate"].as_f64().unwrap();
+    let nominal = paper["certified_decay_rate"].as_f64().unwrap();
+    assert!(
+        robust > 0.0 && robust < 0.2 * nominal,
+        "{robust} of {nominal}"
+    );
+    assert_eq!(paper["vertices"], 2);
+    assert_eq!(paper["box"]["k"], serde_json::json!([5.0, 20.0]));
+    let comparison = json(&[
+        "certify",
+        "--preset",
+        "comparison",
+        "--uncertain",
+        "k=5:20",
+        "--json",
+    ]);
+    assert!(comparison["robust_decay_rate"].is_null());
+    assert_eq!(comparison["every_vertex_hurwitz"], true);
+    assert!(
+        comparison["not_certified_because"]
+            .as_str()
+            .unwrap()
+            .contains("no common P")
+    );
+    for (region, needle) in [
+        ("k=20:5", "--uncertain `k=20:5`: LO 20 is above HI 5"),
+        ("m2=0:1", "--uncertain `m2=0:1`: a mass must be > 0"),
+        ("d2=0:1", "--uncertain `d2=0:1`: no parameter \"d2\""),
+        ("k=1:2,k=2:3", "--uncertain `k=2:3`: k is given twice"),
+    ] {
+        let out = synth(&["certify", "--preset", "paper", "--uncertain", region]);
+        assert_eq!(out.status.code(), Some(2), "{region}: {}", stderr(&out));
+        assert!(stderr(&out).contains(needle), "{region}: {}", stderr(&out));
+    }
+}

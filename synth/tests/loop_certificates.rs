@@ -1,4 +1,4 @@
-//! Certificates of the loop as it runs (MODEL.md, "The loop as it runs"):
+//! Certificates of the loop as it runs (docs/model.md, "The loop as it runs"):
 //! the sampled rate meets the continuous one where sampling is fast, rates
 //! fall as more consecutive answers may be late, and a gain that only
 //! on-time answers keep stable is told apart.

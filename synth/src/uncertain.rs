@@ -1,0 +1,327 @@
+//! Certificates over a box of object parameters (docs/model.md, "Uncertain
+//! objects"). Every entry of A_q and B is multi-affine in
+//! (k, c, c1, k2, 1/m1, 1/m2), so for a fixed P the incremental LMI's
+//! largest eigenvalue is convex in each of them and its maximum over the
+//! box is at a vertex: one P at every vertex and both modes certifies the
+//! rate for every object in the box, even one that drifts during the run.
+//! The box's vertices in (1/m1, 1/m2) are those in (m1, m2).
+
+use crate::certificate::spectral_abscissae;
+use crate::incremental;
+use crate::sdp::SdpError;
+use nalgebra::Matrix4;
+use tandem::{Gain, Plant, PlantParams};
+
+/// A parameter of the object (and of the robot holding it) that a box may
+/// leave uncertain.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub enum Param {
+    M1,
+    M2,
+    C,
+    C1,
+    K,
+    K2,
+}
+
+impl Param {
+    pub const ALL: [Param; 6] = [
+        Param::M1,
+        Param::M2,
+        Param::C,
+        Param::C1,
+        Param::K,
+        Param::K2,
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Param::M1 => "m1",
+            Param::M2 => "m2",
+            Param::C => "c",
+            Param::C1 => "c1",
+            Param::K => "k",
+            Param::K2 => "k2",
+        }
+    }
+
+    pub fn of(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|p| p.name() == name)
+    }
+
+    fn is_mass(self) -> bool {
+        matches!(self, Param::M1 | Param::M2)
+    }
+
+    pub fn get(self, params: &PlantParams) -> f64 {
+        match self {
+            Param::M1 => params.m1,
+            Param::M2 => params.m2,
+            Param::C => params.c,
+            Param::C1 => params.c1,
+            Param::K => params.k,
+            Param::K2 => params.k2,
+        }
+    }
+
+    pub fn set(self, params: &mut PlantParams, value: f64) {
+        let field = match self {
+            Param::M1 => &mut params.m1,
+            Param::M2 => &mut params.m2,
+            Param::C => &mut params.c,
+            Param::C1 => &mut params.c1,
+            Param::K => &mut params.k,
+            Param::K2 => &mut params.k2,
+        };
+        *field = value;
+    }
+}
+
+/// One uncertain parameter and its interval.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Range {
+    pub param: Param,
+    pub lo: f64,
+    pub hi: f64,
+}
+
+/// The parameters a box leaves uncertain; the others keep their nominal values.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ParamBox {
+    pub ranges: Vec<Range>,
+}
+
+impl ParamBox {
+    /// `NAME=LO:HI[,NAME=LO:HI...]`; an error names the entry at fault.
+    pub fn parse(text: &str) -> Result<Self, String> {
+        let mut ranges: Vec<Range> = Vec::new();
+        for entry in text.split(',').map(str::trim) {
+            let range = parse_range(entry)?;
+            if ranges.iter().any(|r| r.param == range.param) {
+                return Err(format!("`{entry}`: {} is given twice", range.param.name()));
+            }
+            ranges.push(range);
+        }
+        ranges.sort_by_key(|r| r.param);
+        Ok(Self { ranges })
+    }
+
+    /// Every corner of the box, the nominal values elsewhere: 2^p plants
+    /// for p ranges that are not a single point.
+    pub fn vertices(&self, nominal: &PlantParams) -> Vec<PlantParams> {
+        let mut base = *nominal;
+        let (points, spans): (Vec<&Range>, Vec<&Range>) =
+            self.ranges.iter().partition(|r| r.lo == r.hi);
+        for point in points {
+            point.param.set(&mut base, point.lo);
+        }
+        (0..1usize << spans.len())
+            .map(|corner| {
+                let mut params = base;
+                for (bit, range) in spans.iter().enumerate() {
+                    let value = if corner >> bit & 1 == 0 {
+                        range.lo
+                    } else {
+                        range.hi
+                    };
+                    range.param.set(&mut params, value);
+                }
+                params
+            })
+            .collect()
+    }
+
+    pub fn contains(&self, params: &PlantParams) -> bool {
+        self.ranges.iter().all(|r| {
+            let value = r.param.get(params);
+            r.lo <= value && value <= r.hi
+        })
+    }
+}
+
+fn parse_range(entry: &str) -> Result<Range, String> {
+    let (name, bounds) = entry
+        .split_once('=')
+        .ok_or_else(|| format!("`{entry}`: expected NAME=LO:HI"))?;
+    let param = Param::of(name.trim()).ok_or_else(|| {
+        let names: Vec<&str> = Param::ALL.iter().map(|p| p.name()).collect();
+        format!(
+            "`{entry}`: no parameter {name:?} (one of {})",
+            names.join(", ")
+        )
+    })?;
+    let (lo, hi) = bounds
+        .split_once(':')
+        .ok_or_else(|| format!("`{entry}`: expected NAME=LO:HI"))?;
+    let number = |text: &str| {
+        text.trim()
+            .parse::<f64>()
+            .ok()
+            .filter(|v| v.is_finite())
+            .ok_or_else(|| format!("`{entry}`: {text:?} is not a finite number"))
+    };
+    let (lo, hi) = (number(lo)?, number(hi)?);
+    if lo > hi {
+        return Err(format!("`{entry}`: LO {lo} is above HI {hi}"));
+    }
+    if param.is_mass() && lo <= 0.0 {
+        return Err(format!("`{entry}`: a mass must be > 0, got {lo}"));
+    }
+    if !param.is_mass() && lo < 0.0 {
+        return Err(format!(
+            "`{entry}`: a damping or stiffness must be >= 0, got {lo}"
+        ));
+    }
+    Ok(Range { param, lo, hi })
+}
+
+/// What a box certificate found for a gain.
+#[derive(Debug, Clone, PartialEq)]
+pub enum BoxVerdict {
+    /// One P certifies `rate` at every vertex and both modes.
+    Certified { rate: f64, p: Matrix4<f64> },
+    /// At this vertex some A_q + BK is not Hurwitz: no certificate can exist.
+    NotHurwitz { vertex: usize },
+    /// Every vertex is Hurwitz, but no common P exists even at rate 0.
+    NoCommonP,
+}
+
+/// The box certificate of `k`: its largest rate over the box's vertices.
+pub fn certify_box(
+    nominal: &PlantParams,
+    region: &ParamBox,
+    k: &Gain,
+) -> Result<BoxVerdict, SdpError> {
+    let plants: Vec<Plant> = region
+        .vertices(nominal)
+        .into_iter()
+        .map(Plant::new)
+        .collect();
+    let unstable = plants.iter().position(|plant| {
+        spectral_abscissae(plant, k)
+            .iter()
+            .any(|&abscissa| abscissa >= 0.0)
+    });
+    if let Some(vertex) = unstable {
+        return Ok(BoxVerdict::NotHurwitz { vertex });
+    }
+    Ok(match incremental::certified_decay_rate_over(&plants, k)? {
+        Some((rate, p)) => BoxVerdict::Certified { rate, p },
+        None => BoxVerdict::NoCommonP,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use tandem::gains::K_PAPER;
+
+    fn paper_rate(region: &str) -> Option<f64> {
+        let region = ParamBox::parse(region).unwrap();
+        match certify_box(&PlantParams::PAPER, &region, &Gain::from(K_PAPER)).unwrap() {
+            BoxVerdict::Certified { rate, .. } => Some(rate),
+            _ => None,
+        }
+    }
+
+    #[test]
+    fn a_box_is_parsed_and_its_corners_are_every_combination() {
+        let region = ParamBox::parse("k=5:20, m2=0.5:2").unwrap();
+        assert_eq!(region.ranges.len(), 2);
+        let corners = region.vertices(&PlantParams::PAPER);
+        assert_eq!(corners.len(), 4);
+        let mut seen: Vec<(f64, f64)> = corners.iter().map(|p| (p.m2, p.k)).collect();
+        seen.sort_by(|a, b| a.partial_cmp(b).unwrap());
+        assert_eq!(seen, [(0.5, 5.0), (0.5, 20.0), (2.0, 5.0), (2.0, 20.0)]);
+        assert!(corners.iter().all(|p| p.c == PlantParams::PAPER.c));
+        assert!(region.contains(&PlantParams::PAPER));
+    }
+
+    #[test]
+    fn bad_boxes_are_refused_naming_the_entry() {
+        for (text, needle) in [
+            ("k=20:5", "`k=20:5`: LO 20 is above HI 5"),
+            ("m1=0:100", "`m1=0:100`: a mass must be > 0"),
+            ("c=-1:2", "`c=-1:2`: a damping or stiffness must be >= 0"),
+            ("q=1:2", "`q=1:2`: no parameter \"q\""),
+            ("k=1:2,k=3:4", "`k=3:4`: k is given twice"),
+            ("k=1", "`k=1`: expected NAME=LO:HI"),
+            ("k=1:inf", "`k=1:inf`: \"inf\" is not a finite number"),
+        ] {
+            let error = ParamBox::parse(text).unwrap_err();
+            assert!(error.starts_with(needle), "{text}: {error}");
+        }
+    }
+
+    #[test]
+    fn a_box_of_one_point_is_the_nominal_certificate() {
+        let nominal = incremental::certified_decay_rate(
+            &Plant::new(PlantParams::PAPER),
+            &Gain::from(K_PAPER),
+        )
+        .unwrap()
+        .unwrap()
+        .0;
+        let region = ParamBox::parse("k=10:10").unwrap();
+        assert_eq!(region.vertices(&PlantParams::PAPER), [PlantParams::PAPER]);
+        let point = paper_rate("k=10:10").unwrap();
+        assert!(
+            (point - nominal).abs() <= 1e-9 * nominal,
+            "{point} vs {nominal}"
+        );
+    }
+
+    #[test]
+    fn the_rate_falls_as_the_box_grows() {
+        let rates: Vec<f64> = ["k=9:11", "k=7:14", "k=5:20"]
+            .iter()
+            .map(|b| paper_rate(b).unwrap())
+            .collect();
+        let nominal = paper_rate("k=10:10").unwrap();
+        assert!(
+            nominal > rates[0] && rates[0] > rates[1] && rates[1] > rates[2],
+            "{nominal} {rates:?}"
+        );
+    }
+
+    #[test]
+    fn a_vertex_that_is_not_hurwitz_is_named_and_no_certificate_is_sought() {
+        // Positive feedback on p1 pushes m1 away: unstable at every vertex.
+        let region = ParamBox::parse("k=5:20").unwrap();
+        let pushing = Gain::from([1000.0, 0.0, 0.0, 0.0]);
+        let verdict = certify_box(&PlantParams::PAPER, &region, &pushing).unwrap();
+        assert_eq!(verdict, BoxVerdict::NotHurwitz { vertex: 0 });
+    }
+
+    #[test]
+    fn the_vertex_check_rejects_a_p_that_fails_at_one_vertex() {
+        let k = Gain::from(K_PAPER);
+        let nominal = Plant::new(PlantParams::PAPER);
+        let (rate, p) = incremental::certified_decay_rate(&nominal, &k)
+            .unwrap()
+            .unwrap();
+        let alpha = 0.99 * rate;
+        assert!(incremental::check_over(std::slice::from_ref(&nominal), &k, alpha, &p).passed());
+        let region = ParamBox::parse("k=5:20").unwrap();
+        let corners: Vec<Plant> = region
+            .vertices(&PlantParams::PAPER)
+            .into_iter()
+            .map(Plant::new)
+            .collect();
+        let report = incremental::check_over(&corners, &k, alpha, &p);
+        assert!(
+            !report.passed(),
+            "the nominal P does not hold at a corner of k = 5..20"
+        );
+        let failed: Vec<&str> = report
+            .margins
+            .iter()
+            .filter(|m| m.max_eigenvalue >= 0.0)
+            .map(|m| m.name.as_str())
+            .collect();
+        assert!(
+            failed.iter().all(|name| name.contains("vertex")),
+            "{failed:?}"
+        );
+    }
+}
