@@ -1,6 +1,8 @@
 //! `tandem-synth`: gains by LMIs (Clarabel), and certificates for any gain.
 
+mod curves;
 mod loop_cli;
+mod map;
 mod robustness;
 mod uncertain_cli;
 
@@ -39,6 +41,9 @@ enum Command {
     /// Certified rate vs consecutive late (held) answers for the paper's,
     /// the comparison, the theorem and the incremental K: table and PNG.
     Robustness(robustness::RobustnessArgs),
+    /// Certified rate of each gain over one object parameter, point by
+    /// point: where a gain works and how fast (table, CSV, PNG).
+    Map(map::MapArgs),
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -133,6 +138,7 @@ fn main() -> std::process::ExitCode {
             Command::Certify(args) => certify(args),
             Command::Tradeoff(args) => tradeoff(args),
             Command::Robustness(args) => robustness::run(args),
+            Command::Map(args) => map::run(args),
         }
     })
 }

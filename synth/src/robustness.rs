@@ -3,10 +3,11 @@
 //! ticks), for the paper's K, the comparison K, the theorem K and the
 //! incremental K, at the configured rate.
 
+use crate::curves::{self, Axis, Curve};
 use crate::loop_cli::{check_held, gain_json, loop_rate};
 use crate::{Common, positive, solver_failure};
 use serde_json::{Value, json};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use tandem::{Config, Gain, Plant};
 use tandem_cli::Failure;
 use tandem_synth::{incremental, sampled, theorem};
@@ -38,13 +39,6 @@ pub struct RobustnessArgs {
     csv: Option<PathBuf>,
     #[command(flatten)]
     common: Common,
-}
-
-/// One gain's curve: the certified rate at each N (None: not certified).
-pub struct Curve {
-    pub name: &'static str,
-    pub k: Gain,
-    pub rates: Vec<Option<f64>>,
 }
 
 /// The theorem K, solved and checked as `solve --method theorem` does.
@@ -105,7 +99,11 @@ pub fn curves(
                         .map(|&(name, k)| {
                             let rates = sampled::held_curve(plant, &k, period, held)
                                 .map_err(solver_failure)?;
-                            Ok(Curve { name, k, rates })
+                            Ok(Curve {
+                                name: name.to_string(),
+                                k,
+                                rates,
+                            })
                         })
                         .collect::<Result<Vec<Curve>, Failure>>()
                 })
@@ -121,77 +119,6 @@ pub fn curves(
         all.extend(part?);
     }
     Ok(all)
-}
-
-fn csv(curves: &[Curve], held: &[usize]) -> String {
-    let names: Vec<&str> = curves.iter().map(|c| c.name).collect();
-    let mut out = format!("max_held,{}\n", names.join(","));
-    for (i, n) in held.iter().enumerate() {
-        let cells: Vec<String> = curves
-            .iter()
-            .map(|c| c.rates[i].map_or(String::new(), |r| r.to_string()))
-            .collect();
-        out.push_str(&format!("{n},{}\n", cells.join(",")));
-    }
-    out
-}
-
-fn write(path: &Path, text: &str) -> Result<(), Failure> {
-    std::fs::write(path, text)
-        .map_err(|e| Failure::runtime(format!("cannot write {}: {e}", path.display())))
-}
-
-fn print_table(curves: &[Curve], held: &[usize], rate_hz: f64) {
-    println!("certified decay rate (1/s) at {rate_hz} Hz with at most N consecutive held ticks");
-    print!("{:>6}", "N");
-    for c in curves {
-        print!("  {:>12}", c.name);
-    }
-    println!();
-    for (i, n) in held.iter().enumerate() {
-        print!("{n:>6}");
-        for c in curves {
-            match c.rates[i] {
-                Some(r) => print!("  {r:>12.6}"),
-                None => print!("  {:>12}", "none"),
-            }
-        }
-        println!();
-    }
-    for c in curves {
-        println!("{}: K = {:?}", c.name, crate::vector(&c.k));
-    }
-}
-
-/// The curves as a PNG: certified rate against N, one line per gain.
-fn draw(
-    path: &Path,
-    curves: &[Curve],
-    held: &[usize],
-    rate_hz: f64,
-) -> Result<(), tandem_plot::PlotError> {
-    use tandem_plot::plotters::prelude::*;
-    tandem_plot::register_font()?;
-    let root = BitMapBackend::new(path, (1000, 600)).into_drawing_area();
-    let fail = tandem_plot::draw_error(path);
-    root.fill(&WHITE).map_err(|e| fail(Box::new(e)))?;
-    let series: Vec<tandem_plot::Series> = curves
-        .iter()
-        .enumerate()
-        .map(|(i, c)| {
-            let points = held
-                .iter()
-                .zip(&c.rates)
-                .filter_map(|(&n, r)| r.map(|r| (n as f64, r)))
-                .collect();
-            let color = tandem_plot::COLORS[i % tandem_plot::COLORS.len()];
-            (c.name, points, color, false)
-        })
-        .collect();
-    let title = format!("Certified decay rate vs consecutive late answers, {rate_hz} Hz");
-    let x_label = "N: at most N consecutive held ticks";
-    tandem_plot::panel(&root, &title, x_label, "certified rate (1/s)", &series).map_err(&fail)?;
-    root.present().map_err(|e| fail(Box::new(e)))
 }
 
 pub fn run(args: RobustnessArgs) -> Result<(), Failure> {
@@ -210,11 +137,17 @@ pub fn run(args: RobustnessArgs) -> Result<(), Failure> {
     }
     let gains = gains(&plant, &args)?;
     let curves = curves(&plant, gains, 1.0 / rate_hz, &args.held)?;
+    let axis = Axis {
+        name: "max_held".into(),
+        values: args.held.iter().map(|&n| n as f64).collect(),
+        label: "N: at most N consecutive held ticks".into(),
+    };
     if let Some(path) = &args.csv {
-        write(path, &csv(&curves, &args.held))?;
+        curves::write(path, &curves::csv(&axis, &curves))?;
     }
     if let Some(path) = &args.png {
-        draw(path, &curves, &args.held, rate_hz).map_err(|e| Failure::runtime(e.to_string()))?;
+        let title = format!("Certified decay rate vs consecutive late answers, {rate_hz} Hz");
+        curves::draw(path, &title, &axis, &curves).map_err(|e| Failure::runtime(e.to_string()))?;
     }
     if args.common.json {
         let rows: Vec<Value> = curves
@@ -231,7 +164,10 @@ pub fn run(args: RobustnessArgs) -> Result<(), Failure> {
             .collect();
         crate::print_json(&json!({"rate_hz": rate_hz, "gains": rows}));
     } else {
-        print_table(&curves, &args.held, rate_hz);
+        let title = format!(
+            "certified decay rate (1/s) at {rate_hz} Hz with at most N consecutive held ticks"
+        );
+        curves::print_table(&title, &axis, &curves);
     }
     Ok(())
 }

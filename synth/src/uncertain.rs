@@ -211,6 +211,30 @@ pub fn certify_box(
     })
 }
 
+/// `points` values from `lo` to `hi`, both included, evenly spaced.
+pub fn grid(lo: f64, hi: f64, points: usize) -> Vec<f64> {
+    match points {
+        0 => Vec::new(),
+        1 => vec![lo],
+        n => (0..n)
+            .map(|i| lo + (hi - lo) * i as f64 / (n - 1) as f64)
+            .collect(),
+    }
+}
+
+/// The certified rate of `k` at one point: the nominal parameters with
+/// `param` set to `value` (None: not certified there).
+pub fn rate_at(
+    nominal: &PlantParams,
+    param: Param,
+    value: f64,
+    k: &Gain,
+) -> Result<Option<f64>, SdpError> {
+    let mut params = *nominal;
+    param.set(&mut params, value);
+    Ok(incremental::certified_decay_rate(&Plant::new(params), k)?.map(|(rate, _)| rate))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -251,6 +275,23 @@ mod tests {
             let error = ParamBox::parse(text).unwrap_err();
             assert!(error.starts_with(needle), "{text}: {error}");
         }
+    }
+
+    #[test]
+    fn a_grid_includes_both_ends_and_a_map_point_is_the_certificate_there() {
+        assert_eq!(grid(5.0, 20.0, 4), [5.0, 10.0, 15.0, 20.0]);
+        assert_eq!(grid(2.0, 2.0, 1), [2.0]);
+        let k = Gain::from(K_PAPER);
+        let at_nominal = rate_at(&PlantParams::PAPER, Param::K, 10.0, &k)
+            .unwrap()
+            .unwrap();
+        assert_eq!(Some(at_nominal), paper_rate("k=10:10"));
+        let soft = rate_at(&PlantParams::PAPER, Param::K, 5.0, &k).unwrap();
+        let box_rate = paper_rate("k=5:10").unwrap();
+        assert!(
+            soft.is_none_or(|r| r >= box_rate),
+            "a point certifies at least its box's rate"
+        );
     }
 
     #[test]

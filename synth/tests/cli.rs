@@ -517,3 +517,63 @@ fn certify_over_a_box_of_objects_reports_the_robust_rate_or_why_not() {
         assert!(stderr(&out).contains(needle), "{region}: {}", stderr(&out));
     }
 }
+
+#[test]
+fn map_gives_each_gains_rate_point_by_point_in_a_table_a_csv_and_a_png() {
+    let dir = scratch("map");
+    let (csv, png) = (dir.join("map.csv"), dir.join("map.png"));
+    let out = synth(&[
+        "map",
+        "--preset",
+        "paper",
+        "--preset",
+        "comparison",
+        "--over",
+        "k=5:20",
+        "--points",
+        "4",
+        "--json",
+        "--csv",
+        csv.to_str().unwrap(),
+        "--png",
+        png.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let json: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(json["over"], "k");
+    let paper = &json["gains"][0];
+    assert_eq!(paper["name"], "paper");
+    let points = paper["points"].as_array().unwrap();
+    let ks: Vec<f64> = points.iter().map(|p| p["k"].as_f64().unwrap()).collect();
+    assert_eq!(ks, [5.0, 10.0, 15.0, 20.0]);
+    let at_nominal = points[1]["rate"].as_f64().unwrap();
+    assert!((at_nominal - 0.786).abs() < 1e-3, "{at_nominal}");
+    let table = std::fs::read_to_string(&csv).unwrap();
+    assert!(table.starts_with("k,paper,comparison\n5,"), "{table}");
+    assert_eq!(&std::fs::read(&png).unwrap()[..4], b"\x89PNG");
+    for (args, needle) in [
+        (
+            vec!["map", "--preset", "paper", "--over", "k=5:20,c=1:2"],
+            "one parameter",
+        ),
+        (
+            vec!["map", "--over", "k=5:20"],
+            "give at least one --preset",
+        ),
+        (
+            vec![
+                "map", "--preset", "paper", "--over", "k=5:20", "--points", "1",
+            ],
+            "--points",
+        ),
+        (
+            vec!["map", "--gain", "1,2,3", "--over", "k=5:20"],
+            "--gain 1,2,3",
+        ),
+    ] {
+        let out = synth(&args);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {}", stderr(&out));
+        assert!(stderr(&out).contains(needle), "{args:?}: {}", stderr(&out));
+    }
+    std::fs::remove_dir_all(dir).unwrap();
+}
