@@ -4,8 +4,11 @@
 //! new run takes a new id. Each process sweeps its user's dead runs when it
 //! opens its transport, with iceoryx2's own cleanup of dead nodes.
 
+use iceoryx2::node::NodeView;
 use iceoryx2::prelude::*;
 use std::collections::BTreeSet;
+use std::path::{Path, PathBuf};
+use std::time::Duration;
 
 /// The run-id prefixes (`tandem_<id>_`) of node monitor files named in a
 /// node directory: `tandem_<id>_<node id>.node_monitor`.
@@ -25,8 +28,7 @@ pub fn prefixes_in<'a>(names: impl IntoIterator<Item = &'a str>) -> BTreeSet<Str
 /// whose nodes are all dead and settled, and its management segment.
 /// Returns how many dead nodes were removed.
 pub fn sweep_dead_runs(config: &Config, own_prefix: &str) -> usize {
-    let node_dir = config.global.node_dir();
-    let node_dir = std::path::PathBuf::from(String::from_utf8_lossy(node_dir.as_bytes()).as_ref());
+    let node_dir = node_dir_of(config);
     let Ok(entries) = std::fs::read_dir(&node_dir) else {
         return 0;
     };
@@ -60,13 +62,160 @@ pub fn sweep_dead_runs(config: &Config, own_prefix: &str) -> usize {
             continue;
         }
         for view in dead {
-            if view.try_remove_stale_resources().is_ok() {
-                removed += 1;
-            }
+            let cleaned = if view.details().is_none() {
+                remove_monitor_of(&node_dir, &prefix, view.id().value())
+            } else {
+                view.try_remove_stale_resources().is_ok()
+            };
+            removed += usize::from(cleaned);
         }
+        removed += remove_stranded_monitors(&node_dir, &prefix, SETTLED);
+        remove_orphaned_services(&service_dir_of(config), &prefix, SETTLED);
         crate::transport::remove_management_segments(&prefix);
     }
     removed
+}
+
+/// The directory of a config's node files.
+pub fn node_dir_of(config: &Config) -> PathBuf {
+    PathBuf::from(String::from_utf8_lossy(config.global.node_dir().as_bytes()).as_ref())
+}
+
+/// The directory of a config's service files.
+pub fn service_dir_of(config: &Config) -> PathBuf {
+    PathBuf::from(String::from_utf8_lossy(config.global.service_dir().as_bytes()).as_ref())
+}
+
+/// Removes the run's service files unchanged for `min_age`, for a run
+/// with no node left. A process killed while it created a service leaves
+/// its static config file behind with no node attached, and iceoryx2
+/// removes a service only when its last node leaves it. Every process
+/// creates its node before it opens a service, so with no node of the run
+/// alive no one uses these files; `min_age` spares a process that is
+/// starting just now.
+pub fn remove_orphaned_services(service_dir: &Path, prefix: &str, min_age: Duration) -> usize {
+    let Ok(entries) = std::fs::read_dir(service_dir) else {
+        return 0;
+    };
+    let orphans: Vec<PathBuf> = entries
+        .flatten()
+        .map(|e| e.path())
+        .filter(|path| {
+            path.file_name()
+                .and_then(|n| n.to_str())
+                .is_some_and(|n| n.starts_with(prefix))
+                && older_than(&[path], min_age)
+        })
+        .collect();
+    for path in &orphans {
+        let _ = std::fs::remove_file(path);
+    }
+    orphans.len()
+}
+
+/// iceoryx2 creates a node's monitor files with its "init" permission
+/// (owner write only) and gives them their final permissions once the
+/// state file is locked. A process killed in between leaves a node that
+/// iceoryx2 reports as starting forever, lists nowhere and never cleans:
+/// its context file still has the init permission and no one holds its
+/// state file's lock.
+const INIT_PERMISSION: u32 = 0o200;
+
+/// How old the files of a node killed while starting must be before the
+/// last process of its run removes them (a node is created in microseconds).
+pub const STRANDED_AGE: Duration = Duration::from_secs(1);
+
+/// The state files (`<prefix><id>.node_monitor`) of the run's nodes whose
+/// process died while iceoryx2 created their monitor, unchanged for `min_age`.
+pub fn stranded_monitors(node_dir: &Path, prefix: &str, min_age: Duration) -> Vec<PathBuf> {
+    let Ok(entries) = std::fs::read_dir(node_dir) else {
+        return Vec::new();
+    };
+    entries
+        .flatten()
+        .map(|e| e.path())
+        .filter(|path| {
+            path.file_name()
+                .and_then(|n| n.to_str())
+                .is_some_and(|n| n.starts_with(prefix) && n.ends_with(".node_monitor"))
+        })
+        .filter(|state| {
+            let context = with_suffix(state, "_context");
+            let init = std::fs::metadata(&context).is_ok_and(|m| {
+                std::os::unix::fs::PermissionsExt::mode(&m.permissions()) & 0o7777
+                    == INIT_PERMISSION
+            });
+            init && older_than(&[state, &context], min_age) && !write_locked(state)
+        })
+        .collect()
+}
+
+/// A dead node that died before writing its details: without them
+/// iceoryx2 looks for its cleaner lock under its default root, not ours,
+/// and cannot clean it. Its process is gone (iceoryx2 found it dead), so
+/// its monitor files are removed here. Whether the node was one of those.
+pub fn remove_monitor_of(node_dir: &Path, prefix: &str, node_id: u128) -> bool {
+    let state = node_dir.join(format!("{prefix}{node_id}.node_monitor"));
+    let existed = state.exists();
+    remove_monitor_files(&state);
+    existed
+}
+
+fn remove_monitor_files(state: &Path) {
+    for file in [
+        with_suffix(state, "_owner_lock"),
+        with_suffix(state, "_context"),
+        state.to_path_buf(),
+    ] {
+        let _ = std::fs::remove_file(file);
+    }
+}
+
+/// Removes [`stranded_monitors`]: the state, context and owner-lock files.
+pub fn remove_stranded_monitors(node_dir: &Path, prefix: &str, min_age: Duration) -> usize {
+    let stranded = stranded_monitors(node_dir, prefix, min_age);
+    for state in &stranded {
+        for file in [
+            with_suffix(state, "_owner_lock"),
+            with_suffix(state, "_context"),
+            state.clone(),
+        ] {
+            let _ = std::fs::remove_file(file);
+        }
+    }
+    stranded.len()
+}
+
+fn with_suffix(path: &Path, suffix: &str) -> PathBuf {
+    let mut name = path.as_os_str().to_os_string();
+    name.push(suffix);
+    PathBuf::from(name)
+}
+
+fn older_than(paths: &[&PathBuf], min_age: Duration) -> bool {
+    paths.iter().all(|path| {
+        std::fs::metadata(path)
+            .and_then(|m| m.modified())
+            .ok()
+            .and_then(|t| t.elapsed().ok())
+            .is_some_and(|age| age >= min_age)
+    })
+}
+
+/// Whether another process holds a write lock on the file (fcntl, as
+/// iceoryx2 locks it); a file that cannot be opened counts as locked.
+fn write_locked(path: &Path) -> bool {
+    use std::os::fd::AsRawFd;
+    let Ok(file) = std::fs::OpenOptions::new().write(true).open(path) else {
+        return true;
+    };
+    // SAFETY: a zeroed flock is a valid argument; F_GETLK only fills it in.
+    let mut lock: libc::flock = unsafe { std::mem::zeroed() };
+    lock.l_type = libc::F_WRLCK as libc::c_short;
+    lock.l_whence = libc::SEEK_SET as libc::c_short;
+    // SAFETY: a valid open descriptor and a valid flock.
+    let asked = unsafe { libc::fcntl(file.as_raw_fd(), libc::F_GETLK, &mut lock) };
+    asked != 0 || lock.l_type != libc::F_UNLCK as libc::c_short
 }
 
 /// A run is swept only when its node files have not changed for
@@ -86,6 +235,74 @@ fn settled(node_dir: &std::path::Path, names: &[String], prefix: &str) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::os::unix::fs::PermissionsExt;
+
+    /// The three monitor files of node `id`, `age` old, the context with `mode`.
+    fn monitor(dir: &Path, id: &str, mode: u32, age: Duration) -> PathBuf {
+        let state = dir.join(format!("tandem_run-s_{id}.node_monitor"));
+        for file in [
+            with_suffix(&state, "_owner_lock"),
+            with_suffix(&state, "_context"),
+            state.clone(),
+        ] {
+            let handle = std::fs::File::create(&file).unwrap();
+            handle
+                .set_modified(std::time::SystemTime::now() - age)
+                .unwrap();
+        }
+        let context = with_suffix(&state, "_context");
+        std::fs::set_permissions(&context, std::fs::Permissions::from_mode(mode)).unwrap();
+        state
+    }
+
+    #[test]
+    fn a_node_killed_while_iceoryx2_created_it_is_removed_and_no_other() {
+        let dir = std::env::temp_dir().join(format!("tandem-stranded-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let old = Duration::from_secs(20);
+        let stranded = monitor(&dir, "1", INIT_PERMISSION, old);
+        let finished = monitor(&dir, "2", 0o640, old);
+        let young = monitor(&dir, "3", INIT_PERMISSION, Duration::ZERO);
+        assert_eq!(
+            stranded_monitors(&dir, "tandem_run-s_", STRANDED_AGE),
+            std::slice::from_ref(&stranded)
+        );
+        assert!(stranded_monitors(&dir, "tandem_other_", STRANDED_AGE).is_empty());
+        assert_eq!(
+            remove_stranded_monitors(&dir, "tandem_run-s_", STRANDED_AGE),
+            1
+        );
+        let left: BTreeSet<String> = std::fs::read_dir(&dir)
+            .unwrap()
+            .flatten()
+            .map(|e| e.file_name().to_string_lossy().into_owned())
+            .collect();
+        assert_eq!(left.len(), 6, "{left:?}");
+        assert!(!stranded.exists() && finished.exists() && young.exists());
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_run_without_nodes_loses_its_settled_service_files_and_no_others() {
+        let dir = std::env::temp_dir().join(format!("tandem-orphans-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let touch = |name: &str, age: Duration| {
+            let path = dir.join(name);
+            let file = std::fs::File::create(&path).unwrap();
+            file.set_modified(std::time::SystemTime::now() - age)
+                .unwrap();
+            path
+        };
+        let orphan = touch("tandem_run-o_3c55.service", Duration::from_secs(5));
+        let fresh = touch("tandem_run-o_77aa.service", Duration::ZERO);
+        let other_run = touch("tandem_run-p_3c55.service", Duration::from_secs(5));
+        assert_eq!(
+            remove_orphaned_services(&dir, "tandem_run-o_", STRANDED_AGE),
+            1
+        );
+        assert!(!orphan.exists() && fresh.exists() && other_run.exists());
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 
     #[test]
     fn run_prefixes_are_read_from_node_monitor_names() {

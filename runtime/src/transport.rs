@@ -4,6 +4,7 @@
 //! stay clear of `iceoryx2::prelude::ipc`.
 
 use crate::wire::{MasterSample, RecorderProgress, RunId, SlaveSample, StatsSample};
+use iceoryx2::node::NodeView;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
@@ -192,21 +193,34 @@ pub struct Transport {
 
 impl Drop for Transport {
     /// iceoryx2 keeps one management segment per prefix after its last
-    /// node is gone: the last process of a run removes it, so clean runs
-    /// leave nothing in /dev/shm.
+    /// node is gone: the last process of a run removes it, with the files
+    /// of peers killed while they created their node or a service, so runs
+    /// leave nothing in /dev/shm or iceoryx2's directories.
     fn drop(&mut self) {
         let Some(node) = self.node.take() else {
             return;
         };
         let config = node.config().clone();
         drop(node);
+        let (prefix, node_dir) = (self.run.prefix(), crate::sweep::node_dir_of(&config));
         let mut others = 0;
-        let listed = Node::<ipc::Service>::list(&config, |_| {
-            others += 1;
+        let listed = Node::<ipc::Service>::list(&config, |state| {
+            match state {
+                // A peer killed before its details were written: iceoryx2
+                // cannot clean it (see sweep::remove_monitor_of).
+                NodeState::Dead(view) if view.details().is_none() => {
+                    crate::sweep::remove_monitor_of(&node_dir, &prefix, view.id().value());
+                }
+                _ => others += 1,
+            }
             CallbackProgression::Continue
         });
         if listed.is_ok() && others == 0 {
-            remove_management_segments(&self.run.prefix());
+            let age = crate::sweep::STRANDED_AGE;
+            crate::sweep::remove_stranded_monitors(&node_dir, &prefix, age);
+            let service_dir = crate::sweep::service_dir_of(&config);
+            crate::sweep::remove_orphaned_services(&service_dir, &prefix, age);
+            remove_management_segments(&prefix);
         }
     }
 }

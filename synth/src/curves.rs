@@ -2,6 +2,7 @@
 //! PNG: `robustness` (rate against consecutive held ticks) and `map` (rate
 //! against one object parameter) print the same shapes.
 
+use serde_json::{Map, Value};
 use std::path::Path;
 use tandem::Gain;
 use tandem_cli::Failure;
@@ -31,6 +32,25 @@ pub fn csv(axis: &Axis, curves: &[Curve]) -> String {
         out.push_str(&format!("{x},{}\n", cells.join(",")));
     }
     out
+}
+
+/// One curve's points as JSON objects `{x_key: x, rate_key: rate}`, the
+/// rate null where not certified.
+pub fn points_json<X: serde::Serialize>(
+    xs: &[X],
+    curve: &Curve,
+    x_key: &str,
+    rate_key: &str,
+) -> Vec<Value> {
+    xs.iter()
+        .zip(&curve.rates)
+        .map(|(x, rate)| {
+            let mut point = Map::new();
+            point.insert(x_key.into(), serde_json::json!(x));
+            point.insert(rate_key.into(), serde_json::json!(rate));
+            Value::Object(point)
+        })
+        .collect()
 }
 
 pub fn write(path: &Path, text: &str) -> Result<(), Failure> {

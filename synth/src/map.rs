@@ -154,12 +154,7 @@ fn map_json(axis: &Axis, curves: &[Curve]) -> Value {
     let gains: Vec<Value> = curves
         .iter()
         .map(|c| {
-            let points: Vec<Value> = axis
-                .values
-                .iter()
-                .zip(&c.rates)
-                .map(|(v, r)| json!({ axis.name.as_str(): v, "rate": r }))
-                .collect();
+            let points = curves::points_json(&axis.values, c, &axis.name, "rate");
             json!({"name": c.name, "K": crate::vector(&c.k), "points": points})
         })
         .collect();

@@ -153,12 +153,7 @@ pub fn run(args: RobustnessArgs) -> Result<(), Failure> {
         let rows: Vec<Value> = curves
             .iter()
             .map(|c| {
-                let points: Vec<Value> = args
-                    .held
-                    .iter()
-                    .zip(&c.rates)
-                    .map(|(n, r)| json!({"max_held": n, "certified_rate": r}))
-                    .collect();
+                let points = curves::points_json(&args.held, c, "max_held", "certified_rate");
                 json!({"name": c.name, "K": gain_json(&c.k), "rates": points})
             })
             .collect();
