@@ -5,7 +5,9 @@
 //! config with other parameters is an error unless explicitly overridden.
 
 use crate::model::{Gain, PlantParams};
+use crate::param_box::{Param, ParamBox, Range};
 use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 /// K from Theorem 4.1 with alpha1 = 1e-4, as published.
@@ -48,6 +50,15 @@ pub enum GainsError {
         expected: String,
         found: String,
     },
+    #[error(
+        "gains file {path} was certified on the box {region}, and the config's object is not in \
+         it ({why}); certify a box that holds it, or override the check explicitly"
+    )]
+    OutsideBox {
+        path: PathBuf,
+        region: String,
+        why: String,
+    },
 }
 
 /// Solver figures of the synthesis that produced a gain.
@@ -81,6 +92,22 @@ pub struct GainsFile {
     pub plant_fingerprint: String,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub solver: Option<SolverFigures>,
+    /// The box of object parameters the gain was certified on, every one
+    /// of m1, m2, c, c1, k, k2 as [LO, HI]; `certified_decay_rate` holds
+    /// for every object in it.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub certified_box: Option<BTreeMap<String, [f64; 2]>>,
+}
+
+/// Whether a gain's certificate covers the object a run is configured with.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Coverage {
+    /// The plant the gain was made for.
+    Nominal,
+    /// A plant in the box the gain was certified on.
+    InBox,
+    /// Neither: the run has no certificate (said for people).
+    Outside(String),
 }
 
 /// A validated gain with its provenance.
@@ -91,6 +118,8 @@ pub struct Gains {
     pub certified_decay_rate: Option<f64>,
     pub plant_fingerprint: String,
     pub solver: Option<SolverFigures>,
+    /// The complete box it was certified on, if any.
+    pub certified_box: Option<ParamBox>,
     /// Where it came from: a file path or `preset:NAME`.
     pub origin: String,
 }
@@ -110,6 +139,7 @@ impl Gains {
             certified_decay_rate: None,
             plant_fingerprint: plant.fingerprint(),
             solver: None,
+            certified_box: None,
             origin: "memory".to_string(),
         }
     }
@@ -176,12 +206,19 @@ impl Gains {
                 format!("must be finite, got {rate}"),
             ));
         }
+        let certified_box = file
+            .certified_box
+            .as_ref()
+            .map(read_box)
+            .transpose()
+            .map_err(|reason| invalid("certified_box", reason))?;
         let gains = Self {
             k: Gain::from_iterator(file.k.iter().copied()),
             method: file.method,
             certified_decay_rate: file.certified_decay_rate,
             plant_fingerprint: file.plant_fingerprint,
             solver: file.solver,
+            certified_box,
             origin: origin.display().to_string(),
         };
         gains.check_plant(plant, check)?;
@@ -194,15 +231,43 @@ impl Gains {
         plant: &PlantParams,
         check: FingerprintCheck,
     ) -> Result<(), GainsError> {
-        let expected = plant.fingerprint();
-        if check == FingerprintCheck::Enforce && self.plant_fingerprint != expected {
-            return Err(GainsError::FingerprintMismatch {
-                path: PathBuf::from(&self.origin),
-                expected,
-                found: self.plant_fingerprint.clone(),
-            });
+        if check == FingerprintCheck::Override {
+            return Ok(());
         }
-        Ok(())
+        match (self.coverage(plant), &self.certified_box) {
+            (Coverage::Nominal | Coverage::InBox, _) => Ok(()),
+            (Coverage::Outside(why), Some(region)) => Err(GainsError::OutsideBox {
+                path: PathBuf::from(&self.origin),
+                region: region.describe(),
+                why,
+            }),
+            (Coverage::Outside(_), None) => Err(GainsError::FingerprintMismatch {
+                path: PathBuf::from(&self.origin),
+                expected: plant.fingerprint(),
+                found: self.plant_fingerprint.clone(),
+            }),
+        }
+    }
+
+    /// Whether this gain's certificate covers `plant`: the plant it was made
+    /// for, or one in the box it was certified on. The incremental
+    /// certificate does not depend on d2 (it moves where the contact
+    /// engages, not A_q or B), so a box ignores it.
+    pub fn coverage(&self, plant: &PlantParams) -> Coverage {
+        if self.plant_fingerprint == plant.fingerprint() {
+            return Coverage::Nominal;
+        }
+        match &self.certified_box {
+            Some(region) => match region.outside(plant) {
+                None => Coverage::InBox,
+                Some(why) => Coverage::Outside(why),
+            },
+            None => Coverage::Outside(format!(
+                "made for plant {}, the config's is {}",
+                self.plant_fingerprint,
+                plant.fingerprint()
+            )),
+        }
     }
 
     pub fn to_file(&self) -> GainsFile {
@@ -212,6 +277,13 @@ impl Gains {
             certified_decay_rate: self.certified_decay_rate,
             plant_fingerprint: self.plant_fingerprint.clone(),
             solver: self.solver.clone(),
+            certified_box: self.certified_box.as_ref().map(|region| {
+                region
+                    .ranges
+                    .iter()
+                    .map(|r| (r.param.name().to_string(), [r.lo, r.hi]))
+                    .collect()
+            }),
         }
     }
 
@@ -225,6 +297,21 @@ impl Gains {
             source,
         })
     }
+}
+
+/// A stored box: every parameter, each range valid.
+fn read_box(stored: &BTreeMap<String, [f64; 2]>) -> Result<ParamBox, String> {
+    let mut ranges = Vec::new();
+    for (name, [lo, hi]) in stored {
+        let param = Param::of(name).ok_or_else(|| format!("has no parameter {name:?}"))?;
+        ranges.push(Range::new(param, *lo, *hi).map_err(|why| format!("`{name}`: {why}"))?);
+    }
+    ranges.sort_by_key(|r| r.param);
+    let region = ParamBox { ranges };
+    if !region.is_complete() {
+        return Err("must give every one of m1, m2, c, c1, k, k2".into());
+    }
+    Ok(region)
 }
 
 /// `paper`, `comparison`, or a path to a gains file.

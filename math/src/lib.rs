@@ -13,9 +13,10 @@ pub mod gains;
 pub mod input;
 pub mod integrate;
 pub mod model;
+pub mod param_box;
 pub mod sim;
 
 pub use config::Config;
-pub use gains::{FingerprintCheck, Gains};
+pub use gains::{Coverage, FingerprintCheck, Gains};
 pub use model::{Gain, Mode, Plant, PlantParams, State};
 pub use sim::Simulation;

@@ -263,3 +263,85 @@ fn gains_for_another_plant_are_refused_unless_overridden() {
         Err(GainsError::FingerprintMismatch { .. })
     ));
 }
+
+/// A gains file certified on k in 5..10 around the paper's object.
+fn boxed_gains_text(entries: &str) -> String {
+    format!(
+        "{}\n[certified_box]\n{entries}\n",
+        gains_text("[1.0, 2.0, 3.0, 4.0]", &PlantParams::PAPER.fingerprint())
+    )
+}
+
+const PAPER_BOX_K_5_10: &str = "m1 = [100.0, 100.0]\nm2 = [1.0, 1.0]\nc = [2.0, 2.0]\nc1 = [2.0, 2.0]\nk = [5.0, 10.0]\nk2 = [10.0, 10.0]";
+
+#[test]
+fn a_gain_certified_on_a_box_serves_every_object_in_it_and_refuses_the_others() {
+    use tandem::Coverage;
+    let text = boxed_gains_text(PAPER_BOX_K_5_10);
+    let mut soft = PlantParams::PAPER;
+    soft.k = 6.0;
+    let gains = Gains::parse(&text, Path::new("g.toml"), &soft, FingerprintCheck::Enforce).unwrap();
+    assert_eq!(gains.coverage(&PlantParams::PAPER), Coverage::Nominal);
+    assert_eq!(gains.coverage(&soft), Coverage::InBox);
+    let round_trip = Gains::parse(
+        &gains.to_toml(),
+        Path::new("again.toml"),
+        &soft,
+        FingerprintCheck::Enforce,
+    )
+    .unwrap();
+    assert_eq!(round_trip.certified_box, gains.certified_box);
+    let mut stiff = PlantParams::PAPER;
+    stiff.k = 25.0;
+    let err = Gains::parse(
+        &text,
+        Path::new("g.toml"),
+        &stiff,
+        FingerprintCheck::Enforce,
+    )
+    .unwrap_err();
+    assert!(matches!(err, GainsError::OutsideBox { .. }), "{err}");
+    assert!(err.to_string().contains("k = 25 is outside 5..10"), "{err}");
+    let kept = Gains::parse(
+        &text,
+        Path::new("g.toml"),
+        &stiff,
+        FingerprintCheck::Override,
+    )
+    .unwrap();
+    assert_eq!(
+        kept.coverage(&stiff),
+        Coverage::Outside("k = 25 is outside 5..10".into())
+    );
+    let paper = Gains::preset("paper").unwrap();
+    assert!(matches!(paper.coverage(&soft), Coverage::Outside(_)));
+}
+
+#[test]
+fn a_bad_certified_box_is_refused_naming_the_field() {
+    for (entries, needle) in [
+        (
+            "k = [5.0, 10.0]",
+            "must give every one of m1, m2, c, c1, k, k2",
+        ),
+        (
+            &PAPER_BOX_K_5_10.replace("k = [5.0, 10.0]", "k = [10.0, 5.0]"),
+            "`k`: LO 10 is above HI 5",
+        ),
+        (
+            &PAPER_BOX_K_5_10.replace("m2 = [1.0, 1.0]", "m2 = [0.0, 1.0]"),
+            "`m2`: a mass must be > 0",
+        ),
+        (
+            &format!("{PAPER_BOX_K_5_10}\nq = [1.0, 2.0]"),
+            "has no parameter \"q\"",
+        ),
+    ] {
+        let err = parse_gains(&boxed_gains_text(entries), FingerprintCheck::Enforce).unwrap_err();
+        let message = err.to_string();
+        assert!(
+            message.contains("field `certified_box`") && message.contains(needle),
+            "{entries}: {message}"
+        );
+    }
+}

@@ -62,6 +62,32 @@ fn analysis_lmi(plant: &Plant, mode: Mode, alpha: f64, k: &Gain, p: &Matrix4<f64
     to_dmatrix(&(a.transpose() * p + p * a + p * (2.0 * alpha)))
 }
 
+/// How the synthesis keeps |K| <= G (docs/model.md). Both are convex in
+/// (S, R); they differ in how much they cost.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum GainBoundForm {
+    /// [[t, R], [R^T, S]] >= 0, t <= G^2: K S K^T <= G^2, and with S >= I
+    /// |K| <= G. It bounds K itself.
+    ThroughS,
+    /// [[mu, R], [R^T, I]] >= 0, mu <= G^2: |R| = |K S| <= G, and with
+    /// S >= I |K| <= G. It bounds K S, so it also penalizes a large S.
+    ThroughIdentity,
+}
+
+impl GainBoundForm {
+    pub const ALL: [GainBoundForm; 2] = [GainBoundForm::ThroughS, GainBoundForm::ThroughIdentity];
+    /// The form the synthesis uses: measured less conservative, in
+    /// docs/synthesis.md ("Two forms of the gain bound").
+    pub const DEFAULT: GainBoundForm = GainBoundForm::ThroughS;
+
+    pub fn name(self) -> &'static str {
+        match self {
+            GainBoundForm::ThroughS => "[[t, R], [R^T, S]] >= 0",
+            GainBoundForm::ThroughIdentity => "[[mu, R], [R^T, I]] >= 0",
+        }
+    }
+}
+
 /// A solved incremental certificate.
 #[derive(Debug, Clone)]
 pub struct IncrementalOutcome {
@@ -73,94 +99,186 @@ pub struct IncrementalOutcome {
     pub max_gain: Option<f64>,
 }
 
-/// For a fixed alpha: S, R with the Lyapunov LMIs, conditioned S, and
-/// |K| <= max_gain via [[mu, R], [R^T, I]] >= 0, mu <= max_gain^2.
-/// Minimizes mu (the gain bound) so that no gain is larger than needed.
+/// What the synthesis is asked for: one K for every plant given (the
+/// nominal one, or a box's vertices) at decay rate `alpha`.
+#[derive(Debug, Clone, Copy)]
+pub struct Synthesis<'a> {
+    pub plants: &'a [Plant],
+    pub max_gain: Option<f64>,
+    pub form: GainBoundForm,
+}
+
+impl<'a> Synthesis<'a> {
+    /// One plant, the default gain-bound form.
+    pub fn nominal(plant: &'a Plant, max_gain: Option<f64>) -> Self {
+        Self {
+            plants: std::slice::from_ref(plant),
+            max_gain,
+            form: GainBoundForm::DEFAULT,
+        }
+    }
+
+    /// S, R with the Lyapunov LMIs at every plant and mode, conditioned S,
+    /// and the gain bound; minimizes the bound's t (or mu) so that no gain
+    /// is larger than needed. None unless the independent check passes.
+    pub fn at(&self, alpha: f64) -> Result<Option<IncrementalOutcome>, SdpError> {
+        let problem = self.problem(alpha);
+        let solution = problem.solve()?;
+        if let Some(outcome) = self.checked(alpha, solution) {
+            return Ok(Some(outcome));
+        }
+        // The optimum sits on the boundary, where the solver may stall or
+        // its point miss the strict margin: any strictly feasible point
+        // certifies alpha as well.
+        let (_, interior) = problem.phase_one_point()?;
+        Ok(interior.and_then(|solution| self.checked(alpha, solution)))
+    }
+
+    /// The gain of a solver's point, if that point passes the check.
+    fn checked(&self, alpha: f64, solution: Solution) -> Option<IncrementalOutcome> {
+        if !solution.solved() {
+            return None;
+        }
+        let s = sym4(&solution.x[..SYM4]);
+        let r = row4(&solution.x[SYM4..SYM4 + 4]);
+        let k = r * s.try_inverse()?;
+        let outcome = IncrementalOutcome {
+            solution,
+            alpha,
+            s,
+            r,
+            k,
+            max_gain: self.max_gain,
+        };
+        check_over_plants(self.plants, &outcome)
+            .passed()
+            .then_some(outcome)
+    }
+
+    /// Decides, by a phase-one solve, whether the LMIs are infeasible.
+    pub fn diagnose(&self, alpha: f64) -> Result<Verdict, SdpError> {
+        self.problem(alpha).phase_one()
+    }
+
+    /// The largest certified decay rate under the gain bound, and its gain.
+    pub fn maximize_decay(&self) -> Result<Option<IncrementalOutcome>, SdpError> {
+        let found = bisect_largest(|alpha| self.at(alpha), 0.0, 1e4)?;
+        Ok(found.map(|(_, outcome)| outcome))
+    }
+
+    fn problem(&self, alpha: f64) -> Problem<'a> {
+        let n = SYM4 + 4 + 1;
+        let Synthesis {
+            plants,
+            max_gain,
+            form,
+        } = *self;
+        let system = move |x: &[f64]| {
+            let s = sym4(&x[..SYM4]);
+            let r = row4(&x[SYM4..SYM4 + 4]);
+            let t = x[SYM4 + 4];
+            let mut out = synthesis_blocks(plants, alpha, &s, &r);
+            out.extend(conditioning("S", &s));
+            out.push(gain_block(form, t, &r, &s));
+            if let Some(g) = max_gain {
+                out.push(Constraint {
+                    name: "t <= max_gain^2".into(),
+                    matrix: scalar(t - g * g),
+                    margin: 0.0,
+                });
+            }
+            out
+        };
+        let mut objective = vec![0.0; n];
+        objective[n - 1] = 1.0;
+        Problem {
+            n_vars: n,
+            objective,
+            system: Box::new(system),
+            bound: None,
+        }
+    }
+}
+
+/// The synthesis LMI of every plant and mode, named by both.
+fn synthesis_blocks(
+    plants: &[Plant],
+    alpha: f64,
+    s: &Matrix4<f64>,
+    r: &RowVector4<f64>,
+) -> Vec<Constraint> {
+    let one = plants.len() == 1;
+    plants
+        .iter()
+        .enumerate()
+        .flat_map(|(vertex, plant)| {
+            Mode::ALL.iter().map(move |&mode| Constraint {
+                name: block_name(one, vertex, mode),
+                matrix: synthesis_lmi(plant, mode, alpha, s, r),
+                margin: MARGIN,
+            })
+        })
+        .collect()
+}
+
+fn block_name(one: bool, vertex: usize, mode: Mode) -> String {
+    if one {
+        format!("Lyapunov mode {}", mode.number())
+    } else {
+        format!("Lyapunov vertex {vertex} mode {}", mode.number())
+    }
+}
+
+/// The gain bound's block, `<= 0` form: [[t, R], [R^T, S or I]] >= 0.
+fn gain_block(form: GainBoundForm, t: f64, r: &RowVector4<f64>, s: &Matrix4<f64>) -> Constraint {
+    let mut block = DMatrix::identity(5, 5);
+    if form == GainBoundForm::ThroughS {
+        block.view_mut((1, 1), (4, 4)).copy_from(s);
+    }
+    block[(0, 0)] = t;
+    for i in 0..4 {
+        block[(0, i + 1)] = r[i];
+        block[(i + 1, 0)] = r[i];
+    }
+    Constraint {
+        name: form.name().into(),
+        matrix: -block,
+        margin: 0.0,
+    }
+}
+
+/// For a fixed alpha, the nominal plant: see [`Synthesis::at`].
 pub fn synthesize(
     plant: &Plant,
     alpha: f64,
     max_gain: Option<f64>,
 ) -> Result<Option<IncrementalOutcome>, SdpError> {
-    let solution = problem(plant, alpha, max_gain).solve()?;
-    if !solution.solved() {
-        return Ok(None);
-    }
-    let s = sym4(&solution.x[..SYM4]);
-    let r = row4(&solution.x[SYM4..SYM4 + 4]);
-    let Some(k) = s.try_inverse().map(|inv| r * inv) else {
-        return Ok(None);
-    };
-    let outcome = IncrementalOutcome {
-        solution,
-        alpha,
-        s,
-        r,
-        k,
-        max_gain,
-    };
-    Ok(check(plant, &outcome).passed().then_some(outcome))
+    Synthesis::nominal(plant, max_gain).at(alpha)
 }
 
 /// Decides, by a phase-one solve, whether the synthesis LMIs are infeasible.
 pub fn diagnose(plant: &Plant, alpha: f64, max_gain: Option<f64>) -> Result<Verdict, SdpError> {
-    problem(plant, alpha, max_gain).phase_one()
-}
-
-fn problem(plant: &Plant, alpha: f64, max_gain: Option<f64>) -> Problem<'_> {
-    let n = SYM4 + 4 + 1;
-    let system = move |x: &[f64]| {
-        let s = sym4(&x[..SYM4]);
-        let r = row4(&x[SYM4..SYM4 + 4]);
-        let mu = x[SYM4 + 4];
-        let mut out: Vec<Constraint> = Mode::ALL
-            .iter()
-            .map(|&mode| Constraint {
-                name: format!("Lyapunov mode {}", mode.number()),
-                matrix: synthesis_lmi(plant, mode, alpha, &s, &r),
-                margin: MARGIN,
-            })
-            .collect();
-        out.extend(conditioning("S", &s));
-        let mut gain_block = DMatrix::identity(5, 5);
-        gain_block[(0, 0)] = mu;
-        for i in 0..4 {
-            gain_block[(0, i + 1)] = r[i];
-            gain_block[(i + 1, 0)] = r[i];
-        }
-        out.push(Constraint {
-            name: "[[mu, R], [R^T, I]] >= 0".into(),
-            matrix: -gain_block,
-            margin: 0.0,
-        });
-        if let Some(g) = max_gain {
-            out.push(Constraint {
-                name: "mu <= max_gain^2".into(),
-                matrix: scalar(mu - g * g),
-                margin: 0.0,
-            });
-        }
-        out
-    };
-    let mut objective = vec![0.0; n];
-    objective[n - 1] = 1.0;
-    Problem {
-        n_vars: n,
-        objective,
-        system: Box::new(system),
-        bound: None,
-    }
+    Synthesis::nominal(plant, max_gain).diagnose(alpha)
 }
 
 /// The independent check: S > 0, and for both modes
 /// (A_q + BK) S + S (A_q + BK)^T + 2 alpha S < 0 (congruent to the P form
 /// with P = S^{-1}), and the gain bound.
 pub fn check(plant: &Plant, outcome: &IncrementalOutcome) -> CheckReport {
+    check_over_plants(std::slice::from_ref(plant), outcome)
+}
+
+/// As [`check`], at every plant given.
+pub fn check_over_plants(plants: &[Plant], outcome: &IncrementalOutcome) -> CheckReport {
     let mut report = CheckReport::new();
     report.negative("S > 0", &-to_dmatrix(&outcome.s));
-    for mode in Mode::ALL {
-        let a = closed_loop(plant, mode, &outcome.k);
-        let m = a * outcome.s + outcome.s * a.transpose() + outcome.s * (2.0 * outcome.alpha);
-        report.negative(format!("Lyapunov mode {}", mode.number()), &to_dmatrix(&m));
+    let one = plants.len() == 1;
+    for (vertex, plant) in plants.iter().enumerate() {
+        for mode in Mode::ALL {
+            let a = closed_loop(plant, mode, &outcome.k);
+            let m = a * outcome.s + outcome.s * a.transpose() + outcome.s * (2.0 * outcome.alpha);
+            report.negative(block_name(one, vertex, mode), &to_dmatrix(&m));
+        }
     }
     if let Some(g) = outcome.max_gain {
         let norm = outcome.k.norm();
@@ -218,8 +336,7 @@ pub fn maximize_decay(
     plant: &Plant,
     max_gain: f64,
 ) -> Result<Option<IncrementalOutcome>, SdpError> {
-    let found = bisect_largest(|alpha| synthesize(plant, alpha, Some(max_gain)), 0.0, 1e4)?;
-    Ok(found.map(|(_, outcome)| outcome))
+    Synthesis::nominal(plant, Some(max_gain)).maximize_decay()
 }
 
 /// Whether P with I <= P <= COND_BOUND I certifies `k` at decay rate `alpha`.
@@ -273,11 +390,7 @@ fn lyapunov_blocks(
         .enumerate()
         .flat_map(|(vertex, plant)| {
             Mode::ALL.iter().map(move |&mode| {
-                let name = if plants.len() == 1 {
-                    format!("Lyapunov mode {}", mode.number())
-                } else {
-                    format!("Lyapunov vertex {vertex} mode {}", mode.number())
-                };
+                let name = block_name(plants.len() == 1, vertex, mode);
                 (name, analysis_lmi(plant, mode, alpha, k, p))
             })
         })

@@ -3,6 +3,7 @@
 mod curves;
 mod loop_cli;
 mod map;
+mod robust_cli;
 mod robustness;
 mod uncertain_cli;
 
@@ -15,7 +16,7 @@ use tandem_cli::{Exit, Failure, run_main};
 use tandem_synth::certificate::{
     CheckReport, MARGIN, rows, sampled_spectral_radii, spectral_abscissae,
 };
-use tandem_synth::incremental::{self, IncrementalOutcome};
+use tandem_synth::incremental;
 use tandem_synth::sdp::{SdpError, Verdict};
 use tandem_synth::theorem::{self, TheoremOutcome};
 
@@ -47,11 +48,14 @@ enum Command {
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
-enum Method {
+pub enum Method {
     /// The paper's Theorem 4.1, LMIs (11) and (12).
     Theorem,
     /// The incremental (polytopic) certificate of docs/model.md.
     Incremental,
+    /// The incremental certificate at every vertex of --uncertain's box:
+    /// the K certified fastest for every object in it.
+    Robust,
 }
 
 #[derive(Args)]
@@ -65,23 +69,32 @@ pub struct Common {
 }
 
 #[derive(Args)]
-struct SolveArgs {
+pub struct SolveArgs {
     #[arg(long, value_enum)]
-    method: Method,
+    pub method: Method,
     /// Decay parameter (theorem: alpha1, default 1e-4; incremental: alpha).
     #[arg(long)]
-    alpha: Option<f64>,
-    /// Incremental: bisect for the largest certified decay rate (needs --max-gain).
+    pub alpha: Option<f64>,
+    /// Incremental: bisect for the largest certified decay rate (needs
+    /// --max-gain). Robust always does, unless --alpha is given.
     #[arg(long, conflicts_with = "alpha")]
-    maximize_decay: bool,
-    /// Incremental: bound on |K| (2-norm).
+    pub maximize_decay: bool,
+    /// Incremental and robust: bound on |K| (2-norm); robust's default is
+    /// the paper gain's norm, 1929.
     #[arg(long)]
-    max_gain: Option<f64>,
+    pub max_gain: Option<f64>,
+    /// Robust: the box of object parameters (NAME among m1, m2, c, c1, k,
+    /// k2; e.g. k=5:10,c=1:4); the gains file carries it.
+    #[arg(long, value_name = "NAME=LO:HI,...")]
+    pub uncertain: Option<String>,
+    /// How the synthesis imposes |K| <= G (docs/synthesis.md compares them).
+    #[arg(long, value_enum, default_value_t = robust_cli::BoundForm::ThroughS)]
+    pub gain_bound_form: robust_cli::BoundForm,
     /// Where to write the gains file.
     #[arg(short = 'o', long)]
-    output: Option<PathBuf>,
+    pub output: Option<PathBuf>,
     #[command(flatten)]
-    common: Common,
+    pub common: Common,
 }
 
 #[derive(Args)]
@@ -109,7 +122,7 @@ struct CertifyArgs {
     /// Also write K with its certified decay rate as a gains file, so a run
     /// of a published gain records its certificate as a synthesized one does.
     #[arg(short = 'o', long)]
-    output: Option<PathBuf>,
+    pub output: Option<PathBuf>,
     #[command(flatten)]
     loop_args: loop_cli::LoopArgs,
     #[command(flatten)]
@@ -126,6 +139,9 @@ struct TradeoffArgs {
     /// Also write the table as CSV.
     #[arg(long)]
     csv: Option<PathBuf>,
+    /// How the synthesis imposes |K| <= G (docs/synthesis.md compares them).
+    #[arg(long, value_enum, default_value_t = robust_cli::BoundForm::ThroughS)]
+    gain_bound_form: robust_cli::BoundForm,
     #[command(flatten)]
     common: Common,
 }
@@ -147,7 +163,7 @@ pub fn solver_failure(e: SdpError) -> Failure {
     Failure::runtime(format!("solver: {e}"))
 }
 
-fn infeasible(message: impl std::fmt::Display) -> Failure {
+pub fn infeasible(message: impl std::fmt::Display) -> Failure {
     Failure::new(
         Exit::Infeasible,
         format!("infeasible: {message}; no gains file written"),
@@ -176,7 +192,7 @@ pub fn positive(name: &str, value: f64) -> Result<f64, Failure> {
     }
 }
 
-fn print_json(value: &Value) {
+pub fn print_json(value: &Value) {
     println!(
         "{}",
         serde_json::to_string_pretty(value).expect("JSON values serialize")
@@ -190,17 +206,22 @@ pub fn vector(k: &Gain) -> Vec<f64> {
 fn solve(args: SolveArgs) -> Result<(), Failure> {
     let config = Config::load_or_paper(args.common.config.as_deref())?;
     let plant = Plant::new(config.plant);
+    if args.uncertain.is_some() && args.method != Method::Robust {
+        return Err(Failure::usage("--uncertain belongs to --method robust"));
+    }
     let (gains, _report) = match args.method {
         Method::Theorem => {
             if args.maximize_decay || args.max_gain.is_some() {
                 return Err(Failure::usage(
-                    "--maximize-decay and --max-gain belong to --method incremental",
+                    "--maximize-decay and --max-gain belong to --method incremental or robust",
                 ));
             }
             let alpha = positive("alpha", args.alpha.unwrap_or(1e-4))?;
             solve_theorem(&plant, alpha, config.timing.rate_hz, args.common.json)?
         }
-        Method::Incremental => solve_incremental(&plant, config.timing.rate_hz, &args)?,
+        Method::Incremental | Method::Robust => {
+            robust_cli::solve(&plant, config.timing.rate_hz, &args)?
+        }
     };
     if let Some(path) = &args.output {
         gains.save(path)?;
@@ -212,13 +233,13 @@ fn solve(args: SolveArgs) -> Result<(), Failure> {
 }
 
 /// Certified decay rate of a gain by the incremental analysis, for the record.
-fn analysis_rate(plant: &Plant, k: &Gain) -> Result<Option<f64>, Failure> {
+pub fn analysis_rate(plant: &Plant, k: &Gain) -> Result<Option<f64>, Failure> {
     Ok(incremental::certified_decay_rate(plant, k)
         .map_err(solver_failure)?
         .map(|(rate, _)| rate))
 }
 
-fn figures(
+pub fn figures(
     solution: &tandem_synth::sdp::Solution,
     alpha: f64,
     max_gain: Option<f64>,
@@ -233,7 +254,7 @@ fn figures(
     }
 }
 
-fn refuse_failed_check(report: &CheckReport) -> Result<(), Failure> {
+pub fn refuse_failed_check(report: &CheckReport) -> Result<(), Failure> {
     if report.passed() {
         return Ok(());
     }
@@ -249,7 +270,7 @@ fn refuse_failed_check(report: &CheckReport) -> Result<(), Failure> {
 
 /// The failure for a problem the main solve did not solve, after phase one
 /// has decided whether it is infeasible.
-fn unsolved(what: &str, main_status: &str, verdict: Verdict) -> Failure {
+pub fn unsolved(what: &str, main_status: &str, verdict: Verdict) -> Failure {
     match verdict {
         Verdict::Infeasible { least_violation } => infeasible(format!(
             "{what}: no point satisfies them (the least achievable largest eigenvalue is \
@@ -266,7 +287,11 @@ fn unsolved(what: &str, main_status: &str, verdict: Verdict) -> Failure {
 }
 
 /// Refuses a gain that the digital loop at the config's rate cannot hold.
-fn require_sampled_stability(plant: &Plant, k: &Gain, rate_hz: f64) -> Result<[f64; 2], Failure> {
+pub fn require_sampled_stability(
+    plant: &Plant,
+    k: &Gain,
+    rate_hz: f64,
+) -> Result<[f64; 2], Failure> {
     let radii = sampled_spectral_radii(plant, k, 1.0 / rate_hz);
     if radii.iter().any(|r| r.is_nan() || *r >= 1.0) {
         return Err(infeasible(format!(
@@ -338,7 +363,7 @@ fn solve_theorem(
 }
 
 /// The sampled-loop spectra and the independent check, for people.
-fn print_checks(rate_hz: f64, radii: &[f64; 2], report: &CheckReport) {
+pub fn print_checks(rate_hz: f64, radii: &[f64; 2], report: &CheckReport) {
     println!(
         "sampled loop at {rate_hz} Hz: spectral radii {:.6}, {:.6}",
         radii[0], radii[1]
@@ -349,7 +374,7 @@ fn print_checks(rate_hz: f64, radii: &[f64; 2], report: &CheckReport) {
     );
 }
 
-fn print_solve_summary(
+pub fn print_solve_summary(
     k: &Gain,
     solution: &tandem_synth::sdp::Solution,
     plant: &Plant,
@@ -368,75 +393,6 @@ fn print_solve_summary(
         Some(rate) => println!("certified decay rate (incremental analysis): {rate:.6} 1/s"),
         None => println!("certified decay rate: none found"),
     }
-}
-
-fn solve_incremental(
-    plant: &Plant,
-    rate_hz: f64,
-    args: &SolveArgs,
-) -> Result<(Gains, CheckReport), Failure> {
-    let max_gain = args.max_gain.map(|g| positive("max-gain", g)).transpose()?;
-    let outcome: IncrementalOutcome = if args.maximize_decay {
-        let bound = max_gain.ok_or_else(|| {
-            Failure::usage(
-                "--maximize-decay needs --max-gain (without a bound the decay rate is unbounded)",
-            )
-        })?;
-        match incremental::maximize_decay(plant, bound).map_err(solver_failure)? {
-            Some(outcome) => outcome,
-            None => {
-                let verdict =
-                    incremental::diagnose(plant, 0.0, Some(bound)).map_err(solver_failure)?;
-                let what = format!("incremental LMIs with |K| <= {bound} at any decay rate >= 0");
-                return Err(unsolved(&what, "no certified point", verdict));
-            }
-        }
-    } else {
-        let alpha = positive("alpha", args.alpha.unwrap_or(1e-4))?;
-        match incremental::synthesize(plant, alpha, max_gain).map_err(solver_failure)? {
-            Some(outcome) => outcome,
-            None => {
-                let bound = max_gain
-                    .map(|g| format!(" with |K| <= {g}"))
-                    .unwrap_or_default();
-                let what = format!("incremental LMIs at alpha = {alpha}{bound}");
-                let verdict =
-                    incremental::diagnose(plant, alpha, max_gain).map_err(solver_failure)?;
-                return Err(unsolved(&what, "no certified point", verdict));
-            }
-        }
-    };
-    let report = incremental::check(plant, &outcome);
-    refuse_failed_check(&report)?;
-    let radii = require_sampled_stability(plant, &outcome.k, rate_hz)?;
-    let k = outcome.k;
-    let mut gains = Gains::new(k, "incremental", &plant.params);
-    gains.solver = Some(figures(&outcome.solution, outcome.alpha, max_gain));
-    gains.certified_decay_rate = Some(outcome.alpha);
-    if args.common.json {
-        print_json(&json!({
-            "method": "incremental", "K": vector(&k), "alpha": outcome.alpha, "max_gain": max_gain,
-            "status": outcome.solution.status_name(), "iterations": outcome.solution.iterations,
-            "solve_time_s": outcome.solution.solve_time_s,
-            "certified_decay_rate": outcome.alpha,
-            "spectral_abscissa": spectral_abscissae(plant, &k),
-            "sampled_spectral_radius": radii,
-            "certificate": {"S": rows(&outcome.s), "R": vector(&outcome.r), "margins": report.margins},
-            "check": {"passed": report.passed(), "violations": report.violations},
-        }));
-    } else {
-        println!(
-            "incremental certificate, alpha = {}{}",
-            outcome.alpha,
-            max_gain
-                .map(|g| format!(", |K| <= {g}"))
-                .unwrap_or_default()
-        );
-        print_solve_summary(&k, &outcome.solution, plant, Some(outcome.alpha));
-        println!("|K| = {:.4}", k.norm());
-        print_checks(rate_hz, &radii, &report);
-    }
-    Ok((gains, report))
 }
 
 /// The gain `certify` is asked about: exactly one of --preset, --gain, --gains.
@@ -598,7 +554,12 @@ fn tradeoff(args: TradeoffArgs) -> Result<(), Failure> {
         .collect::<Result<_, _>>()?;
     let mut rows_out = Vec::new();
     for bound in &bounds {
-        let outcome = incremental::maximize_decay(&plant, *bound).map_err(solver_failure)?;
+        let outcome = incremental::Synthesis {
+            form: args.gain_bound_form.into(),
+            ..incremental::Synthesis::nominal(&plant, Some(*bound))
+        }
+        .maximize_decay()
+        .map_err(solver_failure)?;
         rows_out.push((*bound, outcome.map(|o| (o.alpha, o.k))));
     }
     let mut csv = String::from("max_gain,certified_decay_rate,k1,k2,k3,k4,gain_norm\n");

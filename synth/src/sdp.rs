@@ -187,10 +187,35 @@ impl Problem<'_> {
     /// always feasible, so its optimum decides feasibility robustly even
     /// where the main solve ends with InsufficientProgress.
     pub fn phase_one(&self) -> Result<Verdict, SdpError> {
+        Ok(self.phase_one_point()?.0)
+    }
+
+    /// Phase one's verdict, and its point when that meets every margin:
+    /// a strictly feasible point that does not optimize the objective.
+    pub fn phase_one_point(&self) -> Result<(Verdict, Option<Solution>), SdpError> {
         let n = self.n_vars;
         let margin = self.system_margin().max(f64::MIN_POSITIVE);
+        let solution = self.relaxed().solve()?;
+        if !solution.solved() {
+            let status = solution.status_name();
+            return Ok((Verdict::Undecided { status }, None));
+        }
+        let least_violation = solution.x[n];
+        if least_violation > -margin {
+            return Ok((Verdict::Infeasible { least_violation }, None));
+        }
+        let point = Solution {
+            x: solution.x[..n].to_vec(),
+            ..solution
+        };
+        Ok((Verdict::Feasible { least_violation }, Some(point)))
+    }
+
+    /// Every `M(x) <= t I`, t >= -1, minimizing t.
+    fn relaxed(&self) -> Problem<'_> {
+        let n = self.n_vars;
         let inner = &self.system;
-        let relaxed = Problem {
+        Problem {
             n_vars: n + 1,
             objective: {
                 let mut c = vec![0.0; n + 1];
@@ -218,19 +243,7 @@ impl Problem<'_> {
                 out
             }),
             bound: self.bound,
-        };
-        let solution = relaxed.solve()?;
-        if !solution.solved() {
-            return Ok(Verdict::Undecided {
-                status: solution.status_name(),
-            });
         }
-        let least_violation = solution.x[n];
-        Ok(if least_violation > -margin {
-            Verdict::Infeasible { least_violation }
-        } else {
-            Verdict::Feasible { least_violation }
-        })
     }
 
     /// The largest margin any inequality asks for.

@@ -577,3 +577,82 @@ fn map_gives_each_gains_rate_point_by_point_in_a_table_a_csv_and_a_png() {
     }
     std::fs::remove_dir_all(dir).unwrap();
 }
+
+#[test]
+fn robust_solve_writes_a_gain_that_carries_its_box_and_refuses_bad_requests() {
+    let dir = scratch("robust");
+    let path = dir.join("robust.toml");
+    let out = synth(&[
+        "solve",
+        "--method",
+        "robust",
+        "--uncertain",
+        "k=5:10",
+        "--json",
+        "-o",
+        path.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let json: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(json["method"], "robust");
+    assert_eq!(json["vertices"], 2);
+    assert_eq!(json["box"], "k=5:10");
+    assert_eq!(json["max_gain"], 1929.0, "the paper gain's norm by default");
+    let rate = json["robust_decay_rate"].as_f64().unwrap();
+    assert!(rate > 0.5, "{rate}");
+    assert!(json["nominal_decay_rate"].as_f64().unwrap() >= rate);
+    let mut soft = tandem::PlantParams::PAPER;
+    soft.k = 5.0;
+    let gains = tandem::Gains::load(&path, &soft, tandem::FingerprintCheck::Enforce).unwrap();
+    assert_eq!(gains.method, "robust");
+    assert_eq!(gains.certified_decay_rate, Some(rate));
+    assert_eq!(
+        gains.certified_box.unwrap().describe(),
+        "m1=100:100,m2=1:1,c=2:2,c1=2:2,k=5:10,k2=10:10"
+    );
+    for (args, needle) in [
+        (
+            vec!["solve", "--method", "robust"],
+            "--method robust needs --uncertain",
+        ),
+        (
+            vec![
+                "solve",
+                "--method",
+                "incremental",
+                "--uncertain",
+                "k=5:10",
+                "--alpha",
+                "1",
+            ],
+            "--uncertain belongs to --method robust",
+        ),
+        (
+            vec!["solve", "--method", "robust", "--uncertain", "k=10:5"],
+            "--uncertain `k=10:5`: LO 10 is above HI 5",
+        ),
+        (
+            vec!["solve", "--method", "robust", "--uncertain", "m2=0:1"],
+            "--uncertain `m2=0:1`: a mass must be > 0",
+        ),
+    ] {
+        let out = synth(&args);
+        assert_eq!(out.status.code(), Some(2), "{args:?}");
+        assert!(stderr(&out).contains(needle), "{args:?}: {}", stderr(&out));
+    }
+    let out = synth(&[
+        "solve",
+        "--method",
+        "robust",
+        "--uncertain",
+        "k=5:20",
+        "--max-gain",
+        "500",
+    ]);
+    assert_eq!(out.status.code(), Some(3), "{}", stderr(&out));
+    assert!(
+        stderr(&out).contains("at the 2 vertices of k=5:20 with |K| <= 500"),
+        "{}",
+        stderr(&out)
+    );
+}

@@ -1,7 +1,7 @@
 //! The synthesis library against the paper's scenario.
 
 use tandem::gains::{K_COMPARISON, K_PAPER};
-use tandem::{Config, Gain, Plant, Simulation};
+use tandem::{Config, Gain, Plant, PlantParams, Simulation};
 use tandem_synth::certificate::{sampled_spectral_radii, spectral_abscissae};
 use tandem_synth::{incremental, theorem};
 
@@ -126,4 +126,90 @@ fn the_independent_check_rejects_tampered_certificates() {
     inc.alpha /= 1.5;
     inc.k[0] += 5000.0;
     assert!(!incremental::check(&plant, &inc).passed(), "gain tampered");
+}
+
+fn vertices(text: &str) -> Vec<Plant> {
+    tandem_synth::uncertain::ParamBox::parse(text)
+        .unwrap()
+        .vertices(&PlantParams::PAPER)
+        .into_iter()
+        .map(Plant::new)
+        .collect()
+}
+
+fn robust(text: &str, form: incremental::GainBoundForm) -> incremental::IncrementalOutcome {
+    let plants = vertices(text);
+    incremental::Synthesis {
+        plants: &plants,
+        max_gain: Some(1929.0),
+        form,
+    }
+    .maximize_decay()
+    .unwrap()
+    .unwrap()
+}
+
+#[test]
+fn robust_synthesis_is_certified_at_every_vertex_and_beats_the_paper_gain_on_its_box() {
+    use tandem_synth::uncertain::{BoxVerdict, ParamBox, certify_box};
+    let outcome = robust("k=5:10", incremental::GainBoundForm::DEFAULT);
+    assert!(incremental::check_over_plants(&vertices("k=5:10"), &outcome).passed());
+    assert!(outcome.k.norm() <= 1929.0 * (1.0 + 1e-6));
+    let region = ParamBox::parse("k=5:10").unwrap();
+    let paper = match certify_box(&PlantParams::PAPER, &region, &Gain::from(K_PAPER)).unwrap() {
+        BoxVerdict::Certified { rate, .. } => rate,
+        other => panic!("{other:?}"),
+    };
+    assert!(outcome.alpha > 2.0 * paper, "{} vs {paper}", outcome.alpha);
+    // Its K certified again by analysis, with a P of its own.
+    match certify_box(&PlantParams::PAPER, &region, &outcome.k).unwrap() {
+        BoxVerdict::Certified { rate, .. } => assert!(rate >= outcome.alpha * (1.0 - 1e-3)),
+        other => panic!("{other:?}"),
+    }
+}
+
+#[test]
+fn a_robust_box_of_one_point_is_the_nominal_synthesis_and_a_wider_box_costs_rate() {
+    let form = incremental::GainBoundForm::DEFAULT;
+    let point = robust("k=10:10", form).alpha;
+    let nominal = incremental::maximize_decay(&Plant::new(PlantParams::PAPER), 1929.0)
+        .unwrap()
+        .unwrap()
+        .alpha;
+    assert_eq!(point, nominal);
+    let narrow = robust("k=8:12", form).alpha;
+    let wide = robust("k=5:20", form).alpha;
+    assert!(
+        nominal > narrow && narrow > wide,
+        "{nominal} {narrow} {wide}"
+    );
+}
+
+#[test]
+fn the_gain_bound_through_s_certifies_faster_and_its_bisection_rises_with_the_bound() {
+    let plant = Plant::new(PlantParams::PAPER);
+    let rate = |bound: f64, form| {
+        incremental::Synthesis {
+            form,
+            ..incremental::Synthesis::nominal(&plant, Some(bound))
+        }
+        .maximize_decay()
+        .unwrap()
+        .unwrap()
+        .alpha
+    };
+    let through_s: Vec<f64> = [500.0, 1000.0, 1929.0, 2000.0]
+        .iter()
+        .map(|&g| rate(g, incremental::GainBoundForm::ThroughS))
+        .collect();
+    assert!(
+        through_s.windows(2).all(|w| w[1] >= w[0]),
+        "a looser bound never certifies less: {through_s:?}"
+    );
+    let through_identity = rate(1929.0, incremental::GainBoundForm::ThroughIdentity);
+    assert!(
+        through_s[2] > 1.2 * through_identity,
+        "{} vs {through_identity}",
+        through_s[2]
+    );
 }
