@@ -110,6 +110,29 @@ pub enum Coverage {
     Outside(String),
 }
 
+impl Coverage {
+    pub fn is_certified(&self) -> bool {
+        !matches!(self, Coverage::Outside(_))
+    }
+
+    /// One line for people and recordings: `the plant it was made for`,
+    /// `in its certified box k=5:10`, `outside its certificate: k = 25 ...`.
+    pub fn describe(&self, gains: &Gains) -> String {
+        match self {
+            Coverage::Nominal => "certified: the plant it was made for".into(),
+            Coverage::InBox => format!(
+                "certified: in the box {}",
+                gains
+                    .certified_box
+                    .as_ref()
+                    .map(ParamBox::describe)
+                    .unwrap_or_default()
+            ),
+            Coverage::Outside(why) => format!("outside its certificate: {why}"),
+        }
+    }
+}
+
 /// A validated gain with its provenance.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Gains {

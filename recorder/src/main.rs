@@ -146,6 +146,18 @@ fn run_records(args: &RecordArgs, run: &RunId, config: &Config) -> Result<Record
                 rate.to_string(),
             );
         }
+        if let Some(region) = &gains.certified_box {
+            entries.insert(metadata::GAIN_CERTIFIED_BOX.to_string(), region.describe());
+        }
+        let coverage = gains.coverage(&config.plant);
+        entries.insert(
+            metadata::GAIN_OBJECT_CERTIFIED.to_string(),
+            coverage.is_certified().to_string(),
+        );
+        entries.insert(
+            metadata::GAIN_CERTIFICATE.to_string(),
+            coverage.describe(&gains),
+        );
         metadata.push((metadata::GAINS.to_string(), entries));
         let text = match &args.gain.gains {
             Some(path) => read_file(path)?,

@@ -12,6 +12,12 @@ pub const RECORDER: &str = "tandem.recorder";
 pub const GAIN_K: &str = "K";
 pub const GAIN_METHOD: &str = "method";
 pub const GAIN_CERTIFIED_DECAY_RATE: &str = "certified_decay_rate";
+/// The box the gain was certified on (`m1=100:100,...,k=5:10,...`), if any.
+pub const GAIN_CERTIFIED_BOX: &str = "certified_box";
+/// `true` when the config's object is the gain's plant or in its box.
+pub const GAIN_OBJECT_CERTIFIED: &str = "object_certified";
+/// That, said for people.
+pub const GAIN_CERTIFICATE: &str = "certificate";
 
 /// Entries of [`RECORDER`].
 pub const MASTER_SAMPLES: &str = "master_samples";

@@ -132,6 +132,8 @@ pub struct Recording {
     start_timeout_ns: u64,
     status: Status,
     events: Vec<(u8, String)>,
+    /// The slave's stats said OUTSIDE_CERTIFICATE (reported once).
+    pub outside_certificate: bool,
 }
 
 impl Recording {
@@ -153,6 +155,7 @@ impl Recording {
             start_timeout_ns,
             status: Status::default(),
             events: Vec::new(),
+            outside_certificate: false,
         }
     }
 
@@ -245,6 +248,14 @@ impl Recording {
         let known = matches!(Role::of(s.role), Some(Role::Master | Role::Slave));
         if s.flags.contains(Flags::FINAL) && known {
             self.final_stats |= s.role;
+        }
+        let outside = s.flags.contains(Flags::OUTSIDE_CERTIFICATE);
+        if outside && Role::of(s.role) == Some(Role::Slave) && !self.outside_certificate {
+            self.outside_certificate = true;
+            self.event(
+                LOG_WARNING,
+                "the slave reports its object lies outside its gain's certificate".into(),
+            );
         }
     }
 
@@ -427,6 +438,31 @@ mod tests {
         assert!(
             texts(&mut r).contains(&"run complete: master and slave final samples recorded".into())
         );
+    }
+
+    #[test]
+    fn a_slave_outside_its_certificate_is_said_once_on_events() {
+        let mut r = recording();
+        let outside = StatsSample {
+            role: ROLE_SLAVE,
+            flags: Flags::OUTSIDE_CERTIFICATE,
+            ..StatsSample::default()
+        };
+        r.on_stats(&StatsSample {
+            role: ROLE_MASTER,
+            flags: Flags::OUTSIDE_CERTIFICATE,
+            ..StatsSample::default()
+        });
+        assert!(!r.outside_certificate, "only the slave's word counts");
+        r.on_stats(&outside);
+        r.on_stats(&outside);
+        let events = texts(&mut r);
+        let said: Vec<&String> = events
+            .iter()
+            .filter(|e| e.contains("outside its gain's certificate"))
+            .collect();
+        assert_eq!(said.len(), 1, "{events:?}");
+        assert!(r.outside_certificate);
     }
 
     #[test]

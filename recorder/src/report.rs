@@ -12,6 +12,9 @@ pub struct Metrics {
     pub method: Option<String>,
     /// The gain's certified decay rate (1/s) as recorded with it, if any.
     pub certified_decay_rate: Option<f64>,
+    /// Whether that certificate covers the run's object (its plant or its
+    /// box); None for a file recorded before the recorder said so.
+    pub object_certified: Option<bool>,
     pub samples: usize,
     pub duration_s: f64,
     pub initial_error: f64,
@@ -88,6 +91,9 @@ impl Metrics {
             method: gains.and_then(|g| g.get(crate::metadata::GAIN_METHOD).cloned()),
             certified_decay_rate: gains
                 .and_then(|g| g.get(crate::metadata::GAIN_CERTIFIED_DECAY_RATE))
+                .and_then(|r| r.parse().ok()),
+            object_certified: gains
+                .and_then(|g| g.get(crate::metadata::GAIN_OBJECT_CERTIFIED))
                 .and_then(|r| r.parse().ok()),
             samples: errors.len(),
             duration_s: spans_of_streams(errors.iter().map(|e| e.t)),
@@ -206,7 +212,18 @@ fn error_rows() -> Vec<(&'static str, Cell)> {
         ),
         (
             "certified decay rate (1/s)",
-            Box::new(|m| opt(m.certified_decay_rate, 4)),
+            Box::new(|m| match m.object_certified {
+                Some(false) => "none for this object".into(),
+                _ => opt(m.certified_decay_rate, 4),
+            }),
+        ),
+        (
+            "object in the gain's certificate",
+            Box::new(|m| match m.object_certified {
+                Some(true) => "yes".into(),
+                Some(false) => "no".into(),
+                None => "–".into(),
+            }),
         ),
         ("samples", Box::new(|m| m.samples.to_string())),
         ("duration (s)", Box::new(|m| format!("{:.3}", m.duration_s))),
@@ -303,6 +320,41 @@ mod tests {
             .find(|l| l.contains("certified decay rate"))
             .unwrap();
         assert_eq!(row, "| certified decay rate (1/s) | 0.7860 | – |");
+    }
+
+    #[test]
+    fn a_rate_certified_for_another_object_is_not_shown_as_this_runs() {
+        let gains = |certified: &str| {
+            let mut run = Recording::default();
+            run.metadata.insert(
+                "tandem.gains".into(),
+                BTreeMap::from([
+                    ("certified_decay_rate".into(), "0.786".into()),
+                    ("object_certified".into(), certified.into()),
+                ]),
+            );
+            Metrics::of(&run)
+        };
+        let table = markdown(&[
+            gains("false"),
+            gains("true"),
+            Metrics::of(&Recording::default()),
+        ]);
+        let row = |name: &str| {
+            table
+                .lines()
+                .find(|l| l.contains(name))
+                .unwrap()
+                .to_string()
+        };
+        assert_eq!(
+            row("certified decay rate"),
+            "| certified decay rate (1/s) | none for this object | 0.7860 | – |"
+        );
+        assert_eq!(
+            row("object in the gain's certificate"),
+            "| object in the gain's certificate | no | yes | – |"
+        );
     }
 
     #[test]

@@ -104,6 +104,12 @@ impl SlaveReport {
                 self.held_ticks, self.longest_held_run
             ));
         }
+        if !self.object_certified {
+            text.push_str(&format!(
+                "\ntandem-slave: warning: the gain ran {}",
+                self.certificate
+            ));
+        }
         text
     }
 }
@@ -172,6 +178,16 @@ pub struct SlaveReport {
     /// `ideal` or `hold`.
     #[serde(default)]
     pub late_input: String,
+    /// Whether the gain's certificate covers the configured object, said
+    /// as [`tandem::Coverage::describe`] does.
+    #[serde(default)]
+    pub certificate: String,
+    #[serde(default = "certified_by_default")]
+    pub object_certified: bool,
+}
+
+fn certified_by_default() -> bool {
+    true
 }
 
 /// Writes a report as pretty JSON; the error names the file.
@@ -230,6 +246,8 @@ mod tests {
             held_ticks: 2,
             longest_held_run: 1,
             late_input: "hold".into(),
+            certificate: "outside its certificate: k = 25 is outside 5..10".into(),
+            object_certified: false,
         };
         let json = serde_json::to_value(&report).unwrap();
         assert_eq!(

@@ -34,6 +34,9 @@ bitflags::bitflags! {
         /// applied v over its tick (as an actuator keeps its last command);
         /// `input` is still the v computed.
         const HELD = 1 << 6;
+        /// Stats: the slave's object lies outside its gain's certificate
+        /// (neither the plant the gain was made for nor in its box).
+        const OUTSIDE_CERTIFICATE = 1 << 7;
         const _ = !0;
     }
 }
@@ -271,6 +274,7 @@ mod tests {
             (Flags::GAP, 1 << 4),
             (Flags::LOCKSTEP, 1 << 5),
             (Flags::HELD, 1 << 6),
+            (Flags::OUTSIDE_CERTIFICATE, 1 << 7),
         ];
         for (flag, bit) in named {
             assert_eq!(flag.bits(), bit, "{flag:?}");

@@ -9,7 +9,7 @@ use follower::{Action, Follower, LateInput, Params, SafeInput, StopReason};
 use std::io::Write;
 use std::path::PathBuf;
 use tandem::sim::Tick;
-use tandem::{Config, Mode, State};
+use tandem::{Config, Coverage, Mode, State};
 use tandem_cli::{Exit, Failure, run_main};
 use tandem_runtime::alloc_count::{LoopResources, LoopUsage};
 use tandem_runtime::cli::{GainArgs, RunArgs};
@@ -191,6 +191,9 @@ impl Ports {
 /// What the loop keeps besides the follower: the trace and its
 /// post-cycle work (ros2_control's `update` vs the rest).
 struct Postprocess {
+    /// Set on every stats sample: OUTSIDE_CERTIFICATE when the gain's
+    /// certificate does not cover the configured object.
+    stats_flags: Flags,
     trace: Option<Vec<Tick>>,
     trace_overflow: u64,
     resources: LoopResources,
@@ -199,8 +202,13 @@ struct Postprocess {
 }
 
 impl Postprocess {
-    fn new(args: &Args, config: &Config) -> Self {
+    fn new(args: &Args, config: &Config, coverage: &Coverage) -> Self {
         Self {
+            stats_flags: if coverage.is_certified() {
+                Flags::empty()
+            } else {
+                Flags::OUTSIDE_CERTIFICATE
+            },
             trace: args
                 .trace
                 .as_ref()
@@ -242,7 +250,7 @@ impl Postprocess {
             }
         }
         if answer.publish_ns >= self.next_stats_ns {
-            transport::publish(stats_port, follower.stats.wire(Flags::empty()))?;
+            transport::publish(stats_port, follower.stats.wire(self.stats_flags))?;
             self.next_stats_ns += 1_000_000_000;
         }
         Ok(())
@@ -307,6 +315,7 @@ fn run(args: Args) -> Result<(), Failure> {
     let config = args.run.config(args.rate, args.duration)?;
     let run_id = args.run.run_id()?;
     let gains = args.gain.require(&config.plant)?;
+    let coverage = gains.coverage(&config.plant);
     check_outputs(&args, &config)?;
     let params = params(&args, &config);
     let spin = args.run.spin(params.period_ns)?;
@@ -316,15 +325,24 @@ fn run(args: Args) -> Result<(), Failure> {
     tandem_runtime::realtime::apply("tandem-slave", &args.run.realtime);
     let transport = Transport::open(&run_id, "tandem-slave")?;
     let mut ports = Ports::open(&transport, spin)?;
-    let mut post = Postprocess::new(&args, &config);
+    let mut post = Postprocess::new(&args, &config, &coverage);
     let mut follower = Follower::new(params, &config, gains.k, monotonic_ns());
     tandem_runtime::alloc_count::prefault_stack();
     eprintln!("tandem-slave: ready (run {run_id}, gain {})", gains.origin);
+    if !coverage.is_certified() {
+        eprintln!(
+            "tandem-slave: warning: the gain runs {} (--allow-plant-mismatch)",
+            coverage.describe(&gains)
+        );
+    }
 
     let ended = follow(&mut follower, &mut post, &mut ports, &stop);
     let usage = post.resources.usage();
     // Reported on every path, a failed one included: its figures explain it.
-    let final_stats = transport::publish(&ports.stats, follower.stats.wire(Flags::FINAL));
+    let final_stats = transport::publish(
+        &ports.stats,
+        follower.stats.wire(Flags::FINAL | post.stats_flags),
+    );
     if let (Some(path), Some(trace)) = (&args.trace, &post.trace) {
         write_trace(path, trace)?;
         if post.trace_overflow > 0 {
@@ -334,7 +352,7 @@ fn run(args: Args) -> Result<(), Failure> {
             );
         }
     }
-    let figures = slave_report(
+    let mut figures = slave_report(
         &args,
         &config,
         &run_id.to_string(),
@@ -343,6 +361,8 @@ fn run(args: Args) -> Result<(), Failure> {
         &ended,
         &ports.inbox.spin,
     );
+    figures.certificate = coverage.describe(&gains);
+    figures.object_certified = coverage.is_certified();
     report(&args, &figures)?;
     final_stats?;
     outcome(ended, &follower, &args)
@@ -455,5 +475,7 @@ fn slave_report(
         held_ticks: follower.held_ticks,
         longest_held_run: follower.longest_held_run,
         late_input: format!("{:?}", args.late_input).to_lowercase(),
+        certificate: String::new(),
+        object_certified: true,
     }
 }

@@ -455,7 +455,10 @@ fn certify(args: CertifyArgs) -> Result<(), Failure> {
     let started = std::time::Instant::now();
     let rate = incremental::certified_decay_rate(&plant, &k).map_err(solver_failure)?;
     if let Some(path) = &args.output {
+        // The rate is this plant's: the file says so, whatever the gain
+        // was first made for.
         given.certified_decay_rate = rate.map(|(r, _)| r);
+        given.plant_fingerprint = plant.params.fingerprint();
         given.save(path)?;
     }
     let rate_time = started.elapsed().as_secs_f64();
