@@ -118,7 +118,9 @@ fn the_papers_gain_on_a_softer_object_says_it_runs_without_a_certificate() {
     let ran = run_on(&scratch, "paper", &soft_object(), Gain::Preset("paper"));
     assert!(!ran.report.object_certified);
     assert!(
-        ran.report.certificate.starts_with("outside its certificate"),
+        ran.report
+            .certificate
+            .starts_with("outside its certificate"),
         "{}",
         ran.report.certificate
     );
@@ -139,14 +141,23 @@ fn a_robust_gain_whose_box_holds_the_object_runs_certified_and_refuses_one_outsi
     let _machine = exclusive();
     let scratch = Scratch::new("soft-robust");
     let robust = robust_gains(&scratch, "k=2.5:10");
-    let ran = run_on(&scratch, "robust", &soft_object(), Gain::File(robust.clone()));
+    let ran = run_on(
+        &scratch,
+        "robust",
+        &soft_object(),
+        Gain::File(robust.clone()),
+    );
     assert!(ran.report.object_certified, "{}", ran.report.certificate);
     assert!(
         ran.report.certificate.starts_with("certified: in the box"),
         "{}",
         ran.report.certificate
     );
-    assert!(!ran.stderr.contains("warning: the gain runs"), "{}", ran.stderr);
+    assert!(
+        !ran.stderr.contains("warning: the gain runs"),
+        "{}",
+        ran.stderr
+    );
     assert_eq!(gains_metadata(&ran, "object_certified"), "true");
     assert!(gains_metadata(&ran, "certified_box").contains("k=2.5:10"));
     assert!(!said_outside(&ran), "{:?}", ran.recording.events);
