@@ -6,7 +6,8 @@
 # synthesized theorem K and the comparison gain; then once more on a 4x
 # softer object (config/soft-object.toml) with the paper's K, which has no
 # certificate there, and a robust K certified on the box k = 2.5..10. Ends
-# with the reports and the paths of the MCAP files.
+# with the reports, each run verified (replayed from its file, its timing
+# against its certificate) and the paths of the MCAP files.
 set -euo pipefail
 cd "$(dirname "$0")"
 
@@ -105,5 +106,10 @@ echo "== report"
     --out "$out/report"
 echo "== report: the softer object"
 "$bin/tandem-recorder" report "$out/soft-paper.mcap" "$out/soft-robust.mcap" --out "$out/report-soft"
+echo "== verify: each run replayed from its file alone, its timing against its certificate"
+# The verdicts are the output: the paper's K on the softer object has no
+# certificate, so its verdict is FAILED by design; run.sh goes on.
+"$bin/tandem-recorder" verify "$out/paper.mcap" "$out/theorem.mcap" "$out/comparison.mcap" \
+    "$out/soft-paper.mcap" "$out/soft-robust.mcap" || true
 for name in paper theorem comparison soft-paper soft-robust; do echo "mcap: $out/$name.mcap"; done
 echo "open them in Foxglove with the layout foxglove/tandem-layout.json (docs/recording.md, 'Inspecting a run in Foxglove')"

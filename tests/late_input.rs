@@ -22,7 +22,12 @@ fn a_stalled_hold_run_equals_the_simulation_replaying_its_held_ticks() {
     let file = scratch.path("run.mcap");
     let slave_json = scratch.path("slave.json");
     let seconds = 20.0;
-    let mut recorder = Recorder::new(&scratch.id, file.clone()).spawn();
+    // With the gain, so that `verify` can rebuild the run from the file.
+    let mut recorder = Recorder {
+        preset: Some("paper".into()),
+        ..Recorder::new(&scratch.id, file.clone())
+    }
+    .spawn();
     let mut slave = Slave {
         late_input: Some("hold".into()),
         duration: Some(seconds),
@@ -73,6 +78,23 @@ fn a_stalled_hold_run_equals_the_simulation_replaying_its_held_ticks() {
     common::recorded::assert_equals_simulation(
         &recording,
         Simulation::replaying_held(&config, k, held.iter().copied()),
+    );
+    // `verify` finds the same from the file alone, held ticks replayed.
+    let (out, json) = common::recorded::verify(&file);
+    let verdict = &json["verdicts"][0];
+    assert!(
+        out.status.success(),
+        "{verdict} {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(verdict["replay"]["held_ticks"], report.held_ticks);
+    assert_eq!(
+        verdict["replay"]["longest_held_run"],
+        report.longest_held_run
+    );
+    assert_eq!(
+        verdict["replay"]["compared"],
+        verdict["replay"]["identical"]
     );
     let final_error = recording.error.last().unwrap().norm;
     eprintln!(

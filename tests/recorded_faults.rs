@@ -1,6 +1,8 @@
 //! Faults end to end, with real processes: dead peers, restarts, signals,
 //! incompatible builds, file permissions.
 
+mod common;
+
 use std::os::unix::fs::PermissionsExt;
 use std::time::Duration;
 use tandem_recorder::read::Recording;
@@ -28,6 +30,7 @@ fn sigkill_master_means_safe_mode_then_restart_resynchronizes() {
     let slave_json = scratch.path("slave.json");
     let mut recorder = Recorder {
         idle_timeout: Some(30.0),
+        preset: Some("paper".into()),
         ..Recorder::new(&scratch.id, file.clone())
     }
     .spawn();
@@ -121,6 +124,33 @@ fn sigkill_master_means_safe_mode_then_restart_resynchronizes() {
         metrics.latency_max_us.unwrap() < 400_000.0,
         "the 500 ms without a master is not a latency: {:?}",
         metrics.latency_max_us
+    );
+    // `verify` names the safe-mode interval, replays both streams, and
+    // finds the half second without a master outside the certified envelope.
+    let (out, json) = common::recorded::verify(&file);
+    let verdict = &json["verdicts"][0];
+    assert_eq!(
+        out.status.code(),
+        Some(1),
+        "{verdict} {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(verdict["replay_identical"], true, "{verdict}");
+    assert_eq!(verdict["replay"]["streams"], 2);
+    let safe = verdict["replay"]["not_replayable"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|i| i["reason"] == "slave in safe mode" && i["from"] == last_tick + 1)
+        .unwrap_or_else(|| panic!("{verdict}"));
+    assert!(safe["to"].as_u64().unwrap() > last_tick + 100, "{safe}");
+    assert_eq!(verdict["timing"]["inside"], false);
+    assert!(
+        verdict["timing"]["why"]
+            .as_str()
+            .unwrap()
+            .contains("exceeds N_max 195"),
+        "{verdict}"
     );
     // Synchronization resumed and converges under the new master.
     let last_error = recording.error.last().unwrap().norm;

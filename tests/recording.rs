@@ -229,7 +229,7 @@ fn a_recorder_stopped_as_it_starts_still_gets_both_streams_of_a_short_lockstep_r
 #[test]
 fn every_message_validates_against_its_channel_schema() {
     let (_scratch, file) = record_run("rec-schema", "comparison", true, 2.0);
-    let recording = Recording::load(&file).unwrap();
+    let recording = Recording::load_with_raw(&file).unwrap();
     let validators: std::collections::BTreeMap<&str, jsonschema::Validator> = schema::channels()
         .into_iter()
         .map(|(topic, _, schema)| {
@@ -395,7 +395,7 @@ fn every_sample_has_its_own_ordered_log_time() {
     for mut process in recorded_defaults(&scratch, &file, 3.0) {
         assert!(process.wait(LIMIT).success());
     }
-    let recording = Recording::load(&file).unwrap();
+    let recording = Recording::load_with_raw(&file).unwrap();
     let mut by_topic: std::collections::BTreeMap<&str, Vec<u64>> = Default::default();
     for message in &recording.raw {
         assert!(

@@ -28,6 +28,16 @@ impl MasterSide {
         }
     }
 
+    /// The master as it stood at tick `tick` in state `state` (a replay
+    /// resuming from a recorded sample).
+    pub fn resumed(config: &Config, tick: u64, state: State) -> Self {
+        Self {
+            state,
+            tick,
+            ..Self::new(config)
+        }
+    }
+
     pub fn tick(&self) -> u64 {
         self.tick
     }
@@ -72,6 +82,14 @@ impl SlaveSide {
             integrator: Integrator::new(Plant::new(config.plant), config.timing.period()),
             gain,
             state: config.slave_initial(),
+        }
+    }
+
+    /// The slave in state `state` (a replay resuming from a recorded sample).
+    pub fn resumed(config: &Config, gain: Gain, state: State) -> Self {
+        Self {
+            state,
+            ..Self::new(config, gain)
         }
     }
 

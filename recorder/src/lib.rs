@@ -9,6 +9,8 @@ pub mod progress;
 pub mod read;
 pub mod record;
 pub mod recording;
+pub mod replay;
 pub mod report;
 pub mod schema;
 pub mod sink;
+pub mod verify;

@@ -34,6 +34,19 @@ enum Command {
     Record(RecordArgs),
     /// Figures, a side-by-side table and the paper's plots for recorded runs.
     Report(ReportArgs),
+    /// Replay recorded runs from the file alone, bit for bit, and check
+    /// their timing against their gain's certificate (exit 1 if not).
+    Verify(VerifyArgs),
+}
+
+#[derive(Args)]
+struct VerifyArgs {
+    /// Recorded runs.
+    #[arg(required = true)]
+    files: Vec<PathBuf>,
+    /// Print the verdicts as JSON.
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(Args)]
@@ -90,7 +103,52 @@ fn main() -> std::process::ExitCode {
     run_main("tandem-recorder", || match Cli::parse().command {
         Command::Record(args) => record_command(args),
         Command::Report(args) => report_command(args),
+        Command::Verify(args) => verify_command(args),
     })
+}
+
+/// A recording, or exit 2 naming the file.
+fn load(path: &Path) -> Result<Recording, Failure> {
+    Recording::load(path).map_err(|e| match e {
+        ReadError::Io { .. } | ReadError::NotMcap { .. } | ReadError::BadMessage { .. } => {
+            Failure::usage(e)
+        }
+    })
+}
+
+fn verify_command(args: VerifyArgs) -> Result<(), Failure> {
+    let mut verdicts = Vec::new();
+    for path in &args.files {
+        let run = load(path)?;
+        let scenario = tandem_recorder::verify::scenario(&run)
+            .map_err(|why| Failure::usage(format!("{}: {why}", path.display())))?;
+        let verdict = tandem_recorder::verify::Verdict::of(&run, &scenario)
+            .map_err(|e| Failure::runtime(format!("{}: solver: {e}", path.display())))?;
+        if !args.json {
+            println!("{}", verdict.describe());
+        }
+        verdicts.push(verdict);
+    }
+    if args.json {
+        let value = serde_json::json!({ "verdicts": verdicts });
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&value).expect("JSON serializes")
+        );
+    }
+    let failed: Vec<&str> = verdicts
+        .iter()
+        .filter(|v| !v.passed)
+        .map(|v| v.path.as_str())
+        .collect();
+    if failed.is_empty() {
+        Ok(())
+    } else {
+        Err(Failure::runtime(format!(
+            "verify failed: {}",
+            failed.join(", ")
+        )))
+    }
 }
 
 fn read_file(path: &Path) -> Result<Vec<u8>, Failure> {
@@ -253,11 +311,7 @@ fn record_command(args: RecordArgs) -> Result<(), Failure> {
 fn report_command(args: ReportArgs) -> Result<(), Failure> {
     let mut runs = Vec::new();
     for path in &args.files {
-        let mut run = Recording::load(path).map_err(|e| match e {
-            ReadError::Io { .. } | ReadError::NotMcap { .. } | ReadError::BadMessage { .. } => {
-                Failure::usage(e)
-            }
-        })?;
+        let mut run = load(path)?;
         if let Some(damage) = &run.damage {
             eprintln!(
                 "tandem-recorder: warning: {} is cut short ({damage}); reporting its intact part",
@@ -275,7 +329,20 @@ fn report_command(args: ReportArgs) -> Result<(), Failure> {
     }
     std::fs::create_dir_all(&args.out)
         .map_err(|e| Failure::runtime(format!("cannot create {}: {e}", args.out.display())))?;
-    let metrics: Vec<Metrics> = runs.iter().map(Metrics::of).collect();
+    let metrics: Vec<Metrics> = runs
+        .iter()
+        .map(|run| {
+            let metrics = Metrics::of(run);
+            // A file a replay cannot use still gets its figures.
+            let verdict = tandem_recorder::verify::scenario(run)
+                .ok()
+                .and_then(|s| tandem_recorder::verify::Verdict::of(run, &s).ok());
+            match verdict {
+                Some(verdict) => metrics.with_verdict(&verdict),
+                None => metrics,
+            }
+        })
+        .collect();
     let table = markdown(&metrics);
     let md_path = args.out.join("report.md");
     std::fs::write(&md_path, &table)

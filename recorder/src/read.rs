@@ -40,9 +40,15 @@ pub struct Recording {
     pub slave_stats: Vec<SlaveStats>,
     pub bridge_stats: Vec<BridgeStats>,
     pub events: Vec<Log>,
-    /// Every message in file order, for schema and time checks.
+    /// Every message in file order, for schema and time checks: only
+    /// [`Recording::load_with_raw`] keeps them (they are most of a
+    /// recording's memory: about 1 KB per tick).
     pub raw: Vec<RawMessage>,
+    /// Messages read.
+    pub messages: usize,
     pub metadata: BTreeMap<String, BTreeMap<String, String>>,
+    /// Attachments by name (`config.toml`, `gains.toml`).
+    pub attachments: BTreeMap<String, Vec<u8>>,
     /// Publish time (Unix ns) of the last message read.
     pub last_publish_ns: u64,
     /// Why reading stopped early, if it did (a file cut short).
@@ -60,14 +66,27 @@ pub struct RawMessage {
 
 impl Recording {
     pub fn load(path: &Path) -> Result<Self, ReadError> {
+        Self::load_keeping(path, false)
+    }
+
+    /// As [`Recording::load`], with every message's JSON in `raw`.
+    pub fn load_with_raw(path: &Path) -> Result<Self, ReadError> {
+        Self::load_keeping(path, true)
+    }
+
+    fn load_keeping(path: &Path, keep_raw: bool) -> Result<Self, ReadError> {
         let bytes = tandem::input::read_regular(path, None).map_err(|source| ReadError::Io {
             path: path.to_path_buf(),
             source,
         })?;
-        Self::parse(&bytes, path)
+        Self::parse_keeping(&bytes, path, keep_raw)
     }
 
     pub fn parse(bytes: &[u8], path: &Path) -> Result<Self, ReadError> {
+        Self::parse_keeping(bytes, path, false)
+    }
+
+    fn parse_keeping(bytes: &[u8], path: &Path, keep_raw: bool) -> Result<Self, ReadError> {
         if bytes.len() < 8 || &bytes[..8] != mcap::MAGIC {
             return Err(ReadError::NotMcap {
                 path: path.to_path_buf(),
@@ -101,6 +120,9 @@ impl Recording {
                 Ok(mcap::records::Record::Metadata(m)) => {
                     run.metadata.insert(m.name, m.metadata);
                 }
+                Ok(mcap::records::Record::Attachment { header, data, .. }) => {
+                    run.attachments.insert(header.name, data.into_owned());
+                }
                 Ok(_) => {}
                 Err(e) => {
                     run.damage.get_or_insert_with(|| e.to_string());
@@ -117,15 +139,16 @@ impl Recording {
                     break;
                 }
             };
-            run.take(&message)?;
+            run.take(&message, keep_raw)?;
         }
         Ok(run)
     }
 
     /// One message into its topic's list, and into `raw`.
-    fn take(&mut self, message: &mcap::Message) -> Result<(), ReadError> {
-        let topic = message.channel.topic.clone();
-        let index = self.raw.len();
+    fn take(&mut self, message: &mcap::Message, keep_raw: bool) -> Result<(), ReadError> {
+        let topic = &message.channel.topic;
+        let index = self.messages;
+        self.messages += 1;
         let bad = |e: serde_json::Error| ReadError::BadMessage {
             path: self.path.clone(),
             index,
@@ -154,12 +177,14 @@ impl Recording {
             _ => {}
         }
         self.last_publish_ns = self.last_publish_ns.max(message.publish_time);
-        self.raw.push(RawMessage {
-            topic,
-            data: data.to_vec(),
-            log_time: message.log_time,
-            publish_time: message.publish_time,
-        });
+        if keep_raw {
+            self.raw.push(RawMessage {
+                topic: topic.clone(),
+                data: data.to_vec(),
+                log_time: message.log_time,
+                publish_time: message.publish_time,
+            });
+        }
         Ok(())
     }
 

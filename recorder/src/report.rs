@@ -48,6 +48,29 @@ pub struct Metrics {
     pub latency_max_us: Option<f64>,
     pub complete: bool,
     pub damage: Option<String>,
+    /// `verify`'s replay, said in a few words (None: not verified).
+    pub replay: Option<String>,
+    /// `verify`'s timing against the certificate, in a few words.
+    pub timing_certificate: Option<String>,
+}
+
+impl Metrics {
+    /// The figures with `verify`'s verdict on the same file.
+    pub fn with_verdict(mut self, verdict: &crate::verify::Verdict) -> Self {
+        let r = &verdict.replay;
+        self.replay = Some(match &r.first_divergence {
+            None => format!("identical ({} ticks)", r.compared),
+            Some(d) => format!("diverges at tick {} ({} {})", d.tick, d.topic, d.field),
+        });
+        let t = &verdict.timing;
+        let n_max = t.max_held.map_or("none".into(), |n| n.to_string());
+        let runs = t.longest_held_run.max(t.longest_safe_run);
+        self.timing_certificate = Some(match &t.why {
+            None => format!("yes ({runs} <= N_max {n_max})"),
+            Some(why) => format!("no: {why}"),
+        });
+        self
+    }
 }
 
 fn percentile(sorted: &[f64], q: f64) -> Option<f64> {
@@ -122,6 +145,8 @@ impl Metrics {
             latency_max_us: latencies.last().copied(),
             complete: run.complete(),
             damage: run.damage.clone(),
+            replay: None,
+            timing_certificate: None,
         }
     }
 }
@@ -261,6 +286,14 @@ fn loop_rows() -> Vec<(&'static str, Cell)> {
             Box::new(|m| opt(m.latency_p999_us, 1)),
         ),
         ("latency max (µs)", Box::new(|m| opt(m.latency_max_us, 1))),
+        (
+            "replay (verify)",
+            Box::new(|m| m.replay.clone().unwrap_or("–".into())),
+        ),
+        (
+            "timing inside the certificate",
+            Box::new(|m| m.timing_certificate.clone().unwrap_or("–".into())),
+        ),
         (
             "file",
             Box::new(|m| match &m.damage {

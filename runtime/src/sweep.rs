@@ -70,7 +70,8 @@ pub fn sweep_dead_runs(config: &Config, own_prefix: &str) -> usize {
             removed += usize::from(cleaned);
         }
         removed += remove_stranded_monitors(&node_dir, &prefix, SETTLED);
-        remove_orphaned_services(&service_dir_of(config), &prefix, SETTLED);
+        remove_orphaned_files(&service_dir_of(config), &prefix, SETTLED);
+        remove_orphaned_files(Path::new(crate::transport::SHM_DIR), &prefix, SETTLED);
         crate::transport::remove_management_segments(&prefix);
     }
     removed
@@ -86,15 +87,16 @@ pub fn service_dir_of(config: &Config) -> PathBuf {
     PathBuf::from(String::from_utf8_lossy(config.global.service_dir().as_bytes()).as_ref())
 }
 
-/// Removes the run's service files unchanged for `min_age`, for a run
-/// with no node left. A process killed while it created a service leaves
-/// its static config file behind with no node attached, and iceoryx2
-/// removes a service only when its last node leaves it. Every process
-/// creates its node before it opens a service, so with no node of the run
-/// alive no one uses these files; `min_age` spares a process that is
-/// starting just now.
-pub fn remove_orphaned_services(service_dir: &Path, prefix: &str, min_age: Duration) -> usize {
-    let Ok(entries) = std::fs::read_dir(service_dir) else {
+/// Removes the run's files in `dir` unchanged for `min_age`, for a run
+/// with no node left: its service files, and in /dev/shm its segments. A
+/// process killed while it created a service leaves its static config
+/// file, or the service's dynamic config segment, behind with no node
+/// attached, and iceoryx2 removes a service only when its last node leaves
+/// it. Every process creates its node before it opens a service, so with
+/// no node of the run alive no one uses these files; `min_age` spares a
+/// process that is starting just now.
+pub fn remove_orphaned_files(dir: &Path, prefix: &str, min_age: Duration) -> usize {
+    let Ok(entries) = std::fs::read_dir(dir) else {
         return 0;
     };
     let orphans: Vec<PathBuf> = entries
@@ -283,7 +285,7 @@ mod tests {
     }
 
     #[test]
-    fn a_run_without_nodes_loses_its_settled_service_files_and_no_others() {
+    fn a_run_without_nodes_loses_its_settled_service_files_and_segments_and_no_others() {
         let dir = std::env::temp_dir().join(format!("tandem-orphans-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let touch = |name: &str, age: Duration| {
@@ -294,13 +296,19 @@ mod tests {
             path
         };
         let orphan = touch("tandem_run-o_3c55.service", Duration::from_secs(5));
+        // A service's dynamic config, as a process killed creating it leaves it in /dev/shm.
+        let segment = touch(
+            "tandem_run-o_3c55_7922847190.dynamic",
+            Duration::from_secs(5),
+        );
         let fresh = touch("tandem_run-o_77aa.service", Duration::ZERO);
         let other_run = touch("tandem_run-p_3c55.service", Duration::from_secs(5));
         assert_eq!(
-            remove_orphaned_services(&dir, "tandem_run-o_", STRANDED_AGE),
-            1
+            remove_orphaned_files(&dir, "tandem_run-o_", STRANDED_AGE),
+            2
         );
-        assert!(!orphan.exists() && fresh.exists() && other_run.exists());
+        assert!(!orphan.exists() && !segment.exists());
+        assert!(fresh.exists() && other_run.exists());
         std::fs::remove_dir_all(&dir).unwrap();
     }
 

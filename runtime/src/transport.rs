@@ -219,7 +219,8 @@ impl Drop for Transport {
             let age = crate::sweep::STRANDED_AGE;
             crate::sweep::remove_stranded_monitors(&node_dir, &prefix, age);
             let service_dir = crate::sweep::service_dir_of(&config);
-            crate::sweep::remove_orphaned_services(&service_dir, &prefix, age);
+            crate::sweep::remove_orphaned_files(&service_dir, &prefix, age);
+            crate::sweep::remove_orphaned_files(std::path::Path::new(SHM_DIR), &prefix, age);
             remove_management_segments(&prefix);
         }
     }

@@ -30,6 +30,9 @@ pub struct Figures {
     pub recorded_slave: u64,
     pub recorder_lost: u64,
     pub recording_complete: bool,
+    /// `tandem-recorder verify`'s replay of the recording: ticks compared
+    /// and identical (None: the file lacks what a replay needs, said why).
+    pub replay: Result<(u64, u64), String>,
     pub recorder_cpu: String,
     /// `--late-input hold`: the certificate's budget of held ticks.
     pub held_budget: Option<crate::held::HeldBudget>,
@@ -60,6 +63,7 @@ impl Figures {
             recorded_slave: recording.slave.len() as u64,
             recorder_lost: Metrics::of(&recording).lost_samples,
             recording_complete: recording.complete(),
+            replay: replayed(&recording),
             recorder_cpu,
             slave,
             master,
@@ -97,6 +101,19 @@ impl Figures {
     }
 }
 
+/// The replay `tandem-recorder verify` makes of the recording.
+fn replayed(recording: &Recording) -> Result<(u64, u64), String> {
+    let scenario = tandem_recorder::verify::scenario(recording)?;
+    let (outcome, _) = tandem_recorder::verify::replay(recording, &scenario);
+    if let Some(d) = &outcome.first_divergence {
+        return Err(format!(
+            "diverges at tick {} ({} {})",
+            d.tick, d.topic, d.field
+        ));
+    }
+    Ok((outcome.compared, outcome.identical))
+}
+
 /// G0: the error converged (on-time semantics: every run must).
 fn convergence_gate(s: &SlaveReport) -> Gate {
     let final_error = s.final_error_norm.unwrap_or(f64::NAN);
@@ -113,10 +130,16 @@ fn convergence_gate(s: &SlaveReport) -> Gate {
 fn deterministic_gates(f: &Figures, period_ns: u64) -> Vec<Gate> {
     let s = &f.slave;
     let m = &f.master;
+    let replay_identical = matches!(f.replay, Ok((compared, identical)) if compared == f.expected && identical == compared);
     let every_sample = f.recording_complete
         && f.recorded_master == f.expected
         && f.recorded_slave == f.expected
-        && f.recorder_lost == 0;
+        && f.recorder_lost == 0
+        && replay_identical;
+    let replay = match &f.replay {
+        Ok((compared, identical)) => format!("replay {identical} of {compared} identical"),
+        Err(why) => format!("replay: {why}"),
+    };
     // iceoryx2 0.10 allocates one Rc per loaned sample: at most one per
     // published sample (answers or ticks, plus the once-a-second stats).
     let published_bound = |cycles: u64| cycles + cycles / 100 + 10;
@@ -143,10 +166,13 @@ fn deterministic_gates(f: &Figures, period_ns: u64) -> Vec<Gate> {
             s.watchdog_trips == 0,
         ),
         g(
-            "MCAP complete, every sample recorded",
-            &format!("{} + {} samples, complete", f.expected, f.expected),
+            "MCAP complete, every sample recorded, replays bit for bit",
+            &format!(
+                "{} + {} samples, complete, replay {} identical",
+                f.expected, f.expected, f.expected
+            ),
             format!(
-                "{} + {}, {} missing, complete {}",
+                "{} + {}, {} missing, complete {}, {replay}",
                 f.recorded_master, f.recorded_slave, f.recorder_lost, f.recording_complete
             ),
             every_sample,

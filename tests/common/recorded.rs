@@ -56,3 +56,14 @@ pub fn assert_equals_simulation(recording: &Recording, simulation: Simulation) {
         assert_eq!([e.e1, e.e2, e.e3, e.e4], <[f64; 4]>::from(tick.error()));
     }
 }
+
+/// `tandem-recorder verify --json FILE`: its output and its JSON (null if none).
+pub fn verify(file: &std::path::Path) -> (std::process::Output, serde_json::Value) {
+    let out = std::process::Command::new(tandem_testkit::binaries::path("tandem-recorder"))
+        .args(["verify", "--json"])
+        .arg(file)
+        .output()
+        .expect("tandem-recorder runs");
+    let json = serde_json::from_slice(&out.stdout).unwrap_or(serde_json::Value::Null);
+    (out, json)
+}

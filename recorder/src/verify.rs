@@ -1,0 +1,449 @@
+//! `tandem-recorder verify`: a recording rebuilt from the file alone (its
+//! config and gains attachments, its rate), replayed bit for bit, and its
+//! own timing held against what its gain is certified for.
+
+use crate::read::Recording;
+use crate::replay::{Answer, Replay, ReplayOutcome};
+use serde::Serialize;
+use std::collections::{BTreeMap, BTreeSet};
+use tandem::{Config, Coverage, FingerprintCheck, Gains, Plant};
+
+/// What a replay needs from the file, each named where it is missing.
+pub struct Scenario {
+    pub config: Config,
+    pub gains: Gains,
+}
+
+/// The scenario of a recording: the `config.toml` attachment at the
+/// recorded rate (checked against the recorded scenario id) and the
+/// `gains.toml` attachment.
+pub fn scenario(run: &Recording) -> Result<Scenario, String> {
+    let text = |name: &str| {
+        let bytes = run
+            .attachments
+            .get(name)
+            .ok_or_else(|| format!("has no {name} attachment (a replay needs it)"))?;
+        String::from_utf8(bytes.clone()).map_err(|_| format!("its {name} attachment is not UTF-8"))
+    };
+    let mut config = Config::parse(&text("config.toml")?, "config.toml".as_ref())
+        .map_err(|e| format!("its config.toml attachment: {e}"))?;
+    let entry = |name: &str| {
+        run.metadata
+            .get(crate::metadata::RUN)
+            .and_then(|m| m.get(name))
+            .ok_or_else(|| format!("has no `{name}` in its `tandem` metadata"))
+    };
+    config.timing.rate_hz = entry("rate_hz")?
+        .parse()
+        .map_err(|_| "its `rate_hz` metadata is not a number".to_string())?;
+    let recorded_id = entry("scenario_id")?;
+    let id = format!("{:016x}", config.scenario_id());
+    if *recorded_id != id {
+        return Err(format!(
+            "its config.toml attachment at {} Hz is scenario {id}, the run recorded {recorded_id}",
+            config.timing.rate_hz
+        ));
+    }
+    let gains = Gains::parse(
+        &text("gains.toml")?,
+        "gains.toml".as_ref(),
+        &config.plant,
+        FingerprintCheck::Override,
+    )
+    .map_err(|e| format!("its gains.toml attachment: {e}"))?;
+    Ok(Scenario { config, gains })
+}
+
+/// The slave's answers and safe ticks of one master stream.
+#[derive(Default)]
+struct Segment {
+    answers: BTreeMap<u64, Answer>,
+    safe: BTreeSet<u64>,
+}
+
+/// The slave's samples split where the master tick they answer falls back
+/// (a new master stream), safe ticks by the tick they stand in for.
+fn slave_segments(run: &Recording, rate_hz: f64) -> Vec<Segment> {
+    let mut segments = vec![Segment::default()];
+    let mut last_answered: Option<u64> = None;
+    let n = run
+        .slave
+        .len()
+        .min(run.error.len())
+        .min(run.control.len())
+        .min(run.timing.len());
+    for i in 0..n {
+        let answer = Answer {
+            state: run.slave[i],
+            error: run.error[i],
+            control: run.control[i],
+            timing: run.timing[i],
+        };
+        if answer.timing.safe_mode {
+            let tick = (answer.state.t * rate_hz).round() as u64;
+            segments.last_mut().expect("one").safe.insert(tick);
+            continue;
+        }
+        let seq = answer.state.master_seq;
+        if last_answered.is_some_and(|last| seq <= last) {
+            segments.push(Segment::default());
+        }
+        last_answered = Some(seq);
+        segments
+            .last_mut()
+            .expect("one")
+            .answers
+            .insert(seq, answer);
+    }
+    segments
+}
+
+/// The replay of every master stream against the slave's answers to it.
+pub fn replay(run: &Recording, scenario: &Scenario) -> (ReplayOutcome, u64) {
+    let rate = scenario.config.timing.rate_hz;
+    let segments = slave_segments(run, rate);
+    let mut replay = Replay::new(&scenario.config, scenario.gains.k);
+    let mut stream = 0;
+    let mut previous: Option<u64> = None;
+    let mut longest_safe = 0;
+    let mut master = run.master.iter().peekable();
+    while let Some(first) = master.next() {
+        if previous.is_some_and(|p| first.seq <= p) {
+            stream += 1;
+            replay.restart();
+        }
+        let empty = Segment::default();
+        let segment = segments.get(stream).unwrap_or(&empty);
+        longest_safe = longest_safe.max(longest_run(&segment.safe));
+        let mut expected = first.seq;
+        let mut sample = first;
+        loop {
+            for missing in expected..sample.seq {
+                replay.skip(missing, "master sample not recorded");
+            }
+            match segment.answers.get(&sample.seq) {
+                Some(answer) => replay.tick(sample, answer),
+                None if segment.safe.contains(&sample.seq) => {
+                    replay.skip(sample.seq, "slave in safe mode")
+                }
+                None => replay.skip(sample.seq, "no answer recorded"),
+            }
+            expected = sample.seq + 1;
+            previous = Some(sample.seq);
+            match master.peek() {
+                Some(next) if next.seq > sample.seq => sample = master.next().expect("peeked"),
+                _ => break,
+            }
+        }
+        // Safe ticks past the stream's last sample: a master that died.
+        for &tick in segment.safe.range(sample.seq + 1..) {
+            replay.skip(tick, "slave in safe mode");
+        }
+    }
+    let mut outcome = replay.finish();
+    outcome.streams = stream as u64 + u64::from(!run.master.is_empty());
+    (outcome, longest_safe)
+}
+
+/// The longest run of consecutive ticks in `ticks`.
+fn longest_run(ticks: &BTreeSet<u64>) -> u64 {
+    let mut longest = 0;
+    let mut run = 0;
+    let mut last: Option<u64> = None;
+    for &tick in ticks {
+        run = if last == Some(tick.wrapping_sub(1)) {
+            run + 1
+        } else {
+            1
+        };
+        longest = longest.max(run);
+        last = Some(tick);
+    }
+    longest
+}
+
+/// The run's timing against its gain's certificate for the recorded object.
+#[derive(Debug, Clone, Serialize)]
+pub struct Envelope {
+    /// The sampled rate with every answer on time (1/s), None: no certificate.
+    pub on_time_rate: Option<f64>,
+    /// Half of it: the rate held ticks may cost.
+    pub rate: Option<f64>,
+    /// N_max(rate): the most consecutive held ticks that still certify it.
+    pub max_held: Option<u64>,
+    pub longest_held_run: u64,
+    pub longest_safe_run: u64,
+    pub inside: bool,
+    /// Whether the gain's certificate covers the recorded object.
+    pub object: String,
+    pub object_certified: bool,
+    pub why: Option<String>,
+}
+
+/// Consecutive held ticks allowed at most in the search for N_max.
+const MAX_HELD_SEARCHED: usize = 2000;
+
+/// N_max for the gain at half its on-time rate at the recorded object (as
+/// the soak's G4), against the longest held and safe runs. A safe tick
+/// counts as a held one: the certificate's model of an actuator keeping
+/// its command (exact for `--safe-input hold`).
+pub fn envelope(
+    scenario: &Scenario,
+    longest_held_run: u64,
+    longest_safe_run: u64,
+) -> Result<Envelope, tandem_synth::sdp::SdpError> {
+    let plant = Plant::new(scenario.config.plant);
+    let k = scenario.gains.k;
+    let period = scenario.config.timing.period();
+    let on_time = tandem_synth::sampled::sampled_decay_rate(&plant, &k, period)?.map(|(r, _)| r);
+    let rate = on_time.map(|r| r / 2.0);
+    let max_held = match rate {
+        Some(rate) => {
+            tandem_synth::sampled::max_held_for_rate(&plant, &k, period, rate, MAX_HELD_SEARCHED)?
+                .map(|n| n as u64)
+        }
+        None => None,
+    };
+    let coverage = scenario.gains.coverage(&scenario.config.plant);
+    let longest = longest_held_run.max(longest_safe_run);
+    let why = match (max_held, &coverage) {
+        (None, _) => Some("the gain has no sampled certificate for this object".to_string()),
+        (Some(n), _) if longest > n => Some(format!(
+            "the longest run of late ticks, {longest}, exceeds N_max {n}"
+        )),
+        (_, Coverage::Outside(why)) => Some(format!(
+            "the object lies outside the gain's certificate: {why}"
+        )),
+        _ => None,
+    };
+    Ok(Envelope {
+        on_time_rate: on_time,
+        rate,
+        max_held,
+        longest_held_run,
+        longest_safe_run,
+        inside: why.is_none(),
+        object: coverage.describe(&scenario.gains),
+        object_certified: coverage.is_certified(),
+        why,
+    })
+}
+
+/// What `verify` says of one file.
+#[derive(Debug, Clone, Serialize)]
+pub struct Verdict {
+    pub path: String,
+    pub replay: ReplayOutcome,
+    pub replay_identical: bool,
+    pub timing: Envelope,
+    /// Identical where replayable and timing inside the envelope.
+    pub passed: bool,
+}
+
+impl Verdict {
+    pub fn of(run: &Recording, scenario: &Scenario) -> Result<Self, tandem_synth::sdp::SdpError> {
+        let (replay, longest_safe) = replay(run, scenario);
+        let timing = envelope(scenario, replay.longest_held_run, longest_safe)?;
+        let replay_identical = replay.identical_where_replayable() && replay.compared > 0;
+        Ok(Self {
+            path: run.path.display().to_string(),
+            passed: replay_identical && timing.inside,
+            replay_identical,
+            replay,
+            timing,
+        })
+    }
+
+    /// The lines for people.
+    pub fn describe(&self) -> String {
+        let r = &self.replay;
+        let mut out = format!(
+            "{}: replayed {} ticks, {} identical bit for bit",
+            self.path, r.compared, r.identical
+        );
+        if let Some(d) = &r.first_divergence {
+            out.push_str(&format!(
+                "\n  first divergence: tick {}, {} {}: recorded {:?}, replayed {:?}",
+                d.tick, d.topic, d.field, d.recorded, d.replayed
+            ));
+        }
+        for i in &r.not_replayable {
+            out.push_str(&format!(
+                "\n  not replayable: ticks {}..={} ({})",
+                i.from, i.to, i.reason
+            ));
+        }
+        if r.streams > 1 {
+            out.push_str(&format!(
+                "\n  {} master streams: each replayed from its first recorded state",
+                r.streams
+            ));
+        }
+        let t = &self.timing;
+        let figures = format!(
+            "longest held run {}, longest safe run {}, N_max {} at {} 1/s",
+            t.longest_held_run,
+            t.longest_safe_run,
+            t.max_held.map_or("none".into(), |n| n.to_string()),
+            t.rate.map_or("–".into(), |r| format!("{r:.4}")),
+        );
+        match &t.why {
+            None => out.push_str(&format!(
+                "\n  timing inside the certified envelope: yes ({figures})"
+            )),
+            Some(why) => out.push_str(&format!(
+                "\n  timing inside the certified envelope: no, because {why} ({figures})"
+            )),
+        }
+        out.push_str(&format!("\n  object: {}", t.object));
+        out.push_str(if self.passed {
+            "\n  verdict: ok"
+        } else {
+            "\n  verdict: FAILED"
+        });
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::replay::tests::recorded;
+    use tandem::sim::Simulation;
+
+    fn config() -> Config {
+        let mut config = Config::default();
+        config.timing.duration_s = 0.5;
+        config
+    }
+
+    /// The reference run as a recording: its samples, attachments and metadata.
+    fn recording() -> Recording {
+        let config = config();
+        let gains = Gains::preset("paper").unwrap();
+        let mut run = Recording::default();
+        for tick in Simulation::new(&config, gains.k) {
+            let (master, answer) = recorded(&tick, false);
+            run.master.push(master);
+            push_answer(&mut run, answer);
+        }
+        run.attachments
+            .insert("config.toml".into(), config.to_toml().into_bytes());
+        run.attachments
+            .insert("gains.toml".into(), gains.to_toml().into_bytes());
+        run.metadata.insert(
+            crate::metadata::RUN.into(),
+            BTreeMap::from([
+                ("rate_hz".into(), config.timing.rate_hz.to_string()),
+                (
+                    "scenario_id".into(),
+                    format!("{:016x}", config.scenario_id()),
+                ),
+            ]),
+        );
+        run
+    }
+
+    fn push_answer(run: &mut Recording, answer: Answer) {
+        run.slave.push(answer.state);
+        run.error.push(answer.error);
+        run.control.push(answer.control);
+        run.timing.push(answer.timing);
+    }
+
+    #[test]
+    fn a_recording_rebuilds_its_scenario_and_replays_identical() {
+        let run = recording();
+        let scenario = scenario(&run).unwrap();
+        let verdict = Verdict::of(&run, &scenario).unwrap();
+        assert!(verdict.passed, "{}", verdict.describe());
+        assert_eq!(verdict.replay.compared, 501);
+        assert_eq!(verdict.replay.streams, 1);
+        assert_eq!(verdict.timing.max_held, Some(195));
+        assert!(
+            verdict
+                .describe()
+                .contains("timing inside the certified envelope: yes")
+        );
+    }
+
+    #[test]
+    fn what_a_replay_needs_is_named_when_missing_or_inconsistent() {
+        for missing in ["config.toml", "gains.toml"] {
+            let mut run = recording();
+            run.attachments.remove(missing);
+            let error = scenario(&run).err().unwrap();
+            assert_eq!(
+                error,
+                format!("has no {missing} attachment (a replay needs it)")
+            );
+        }
+        let mut run = recording();
+        run.metadata
+            .get_mut(crate::metadata::RUN)
+            .unwrap()
+            .insert("rate_hz".into(), "500".into());
+        let error = scenario(&run).err().unwrap();
+        assert!(error.contains("at 500 Hz is scenario"), "{error}");
+        let mut run = recording();
+        run.metadata.clear();
+        assert_eq!(
+            scenario(&run).err().unwrap(),
+            "has no `rate_hz` in its `tandem` metadata"
+        );
+    }
+
+    #[test]
+    fn a_dead_masters_safe_ticks_and_a_second_stream_are_named_and_replayed_around() {
+        let mut run = recording();
+        // The master dies after tick 200: its samples and the answers stop,
+        // the slave sends safe ticks for 201..=260, then a new master runs.
+        run.master.truncate(201);
+        run.slave.truncate(201);
+        run.error.truncate(201);
+        run.control.truncate(201);
+        run.timing.truncate(201);
+        let config = config();
+        let (_, template) = recorded(
+            &Simulation::new(&config, tandem::Gain::from(tandem::gains::K_PAPER))
+                .next()
+                .unwrap(),
+            false,
+        );
+        for tick in 201..=260u64 {
+            let mut safe = template;
+            safe.state.t = tick as f64 / 1000.0;
+            safe.state.master_seq = 200;
+            safe.timing.safe_mode = true;
+            push_answer(&mut run, safe);
+        }
+        let restarted = recording();
+        run.master.extend(restarted.master.iter().take(100));
+        for i in 0..100 {
+            push_answer(
+                &mut run,
+                Answer {
+                    state: restarted.slave[i],
+                    error: restarted.error[i],
+                    control: restarted.control[i],
+                    timing: restarted.timing[i],
+                },
+            );
+        }
+        let scenario = scenario(&run).unwrap();
+        let verdict = Verdict::of(&run, &scenario).unwrap();
+        assert!(verdict.replay_identical, "{}", verdict.describe());
+        assert_eq!(verdict.replay.streams, 2);
+        assert_eq!(verdict.replay.compared, 301);
+        assert_eq!(
+            verdict.replay.not_replayable,
+            [crate::replay::Interval {
+                from: 201,
+                to: 260,
+                reason: "slave in safe mode".into()
+            }]
+        );
+        assert_eq!(verdict.timing.longest_safe_run, 60);
+        assert!(verdict.timing.inside, "60 safe ticks are within N_max 195");
+    }
+}
