@@ -122,8 +122,12 @@ fn verify_command(args: VerifyArgs) -> Result<(), Failure> {
         let run = load(path)?;
         let scenario = tandem_recorder::verify::scenario(&run)
             .map_err(|why| Failure::usage(format!("{}: {why}", path.display())))?;
-        let verdict = tandem_recorder::verify::Verdict::of(&run, &scenario)
-            .map_err(|e| Failure::runtime(format!("{}: solver: {e}", path.display())))?;
+        let verdict = tandem_recorder::verify::Verdict::of(
+            &run,
+            &scenario,
+            tandem_recorder::verify::certified_budget,
+        )
+        .map_err(|e| Failure::runtime(format!("{}: {e}", path.display())))?;
         if !args.json {
             println!("{}", verdict.describe());
         }
@@ -334,9 +338,14 @@ fn report_command(args: ReportArgs) -> Result<(), Failure> {
         .map(|run| {
             let metrics = Metrics::of(run);
             // A file a replay cannot use still gets its figures.
-            let verdict = tandem_recorder::verify::scenario(run)
+            let verdict = tandem_recorder::verify::scenario(run).ok().and_then(|s| {
+                tandem_recorder::verify::Verdict::of(
+                    run,
+                    &s,
+                    tandem_recorder::verify::certified_budget,
+                )
                 .ok()
-                .and_then(|s| tandem_recorder::verify::Verdict::of(run, &s).ok());
+            });
             match verdict {
                 Some(verdict) => metrics.with_verdict(&verdict),
                 None => metrics,

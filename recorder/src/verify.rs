@@ -6,7 +6,9 @@ use crate::read::Recording;
 use crate::replay::{Answer, Replay, ReplayOutcome};
 use serde::Serialize;
 use std::collections::{BTreeMap, BTreeSet};
-use tandem::{Config, Coverage, FingerprintCheck, Gains, Plant};
+use std::path::Path;
+use std::process::Command;
+use tandem::{Config, Coverage, FingerprintCheck, Gains};
 
 /// What a replay needs from the file, each named where it is missing.
 pub struct Scenario {
@@ -180,8 +182,85 @@ pub struct Envelope {
     pub why: Option<String>,
 }
 
-/// Consecutive held ticks allowed at most in the search for N_max.
-const MAX_HELD_SEARCHED: usize = 2000;
+/// What the gain is certified for at the recorded object and rate.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Budget {
+    /// The sampled rate with every answer on time (1/s), None: no certificate.
+    pub on_time_rate: Option<f64>,
+    /// N_max at half that rate.
+    pub max_held: Option<u64>,
+}
+
+/// The budget from `tandem-synth certify` (beside this binary): the
+/// recorder does not link the solver, whose BLAS starts threads of its own
+/// in every process that loads it, and the recorder's threads are all
+/// SCHED_IDLE so that it never takes a CPU from the loop.
+pub fn certified_budget(scenario: &Scenario) -> Result<Budget, String> {
+    let dir = std::env::temp_dir().join(format!(
+        "tandem-verify-{}-{:x}",
+        std::process::id(),
+        scenario.config.scenario_id()
+    ));
+    std::fs::create_dir_all(&dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
+    let config = dir.join("config.toml");
+    let gains = dir.join("gains.toml");
+    let written = std::fs::write(&config, scenario.config.to_toml())
+        .and_then(|()| std::fs::write(&gains, scenario.gains.to_toml()));
+    let result = written
+        .map_err(|e| format!("cannot write in {}: {e}", dir.display()))
+        .and_then(|()| budget_of(&config, &gains));
+    let _ = std::fs::remove_dir_all(&dir);
+    result
+}
+
+fn budget_of(config: &Path, gains: &Path) -> Result<Budget, String> {
+    let sampled = certify(config, gains, &["--sampled".into()])?;
+    let on_time_rate = sampled["sampled_decay_rate"].as_f64();
+    let Some(rate) = on_time_rate.map(|r| r / 2.0) else {
+        return Ok(Budget {
+            on_time_rate,
+            max_held: None,
+        });
+    };
+    let held = certify(
+        config,
+        gains,
+        &["--max-held-for-rate".into(), rate.to_string()],
+    )?;
+    Ok(Budget {
+        on_time_rate,
+        max_held: held["max_held_for_rate"]["max_held"].as_u64(),
+    })
+}
+
+/// `tandem-synth certify --gains G --config C --allow-plant-mismatch --json ARGS`.
+fn certify(config: &Path, gains: &Path, extra: &[String]) -> Result<serde_json::Value, String> {
+    let synth = std::env::current_exe()
+        .ok()
+        .and_then(|exe| exe.parent().map(|dir| dir.join("tandem-synth")))
+        .ok_or("cannot find this binary's directory")?;
+    let out = Command::new(&synth)
+        .args(["certify", "--allow-plant-mismatch", "--json", "--gains"])
+        .arg(gains)
+        .arg("--config")
+        .arg(config)
+        .args(extra)
+        .output()
+        .map_err(|e| {
+            format!(
+                "cannot run {} (verify needs it for N_max): {e}",
+                synth.display()
+            )
+        })?;
+    if !out.status.success() {
+        return Err(format!(
+            "{} certify failed: {}",
+            synth.display(),
+            String::from_utf8_lossy(&out.stderr).trim()
+        ));
+    }
+    serde_json::from_slice(&out.stdout).map_err(|e| format!("tandem-synth certify --json: {e}"))
+}
 
 /// N_max for the gain at half its on-time rate at the recorded object (as
 /// the soak's G4), against the longest held and safe runs. A safe tick
@@ -189,24 +268,13 @@ const MAX_HELD_SEARCHED: usize = 2000;
 /// its command (exact for `--safe-input hold`).
 pub fn envelope(
     scenario: &Scenario,
+    budget: Budget,
     longest_held_run: u64,
     longest_safe_run: u64,
-) -> Result<Envelope, tandem_synth::sdp::SdpError> {
-    let plant = Plant::new(scenario.config.plant);
-    let k = scenario.gains.k;
-    let period = scenario.config.timing.period();
-    let on_time = tandem_synth::sampled::sampled_decay_rate(&plant, &k, period)?.map(|(r, _)| r);
-    let rate = on_time.map(|r| r / 2.0);
-    let max_held = match rate {
-        Some(rate) => {
-            tandem_synth::sampled::max_held_for_rate(&plant, &k, period, rate, MAX_HELD_SEARCHED)?
-                .map(|n| n as u64)
-        }
-        None => None,
-    };
+) -> Envelope {
     let coverage = scenario.gains.coverage(&scenario.config.plant);
     let longest = longest_held_run.max(longest_safe_run);
-    let why = match (max_held, &coverage) {
+    let why = match (budget.max_held, &coverage) {
         (None, _) => Some("the gain has no sampled certificate for this object".to_string()),
         (Some(n), _) if longest > n => Some(format!(
             "the longest run of late ticks, {longest}, exceeds N_max {n}"
@@ -216,17 +284,17 @@ pub fn envelope(
         )),
         _ => None,
     };
-    Ok(Envelope {
-        on_time_rate: on_time,
-        rate,
-        max_held,
+    Envelope {
+        on_time_rate: budget.on_time_rate,
+        rate: budget.on_time_rate.map(|r| r / 2.0),
+        max_held: budget.max_held,
         longest_held_run,
         longest_safe_run,
         inside: why.is_none(),
         object: coverage.describe(&scenario.gains),
         object_certified: coverage.is_certified(),
         why,
-    })
+    }
 }
 
 /// What `verify` says of one file.
@@ -241,9 +309,19 @@ pub struct Verdict {
 }
 
 impl Verdict {
-    pub fn of(run: &Recording, scenario: &Scenario) -> Result<Self, tandem_synth::sdp::SdpError> {
+    /// `budget`: what the gain is certified for ([`certified_budget`]).
+    pub fn of(
+        run: &Recording,
+        scenario: &Scenario,
+        budget: impl FnOnce(&Scenario) -> Result<Budget, String>,
+    ) -> Result<Self, String> {
         let (replay, longest_safe) = replay(run, scenario);
-        let timing = envelope(scenario, replay.longest_held_run, longest_safe)?;
+        let timing = envelope(
+            scenario,
+            budget(scenario)?,
+            replay.longest_held_run,
+            longest_safe,
+        );
         let replay_identical = replay.identical_where_replayable() && replay.compared > 0;
         Ok(Self {
             path: run.path.display().to_string(),
@@ -351,20 +429,40 @@ mod tests {
         run.timing.push(answer.timing);
     }
 
+    /// The paper's K at 1 kHz, as `tandem-synth certify` gives it
+    /// (tests/verify.rs runs the binary).
+    fn paper_budget(max_held: u64) -> impl FnOnce(&Scenario) -> Result<Budget, String> {
+        move |_| {
+            Ok(Budget {
+                on_time_rate: Some(0.7858),
+                max_held: Some(max_held),
+            })
+        }
+    }
+
     #[test]
     fn a_recording_rebuilds_its_scenario_and_replays_identical() {
         let run = recording();
         let scenario = scenario(&run).unwrap();
-        let verdict = Verdict::of(&run, &scenario).unwrap();
+        let verdict = Verdict::of(&run, &scenario, paper_budget(195)).unwrap();
         assert!(verdict.passed, "{}", verdict.describe());
         assert_eq!(verdict.replay.compared, 501);
         assert_eq!(verdict.replay.streams, 1);
-        assert_eq!(verdict.timing.max_held, Some(195));
+        assert_eq!(verdict.timing.rate, Some(0.7858 / 2.0));
         assert!(
             verdict
                 .describe()
                 .contains("timing inside the certified envelope: yes")
         );
+        let uncertified = Verdict::of(&run, &scenario, |_| {
+            Ok(Budget {
+                on_time_rate: None,
+                max_held: None,
+            })
+        })
+        .unwrap();
+        assert!(!uncertified.passed && uncertified.replay_identical);
+        assert!(uncertified.describe().contains("no sampled certificate"));
     }
 
     #[test]
@@ -431,7 +529,7 @@ mod tests {
             );
         }
         let scenario = scenario(&run).unwrap();
-        let verdict = Verdict::of(&run, &scenario).unwrap();
+        let verdict = Verdict::of(&run, &scenario, paper_budget(195)).unwrap();
         assert!(verdict.replay_identical, "{}", verdict.describe());
         assert_eq!(verdict.replay.streams, 2);
         assert_eq!(verdict.replay.compared, 301);
@@ -445,5 +543,11 @@ mod tests {
         );
         assert_eq!(verdict.timing.longest_safe_run, 60);
         assert!(verdict.timing.inside, "60 safe ticks are within N_max 195");
+        let tighter = Verdict::of(&run, &scenario, paper_budget(59)).unwrap();
+        assert!(!tighter.passed && tighter.replay_identical);
+        assert_eq!(
+            tighter.timing.why.as_deref(),
+            Some("the longest run of late ticks, 60, exceeds N_max 59")
+        );
     }
 }
