@@ -28,11 +28,9 @@ fn kind_of(file_type: &std::fs::FileType) -> Option<&'static str> {
     }
 }
 
-/// The bytes of the regular file at `path`, at most `limit` of them.
-///
-/// Opened non-blocking, then checked on the open descriptor, so a FIFO
-/// neither hangs the open nor slips in between a check and the read.
-pub fn read_regular(path: &Path, limit: Option<u64>) -> io::Result<Vec<u8>> {
+/// The regular file at `path`, open for reading, with its metadata: for a
+/// reader that takes the file in pieces (a recording larger than memory).
+pub fn open_regular(path: &Path) -> io::Result<(std::fs::File, std::fs::Metadata)> {
     let file = std::fs::OpenOptions::new()
         .read(true)
         .custom_flags(libc::O_NONBLOCK)
@@ -44,6 +42,15 @@ pub fn read_regular(path: &Path, limit: Option<u64>) -> io::Result<Vec<u8>> {
             format!("it is {kind}, not a regular file"),
         ));
     }
+    Ok((file, meta))
+}
+
+/// The bytes of the regular file at `path`, at most `limit` of them.
+///
+/// Opened non-blocking, then checked on the open descriptor, so a FIFO
+/// neither hangs the open nor slips in between a check and the read.
+pub fn read_regular(path: &Path, limit: Option<u64>) -> io::Result<Vec<u8>> {
+    let (file, meta) = open_regular(path)?;
     if let Some(limit) = limit
         && meta.len() > limit
     {

@@ -2,8 +2,10 @@
 //! crash-bounded writing, and the report that compares runs.
 
 pub mod answers;
+pub mod downsample;
 pub mod live;
 pub mod metadata;
+pub mod pairing;
 pub mod plots;
 pub mod progress;
 pub mod read;

@@ -8,11 +8,12 @@ use tandem::Config;
 use tandem_cli::{Failure, run_main};
 use tandem_recorder::live::Live;
 use tandem_recorder::metadata;
-use tandem_recorder::read::Recording;
+use tandem_recorder::plots::{self, Curves};
+use tandem_recorder::read::{self, FileInfo, ReadError, Visit};
 use tandem_recorder::record::{RecordOptions, record};
-use tandem_recorder::report::{Metrics, markdown};
+use tandem_recorder::report::{Figures, Metrics, markdown};
 use tandem_recorder::sink::McapSink;
-use tandem_recorder::{plots, read::ReadError};
+use tandem_recorder::verify::{self, Verdict, Verifier, VerifyError};
 use tandem_runtime::cli::GainArgs;
 use tandem_runtime::shutdown::StopFlag;
 use tandem_runtime::wire::RunId;
@@ -107,27 +108,42 @@ fn main() -> std::process::ExitCode {
     })
 }
 
-/// A recording, or exit 2 naming the file.
-fn load(path: &Path) -> Result<Recording, Failure> {
-    Recording::load(path).map_err(|e| match e {
+/// A file that cannot be read is exit 2, naming it.
+fn unreadable(e: ReadError) -> Failure {
+    match e {
         ReadError::Io { .. } | ReadError::NotMcap { .. } | ReadError::BadMessage { .. } => {
             Failure::usage(e)
         }
-    })
+    }
+}
+
+/// A recording's header, then one pass over it into `visit` (made from
+/// the header).
+fn read_into<V: Visit>(
+    path: &Path,
+    visit: impl FnOnce(&FileInfo) -> V,
+) -> Result<(FileInfo, V), Failure> {
+    let header = read::header(path).map_err(unreadable)?;
+    let mut visit = visit(&header);
+    let info = read::read(path, &mut visit).map_err(unreadable)?;
+    Ok((info, visit))
+}
+
+/// The verdict on one file: exit 2 for a file a replay cannot use.
+fn verdict_of(path: &Path, verifier: Verifier, info: &FileInfo) -> Result<Verdict, Failure> {
+    verifier
+        .finish(info, verify::certified_budget)
+        .map_err(|e| match e {
+            VerifyError::Unreplayable(why) => Failure::usage(format!("{}: {why}", path.display())),
+            VerifyError::Budget(why) => Failure::runtime(format!("{}: {why}", path.display())),
+        })
 }
 
 fn verify_command(args: VerifyArgs) -> Result<(), Failure> {
     let mut verdicts = Vec::new();
     for path in &args.files {
-        let run = load(path)?;
-        let scenario = tandem_recorder::verify::scenario(&run)
-            .map_err(|why| Failure::usage(format!("{}: {why}", path.display())))?;
-        let verdict = tandem_recorder::verify::Verdict::of(
-            &run,
-            &scenario,
-            tandem_recorder::verify::certified_budget,
-        )
-        .map_err(|e| Failure::runtime(format!("{}: {e}", path.display())))?;
+        let (info, verifier) = read_into(path, Verifier::new)?;
+        let verdict = verdict_of(path, verifier, &info)?;
         if !args.json {
             println!("{}", verdict.describe());
         }
@@ -312,67 +328,50 @@ fn record_command(args: RecordArgs) -> Result<(), Failure> {
     Ok(())
 }
 
+/// One file's figures, curves and verdict, from one pass over it.
+fn report_on(path: &Path) -> Result<(Metrics, Curves), Failure> {
+    let (info, visit) = read_into(path, |header| {
+        (
+            Figures::default(),
+            (Curves::default(), Verifier::new(header)),
+        )
+    })?;
+    if let Some(damage) = &info.damage {
+        eprintln!(
+            "tandem-recorder: warning: {} is cut short ({damage}); reporting its intact part",
+            path.display()
+        );
+    }
+    let (figures, (curves, verifier)) = visit;
+    let metrics = figures.metrics(&info);
+    // A file a replay cannot use still gets its figures.
+    let metrics = match verifier.finish(&info, verify::certified_budget) {
+        Ok(verdict) => metrics.with_verdict(&verdict),
+        Err(_) => metrics,
+    };
+    Ok((metrics, curves))
+}
+
 fn report_command(args: ReportArgs) -> Result<(), Failure> {
-    let mut runs = Vec::new();
+    let mut metrics: Vec<Metrics> = Vec::new();
+    let mut curves: Vec<Curves> = Vec::new();
     for path in &args.files {
-        let mut run = load(path)?;
-        if let Some(damage) = &run.damage {
-            eprintln!(
-                "tandem-recorder: warning: {} is cut short ({damage}); reporting its intact part",
-                path.display()
-            );
-        }
-        let clashes = runs
-            .iter()
-            .filter(|r: &&Recording| r.label == run.label)
-            .count();
+        let (mut m, mut c) = report_on(path)?;
+        let clashes = metrics.iter().filter(|r| r.label == m.label).count();
         if clashes > 0 {
-            run.label = format!("{}-{}", run.label, clashes + 1);
+            m.label = format!("{}-{}", m.label, clashes + 1);
         }
-        runs.push(run);
+        c.label = m.label.clone();
+        metrics.push(m);
+        curves.push(c);
     }
     std::fs::create_dir_all(&args.out)
         .map_err(|e| Failure::runtime(format!("cannot create {}: {e}", args.out.display())))?;
-    let metrics: Vec<Metrics> = runs
-        .iter()
-        .map(|run| {
-            let metrics = Metrics::of(run);
-            // A file a replay cannot use still gets its figures.
-            let verdict = tandem_recorder::verify::scenario(run).ok().and_then(|s| {
-                tandem_recorder::verify::Verdict::of(
-                    run,
-                    &s,
-                    tandem_recorder::verify::certified_budget,
-                )
-                .ok()
-            });
-            match verdict {
-                Some(verdict) => metrics.with_verdict(&verdict),
-                None => metrics,
-            }
-        })
-        .collect();
     let table = markdown(&metrics);
     let md_path = args.out.join("report.md");
     std::fs::write(&md_path, &table)
         .map_err(|e| Failure::runtime(format!("cannot write {}: {e}", md_path.display())))?;
-    let mut plot_paths = Vec::new();
-    for run in &runs {
-        for (suffix, draw) in [
-            (
-                "fig4",
-                plots::fig4 as fn(&Recording, &Path) -> Result<(), plots::PlotError>,
-            ),
-            ("fig5", plots::fig5),
-        ] {
-            let path = args.out.join(format!("{}-{suffix}.png", run.label));
-            draw(run, &path).map_err(Failure::runtime)?;
-            plot_paths.push(path);
-        }
-    }
-    let fig6 = args.out.join("fig6.png");
-    plots::fig6(&runs, &fig6).map_err(Failure::runtime)?;
-    plot_paths.push(fig6);
+    let plot_paths = draw_plots(&curves, &args.out)?;
     if args.json {
         let value = serde_json::json!({
             "runs": metrics,
@@ -391,4 +390,26 @@ fn report_command(args: ReportArgs) -> Result<(), Failure> {
         }
     }
     Ok(())
+}
+
+/// Fig. 4 and 5 of each run, Fig. 6 of all.
+fn draw_plots(curves: &[Curves], out: &Path) -> Result<Vec<PathBuf>, Failure> {
+    let mut plot_paths = Vec::new();
+    for run in curves {
+        for (suffix, draw) in [
+            (
+                "fig4",
+                plots::fig4 as fn(&Curves, &Path) -> Result<(), plots::PlotError>,
+            ),
+            ("fig5", plots::fig5),
+        ] {
+            let path = out.join(format!("{}-{suffix}.png", run.label));
+            draw(run, &path).map_err(Failure::runtime)?;
+            plot_paths.push(path);
+        }
+    }
+    let fig6 = out.join("fig6.png");
+    plots::fig6(curves, &fig6).map_err(Failure::runtime)?;
+    plot_paths.push(fig6);
+    Ok(plot_paths)
 }

@@ -1,10 +1,14 @@
-//! Reads a recorded run back. A file cut short by SIGKILL has no summary and
-//! may end inside a chunk: everything before the damage is still read, and
-//! the damage is reported, never hidden.
+//! Reads a recorded run back, in one pass over the file in pieces: what a
+//! reader keeps is up to it ([`Visit`]), so `report` and `verify` keep
+//! running sums and a bounded window, never the whole recording. A file cut
+//! short by SIGKILL has no summary and may end inside a chunk: everything
+//! before the damage is still read, and the damage is reported, never hidden.
 
 use crate::schema::*;
-use mcap::read::Options;
-use std::collections::BTreeMap;
+use mcap::records::Record;
+use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
+use std::collections::{BTreeMap, HashMap};
+use std::io::Read;
 use std::path::{Path, PathBuf};
 
 #[derive(Debug, thiserror::Error)]
@@ -26,7 +30,286 @@ pub enum ReadError {
     },
 }
 
-/// One recorded run.
+/// What a file says of its run besides the samples.
+#[derive(Debug, Default, Clone)]
+pub struct FileInfo {
+    pub path: PathBuf,
+    pub label: String,
+    /// Messages read.
+    pub messages: usize,
+    pub metadata: BTreeMap<String, BTreeMap<String, String>>,
+    /// Attachments by name (`config.toml`, `gains.toml`).
+    pub attachments: BTreeMap<String, Vec<u8>>,
+    /// Publish time (Unix ns) of the last message read.
+    pub last_publish_ns: u64,
+    /// Why reading stopped early, if it did (a file cut short).
+    pub damage: Option<String>,
+}
+
+impl FileInfo {
+    fn new(path: &Path) -> Self {
+        Self {
+            path: path.to_path_buf(),
+            label: path
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_else(|| "run".into()),
+            ..Default::default()
+        }
+    }
+
+    /// Whether the file ended with its summary (a clean finish).
+    pub fn complete(&self) -> bool {
+        self.damage.is_none() && self.metadata.contains_key(crate::metadata::RECORDER)
+    }
+}
+
+/// One decoded message of a known topic.
+#[derive(Debug, Clone)]
+pub enum Sample {
+    Master(MasterState),
+    Slave(SlaveState),
+    Error(SyncError),
+    Control(SlaveControl),
+    Timing(LoopTiming),
+    MasterStats(MasterStats),
+    SlaveStats(SlaveStats),
+    BridgeStats(BridgeStats),
+    Event(Log),
+    /// A topic this reader does not know.
+    Other,
+}
+
+/// One message as stored: its topic, JSON and the two MCAP times.
+#[derive(Debug, Clone, Copy)]
+pub struct Stored<'a> {
+    pub topic: &'a str,
+    pub data: &'a [u8],
+    pub log_time: u64,
+    pub publish_time: u64,
+}
+
+/// What a reader does with the file's messages, in file order.
+pub trait Visit {
+    fn sample(&mut self, sample: &Sample, stored: &Stored<'_>);
+}
+
+/// Reads no message.
+struct Skip;
+
+impl Visit for Skip {
+    fn sample(&mut self, _: &Sample, _: &Stored<'_>) {}
+}
+
+/// Two readers of one pass.
+impl<A: Visit, B: Visit> Visit for (A, B) {
+    fn sample(&mut self, sample: &Sample, stored: &Stored<'_>) {
+        self.0.sample(sample, stored);
+        self.1.sample(sample, stored);
+    }
+}
+
+/// Reads `path` in pieces into `visit`; the file's own records come back.
+pub fn read(path: &Path, visit: &mut impl Visit) -> Result<FileInfo, ReadError> {
+    read_from(open(path)?, path, Some(visit))
+}
+
+/// The file's metadata and attachments wherever they are (another writer
+/// may put them after the messages), its chunks passed over unopened: a
+/// quick pass before [`read`] for a reader that needs them first.
+pub fn header(path: &Path) -> Result<FileInfo, ReadError> {
+    read_from(open(path)?, path, None::<&mut Skip>)
+}
+
+fn open(path: &Path) -> Result<impl Read, ReadError> {
+    let (file, _) = tandem::input::open_regular(path).map_err(|source| ReadError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    Ok(std::io::BufReader::with_capacity(READ_BYTES, file))
+}
+
+/// As [`read`], from bytes in memory.
+pub fn read_bytes(
+    bytes: &[u8],
+    path: &Path,
+    visit: &mut impl Visit,
+) -> Result<FileInfo, ReadError> {
+    read_from(bytes, path, Some(visit))
+}
+
+/// Records longer than this are taken as damage (a corrupt length could ask
+/// for any allocation): the recorder writes 64 KiB chunks, other writers
+/// rarely more than a few MiB.
+const MAX_RECORD_BYTES: usize = 64 * 1024 * 1024;
+/// The most read from the file at once.
+const READ_BYTES: usize = 1 << 20;
+
+/// The file's records as they come, with the channels seen so far.
+struct Walk<'v, V> {
+    info: FileInfo,
+    /// None: the messages are passed over.
+    visit: Option<&'v mut V>,
+    topics: HashMap<u16, String>,
+    footer_seen: bool,
+}
+
+fn read_from<V: Visit>(
+    mut source: impl Read,
+    path: &Path,
+    visit: Option<&mut V>,
+) -> Result<FileInfo, ReadError> {
+    let options = LinearReaderOptions::default()
+        .with_prevalidate_chunk_crcs(visit.is_some())
+        .with_emit_chunks(visit.is_none())
+        .with_record_length_limit(MAX_RECORD_BYTES)
+        .with_check_finishes_after_end_magic(true);
+    let mut reader = LinearReader::new_with_options(options);
+    let mut walk = Walk {
+        info: FileInfo::new(path),
+        visit,
+        topics: HashMap::new(),
+        footer_seen: false,
+    };
+    let mut offset = 0u64;
+    while let Some(event) = reader.next_event() {
+        match event {
+            Ok(LinearReadEvent::ReadRequest(need)) => {
+                let got = read_some(&mut source, reader.insert(need.min(READ_BYTES))).map_err(
+                    |source| ReadError::Io {
+                        path: path.to_path_buf(),
+                        source,
+                    },
+                )?;
+                reader.notify_read(got);
+                offset += got as u64;
+            }
+            Ok(LinearReadEvent::Record { opcode, data }) => {
+                if let Err(reason) = walk.record(opcode, data)? {
+                    walk.info.damage = Some(reason);
+                    break;
+                }
+            }
+            Err(mcap::McapError::BadMagic) if offset <= 8 => {
+                return Err(ReadError::NotMcap {
+                    path: path.to_path_buf(),
+                    reason: "missing the MCAP magic bytes".into(),
+                });
+            }
+            Err(e) => {
+                walk.info.damage = Some(walk.damage(&e, offset));
+                break;
+            }
+        }
+    }
+    if offset < 8 && walk.info.damage.is_some() {
+        return Err(ReadError::NotMcap {
+            path: path.to_path_buf(),
+            reason: "missing the MCAP magic bytes".into(),
+        });
+    }
+    Ok(walk.info)
+}
+
+fn read_some(source: &mut impl Read, buffer: &mut [u8]) -> std::io::Result<usize> {
+    loop {
+        match source.read(buffer) {
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+            other => return other,
+        }
+    }
+}
+
+impl<V: Visit> Walk<'_, V> {
+    /// One record: Ok(Err(why)) is damage that ends the reading.
+    fn record(&mut self, opcode: u8, data: &[u8]) -> Result<Result<(), String>, ReadError> {
+        use mcap::records::op;
+        if self.visit.is_none() && matches!(opcode, op::CHUNK | op::MESSAGE) {
+            return Ok(Ok(()));
+        }
+        let record = match mcap::parse_record(opcode, data) {
+            Ok(record) => record,
+            Err(e) => return Ok(Err(format!("a record does not parse: {e}"))),
+        };
+        match record {
+            Record::Channel(channel) => {
+                self.topics.insert(channel.id, channel.topic);
+            }
+            Record::Metadata(m) => {
+                self.info.metadata.insert(m.name, m.metadata);
+            }
+            Record::Attachment { header, data, .. } => {
+                self.info.attachments.insert(header.name, data.into_owned());
+            }
+            Record::Footer(_) => self.footer_seen = true,
+            Record::Message { header, data } => {
+                let Some(visit) = self.visit.as_deref_mut() else {
+                    return Ok(Ok(()));
+                };
+                let Some(topic) = self.topics.get(&header.channel_id) else {
+                    return Ok(Err(format!(
+                        "a message on channel {} before that channel's record",
+                        header.channel_id
+                    )));
+                };
+                let stored = Stored {
+                    topic,
+                    data: &data,
+                    log_time: header.log_time,
+                    publish_time: header.publish_time,
+                };
+                let sample = decode(&stored).map_err(|reason| ReadError::BadMessage {
+                    path: self.info.path.clone(),
+                    index: self.info.messages,
+                    topic: topic.clone(),
+                    reason,
+                })?;
+                self.info.messages += 1;
+                self.info.last_publish_ns = self.info.last_publish_ns.max(header.publish_time);
+                visit.sample(&sample, &stored);
+            }
+            _ => {}
+        }
+        Ok(Ok(()))
+    }
+
+    fn damage(&self, e: &mcap::McapError, offset: u64) -> String {
+        match e {
+            mcap::McapError::UnexpectedEof if self.footer_seen => format!(
+                "the file ends after its footer at byte {offset}, without the 8-byte end magic"
+            ),
+            mcap::McapError::UnexpectedEof => {
+                format!("the file ends at byte {offset} inside a record or before its footer")
+            }
+            mcap::McapError::BytesAfterEndMagic => {
+                "the file goes on after its end magic: it is not what was written".into()
+            }
+            other => format!("damaged at or before byte {offset}: {other}"),
+        }
+    }
+}
+
+fn decode(stored: &Stored<'_>) -> Result<Sample, String> {
+    fn json<T: serde::de::DeserializeOwned>(data: &[u8]) -> Result<T, String> {
+        serde_json::from_slice(data).map_err(|e| e.to_string())
+    }
+    let data = stored.data;
+    Ok(match stored.topic {
+        MASTER_STATE => Sample::Master(json(data)?),
+        SLAVE_STATE => Sample::Slave(json(data)?),
+        SYNC_ERROR => Sample::Error(json(data)?),
+        SLAVE_CONTROL => Sample::Control(json(data)?),
+        LOOP_TIMING => Sample::Timing(json(data)?),
+        MASTER_STATS => Sample::MasterStats(json(data)?),
+        SLAVE_STATS => Sample::SlaveStats(json(data)?),
+        BRIDGE_STATS => Sample::BridgeStats(json(data)?),
+        EVENTS => Sample::Event(json(data)?),
+        _ => Sample::Other,
+    })
+}
+
+/// One recorded run, whole in memory: for tests and small files (`report`
+/// and `verify` read in one pass instead, with bounded memory).
 #[derive(Debug, Default, Clone)]
 pub struct Recording {
     pub path: PathBuf,
@@ -41,21 +324,17 @@ pub struct Recording {
     pub bridge_stats: Vec<BridgeStats>,
     pub events: Vec<Log>,
     /// Every message in file order, for schema and time checks: only
-    /// [`Recording::load_with_raw`] keeps them (they are most of a
-    /// recording's memory: about 1 KB per tick).
+    /// [`Recording::load_with_raw`] keeps them (about 1 KB per tick).
     pub raw: Vec<RawMessage>,
     /// Messages read.
     pub messages: usize,
     pub metadata: BTreeMap<String, BTreeMap<String, String>>,
-    /// Attachments by name (`config.toml`, `gains.toml`).
     pub attachments: BTreeMap<String, Vec<u8>>,
-    /// Publish time (Unix ns) of the last message read.
     pub last_publish_ns: u64,
-    /// Why reading stopped early, if it did (a file cut short).
     pub damage: Option<String>,
 }
 
-/// One message as stored: its topic, JSON and the two MCAP times.
+/// One message as stored, owned.
 #[derive(Debug, Clone)]
 pub struct RawMessage {
     pub topic: String,
@@ -64,238 +343,119 @@ pub struct RawMessage {
     pub publish_time: u64,
 }
 
+/// Collects every sample, and the raw messages when asked to.
+struct Collect {
+    run: Recording,
+    keep_raw: bool,
+}
+
+impl Visit for Collect {
+    fn sample(&mut self, sample: &Sample, stored: &Stored<'_>) {
+        self.run.push(sample.clone());
+        if self.keep_raw {
+            self.run.raw.push(RawMessage {
+                topic: stored.topic.to_string(),
+                data: stored.data.to_vec(),
+                log_time: stored.log_time,
+                publish_time: stored.publish_time,
+            });
+        }
+    }
+}
+
 impl Recording {
     pub fn load(path: &Path) -> Result<Self, ReadError> {
-        Self::load_keeping(path, false)
+        Self::collect(path, None, false)
     }
 
     /// As [`Recording::load`], with every message's JSON in `raw`.
     pub fn load_with_raw(path: &Path) -> Result<Self, ReadError> {
-        Self::load_keeping(path, true)
-    }
-
-    fn load_keeping(path: &Path, keep_raw: bool) -> Result<Self, ReadError> {
-        let bytes = tandem::input::read_regular(path, None).map_err(|source| ReadError::Io {
-            path: path.to_path_buf(),
-            source,
-        })?;
-        Self::parse_keeping(&bytes, path, keep_raw)
+        Self::collect(path, None, true)
     }
 
     pub fn parse(bytes: &[u8], path: &Path) -> Result<Self, ReadError> {
-        Self::parse_keeping(bytes, path, false)
+        Self::collect(path, Some(bytes), false)
     }
 
-    fn parse_keeping(bytes: &[u8], path: &Path, keep_raw: bool) -> Result<Self, ReadError> {
-        if bytes.len() < 8 || &bytes[..8] != mcap::MAGIC {
-            return Err(ReadError::NotMcap {
-                path: path.to_path_buf(),
-                reason: "missing the MCAP magic bytes".into(),
-            });
-        }
-        let mut run = Recording {
-            path: path.to_path_buf(),
-            label: path
-                .file_stem()
-                .map(|s| s.to_string_lossy().into_owned())
-                .unwrap_or_else(|| "run".into()),
-            ..Default::default()
+    fn collect(path: &Path, bytes: Option<&[u8]>, keep_raw: bool) -> Result<Self, ReadError> {
+        let mut collect = Collect {
+            run: Recording::default(),
+            keep_raw,
         };
-        // The mcap crate trusts record lengths inside chunks, so a damaged chunk
-        // could ask for any allocation: only the prefix of verified chunks is parsed.
-        let (intact, damage) = verified_prefix(bytes);
-        run.damage = damage;
-        let bytes = &bytes[..intact];
-        let not_mcap = |e: mcap::McapError| ReadError::NotMcap {
-            path: path.to_path_buf(),
-            reason: e.to_string(),
+        let info = match bytes {
+            Some(bytes) => read_bytes(bytes, path, &mut collect)?,
+            None => read(path, &mut collect)?,
         };
-        // Chunk CRCs are checked before a chunk is parsed: a damaged chunk is
-        // reported, never decoded (a corrupt length could ask for any allocation).
-        let options = Options::IgnoreEndMagic | Options::ValidateChunkCrcs;
-        for record in
-            mcap::read::LinearReader::new_with_options(bytes, options).map_err(not_mcap)?
-        {
-            match record {
-                Ok(mcap::records::Record::Metadata(m)) => {
-                    run.metadata.insert(m.name, m.metadata);
-                }
-                Ok(mcap::records::Record::Attachment { header, data, .. }) => {
-                    run.attachments.insert(header.name, data.into_owned());
-                }
-                Ok(_) => {}
-                Err(e) => {
-                    run.damage.get_or_insert_with(|| e.to_string());
-                    break;
-                }
-            }
-        }
-        let stream = mcap::MessageStream::new_with_options(bytes, options).map_err(not_mcap)?;
-        for message in stream {
-            let message = match message {
-                Ok(m) => m,
-                Err(e) => {
-                    run.damage.get_or_insert_with(|| e.to_string());
-                    break;
-                }
-            };
-            run.take(&message, keep_raw)?;
-        }
+        let mut run = collect.run;
+        run.path = info.path;
+        run.label = info.label;
+        run.messages = info.messages;
+        run.metadata = info.metadata;
+        run.attachments = info.attachments;
+        run.last_publish_ns = info.last_publish_ns;
+        run.damage = info.damage;
         Ok(run)
     }
 
-    /// One message into its topic's list, and into `raw`.
-    fn take(&mut self, message: &mcap::Message, keep_raw: bool) -> Result<(), ReadError> {
-        let topic = &message.channel.topic;
-        let index = self.messages;
-        self.messages += 1;
-        let bad = |e: serde_json::Error| ReadError::BadMessage {
+    /// One sample onto its topic's list.
+    pub fn push(&mut self, sample: Sample) {
+        match sample {
+            Sample::Master(s) => self.master.push(s),
+            Sample::Slave(s) => self.slave.push(s),
+            Sample::Error(s) => self.error.push(s),
+            Sample::Control(s) => self.control.push(s),
+            Sample::Timing(s) => self.timing.push(s),
+            Sample::MasterStats(s) => self.master_stats.push(s),
+            Sample::SlaveStats(s) => self.slave_stats.push(s),
+            Sample::BridgeStats(s) => self.bridge_stats.push(s),
+            Sample::Event(s) => self.events.push(s),
+            Sample::Other => {}
+        }
+    }
+
+    /// What the file says besides the samples.
+    pub fn info(&self) -> FileInfo {
+        FileInfo {
             path: self.path.clone(),
-            index,
-            topic: topic.clone(),
-            reason: e.to_string(),
-        };
-        let data = &message.data;
-        match topic.as_str() {
-            MASTER_STATE => self.master.push(serde_json::from_slice(data).map_err(bad)?),
-            SLAVE_STATE => self.slave.push(serde_json::from_slice(data).map_err(bad)?),
-            SYNC_ERROR => self.error.push(serde_json::from_slice(data).map_err(bad)?),
-            SLAVE_CONTROL => self
-                .control
-                .push(serde_json::from_slice(data).map_err(bad)?),
-            LOOP_TIMING => self.timing.push(serde_json::from_slice(data).map_err(bad)?),
-            MASTER_STATS => self
-                .master_stats
-                .push(serde_json::from_slice(data).map_err(bad)?),
-            SLAVE_STATS => self
-                .slave_stats
-                .push(serde_json::from_slice(data).map_err(bad)?),
-            BRIDGE_STATS => self
-                .bridge_stats
-                .push(serde_json::from_slice(data).map_err(bad)?),
-            EVENTS => self.events.push(serde_json::from_slice(data).map_err(bad)?),
-            _ => {}
+            label: self.label.clone(),
+            messages: self.messages,
+            metadata: self.metadata.clone(),
+            attachments: self.attachments.clone(),
+            last_publish_ns: self.last_publish_ns,
+            damage: self.damage.clone(),
         }
-        self.last_publish_ns = self.last_publish_ns.max(message.publish_time);
-        if keep_raw {
-            self.raw.push(RawMessage {
-                topic: topic.clone(),
-                data: data.to_vec(),
-                log_time: message.log_time,
-                publish_time: message.publish_time,
-            });
+    }
+
+    /// Its samples in the order the recorder writes them: each master tick,
+    /// then the slave's four messages of its answer (for feeding a
+    /// [`Visit`] from a recording built in memory).
+    pub fn samples(&self) -> Vec<Sample> {
+        let mut out = Vec::new();
+        let n = self.slave.len().max(self.master.len());
+        for i in 0..n {
+            if let Some(m) = self.master.get(i) {
+                out.push(Sample::Master(*m));
+            }
+            if let Some(s) = self.slave.get(i) {
+                out.push(Sample::Slave(*s));
+            }
+            if let Some(e) = self.error.get(i) {
+                out.push(Sample::Error(*e));
+            }
+            if let Some(c) = self.control.get(i) {
+                out.push(Sample::Control(*c));
+            }
+            if let Some(t) = self.timing.get(i) {
+                out.push(Sample::Timing(*t));
+            }
         }
-        Ok(())
+        out.extend(self.slave_stats.iter().map(|s| Sample::SlaveStats(*s)));
+        out.extend(self.master_stats.iter().map(|s| Sample::MasterStats(*s)));
+        out
     }
 
     /// Whether the file ended with its summary (a clean finish).
     pub fn complete(&self) -> bool {
         self.damage.is_none() && self.metadata.contains_key(crate::metadata::RECORDER)
     }
-}
-
-/// Chunks larger than this (uncompressed) are taken as damage: the recorder
-/// writes 64 KiB chunks, other writers rarely exceed a few MiB.
-const MAX_CHUNK_BYTES: u64 = 256 * 1024 * 1024;
-const OP_FOOTER: u8 = 0x02;
-const OP_CHUNK: u8 = 0x06;
-
-/// Walks the top-level record framing (opcode, u64 length, body) and checks
-/// every chunk: a sane size, a decompression of exactly that size, and its
-/// CRC. Returns how many bytes are intact and, if not all, why.
-fn verified_prefix(bytes: &[u8]) -> (usize, Option<String>) {
-    let mut pos = 8;
-    loop {
-        if pos == bytes.len() {
-            return (pos, Some("the file ends without a footer".into()));
-        }
-        let Some(header) = bytes.get(pos..pos + 9) else {
-            return (
-                pos,
-                Some(format!("the file ends inside a record at byte {pos}")),
-            );
-        };
-        let op = header[0];
-        let len = u64::from_le_bytes(header[1..9].try_into().expect("8 bytes"));
-        let body_start = pos + 9;
-        let Some(body) = usize::try_from(len)
-            .ok()
-            .and_then(|len| bytes.get(body_start..body_start.checked_add(len)?))
-        else {
-            return (
-                pos,
-                Some(format!("the file ends inside a record at byte {pos}")),
-            );
-        };
-        if op == OP_CHUNK
-            && let Err(reason) = check_chunk(body)
-        {
-            return (pos, Some(format!("damaged chunk at byte {pos}: {reason}")));
-        }
-        if op == OP_FOOTER {
-            let end = body_start + body.len();
-            return if &bytes[end..] == mcap::MAGIC {
-                (bytes.len(), None)
-            } else {
-                // The summary is whole, but the file is not what was written.
-                (
-                    end,
-                    Some(format!(
-                        "the file ends {} bytes after its footer, not with the 8-byte end magic",
-                        bytes.len() - end
-                    )),
-                )
-            };
-        }
-        pos = body_start + body.len();
-    }
-}
-
-fn check_chunk(body: &[u8]) -> Result<(), String> {
-    let u64_at = |at: usize| -> Result<u64, String> {
-        body.get(at..at + 8)
-            .map(|b| u64::from_le_bytes(b.try_into().expect("8 bytes")))
-            .ok_or_else(|| "short chunk header".to_string())
-    };
-    let uncompressed_size = u64_at(16)?;
-    let crc = body
-        .get(24..28)
-        .map(|b| u32::from_le_bytes(b.try_into().expect("4 bytes")))
-        .ok_or("short chunk header")?;
-    let name_len = body
-        .get(28..32)
-        .map(|b| u32::from_le_bytes(b.try_into().expect("4 bytes")) as usize)
-        .ok_or("short chunk header")?;
-    let compression = body.get(32..32 + name_len).ok_or("short chunk header")?;
-    let records_len = u64_at(32 + name_len)? as usize;
-    let records = body
-        .get(40 + name_len..)
-        .filter(|r| r.len() == records_len)
-        .ok_or("chunk records do not fill the chunk")?;
-    if uncompressed_size > MAX_CHUNK_BYTES {
-        return Err(format!("claims {uncompressed_size} uncompressed bytes"));
-    }
-    let data = match compression {
-        b"" => std::borrow::Cow::Borrowed(records),
-        b"zstd" => std::borrow::Cow::Owned(
-            zstd::bulk::decompress(records, uncompressed_size as usize)
-                .map_err(|e| e.to_string())?,
-        ),
-        other => {
-            return Err(format!(
-                "unsupported compression {:?}",
-                String::from_utf8_lossy(other)
-            ));
-        }
-    };
-    if data.len() as u64 != uncompressed_size {
-        return Err(format!(
-            "decompresses to {} bytes, not {uncompressed_size}",
-            data.len()
-        ));
-    }
-    if crc != 0 && crc32fast::hash(&data) != crc {
-        return Err("CRC mismatch".into());
-    }
-    Ok(())
 }

@@ -104,6 +104,17 @@ impl Replay {
         }
     }
 
+    /// Ticks `from..=to` that cannot be replayed, for one reason.
+    pub fn skip_range(&mut self, from: u64, to: u64, reason: &str) {
+        if from > to {
+            return;
+        }
+        self.skip(from, reason);
+        if let Some(last) = self.outcome.not_replayable.last_mut() {
+            last.to = to;
+        }
+    }
+
     /// A new master stream starts: nothing carries over.
     pub fn restart(&mut self) {
         self.running = None;

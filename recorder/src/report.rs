@@ -1,6 +1,6 @@
 //! Figures of merit of a recorded run, and the side-by-side table.
 
-use crate::read::Recording;
+use crate::read::{FileInfo, Recording, Sample, Stored, Visit};
 use serde::Serialize;
 
 /// A run's synchronization and loop figures.
@@ -15,7 +15,9 @@ pub struct Metrics {
     /// Whether that certificate covers the run's object (its plant or its
     /// box); None for a file recorded before the recorder said so.
     pub object_certified: Option<bool>,
+    /// Slave answers (its error samples, safe ones included).
     pub samples: usize,
+    pub master_samples: u64,
     pub duration_s: f64,
     pub initial_error: f64,
     /// First time after which |e| stays under 2 % of |e(0)|.
@@ -73,133 +75,284 @@ impl Metrics {
     }
 }
 
-fn percentile(sorted: &[f64], q: f64) -> Option<f64> {
-    if sorted.is_empty() {
-        return None;
+impl Metrics {
+    /// The figures of a recording in memory.
+    pub fn of(run: &Recording) -> Self {
+        let mut figures = Figures::default();
+        for sample in run.samples() {
+            figures.take(&sample);
+        }
+        figures.metrics(&run.info())
     }
-    let rank = ((q * sorted.len() as f64).ceil() as usize).clamp(1, sorted.len());
-    Some(sorted[rank - 1])
 }
 
-impl Metrics {
-    pub fn of(run: &Recording) -> Self {
-        let errors = &run.error;
-        let dt = match errors.as_slice() {
-            [a, b, ..] => b.t - a.t,
-            _ => 0.0,
-        };
-        let initial = errors.first().map_or(0.0, |e| e.norm);
-        // fold from +0.0: an empty f64 `sum()` is -0.0, printed "-0.0000e0".
-        let ise: f64 = errors.iter().fold(0.0, |a, e| a + e.norm * e.norm * dt);
-        let rms_error = if errors.is_empty() {
+/// Latencies are kept to the nanosecond below 262 µs and to 5 significant
+/// digits above (hdrhistogram): a bounded histogram instead of every value.
+const LATENCY_DIGITS: u8 = 5;
+/// Latencies above this (ns) count as this much.
+const LATENCY_HIGHEST_NS: u64 = 60_000_000_000;
+
+/// The running sums and counts the figures need, taken one sample at a
+/// time in file order: memory does not grow with the recording.
+#[derive(Debug, Clone)]
+pub struct Figures {
+    errors: u64,
+    /// t of the first two error samples: their step is the run's dt.
+    first_t: Option<f64>,
+    dt: Option<f64>,
+    initial_error: f64,
+    final_error: f64,
+    /// |e|² and v² taken before dt is known (the first error sample, and
+    /// the controls beside it).
+    early_ise: Vec<f64>,
+    early_energy: Vec<f64>,
+    ise: f64,
+    control_energy: f64,
+    sum_squares: f64,
+    settling: Settling,
+    span: StreamSpans,
+    peak_abs_v: f64,
+    master: u64,
+    last_master_seq: Option<u64>,
+    lost_samples: u64,
+    restarts: u64,
+    slave: u64,
+    safe_ticks: u64,
+    slave_gaps: u64,
+    deadline_misses: u64,
+    stale_samples: u64,
+    latencies: hdrhistogram::Histogram<u32>,
+    latency_max_us: Option<f64>,
+}
+
+impl Default for Figures {
+    fn default() -> Self {
+        Self {
+            errors: 0,
+            first_t: None,
+            dt: None,
+            initial_error: 0.0,
+            final_error: 0.0,
+            early_ise: Vec::new(),
+            early_energy: Vec::new(),
+            // from +0.0: an empty f64 `sum()` is -0.0, printed "-0.0000e0".
+            ise: 0.0,
+            control_energy: 0.0,
+            sum_squares: 0.0,
+            settling: Settling::default(),
+            span: StreamSpans::default(),
+            peak_abs_v: 0.0,
+            master: 0,
+            last_master_seq: None,
+            lost_samples: 0,
+            restarts: 0,
+            slave: 0,
+            safe_ticks: 0,
+            slave_gaps: 0,
+            deadline_misses: 0,
+            stale_samples: 0,
+            latencies: hdrhistogram::Histogram::new_with_bounds(
+                1,
+                LATENCY_HIGHEST_NS,
+                LATENCY_DIGITS,
+            )
+            .expect("valid histogram bounds"),
+            latency_max_us: None,
+        }
+    }
+}
+
+impl Visit for Figures {
+    fn sample(&mut self, sample: &Sample, _: &Stored<'_>) {
+        self.take(sample);
+    }
+}
+
+impl Figures {
+    pub fn take(&mut self, sample: &Sample) {
+        match sample {
+            Sample::Error(e) => self.error(e.t, e.norm),
+            Sample::Control(c) => {
+                self.peak_abs_v = self.peak_abs_v.max(c.v.abs());
+                match self.dt {
+                    Some(dt) => self.control_energy += c.v * c.v * dt,
+                    None => self.early_energy.push(c.v * c.v),
+                }
+            }
+            Sample::Master(m) => {
+                self.master += 1;
+                if let Some(last) = self.last_master_seq {
+                    self.lost_samples += m.seq.saturating_sub(last + 1);
+                    self.restarts += u64::from(m.seq < last);
+                }
+                self.last_master_seq = Some(m.seq);
+            }
+            Sample::Slave(_) => self.slave += 1,
+            Sample::Timing(t) => self.timing(t),
+            Sample::SlaveStats(s) => self.stale_samples = self.stale_samples.max(s.stale_samples),
+            _ => {}
+        }
+    }
+
+    fn error(&mut self, t: f64, norm: f64) {
+        self.errors += 1;
+        if self.errors == 1 {
+            self.initial_error = norm;
+            self.settling = Settling::below(0.02 * norm);
+        }
+        self.final_error = norm;
+        self.sum_squares += norm * norm;
+        self.settling.take(t, norm);
+        self.span.take(t);
+        match (self.first_t, self.dt) {
+            (None, _) => self.first_t = Some(t),
+            (Some(first), None) => self.set_dt(t - first),
+            _ => {}
+        }
+        match self.dt {
+            Some(dt) => self.ise += norm * norm * dt,
+            None => self.early_ise.push(norm * norm),
+        }
+    }
+
+    /// The step is known: the terms taken before it are summed, in order.
+    fn set_dt(&mut self, dt: f64) {
+        self.dt = Some(dt);
+        for square in std::mem::take(&mut self.early_ise) {
+            self.ise += square * dt;
+        }
+        for square in std::mem::take(&mut self.early_energy) {
+            self.control_energy += square * dt;
+        }
+    }
+
+    fn timing(&mut self, t: &crate::schema::LoopTiming) {
+        self.slave_gaps += u64::from(t.gap);
+        self.deadline_misses += u64::from(t.deadline_miss);
+        if t.safe_mode {
+            self.safe_ticks += 1;
+            return;
+        }
+        // The recorder writes whole nanoseconds over 1e3.
+        let ns = (t.latency_us * 1e3).round().max(0.0) as u64;
+        self.latencies.saturating_record(ns);
+        self.latency_max_us = Some(
+            self.latency_max_us
+                .map_or(t.latency_us, |m| m.max(t.latency_us)),
+        );
+    }
+
+    fn percentile_us(&self, q: f64) -> Option<f64> {
+        (!self.latencies.is_empty()).then(|| self.latencies.value_at_quantile(q) as f64 / 1e3)
+    }
+
+    /// The figures, with what the file says besides the samples.
+    pub fn metrics(mut self, info: &FileInfo) -> Metrics {
+        if self.dt.is_none() {
+            self.set_dt(0.0);
+        }
+        let rms_error = if self.errors == 0 {
             0.0
         } else {
-            (errors.iter().map(|e| e.norm * e.norm).sum::<f64>() / errors.len() as f64).sqrt()
+            (self.sum_squares / self.errors as f64).sqrt()
         };
-        let peak_abs_v = run.control.iter().map(|c| c.v.abs()).fold(0.0, f64::max);
-        let control_energy = run.control.iter().fold(0.0, |a, c| a + c.v * c.v * dt);
-        let lost_samples = run
-            .master
-            .windows(2)
-            .map(|w| w[1].seq.saturating_sub(w[0].seq + 1))
-            .sum();
-        let latencies = answer_latencies(run);
-        let safe_ticks = run.timing.iter().filter(|t| t.safe_mode).count() as u64;
-        let answers = run.slave.len() as u64 - safe_ticks.min(run.slave.len() as u64);
-        let gains = run.metadata.get(crate::metadata::GAINS);
-        Self {
-            label: run.label.clone(),
-            path: run.path.display().to_string(),
-            gain: gains.and_then(|g| g.get(crate::metadata::GAIN_K).cloned()),
-            method: gains.and_then(|g| g.get(crate::metadata::GAIN_METHOD).cloned()),
-            certified_decay_rate: gains
-                .and_then(|g| g.get(crate::metadata::GAIN_CERTIFIED_DECAY_RATE))
+        let answers = self.slave - self.safe_ticks.min(self.slave);
+        let gains = info.metadata.get(crate::metadata::GAINS);
+        let entry = |name: &str| gains.and_then(|g| g.get(name));
+        Metrics {
+            label: info.label.clone(),
+            path: info.path.display().to_string(),
+            gain: entry(crate::metadata::GAIN_K).cloned(),
+            method: entry(crate::metadata::GAIN_METHOD).cloned(),
+            certified_decay_rate: entry(crate::metadata::GAIN_CERTIFIED_DECAY_RATE)
                 .and_then(|r| r.parse().ok()),
-            object_certified: gains
-                .and_then(|g| g.get(crate::metadata::GAIN_OBJECT_CERTIFIED))
+            object_certified: entry(crate::metadata::GAIN_OBJECT_CERTIFIED)
                 .and_then(|r| r.parse().ok()),
-            samples: errors.len(),
-            duration_s: spans_of_streams(errors.iter().map(|e| e.t)),
-            initial_error: initial,
-            settling_time_s: settling_time(errors),
-            ise,
+            samples: self.errors as usize,
+            master_samples: self.master,
+            duration_s: self.span.total(),
+            initial_error: self.initial_error,
+            settling_time_s: self.settling.time(),
+            ise: self.ise,
             rms_error,
-            final_error: errors.last().map_or(0.0, |e| e.norm),
-            peak_abs_v,
-            control_energy,
-            lost_samples,
-            slave_gaps: run.timing.iter().filter(|t| t.gap).count() as u64,
-            unanswered_ticks: (run.master.len() as u64).saturating_sub(answers),
-            safe_ticks,
-            stale_samples: run
-                .slave_stats
-                .iter()
-                .map(|s| s.stale_samples)
-                .max()
-                .unwrap_or(0),
-            streams: streams(run),
-            deadline_misses: run.timing.iter().filter(|t| t.deadline_miss).count() as u64,
-            latency_p50_us: percentile(&latencies, 0.5),
-            latency_p99_us: percentile(&latencies, 0.99),
-            latency_p999_us: percentile(&latencies, 0.999),
-            latency_max_us: latencies.last().copied(),
-            complete: run.complete(),
-            damage: run.damage.clone(),
+            final_error: self.final_error,
+            peak_abs_v: self.peak_abs_v,
+            control_energy: self.control_energy,
+            lost_samples: self.lost_samples,
+            slave_gaps: self.slave_gaps,
+            unanswered_ticks: self.master.saturating_sub(answers),
+            safe_ticks: self.safe_ticks,
+            stale_samples: self.stale_samples,
+            streams: self.restarts + u64::from(self.master > 0),
+            deadline_misses: self.deadline_misses,
+            latency_p50_us: self.percentile_us(0.5),
+            latency_p99_us: self.percentile_us(0.99),
+            latency_p999_us: self.percentile_us(0.999),
+            latency_max_us: self.latency_max_us,
+            complete: info.complete(),
+            damage: info.damage.clone(),
             replay: None,
             timing_certificate: None,
         }
     }
 }
 
-/// When |e| last fell below 2 % of its initial value for good (None: it
-/// never did, or there is no sample).
-fn settling_time(errors: &[crate::schema::SyncError]) -> Option<f64> {
-    let threshold = 0.02 * errors.first()?.norm;
-    match errors.iter().rposition(|e| e.norm >= threshold) {
-        None => Some(errors[0].t),
-        Some(i) if i + 1 < errors.len() => Some(errors[i + 1].t),
-        Some(_) => None,
+/// When |e| last fell below 2 % of its initial value for good: the time
+/// of the first sample of the final stretch below the threshold.
+#[derive(Debug, Clone, Copy, Default)]
+struct Settling {
+    threshold: f64,
+    since: Option<f64>,
+    seen: bool,
+}
+
+impl Settling {
+    fn below(threshold: f64) -> Self {
+        Self {
+            threshold,
+            since: None,
+            seen: false,
+        }
     }
-}
 
-/// The latencies of the slave's answers (safe-mode samples left out), sorted.
-fn answer_latencies(run: &Recording) -> Vec<f64> {
-    let mut latencies: Vec<f64> = run
-        .timing
-        .iter()
-        .filter(|t| !t.safe_mode)
-        .map(|t| t.latency_us)
-        .collect();
-    latencies.sort_by(f64::total_cmp);
-    latencies
-}
+    fn take(&mut self, t: f64, norm: f64) {
+        self.seen = true;
+        if norm >= self.threshold {
+            self.since = None;
+        } else if self.since.is_none() {
+            self.since = Some(t);
+        }
+    }
 
-/// Master streams in the file: each step back in its ticks is a restart.
-fn streams(run: &Recording) -> u64 {
-    let restarts = run
-        .master
-        .windows(2)
-        .filter(|w| w[1].seq < w[0].seq)
-        .count() as u64;
-    restarts + u64::from(!run.master.is_empty())
+    /// None: it never settled, or there is no sample.
+    fn time(&self) -> Option<f64> {
+        self.since.filter(|_| self.seen)
+    }
 }
 
 /// Total sim time covered: a restarted master starts t again at 0, so the
 /// spans of the streams add up.
-fn spans_of_streams(times: impl Iterator<Item = f64>) -> f64 {
-    let mut total = 0.0;
-    let mut span: Option<(f64, f64)> = None;
-    for t in times {
-        span = match span {
+#[derive(Debug, Clone, Copy, Default)]
+struct StreamSpans {
+    total: f64,
+    span: Option<(f64, f64)>,
+}
+
+impl StreamSpans {
+    fn take(&mut self, t: f64) {
+        self.span = match self.span {
             Some((first, last)) if t >= last => Some((first, t)),
             Some((first, last)) => {
-                total += last - first;
+                self.total += last - first;
                 Some((t, t))
             }
             None => Some((t, t)),
         };
     }
-    total + span.map_or(0.0, |(first, last)| last - first)
+
+    fn total(&self) -> f64 {
+        self.total + self.span.map_or(0.0, |(first, last)| last - first)
+    }
 }
 
 fn opt(v: Option<f64>, precision: usize) -> String {
@@ -392,8 +545,11 @@ mod tests {
 
     #[test]
     fn the_spans_of_restarted_streams_add_up() {
-        let times = [0.0, 1.0, 2.0, 0.0, 0.5, 3.0];
-        assert_eq!(spans_of_streams(times.into_iter()), 5.0);
-        assert_eq!(spans_of_streams(std::iter::empty()), 0.0);
+        let mut spans = StreamSpans::default();
+        assert_eq!(spans.total(), 0.0);
+        for t in [0.0, 1.0, 2.0, 0.0, 0.5, 3.0] {
+            spans.take(t);
+        }
+        assert_eq!(spans.total(), 5.0);
     }
 }

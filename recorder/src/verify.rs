@@ -2,10 +2,10 @@
 //! config and gains attachments, its rate), replayed bit for bit, and its
 //! own timing held against what its gain is certified for.
 
-use crate::read::Recording;
-use crate::replay::{Answer, Replay, ReplayOutcome};
+use crate::pairing::Pairing;
+use crate::read::{FileInfo, Recording, Sample, Stored, Visit};
+use crate::replay::{Replay, ReplayOutcome};
 use serde::Serialize;
-use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
 use std::process::Command;
 use tandem::{Config, Coverage, FingerprintCheck, Gains};
@@ -19,7 +19,7 @@ pub struct Scenario {
 /// The scenario of a recording: the `config.toml` attachment at the
 /// recorded rate (checked against the recorded scenario id) and the
 /// `gains.toml` attachment.
-pub fn scenario(run: &Recording) -> Result<Scenario, String> {
+pub fn scenario(run: &FileInfo) -> Result<Scenario, String> {
     let text = |name: &str| {
         let bytes = run
             .attachments
@@ -56,112 +56,100 @@ pub fn scenario(run: &Recording) -> Result<Scenario, String> {
     Ok(Scenario { config, gains })
 }
 
-/// The slave's answers and safe ticks of one master stream.
-#[derive(Default)]
-struct Segment {
-    answers: BTreeMap<u64, Answer>,
-    safe: BTreeSet<u64>,
+/// Replays a file as it is read: the scenario from what precedes the first
+/// message, then every sample through the [`Pairing`].
+pub struct Verifier {
+    pairing: Result<Pairing, String>,
+    scenario: Option<Scenario>,
 }
 
-/// The slave's samples split where the master tick they answer falls back
-/// (a new master stream), safe ticks by the tick they stand in for.
-fn slave_segments(run: &Recording, rate_hz: f64) -> Vec<Segment> {
-    let mut segments = vec![Segment::default()];
-    let mut last_answered: Option<u64> = None;
-    let n = run
-        .slave
-        .len()
-        .min(run.error.len())
-        .min(run.control.len())
-        .min(run.timing.len());
-    for i in 0..n {
-        let answer = Answer {
-            state: run.slave[i],
-            error: run.error[i],
-            control: run.control[i],
-            timing: run.timing[i],
+impl Verifier {
+    /// For the file `info` describes ([`crate::read::header`]): its
+    /// scenario, or why it has none.
+    pub fn new(info: &FileInfo) -> Self {
+        match scenario(info) {
+            Ok(scenario) => Self {
+                pairing: Ok(Pairing::new(
+                    Replay::new(&scenario.config, scenario.gains.k),
+                    scenario.config.timing.rate_hz,
+                )),
+                scenario: Some(scenario),
+            },
+            Err(why) => Self {
+                pairing: Err(why),
+                scenario: None,
+            },
+        }
+    }
+}
+
+impl Visit for Verifier {
+    fn sample(&mut self, sample: &Sample, _: &Stored<'_>) {
+        self.take(sample);
+    }
+}
+
+impl Verifier {
+    fn take(&mut self, sample: &Sample) {
+        let Ok(pairing) = &mut self.pairing else {
+            return;
         };
-        if answer.timing.safe_mode {
-            let tick = (answer.state.t * rate_hz).round() as u64;
-            segments.last_mut().expect("one").safe.insert(tick);
-            continue;
+        match sample {
+            Sample::Master(m) => pairing.master(*m),
+            Sample::Slave(s) => pairing.slave_state(*s),
+            Sample::Error(e) => pairing.error(*e),
+            Sample::Control(c) => pairing.control(*c),
+            Sample::Timing(t) => pairing.timing(*t),
+            _ => {}
         }
-        let seq = answer.state.master_seq;
-        if last_answered.is_some_and(|last| seq <= last) {
-            segments.push(Segment::default());
-        }
-        last_answered = Some(seq);
-        segments
-            .last_mut()
-            .expect("one")
-            .answers
-            .insert(seq, answer);
     }
-    segments
 }
 
-/// The replay of every master stream against the slave's answers to it.
-pub fn replay(run: &Recording, scenario: &Scenario) -> (ReplayOutcome, u64) {
-    let rate = scenario.config.timing.rate_hz;
-    let segments = slave_segments(run, rate);
-    let mut replay = Replay::new(&scenario.config, scenario.gains.k);
-    let mut stream = 0;
-    let mut previous: Option<u64> = None;
-    let mut longest_safe = 0;
-    let mut master = run.master.iter().peekable();
-    while let Some(first) = master.next() {
-        if previous.is_some_and(|p| first.seq <= p) {
-            stream += 1;
-            replay.restart();
-        }
-        let empty = Segment::default();
-        let segment = segments.get(stream).unwrap_or(&empty);
-        longest_safe = longest_safe.max(longest_run(&segment.safe));
-        let mut expected = first.seq;
-        let mut sample = first;
-        loop {
-            for missing in expected..sample.seq {
-                replay.skip(missing, "master sample not recorded");
-            }
-            match segment.answers.get(&sample.seq) {
-                Some(answer) => replay.tick(sample, answer),
-                None if segment.safe.contains(&sample.seq) => {
-                    replay.skip(sample.seq, "slave in safe mode")
-                }
-                None => replay.skip(sample.seq, "no answer recorded"),
-            }
-            expected = sample.seq + 1;
-            previous = Some(sample.seq);
-            match master.peek() {
-                Some(next) if next.seq > sample.seq => sample = master.next().expect("peeked"),
-                _ => break,
-            }
-        }
-        // Safe ticks past the stream's last sample: a master that died.
-        for &tick in segment.safe.range(sample.seq + 1..) {
-            replay.skip(tick, "slave in safe mode");
-        }
-    }
-    let mut outcome = replay.finish();
-    outcome.streams = stream as u64 + u64::from(!run.master.is_empty());
-    (outcome, longest_safe)
+/// Why a file gets no verdict.
+#[derive(Debug, Clone, PartialEq)]
+pub enum VerifyError {
+    /// The file lacks what a replay needs (exit 2).
+    Unreplayable(String),
+    /// The certificate's figures could not be had.
+    Budget(String),
 }
 
-/// The longest run of consecutive ticks in `ticks`.
-fn longest_run(ticks: &BTreeSet<u64>) -> u64 {
-    let mut longest = 0;
-    let mut run = 0;
-    let mut last: Option<u64> = None;
-    for &tick in ticks {
-        run = if last == Some(tick.wrapping_sub(1)) {
-            run + 1
-        } else {
-            1
-        };
-        longest = longest.max(run);
-        last = Some(tick);
+impl std::fmt::Display for VerifyError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Unreplayable(why) | Self::Budget(why) => f.write_str(why),
+        }
     }
-    longest
+}
+
+impl Verifier {
+    /// The replay alone (no certificate's figures), once the whole file is
+    /// read: what it found, and the longest run of safe ticks.
+    pub fn replay(self) -> Result<(ReplayOutcome, u64), VerifyError> {
+        Ok(self.pairing.map_err(VerifyError::Unreplayable)?.finish())
+    }
+
+    /// The verdict, once the whole file is read. `budget`: what the gain
+    /// is certified for ([`certified_budget`]).
+    pub fn finish(
+        self,
+        info: &FileInfo,
+        budget: impl FnOnce(&Scenario) -> Result<Budget, String>,
+    ) -> Result<Verdict, VerifyError> {
+        let pairing = self.pairing.map_err(VerifyError::Unreplayable)?;
+        let scenario = self.scenario.expect("a pairing has its scenario");
+        let (replay, longest_safe) = pairing.finish();
+        let budget = budget(&scenario).map_err(VerifyError::Budget)?;
+        let timing = envelope(&scenario, budget, replay.longest_held_run, longest_safe);
+        let replay_identical = replay.identical_where_replayable() && replay.compared > 0;
+        Ok(Verdict {
+            path: info.path.display().to_string(),
+            passed: replay_identical && timing.inside,
+            replay_identical,
+            replay,
+            timing,
+        })
+    }
 }
 
 /// The run's timing against its gain's certificate for the recorded object.
@@ -309,27 +297,18 @@ pub struct Verdict {
 }
 
 impl Verdict {
-    /// `budget`: what the gain is certified for ([`certified_budget`]).
+    /// The verdict on a recording in memory (its samples in the order the
+    /// recorder writes them).
     pub fn of(
         run: &Recording,
-        scenario: &Scenario,
         budget: impl FnOnce(&Scenario) -> Result<Budget, String>,
-    ) -> Result<Self, String> {
-        let (replay, longest_safe) = replay(run, scenario);
-        let timing = envelope(
-            scenario,
-            budget(scenario)?,
-            replay.longest_held_run,
-            longest_safe,
-        );
-        let replay_identical = replay.identical_where_replayable() && replay.compared > 0;
-        Ok(Self {
-            path: run.path.display().to_string(),
-            passed: replay_identical && timing.inside,
-            replay_identical,
-            replay,
-            timing,
-        })
+    ) -> Result<Self, VerifyError> {
+        let info = run.info();
+        let mut verifier = Verifier::new(&info);
+        for sample in run.samples() {
+            verifier.take(&sample);
+        }
+        verifier.finish(&info, budget)
     }
 
     /// The lines for people.
@@ -386,7 +365,9 @@ impl Verdict {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::replay::Answer;
     use crate::replay::tests::recorded;
+    use std::collections::BTreeMap;
     use tandem::sim::Simulation;
 
     fn config() -> Config {
@@ -443,8 +424,8 @@ mod tests {
     #[test]
     fn a_recording_rebuilds_its_scenario_and_replays_identical() {
         let run = recording();
-        let scenario = scenario(&run).unwrap();
-        let verdict = Verdict::of(&run, &scenario, paper_budget(195)).unwrap();
+        assert!(scenario(&run.info()).is_ok());
+        let verdict = Verdict::of(&run, paper_budget(195)).unwrap();
         assert!(verdict.passed, "{}", verdict.describe());
         assert_eq!(verdict.replay.compared, 501);
         assert_eq!(verdict.replay.streams, 1);
@@ -454,7 +435,7 @@ mod tests {
                 .describe()
                 .contains("timing inside the certified envelope: yes")
         );
-        let uncertified = Verdict::of(&run, &scenario, |_| {
+        let uncertified = Verdict::of(&run, |_| {
             Ok(Budget {
                 on_time_rate: None,
                 max_held: None,
@@ -470,7 +451,7 @@ mod tests {
         for missing in ["config.toml", "gains.toml"] {
             let mut run = recording();
             run.attachments.remove(missing);
-            let error = scenario(&run).err().unwrap();
+            let error = scenario(&run.info()).err().unwrap();
             assert_eq!(
                 error,
                 format!("has no {missing} attachment (a replay needs it)")
@@ -481,12 +462,12 @@ mod tests {
             .get_mut(crate::metadata::RUN)
             .unwrap()
             .insert("rate_hz".into(), "500".into());
-        let error = scenario(&run).err().unwrap();
+        let error = scenario(&run.info()).err().unwrap();
         assert!(error.contains("at 500 Hz is scenario"), "{error}");
         let mut run = recording();
         run.metadata.clear();
         assert_eq!(
-            scenario(&run).err().unwrap(),
+            scenario(&run.info()).err().unwrap(),
             "has no `rate_hz` in its `tandem` metadata"
         );
     }
@@ -528,8 +509,7 @@ mod tests {
                 },
             );
         }
-        let scenario = scenario(&run).unwrap();
-        let verdict = Verdict::of(&run, &scenario, paper_budget(195)).unwrap();
+        let verdict = Verdict::of(&run, paper_budget(195)).unwrap();
         assert!(verdict.replay_identical, "{}", verdict.describe());
         assert_eq!(verdict.replay.streams, 2);
         assert_eq!(verdict.replay.compared, 301);
@@ -543,7 +523,7 @@ mod tests {
         );
         assert_eq!(verdict.timing.longest_safe_run, 60);
         assert!(verdict.timing.inside, "60 safe ticks are within N_max 195");
-        let tighter = Verdict::of(&run, &scenario, paper_budget(59)).unwrap();
+        let tighter = Verdict::of(&run, paper_budget(59)).unwrap();
         assert!(!tighter.passed && tighter.replay_identical);
         assert_eq!(
             tighter.timing.why.as_deref(),

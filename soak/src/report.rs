@@ -8,8 +8,6 @@ use crate::processes::Outputs;
 use std::path::Path;
 use tandem_cli::Failure;
 use tandem_probe::ProbeReport;
-use tandem_recorder::read::Recording;
-use tandem_recorder::report::Metrics;
 use tandem_runtime::report::{MasterReport, SlaveReport};
 
 /// |e| at the end of the run must be below this (the paper gain reaches
@@ -47,8 +45,16 @@ impl Figures {
         let slave: SlaveReport = read(&outputs.slave_json)?;
         let master: MasterReport = read(&outputs.master_json)?;
         let probe: ProbeReport = read(&outputs.probe_json)?;
+        let unreadable = |e: tandem_recorder::read::ReadError| Failure::runtime(e.to_string());
+        let header = tandem_recorder::read::header(&outputs.mcap).map_err(unreadable)?;
+        let mut visit = (
+            tandem_recorder::report::Figures::default(),
+            tandem_recorder::verify::Verifier::new(&header),
+        );
         let recording =
-            Recording::load(&outputs.mcap).map_err(|e| Failure::runtime(e.to_string()))?;
+            tandem_recorder::read::read(&outputs.mcap, &mut visit).map_err(unreadable)?;
+        let (figures, verifier) = visit;
+        let metrics = figures.metrics(&recording);
         let period_ns = (1e9 / args.rate).round() as u64;
         let episodes = episodes(&slave.misses, &probe, period_ns);
         let recorder_cpu = recording
@@ -59,11 +65,11 @@ impl Figures {
             .unwrap_or_else(|| "?".into());
         Ok(Self {
             expected: (args.seconds * args.rate).round() as u64 + 1,
-            recorded_master: recording.master.len() as u64,
-            recorded_slave: recording.slave.len() as u64,
-            recorder_lost: Metrics::of(&recording).lost_samples,
+            recorded_master: metrics.master_samples,
+            recorded_slave: metrics.samples as u64,
+            recorder_lost: metrics.lost_samples,
             recording_complete: recording.complete(),
-            replay: replayed(&recording),
+            replay: replayed(verifier),
             recorder_cpu,
             slave,
             master,
@@ -102,9 +108,8 @@ impl Figures {
 }
 
 /// The replay `tandem-recorder verify` makes of the recording.
-fn replayed(recording: &Recording) -> Result<(u64, u64), String> {
-    let scenario = tandem_recorder::verify::scenario(recording)?;
-    let (outcome, _) = tandem_recorder::verify::replay(recording, &scenario);
+fn replayed(verifier: tandem_recorder::verify::Verifier) -> Result<(u64, u64), String> {
+    let (outcome, _) = verifier.replay().map_err(|e| e.to_string())?;
     if let Some(d) = &outcome.first_divergence {
         return Err(format!(
             "diverges at tick {} ({} {})",

@@ -1,0 +1,286 @@
+//! Pairs each recorded master tick with the slave's answer to it as the
+//! file goes by, and feeds the [`Replay`] in tick order, in bounded memory.
+//!
+//! In the file an answer comes a drain or so after its master tick, a
+//! little before it at times; a tick is decided (replayed, or skipped with
+//! its reason) as soon as the slave's side has gone past it, or when
+//! [`WINDOW_TICKS`] later master ticks have come without its answer.
+//! Master streams are told apart by a step back in the tick, the slave's
+//! answers to them by a step back in the tick they answer; safe-mode
+//! samples stand in for the tick their time names.
+
+use crate::replay::{Answer, Replay, ReplayOutcome};
+use crate::schema::{LoopTiming, MasterState, SlaveControl, SlaveState, SyncError};
+use std::collections::{BTreeMap, VecDeque};
+
+/// How many master ticks an answer may come after its own in the file
+/// (65 s at 1 kHz): past it, the tick is skipped as unanswered.
+pub const WINDOW_TICKS: usize = 1 << 16;
+
+/// The slave's four messages of one answer, zipped as they arrive.
+#[derive(Default)]
+struct Zip {
+    state: VecDeque<SlaveState>,
+    error: VecDeque<SyncError>,
+    control: VecDeque<SlaveControl>,
+    timing: VecDeque<LoopTiming>,
+}
+
+impl Zip {
+    fn next(&mut self) -> Option<Answer> {
+        let whole = !self.state.is_empty()
+            && !self.error.is_empty()
+            && !self.control.is_empty()
+            && !self.timing.is_empty();
+        whole.then(|| Answer {
+            state: self.state.pop_front().expect("checked"),
+            error: self.error.pop_front().expect("checked"),
+            control: self.control.pop_front().expect("checked"),
+            timing: self.timing.pop_front().expect("checked"),
+        })
+    }
+
+    /// A topic missing from the file must not make the others pile up.
+    fn bound(&mut self) {
+        fn cut<T>(queue: &mut VecDeque<T>) {
+            while queue.len() > WINDOW_TICKS {
+                queue.pop_front();
+            }
+        }
+        cut(&mut self.state);
+        cut(&mut self.error);
+        cut(&mut self.control);
+        cut(&mut self.timing);
+    }
+}
+
+/// The slave's side of the file: answers and safe ticks by segment (the
+/// master stream they belong to).
+#[derive(Default)]
+struct SlaveSide {
+    segment: usize,
+    last_answered: Option<u64>,
+    answers: BTreeMap<(usize, u64), Answer>,
+    /// Safe ticks as intervals: (segment, first tick) -> last tick.
+    safe: BTreeMap<(usize, u64), u64>,
+    /// The latest safe tick of the current segment.
+    last_safe: Option<u64>,
+    safe_run: u64,
+    longest_safe_run: u64,
+}
+
+impl SlaveSide {
+    fn take(&mut self, answer: Answer, rate_hz: f64) {
+        if answer.timing.safe_mode {
+            self.safe_tick((answer.state.t * rate_hz).round() as u64);
+            return;
+        }
+        let seq = answer.state.master_seq;
+        if self.last_answered.is_some_and(|last| seq <= last) {
+            self.segment += 1;
+            self.last_safe = None;
+            self.safe_run = 0;
+        }
+        self.last_answered = Some(seq);
+        self.answers.insert((self.segment, seq), answer);
+    }
+
+    fn safe_tick(&mut self, tick: u64) {
+        let key = (self.segment, tick);
+        match self.safe.range_mut(..=key).next_back() {
+            Some((&(segment, _), last)) if segment == self.segment && *last + 1 >= tick => {
+                *last = (*last).max(tick);
+            }
+            _ => {
+                self.safe.insert(key, tick);
+            }
+        }
+        self.safe_run = match self.last_safe {
+            Some(last) if last == tick => self.safe_run,
+            Some(last) if last + 1 == tick => self.safe_run + 1,
+            _ => 1,
+        };
+        self.longest_safe_run = self.longest_safe_run.max(self.safe_run);
+        self.last_safe = Some(self.last_safe.map_or(tick, |last| last.max(tick)));
+    }
+
+    /// Whether the slave has gone past master tick `k` of stream `stream`.
+    fn past(&self, stream: usize, k: u64) -> bool {
+        self.segment > stream
+            || (self.segment == stream
+                && (self.last_answered.is_some_and(|last| last > k)
+                    || self.last_safe.is_some_and(|last| last >= k)))
+    }
+
+    fn safe_at(&self, stream: usize, k: u64) -> bool {
+        self.safe
+            .range(..=(stream, k))
+            .next_back()
+            .is_some_and(|(&(segment, _), &last)| segment == stream && last >= k)
+    }
+
+    /// Forget what lies before tick `k` of stream `stream`.
+    fn prune(&mut self, stream: usize, k: u64) {
+        self.answers = self.answers.split_off(&(stream, k));
+        let kept = self.safe.split_off(&(stream, 0));
+        self.safe = kept;
+        while let Some((&(segment, from), &last)) = self.safe.first_key_value() {
+            if segment == stream && last < k {
+                self.safe.remove(&(segment, from));
+            } else {
+                break;
+            }
+        }
+    }
+}
+
+/// Where the replay stands in the master's ticks.
+struct Position {
+    stream: usize,
+    /// The next tick of that stream the replay expects.
+    expected: u64,
+    /// The last tick decided.
+    last: Option<u64>,
+}
+
+pub struct Pairing {
+    replay: Replay,
+    rate_hz: f64,
+    masters: VecDeque<(usize, MasterState)>,
+    master_stream: usize,
+    last_master_seq: Option<u64>,
+    zip: Zip,
+    slave: SlaveSide,
+    at: Option<Position>,
+}
+
+impl Pairing {
+    pub fn new(replay: Replay, rate_hz: f64) -> Self {
+        Self {
+            replay,
+            rate_hz,
+            masters: VecDeque::new(),
+            master_stream: 0,
+            last_master_seq: None,
+            zip: Zip::default(),
+            slave: SlaveSide::default(),
+            at: None,
+        }
+    }
+
+    pub fn master(&mut self, m: MasterState) {
+        if self.last_master_seq.is_some_and(|last| m.seq <= last) {
+            self.master_stream += 1;
+        }
+        self.last_master_seq = Some(m.seq);
+        self.masters.push_back((self.master_stream, m));
+        self.feed(false);
+    }
+
+    pub fn slave_state(&mut self, s: SlaveState) {
+        self.zip.state.push_back(s);
+        self.answered();
+    }
+
+    pub fn error(&mut self, e: SyncError) {
+        self.zip.error.push_back(e);
+        self.answered();
+    }
+
+    pub fn control(&mut self, c: SlaveControl) {
+        self.zip.control.push_back(c);
+        self.answered();
+    }
+
+    pub fn timing(&mut self, t: LoopTiming) {
+        self.zip.timing.push_back(t);
+        self.answered();
+    }
+
+    fn answered(&mut self) {
+        self.zip.bound();
+        if let Some(answer) = self.zip.next() {
+            self.slave.take(answer, self.rate_hz);
+            self.feed(false);
+        }
+    }
+
+    /// The end of the file: every tick left is decided.
+    pub fn finish(mut self) -> (ReplayOutcome, u64) {
+        self.feed(true);
+        if let Some(at) = self.at.take() {
+            self.trailing_safe(&at);
+        }
+        let mut outcome = self.replay.finish();
+        outcome.streams = self.master_stream as u64 + u64::from(self.last_master_seq.is_some());
+        (outcome, self.slave.longest_safe_run)
+    }
+
+    /// Decides master ticks in order while it can.
+    fn feed(&mut self, end: bool) {
+        while let Some(&(stream, ref master)) = self.masters.front() {
+            let k = master.seq;
+            if self.at.as_ref().is_none_or(|at| at.stream != stream) && !self.begin(stream, k, end)
+            {
+                return;
+            }
+            let crowded = self.masters.len() > WINDOW_TICKS;
+            let answer = self.slave.answers.remove(&(stream, k));
+            if answer.is_none() && !end && !crowded && !self.slave.past(stream, k) {
+                return;
+            }
+            let (_, master) = self.masters.pop_front().expect("front");
+            let at = self.at.as_mut().expect("begun");
+            if k > at.expected {
+                self.replay
+                    .skip_range(at.expected, k - 1, "master sample not recorded");
+            }
+            match answer {
+                Some(answer) => self.replay.tick(&master, &answer),
+                None if self.slave.safe_at(stream, k) => self.replay.skip(k, "slave in safe mode"),
+                None if crowded => self.replay.skip(k, "no answer within the window"),
+                None => self.replay.skip(k, "no answer recorded"),
+            }
+            at.expected = k + 1;
+            at.last = Some(k);
+            self.slave.prune(stream, k + 1);
+        }
+    }
+
+    /// The replay moves to master stream `stream`, once the last one's
+    /// trailing safe ticks are in (the slave answers the new stream, or the
+    /// window is full, or the file ends). False: not yet.
+    fn begin(&mut self, stream: usize, first: u64, end: bool) -> bool {
+        if let Some(at) = &self.at {
+            let closed = self.slave.segment > at.stream;
+            if !closed && !end && self.masters.len() <= WINDOW_TICKS {
+                return false;
+            }
+            let at = self.at.take().expect("some");
+            self.trailing_safe(&at);
+            self.replay.restart();
+        }
+        self.at = Some(Position {
+            stream,
+            expected: first,
+            last: None,
+        });
+        true
+    }
+
+    /// Safe ticks past a stream's last sample: a master that died.
+    fn trailing_safe(&mut self, at: &Position) {
+        let after = at.last.map_or(0, |last| last + 1);
+        let intervals: Vec<(u64, u64)> = self
+            .slave
+            .safe
+            .range((at.stream, 0)..(at.stream + 1, 0))
+            .map(|(&(_, from), &to)| (from.max(after), to))
+            .filter(|(from, to)| from <= to)
+            .collect();
+        for (from, to) in intervals {
+            self.replay.skip_range(from, to, "slave in safe mode");
+        }
+        self.slave.prune(at.stream + 1, 0);
+    }
+}
