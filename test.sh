@@ -15,5 +15,7 @@ cargo test --workspace
 echo "== soak: master, slave, recorder for ${SOAK_SECONDS:-120} s at ${SOAK_RATE:-1000} Hz"
 cargo build --release --workspace --bins
 target/release/tandem-soak
+echo "== reading a long recording: memory and time of report and verify"
+scripts/long-recording.sh
 scripts/disk.sh report
 echo "== all tests passed"

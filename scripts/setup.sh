@@ -13,6 +13,8 @@ dpkg -s fonts-dejavu-core >/dev/null 2>&1 || need+=(fonts-dejavu-core)
 # Node for the Foxglove checks (foxglove/check: the app's own libraries).
 command -v node >/dev/null 2>&1 || need+=(nodejs)
 command -v npm >/dev/null 2>&1 || need+=(npm)
+# /usr/bin/time for the memory figures of scripts/long-recording.sh.
+[ -x /usr/bin/time ] || need+=(time)
 # ip(8) for the two-hosts test's network namespaces (scripts/two-hosts.sh).
 command -v ip >/dev/null 2>&1 || need+=(iproute2)
 

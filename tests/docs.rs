@@ -22,7 +22,7 @@ const BINARIES: [&str; 8] = [
 ];
 
 /// Scripts a user runs, and whether they take flags (then `--help` lists them).
-const SCRIPTS: [(&str, bool); 7] = [
+const SCRIPTS: [(&str, bool); 8] = [
     ("run.sh", true),
     ("test.sh", false),
     ("scripts/two-hosts.sh", true),
@@ -30,6 +30,7 @@ const SCRIPTS: [(&str, bool); 7] = [
     ("scripts/disk.sh", false),
     ("scripts/hostile-cases.sh", false),
     ("scripts/cli-reference.sh", false),
+    ("scripts/long-recording.sh", false),
 ];
 
 /// Flags of programs that are not Tandem's but appear bare in the docs.

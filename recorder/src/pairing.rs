@@ -284,3 +284,141 @@ impl Pairing {
         self.slave.prune(at.stream + 1, 0);
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::replay::Interval;
+    use crate::replay::tests::recorded;
+    use tandem::sim::Simulation;
+    use tandem::{Config, Gain};
+
+    fn config(seconds: f64) -> Config {
+        let mut config = Config::default();
+        config.timing.duration_s = seconds;
+        config
+    }
+
+    fn reference(seconds: f64) -> Vec<(MasterState, Answer)> {
+        let config = config(seconds);
+        Simulation::new(&config, Gain::from(tandem::gains::K_PAPER))
+            .map(|tick| recorded(&tick, false))
+            .collect()
+    }
+
+    fn pairing(seconds: f64) -> Pairing {
+        let config = config(seconds);
+        Pairing::new(
+            Replay::new(&config, Gain::from(tandem::gains::K_PAPER)),
+            config.timing.rate_hz,
+        )
+    }
+
+    fn answer(p: &mut Pairing, a: &Answer) {
+        p.slave_state(a.state);
+        p.error(a.error);
+        p.control(a.control);
+        p.timing(a.timing);
+    }
+
+    /// The ticks with each answer `lag` master ticks after its own (a
+    /// negative lag: before it).
+    fn fed(ticks: &[(MasterState, Answer)], lag: i64) -> (ReplayOutcome, u64) {
+        let mut p = pairing(ticks.len() as f64 / 1000.0);
+        // (place in the file, answer after master at one place, tick)
+        let mut order: Vec<(i64, bool, usize)> = (0..ticks.len())
+            .flat_map(|k| [(k as i64, false, k), (k as i64 + lag, true, k)])
+            .collect();
+        order.sort();
+        for (_, is_answer, k) in order {
+            if is_answer {
+                answer(&mut p, &ticks[k].1);
+            } else {
+                p.master(ticks[k].0);
+            }
+        }
+        p.finish()
+    }
+
+    #[test]
+    fn answers_before_or_long_after_their_ticks_replay_as_in_order_ones() {
+        let ticks = reference(2.0);
+        for lag in [0, 1, 37, 1500, -1, -25] {
+            let (outcome, _) = fed(&ticks, lag);
+            assert!(
+                outcome.identical_where_replayable(),
+                "lag {lag}: {outcome:?}"
+            );
+            assert_eq!(outcome.compared, 2001, "lag {lag}");
+            assert!(outcome.not_replayable.is_empty(), "lag {lag}");
+        }
+    }
+
+    #[test]
+    fn a_slave_that_stops_answering_is_skipped_and_held_to_the_window() {
+        let ticks = reference(70.0);
+        let mut p = pairing(70.0);
+        let mut most_waiting = 0;
+        for (k, (master, a)) in ticks.iter().enumerate() {
+            p.master(*master);
+            if k < 1000 {
+                answer(&mut p, a);
+            }
+            most_waiting = most_waiting.max(p.masters.len());
+        }
+        assert!(most_waiting <= WINDOW_TICKS + 1, "{most_waiting} waiting");
+        let (outcome, _) = p.finish();
+        assert_eq!(outcome.compared, 1000);
+        let last = ticks.len() as u64 - 1;
+        let window_end = last - WINDOW_TICKS as u64;
+        assert_eq!(
+            outcome.not_replayable,
+            [
+                Interval {
+                    from: 1000,
+                    to: window_end,
+                    reason: "no answer within the window".into()
+                },
+                Interval {
+                    from: window_end + 1,
+                    to: last,
+                    reason: "no answer recorded".into()
+                }
+            ]
+        );
+    }
+
+    #[test]
+    fn a_master_sample_the_recorder_lost_is_named_and_its_answer_dropped() {
+        let ticks = reference(1.0);
+        let mut p = pairing(1.0);
+        for (master, a) in &ticks {
+            if !(300..=302).contains(&master.seq) {
+                p.master(*master);
+            }
+            answer(&mut p, a);
+        }
+        let (outcome, _) = p.finish();
+        assert!(outcome.identical_where_replayable(), "{outcome:?}");
+        assert_eq!(outcome.compared, 1001 - 3);
+        assert_eq!(
+            outcome.not_replayable,
+            [Interval {
+                from: 300,
+                to: 302,
+                reason: "master sample not recorded".into()
+            }]
+        );
+        assert!(p_is_empty_after(&ticks));
+    }
+
+    /// After a whole run nothing is left waiting.
+    fn p_is_empty_after(ticks: &[(MasterState, Answer)]) -> bool {
+        let mut p = pairing(1.0);
+        for (master, a) in ticks {
+            p.master(*master);
+            answer(&mut p, a);
+        }
+        p.masters.is_empty() && p.slave.answers.is_empty()
+    }
+}

@@ -121,6 +121,11 @@ pub fn header(path: &Path) -> Result<FileInfo, ReadError> {
     read_from(open(path)?, path, None::<&mut Skip>)
 }
 
+/// As [`header`], from bytes in memory.
+pub fn header_bytes(bytes: &[u8], path: &Path) -> Result<FileInfo, ReadError> {
+    read_from(bytes, path, None::<&mut Skip>)
+}
+
 fn open(path: &Path) -> Result<impl Read, ReadError> {
     let (file, _) = tandem::input::open_regular(path).map_err(|source| ReadError::Io {
         path: path.to_path_buf(),
@@ -431,7 +436,16 @@ impl Recording {
     /// [`Visit`] from a recording built in memory).
     pub fn samples(&self) -> Vec<Sample> {
         let mut out = Vec::new();
-        let n = self.slave.len().max(self.master.len());
+        let n = [
+            self.master.len(),
+            self.slave.len(),
+            self.error.len(),
+            self.control.len(),
+            self.timing.len(),
+        ]
+        .into_iter()
+        .max()
+        .unwrap_or(0);
         for i in 0..n {
             if let Some(m) = self.master.get(i) {
                 out.push(Sample::Master(*m));
@@ -451,6 +465,8 @@ impl Recording {
         }
         out.extend(self.slave_stats.iter().map(|s| Sample::SlaveStats(*s)));
         out.extend(self.master_stats.iter().map(|s| Sample::MasterStats(*s)));
+        out.extend(self.bridge_stats.iter().map(|s| Sample::BridgeStats(*s)));
+        out.extend(self.events.iter().cloned().map(Sample::Event));
         out
     }
 

@@ -480,7 +480,106 @@ pub fn markdown(metrics: &[Metrics]) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::schema::{LoopTiming, SlaveControl, SyncError};
     use std::collections::BTreeMap;
+
+    /// A run of `n` answers with a wobbling error, a spike of v, latencies
+    /// of whole nanoseconds (some above the histogram's exact range) and
+    /// a stretch of safe ticks.
+    fn run(n: u64) -> Recording {
+        let mut run = Recording::default();
+        for k in 0..n {
+            let t = k as f64 * 1e-3;
+            let norm = (-(k as f64) / 300.0).exp() * (1.0 + 0.3 * (k as f64).sin());
+            let safe = (500..520).contains(&k);
+            let latency_ns = 20_000 + (k * 7919) % 400_000 + if k == 777 { 9_000_000 } else { 0 };
+            run.error.push(SyncError {
+                t,
+                seq: k,
+                e1: norm,
+                e2: 0.0,
+                e3: 0.0,
+                e4: 0.0,
+                norm,
+            });
+            run.control.push(SlaveControl {
+                t,
+                seq: k,
+                v: if k == 42 { -900.0 } else { t.cos() },
+            });
+            run.timing.push(LoopTiming {
+                t,
+                seq: k,
+                latency_us: latency_ns as f64 / 1e3,
+                receive_latency_us: 0.0,
+                deadline_miss: k % 100 == 0,
+                gap: k == 3,
+                safe_mode: safe,
+                held: false,
+            });
+        }
+        run
+    }
+
+    /// The figures as their definitions say, from the whole run at once.
+    fn by_definition(run: &Recording) -> (f64, f64, f64, f64, Option<f64>, [Option<f64>; 4]) {
+        let e = &run.error;
+        let dt = e[1].t - e[0].t;
+        let ise = e.iter().fold(0.0, |a, e| a + e.norm * e.norm * dt);
+        let energy = run.control.iter().fold(0.0, |a, c| a + c.v * c.v * dt);
+        let rms = (e.iter().map(|e| e.norm * e.norm).sum::<f64>() / e.len() as f64).sqrt();
+        let peak = run.control.iter().map(|c| c.v.abs()).fold(0.0, f64::max);
+        let threshold = 0.02 * e[0].norm;
+        let settling = match e.iter().rposition(|e| e.norm >= threshold) {
+            None => Some(e[0].t),
+            Some(i) if i + 1 < e.len() => Some(e[i + 1].t),
+            Some(_) => None,
+        };
+        let mut latencies: Vec<f64> = run
+            .timing
+            .iter()
+            .filter(|t| !t.safe_mode)
+            .map(|t| t.latency_us)
+            .collect();
+        latencies.sort_by(f64::total_cmp);
+        let at = |q: f64| {
+            let rank = ((q * latencies.len() as f64).ceil() as usize).clamp(1, latencies.len());
+            Some(latencies[rank - 1])
+        };
+        (
+            ise,
+            energy,
+            rms,
+            peak,
+            settling,
+            [at(0.5), at(0.99), at(0.999), latencies.last().copied()],
+        )
+    }
+
+    #[test]
+    fn the_running_figures_equal_their_definitions_over_the_whole_run() {
+        let run = run(5000);
+        let m = Metrics::of(&run);
+        let (ise, energy, rms, peak, settling, latencies) = by_definition(&run);
+        assert_eq!(m.ise.to_bits(), ise.to_bits());
+        assert_eq!(m.control_energy.to_bits(), energy.to_bits());
+        assert_eq!(m.rms_error.to_bits(), rms.to_bits());
+        assert_eq!((m.peak_abs_v, m.settling_time_s), (peak, settling));
+        assert!(settling.is_some());
+        // p50 lies in the histogram's exact range; p99, p99.9 above it,
+        // where it keeps 5 significant digits.
+        assert_eq!(m.latency_p50_us, latencies[0]);
+        for (got, want) in [
+            (m.latency_p99_us, latencies[1]),
+            (m.latency_p999_us, latencies[2]),
+        ] {
+            let (got, want) = (got.unwrap(), want.unwrap());
+            assert!((got - want).abs() <= want * 1e-5, "{got} vs {want}");
+        }
+        assert_eq!(m.latency_max_us, latencies[3]);
+        assert_eq!((m.safe_ticks, m.slave_gaps, m.deadline_misses), (20, 1, 50));
+        assert_eq!(m.samples, 5000);
+    }
 
     #[test]
     fn a_run_without_samples_shows_dashes_not_zero_error() {

@@ -50,6 +50,9 @@ fn the_valid_file_reads_whole() {
     let run = Recording::parse(valid_file(), Path::new("valid.mcap")).unwrap();
     assert_eq!(run.master.len(), 300);
     assert!(run.damage.is_none());
+    let header =
+        tandem_recorder::read::header_bytes(valid_file(), Path::new("valid.mcap")).unwrap();
+    assert!(header.damage.is_none(), "{:?}", header.damage);
 }
 
 proptest! {
@@ -70,6 +73,10 @@ proptest! {
             }
             Err(e) => prop_assert!(e.to_string().contains("cut.mcap")),
         }
+        let header = tandem_recorder::read::header_bytes(&bytes[..cut], Path::new("cut.mcap"));
+        if let Ok(header) = header {
+            prop_assert_eq!(header.damage.is_none(), cut == bytes.len());
+        }
     }
 
     #[test]
@@ -80,6 +87,9 @@ proptest! {
             bytes[at % len] = byte;
         }
         if let Err(e) = Recording::parse(&bytes, Path::new("bad.mcap")) {
+            prop_assert!(e.to_string().contains("bad.mcap"));
+        }
+        if let Err(e) = tandem_recorder::read::header_bytes(&bytes, Path::new("bad.mcap")) {
             prop_assert!(e.to_string().contains("bad.mcap"));
         }
     }
