@@ -28,9 +28,9 @@ pub struct Figures {
     pub recorded_slave: u64,
     pub recorder_lost: u64,
     pub recording_complete: bool,
-    /// `tandem-recorder verify`'s replay of the recording: ticks compared
-    /// and identical (None: the file lacks what a replay needs, said why).
-    pub replay: Result<(u64, u64), String>,
+    /// `tandem-recorder verify`'s verdict on the recording (Err: why it
+    /// has none).
+    pub verdict: Result<Verified, String>,
     pub recorder_cpu: String,
     /// `--late-input hold`: the certificate's budget of held ticks.
     pub held_budget: Option<crate::held::HeldBudget>,
@@ -69,7 +69,7 @@ impl Figures {
             recorded_slave: metrics.samples as u64,
             recorder_lost: metrics.lost_samples,
             recording_complete: recording.complete(),
-            replay: replayed(verifier),
+            verdict: verified(verifier, &recording),
             recorder_cpu,
             slave,
             master,
@@ -107,16 +107,49 @@ impl Figures {
     }
 }
 
-/// The replay `tandem-recorder verify` makes of the recording.
-fn replayed(verifier: tandem_recorder::verify::Verifier) -> Result<(u64, u64), String> {
-    let (outcome, _) = verifier.replay().map_err(|e| e.to_string())?;
-    if let Some(d) = &outcome.first_divergence {
-        return Err(format!(
-            "diverges at tick {} ({} {})",
+/// What `tandem-recorder verify` says of the recording, in brief.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Verified {
+    pub compared: u64,
+    pub identical: u64,
+    pub passed: bool,
+    /// "replay N of M identical; timing inside (...)" or why not.
+    pub said: String,
+}
+
+/// `tandem-recorder verify` on the recording: the replay and the timing
+/// against the gain's certificate.
+fn verified(
+    verifier: tandem_recorder::verify::Verifier,
+    info: &tandem_recorder::read::FileInfo,
+) -> Result<Verified, String> {
+    let verdict = verifier
+        .finish(info, tandem_recorder::verify::certified_budget)
+        .map_err(|e| e.to_string())?;
+    let r = &verdict.replay;
+    let replay = match &r.first_divergence {
+        None => format!("replay {} of {} identical", r.identical, r.compared),
+        Some(d) => format!(
+            "replay diverges at tick {} ({} {})",
             d.tick, d.topic, d.field
-        ));
-    }
-    Ok((outcome.compared, outcome.identical))
+        ),
+    };
+    let t = &verdict.timing;
+    let timing = match &t.why {
+        None => format!(
+            "timing inside (held {}, safe {} <= N_max {})",
+            t.longest_held_run,
+            t.longest_safe_run,
+            t.max_held.unwrap_or(0)
+        ),
+        Some(why) => format!("timing outside: {why}"),
+    };
+    Ok(Verified {
+        compared: r.compared,
+        identical: r.identical,
+        passed: verdict.passed,
+        said: format!("{replay}; {timing}"),
+    })
 }
 
 /// G0: the error converged (on-time semantics: every run must).
@@ -135,15 +168,15 @@ fn convergence_gate(s: &SlaveReport) -> Gate {
 fn deterministic_gates(f: &Figures, period_ns: u64) -> Vec<Gate> {
     let s = &f.slave;
     let m = &f.master;
-    let replay_identical = matches!(f.replay, Ok((compared, identical)) if compared == f.expected && identical == compared);
+    let verify_passed = matches!(&f.verdict, Ok(v) if v.passed && v.compared == f.expected);
     let every_sample = f.recording_complete
         && f.recorded_master == f.expected
         && f.recorded_slave == f.expected
         && f.recorder_lost == 0
-        && replay_identical;
-    let replay = match &f.replay {
-        Ok((compared, identical)) => format!("replay {identical} of {compared} identical"),
-        Err(why) => format!("replay: {why}"),
+        && verify_passed;
+    let verify = match &f.verdict {
+        Ok(v) => format!("verify: {}", v.said),
+        Err(why) => format!("verify: {why}"),
     };
     // iceoryx2 0.10 allocates one Rc per loaned sample: at most one per
     // published sample (answers or ticks, plus the once-a-second stats).
@@ -171,13 +204,13 @@ fn deterministic_gates(f: &Figures, period_ns: u64) -> Vec<Gate> {
             s.watchdog_trips == 0,
         ),
         g(
-            "MCAP complete, every sample recorded, replays bit for bit",
+            "MCAP complete, every sample recorded, verify passes",
             &format!(
-                "{} + {} samples, complete, replay {} identical",
+                "{} + {} samples, complete, replay {} identical, timing inside",
                 f.expected, f.expected, f.expected
             ),
             format!(
-                "{} + {}, {} missing, complete {}, {replay}",
+                "{} + {}, {} missing, complete {}, {verify}",
                 f.recorded_master, f.recorded_slave, f.recorder_lost, f.recording_complete
             ),
             every_sample,
@@ -449,6 +482,7 @@ pub fn write_json(
         "probe": probe, "slave": slave, "master": f.master,
         "episodes": f.episodes, "unexplained_episodes": f.unexplained(),
         "held_budget": f.held_budget,
+        "verify": f.verdict.as_ref().map_err(|why| why.clone()),
         "gates": gates,
         "passed": !gates.iter().any(|g| g.verdict == Verdict::Fail),
     });
