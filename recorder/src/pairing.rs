@@ -83,6 +83,11 @@ impl SlaveSide {
         }
         self.last_answered = Some(seq);
         self.answers.insert((self.segment, seq), answer);
+        // Answers whose master ticks never come (a file without the
+        // master's stream) wait no longer than ticks do.
+        while self.answers.len() > WINDOW_TICKS {
+            self.answers.pop_first();
+        }
     }
 
     fn safe_tick(&mut self, tick: u64) {
@@ -410,6 +415,18 @@ mod tests {
             }]
         );
         assert!(p_is_empty_after(&ticks));
+    }
+
+    #[test]
+    fn answers_without_their_master_ticks_are_held_to_the_window() {
+        let ticks = reference(70.0);
+        let mut p = pairing(70.0);
+        for (_, a) in &ticks {
+            answer(&mut p, a);
+        }
+        assert_eq!(p.slave.answers.len(), WINDOW_TICKS);
+        let (outcome, _) = p.finish();
+        assert_eq!((outcome.compared, outcome.streams), (0, 0));
     }
 
     /// After a whole run nothing is left waiting.
