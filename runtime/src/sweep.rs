@@ -4,7 +4,7 @@
 //! new run takes a new id. Each process sweeps its user's dead runs when it
 //! opens its transport, with iceoryx2's own cleanup of dead nodes.
 
-use iceoryx2::node::NodeView;
+use iceoryx2::node::{DeadNodeView, NodeView};
 use iceoryx2::prelude::*;
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
@@ -61,20 +61,45 @@ pub fn sweep_dead_runs(config: &Config, own_prefix: &str) -> usize {
         if listed.is_err() || others > 0 {
             continue;
         }
-        for view in dead {
-            let cleaned = if view.details().is_none() {
-                remove_monitor_of(&node_dir, &prefix, view.id().value())
-            } else {
-                view.try_remove_stale_resources().is_ok()
-            };
-            removed += usize::from(cleaned);
-        }
+        removed += remove_dead(&node_dir, &prefix, dead);
         removed += remove_stranded_monitors(&node_dir, &prefix, SETTLED);
         remove_orphaned_files(&service_dir_of(config), &prefix, SETTLED);
         remove_orphaned_files(Path::new(crate::transport::SHM_DIR), &prefix, SETTLED);
         crate::transport::remove_management_segments(&prefix);
     }
     removed
+}
+
+/// Removes what the dead nodes `dead` of run `prefix` left.
+fn remove_dead(node_dir: &Path, prefix: &str, dead: Vec<DeadNodeView<ipc::Service>>) -> usize {
+    let mut removed = 0;
+    for view in dead {
+        let cleaned = if view.details().is_none() {
+            remove_monitor_of(node_dir, prefix, view.id().value())
+        } else {
+            view.try_remove_stale_resources().is_ok()
+        };
+        removed += usize::from(cleaned);
+    }
+    removed
+}
+
+/// Removes the dead nodes of this process's own run (`config`), leaving
+/// every other node alone: a peer killed while it created a service leaves
+/// the service hanging in creation until its remains go.
+pub fn remove_dead_peers(config: &Config) -> usize {
+    let mut dead = Vec::new();
+    let listed = Node::<ipc::Service>::list(config, |state| {
+        if let NodeState::Dead(view) = state {
+            dead.push(view);
+        }
+        CallbackProgression::Continue
+    });
+    if listed.is_err() {
+        return 0;
+    }
+    let prefix = config.global.prefix.to_string();
+    remove_dead(&node_dir_of(config), &prefix, dead)
 }
 
 /// The directory of a config's node files.

@@ -241,6 +241,33 @@ pub(crate) fn remove_management_segments(prefix: &str) {
     }
 }
 
+/// Tries to open a service this often while another process of the run
+/// left it half-created: iceoryx2 waits its creation timeout each time,
+/// then says "hangs in creation", or "does not exist" for the same case
+/// when it saw that first.
+const CREATION_ATTEMPTS: u32 = 3;
+
+/// `attempt` up to `attempts` times while its error is `transient`,
+/// `between` run before each retry; the last result.
+fn retry_while<T, E>(
+    attempts: u32,
+    mut attempt: impl FnMut() -> Result<T, E>,
+    transient: impl Fn(&E) -> bool,
+    mut between: impl FnMut(),
+) -> Result<T, E> {
+    let mut result = attempt();
+    for _ in 1..attempts {
+        match &result {
+            Err(e) if transient(e) => {
+                between();
+                result = attempt();
+            }
+            _ => break,
+        }
+    }
+    result
+}
+
 impl Transport {
     pub fn open(run: &RunId, role: &str) -> Result<Self, TransportError> {
         set_log_level(LogLevel::Error);
@@ -312,37 +339,51 @@ impl Transport {
             Publishers::One => 1,
             Publishers::Many => MAX_PORTS,
         };
-        self.node()
-            .service_builder(&Self::service_name(name)?)
-            .publish_subscribe::<T>()
-            .subscriber_max_buffer_size(max_buffer)
-            .history_size(0)
-            .max_subscribers(MAX_PORTS)
-            .max_publishers(max_publishers)
-            .max_nodes(MAX_NODES)
-            .enable_safe_overflow(true)
-            .open_or_create()
-            .map_err(|e| {
-                if e == PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(
-                    PublishSubscribeOpenError::IncompatibleTypes,
-                ) {
-                    TransportError::IncompatibleType {
-                        service: name.to_string(),
-                        ours: type_name,
-                        theirs: self.payload_type_of(name),
-                    }
-                } else if e
-                    == PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(
-                        PublishSubscribeOpenError::HangsInCreation,
-                    )
-                {
-                    TransportError::HangsInCreation {
-                        service: name.to_string(),
-                    }
-                } else {
-                    self.failure(format!("opening service {name}"), e)
+        let service_name = Self::service_name(name)?;
+        let open = || {
+            self.node()
+                .service_builder(&service_name)
+                .publish_subscribe::<T>()
+                .subscriber_max_buffer_size(max_buffer)
+                .history_size(0)
+                .max_subscribers(MAX_PORTS)
+                .max_publishers(max_publishers)
+                .max_nodes(MAX_NODES)
+                .enable_safe_overflow(true)
+                .open_or_create()
+        };
+        use PublishSubscribeOpenError as Open;
+        use PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError as OpenError;
+        let in_creation = |e: &PublishSubscribeOpenOrCreateError| {
+            matches!(e, OpenError(Open::HangsInCreation | Open::DoesNotExist))
+        };
+        self.open_retrying(open, in_creation).map_err(|e| {
+            if e == OpenError(Open::IncompatibleTypes) {
+                TransportError::IncompatibleType {
+                    service: name.to_string(),
+                    ours: type_name,
+                    theirs: self.payload_type_of(name),
                 }
-            })
+            } else if in_creation(&e) {
+                TransportError::HangsInCreation {
+                    service: name.to_string(),
+                }
+            } else {
+                self.failure(format!("opening service {name}"), e)
+            }
+        })
+    }
+
+    /// `open` again, up to [`CREATION_ATTEMPTS`] times, while the service
+    /// hangs in creation, the run's dead peers removed before each retry.
+    fn open_retrying<T, E>(
+        &self,
+        open: impl FnMut() -> Result<T, E>,
+        in_creation: impl Fn(&E) -> bool,
+    ) -> Result<T, E> {
+        retry_while(CREATION_ATTEMPTS, open, in_creation, || {
+            crate::sweep::remove_dead_peers(self.node().config());
+        })
     }
 
     /// The payload type name the existing service `name` was created with.
@@ -367,23 +408,34 @@ impl Transport {
     }
 
     fn event(&self, name: &str) -> Result<event::PortFactory<ipc::Service>, TransportError> {
-        self.node()
-            .service_builder(&Self::service_name(name)?)
-            .event()
-            .max_notifiers(MAX_PORTS)
-            .max_listeners(MAX_PORTS)
-            .max_nodes(MAX_NODES)
-            .open_or_create()
-            .map_err(|e| {
-                use iceoryx2::service::builder::event::{EventOpenError, EventOpenOrCreateError};
-                if e == EventOpenOrCreateError::EventOpenError(EventOpenError::HangsInCreation) {
-                    TransportError::HangsInCreation {
-                        service: name.to_string(),
-                    }
-                } else {
-                    self.failure(format!("opening event service {name}"), e)
+        use iceoryx2::service::builder::event::{EventOpenError, EventOpenOrCreateError};
+        let service_name = Self::service_name(name)?;
+        let open = || {
+            self.node()
+                .service_builder(&service_name)
+                .event()
+                .max_notifiers(MAX_PORTS)
+                .max_listeners(MAX_PORTS)
+                .max_nodes(MAX_NODES)
+                .open_or_create()
+        };
+        let in_creation = |e: &EventOpenOrCreateError| {
+            matches!(
+                e,
+                EventOpenOrCreateError::EventOpenError(
+                    EventOpenError::HangsInCreation | EventOpenError::DoesNotExist
+                )
+            )
+        };
+        self.open_retrying(open, in_creation).map_err(|e| {
+            if in_creation(&e) {
+                TransportError::HangsInCreation {
+                    service: name.to_string(),
                 }
-            })
+            } else {
+                self.failure(format!("opening event service {name}"), e)
+            }
+        })
     }
 
     pub fn master_service(&self) -> Result<MasterService, TransportError> {
@@ -636,4 +688,46 @@ pub fn wait_for_event(listener: &EventListener, timeout_ns: u64) -> bool {
         drain_events(listener);
     }
     ready
+}
+
+#[cfg(test)]
+mod tests {
+    use super::retry_while;
+
+    /// An attempt that fails `failures` times with `error`, then succeeds;
+    /// counts its calls and the clean-ups between them.
+    fn attempts(
+        failures: u32,
+        error: &'static str,
+        tries: u32,
+    ) -> (Result<u32, &'static str>, u32, u32) {
+        let mut calls = 0;
+        let mut cleanups = 0;
+        let result = retry_while(
+            tries,
+            || {
+                calls += 1;
+                if calls <= failures {
+                    Err(error)
+                } else {
+                    Ok(calls)
+                }
+            },
+            |e| *e == "in creation",
+            || cleanups += 1,
+        );
+        (result, calls, cleanups)
+    }
+
+    #[test]
+    fn a_service_hanging_in_creation_is_tried_again_after_a_clean_up() {
+        assert_eq!(attempts(2, "in creation", 3), (Ok(3), 3, 2));
+        assert_eq!(attempts(0, "in creation", 3), (Ok(1), 1, 0));
+    }
+
+    #[test]
+    fn retries_end_at_their_count_and_other_errors_end_them_at_once() {
+        assert_eq!(attempts(5, "in creation", 3), (Err("in creation"), 3, 2));
+        assert_eq!(attempts(5, "permissions", 3), (Err("permissions"), 1, 0));
+    }
 }
