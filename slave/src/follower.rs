@@ -345,7 +345,10 @@ impl Follower {
                 publish_ns,
             });
         }
-        if self.params.late_input == LateInput::Hold && latency > self.params.period_ns {
+        // The final answer has no tick after it for the plant to hold over.
+        let holds =
+            self.params.late_input == LateInput::Hold && !answer.flags.contains(Flags::FINAL);
+        if holds && latency > self.params.period_ns {
             answer.flags |= Flags::HELD;
         }
         self.stats.latency.record(latency);
@@ -471,9 +474,10 @@ mod tests {
             ..params()
         };
         let mut f = Follower::new(hold, &config, gain(), T0 - 1_000_000);
-        // Ticks 100..=104 and 700 answered 1.5 periods late; the rest at 3 µs.
-        let late = |k: u64| (100..=104).contains(&k) || k == 700;
-        let held: Vec<u64> = (0..2001).filter(|&k| late(k)).collect();
+        // Ticks 100..=104, 700 and the final 2000 answered 1.5 periods
+        // late; the rest at 3 µs. The final one is not held: no tick follows.
+        let late = |k: u64| (100..=104).contains(&k) || k == 700 || k == 2000;
+        let held: Vec<u64> = (0..2000).filter(|&k| late(k)).collect();
         let reference = Simulation::replaying_held(&config, gain(), held.clone());
         let ideal = Simulation::run(&config, gain());
         for (sample, tick) in master_samples(&config, 2001, Flags::empty())
@@ -490,7 +494,10 @@ mod tests {
                 now + 1_000
             };
             f.stamp(&mut answer, publish);
-            assert_eq!(answer.flags.contains(Flags::HELD), late(sample.seq));
+            assert_eq!(
+                answer.flags.contains(Flags::HELD),
+                held.contains(&sample.seq)
+            );
             f.advance(&answer);
             assert_eq!(State::from(answer.state), tick.y, "tick {}", tick.k);
             assert_eq!(answer.input, tick.v, "v as computed, held or not");
