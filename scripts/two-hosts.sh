@@ -27,8 +27,13 @@ slave, recorder and their bridge in another, joined by a veth pair.
   --link-fault-at S          the link down for 100 ms at S s
   --restart-bridge-at S:a|b  that host's bridge SIGKILLed at S s, started again 100 ms later
 Writes DIR/two-hosts.mcap (recorded on B), DIR/master.json, DIR/slave.json,
-DIR/bridge-a.json and DIR/bridge-b.json. Needs root (ip netns); exit 3 when
-namespaces cannot be made. Build the binaries first, as your user.
+DIR/bridge-a.json and DIR/bridge-b.json. Needs root (ip netns). Build the
+binaries first, as your user.
+Exit codes:
+  0  ok
+  2  bad usage or bad input (flags, config, gains file, unreadable recording)
+  9  unavailable on this machine (root, network namespaces)
+A process that fails ends it with that process's own code.
 USAGE
 }
 
@@ -96,7 +101,7 @@ trap 'exit 130' INT TERM
 if ! ip netns add "$ns_a" 2>/tmp/two-hosts-$num.err; then
     echo "two-hosts.sh: cannot create network namespaces: $(cat /tmp/two-hosts-$num.err)" >&2
     rm -f "/tmp/two-hosts-$num.err"
-    exit 3
+    exit 9
 fi
 rm -f "/tmp/two-hosts-$num.err"
 ip netns add "$ns_b"
@@ -164,13 +169,24 @@ if [ -n "$restart_at" ]; then
     echo "== bridge $restart_side killed at ${restart_at} s and started again"
 fi
 
+# The first process to fail gives its exit code (one scheme: docs/loop.md).
 failed=0
 for pid in "$master" "$slave" "$recorder"; do
-    wait "$pid" || { echo "two-hosts.sh: process $pid failed with exit $?" >&2; failed=1; }
+    code=0
+    wait "$pid" || code=$?
+    if ((code)); then
+        echo "two-hosts.sh: process $pid failed with exit $code" >&2
+        ((failed)) || failed=$code
+    fi
 done
 # The bridges end by themselves once both final samples have crossed.
 for pid in "${bridge[a]}" "${bridge[b]}"; do
-    wait "$pid" || { echo "two-hosts.sh: bridge $pid failed with exit $?" >&2; failed=1; }
+    code=0
+    wait "$pid" || code=$?
+    if ((code)); then
+        echo "two-hosts.sh: bridge $pid failed with exit $code" >&2
+        ((failed)) || failed=$code
+    fi
 done
 pids=()
 echo "mcap: $out/two-hosts.mcap"

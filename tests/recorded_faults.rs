@@ -129,12 +129,8 @@ fn sigkill_master_means_safe_mode_then_restart_resynchronizes() {
     // finds the half second without a master outside the certified envelope.
     let (out, json) = common::recorded::verify(&file);
     let verdict = &json["verdicts"][0];
-    assert_eq!(
-        out.status.code(),
-        Some(1),
-        "{verdict} {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    common::exit::assert_exit("tandem-recorder verify", tandem_cli::Exit::Budget, &out);
+    assert_eq!(verdict["verdict"], "outside-certificate", "{verdict}");
     assert_eq!(verdict["replay_identical"], true, "{verdict}");
     assert_eq!(verdict["replay"]["streams"], 2);
     let safe = verdict["replay"]["not_replayable"]

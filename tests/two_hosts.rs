@@ -13,7 +13,7 @@ use tandem_testkit::{MasterReport, SlaveReport};
 use tandem_testkit::{Scratch, binaries, exclusive, read_report};
 
 /// Exit of two-hosts.sh when it cannot make network namespaces.
-const NO_NAMESPACES: i32 = 3;
+const NO_NAMESPACES: i32 = tandem_cli::Exit::Unavailable as i32;
 
 fn script() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../scripts/two-hosts.sh")
@@ -36,11 +36,7 @@ fn two_hosts(scratch: &Scratch, args: &[&str]) -> Option<PathBuf> {
         eprintln!("SKIPPED: no network namespaces here (needs root): {stderr}");
         return None;
     }
-    assert!(
-        out.status.success(),
-        "two-hosts.sh {args:?} failed: {}\n{stderr}",
-        String::from_utf8_lossy(&out.stdout)
-    );
+    common::exit::assert_exit("scripts/two-hosts.sh", tandem_cli::Exit::Ok, &out);
     Some(scratch.path("two-hosts.mcap"))
 }
 

@@ -1,15 +1,18 @@
 //! `tandem-recorder verify` end to end: a recorded run rebuilt from the
 //! file alone and replayed bit for bit; a file rewritten with one value one
 //! unit in the last place off (every CRC valid, written with the MCAP
-//! library) fails at that tick; a file without what a replay needs is exit 2.
+//! library) fails at that tick; a file without what a replay needs is
+//! unreadable; a file cut short is incomplete, for verify and report.
 
 mod common;
 
+use common::exit::assert_exit;
 use common::recorded::verify;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::Duration;
+use tandem_cli::Exit;
 use tandem_testkit::{Launch, Master, Recorder, Scratch, Slave, exclusive};
 
 const LIMIT: Duration = Duration::from_secs(120);
@@ -147,12 +150,8 @@ fn a_recording_verifies_and_one_ulp_changed_is_found_at_its_tick() {
         "a plain rewrite verifies"
     );
     let (out, json) = verify(&nudged);
-    assert_eq!(
-        out.status.code(),
-        Some(1),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_exit("tandem-recorder verify", Exit::Diverged, &out);
+    assert_eq!(json["verdicts"][0]["verdict"], "diverged");
     let divergence = &json["verdicts"][0]["replay"]["first_divergence"];
     assert_eq!(divergence["tick"], at as u64);
     assert_eq!(divergence["topic"], "/slave/control");
@@ -165,7 +164,8 @@ fn a_recording_verifies_and_one_ulp_changed_is_found_at_its_tick() {
         .unwrap();
     let stdout = String::from_utf8_lossy(&text.stdout);
     assert!(
-        stdout.contains("first divergence: tick 1234, /slave/control v"),
+        stdout.contains("first divergence: tick 1234, /slave/control v")
+            && stdout.contains("verdict: diverged"),
         "{stdout}"
     );
 }
@@ -180,15 +180,132 @@ fn a_recording_without_what_a_replay_needs_is_refused_naming_it() {
     ] {
         let cut = scratch.path(&format!("no-{missing}.mcap"));
         rewrite(&file, &cut, |_, _, _| {}, |name| name != missing);
-        let (out, _) = verify(&cut);
-        let stderr = String::from_utf8_lossy(&out.stderr);
-        assert_eq!(out.status.code(), Some(2), "{stderr}");
+        let (out, json) = verify(&cut);
+        assert_exit("tandem-recorder verify", Exit::Usage, &out);
+        let said = json["verdicts"][0]["why"].as_str().unwrap();
+        assert_eq!(json["verdicts"][0]["verdict"], "unreadable");
         assert!(
-            stderr.contains(needle) && stderr.contains(&*cut.to_string_lossy()),
-            "{stderr}"
+            said.contains(needle) && said.contains(&*cut.to_string_lossy()),
+            "{said}"
         );
     }
     let not_mcap = scratch.path("text.mcap");
     std::fs::write(&not_mcap, "hello").unwrap();
     assert_eq!(verify(&not_mcap).0.status.code(), Some(2));
+}
+
+/// The records of an MCAP file after its magic: (opcode, start, end).
+fn records(bytes: &[u8]) -> Vec<(u8, usize, usize)> {
+    let mut out = Vec::new();
+    let mut at = 8;
+    while at + 9 <= bytes.len() {
+        let opcode = bytes[at];
+        let len = u64::from_le_bytes(bytes[at + 1..at + 9].try_into().unwrap()) as usize;
+        out.push((opcode, at, at + 9 + len));
+        at += 9 + len;
+        if opcode == mcap::records::op::FOOTER {
+            break;
+        }
+    }
+    out
+}
+
+/// Where a recording is cut: inside its middle chunk, at the boundary after
+/// that chunk's message indexes, and just after its data end (only the
+/// summary and footer missing).
+fn cut_points(bytes: &[u8]) -> [(&'static str, usize); 3] {
+    use mcap::records::op;
+    let all = records(bytes);
+    let chunks: Vec<_> = all.iter().filter(|r| r.0 == op::CHUNK).collect();
+    assert!(chunks.len() >= 3, "{} chunks", chunks.len());
+    let middle = chunks[chunks.len() / 2];
+    let boundary = all
+        .iter()
+        .find(|r| r.1 > middle.1 && r.0 != op::MESSAGE_INDEX)
+        .unwrap()
+        .1;
+    let data_end = all.iter().find(|r| r.0 == op::DATA_END).unwrap().2;
+    [
+        ("inside a chunk", (middle.1 + middle.2) / 2),
+        ("at a chunk boundary", boundary),
+        ("only the summary and footer missing", data_end),
+    ]
+}
+
+#[test]
+fn a_recording_cut_short_is_judged_incomplete_by_verify_and_report_naming_its_last_tick() {
+    let scratch = Scratch::new("verify-cut");
+    let file = recorded(&scratch, 3.0);
+    let bytes = std::fs::read(&file).unwrap();
+    for (place, at) in cut_points(&bytes) {
+        let cut = scratch.path(&format!("cut-{at}.mcap"));
+        std::fs::write(&cut, &bytes[..at]).unwrap();
+        let last = tandem_recorder::read::Recording::load(&cut)
+            .unwrap()
+            .master
+            .last()
+            .map(|m| m.seq)
+            .unwrap();
+        let (out, json) = verify(&cut);
+        assert_exit("tandem-recorder verify", Exit::Incomplete, &out);
+        let verdict = &json["verdicts"][0];
+        assert_eq!(verdict["verdict"], "incomplete", "{place}: {verdict}");
+        assert_eq!(json["verdict"], "incomplete");
+        assert_eq!(verdict["completeness"]["complete"], false);
+        assert_eq!(verdict["completeness"]["last_tick"], last, "{place}");
+        assert_eq!(
+            verdict["replay_identical"], true,
+            "{place}: what is there replays"
+        );
+        if place.starts_with("only") {
+            assert_eq!(last, 3000, "every tick is there");
+        } else {
+            assert!(last < 3000, "{place}: {last}");
+        }
+        let report = tandem_testkit::Report {
+            files: vec![cut.clone()],
+            out: Some(scratch.path(&format!("report-{at}"))),
+            json: true,
+        }
+        .output();
+        assert_exit("tandem-recorder report", Exit::Incomplete, &report);
+        let stderr = String::from_utf8_lossy(&report.stderr);
+        assert!(
+            stderr.contains(&format!("last tick present {last} ")),
+            "{place}: {stderr}"
+        );
+        let json: serde_json::Value = serde_json::from_slice(&report.stdout).unwrap();
+        assert_eq!(json["runs"][0]["completeness"]["last_tick"], last);
+        assert!(scratch.path(&format!("report-{at}/fig6.png")).exists());
+    }
+}
+
+#[test]
+fn an_unreadable_file_among_good_ones_leaves_them_judged_and_gives_its_exit() {
+    let scratch = Scratch::new("verify-mixed");
+    let file = recorded(&scratch, 1.0);
+    let not_mcap = scratch.path("text.mcap");
+    std::fs::write(&not_mcap, "hello").unwrap();
+    let out = Command::new(tandem_testkit::binaries::path("tandem-recorder"))
+        .args(["verify", "--json"])
+        .args([&file, &not_mcap, &file])
+        .output()
+        .unwrap();
+    assert_exit("tandem-recorder verify", Exit::Usage, &out);
+    let json: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let words: Vec<&str> = json["verdicts"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v["verdict"].as_str().unwrap())
+        .collect();
+    assert_eq!(words, ["ok", "unreadable", "ok"]);
+    assert_eq!(json["verdict"], "unreadable");
+    assert!(
+        json["verdicts"][1]["why"]
+            .as_str()
+            .unwrap()
+            .contains("not an MCAP file"),
+        "{json}"
+    );
 }

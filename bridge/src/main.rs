@@ -9,7 +9,7 @@ mod relay;
 use clap::Parser;
 use std::path::PathBuf;
 use std::sync::Arc;
-use tandem_cli::{Failure, run_main};
+use tandem_cli::{Exit, Failure, run_main};
 use tandem_runtime::shutdown::StopFlag;
 use tandem_runtime::wire::RunId;
 
@@ -17,7 +17,8 @@ use tandem_runtime::wire::RunId;
 #[command(
     name = "tandem-bridge",
     version,
-    about = "Relay a Tandem run between two hosts over Zenoh"
+    about = "Relay a Tandem run between two hosts over Zenoh",
+    after_help = Exit::help(&[Exit::Ok, Exit::Runtime, Exit::Usage]),
 )]
 struct Args {
     /// Which host this is: the master's, or the slave's (and recorder's).

@@ -43,7 +43,8 @@ pub fn ending_failure(instance: &Instance) -> Option<String> {
     }
 }
 
-/// `tandem-recorder report` must read every recording there is.
+/// `tandem-recorder report` must read every recording there is: with exit
+/// 0, or 7 (cut short) only when its recorder was killed.
 pub fn report_failure(bin_dir: &Path, instance: &Instance, out: &Path) -> Option<String> {
     if instance.role != Role::Recorder || !instance.output.exists() {
         return None;
@@ -55,8 +56,10 @@ pub fn report_failure(bin_dir: &Path, instance: &Instance, out: &Path) -> Option
         .arg(out)
         .arg(&instance.output)
         .output();
+    let cut_short = i32::from(tandem_cli::Exit::Incomplete.code());
     match result {
         Ok(out) if out.status.success() => None,
+        Ok(out) if instance.killed && out.status.code() == Some(cut_short) => None,
         Ok(out) => Some(format!(
             "report on {} failed ({}): {}",
             instance.output.display(),

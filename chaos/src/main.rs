@@ -11,13 +11,14 @@ use clap::Parser;
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::time::Instant;
-use tandem_cli::{Failure, run_main};
+use tandem_cli::{Exit, Failure, run_main};
 
 #[derive(Parser, Debug)]
 #[command(
     name = "tandem-chaos",
     version,
-    about = "Seeded faults over many short runs, and the invariants after each"
+    about = "Seeded faults over many short runs, and the invariants after each",
+    after_help = Exit::help(&[Exit::Ok, Exit::Runtime, Exit::Usage, Exit::CheckFailed]),
 )]
 struct Args {
     /// How many runs.
@@ -283,16 +284,19 @@ fn summarize(
         tandem_runtime::cli::write_json(path, &value)?;
     }
     if !failed.is_empty() || !swept.is_empty() {
-        return Err(Failure::runtime(format!(
-            "{} of {} runs broke an invariant{}: replay with --seed {seed} --only N",
-            failed.len(),
-            results.len(),
-            if swept.is_empty() {
-                String::new()
-            } else {
-                format!(", {} files left after the sweep", swept.len())
-            }
-        )));
+        return Err(Failure::new(
+            Exit::CheckFailed,
+            format!(
+                "{} of {} runs broke an invariant{}: replay with --seed {seed} --only N",
+                failed.len(),
+                results.len(),
+                if swept.is_empty() {
+                    String::new()
+                } else {
+                    format!(", {} files left after the sweep", swept.len())
+                }
+            ),
+        ));
     }
     Ok(())
 }

@@ -4,10 +4,14 @@
 use crate::exit::Failure;
 use std::path::Path;
 
-/// Checks before a run that an output file can be created: its directory
-/// exists and is writable. A run that would end in "cannot write" after
-/// minutes of work fails at once instead, naming the flag.
+/// Checks before a run that an output file can be written: it exists and is
+/// writable (`/dev/stdout` in a directory nobody may write), or its
+/// directory exists and is writable. A run that would end in "cannot
+/// write" after minutes of work fails at once instead, naming the flag.
 pub fn check_output(flag: &str, path: &Path) -> Result<(), Failure> {
+    if path.exists() && !path.is_dir() && writable(path) {
+        return Ok(());
+    }
     let dir = match path.parent() {
         Some(dir) if !dir.as_os_str().is_empty() => dir,
         _ => Path::new("."),
@@ -25,10 +29,13 @@ pub fn check_output(flag: &str, path: &Path) -> Result<(), Failure> {
             path.display()
         )));
     }
-    let c_dir = std::ffi::CString::new(dir.as_os_str().as_encoded_bytes())
-        .map_err(|_| Failure::usage(format!("{flag} {}: NUL in path", path.display())))?;
-    // SAFETY: a valid NUL-terminated path; access(2) only reads it.
-    if unsafe { libc::access(c_dir.as_ptr(), libc::W_OK) } != 0 {
+    if path.as_os_str().as_encoded_bytes().contains(&0) {
+        return Err(Failure::usage(format!(
+            "{flag} {}: NUL in path",
+            path.display()
+        )));
+    }
+    if !writable(dir) {
         return Err(Failure::usage(format!(
             "{flag} {}: directory {} is not writable ({})",
             path.display(),
@@ -37,6 +44,15 @@ pub fn check_output(flag: &str, path: &Path) -> Result<(), Failure> {
         )));
     }
     Ok(())
+}
+
+/// access(2) W_OK: what this process may write, as the kernel decides.
+fn writable(path: &Path) -> bool {
+    let Ok(c_path) = std::ffi::CString::new(path.as_os_str().as_encoded_bytes()) else {
+        return false;
+    };
+    // SAFETY: a valid NUL-terminated path; access(2) only reads it.
+    unsafe { libc::access(c_path.as_ptr(), libc::W_OK) == 0 }
 }
 
 #[cfg(test)]
@@ -60,6 +76,11 @@ mod tests {
             "{}",
             directory.message
         );
+    }
+
+    #[test]
+    fn an_existing_writable_file_passes_in_a_directory_nobody_may_write() {
+        assert!(check_output("--json", Path::new("/dev/null")).is_ok());
     }
 
     #[test]

@@ -18,7 +18,8 @@ use crate::decisions::{MasterCore, RecorderLag, StartGate};
 #[command(
     name = "tandem-master",
     version,
-    about = "Master plant of the Tandem loop"
+    about = "Master plant of the Tandem loop",
+    after_help = Exit::help(&[Exit::Ok, Exit::Runtime, Exit::Usage, Exit::PeerLost]),
 )]
 struct Args {
     #[command(flatten)]

@@ -3,14 +3,15 @@
 
 use clap::Parser;
 use std::path::PathBuf;
-use tandem_cli::{Failure, run_main};
+use tandem_cli::{Exit, Failure, run_main};
 use tandem_probe::{ProbeOptions, ProbeReport, platform};
 
 #[derive(Parser)]
 #[command(
     name = "tandem-probe",
     version,
-    about = "Qualify this machine for the Tandem loop (cyclictest-like, with the loop's own wait)"
+    about = "Qualify this machine for the Tandem loop (cyclictest-like, with the loop's own wait)",
+    after_help = Exit::help(&[Exit::Ok, Exit::Runtime, Exit::Usage]),
 )]
 struct Args {
     /// Rate of the deadlines (Hz): the loop's rate.

@@ -2,6 +2,7 @@
 //! crash-bounded writing, and the report that compares runs.
 
 pub mod answers;
+pub mod completeness;
 pub mod downsample;
 pub mod live;
 pub mod metadata;

@@ -5,7 +5,8 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 use tandem::Config;
-use tandem_cli::{Failure, run_main};
+use tandem_cli::{Exit, Failure, run_main};
+use tandem_recorder::completeness::{Completeness, Extent};
 use tandem_recorder::live::Live;
 use tandem_recorder::metadata;
 use tandem_recorder::plots::{self, Curves};
@@ -13,7 +14,7 @@ use tandem_recorder::read::{self, FileInfo, ReadError, Visit};
 use tandem_recorder::record::{RecordOptions, record};
 use tandem_recorder::report::{Figures, Metrics, markdown};
 use tandem_recorder::sink::McapSink;
-use tandem_recorder::verify::{self, Verdict, Verifier, VerifyError};
+use tandem_recorder::verify::{self, Judgement, Verifier, VerifyError, Word};
 use tandem_runtime::cli::GainArgs;
 use tandem_runtime::shutdown::StopFlag;
 use tandem_runtime::wire::RunId;
@@ -32,11 +33,17 @@ struct Cli {
 #[derive(Subcommand)]
 enum Command {
     /// Record a run's master, slave and stats services to an MCAP file.
+    #[command(after_help = Exit::help(&[Exit::Ok, Exit::Runtime, Exit::Usage, Exit::PeerLost]))]
     Record(RecordArgs),
-    /// Figures, a side-by-side table and the paper's plots for recorded runs.
+    /// Figures, a side-by-side table and the paper's plots for recorded runs
+    /// (exit 7 when a file is cut short: its intact part is reported).
+    #[command(after_help = Exit::help(&[Exit::Ok, Exit::Runtime, Exit::Usage, Exit::Incomplete]))]
     Report(ReportArgs),
-    /// Replay recorded runs from the file alone, bit for bit, and check
-    /// their timing against their gain's certificate (exit 1 if not).
+    /// Replay recorded runs from the file alone, bit for bit, check their
+    /// timing against their gain's certificate and that each file is whole.
+    /// Each file gets one verdict: ok, uncertified, outside-certificate,
+    /// incomplete, diverged or unreadable; the exit status is the worst's.
+    #[command(after_help = verify_help())]
     Verify(VerifyArgs),
 }
 
@@ -100,6 +107,21 @@ struct ReportArgs {
     json: bool,
 }
 
+/// The exit codes of `verify`, with the verdict each one carries.
+fn verify_help() -> String {
+    let mut codes: Vec<Exit> = Word::ALL.iter().map(|w| w.exit()).collect();
+    codes.push(Exit::Runtime);
+    codes.sort();
+    let mut out = String::from("Exit codes (the worst file's verdict):");
+    for exit in codes {
+        out.push_str(&format!("\n  {}  {}", exit.code(), exit.meaning()));
+        if let Some(word) = Word::ALL.iter().find(|w| w.exit() == exit) {
+            out.push_str(&format!(" (verdict {word})"));
+        }
+    }
+    out
+}
+
 fn main() -> std::process::ExitCode {
     run_main("tandem-recorder", || match Cli::parse().command {
         Command::Record(args) => record_command(args),
@@ -129,46 +151,65 @@ fn read_into<V: Visit>(
     Ok((info, visit))
 }
 
-/// The verdict on one file: exit 2 for a file a replay cannot use.
-fn verdict_of(path: &Path, verifier: Verifier, info: &FileInfo) -> Result<Verdict, Failure> {
-    verifier
-        .finish(info, verify::certified_budget)
-        .map_err(|e| match e {
-            VerifyError::Unreplayable(why) => Failure::usage(format!("{}: {why}", path.display())),
-            VerifyError::Budget(why) => Failure::runtime(format!("{}: {why}", path.display())),
-        })
+/// The judgement of one file: unreadable when it cannot be read or lacks
+/// what a replay needs; Err only when the certificate's figures cannot be
+/// had (the tool is broken, not the file).
+fn judge(path: &Path) -> Result<Judgement, Failure> {
+    let (info, verifier) = match read_into(path, Verifier::new) {
+        Ok(read) => read,
+        Err(failure) => return Ok(Judgement::unreadable(path, failure.message)),
+    };
+    match verifier.finish(&info, verify::certified_budget) {
+        Ok(verdict) => Ok(Judgement::Judged(Box::new(verdict))),
+        Err(VerifyError::Unreplayable(why)) => Ok(Judgement::unreadable(
+            path,
+            format!("{}: {why}", path.display()),
+        )),
+        Err(VerifyError::Budget(why)) => {
+            Err(Failure::runtime(format!("{}: {why}", path.display())))
+        }
+    }
 }
 
+/// Every file judged, even after an unreadable one; the exit status is the
+/// worst verdict's.
 fn verify_command(args: VerifyArgs) -> Result<(), Failure> {
-    let mut verdicts = Vec::new();
+    let mut judgements = Vec::new();
     for path in &args.files {
-        let (info, verifier) = read_into(path, Verifier::new)?;
-        let verdict = verdict_of(path, verifier, &info)?;
+        let judgement = judge(path)?;
         if !args.json {
-            println!("{}", verdict.describe());
+            println!("{}", judgement.describe());
         }
-        verdicts.push(verdict);
+        judgements.push(judgement);
     }
+    let worst = judgements
+        .iter()
+        .map(Judgement::word)
+        .max()
+        .unwrap_or(Word::Ok);
     if args.json {
-        let value = serde_json::json!({ "verdicts": verdicts });
+        let value = serde_json::json!({
+            "verdict": worst,
+            "exit": worst.exit().code(),
+            "verdicts": judgements,
+        });
         println!(
             "{}",
             serde_json::to_string_pretty(&value).expect("JSON serializes")
         );
     }
-    let failed: Vec<&str> = verdicts
-        .iter()
-        .filter(|v| !v.passed)
-        .map(|v| v.path.as_str())
-        .collect();
-    if failed.is_empty() {
-        Ok(())
-    } else {
-        Err(Failure::runtime(format!(
-            "verify failed: {}",
-            failed.join(", ")
-        )))
+    if worst == Word::Ok {
+        return Ok(());
     }
+    let named: Vec<String> = judgements
+        .iter()
+        .filter(|j| j.word() != Word::Ok)
+        .map(|j| format!("{} {}", j.path(), j.word()))
+        .collect();
+    Err(Failure::new(
+        worst.exit(),
+        format!("verify: {} (the worst: {worst})", named.join(", ")),
+    ))
 }
 
 fn read_file(path: &Path) -> Result<Vec<u8>, Failure> {
@@ -316,7 +357,7 @@ fn record_command(args: RecordArgs) -> Result<(), Failure> {
     );
     if counts.nothing_arrived {
         return Err(Failure::new(
-            tandem_cli::Exit::PeerLost,
+            Exit::PeerLost,
             format!(
                 "no sample on run id {} within {} s (--start-timeout): {} holds no run",
                 args.run_id,
@@ -332,18 +373,20 @@ fn record_command(args: RecordArgs) -> Result<(), Failure> {
 fn report_on(path: &Path) -> Result<(Metrics, Curves), Failure> {
     let (info, visit) = read_into(path, |header| {
         (
-            Figures::default(),
+            (Figures::default(), Extent::default()),
             (Curves::default(), Verifier::new(header)),
         )
     })?;
-    if let Some(damage) = &info.damage {
+    let ((figures, extent), (curves, verifier)) = visit;
+    let completeness = Completeness::of(&info, &extent);
+    if !completeness.complete {
         eprintln!(
-            "tandem-recorder: warning: {} is cut short ({damage}); reporting its intact part",
-            path.display()
+            "tandem-recorder: warning: {} is {}; reporting its intact part",
+            path.display(),
+            completeness.describe()
         );
     }
-    let (figures, (curves, verifier)) = visit;
-    let metrics = figures.metrics(&info);
+    let metrics = figures.metrics(&info).with_completeness(completeness);
     // A file a replay cannot use still gets its figures.
     let metrics = match verifier.finish(&info, verify::certified_budget) {
         Ok(verdict) => metrics.with_verdict(&verdict),
@@ -352,6 +395,8 @@ fn report_on(path: &Path) -> Result<(Metrics, Curves), Failure> {
     Ok((metrics, curves))
 }
 
+/// The table and plots of every file; exit 7 (incomplete), once all is
+/// written, when a file is cut short: its figures cover only its intact part.
 fn report_command(args: ReportArgs) -> Result<(), Failure> {
     let mut metrics: Vec<Metrics> = Vec::new();
     let mut curves: Vec<Curves> = Vec::new();
@@ -365,13 +410,33 @@ fn report_command(args: ReportArgs) -> Result<(), Failure> {
         metrics.push(m);
         curves.push(c);
     }
+    write_report(&args, &metrics, &curves)?;
+    let cut: Vec<String> = args
+        .files
+        .iter()
+        .zip(&metrics)
+        .filter_map(|(path, m)| {
+            let found = m.completeness.as_ref()?;
+            (!found.complete).then(|| format!("{} is {}", path.display(), found.describe()))
+        })
+        .collect();
+    if cut.is_empty() {
+        return Ok(());
+    }
+    Err(Failure::new(
+        Exit::Incomplete,
+        format!("{}; the report covers only what it holds", cut.join("; ")),
+    ))
+}
+
+fn write_report(args: &ReportArgs, metrics: &[Metrics], curves: &[Curves]) -> Result<(), Failure> {
     std::fs::create_dir_all(&args.out)
         .map_err(|e| Failure::runtime(format!("cannot create {}: {e}", args.out.display())))?;
-    let table = markdown(&metrics);
+    let table = markdown(metrics);
     let md_path = args.out.join("report.md");
     std::fs::write(&md_path, &table)
         .map_err(|e| Failure::runtime(format!("cannot write {}: {e}", md_path.display())))?;
-    let plot_paths = draw_plots(&curves, &args.out)?;
+    let plot_paths = draw_plots(curves, &args.out)?;
     if args.json {
         let value = serde_json::json!({
             "runs": metrics,

@@ -54,6 +54,10 @@ pub struct Metrics {
     pub replay: Option<String>,
     /// `verify`'s timing against the certificate, in a few words.
     pub timing_certificate: Option<String>,
+    /// `verify`'s verdict in one word.
+    pub verdict: Option<crate::verify::Word>,
+    /// Whether the file holds its whole run, and where it ends.
+    pub completeness: Option<crate::completeness::Completeness>,
 }
 
 impl Metrics {
@@ -71,6 +75,13 @@ impl Metrics {
             None => format!("yes ({runs} <= N_max {n_max})"),
             Some(why) => format!("no: {why}"),
         });
+        self.verdict = Some(verdict.verdict);
+        self
+    }
+
+    /// The figures with the completeness finding of the same file.
+    pub fn with_completeness(mut self, found: crate::completeness::Completeness) -> Self {
+        self.completeness = Some(found);
         self
     }
 }
@@ -293,6 +304,8 @@ impl Figures {
             damage: info.damage.clone(),
             replay: None,
             timing_certificate: None,
+            verdict: None,
+            completeness: None,
         }
     }
 }
@@ -449,11 +462,20 @@ fn loop_rows() -> Vec<(&'static str, Cell)> {
         ),
         (
             "file",
-            Box::new(|m| match &m.damage {
-                None if m.complete => "complete".into(),
-                None => "no summary".into(),
-                Some(_) => "cut short (intact part read)".into(),
+            Box::new(|m| match (&m.completeness, &m.damage) {
+                (Some(c), _) if !c.complete => match c.last_tick {
+                    Some(tick) => format!("cut short after tick {tick} (intact part read)"),
+                    None => "cut short, no tick (intact part read)".into(),
+                },
+                (Some(_), _) => "complete".into(),
+                (None, None) if m.complete => "complete".into(),
+                (None, None) => "no summary".into(),
+                (None, Some(_)) => "cut short (intact part read)".into(),
             }),
+        ),
+        (
+            "verdict (verify)",
+            Box::new(|m| m.verdict.map_or("–".into(), |w| w.to_string())),
         ),
     ]
 }

@@ -2,6 +2,7 @@
 //! config and gains attachments, its rate), replayed bit for bit, and its
 //! own timing held against what its gain is certified for.
 
+use crate::completeness::{Completeness, Extent};
 use crate::pairing::Pairing;
 use crate::read::{FileInfo, Recording, Sample, Stored, Visit};
 use crate::replay::{Replay, ReplayOutcome};
@@ -61,6 +62,7 @@ pub fn scenario(run: &FileInfo) -> Result<Scenario, String> {
 pub struct Verifier {
     pairing: Result<Pairing, String>,
     scenario: Option<Scenario>,
+    extent: Extent,
 }
 
 impl Verifier {
@@ -74,10 +76,12 @@ impl Verifier {
                     scenario.config.timing.rate_hz,
                 )),
                 scenario: Some(scenario),
+                extent: Extent::default(),
             },
             Err(why) => Self {
                 pairing: Err(why),
                 scenario: None,
+                extent: Extent::default(),
             },
         }
     }
@@ -91,6 +95,7 @@ impl Visit for Verifier {
 
 impl Verifier {
     fn take(&mut self, sample: &Sample) {
+        self.extent.take(sample);
         let Ok(pairing) = &mut self.pairing else {
             return;
         };
@@ -142,12 +147,17 @@ impl Verifier {
         let budget = budget(&scenario).map_err(VerifyError::Budget)?;
         let timing = envelope(&scenario, budget, replay.longest_held_run, longest_safe);
         let replay_identical = replay.identical_where_replayable() && replay.compared > 0;
+        let completeness = Completeness::of(info, &self.extent);
+        let verdict = Word::of(&replay, timing.finding, completeness.complete);
         Ok(Verdict {
             path: info.path.display().to_string(),
-            passed: replay_identical && timing.inside,
+            verdict,
+            exit: verdict.exit().code(),
+            passed: verdict == Word::Ok,
             replay_identical,
             replay,
             timing,
+            completeness,
         })
     }
 }
@@ -164,6 +174,7 @@ pub struct Envelope {
     pub longest_held_run: u64,
     pub longest_safe_run: u64,
     pub inside: bool,
+    pub finding: Timing,
     /// Whether the gain's certificate covers the recorded object.
     pub object: String,
     pub object_certified: bool,
@@ -262,15 +273,24 @@ pub fn envelope(
 ) -> Envelope {
     let coverage = scenario.gains.coverage(&scenario.config.plant);
     let longest = longest_held_run.max(longest_safe_run);
-    let why = match (budget.max_held, &coverage) {
-        (None, _) => Some("the gain has no sampled certificate for this object".to_string()),
-        (Some(n), _) if longest > n => Some(format!(
-            "the longest run of late ticks, {longest}, exceeds N_max {n}"
-        )),
-        (_, Coverage::Outside(why)) => Some(format!(
-            "the object lies outside the gain's certificate: {why}"
-        )),
-        _ => None,
+    let (finding, why) = match (budget.max_held, &coverage) {
+        (None, _) => (
+            Timing::Uncertified,
+            Some("the gain has no sampled certificate for this object".to_string()),
+        ),
+        (_, Coverage::Outside(why)) => (
+            Timing::Uncertified,
+            Some(format!(
+                "the object lies outside the gain's certificate: {why}"
+            )),
+        ),
+        (Some(n), _) if longest > n => (
+            Timing::Outside,
+            Some(format!(
+                "the longest run of late ticks, {longest}, exceeds N_max {n}"
+            )),
+        ),
+        _ => (Timing::Inside, None),
     };
     Envelope {
         on_time_rate: budget.on_time_rate,
@@ -279,21 +299,164 @@ pub fn envelope(
         longest_held_run,
         longest_safe_run,
         inside: why.is_none(),
+        finding,
         object: coverage.describe(&scenario.gains),
         object_certified: coverage.is_certified(),
         why,
     }
 }
 
-/// What `verify` says of one file.
+/// The timing finding: the run's late ticks against its gain's certificate.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Timing {
+    /// Every run of late ticks within N_max.
+    Inside,
+    /// A run of late ticks longer than N_max.
+    Outside,
+    /// No certificate for this object: nothing to hold the timing against.
+    Uncertified,
+}
+
+/// The one word `verify` says of a file, from the best to the worst: the
+/// worst finding decides, and the exit status is the worst over the files.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Word {
+    /// Replayed bit for bit, timing inside the certificate, the file whole.
+    Ok,
+    /// Replayed bit for bit, but the gain has no certificate for the object.
+    Uncertified,
+    /// A run of late ticks longer than the certificate allows.
+    OutsideCertificate,
+    /// The file is cut short, or holds no tick to replay: what it holds may
+    /// pass, the run is not all there.
+    Incomplete,
+    /// A replayed tick differs from the recorded one.
+    Diverged,
+    /// The file cannot be read or lacks what a replay needs.
+    Unreadable,
+}
+
+impl Word {
+    pub const ALL: [Word; 6] = [
+        Word::Ok,
+        Word::Uncertified,
+        Word::OutsideCertificate,
+        Word::Incomplete,
+        Word::Diverged,
+        Word::Unreadable,
+    ];
+
+    /// The verdict of a file that was read: the worst of its findings. A
+    /// file with no tick to replay has no evidence of its run: incomplete.
+    pub fn of(replay: &ReplayOutcome, timing: Timing, complete: bool) -> Self {
+        if !replay.identical_where_replayable() {
+            Word::Diverged
+        } else if !complete || replay.compared == 0 {
+            Word::Incomplete
+        } else {
+            match timing {
+                Timing::Outside => Word::OutsideCertificate,
+                Timing::Uncertified => Word::Uncertified,
+                Timing::Inside => Word::Ok,
+            }
+        }
+    }
+
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Word::Ok => "ok",
+            Word::Uncertified => "uncertified",
+            Word::OutsideCertificate => "outside-certificate",
+            Word::Incomplete => "incomplete",
+            Word::Diverged => "diverged",
+            Word::Unreadable => "unreadable",
+        }
+    }
+
+    pub fn exit(self) -> tandem_cli::Exit {
+        use tandem_cli::Exit;
+        match self {
+            Word::Ok => Exit::Ok,
+            Word::Uncertified => Exit::NoCertificate,
+            Word::OutsideCertificate => Exit::Budget,
+            Word::Incomplete => Exit::Incomplete,
+            Word::Diverged => Exit::Diverged,
+            Word::Unreadable => Exit::Usage,
+        }
+    }
+}
+
+impl std::fmt::Display for Word {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// What `verify` says of one file it could read.
 #[derive(Debug, Clone, Serialize)]
 pub struct Verdict {
     pub path: String,
+    /// The worst finding, in one word.
+    pub verdict: Word,
+    /// The exit code that word carries.
+    pub exit: u8,
     pub replay: ReplayOutcome,
     pub replay_identical: bool,
     pub timing: Envelope,
-    /// Identical where replayable and timing inside the envelope.
+    pub completeness: Completeness,
+    /// Whether the verdict is ok.
     pub passed: bool,
+}
+
+/// What `verify` says of a file it cannot judge.
+#[derive(Debug, Clone, Serialize)]
+pub struct Unreadable {
+    pub path: String,
+    pub verdict: Word,
+    pub exit: u8,
+    pub why: String,
+}
+
+/// One file's judgement, read or not.
+#[derive(Debug, Clone, Serialize)]
+#[serde(untagged)]
+pub enum Judgement {
+    Judged(Box<Verdict>),
+    Unreadable(Unreadable),
+}
+
+impl Judgement {
+    pub fn unreadable(path: &Path, why: impl std::fmt::Display) -> Self {
+        Judgement::Unreadable(Unreadable {
+            path: path.display().to_string(),
+            verdict: Word::Unreadable,
+            exit: Word::Unreadable.exit().code(),
+            why: why.to_string(),
+        })
+    }
+
+    pub fn word(&self) -> Word {
+        match self {
+            Judgement::Judged(v) => v.verdict,
+            Judgement::Unreadable(_) => Word::Unreadable,
+        }
+    }
+
+    pub fn path(&self) -> &str {
+        match self {
+            Judgement::Judged(v) => &v.path,
+            Judgement::Unreadable(u) => &u.path,
+        }
+    }
+
+    pub fn describe(&self) -> String {
+        match self {
+            Judgement::Judged(v) => v.describe(),
+            Judgement::Unreadable(u) => format!("{}\n  verdict: unreadable: {}", u.path, u.why),
+        }
+    }
 }
 
 impl Verdict {
@@ -311,31 +474,49 @@ impl Verdict {
         verifier.finish(&info, budget)
     }
 
-    /// The lines for people.
+    /// The lines for people: one per finding, then the verdict.
     pub fn describe(&self) -> String {
+        let mut out = format!("{}\n  replay: {}", self.path, self.replay_line());
         let r = &self.replay;
-        let mut out = format!(
-            "{}: replayed {} ticks, {} identical bit for bit",
-            self.path, r.compared, r.identical
-        );
-        if let Some(d) = &r.first_divergence {
-            out.push_str(&format!(
-                "\n  first divergence: tick {}, {} {}: recorded {:?}, replayed {:?}",
-                d.tick, d.topic, d.field, d.recorded, d.replayed
-            ));
-        }
         for i in &r.not_replayable {
             out.push_str(&format!(
-                "\n  not replayable: ticks {}..={} ({})",
+                "\n    not replayable: ticks {}..={} ({})",
                 i.from, i.to, i.reason
             ));
         }
         if r.streams > 1 {
             out.push_str(&format!(
-                "\n  {} master streams: each replayed from its first recorded state",
+                "\n    {} master streams: each replayed from its first recorded state",
                 r.streams
             ));
         }
+        out.push_str(&format!("\n  timing: {}", self.timing_line()));
+        out.push_str(&format!("\n  object: {}", self.timing.object));
+        out.push_str(&format!(
+            "\n  completeness: {}",
+            self.completeness.describe()
+        ));
+        out.push_str(&format!("\n  verdict: {}", self.verdict));
+        out
+    }
+
+    fn replay_line(&self) -> String {
+        let r = &self.replay;
+        let counts = format!(
+            "{} of {} ticks identical bit for bit",
+            r.identical, r.compared
+        );
+        match &r.first_divergence {
+            Some(d) => format!(
+                "diverged, {counts}; first divergence: tick {}, {} {}: recorded {:?}, replayed {:?}",
+                d.tick, d.topic, d.field, d.recorded, d.replayed
+            ),
+            None if self.replay_identical => format!("identical, {counts}"),
+            None => format!("nothing replayed: no tick of the file can be replayed ({counts})"),
+        }
+    }
+
+    fn timing_line(&self) -> String {
         let t = &self.timing;
         let figures = format!(
             "longest held run {}, longest safe run {}, N_max {} at {} 1/s",
@@ -344,21 +525,12 @@ impl Verdict {
             t.max_held.map_or("none".into(), |n| n.to_string()),
             t.rate.map_or("–".into(), |r| format!("{r:.4}")),
         );
-        match &t.why {
-            None => out.push_str(&format!(
-                "\n  timing inside the certified envelope: yes ({figures})"
-            )),
-            Some(why) => out.push_str(&format!(
-                "\n  timing inside the certified envelope: no, because {why} ({figures})"
-            )),
+        let why = t.why.as_deref().unwrap_or("");
+        match t.finding {
+            Timing::Inside => format!("inside the certificate ({figures})"),
+            Timing::Outside => format!("outside the certificate: {why} ({figures})"),
+            Timing::Uncertified => format!("no certificate for this object: {why} ({figures})"),
         }
-        out.push_str(&format!("\n  object: {}", t.object));
-        out.push_str(if self.passed {
-            "\n  verdict: ok"
-        } else {
-            "\n  verdict: FAILED"
-        });
-        out
     }
 }
 
@@ -400,6 +572,8 @@ mod tests {
                 ),
             ]),
         );
+        run.metadata
+            .insert(crate::metadata::RECORDER.into(), BTreeMap::new());
         run
     }
 
@@ -427,14 +601,16 @@ mod tests {
         assert!(scenario(&run.info()).is_ok());
         let verdict = Verdict::of(&run, paper_budget(195)).unwrap();
         assert!(verdict.passed, "{}", verdict.describe());
+        assert_eq!(verdict.verdict, Word::Ok);
         assert_eq!(verdict.replay.compared, 501);
         assert_eq!(verdict.replay.streams, 1);
         assert_eq!(verdict.timing.rate, Some(0.7858 / 2.0));
         assert!(
             verdict
                 .describe()
-                .contains("timing inside the certified envelope: yes")
+                .contains("timing: inside the certificate")
         );
+        assert!(verdict.describe().ends_with("verdict: ok"));
         let uncertified = Verdict::of(&run, |_| {
             Ok(Budget {
                 on_time_rate: None,
@@ -443,7 +619,47 @@ mod tests {
         })
         .unwrap();
         assert!(!uncertified.passed && uncertified.replay_identical);
+        assert_eq!(uncertified.verdict, Word::Uncertified);
         assert!(uncertified.describe().contains("no sampled certificate"));
+        let mut cut = recording();
+        cut.metadata.remove(crate::metadata::RECORDER);
+        let verdict = Verdict::of(&cut, paper_budget(195)).unwrap();
+        assert_eq!(verdict.verdict, Word::Incomplete);
+        assert_eq!(verdict.completeness.last_tick, Some(500));
+        assert!(verdict.replay_identical, "what is there replays");
+    }
+
+    #[test]
+    fn the_worst_finding_is_the_verdict_and_each_verdict_has_its_own_exit() {
+        let identical = ReplayOutcome {
+            compared: 10,
+            identical: 10,
+            ..ReplayOutcome::default()
+        };
+        let diverged = ReplayOutcome {
+            identical: 9,
+            ..identical.clone()
+        };
+        let nothing = ReplayOutcome::default();
+        assert_eq!(Word::of(&identical, Timing::Inside, true), Word::Ok);
+        assert_eq!(
+            Word::of(&identical, Timing::Uncertified, true),
+            Word::Uncertified
+        );
+        assert_eq!(
+            Word::of(&identical, Timing::Outside, true),
+            Word::OutsideCertificate
+        );
+        assert_eq!(
+            Word::of(&identical, Timing::Outside, false),
+            Word::Incomplete
+        );
+        assert_eq!(Word::of(&nothing, Timing::Inside, true), Word::Incomplete);
+        assert_eq!(Word::of(&diverged, Timing::Inside, false), Word::Diverged);
+        let codes: std::collections::BTreeSet<u8> =
+            Word::ALL.iter().map(|w| w.exit().code()).collect();
+        assert_eq!(codes.len(), Word::ALL.len(), "one code a verdict");
+        assert!(Word::ALL.windows(2).all(|w| w[0] < w[1]), "best to worst");
     }
 
     #[test]
@@ -525,6 +741,7 @@ mod tests {
         assert!(verdict.timing.inside, "60 safe ticks are within N_max 195");
         let tighter = Verdict::of(&run, paper_budget(59)).unwrap();
         assert!(!tighter.passed && tighter.replay_identical);
+        assert_eq!(tighter.verdict, Word::OutsideCertificate);
         assert_eq!(
             tighter.timing.why.as_deref(),
             Some("the longest run of late ticks, 60, exceeds N_max 59")

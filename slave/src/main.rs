@@ -24,7 +24,8 @@ use tandem_runtime::wire::{Flags, MasterSample, SlaveSample};
 #[command(
     name = "tandem-slave",
     version,
-    about = "Slave controller and plant of the Tandem loop"
+    about = "Slave controller and plant of the Tandem loop",
+    after_help = Exit::help(&[Exit::Ok, Exit::Runtime, Exit::Usage, Exit::PeerLost]),
 )]
 struct Args {
     #[command(flatten)]

@@ -16,7 +16,8 @@ use tandem_cli::{Exit, Failure, run_main};
 #[command(
     name = "tandem-soak",
     version,
-    about = "Soak master, slave and recorder beside the platform probe; exit 4 if a gate fails"
+    about = "Soak master, slave and recorder beside the platform probe; exit 4 if a gate fails",
+    after_help = Exit::help(&[Exit::Ok, Exit::Runtime, Exit::Usage, Exit::Budget]),
 )]
 pub struct Args {
     /// Length of the run (s).

@@ -24,7 +24,8 @@ use tandem_synth::theorem::{self, TheoremOutcome};
 #[command(
     name = "tandem-synth",
     version,
-    about = "Synthesize and certify Tandem's slave gain K"
+    about = "Synthesize and certify Tandem's slave gain K",
+    after_help = Exit::help(&[Exit::Ok, Exit::Runtime, Exit::Usage, Exit::NoCertificate]),
 )]
 struct Cli {
     #[command(subcommand)]
@@ -165,7 +166,7 @@ pub fn solver_failure(e: SdpError) -> Failure {
 
 pub fn infeasible(message: impl std::fmt::Display) -> Failure {
     Failure::new(
-        Exit::Infeasible,
+        Exit::NoCertificate,
         format!("infeasible: {message}; no gains file written"),
     )
 }
@@ -452,6 +453,9 @@ fn certify(args: CertifyArgs) -> Result<(), Failure> {
     let mut given = given_gain(&args, &plant)?;
     let k = given.k;
     let alpha = positive("alpha", args.alpha)?;
+    // Checked even when no loop certificate is asked for: a bad --rate is
+    // never silently ignored.
+    loop_cli::loop_rate(args.loop_args.rate, config.timing.rate_hz)?;
     let started = std::time::Instant::now();
     let rate = incremental::certified_decay_rate(&plant, &k).map_err(solver_failure)?;
     if let Some(path) = &args.output {
@@ -610,7 +614,7 @@ fn tradeoff(args: TradeoffArgs) -> Result<(), Failure> {
     }
     if let Some((bound, _)) = rows_out.iter().find(|(_, found)| found.is_none()) {
         return Err(Failure::new(
-            Exit::Infeasible,
+            Exit::NoCertificate,
             format!("infeasible: no certified gain with |K| <= {bound}"),
         ));
     }
