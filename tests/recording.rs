@@ -290,16 +290,10 @@ fn sigkill_loses_at_most_250_ms_and_the_rest_stays_readable() {
         json: false,
     }
     .output();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    common::exit::assert_exit("tandem-recorder report", tandem_cli::Exit::Incomplete, &out);
     let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(
-        stdout.contains("cut short") || stdout.contains("no summary"),
-        "{stdout}"
-    );
+    assert!(stdout.contains("cut short after tick"), "{stdout}");
+    assert!(stdout.contains("report.md"), "the intact part is reported");
 }
 
 #[test]

@@ -148,7 +148,7 @@ fn verified(
         compared: r.compared,
         identical: r.identical,
         passed: verdict.passed,
-        said: format!("{replay}; {timing}"),
+        said: format!("{}: {replay}; {timing}", verdict.verdict),
     })
 }
 

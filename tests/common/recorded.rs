@@ -1,5 +1,7 @@
 //! A recorded run against the in-process simulation, bit for bit.
 
+use std::collections::BTreeMap;
+use std::path::Path;
 use tandem::sim::Simulation;
 use tandem::{Config, FingerprintCheck};
 use tandem_recorder::read::Recording;
@@ -66,4 +68,75 @@ pub fn verify(file: &std::path::Path) -> (std::process::Output, serde_json::Valu
         .expect("tandem-recorder runs");
     let json = serde_json::from_slice(&out.stdout).unwrap_or(serde_json::Value::Null);
     (out, json)
+}
+
+/// `source` copied to `target` through the MCAP library: each message's
+/// data through `edit` (topic, its index on the topic), the attachments
+/// `keep` lets through, every metadata record.
+pub fn rewrite(
+    source: &Path,
+    target: &Path,
+    mut edit: impl FnMut(&str, usize, &mut Vec<u8>),
+    keep: impl Fn(&str) -> bool,
+) {
+    let bytes = std::fs::read(source).unwrap();
+    let file = std::io::BufWriter::new(std::fs::File::create(target).unwrap());
+    let mut writer = mcap::Writer::new(file).unwrap();
+    let mut channels: BTreeMap<String, u16> = BTreeMap::new();
+    let mut counts: BTreeMap<String, usize> = BTreeMap::new();
+    for message in mcap::MessageStream::new(&bytes).unwrap() {
+        let message = message.unwrap();
+        let topic = message.channel.topic.clone();
+        let id = *channels.entry(topic.clone()).or_insert_with(|| {
+            let schema = message.channel.schema.as_ref().unwrap();
+            let schema_id = writer
+                .add_schema(&schema.name, &schema.encoding, &schema.data)
+                .unwrap();
+            writer
+                .add_channel(
+                    schema_id,
+                    &topic,
+                    &message.channel.message_encoding,
+                    &BTreeMap::new(),
+                )
+                .unwrap()
+        });
+        let index = counts.entry(topic.clone()).or_default();
+        let mut data = message.data.into_owned();
+        edit(&topic, *index, &mut data);
+        *index += 1;
+        let header = mcap::records::MessageHeader {
+            channel_id: id,
+            sequence: message.sequence,
+            log_time: message.log_time,
+            publish_time: message.publish_time,
+        };
+        writer.write_to_known_channel(&header, &data).unwrap();
+    }
+    for record in mcap::read::LinearReader::new(&bytes).unwrap() {
+        match record.unwrap() {
+            mcap::records::Record::Metadata(m) => writer.write_metadata(&m).unwrap(),
+            mcap::records::Record::Attachment { header, data, .. } if keep(&header.name) => {
+                writer
+                    .attach(&mcap::Attachment {
+                        log_time: header.log_time,
+                        create_time: header.create_time,
+                        name: header.name.clone(),
+                        media_type: header.media_type.clone(),
+                        data: data.clone(),
+                    })
+                    .unwrap();
+            }
+            _ => {}
+        }
+    }
+    writer.finish().unwrap();
+}
+
+/// `v` of a `/slave/control` message one unit in the last place up.
+pub fn nudge_v(data: &mut Vec<u8>) {
+    let mut value: serde_json::Value = serde_json::from_slice(data).unwrap();
+    let v = value["v"].as_f64().unwrap();
+    value["v"] = serde_json::json!(f64::from_bits(v.to_bits() + 1));
+    *data = serde_json::to_vec(&value).unwrap();
 }
