@@ -274,7 +274,7 @@ def nudge(source, target, tick):
         writer.finish()
 
 
-def compare(name, path, model, expect_pass):
+def compare(name, path, model, expect_exit):
     code, verdict = verify(path)
     mine = check(path, model)
     replay, timing = verdict["replay"], verdict["timing"]
@@ -293,7 +293,7 @@ def compare(name, path, model, expect_pass):
     divergence = replay["first_divergence"]
     theirs = None if divergence is None else (divergence["tick"], f"{divergence['topic']} {divergence['field']}")
     same("first divergence", theirs, mine["algebra"])
-    same("exit", code, 0 if expect_pass else 1)
+    same("exit", code, expect_exit)
     good = mine["worst_step"] <= TOLERANCE
     ok &= good
     lines.append(f"  {'ok ' if good else 'BAD'} dynamics: worst of {mine['steps']} steps "
@@ -313,10 +313,10 @@ def main():
     held = run(dir, "held", False, 4.0, stop_slave, ("--late-input", "hold"))
     killed = run(dir, "killed", False, 4.0, kill_master)
     results = [
-        compare("clean lockstep run", clean, model, True),
-        compare("one v one ulp up at tick 1234", nudged, model, False),
-        compare("--late-input hold, slave stopped 50 ms", held, model, True),
-        compare("master SIGKILLed, restarted (safe run past N_max)", killed, model, False),
+        compare("clean lockstep run", clean, model, 0),
+        compare("one v one ulp up at tick 1234", nudged, model, 6),
+        compare("--late-input hold, slave stopped 50 ms", held, model, 0),
+        compare("master SIGKILLed, restarted (safe run past N_max)", killed, model, 4),
     ]
     print(f"{sum(results)} of {len(results)} recordings agree ({dir})")
     sys.exit(0 if all(results) else 1)
