@@ -496,32 +496,41 @@ fn the_chaos_run_returns_its_codes() {
         Exit::Runtime,
         &chaos(&["--runs", "1", "--seconds", "1", "--out", "/dev/full"]),
     );
-    let _machine = exclusive();
-    let out = scratch.path("chaos");
-    let clean = chaos(&["--runs", "1", "--seconds", "1", "--out", text(&out)]);
-    assert_exit("tandem-chaos", Exit::Ok, &clean);
-    // A slave that fails at once breaks "every process ends by itself with
-    // 0, 4 or 5": a check failed.
-    let bin = scratch.path("bin");
-    std::fs::create_dir_all(&bin).unwrap();
-    for name in ["tandem-master", "tandem-recorder", "tandem-synth"] {
-        std::os::unix::fs::symlink(binaries::path(name), bin.join(name)).unwrap();
-    }
-    let slave = bin.join("tandem-slave");
-    std::fs::write(&slave, "#!/bin/sh\nexit 1\n").unwrap();
-    std::fs::set_permissions(&slave, std::os::unix::fs::PermissionsExt::from_mode(0o755)).unwrap();
-    let broken = chaos(&[
-        "--runs",
-        "1",
+    // One run of a seed whose plan has no fault: about a second.
+    let quiet = [
+        "--seed",
+        "1797497546260689545",
+        "--only",
+        "14",
         "--seconds",
         "1",
-        "--out",
-        text(&out),
-        "--bin-dir",
-        text(&bin),
-    ]);
+    ];
+    let _machine = exclusive();
+    let out = scratch.path("chaos");
+    let clean = chaos(&[&quiet[..], &["--out", text(&out)]].concat());
+    assert_exit("tandem-chaos", Exit::Ok, &clean);
+    assert!(String::from_utf8_lossy(&clean.stderr).contains("1 runs, 0 faults"));
+    // A recorder whose report fails breaks "every recording reads": a
+    // check failed.
+    let bin = scratch.path("bin");
+    std::fs::create_dir_all(&bin).unwrap();
+    for name in ["tandem-master", "tandem-slave"] {
+        std::os::unix::fs::symlink(binaries::path(name), bin.join(name)).unwrap();
+    }
+    let recorder = bin.join("tandem-recorder");
+    let script = format!(
+        "#!/bin/sh\nif [ \"$1\" = report ]; then echo cannot report >&2; exit 1; fi\nexec {} \"$@\"\n",
+        binaries::path("tandem-recorder").display()
+    );
+    std::fs::write(&recorder, script).unwrap();
+    std::fs::set_permissions(
+        &recorder,
+        std::os::unix::fs::PermissionsExt::from_mode(0o755),
+    )
+    .unwrap();
+    let broken = chaos(&[&quiet[..], &["--out", text(&out), "--bin-dir", text(&bin)]].concat());
     assert_exit("tandem-chaos", Exit::CheckFailed, &broken);
-    assert!(String::from_utf8_lossy(&broken.stderr).contains("slave #0 exit 1"));
+    assert!(String::from_utf8_lossy(&broken.stderr).contains("cannot report"));
 }
 
 #[test]
