@@ -37,10 +37,4 @@ pub fn path(name: &str) -> PathBuf {
     release_dir().join(name)
 }
 
-/// The directory of the running executable: where the soak finds its siblings.
-pub fn beside_current_exe() -> PathBuf {
-    std::env::current_exe()
-        .ok()
-        .and_then(|exe| exe.parent().map(Path::to_path_buf))
-        .unwrap_or_else(|| PathBuf::from("."))
-}
+pub use tandem_cli::beside_current_exe;

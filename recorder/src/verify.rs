@@ -8,7 +8,6 @@ use crate::read::{FileInfo, Recording, Sample, Stored, Visit};
 use crate::replay::{Replay, ReplayOutcome};
 use serde::Serialize;
 use std::path::Path;
-use std::process::Command;
 use tandem::{Config, Coverage, FingerprintCheck, Gains};
 
 /// What a replay needs from the file, each named where it is missing.
@@ -181,14 +180,9 @@ pub struct Envelope {
     pub why: Option<String>,
 }
 
-/// What the gain is certified for at the recorded object and rate.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Budget {
-    /// The sampled rate with every answer on time (1/s), None: no certificate.
-    pub on_time_rate: Option<f64>,
-    /// N_max at half that rate.
-    pub max_held: Option<u64>,
-}
+/// What the gain is certified for at the recorded object and rate: N_max
+/// at half the on-time sampled rate (as the soak's G4).
+pub use tandem_cli::certificate::HeldBudget as Budget;
 
 /// The budget from `tandem-synth certify` (beside this binary): the
 /// recorder does not link the solver, whose BLAS starts threads of its own
@@ -205,60 +199,24 @@ pub fn certified_budget(scenario: &Scenario) -> Result<Budget, String> {
     let gains = dir.join("gains.toml");
     let written = std::fs::write(&config, scenario.config.to_toml())
         .and_then(|()| std::fs::write(&gains, scenario.gains.to_toml()));
+    let gain_args: Vec<std::ffi::OsString> = vec![
+        "--allow-plant-mismatch".into(),
+        "--gains".into(),
+        gains.into(),
+        "--config".into(),
+        config.into(),
+    ];
     let result = written
         .map_err(|e| format!("cannot write in {}: {e}", dir.display()))
-        .and_then(|()| budget_of(&config, &gains));
+        .and_then(|()| {
+            tandem_cli::certificate::held_budget(
+                &tandem_cli::certificate::synth_beside_current_exe(),
+                &gain_args,
+                None,
+            )
+        });
     let _ = std::fs::remove_dir_all(&dir);
     result
-}
-
-fn budget_of(config: &Path, gains: &Path) -> Result<Budget, String> {
-    let sampled = certify(config, gains, &["--sampled".into()])?;
-    let on_time_rate = sampled["sampled_decay_rate"].as_f64();
-    let Some(rate) = on_time_rate.map(|r| r / 2.0) else {
-        return Ok(Budget {
-            on_time_rate,
-            max_held: None,
-        });
-    };
-    let held = certify(
-        config,
-        gains,
-        &["--max-held-for-rate".into(), rate.to_string()],
-    )?;
-    Ok(Budget {
-        on_time_rate,
-        max_held: held["max_held_for_rate"]["max_held"].as_u64(),
-    })
-}
-
-/// `tandem-synth certify --gains G --config C --allow-plant-mismatch --json ARGS`.
-fn certify(config: &Path, gains: &Path, extra: &[String]) -> Result<serde_json::Value, String> {
-    let synth = std::env::current_exe()
-        .ok()
-        .and_then(|exe| exe.parent().map(|dir| dir.join("tandem-synth")))
-        .ok_or("cannot find this binary's directory")?;
-    let out = Command::new(&synth)
-        .args(["certify", "--allow-plant-mismatch", "--json", "--gains"])
-        .arg(gains)
-        .arg("--config")
-        .arg(config)
-        .args(extra)
-        .output()
-        .map_err(|e| {
-            format!(
-                "cannot run {} (verify needs it for N_max): {e}",
-                synth.display()
-            )
-        })?;
-    if !out.status.success() {
-        return Err(format!(
-            "{} certify failed: {}",
-            synth.display(),
-            String::from_utf8_lossy(&out.stderr).trim()
-        ));
-    }
-    serde_json::from_slice(&out.stdout).map_err(|e| format!("tandem-synth certify --json: {e}"))
 }
 
 /// N_max for the gain at half its on-time rate at the recorded object (as
@@ -294,7 +252,7 @@ pub fn envelope(
     };
     Envelope {
         on_time_rate: budget.on_time_rate,
-        rate: budget.on_time_rate.map(|r| r / 2.0),
+        rate: budget.rate,
         max_held: budget.max_held,
         longest_held_run,
         longest_safe_run,
@@ -590,6 +548,7 @@ mod tests {
         move |_| {
             Ok(Budget {
                 on_time_rate: Some(0.7858),
+                rate: Some(0.7858 / 2.0),
                 max_held: Some(max_held),
             })
         }
@@ -614,6 +573,7 @@ mod tests {
         let uncertified = Verdict::of(&run, |_| {
             Ok(Budget {
                 on_time_rate: None,
+                rate: None,
                 max_held: None,
             })
         })

@@ -4,55 +4,29 @@
 
 use crate::Args;
 use crate::gates::Gate;
-use serde::Serialize;
-use std::process::Command;
 use tandem_cli::Failure;
 use tandem_runtime::report::SlaveReport;
 
-/// The certificate's budget of held ticks.
-#[derive(Debug, Clone, Serialize)]
-pub struct HeldBudget {
-    /// The sampled rate with every answer on time (1/s).
-    pub on_time_rate: f64,
-    /// The rate the run is configured to keep (1/s).
-    pub rate: f64,
-    /// N_max(rate): None if not even on-time answers certify it.
-    pub max_held: Option<u64>,
-}
+pub use tandem_cli::certificate::HeldBudget;
 
-/// `tandem-synth certify --preset paper --rate HZ ARGS --json`, beside us.
-fn certify(args: &Args, extra: &[String]) -> Result<serde_json::Value, Failure> {
-    let synth = tandem_launch::binaries::beside_current_exe().join("tandem-synth");
-    let out = Command::new(&synth)
-        .args(["certify", "--preset", "paper", "--json", "--rate"])
-        .arg(args.rate.to_string())
-        .args(extra)
-        .output()
-        .map_err(|e| Failure::runtime(format!("cannot run {}: {e}", synth.display())))?;
-    if !out.status.success() {
-        return Err(Failure::runtime(format!(
-            "{} certify failed: {}",
-            synth.display(),
-            String::from_utf8_lossy(&out.stderr)
-        )));
-    }
-    serde_json::from_slice(&out.stdout)
-        .map_err(|e| Failure::runtime(format!("tandem-synth certify --json: {e}")))
-}
-
-/// The budget for this run: `--hold-rate`, or half the on-time rate.
+/// The budget for this run, from `tandem-synth certify --preset paper
+/// --rate HZ` beside us: `--hold-rate`, or half the on-time rate.
 pub fn budget(args: &Args) -> Result<HeldBudget, Failure> {
-    let sampled = certify(args, &["--sampled".into()])?;
-    let on_time_rate = sampled["sampled_decay_rate"]
-        .as_f64()
-        .ok_or_else(|| Failure::runtime("the paper's K has no sampled certificate at this rate"))?;
-    let rate = args.hold_rate.unwrap_or(on_time_rate / 2.0);
-    let held = certify(args, &["--max-held-for-rate".into(), rate.to_string()])?;
-    Ok(HeldBudget {
-        on_time_rate,
-        rate,
-        max_held: held["max_held_for_rate"]["max_held"].as_u64(),
-    })
+    let gain: Vec<std::ffi::OsString> = vec![
+        "--preset".into(),
+        "paper".into(),
+        "--rate".into(),
+        args.rate.to_string().into(),
+    ];
+    let synth = tandem_cli::certificate::synth_beside_current_exe();
+    let budget = tandem_cli::certificate::held_budget(&synth, &gain, args.hold_rate)
+        .map_err(Failure::runtime)?;
+    if budget.on_time_rate.is_none() {
+        return Err(Failure::runtime(
+            "the paper's K has no sampled certificate at this rate",
+        ));
+    }
+    Ok(budget)
 }
 
 /// G4: the longest run of held ticks within the certified budget.
@@ -73,7 +47,8 @@ fn run_gate(budget: &HeldBudget, longest_run: u64, held_ticks: u64, final_error:
         "longest run of held ticks vs the certificate",
         format!(
             "<= N_max({:.4} 1/s) = {limit} (on time {:.4} 1/s)",
-            budget.rate, budget.on_time_rate
+            budget.rate.unwrap_or(f64::NAN),
+            budget.on_time_rate.unwrap_or(f64::NAN)
         ),
         format!("{longest_run} ({held_ticks} held ticks, final |e| {final_error:.3e})"),
         (longest_run as i64) <= limit,
@@ -88,8 +63,8 @@ mod tests {
     #[test]
     fn the_longest_held_run_may_reach_the_certified_budget_and_no_further() {
         let budget = |max_held| HeldBudget {
-            on_time_rate: 0.78,
-            rate: 0.39,
+            on_time_rate: Some(0.78),
+            rate: Some(0.39),
             max_held,
         };
         let verdict = |b: &HeldBudget, run| run_gate(b, run, 10, 1e-9).verdict;

@@ -6,6 +6,7 @@ use crate::{positive, solver_failure, vector};
 use serde_json::{Value, json};
 use tandem::{Gain, Plant};
 use tandem_cli::Failure;
+use tandem_cli::certificate::{HeldRate, LoopCertificate, MaxHeld};
 use tandem_synth::sampled;
 
 /// Largest N a flag takes: the held certificate has 2 (N + 1) LMIs.
@@ -65,77 +66,87 @@ fn p_rows(p: &nalgebra::DMatrix<f64>) -> Vec<Vec<f64>> {
         .collect()
 }
 
-/// The certificates `args` asks for, as JSON.
+/// The certificates `args` asks for.
 pub fn certify_loop(
     plant: &Plant,
     k: &Gain,
     args: &LoopArgs,
     config_rate: f64,
-) -> Result<Value, Failure> {
+) -> Result<LoopCertificate, Failure> {
     let rate_hz = loop_rate(args.rate, config_rate)?;
     check_held(&args.held)?;
     let period = 1.0 / rate_hz;
-    let mut out = json!({ "loop_rate_hz": rate_hz });
+    let mut out = LoopCertificate {
+        loop_rate_hz: rate_hz,
+        sampled_decay_rate: None,
+        sampled_certificate_p: None,
+        held: Vec::new(),
+        max_held_for_rate: None,
+    };
     if args.sampled {
         let found = sampled::sampled_decay_rate(plant, k, period).map_err(solver_failure)?;
-        out["sampled_decay_rate"] = json!(found.as_ref().map(|(r, _)| *r));
-        out["sampled_certificate_P"] = json!(found.as_ref().map(|(_, p)| p_rows(p)));
+        out.sampled_decay_rate = Some(found.as_ref().map(|(r, _)| *r));
+        out.sampled_certificate_p = Some(found.as_ref().map(|(_, p)| p_rows(p)));
     }
     if !args.held.is_empty() {
         let rates = sampled::held_curve(plant, k, period, &args.held).map_err(solver_failure)?;
-        let rows: Vec<Value> = args
+        out.held = args
             .held
             .iter()
             .zip(rates)
-            .map(|(n, r)| json!({"max_held": n, "certified_rate": r}))
+            .map(|(n, certified_rate)| HeldRate {
+                max_held: *n as u64,
+                certified_rate,
+            })
             .collect();
-        out["held"] = Value::Array(rows);
     }
     if let Some(rate) = args.max_held_for_rate {
         let rate = positive("alpha", rate)
             .map_err(|_| Failure::usage(format!("--max-held-for-rate must be > 0, got {rate}")))?;
         let n =
             sampled::max_held_for_rate(plant, k, period, rate, MAX_HELD).map_err(solver_failure)?;
-        out["max_held_for_rate"] = json!({"rate": rate, "max_held": n, "limit": MAX_HELD});
+        out.max_held_for_rate = Some(MaxHeld {
+            rate,
+            max_held: n.map(|n| n as u64),
+            limit: MAX_HELD as u64,
+        });
     }
     Ok(out)
 }
 
 /// The same, for people.
-pub fn print_loop(value: &Value) {
-    let hz = &value["loop_rate_hz"];
-    let rate = |v: &Value| match v.as_f64() {
+pub fn print_loop(found: &LoopCertificate) {
+    let hz = found.loop_rate_hz;
+    let rate = |r: Option<f64>| match r {
         Some(r) => format!("{r:.6} 1/s"),
         None => "none (no common quadratic P even at rate 0)".into(),
     };
-    if let Some(r) = value.get("sampled_decay_rate") {
+    if let Some(r) = found.sampled_decay_rate {
         println!(
             "sampled loop at {hz} Hz, answers on time: certified decay rate {}",
             rate(r)
         );
     }
-    if let Some(rows) = value["held"].as_array() {
-        for row in rows {
-            println!(
-                "at most {} consecutive held ticks at {hz} Hz: certified rate {}",
-                row["max_held"],
-                rate(&row["certified_rate"])
-            );
-        }
+    for row in &found.held {
+        println!(
+            "at most {} consecutive held ticks at {hz} Hz: certified rate {}",
+            row.max_held,
+            rate(row.certified_rate)
+        );
     }
-    if let Some(m) = value.get("max_held_for_rate") {
-        match m["max_held"].as_u64() {
-            Some(n) if n as usize == MAX_HELD => println!(
+    if let Some(m) = &found.max_held_for_rate {
+        match m.max_held {
+            Some(n) if n == m.limit => println!(
                 "rate {} 1/s holds with {n} or more consecutive held ticks (searched up to {MAX_HELD})",
-                m["rate"]
+                m.rate
             ),
             Some(n) => println!(
                 "rate {} 1/s holds with at most {n} consecutive held ticks",
-                m["rate"]
+                m.rate
             ),
             None => println!(
                 "rate {} 1/s is not certified even with every answer on time",
-                m["rate"]
+                m.rate
             ),
         }
     }

@@ -444,7 +444,7 @@ struct Certificate {
     rate_hz: f64,
     theorem_feasible: bool,
     alpha: f64,
-    running: Option<Value>,
+    running: Option<tandem_cli::certificate::LoopCertificate>,
 }
 
 fn certify(args: CertifyArgs) -> Result<(), Failure> {
@@ -512,7 +512,10 @@ fn print_certificate_json(found: Certificate, robust: Option<Value>) {
         "theorem_feasible": found.theorem_feasible, "theorem_alpha": found.alpha,
         "bisection_time_s": found.rate_time,
     });
-    for extra in [found.running, robust] {
+    let running = found
+        .running
+        .map(|r| serde_json::to_value(r).expect("a loop certificate serializes"));
+    for extra in [running, robust] {
         if let (Some(Value::Object(extra)), Value::Object(out)) = (extra, &mut out) {
             out.extend(extra);
         }
