@@ -4,6 +4,7 @@ mod common;
 
 use std::path::{Path, PathBuf};
 use std::time::Duration;
+use tandem_recorder::metadata;
 use tandem_recorder::read::Recording;
 use tandem_recorder::schema;
 use tandem_runtime::transport::{self, Transport};
@@ -64,7 +65,7 @@ fn a_recorded_lockstep_run_equals_the_reference() {
     common::recorded::assert_equals_reference(&recording, "paper", 5.0);
     let gains_meta = &recording.metadata["tandem.gains"];
     assert_eq!(gains_meta["method"], "preset:paper");
-    assert!(recording.metadata["tandem"].contains_key("config"));
+    assert!(recording.metadata[metadata::RUN].contains_key(metadata::RUN_CONFIG));
     assert_eq!(
         recording.metadata["tandem.recorder"]["recorder_lost_master"],
         "0"

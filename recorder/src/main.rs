@@ -231,18 +231,21 @@ fn run_records(args: &RecordArgs, run: &RunId, config: &Config) -> Result<Record
         None => tandem::config::PAPER_TOML.as_bytes().to_vec(),
     };
     let entries = [
-        ("version", env!("CARGO_PKG_VERSION").to_string()),
-        ("run_id", run.to_string()),
-        ("scenario_id", format!("{:016x}", config.scenario_id())),
-        ("rate_hz", config.timing.rate_hz.to_string()),
-        ("plant_fingerprint", config.plant.fingerprint()),
-        ("config", config.to_toml()),
+        (metadata::RUN_VERSION, env!("CARGO_PKG_VERSION").to_string()),
+        (metadata::RUN_ID, run.to_string()),
         (
-            "master_sample_type",
+            metadata::RUN_SCENARIO_ID,
+            format!("{:016x}", config.scenario_id()),
+        ),
+        (metadata::RUN_RATE_HZ, config.timing.rate_hz.to_string()),
+        (metadata::RUN_PLANT_FINGERPRINT, config.plant.fingerprint()),
+        (metadata::RUN_CONFIG, config.to_toml()),
+        (
+            metadata::RUN_MASTER_SAMPLE_TYPE,
             tandem_runtime::wire::MASTER_SAMPLE_TYPE.to_string(),
         ),
         (
-            "slave_sample_type",
+            metadata::RUN_SLAVE_SAMPLE_TYPE,
             tandem_runtime::wire::SLAVE_SAMPLE_TYPE.to_string(),
         ),
     ];
@@ -256,8 +259,11 @@ fn run_records(args: &RecordArgs, run: &RunId, config: &Config) -> Result<Record
                 format!("{:?}", gains.k.iter().collect::<Vec<_>>()),
             ),
             (metadata::GAIN_METHOD, gains.method.clone()),
-            ("plant_fingerprint", gains.plant_fingerprint.clone()),
-            ("origin", gains.origin.clone()),
+            (
+                metadata::GAIN_PLANT_FINGERPRINT,
+                gains.plant_fingerprint.clone(),
+            ),
+            (metadata::GAIN_ORIGIN, gains.origin.clone()),
         ]);
         if let Some(rate) = gains.certified_decay_rate {
             entries.insert(

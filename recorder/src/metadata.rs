@@ -8,12 +8,28 @@ pub const GAINS: &str = "tandem.gains";
 /// The recorder's own counts, written last: a file that has it is complete.
 pub const RECORDER: &str = "tandem.recorder";
 
+/// Entries of [`RUN`].
+pub const RUN_VERSION: &str = "version";
+pub const RUN_ID: &str = "run_id";
+/// The config's scenario id at the recorded rate, 16 hex digits.
+pub const RUN_SCENARIO_ID: &str = "scenario_id";
+pub const RUN_RATE_HZ: &str = "rate_hz";
+pub const RUN_PLANT_FINGERPRINT: &str = "plant_fingerprint";
+/// The config as TOML, as the run used it.
+pub const RUN_CONFIG: &str = "config";
+pub const RUN_MASTER_SAMPLE_TYPE: &str = "master_sample_type";
+pub const RUN_SLAVE_SAMPLE_TYPE: &str = "slave_sample_type";
+
 /// Entries of [`GAINS`].
 pub const GAIN_K: &str = "K";
 pub const GAIN_METHOD: &str = "method";
 pub const GAIN_CERTIFIED_DECAY_RATE: &str = "certified_decay_rate";
 /// The box the gain was certified on (`m1=100:100,...,k=5:10,...`), if any.
 pub const GAIN_CERTIFIED_BOX: &str = "certified_box";
+/// The plant the gain was made for.
+pub const GAIN_PLANT_FINGERPRINT: &str = "plant_fingerprint";
+/// Where the gain came from (a preset, a file, a synthesis).
+pub const GAIN_ORIGIN: &str = "origin";
 /// `true` when the config's object is the gain's plant or in its box.
 pub const GAIN_OBJECT_CERTIFIED: &str = "object_certified";
 /// That, said for people.

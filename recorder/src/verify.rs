@@ -35,10 +35,10 @@ pub fn scenario(run: &FileInfo) -> Result<Scenario, String> {
             .and_then(|m| m.get(name))
             .ok_or_else(|| format!("has no `{name}` in its `tandem` metadata"))
     };
-    config.timing.rate_hz = entry("rate_hz")?
+    config.timing.rate_hz = entry(crate::metadata::RUN_RATE_HZ)?
         .parse()
         .map_err(|_| "its `rate_hz` metadata is not a number".to_string())?;
-    let recorded_id = entry("scenario_id")?;
+    let recorded_id = entry(crate::metadata::RUN_SCENARIO_ID)?;
     let id = format!("{:016x}", config.scenario_id());
     if *recorded_id != id {
         return Err(format!(
@@ -523,9 +523,12 @@ mod tests {
         run.metadata.insert(
             crate::metadata::RUN.into(),
             BTreeMap::from([
-                ("rate_hz".into(), config.timing.rate_hz.to_string()),
                 (
-                    "scenario_id".into(),
+                    crate::metadata::RUN_RATE_HZ.into(),
+                    config.timing.rate_hz.to_string(),
+                ),
+                (
+                    crate::metadata::RUN_SCENARIO_ID.into(),
                     format!("{:016x}", config.scenario_id()),
                 ),
             ]),
@@ -637,7 +640,7 @@ mod tests {
         run.metadata
             .get_mut(crate::metadata::RUN)
             .unwrap()
-            .insert("rate_hz".into(), "500".into());
+            .insert(crate::metadata::RUN_RATE_HZ.into(), "500".into());
         let error = scenario(&run.info()).err().unwrap();
         assert!(error.contains("at 500 Hz is scenario"), "{error}");
         let mut run = recording();
