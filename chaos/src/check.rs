@@ -44,7 +44,8 @@ pub fn ending_failure(instance: &Instance) -> Option<String> {
 }
 
 /// `tandem-recorder report` must read every recording there is: with exit
-/// 0, or 7 (cut short) only when its recorder was killed.
+/// 0, or 7 (cut short) only when its recorder did not finish it: killed,
+/// or ended with an error (a peer that hung in creation: exit 5).
 pub fn report_failure(bin_dir: &Path, instance: &Instance, out: &Path) -> Option<String> {
     if instance.role != Role::Recorder || !instance.output.exists() {
         return None;
@@ -59,7 +60,7 @@ pub fn report_failure(bin_dir: &Path, instance: &Instance, out: &Path) -> Option
     let cut_short = i32::from(tandem_cli::Exit::Incomplete.code());
     match result {
         Ok(out) if out.status.success() => None,
-        Ok(out) if instance.killed && out.status.code() == Some(cut_short) => None,
+        Ok(out) if unfinished(instance) && out.status.code() == Some(cut_short) => None,
         Ok(out) => Some(format!(
             "report on {} failed ({}): {}",
             instance.output.display(),
@@ -68,6 +69,16 @@ pub fn report_failure(bin_dir: &Path, instance: &Instance, out: &Path) -> Option
         )),
         Err(e) => Some(format!("report could not start: {e}")),
     }
+}
+
+/// A recorder that was killed or ended with an error leaves its file
+/// without the end record.
+fn unfinished(instance: &Instance) -> bool {
+    left_unfinished(instance.killed, instance.status)
+}
+
+fn left_unfinished(killed: bool, status: Option<std::process::ExitStatus>) -> bool {
+    killed || status.is_some_and(|s| s.code() != Some(0))
 }
 
 /// One stream's accounting in a recording and the count it must match.
@@ -205,6 +216,14 @@ pub fn ended_by_a_kill(outcome: &Outcome) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_recorder_that_was_killed_or_failed_may_leave_its_file_cut_short() {
+        let exit = |code: i32| Some(std::process::ExitStatus::from_raw(code << 8));
+        assert!(!left_unfinished(false, exit(0)));
+        assert!(left_unfinished(false, exit(5)), "hung in creation");
+        assert!(left_unfinished(true, None));
+    }
 
     #[test]
     fn accounting_that_adds_up_passes_and_one_that_does_not_names_the_figures() {
