@@ -198,16 +198,33 @@ pub fn write<T: Serialize>(path: &Path, report: &T) -> Result<(), Failure> {
         .map_err(|e| Failure::runtime(format!("cannot write {}: {e}", path.display())))
 }
 
+/// The largest report read back. A report lists late events one by one:
+/// on a noisy host a 120 s probe's reached 2.2 MB (CI, 2026-12-17), past
+/// the 1 MiB a user's text input may have; this stays a bound.
+pub const MAX_REPORT_BYTES: u64 = 64 << 20;
+
 /// Reads a report back; the error names the file and the field.
 pub fn read<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T, Failure> {
-    let text = tandem::input::read_text(path)
-        .map_err(|e| Failure::runtime(format!("cannot read {}: {e}", path.display())))?;
-    serde_json::from_str(&text).map_err(|e| Failure::runtime(format!("{}: {e}", path.display())))
+    let cannot =
+        |e: std::io::Error| Failure::runtime(format!("cannot read {}: {e}", path.display()));
+    let bytes = tandem::input::read_regular(path, Some(MAX_REPORT_BYTES)).map_err(cannot)?;
+    serde_json::from_slice(&bytes).map_err(|e| Failure::runtime(format!("{}: {e}", path.display())))
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_report_longer_than_a_text_input_reads() {
+        let path = std::env::temp_dir().join(format!("tandem-report-{}.json", std::process::id()));
+        let many: Vec<u64> = (0..300_000).collect();
+        std::fs::write(&path, serde_json::to_string(&many).unwrap()).unwrap();
+        assert!(std::fs::metadata(&path).unwrap().len() > tandem::input::MAX_TEXT_BYTES);
+        let back: Vec<u64> = read(&path).unwrap();
+        let _ = std::fs::remove_file(&path);
+        assert_eq!(back.len(), 300_000);
+    }
 
     #[test]
     fn a_slave_report_round_trips_with_flat_usage_fields() {
