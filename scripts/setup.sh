@@ -8,6 +8,8 @@ need=()
 # OpenBLAS for Clarabel's SDP path (tandem-synth).
 dpkg -s libopenblas-dev >/dev/null 2>&1 || need+=(libopenblas-dev)
 dpkg -s pkg-config >/dev/null 2>&1 || need+=(pkg-config)
+# zstd for the recordings' chunks (mcap), linked rather than compiled.
+dpkg -s libzstd-dev >/dev/null 2>&1 || need+=(libzstd-dev)
 # A font for the report's plot labels (tandem-recorder report).
 dpkg -s fonts-dejavu-core >/dev/null 2>&1 || need+=(fonts-dejavu-core)
 # Node for the Foxglove checks (foxglove/check: the app's own libraries).
