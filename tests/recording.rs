@@ -313,20 +313,22 @@ fn report_writes_the_table_and_the_papers_figures() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let json: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-    let runs = json["runs"].as_array().unwrap();
-    assert_eq!(runs.len(), 2);
-    let (p, c) = (&runs[0], &runs[1]);
-    assert!(p["final_error"].as_f64().unwrap() < 1e-10);
-    assert!(c["final_error"].as_f64().unwrap() > 0.1);
-    assert!(p["settling_time_s"].as_f64().unwrap() < 5.0);
+    let report: tandem_recorder::report::ReportOutput =
+        serde_json::from_slice(&out.stdout).expect("report --json is a ReportOutput");
+    assert_eq!(report.runs.len(), 2);
+    let (p, c) = (&report.runs[0], &report.runs[1]);
+    assert!(p.final_error < 1e-10);
+    assert!(c.final_error > 0.1);
+    assert!(p.settling_time_s.unwrap() < 5.0);
     assert!(
-        c["settling_time_s"].is_null(),
+        c.settling_time_s.is_none(),
         "the comparison gain never settles within 20 s"
     );
-    assert!(p["ise"].as_f64().unwrap() < c["ise"].as_f64().unwrap());
-    assert_eq!(p["lost_samples"], 0);
-    assert!(p["peak_abs_v"].as_f64().unwrap() > c["peak_abs_v"].as_f64().unwrap());
+    assert!(p.ise < c.ise);
+    assert_eq!(p.lost_samples, 0);
+    assert!(p.peak_abs_v > c.peak_abs_v);
+    assert_eq!(report.table, out_dir.join("report.md"));
+    assert_eq!(report.plots.len(), 5, "{:?}", report.plots);
     for name in [
         "paper-fig4.png",
         "paper-fig5.png",

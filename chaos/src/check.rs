@@ -2,11 +2,11 @@
 //! every process ended by itself, none crashed, every recording reads,
 //! every master tick is recorded or counted lost, nothing is left behind.
 
-use crate::plan::Role;
 use crate::run::{Instance, Outcome, tail};
 use std::collections::BTreeMap;
 use std::os::unix::process::ExitStatusExt;
 use std::path::Path;
+use tandem_chaos::plan::Role;
 use tandem_recorder::metadata;
 use tandem_runtime::report::{MasterReport, SlaveReport};
 

@@ -4,13 +4,14 @@
 //! the invariants of `check`. Any seed replays: `--seed S [--only N]`.
 
 mod check;
-mod plan;
 mod run;
 
 use clap::Parser;
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::time::Instant;
+use tandem_chaos::plan;
+use tandem_chaos::summary::{RunResult, Summary};
 use tandem_cli::{Exit, Failure, run_main};
 
 #[derive(Parser, Debug)]
@@ -45,17 +46,6 @@ struct Args {
     /// Also write the summary as JSON to this file.
     #[arg(long)]
     json: Option<PathBuf>,
-}
-
-/// One run's verdict.
-#[derive(Debug, serde::Serialize)]
-struct RunResult {
-    index: u64,
-    faults: Vec<plan::Fault>,
-    failures: Vec<String>,
-    /// Left by a run whose last process was killed, for the next sweep.
-    left_for_sweep: usize,
-    seconds: f64,
 }
 
 fn main() -> std::process::ExitCode {
@@ -271,17 +261,17 @@ fn summarize(
         swept.len()
     );
     if let Some(path) = &args.json {
-        let value = serde_json::json!({
-            "seed": seed,
-            "runs": results.len(),
-            "faults": faults,
-            "faults_by_kind": by_kind,
-            "failed_runs": failed,
-            "left_after_sweep": swept,
-            "results": results,
-            "seconds": seconds,
-        });
-        tandem_runtime::cli::write_json(path, &value)?;
+        let summary = Summary {
+            seed,
+            runs: results.len(),
+            faults,
+            faults_by_kind: by_kind.clone(),
+            failed_runs: failed.clone(),
+            left_after_sweep: swept.to_vec(),
+            results: results.to_vec(),
+            seconds,
+        };
+        tandem_runtime::cli::write_json(path, &summary)?;
     }
     if !failed.is_empty() || !swept.is_empty() {
         return Err(Failure::new(

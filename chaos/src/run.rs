@@ -2,10 +2,10 @@
 //! does, signals them at the planned times, and waits, with a bound, for
 //! every process to end by itself.
 
-use crate::plan::{Action, Role, RunPlan};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
+use tandem_chaos::plan::{Action, Role, RunPlan};
 use tandem_launch::launch::{Launch, LoopFlags, Master, Recorder, Slave};
 
 /// Where and how long a run goes.

@@ -18,21 +18,23 @@ fn thirty_runs_of_seeded_faults_keep_every_invariant() {
         .arg(&json)
         .status()
         .expect("tandem-chaos runs");
-    let summary: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&json).expect("the summary")).unwrap();
+    let text = std::fs::read_to_string(&json).expect("the summary");
+    let summary: tandem_chaos::summary::Summary =
+        serde_json::from_str(&text).expect("the summary is a Summary");
     assert!(
         status.success(),
-        "seed {}: runs {} failed (their files are in {})",
-        summary["seed"],
-        summary["failed_runs"],
+        "seed {}: runs {:?} failed (their files are in {})",
+        summary.seed,
+        summary.failed_runs,
         out.display()
     );
-    assert_eq!(summary["runs"], 30);
-    let by_kind = summary["faults_by_kind"].as_object().unwrap();
+    assert_eq!(summary.runs, 30);
+    assert_eq!(summary.results.len(), 30);
     for kind in ["kill", "stop", "restart"] {
         assert!(
-            by_kind.keys().any(|k| k.ends_with(kind)),
-            "30 runs make every kind of fault: {by_kind:?}"
+            summary.faults_by_kind.keys().any(|k| k.ends_with(kind)),
+            "30 runs make every kind of fault: {:?}",
+            summary.faults_by_kind
         );
     }
     let _ = std::fs::remove_dir_all(&out);

@@ -113,8 +113,7 @@ fn probe(args: Args) -> Result<(), Failure> {
     report.cpu_dma_latency_held = dma_held;
     print(&report);
     if let Some(path) = &args.json {
-        let value = serde_json::to_value(&report).expect("the report serializes");
-        tandem_runtime::cli::write_json(path, &value)?;
+        tandem_runtime::cli::write_json(path, &report)?;
     }
     Ok(())
 }

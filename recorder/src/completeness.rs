@@ -3,7 +3,7 @@
 //! cut, so its verdict must say where the evidence ends, never pass as whole.
 
 use crate::read::{FileInfo, Sample, Stored, Visit};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// How far a file's master stream reaches, as it is read.
 #[derive(Debug, Default, Clone, Copy, PartialEq)]
@@ -31,7 +31,7 @@ impl Extent {
 }
 
 /// The completeness finding of one file.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Completeness {
     /// The file ends with its end record (the recorder's `tandem.recorder`
     /// metadata, written last) and nothing is damaged.

@@ -12,9 +12,9 @@ use tandem_recorder::metadata;
 use tandem_recorder::plots::{self, Curves};
 use tandem_recorder::read::{self, FileInfo, ReadError, Visit};
 use tandem_recorder::record::{RecordOptions, record};
-use tandem_recorder::report::{Figures, Metrics, markdown};
+use tandem_recorder::report::{Figures, Metrics, ReportOutput, markdown};
 use tandem_recorder::sink::McapSink;
-use tandem_recorder::verify::{self, Judgement, Verifier, VerifyError, Word};
+use tandem_recorder::verify::{self, Judgement, Verifier, VerifyError, VerifyOutput, Word};
 use tandem_runtime::cli::GainArgs;
 use tandem_runtime::shutdown::StopFlag;
 use tandem_runtime::wire::RunId;
@@ -182,26 +182,16 @@ fn verify_command(args: VerifyArgs) -> Result<(), Failure> {
         }
         judgements.push(judgement);
     }
-    let worst = judgements
-        .iter()
-        .map(Judgement::word)
-        .max()
-        .unwrap_or(Word::Ok);
+    let output = VerifyOutput::of(judgements);
+    let worst = output.verdict;
     if args.json {
-        let value = serde_json::json!({
-            "verdict": worst,
-            "exit": worst.exit().code(),
-            "verdicts": judgements,
-        });
-        println!(
-            "{}",
-            serde_json::to_string_pretty(&value).expect("JSON serializes")
-        );
+        print_json(&output);
     }
     if worst == Word::Ok {
         return Ok(());
     }
-    let named: Vec<String> = judgements
+    let named: Vec<String> = output
+        .verdicts
         .iter()
         .filter(|j| j.word() != Word::Ok)
         .map(|j| format!("{} {}", j.path(), j.word()))
@@ -210,6 +200,13 @@ fn verify_command(args: VerifyArgs) -> Result<(), Failure> {
         worst.exit(),
         format!("verify: {} (the worst: {worst})", named.join(", ")),
     ))
+}
+
+fn print_json(value: &impl serde::Serialize) {
+    println!(
+        "{}",
+        serde_json::to_string_pretty(value).expect("JSON serializes")
+    );
 }
 
 fn read_file(path: &Path) -> Result<Vec<u8>, Failure> {
@@ -444,15 +441,11 @@ fn write_report(args: &ReportArgs, metrics: &[Metrics], curves: &[Curves]) -> Re
         .map_err(|e| Failure::runtime(format!("cannot write {}: {e}", md_path.display())))?;
     let plot_paths = draw_plots(curves, &args.out)?;
     if args.json {
-        let value = serde_json::json!({
-            "runs": metrics,
-            "table": md_path,
-            "plots": plot_paths,
+        print_json(&ReportOutput {
+            runs: metrics.to_vec(),
+            table: md_path,
+            plots: plot_paths,
         });
-        println!(
-            "{}",
-            serde_json::to_string_pretty(&value).expect("JSON serializes")
-        );
     } else {
         print!("{table}");
         println!("\ntable: {}", md_path.display());

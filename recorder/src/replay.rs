@@ -4,7 +4,7 @@
 //! recorded. Pure: `verify` feeds it the file's ticks in order.
 
 use crate::schema::{LoopTiming, MasterState, SlaveControl, SlaveState, SyncError};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use tandem::sim::{MasterSide, SlaveSide};
 use tandem::{Config, Gain, Mode, State};
 
@@ -18,17 +18,17 @@ pub struct Answer {
 }
 
 /// The first recorded value the replay does not reproduce.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Divergence {
     pub tick: u64,
-    pub topic: &'static str,
-    pub field: &'static str,
+    pub topic: String,
+    pub field: String,
     pub recorded: f64,
     pub replayed: f64,
 }
 
 /// Ticks the replay could not reproduce, and why.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Interval {
     pub from: u64,
     pub to: u64,
@@ -36,7 +36,7 @@ pub struct Interval {
 }
 
 /// What a replay found.
-#[derive(Debug, Clone, Default, Serialize)]
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
 pub struct ReplayOutcome {
     /// Ticks replayed and compared.
     pub compared: u64,
@@ -245,8 +245,8 @@ fn first_difference(
         .find(|(_, _, recorded, replayed)| recorded.to_bits() != replayed.to_bits())
         .map(|(topic, field, recorded, replayed)| Divergence {
             tick,
-            topic,
-            field,
+            topic: topic.to_string(),
+            field: field.to_string(),
             recorded,
             replayed,
         })
@@ -348,7 +348,10 @@ pub(crate) mod tests {
         let mut wrong = reference(&held);
         wrong.iter_mut().for_each(|(_, a)| a.timing.held = false);
         let divergence = replay(&wrong).first_divergence.unwrap();
-        assert_eq!((divergence.tick, divergence.topic), (101, "/slave/state"));
+        assert_eq!(
+            (divergence.tick, divergence.topic.as_str()),
+            (101, "/slave/state")
+        );
     }
 
     #[test]
@@ -359,7 +362,11 @@ pub(crate) mod tests {
         let outcome = replay(&ticks);
         let divergence = outcome.first_divergence.clone().unwrap();
         assert_eq!(
-            (divergence.tick, divergence.topic, divergence.field),
+            (
+                divergence.tick,
+                divergence.topic.as_str(),
+                divergence.field.as_str()
+            ),
             (250, "/slave/control", "v")
         );
         assert_eq!(
@@ -405,6 +412,6 @@ pub(crate) mod tests {
         let mut ticks = reference(&[]);
         ticks[0].1.state.v2 = 0.5;
         let divergence = replay(&ticks).first_divergence.unwrap();
-        assert_eq!((divergence.tick, divergence.field), (0, "v2"));
+        assert_eq!((divergence.tick, divergence.field.as_str()), (0, "v2"));
     }
 }

@@ -1,10 +1,19 @@
 //! Figures of merit of a recorded run, and the side-by-side table.
 
 use crate::read::{FileInfo, Recording, Sample, Stored, Visit};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
+
+/// What `report --json` prints: each run's figures, and where the table
+/// and the plots were written.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct ReportOutput {
+    pub runs: Vec<Metrics>,
+    pub table: std::path::PathBuf,
+    pub plots: Vec<std::path::PathBuf>,
+}
 
 /// A run's synchronization and loop figures.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Metrics {
     pub label: String,
     pub path: String,

@@ -6,7 +6,7 @@ use crate::completeness::{Completeness, Extent};
 use crate::pairing::Pairing;
 use crate::read::{FileInfo, Recording, Sample, Stored, Visit};
 use crate::replay::{Replay, ReplayOutcome};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::path::Path;
 use tandem::{Config, Coverage, FingerprintCheck, Gains};
 
@@ -162,7 +162,7 @@ impl Verifier {
 }
 
 /// The run's timing against its gain's certificate for the recorded object.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Envelope {
     /// The sampled rate with every answer on time (1/s), None: no certificate.
     pub on_time_rate: Option<f64>,
@@ -265,7 +265,7 @@ pub fn envelope(
 }
 
 /// The timing finding: the run's late ticks against its gain's certificate.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Timing {
     /// Every run of late ticks within N_max.
@@ -278,7 +278,7 @@ pub enum Timing {
 
 /// The one word `verify` says of a file, from the best to the worst: the
 /// worst finding decides, and the exit status is the worst over the files.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Word {
     /// Replayed bit for bit, timing inside the certificate, the file whole.
@@ -353,7 +353,7 @@ impl std::fmt::Display for Word {
 }
 
 /// What `verify` says of one file it could read.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Verdict {
     pub path: String,
     /// The worst finding, in one word.
@@ -369,7 +369,7 @@ pub struct Verdict {
 }
 
 /// What `verify` says of a file it cannot judge.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Unreadable {
     pub path: String,
     pub verdict: Word,
@@ -377,8 +377,34 @@ pub struct Unreadable {
     pub why: String,
 }
 
+/// What `verify --json` prints: the worst verdict over the files, its exit
+/// code, and each file's judgement. The chaos test, the soak and the tests
+/// read it through this type.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct VerifyOutput {
+    pub verdict: Word,
+    pub exit: u8,
+    pub verdicts: Vec<Judgement>,
+}
+
+impl VerifyOutput {
+    /// The worst over `judgements` (ok when there are none).
+    pub fn of(judgements: Vec<Judgement>) -> Self {
+        let verdict = judgements
+            .iter()
+            .map(Judgement::word)
+            .max()
+            .unwrap_or(Word::Ok);
+        Self {
+            verdict,
+            exit: verdict.exit().code(),
+            verdicts: judgements,
+        }
+    }
+}
+
 /// One file's judgement, read or not.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(untagged)]
 pub enum Judgement {
     Judged(Box<Verdict>),
@@ -623,6 +649,22 @@ mod tests {
             Word::ALL.iter().map(|w| w.exit().code()).collect();
         assert_eq!(codes.len(), Word::ALL.len(), "one code a verdict");
         assert!(Word::ALL.windows(2).all(|w| w[0] < w[1]), "best to worst");
+    }
+
+    #[test]
+    fn verify_output_is_the_worst_verdict_and_reads_back_as_written() {
+        let unreadable = Judgement::unreadable(Path::new("a.mcap"), "not an MCAP file");
+        let output = VerifyOutput::of(vec![unreadable]);
+        assert_eq!(output.verdict, Word::Unreadable);
+        assert_eq!(output.exit, Word::Unreadable.exit().code());
+        let text = serde_json::to_string(&output).unwrap();
+        let back: VerifyOutput = serde_json::from_str(&text).unwrap();
+        assert_eq!(serde_json::to_string(&back).unwrap(), text);
+        assert!(
+            matches!(&back.verdicts[0], Judgement::Unreadable(u) if u.why == "not an MCAP file")
+        );
+        let none = VerifyOutput::of(Vec::new());
+        assert_eq!((none.verdict, none.exit), (Word::Ok, 0));
     }
 
     #[test]

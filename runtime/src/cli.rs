@@ -94,9 +94,10 @@ impl RunArgs {
     }
 }
 
-/// Writes a JSON value to a file, naming the file on failure.
-pub fn write_json(path: &Path, value: &serde_json::Value) -> Result<(), Failure> {
-    let text = serde_json::to_string_pretty(value).expect("JSON values serialize");
+/// Writes a report as JSON to a file, naming the file on failure.
+pub fn write_json(path: &Path, value: &impl serde::Serialize) -> Result<(), Failure> {
+    let text = serde_json::to_string_pretty(value)
+        .map_err(|e| Failure::runtime(format!("cannot write {}: {e}", path.display())))?;
     std::fs::write(path, text + "\n")
         .map_err(|e| Failure::runtime(format!("cannot write {}: {e}", path.display())))
 }

@@ -465,6 +465,24 @@ fn print_worst(f: &Figures) {
     }
 }
 
+/// The soak's JSON: the figures and the gates. The slave's miss list and
+/// the probe's stall list are in their own files and left empty here.
+#[derive(serde::Serialize)]
+struct SoakJson<'a> {
+    run_id: &'a str,
+    seconds: f64,
+    rate_hz: f64,
+    probe: ProbeReport,
+    slave: SlaveReport,
+    master: &'a MasterReport,
+    episodes: &'a [Episode],
+    unexplained_episodes: u64,
+    held_budget: &'a Option<crate::held::HeldBudget>,
+    verify: Result<&'a Verified, &'a String>,
+    gates: &'a [Gate],
+    passed: bool,
+}
+
 pub fn write_json(
     path: &Path,
     args: &Args,
@@ -472,19 +490,25 @@ pub fn write_json(
     f: &Figures,
     gates: &[Gate],
 ) -> Result<(), Failure> {
-    let mut slave = serde_json::to_value(&f.slave).expect("serializes");
-    // The miss list is in the slave's own file; the episodes carry it here.
-    slave.as_object_mut().map(|o| o.remove("misses"));
-    let mut probe = serde_json::to_value(&f.probe).expect("serializes");
-    probe.as_object_mut().map(|o| o.remove("stalls"));
-    let value = serde_json::json!({
-        "run_id": run_id, "seconds": args.seconds, "rate_hz": args.rate,
-        "probe": probe, "slave": slave, "master": f.master,
-        "episodes": f.episodes, "unexplained_episodes": f.unexplained(),
-        "held_budget": f.held_budget,
-        "verify": f.verdict.as_ref().map_err(|why| why.clone()),
-        "gates": gates,
-        "passed": !gates.iter().any(|g| g.verdict == Verdict::Fail),
-    });
-    tandem_runtime::cli::write_json(path, &value)
+    let json = SoakJson {
+        run_id,
+        seconds: args.seconds,
+        rate_hz: args.rate,
+        probe: ProbeReport {
+            stalls: Vec::new(),
+            ..f.probe.clone()
+        },
+        slave: SlaveReport {
+            misses: Vec::new(),
+            ..f.slave.clone()
+        },
+        master: &f.master,
+        episodes: &f.episodes,
+        unexplained_episodes: f.unexplained(),
+        held_budget: &f.held_budget,
+        verify: f.verdict.as_ref(),
+        gates,
+        passed: !gates.iter().any(|g| g.verdict == Verdict::Fail),
+    };
+    tandem_runtime::cli::write_json(path, &json)
 }

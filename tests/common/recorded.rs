@@ -59,7 +59,8 @@ pub fn assert_equals_simulation(recording: &Recording, simulation: Simulation) {
     }
 }
 
-/// `tandem-recorder verify --json FILE`: its output and its JSON (null if none).
+/// `tandem-recorder verify --json FILE`: its output and its JSON (null if
+/// none). JSON it prints must read as the type verify writes it from.
 pub fn verify(file: &std::path::Path) -> (std::process::Output, serde_json::Value) {
     let out = std::process::Command::new(tandem_testkit::binaries::path("tandem-recorder"))
         .args(["verify", "--json"])
@@ -67,6 +68,11 @@ pub fn verify(file: &std::path::Path) -> (std::process::Output, serde_json::Valu
         .output()
         .expect("tandem-recorder runs");
     let json = serde_json::from_slice(&out.stdout).unwrap_or(serde_json::Value::Null);
+    if !json.is_null() {
+        let typed: tandem_recorder::verify::VerifyOutput = serde_json::from_value(json.clone())
+            .unwrap_or_else(|e| panic!("verify --json is not a VerifyOutput: {e}: {json}"));
+        assert_eq!(i32::from(typed.exit), out.status.code().unwrap_or(-1));
+    }
     (out, json)
 }
 
