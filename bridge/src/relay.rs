@@ -445,6 +445,6 @@ pub fn run(options: Arc<Options>, net: Arc<Net>, state: Arc<RunState>) -> Result
         frames_in: delivered.frames,
         round_trip_us: delivered.round_trip_us,
         round_trips_over_period: delivered.round_trips_over_period,
-        cpu_percent: 100.0 * cpu_ns as f64 / wall_ns.max(1) as f64,
+        cpu_percent: tandem_runtime::clock::cpu_percent(cpu_ns, wall_ns),
     })
 }

@@ -5,10 +5,9 @@
 //! `main.rs` only waits, publishes and reads the clock around it.
 
 use tandem::sim::MasterSide;
+use tandem_runtime::clock::Every;
 use tandem_runtime::stats::LoopStats;
 use tandem_runtime::wire::{Flags, MasterSample, ROLE_MASTER};
-
-const SECOND_NS: u64 = 1_000_000_000;
 
 /// Tick k is due at `start_ns + k * period_ns` (absolute, so lateness never
 /// accumulates).
@@ -44,12 +43,12 @@ pub struct MasterCore {
     scenario: u64,
     lockstep: bool,
     crossed: bool,
-    next_stats_ns: u64,
+    stats_cadence: Every,
 }
 
 impl MasterCore {
     pub fn new(config: &tandem::Config, lockstep: bool, now_ns: u64) -> Self {
-        let period_ns = (1e9 / config.timing.rate_hz).round() as u64;
+        let period_ns = tandem_runtime::clock::period_ns(config.timing.rate_hz);
         let grid = Grid::after(now_ns, period_ns);
         Self {
             master: MasterSide::new(config),
@@ -59,7 +58,7 @@ impl MasterCore {
             scenario: config.scenario_id(),
             lockstep,
             crossed: false,
-            next_stats_ns: grid.start_ns + SECOND_NS,
+            stats_cadence: Every::second_after(grid.start_ns),
         }
     }
 
@@ -134,11 +133,7 @@ impl MasterCore {
     /// Whether the once-a-second statistics are due at `now_ns` (then the
     /// next are a second later on the grid's clock, not `now`'s).
     pub fn stats_due(&mut self, now_ns: u64) -> bool {
-        if now_ns < self.next_stats_ns {
-            return false;
-        }
-        self.next_stats_ns += SECOND_NS;
-        true
+        self.stats_cadence.due(now_ns)
     }
 }
 
@@ -282,7 +277,7 @@ mod tests {
     #[test]
     fn statistics_are_due_once_a_second_on_the_grid() {
         let mut c = core(false);
-        let first = c.grid.start_ns + SECOND_NS;
+        let first = c.grid.start_ns + 1_000_000_000;
         assert!(!c.stats_due(first - 1));
         assert!(c.stats_due(first));
         assert!(!c.stats_due(first + 1), "not again at once");

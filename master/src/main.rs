@@ -168,7 +168,7 @@ fn run(args: Args) -> Result<(), Failure> {
     args.run.check_outputs()?;
     let spin = args
         .run
-        .spin((1e9 / config.timing.rate_hz).round() as u64)?;
+        .spin(tandem_runtime::clock::period_ns(config.timing.rate_hz))?;
     let stop =
         StopFlag::install().map_err(|e| Failure::runtime(format!("signal handlers: {e}")))?;
     tighten_timer_slack();

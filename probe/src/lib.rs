@@ -355,7 +355,7 @@ fn show_progress<T>(
 
 /// Runs one pinned thread per CPU until `seconds` pass or `stop` is set.
 pub fn run(options: &ProbeOptions, mlocked: bool, stop: &StopFlag) -> ProbeReport {
-    let period_ns = (1e9 / options.rate_hz).round() as u64;
+    let period_ns = tandem_runtime::clock::period_ns(options.rate_hz);
     let every = options.every.max(1);
     // A common start, so every CPU's deadlines fall at the same instants.
     let schedule = Schedule {

@@ -88,7 +88,7 @@ fn probe(args: Args) -> Result<(), Failure> {
         }
         args.cpus.clone()
     };
-    let period_ns = (1e9 / args.rate).round() as u64;
+    let period_ns = tandem_runtime::clock::period_ns(args.rate);
     args.wait.spin(period_ns).map_err(Failure::usage)?;
     let mlocked = !args.no_mlockall && lock_memory();
     let dma_held = args.hold_cpu_dma_latency

@@ -212,7 +212,7 @@ pub fn record(
         slave_lost: core.slave.lost,
         deadline_misses: core.deadline_misses,
         slave_gaps: core.slave_gaps,
-        cpu_percent: 100.0 * cpu_ns as f64 / wall_ns.max(1) as f64,
+        cpu_percent: tandem_runtime::clock::cpu_percent(cpu_ns, wall_ns),
         nothing_arrived: ending == Some(Ending::NothingArrived),
     };
     write_summary(sink, &counts)?;

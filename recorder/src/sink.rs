@@ -200,11 +200,7 @@ impl McapSink {
     /// Running statistics, on the topic of the process that sent them.
     pub fn stats(&mut self, s: &StatsSample) -> Result<(), SinkError> {
         let us = |ns: u64| ns as f64 / 1e3;
-        let cpu_percent = if s.wall_ns == 0 {
-            0.0
-        } else {
-            100.0 * s.cpu_ns as f64 / s.wall_ns as f64
-        };
+        let cpu_percent = tandem_runtime::clock::cpu_percent(s.cpu_ns, s.wall_ns);
         let last = s.flags.contains(Flags::FINAL);
         let Some(role) = Role::of(s.role) else {
             // Statistics of a role this build does not know: not a slave's.

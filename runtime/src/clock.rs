@@ -52,9 +52,79 @@ pub fn tighten_timer_slack() {
     unsafe { libc::prctl(libc::PR_SET_TIMERSLACK, 1 as libc::c_ulong) };
 }
 
+/// The period of a loop at `rate_hz`, to the nearest nanosecond: master,
+/// slave, probe and soak put their deadlines on this one value.
+pub fn period_ns(rate_hz: f64) -> u64 {
+    (1e9 / rate_hz).round() as u64
+}
+
+/// CPU time as a share of wall time (%), 0 before any wall time passed.
+pub fn cpu_percent(cpu_ns: u64, wall_ns: u64) -> f64 {
+    if wall_ns == 0 {
+        0.0
+    } else {
+        100.0 * cpu_ns as f64 / wall_ns as f64
+    }
+}
+
+/// Something done once a period on one clock, such as the statistics once
+/// a second: the next time is a period after the last one due, not after
+/// `now`, so a late check does not shift the ones after it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Every {
+    next_ns: u64,
+    period_ns: u64,
+}
+
+impl Every {
+    /// Once a second, first at `start_ns` + 1 s.
+    pub fn second_after(start_ns: u64) -> Self {
+        Self {
+            next_ns: start_ns + 1_000_000_000,
+            period_ns: 1_000_000_000,
+        }
+    }
+
+    /// Whether it is due at `now_ns`; when it is, the next is a period on.
+    pub fn due(&mut self, now_ns: u64) -> bool {
+        if now_ns < self.next_ns {
+            return false;
+        }
+        self.next_ns += self.period_ns;
+        true
+    }
+}
+
 /// The first multiple of `period_ns` at or after `ns`: loops and the probe
 /// put their deadlines on one grid of CLOCK_MONOTONIC, so a probe offset by
 /// half a period really waits between the loop's deadlines.
 pub fn align_up(ns: u64, period_ns: u64) -> u64 {
     ns.div_ceil(period_ns.max(1)) * period_ns.max(1)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_period_is_rounded_to_the_nanosecond_and_cpu_share_is_zero_before_time() {
+        assert_eq!(period_ns(1000.0), 1_000_000);
+        assert_eq!(period_ns(3000.0), 333_333);
+        assert_eq!(period_ns(7.0), 142_857_143);
+        assert_eq!(cpu_percent(5, 0), 0.0);
+        assert_eq!(cpu_percent(25, 100), 25.0);
+    }
+
+    #[test]
+    fn once_a_second_is_due_on_its_own_grid_whatever_the_checks_lateness() {
+        let mut stats = Every::second_after(5_000);
+        assert!(!stats.due(5_000));
+        assert!(!stats.due(1_000_004_999));
+        assert!(stats.due(1_000_005_000));
+        assert!(!stats.due(1_000_005_001), "once for that second");
+        // Checked late: due once, and the next stays on the grid.
+        assert!(stats.due(2_700_000_000));
+        assert!(!stats.due(3_000_004_999));
+        assert!(stats.due(3_000_005_000));
+    }
 }

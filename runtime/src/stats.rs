@@ -186,11 +186,7 @@ impl LoopStats {
 
     pub fn cpu_percent(&self) -> f64 {
         let (cpu, wall) = self.cpu.elapsed();
-        if wall == 0 {
-            0.0
-        } else {
-            100.0 * cpu as f64 / wall as f64
-        }
+        crate::clock::cpu_percent(cpu, wall)
     }
 }
 

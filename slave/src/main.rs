@@ -13,7 +13,7 @@ use tandem::{Config, Coverage, Mode, State};
 use tandem_cli::{Exit, Failure, run_main};
 use tandem_runtime::alloc_count::{LoopResources, LoopUsage};
 use tandem_runtime::cli::{GainArgs, RunArgs};
-use tandem_runtime::clock::{monotonic_ns, tighten_timer_slack};
+use tandem_runtime::clock::{Every, monotonic_ns, tighten_timer_slack};
 use tandem_runtime::report::SlaveReport;
 use tandem_runtime::shutdown::StopFlag;
 use tandem_runtime::transport::{self, Transport, TransportError};
@@ -149,7 +149,7 @@ enum Ended {
 
 /// The knobs in nanoseconds, validated by clap and the config.
 fn params(args: &Args, config: &Config) -> Params {
-    let period_ns = (1e9 / config.timing.rate_hz).round() as u64;
+    let period_ns = tandem_runtime::clock::period_ns(config.timing.rate_hz);
     Params {
         period_ns,
         deadline_ns: args.deadline_us.map_or(period_ns / 2, |us| us * 1000),
@@ -199,7 +199,7 @@ struct Postprocess {
     trace_overflow: u64,
     resources: LoopResources,
     warm_cycles: u64,
-    next_stats_ns: u64,
+    stats_cadence: Every,
 }
 
 impl Postprocess {
@@ -217,7 +217,7 @@ impl Postprocess {
             trace_overflow: 0,
             resources: LoopResources::default(),
             warm_cycles: tandem_runtime::alloc_count::warm_cycles(config.timing.rate_hz),
-            next_stats_ns: monotonic_ns() + 1_000_000_000,
+            stats_cadence: Every::second_after(monotonic_ns()),
         }
     }
 
@@ -250,9 +250,8 @@ impl Postprocess {
                 self.trace_overflow += 1;
             }
         }
-        if answer.publish_ns >= self.next_stats_ns {
+        if self.stats_cadence.due(answer.publish_ns) {
             transport::publish(stats_port, follower.stats.wire(self.stats_flags))?;
-            self.next_stats_ns += 1_000_000_000;
         }
         Ok(())
     }

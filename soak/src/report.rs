@@ -55,7 +55,7 @@ impl Figures {
             tandem_recorder::read::read(&outputs.mcap, &mut visit).map_err(unreadable)?;
         let (figures, verifier) = visit;
         let metrics = figures.metrics(&recording);
-        let period_ns = (1e9 / args.rate).round() as u64;
+        let period_ns = tandem_runtime::clock::period_ns(args.rate);
         let episodes = episodes(&slave.misses, &probe, period_ns);
         let recorder_cpu = recording
             .metadata
@@ -279,7 +279,7 @@ fn fault_gate(f: &Figures, period_ns: u64) -> Gate {
 }
 
 pub fn gates(args: &Args, f: &Figures) -> Vec<Gate> {
-    let period_ns = (1e9 / args.rate).round() as u64;
+    let period_ns = tandem_runtime::clock::period_ns(args.rate);
     let mut gates = deterministic_gates(f, period_ns);
     gates.push(match &f.held_budget {
         // Held ticks kick the error whenever the host stalls the slave, up
