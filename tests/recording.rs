@@ -313,7 +313,7 @@ fn report_writes_the_table_and_the_papers_figures() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let report: tandem_recorder::report::ReportOutput =
+    let report: tandem_recorder::figures::ReportOutput =
         serde_json::from_slice(&out.stdout).expect("report --json is a ReportOutput");
     assert_eq!(report.runs.len(), 2);
     let (p, c) = (&report.runs[0], &report.runs[1]);

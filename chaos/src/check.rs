@@ -8,7 +8,7 @@ use std::os::unix::process::ExitStatusExt;
 use std::path::Path;
 use tandem_chaos::plan::Role;
 use tandem_recorder::metadata;
-use tandem_runtime::report::{MasterReport, SlaveReport};
+use tandem_runtime::stats_json::{MasterReport, SlaveReport};
 
 /// Exit codes a process may end with when its peers were killed or
 /// stopped: done (0), a budget exceeded (4), a peer lost (5).
@@ -117,11 +117,11 @@ pub fn stream_failures(outcome: &Outcome) -> Vec<String> {
     let Some(master) = sole_clean(outcome, Role::Master) else {
         return Vec::new();
     };
-    let Ok(master_report) = tandem_runtime::report::read::<MasterReport>(&master.output) else {
+    let Ok(master_report) = tandem_runtime::stats_json::read::<MasterReport>(&master.output) else {
         return vec![format!("master #0 ended 0 without its statistics file")];
     };
     let slave_report = sole_clean(outcome, Role::Slave)
-        .and_then(|s| tandem_runtime::report::read::<SlaveReport>(&s.output).ok());
+        .and_then(|s| tandem_runtime::stats_json::read::<SlaveReport>(&s.output).ok());
     let mut failures = Vec::new();
     let recorders = outcome.instances.iter().filter(|i| {
         i.role == Role::Recorder && !i.killed && i.status.is_some_and(|s| s.code() == Some(0))

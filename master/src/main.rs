@@ -5,8 +5,8 @@ use clap::Parser;
 use tandem_cli::{Exit, Failure, run_main};
 use tandem_runtime::cli::RunArgs;
 use tandem_runtime::clock::{monotonic_ns, tighten_timer_slack};
-use tandem_runtime::report::MasterReport;
 use tandem_runtime::shutdown::StopFlag;
+use tandem_runtime::stats_json::MasterReport;
 use tandem_runtime::transport::{self, Transport};
 use tandem_runtime::wait::Spin;
 use tandem_runtime::wire::Flags;
@@ -398,7 +398,7 @@ fn report(
     };
     eprintln!("{}", report.summary());
     match &args.run.stats_json {
-        Some(path) => tandem_runtime::report::write(path, &report),
+        Some(path) => tandem_runtime::stats_json::write(path, &report),
         None => Ok(()),
     }
 }

@@ -4,6 +4,7 @@
 pub mod answers;
 pub mod completeness;
 pub mod downsample;
+pub mod figures;
 pub mod live;
 pub mod metadata;
 pub mod pairing;
@@ -13,7 +14,6 @@ pub mod read;
 pub mod record;
 pub mod recording;
 pub mod replay;
-pub mod report;
 pub mod schema;
 pub mod sink;
 pub mod verify;

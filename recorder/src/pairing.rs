@@ -57,7 +57,7 @@ impl Zip {
 /// The slave's side of the file: answers and safe ticks by segment (the
 /// master stream they belong to).
 #[derive(Default)]
-struct SlaveSide {
+struct AnswerLedger {
     segment: usize,
     last_answered: Option<u64>,
     answers: BTreeMap<(usize, u64), Answer>,
@@ -69,7 +69,7 @@ struct SlaveSide {
     longest_safe_run: u64,
 }
 
-impl SlaveSide {
+impl AnswerLedger {
     fn take(&mut self, answer: Answer, rate_hz: f64) {
         if answer.timing.safe_mode {
             self.safe_tick((answer.state.t * rate_hz).round() as u64);
@@ -155,7 +155,7 @@ pub struct Pairing {
     master_stream: usize,
     last_master_seq: Option<u64>,
     zip: Zip,
-    slave: SlaveSide,
+    slave: AnswerLedger,
     at: Option<Position>,
 }
 
@@ -168,7 +168,7 @@ impl Pairing {
             master_stream: 0,
             last_master_seq: None,
             zip: Zip::default(),
-            slave: SlaveSide::default(),
+            slave: AnswerLedger::default(),
             at: None,
         }
     }

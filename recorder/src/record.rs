@@ -5,7 +5,7 @@
 
 use crate::metadata;
 use crate::progress::Progress;
-use crate::recording::{Ending, Recording};
+use crate::recording::{Ending, RecorderCore};
 use crate::schema::{LOG_INFO, LOG_WARNING};
 use crate::sink::{McapSink, SinkError, unix_ns};
 use std::collections::BTreeMap;
@@ -108,7 +108,7 @@ impl Ports {
 
     /// Takes every waiting sample into `core` and `sink`; how many master
     /// and slave samples there were.
-    fn drain(&self, core: &mut Recording, sink: &mut McapSink) -> Result<u64, Failure> {
+    fn drain(&self, core: &mut RecorderCore, sink: &mut McapSink) -> Result<u64, Failure> {
         let mut drained = 0u64;
         while let Some(s) = transport::take(&self.master)? {
             drained += 1;
@@ -158,7 +158,7 @@ pub fn record(
     let ports = Ports::open(&transport)?;
     begin(sink, options)?;
     let cpu = tandem_runtime::stats::CpuMeter::start();
-    let mut core = Recording::new(
+    let mut core = RecorderCore::new(
         options.rate_hz,
         options.idle_timeout.as_nanos() as u64,
         options.start_timeout.as_nanos() as u64,

@@ -116,7 +116,7 @@ struct Pending {
 
 /// The recorder's state between drains.
 #[derive(Debug)]
-pub struct Recording {
+pub struct RecorderCore {
     pub master: StreamAccount,
     pub slave: StreamAccount,
     pub stats_samples: u64,
@@ -136,7 +136,7 @@ pub struct Recording {
     pub outside_certificate: bool,
 }
 
-impl Recording {
+impl RecorderCore {
     /// `rate_hz`: 100 ms of unanswered master ticks is news.
     pub fn new(rate_hz: f64, idle_timeout_ns: u64, start_timeout_ns: u64, now_ns: u64) -> Self {
         Self {
@@ -370,8 +370,8 @@ mod tests {
     /// CLOCK_MONOTONIC at the recorder's start in these tests.
     const T0: u64 = 7 * S;
 
-    fn recording() -> Recording {
-        Recording::new(1000.0, 5 * S, 30 * S, T0)
+    fn recording() -> RecorderCore {
+        RecorderCore::new(1000.0, 5 * S, 30 * S, T0)
     }
 
     fn master(seq: u64, stream: u64) -> MasterSample {
@@ -392,12 +392,12 @@ mod tests {
         }
     }
 
-    fn texts(r: &mut Recording) -> Vec<String> {
+    fn texts(r: &mut RecorderCore) -> Vec<String> {
         r.take_events().into_iter().map(|(_, text)| text).collect()
     }
 
     /// The master's final tick `k` and the slave's final answer to it.
-    fn finals(r: &mut Recording, k: u64, now: u64) {
+    fn finals(r: &mut RecorderCore, k: u64, now: u64) {
         let mut last = master(k, 1);
         last.flags = Flags::FINAL;
         r.on_master(&last, now);
@@ -407,7 +407,7 @@ mod tests {
     }
 
     /// Master and slave ticks `ticks`, answered one for one, at 1 ms each.
-    fn run_ticks(r: &mut Recording, ticks: std::ops::Range<u64>, stream: u64) {
+    fn run_ticks(r: &mut RecorderCore, ticks: std::ops::Range<u64>, stream: u64) {
         for k in ticks {
             let now = T0 + k * MS;
             r.on_master(&master(k, stream), now);

@@ -14,8 +14,8 @@ use tandem_cli::{Exit, Failure, run_main};
 use tandem_runtime::alloc_count::{LoopResources, LoopUsage};
 use tandem_runtime::cli::{GainArgs, RunArgs};
 use tandem_runtime::clock::{Every, monotonic_ns, tighten_timer_slack};
-use tandem_runtime::report::SlaveReport;
 use tandem_runtime::shutdown::StopFlag;
+use tandem_runtime::stats_json::SlaveReport;
 use tandem_runtime::transport::{self, Transport, TransportError};
 use tandem_runtime::wait::Spin;
 use tandem_runtime::wire::{Flags, MasterSample, SlaveSample};
@@ -430,7 +430,7 @@ fn write_trace(path: &std::path::Path, trace: &[Tick]) -> Result<(), Failure> {
 fn report(args: &Args, figures: &SlaveReport) -> Result<(), Failure> {
     eprintln!("{}", figures.summary());
     match &args.run.stats_json {
-        Some(path) => tandem_runtime::report::write(path, figures),
+        Some(path) => tandem_runtime::stats_json::write(path, figures),
         None => Ok(()),
     }
 }

@@ -5,7 +5,7 @@
 use crate::Args;
 use crate::gates::Gate;
 use tandem_cli::Failure;
-use tandem_runtime::report::SlaveReport;
+use tandem_runtime::stats_json::SlaveReport;
 
 pub use tandem_cli::certificate::HeldBudget;
 

@@ -8,14 +8,14 @@ use crate::processes::Outputs;
 use std::path::Path;
 use tandem_cli::Failure;
 use tandem_probe::ProbeReport;
-use tandem_runtime::report::{MasterReport, SlaveReport};
+use tandem_runtime::stats_json::{MasterReport, SlaveReport};
 
 /// |e| at the end of the run must be below this (the paper gain reaches
 /// ~1e-12 by 20 s).
 const CONVERGED: f64 = 1e-6;
 
 fn read<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T, Failure> {
-    tandem_runtime::report::read(path)
+    tandem_runtime::stats_json::read(path)
 }
 
 pub struct Figures {
@@ -48,7 +48,7 @@ impl Figures {
         let unreadable = |e: tandem_recorder::read::ReadError| Failure::runtime(e.to_string());
         let header = tandem_recorder::read::header(&outputs.mcap).map_err(unreadable)?;
         let mut visit = (
-            tandem_recorder::report::Figures::default(),
+            tandem_recorder::figures::Figures::default(),
             tandem_recorder::verify::Verifier::new(&header),
         );
         let recording =
@@ -243,7 +243,7 @@ fn zero_in_both(
     name: &str,
     threshold: &str,
     f: &Figures,
-    pick: impl Fn(&tandem_runtime::report::LoopUsageReport) -> u64,
+    pick: impl Fn(&tandem_runtime::stats_json::LoopUsageReport) -> u64,
 ) -> Gate {
     let (master, slave) = (pick(&f.master.usage), pick(&f.slave.usage));
     Gate::check(

@@ -2,7 +2,7 @@
 //! of `tandem-launch` (re-exported here): a scratch directory and run id
 //! per test ([`scratch`]), other users ([`users`]), the Foxglove checks
 //! ([`node`]) and assertions on refused launches. The statistics files are
-//! read back as `tandem_runtime::report` types.
+//! read back as `tandem_runtime::stats_json` types.
 
 pub mod node;
 pub mod scratch;
@@ -13,11 +13,11 @@ pub use tandem_launch::{
     Launch, LoopFlags, Master, Probe, Proc, Recorder, Report, Slave, binaries, exclusive, launch,
     process,
 };
-pub use tandem_runtime::report::{MasterReport, SlaveReport};
+pub use tandem_runtime::stats_json::{MasterReport, SlaveReport};
 
 /// Reads a `--stats-json` file, panicking with the file and field: for tests.
 pub fn read_report<T: serde::de::DeserializeOwned>(path: &std::path::Path) -> T {
-    tandem_runtime::report::read(path).unwrap_or_else(|e| panic!("{}", e.message))
+    tandem_runtime::stats_json::read(path).unwrap_or_else(|e| panic!("{}", e.message))
 }
 
 /// A launch that must be refused with exit 2 and `needle` in its message.
