@@ -7,15 +7,15 @@ use std::sync::OnceLock;
 
 /// `target/release`, after building the binaries once per test process (a
 /// no-op when they are fresh), so a test never runs a stale binary. The
-/// whole workspace, as `./test.sh` builds it: another package set unifies
-/// features differently and would rebuild shared dependencies (Zenoh's
-/// among them) a second time.
+/// whole workspace with its tests, as `./test.sh` builds it (`cargo test
+/// --release`): another target set unifies features differently (the
+/// tests' dev-dependencies) and would rebuild 170 shared dependencies.
 pub fn release_dir() -> &'static Path {
     static BUILT: OnceLock<PathBuf> = OnceLock::new();
     BUILT.get_or_init(|| {
         let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
         let mut build = Command::new(cargo);
-        build.args(["build", "--release", "--workspace", "--bins"]);
+        build.args(["build", "--release", "--workspace", "--bins", "--tests"]);
         let status = build.status().expect("cargo runs");
         assert!(status.success(), "building the binaries failed");
         target_dir().join("release")
