@@ -62,12 +62,40 @@ pub fn sweep_dead_runs(config: &Config, own_prefix: &str) -> usize {
             continue;
         }
         removed += remove_dead(&node_dir, &prefix, dead);
-        removed += remove_stranded_monitors(&node_dir, &prefix, SETTLED);
-        remove_orphaned_files(&service_dir_of(config), &prefix, SETTLED);
-        remove_orphaned_files(Path::new(crate::transport::SHM_DIR), &prefix, SETTLED);
-        crate::transport::remove_management_segments(&prefix);
+        removed += remove_run_leftovers(config, &prefix, SETTLED);
     }
     removed
+}
+
+/// Where iceoryx2 keeps its shared-memory segments on Linux.
+pub const SHM_DIR: &str = "/dev/shm";
+
+/// What a run with no node left leaves behind, unchanged for `min_age`:
+/// stranded node monitors, service files and segments of peers killed
+/// while they created them, and the management segment iceoryx2 keeps per
+/// prefix. The sweep of dead runs and a run's last process both end so.
+/// Returns how many stranded monitors went.
+pub fn remove_run_leftovers(config: &Config, prefix: &str, min_age: Duration) -> usize {
+    let removed = remove_stranded_monitors(&node_dir_of(config), prefix, min_age);
+    remove_orphaned_files(&service_dir_of(config), prefix, min_age);
+    remove_orphaned_files(Path::new(SHM_DIR), prefix, min_age);
+    remove_management_segments(prefix);
+    removed
+}
+
+/// Removes a run's `…global_mgmt` segments (only those: data segments
+/// belong to iceoryx2's own cleanup of dead nodes).
+fn remove_management_segments(prefix: &str) {
+    let Ok(entries) = std::fs::read_dir(SHM_DIR) else {
+        return;
+    };
+    for entry in entries.flatten() {
+        let name = entry.file_name();
+        let name = name.to_string_lossy();
+        if name.starts_with(prefix) && name.ends_with(".global_mgmt") {
+            let _ = std::fs::remove_file(entry.path());
+        }
+    }
 }
 
 /// Removes what the dead nodes `dead` of run `prefix` left.
@@ -131,7 +159,7 @@ pub fn remove_orphaned_files(dir: &Path, prefix: &str, min_age: Duration) -> usi
             path.file_name()
                 .and_then(|n| n.to_str())
                 .is_some_and(|n| n.starts_with(prefix))
-                && older_than(&[path], min_age)
+                && older_than([path], min_age)
         })
         .collect();
     for path in &orphans {
@@ -172,7 +200,7 @@ pub fn stranded_monitors(node_dir: &Path, prefix: &str, min_age: Duration) -> Ve
                 std::os::unix::fs::PermissionsExt::mode(&m.permissions()) & 0o7777
                     == INIT_PERMISSION
             });
-            init && older_than(&[state, &context], min_age) && !write_locked(state)
+            init && older_than([state, &context], min_age) && !write_locked(state)
         })
         .collect()
 }
@@ -219,8 +247,8 @@ fn with_suffix(path: &Path, suffix: &str) -> PathBuf {
     PathBuf::from(name)
 }
 
-fn older_than(paths: &[&PathBuf], min_age: Duration) -> bool {
-    paths.iter().all(|path| {
+fn older_than<P: AsRef<Path>>(paths: impl IntoIterator<Item = P>, min_age: Duration) -> bool {
+    paths.into_iter().all(|path| {
         std::fs::metadata(path)
             .and_then(|m| m.modified())
             .ok()
@@ -249,14 +277,9 @@ fn write_locked(path: &Path) -> bool {
 /// [`SETTLED`]: a run that is starting is never touched.
 pub const SETTLED: std::time::Duration = std::time::Duration::from_secs(10);
 
-fn settled(node_dir: &std::path::Path, names: &[String], prefix: &str) -> bool {
-    names.iter().filter(|n| n.starts_with(prefix)).all(|name| {
-        std::fs::metadata(node_dir.join(name))
-            .and_then(|m| m.modified())
-            .ok()
-            .and_then(|t| t.elapsed().ok())
-            .is_some_and(|age| age >= SETTLED)
-    })
+fn settled(node_dir: &Path, names: &[String], prefix: &str) -> bool {
+    let files = names.iter().filter(|n| n.starts_with(prefix));
+    older_than(files.map(|name| node_dir.join(name)), SETTLED)
 }
 
 #[cfg(test)]

@@ -133,8 +133,7 @@ pub fn run_config(run: &RunId) -> Result<Config, TransportError> {
     Ok(config)
 }
 
-/// Where iceoryx2 keeps its shared-memory segments on Linux.
-pub const SHM_DIR: &str = "/dev/shm";
+pub use crate::sweep::SHM_DIR;
 
 /// Takes write permission from others on this run's shared-memory files:
 /// iceoryx2 creates a small management segment world-writable, and the
@@ -216,27 +215,7 @@ impl Drop for Transport {
             CallbackProgression::Continue
         });
         if listed.is_ok() && others == 0 {
-            let age = crate::sweep::STRANDED_AGE;
-            crate::sweep::remove_stranded_monitors(&node_dir, &prefix, age);
-            let service_dir = crate::sweep::service_dir_of(&config);
-            crate::sweep::remove_orphaned_files(&service_dir, &prefix, age);
-            crate::sweep::remove_orphaned_files(std::path::Path::new(SHM_DIR), &prefix, age);
-            remove_management_segments(&prefix);
-        }
-    }
-}
-
-/// Removes a run's `…global_mgmt` segments (only those: data segments
-/// belong to iceoryx2's own cleanup of dead nodes).
-pub(crate) fn remove_management_segments(prefix: &str) {
-    let Ok(entries) = std::fs::read_dir(SHM_DIR) else {
-        return;
-    };
-    for entry in entries.flatten() {
-        let name = entry.file_name();
-        let name = name.to_string_lossy();
-        if name.starts_with(prefix) && name.ends_with(".global_mgmt") {
-            let _ = std::fs::remove_file(entry.path());
+            crate::sweep::remove_run_leftovers(&config, &prefix, crate::sweep::STRANDED_AGE);
         }
     }
 }
