@@ -12,6 +12,7 @@
 use crate::replay::{Answer, Replay, ReplayOutcome};
 use crate::schema::{LoopTiming, MasterState, SlaveControl, SlaveState, SyncError};
 use std::collections::{BTreeMap, VecDeque};
+use tandem_runtime::stats::RunLength;
 
 /// How many master ticks an answer may come after its own in the file
 /// (65 s at 1 kHz): past it, the tick is skipped as unanswered.
@@ -65,8 +66,7 @@ struct AnswerLedger {
     safe: BTreeMap<(usize, u64), u64>,
     /// The latest safe tick of the current segment.
     last_safe: Option<u64>,
-    safe_run: u64,
-    longest_safe_run: u64,
+    safe_run: RunLength,
 }
 
 impl AnswerLedger {
@@ -79,7 +79,7 @@ impl AnswerLedger {
         if self.last_answered.is_some_and(|last| seq <= last) {
             self.segment += 1;
             self.last_safe = None;
-            self.safe_run = 0;
+            self.safe_run.end();
         }
         self.last_answered = Some(seq);
         self.answers.insert((self.segment, seq), answer);
@@ -100,12 +100,14 @@ impl AnswerLedger {
                 self.safe.insert(key, tick);
             }
         }
-        self.safe_run = match self.last_safe {
-            Some(last) if last == tick => self.safe_run,
-            Some(last) if last + 1 == tick => self.safe_run + 1,
-            _ => 1,
-        };
-        self.longest_safe_run = self.longest_safe_run.max(self.safe_run);
+        match self.last_safe {
+            Some(last) if last == tick => {}
+            Some(last) if last + 1 == tick => self.safe_run.extend(),
+            _ => {
+                self.safe_run.end();
+                self.safe_run.extend();
+            }
+        }
         self.last_safe = Some(self.last_safe.map_or(tick, |last| last.max(tick)));
     }
 
@@ -218,7 +220,7 @@ impl Pairing {
         }
         let mut outcome = self.replay.finish();
         outcome.streams = self.master_stream as u64 + u64::from(self.last_master_seq.is_some());
-        (outcome, self.slave.longest_safe_run)
+        (outcome, self.slave.safe_run.longest())
     }
 
     /// Decides master ticks in order while it can.

@@ -7,6 +7,7 @@ use crate::schema::{LoopTiming, MasterState, SlaveControl, SlaveState, SyncError
 use serde::{Deserialize, Serialize};
 use tandem::sim::{MasterSide, SlaveSide};
 use tandem::{Config, Gain, Mode, State};
+use tandem_runtime::stats::RunLength;
 
 /// The slave's answer to one master tick, as recorded (its four messages).
 #[derive(Debug, Clone, Copy)]
@@ -69,7 +70,7 @@ pub struct Replay {
     config: Config,
     gain: Gain,
     running: Option<Loop>,
-    held_run: u64,
+    held_run: RunLength,
     outcome: ReplayOutcome,
 }
 
@@ -84,7 +85,7 @@ impl Replay {
                 slave: SlaveSide::new(config, gain),
                 applied: None,
             }),
-            held_run: 0,
+            held_run: RunLength::default(),
             outcome: ReplayOutcome::default(),
         }
     }
@@ -93,7 +94,7 @@ impl Replay {
     /// recorded states of the next one it gets.
     pub fn skip(&mut self, tick: u64, reason: &str) {
         self.running = None;
-        self.held_run = 0;
+        self.held_run.end();
         match self.outcome.not_replayable.last_mut() {
             Some(last) if last.to + 1 == tick && last.reason == reason => last.to = tick,
             _ => self.outcome.not_replayable.push(Interval {
@@ -118,7 +119,7 @@ impl Replay {
     /// A new master stream starts: nothing carries over.
     pub fn restart(&mut self) {
         self.running = None;
-        self.held_run = 0;
+        self.held_run.end();
     }
 
     /// One recorded tick: compare, then advance as the slave did.
@@ -163,10 +164,10 @@ impl Replay {
     fn count_held(&mut self, held: bool) {
         if held {
             self.outcome.held_ticks += 1;
-            self.held_run += 1;
-            self.outcome.longest_held_run = self.outcome.longest_held_run.max(self.held_run);
+            self.held_run.extend();
+            self.outcome.longest_held_run = self.held_run.longest();
         } else {
-            self.held_run = 0;
+            self.held_run.end();
         }
     }
 

@@ -69,6 +69,35 @@ impl Default for LatencyHistogram {
     }
 }
 
+/// A run of consecutive events and the longest run so far: held ticks back
+/// to back (the slave, the replay), safe ticks in a row (verify's pairing).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct RunLength {
+    current: u64,
+    longest: u64,
+}
+
+impl RunLength {
+    /// One more event in the current run.
+    pub fn extend(&mut self) {
+        self.current += 1;
+        self.longest = self.longest.max(self.current);
+    }
+
+    /// The run is broken; the next event starts a new one.
+    pub fn end(&mut self) {
+        self.current = 0;
+    }
+
+    pub fn current(&self) -> u64 {
+        self.current
+    }
+
+    pub fn longest(&self) -> u64 {
+        self.longest
+    }
+}
+
 /// Percentiles in microseconds, for people and JSON.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, serde::Deserialize)]
 pub struct Percentiles {
@@ -227,5 +256,25 @@ impl MissLog {
 
     pub fn entries(&self) -> &[Miss] {
         &self.entries
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_run_length_keeps_its_longest_run_across_breaks() {
+        let mut run = RunLength::default();
+        for _ in 0..3 {
+            run.extend();
+        }
+        run.end();
+        run.extend();
+        assert_eq!((run.current(), run.longest()), (1, 3));
+        for _ in 0..4 {
+            run.extend();
+        }
+        assert_eq!((run.current(), run.longest()), (5, 5));
     }
 }

@@ -8,7 +8,7 @@
 use tandem::model::Gain;
 use tandem::sim::SlaveSide;
 use tandem::{Config, State};
-use tandem_runtime::stats::{LoopStats, Miss, MissLog};
+use tandem_runtime::stats::{LoopStats, Miss, MissLog, RunLength};
 use tandem_runtime::wire::{Flags, MasterSample, ROLE_SLAVE, SlaveSample};
 
 /// The input held in safe mode: zero force, or the last v.
@@ -105,8 +105,7 @@ pub struct Follower {
     held_input: f64,
     /// Held ticks so far, the current run of them and the longest.
     pub held_ticks: u64,
-    held_run: u64,
-    pub longest_held_run: u64,
+    held_run: RunLength,
     crossed: bool,
     /// Our own sample sequence: answers and safe ticks, never reset.
     published: u64,
@@ -127,8 +126,7 @@ impl Follower {
             last_receive_ns: now_ns,
             held_input: 0.0,
             held_ticks: 0,
-            held_run: 0,
-            longest_held_run: 0,
+            held_run: RunLength::default(),
             crossed: false,
             published: 0,
             stats: LoopStats::new(ROLE_SLAVE),
@@ -154,6 +152,11 @@ impl Follower {
 
     pub fn slave(&self) -> &SlaveSide {
         &self.slave
+    }
+
+    /// The most held ticks back to back so far.
+    pub fn longest_held_run(&self) -> u64 {
+        self.held_run.longest()
     }
 
     /// When the wait for the next sample gives up: then call [`Follower::on_timeout`].
@@ -316,12 +319,11 @@ impl Follower {
     /// the input it already has.
     fn applied(&mut self, answer: &SlaveSample) -> f64 {
         if !answer.flags.contains(Flags::HELD) {
-            self.held_run = 0;
+            self.held_run.end();
             return answer.input;
         }
         self.held_ticks += 1;
-        self.held_run += 1;
-        self.longest_held_run = self.longest_held_run.max(self.held_run);
+        self.held_run.extend();
         self.held_input
     }
 
@@ -502,7 +504,7 @@ mod tests {
             assert_eq!(State::from(answer.state), tick.y, "tick {}", tick.k);
             assert_eq!(answer.input, tick.v, "v as computed, held or not");
         }
-        assert_eq!((f.held_ticks, f.longest_held_run), (6, 5));
+        assert_eq!((f.held_ticks, f.longest_held_run()), (6, 5));
         // Holding changed the run: the ideal reference differs after tick 100.
         assert_ne!(f.slave().state(), &ideal.last().unwrap().y);
     }

@@ -473,7 +473,7 @@ fn slave_report(
         misses: follower.misses.entries().to_vec(),
         misses_not_listed: follower.misses.dropped,
         held_ticks: follower.held_ticks,
-        longest_held_run: follower.longest_held_run,
+        longest_held_run: follower.longest_held_run(),
         late_input: format!("{:?}", args.late_input).to_lowercase(),
         certificate: String::new(),
         object_certified: true,
