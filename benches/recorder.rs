@@ -11,7 +11,7 @@ use foxglove::{ChannelBuilder, Context, McapWriter, PartialMetadata, RawChannel,
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::sync::Arc;
-use tandem_recorder::schema::{self, MasterState, SlaveMessages};
+use tandem_format::schema::{self, MasterState, SlaveMessages};
 use tandem_recorder::sink::{CHUNK_BYTES, McapSink};
 use tandem_runtime::wire::{Flags, MasterSample, SlaveSample};
 

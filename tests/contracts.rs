@@ -1,22 +1,10 @@
 //! JSON between binaries goes through derived types (DEVELOPERS.md): no
 //! value built with `json!` crosses a process boundary, and no code outside
 //! tests digs into a `serde_json::Value` by string key. A source scan of
-//! every crate's `src/` up to its `#[cfg(test)]` module, with the sites
-//! still to be typed listed here: the list may only shrink.
+//! every crate's `src/` up to its `#[cfg(test)]` module.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-
-/// `json!` sites still to be typed (issue 33: synth's outputs), per file.
-const JSON_MACRO_LEFT: [(&str, usize); 7] = [
-    ("synth/src/curves.rs", 2),
-    ("synth/src/loop_cli.rs", 1),
-    ("synth/src/main.rs", 6),
-    ("synth/src/map.rs", 2),
-    ("synth/src/robust_cli.rs", 1),
-    ("synth/src/robustness.rs", 2),
-    ("synth/src/uncertain_cli.rs", 2),
-];
 
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
@@ -78,22 +66,18 @@ fn string_indexing(code: &str) -> Vec<String> {
 }
 
 #[test]
-fn no_json_macro_value_crosses_a_process_boundary_but_the_listed_ones() {
-    let mut found = BTreeMap::new();
-    for name in sources() {
-        let count = code(&name).matches("json!").count();
-        if count > 0 {
-            found.insert(name, count);
-        }
-    }
-    let left: BTreeMap<String, usize> = JSON_MACRO_LEFT
-        .iter()
-        .map(|(name, n)| (name.to_string(), *n))
+fn no_json_macro_value_crosses_a_process_boundary() {
+    let found: BTreeMap<String, usize> = sources()
+        .into_iter()
+        .map(|name| {
+            let count = code(&name).matches("json!").count();
+            (name, count)
+        })
+        .filter(|(_, count)| *count > 0)
         .collect();
-    assert_eq!(
-        found, left,
-        "json! outside tests: type the new ones (a derived struct), and shrink \
-         JSON_MACRO_LEFT when one goes"
+    assert!(
+        found.is_empty(),
+        "json! outside tests, per file: {found:?}; print a derived type instead"
     );
 }
 
@@ -114,6 +98,7 @@ fn the_scan_sees_what_it_looks_for() {
     assert_eq!(string_indexing("f(a)[\"k\"]").len(), 1);
     assert!(string_indexing("for n in [\"a\", \"b\"] {}").is_empty());
     assert!(string_indexing("args([\"x\"])").is_empty());
-    assert!(sources().contains(&"recorder/src/verify.rs".to_string()));
-    assert!(code("recorder/src/verify.rs").contains("pub struct VerifyOutput"));
+    assert!(sources().contains(&"analysis/src/verify.rs".to_string()));
+    assert!(code("analysis/src/verify.rs").contains("pub struct VerifyOutput"));
+    assert!(code("synth/src/outcome.rs").contains("pub struct Certified"));
 }

@@ -6,8 +6,8 @@ use std::io::{BufRead, BufReader};
 use std::process::{Command, Stdio};
 use std::sync::mpsc::{Receiver, channel};
 use std::time::Duration;
-use tandem_recorder::read::Recording;
-use tandem_recorder::schema;
+use tandem_format::read::Recording;
+use tandem_format::schema;
 use tandem_testkit::{Launch, Master, Proc, Recorder, Scratch, Slave, exclusive, node};
 
 const LIMIT: Duration = Duration::from_secs(120);
@@ -46,7 +46,7 @@ fn a_real_time_recording_passes_foxglove_s_own_reader_and_schemas() {
     let out = node::script("check_recording.mjs")
         .arg(&file)
         .arg(workspace_file("foxglove/tandem-layout.json"))
-        .arg(workspace_file("recorder/src/foxglove_log.schema.json"))
+        .arg(workspace_file("format/src/foxglove_log.schema.json"))
         .output()
         .expect("node runs");
     assert!(

@@ -7,7 +7,7 @@ mod common;
 
 use std::time::Duration;
 use tandem::sim::Simulation;
-use tandem_recorder::read::Recording;
+use tandem_format::read::Recording;
 use tandem_runtime::wire::Flags;
 use tandem_testkit::{
     Launch, Master, Recorder, Scratch, Slave, SlaveReport, exclusive, read_report,

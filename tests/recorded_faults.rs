@@ -5,7 +5,7 @@ mod common;
 
 use std::os::unix::fs::PermissionsExt;
 use std::time::Duration;
-use tandem_recorder::read::Recording;
+use tandem_format::read::Recording;
 use tandem_runtime::wire::{Flags, RunId};
 use tandem_testkit::{
     Launch, Master, MasterReport, Recorder, Scratch, Slave, SlaveReport, exclusive, read_report,
@@ -112,7 +112,7 @@ fn sigkill_master_means_safe_mode_then_restart_resynchronizes() {
     assert!(stats.watchdog_trips >= 1);
     assert_eq!(stats.resyncs, 1);
     // The report counts both streams and keeps safe ticks apart.
-    let metrics = tandem_recorder::figures::Metrics::of(&recording);
+    let metrics = tandem_analysis::figures::Metrics::of(&recording);
     assert_eq!(metrics.streams, 2);
     assert!(metrics.safe_ticks >= 1);
     assert!(
@@ -344,7 +344,7 @@ fn a_killed_slave_is_reported_as_unanswered_ticks_and_an_event() {
     assert!(master.wait(LIMIT).success());
     assert!(recorder.wait(LIMIT).success());
     let recording = Recording::load(&file).unwrap();
-    let metrics = tandem_recorder::figures::Metrics::of(&recording);
+    let metrics = tandem_analysis::figures::Metrics::of(&recording);
     assert_eq!(metrics.lost_samples, 0, "the recorder missed nothing");
     assert!(
         metrics.unanswered_ticks >= 2000,
@@ -363,7 +363,7 @@ fn a_killed_slave_is_reported_as_unanswered_ticks_and_an_event() {
             .map(|e| &e.message)
             .collect::<Vec<_>>()
     );
-    let table = tandem_recorder::figures::markdown(&[metrics]);
+    let table = tandem_analysis::figures::markdown(&[metrics]);
     assert!(table.contains("unanswered master ticks"), "{table}");
 }
 

@@ -4,9 +4,9 @@ mod common;
 
 use std::path::{Path, PathBuf};
 use std::time::Duration;
-use tandem_recorder::metadata;
-use tandem_recorder::read::Recording;
-use tandem_recorder::schema;
+use tandem_format::metadata;
+use tandem_format::read::Recording;
+use tandem_format::schema;
 use tandem_runtime::transport::{self, Transport};
 use tandem_runtime::wire::RunId;
 use tandem_testkit::{
@@ -313,7 +313,7 @@ fn report_writes_the_table_and_the_papers_figures() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let report: tandem_recorder::figures::ReportOutput =
+    let report: tandem_analysis::figures::ReportOutput =
         serde_json::from_slice(&out.stdout).expect("report --json is a ReportOutput");
     assert_eq!(report.runs.len(), 2);
     let (p, c) = (&report.runs[0], &report.runs[1]);

@@ -8,7 +8,7 @@ mod common;
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
-use tandem_recorder::read::Recording;
+use tandem_format::read::Recording;
 use tandem_testkit::{MasterReport, SlaveReport};
 use tandem_testkit::{Scratch, binaries, exclusive, read_report};
 

@@ -7,7 +7,7 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::Duration;
-use tandem_recorder::read::Recording;
+use tandem_format::read::Recording;
 use tandem_testkit::{
     Launch, Master, Recorder, Scratch, Slave, SlaveReport, assert_refused, exclusive, read_report,
 };

@@ -168,7 +168,7 @@ fn a_recording_cut_short_is_judged_incomplete_by_verify_and_report_naming_its_la
     for (place, at) in cut_points(&bytes) {
         let cut = scratch.path(&format!("cut-{at}.mcap"));
         std::fs::write(&cut, &bytes[..at]).unwrap();
-        let last = tandem_recorder::read::Recording::load(&cut)
+        let last = tandem_format::read::Recording::load(&cut)
             .unwrap()
             .master
             .last()

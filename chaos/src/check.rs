@@ -7,7 +7,7 @@ use std::collections::BTreeMap;
 use std::os::unix::process::ExitStatusExt;
 use std::path::Path;
 use tandem_chaos::plan::Role;
-use tandem_recorder::metadata;
+use tandem_format::metadata;
 use tandem_runtime::stats_json::{MasterReport, SlaveReport};
 
 /// Exit codes a process may end with when its peers were killed or
@@ -162,10 +162,10 @@ pub fn stream_failures(outcome: &Outcome) -> Vec<String> {
 
 /// The recorder's own counts, from the file's `tandem.recorder` metadata.
 fn recorded_counts(path: &Path) -> Result<BTreeMap<String, u64>, String> {
-    let recording = tandem_recorder::read::Recording::load(path).map_err(|e| e.to_string())?;
+    let recording = tandem_format::read::Recording::load(path).map_err(|e| e.to_string())?;
     let summary = recording
         .metadata
-        .get(tandem_recorder::metadata::RECORDER)
+        .get(tandem_format::metadata::RECORDER)
         .ok_or_else(|| format!("{} has no tandem.recorder metadata", path.display()))?;
     Ok(summary
         .iter()

@@ -1,19 +1,11 @@
-//! The recorder: MCAP for Foxglove (JSON messages with JSON Schemas),
-//! crash-bounded writing, and the report that compares runs.
+//! The recorder process: every decision of a recording with time passed in
+//! (`recording`), the drain loop around it (`record`), the MCAP writer
+//! (`sink`) and Foxglove's live view (`live`). The format is
+//! `tandem-format`'s, the report and verify `tandem-analysis`'s.
 
 pub mod answers;
-pub mod completeness;
-pub mod downsample;
-pub mod figures;
 pub mod live;
-pub mod metadata;
-pub mod pairing;
-pub mod plots;
 pub mod progress;
-pub mod read;
 pub mod record;
 pub mod recording;
-pub mod replay;
-pub mod schema;
 pub mod sink;
-pub mod verify;

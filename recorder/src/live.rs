@@ -7,11 +7,11 @@
 //! lowered its priority, so its threads inherit SCHED_IDLE and never take a
 //! core from the loop.
 
-use crate::schema;
 use foxglove::{ChannelBuilder, Context, PartialMetadata, RawChannel, Schema, WebSocketServer};
 use std::collections::BTreeMap;
 use std::net::SocketAddr;
 use std::sync::Arc;
+use tandem_format::schema;
 
 /// Where `--live` serves when given no address: Foxglove's default.
 pub const DEFAULT_ADDR: &str = "127.0.0.1:8765";

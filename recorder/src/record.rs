@@ -3,14 +3,14 @@
 //! buffers for well over 100 ms, so it can never slow the loop; what it
 //! misses it counts and logs.
 
-use crate::metadata;
 use crate::progress::Progress;
 use crate::recording::{Ending, RecorderCore};
-use crate::schema::{LOG_INFO, LOG_WARNING};
 use crate::sink::{McapSink, SinkError, unix_ns};
 use std::collections::BTreeMap;
 use std::time::Duration;
 use tandem_cli::Failure;
+use tandem_format::metadata;
+use tandem_format::schema::{LOG_INFO, LOG_WARNING};
 use tandem_runtime::clock::monotonic_ns;
 use tandem_runtime::shutdown::StopFlag;
 use tandem_runtime::transport::{self, Transport};

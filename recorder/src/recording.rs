@@ -5,7 +5,8 @@
 
 use crate::answers::{AnswerNews, AnswerWatch};
 use crate::progress::Status;
-use crate::schema::{LOG_ERROR, LOG_INFO, LOG_WARNING};
+use tandem_format::schema::{LOG_ERROR, LOG_INFO, LOG_WARNING};
+use tandem_format::stream::{Arrival, StreamAccount};
 use tandem_runtime::wire::{
     Flags, MasterSample, ROLE_MASTER, ROLE_SLAVE, RecorderProgress, Role, SlaveSample, StatsSample,
 };
@@ -14,85 +15,6 @@ use tandem_runtime::wire::{
 pub const EVENT_PERIOD_NS: u64 = 1_000_000_000;
 /// How long to wait for the final statistics after both final samples.
 pub const FINAL_STATS_WAIT_NS: u64 = 500_000_000;
-
-/// What a sample was to its stream.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Arrival {
-    /// The first sample of the recording on this stream.
-    First { seq: u64 },
-    /// The next one.
-    InOrder,
-    /// `lost` samples before this one never arrived.
-    Gap { lost: u64, seq: u64 },
-    /// A new stream (a restarted peer) begins at `seq`.
-    NewStream { seq: u64 },
-    /// The same stream sent this tick again, or an older one.
-    Duplicate { seq: u64 },
-}
-
-/// One stream's accounting: every sequence number the peer sent is either
-/// recorded or counted lost, those before the first one seen included.
-#[derive(Debug, Clone, Default, PartialEq, Eq)]
-pub struct StreamAccount {
-    next: Option<u64>,
-    stream: Option<u64>,
-    pub recorded: u64,
-    pub lost: u64,
-    pub duplicates: u64,
-    /// Streams seen (a restarted peer starts another).
-    pub streams: u64,
-    pub final_seen: bool,
-}
-
-impl StreamAccount {
-    /// A sample `seq` of stream `stream` (None where the samples carry no
-    /// stream id: then a step back in `seq` is a new stream).
-    pub fn arrive(&mut self, seq: u64, stream: Option<u64>, last: bool) -> Arrival {
-        self.recorded += 1;
-        self.final_seen |= last;
-        let new_stream_id = stream.is_some() && self.stream.is_some() && stream != self.stream;
-        let arrival = match self.next {
-            None => {
-                self.streams = 1;
-                self.lost += seq;
-                Arrival::First { seq }
-            }
-            Some(_) if new_stream_id => self.begin_stream(seq),
-            Some(expected) if seq == expected => Arrival::InOrder,
-            Some(expected) if seq > expected => {
-                self.lost += seq - expected;
-                Arrival::Gap {
-                    lost: seq - expected,
-                    seq,
-                }
-            }
-            Some(_) if stream.is_some() => {
-                self.duplicates += 1;
-                return Arrival::Duplicate { seq };
-            }
-            Some(_) => self.begin_stream(seq),
-        };
-        self.stream = stream.or(self.stream);
-        self.next = Some(seq + 1);
-        arrival
-    }
-
-    fn begin_stream(&mut self, seq: u64) -> Arrival {
-        self.streams += 1;
-        self.final_seen = false;
-        self.lost += seq;
-        Arrival::NewStream { seq }
-    }
-
-    /// The sequence number expected next (0 before any).
-    pub fn next_seq(&self) -> u64 {
-        self.next.unwrap_or(0)
-    }
-
-    pub fn started(&self) -> bool {
-        self.next.is_some()
-    }
-}
 
 /// Why the recording ends.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -707,27 +629,5 @@ mod tests {
             Some(Ending::Complete)
         );
         assert_eq!((r.master.streams, r.master.recorded), (2, 3));
-    }
-
-    #[test]
-    fn every_tick_a_stream_sent_is_recorded_or_counted_lost() {
-        let mut account = StreamAccount::default();
-        let kept = (17..5_000u64).filter(|k| k % 7 != 0 && k % 11 != 3);
-        let mut highest = 0;
-        for seq in kept {
-            account.arrive(seq, Some(9), false);
-            highest = seq;
-        }
-        assert_eq!(account.recorded + account.lost, highest + 1);
-        assert_eq!((account.streams, account.duplicates), (1, 0));
-        assert_eq!(
-            account.arrive(highest, Some(9), false),
-            Arrival::Duplicate { seq: highest }
-        );
-        assert_eq!(
-            account.recorded + account.lost,
-            highest + 2,
-            "a duplicate is recorded"
-        );
     }
 }

@@ -3,7 +3,6 @@
 //! what a SIGKILL can lose.
 
 use crate::live::Live;
-use crate::schema::{self, *};
 use mcap::records::MessageHeader;
 use mcap::{Attachment, WriteOptions, Writer};
 use serde::Serialize;
@@ -11,6 +10,7 @@ use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
+use tandem_format::schema::{self, *};
 use tandem_runtime::wire::{Flags, MasterSample, Role, SlaveSample, StatsSample};
 
 /// Chunks close at this size or at the periodic flush, whichever is first.

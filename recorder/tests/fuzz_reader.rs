@@ -4,7 +4,7 @@
 use proptest::prelude::*;
 use std::path::Path;
 use std::sync::OnceLock;
-use tandem_recorder::read::Recording;
+use tandem_format::read::Recording;
 use tandem_recorder::sink::McapSink;
 use tandem_runtime::wire::{MasterSample, SlaveSample};
 
@@ -50,8 +50,7 @@ fn the_valid_file_reads_whole() {
     let run = Recording::parse(valid_file(), Path::new("valid.mcap")).unwrap();
     assert_eq!(run.master.len(), 300);
     assert!(run.damage.is_none());
-    let header =
-        tandem_recorder::read::header_bytes(valid_file(), Path::new("valid.mcap")).unwrap();
+    let header = tandem_format::read::header_bytes(valid_file(), Path::new("valid.mcap")).unwrap();
     assert!(header.damage.is_none(), "{:?}", header.damage);
 }
 
@@ -73,7 +72,7 @@ proptest! {
             }
             Err(e) => prop_assert!(e.to_string().contains("cut.mcap")),
         }
-        let header = tandem_recorder::read::header_bytes(&bytes[..cut], Path::new("cut.mcap"));
+        let header = tandem_format::read::header_bytes(&bytes[..cut], Path::new("cut.mcap"));
         if let Ok(header) = header {
             prop_assert_eq!(header.damage.is_none(), cut == bytes.len());
         }
@@ -89,7 +88,7 @@ proptest! {
         if let Err(e) = Recording::parse(&bytes, Path::new("bad.mcap")) {
             prop_assert!(e.to_string().contains("bad.mcap"));
         }
-        if let Err(e) = tandem_recorder::read::header_bytes(&bytes, Path::new("bad.mcap")) {
+        if let Err(e) = tandem_format::read::header_bytes(&bytes, Path::new("bad.mcap")) {
             prop_assert!(e.to_string().contains("bad.mcap"));
         }
     }

@@ -45,22 +45,21 @@ impl Figures {
         let slave: SlaveReport = read(&outputs.slave_json)?;
         let master: MasterReport = read(&outputs.master_json)?;
         let probe: ProbeReport = read(&outputs.probe_json)?;
-        let unreadable = |e: tandem_recorder::read::ReadError| Failure::runtime(e.to_string());
-        let header = tandem_recorder::read::header(&outputs.mcap).map_err(unreadable)?;
+        let unreadable = |e: tandem_format::read::ReadError| Failure::runtime(e.to_string());
+        let header = tandem_format::read::header(&outputs.mcap).map_err(unreadable)?;
         let mut visit = (
-            tandem_recorder::figures::Figures::default(),
-            tandem_recorder::verify::Verifier::new(&header),
+            tandem_analysis::figures::Figures::default(),
+            tandem_analysis::verify::Verifier::new(&header),
         );
-        let recording =
-            tandem_recorder::read::read(&outputs.mcap, &mut visit).map_err(unreadable)?;
+        let recording = tandem_format::read::read(&outputs.mcap, &mut visit).map_err(unreadable)?;
         let (figures, verifier) = visit;
         let metrics = figures.metrics(&recording);
         let period_ns = tandem_runtime::clock::period_ns(args.rate);
         let episodes = episodes(&slave.misses, &probe, period_ns);
         let recorder_cpu = recording
             .metadata
-            .get(tandem_recorder::metadata::RECORDER)
-            .and_then(|m| m.get(tandem_recorder::metadata::CPU_PERCENT))
+            .get(tandem_format::metadata::RECORDER)
+            .and_then(|m| m.get(tandem_format::metadata::CPU_PERCENT))
             .cloned()
             .unwrap_or_else(|| "?".into());
         Ok(Self {
@@ -120,11 +119,11 @@ pub struct Verified {
 /// `tandem-recorder verify` on the recording: the replay and the timing
 /// against the gain's certificate.
 fn verified(
-    verifier: tandem_recorder::verify::Verifier,
-    info: &tandem_recorder::read::FileInfo,
+    verifier: tandem_analysis::verify::Verifier,
+    info: &tandem_format::read::FileInfo,
 ) -> Result<Verified, String> {
     let verdict = verifier
-        .finish(info, tandem_recorder::verify::certified_budget)
+        .finish(info, tandem_analysis::verify::certified_budget)
         .map_err(|e| e.to_string())?;
     let r = &verdict.replay;
     let replay = match &r.first_divergence {

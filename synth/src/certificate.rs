@@ -3,7 +3,7 @@
 //! closed-loop spectra.
 
 use nalgebra::{DMatrix, Matrix4, RowVector4};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use tandem::integrate::Discretization;
 use tandem::{Gain, Mode, Plant};
 
@@ -34,19 +34,15 @@ pub fn to_dmatrix(m: &Matrix4<f64>) -> DMatrix<f64> {
     DMatrix::from_fn(4, 4, |i, j| m[(i, j)])
 }
 
-pub fn rows(m: &Matrix4<f64>) -> [[f64; 4]; 4] {
-    std::array::from_fn(|i| std::array::from_fn(|j| m[(i, j)]))
-}
-
 /// One checked inequality: `max_eigenvalue < 0` passes.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Margin {
     pub name: String,
     pub max_eigenvalue: f64,
 }
 
 /// The outcome of rebuilding every LMI of a certificate from its variables.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct CheckReport {
     pub margins: Vec<Margin>,
     /// Any failed consistency condition that is not an eigenvalue (e.g. a gain bound).

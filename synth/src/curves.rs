@@ -2,7 +2,6 @@
 //! PNG: `robustness` (rate against consecutive held ticks) and `map` (rate
 //! against one object parameter) print the same shapes.
 
-use serde_json::{Map, Value};
 use std::path::Path;
 use tandem::Gain;
 use tandem_cli::Failure;
@@ -34,25 +33,6 @@ pub fn csv(axis: &Axis, curves: &[Curve]) -> String {
     out
 }
 
-/// One curve's points as JSON objects `{x_key: x, rate_key: rate}`, the
-/// rate null where not certified.
-pub fn points_json<X: serde::Serialize>(
-    xs: &[X],
-    curve: &Curve,
-    x_key: &str,
-    rate_key: &str,
-) -> Vec<Value> {
-    xs.iter()
-        .zip(&curve.rates)
-        .map(|(x, rate)| {
-            let mut point = Map::new();
-            point.insert(x_key.into(), serde_json::json!(x));
-            point.insert(rate_key.into(), serde_json::json!(rate));
-            Value::Object(point)
-        })
-        .collect()
-}
-
 pub fn write(path: &Path, text: &str) -> Result<(), Failure> {
     std::fs::write(path, text)
         .map_err(|e| Failure::runtime(format!("cannot write {}: {e}", path.display())))
@@ -76,7 +56,7 @@ pub fn print_table(title: &str, axis: &Axis, curves: &[Curve]) {
         println!();
     }
     for c in curves {
-        println!("{}: K = {:?}", c.name, crate::vector(&c.k));
+        println!("{}: K = {:?}", c.name, tandem_synth::outcome::entries(&c.k));
     }
 }
 

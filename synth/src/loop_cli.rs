@@ -2,11 +2,11 @@
 //! --sampled`, `--held N,...`, `--max-held-for-rate R` for one gain, and
 //! `robustness` for the four gains side by side.
 
-use crate::{positive, solver_failure, vector};
-use serde_json::{Value, json};
+use crate::{positive, solver_failure};
 use tandem::{Gain, Plant};
 use tandem_cli::Failure;
 use tandem_cli::certificate::{HeldRate, LoopCertificate, MaxHeld};
+use tandem_synth::outcome::matrix_rows;
 use tandem_synth::sampled;
 
 /// Largest N a flag takes: the held certificate has 2 (N + 1) LMIs.
@@ -60,12 +60,6 @@ pub fn check_held(held: &[usize]) -> Result<(), Failure> {
     }
 }
 
-fn p_rows(p: &nalgebra::DMatrix<f64>) -> Vec<Vec<f64>> {
-    (0..p.nrows())
-        .map(|i| (0..p.ncols()).map(|j| p[(i, j)]).collect())
-        .collect()
-}
-
 /// The certificates `args` asks for.
 pub fn certify_loop(
     plant: &Plant,
@@ -86,7 +80,7 @@ pub fn certify_loop(
     if args.sampled {
         let found = sampled::sampled_decay_rate(plant, k, period).map_err(solver_failure)?;
         out.sampled_decay_rate = Some(found.as_ref().map(|(r, _)| *r));
-        out.sampled_certificate_p = Some(found.as_ref().map(|(_, p)| p_rows(p)));
+        out.sampled_certificate_p = Some(found.as_ref().map(|(_, p)| matrix_rows(p)));
     }
     if !args.held.is_empty() {
         let rates = sampled::held_curve(plant, k, period, &args.held).map_err(solver_failure)?;
@@ -150,9 +144,4 @@ pub fn print_loop(found: &LoopCertificate) {
             ),
         }
     }
-}
-
-/// `vector` for JSON of a gain, re-exported for the robustness table.
-pub fn gain_json(k: &Gain) -> Value {
-    json!(vector(k))
 }

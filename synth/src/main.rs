@@ -8,15 +8,16 @@ mod robustness;
 mod uncertain_cli;
 
 use clap::{Args, Parser, Subcommand, ValueEnum};
-use serde_json::{Value, json};
 use std::path::{Path, PathBuf};
 use tandem::gains::{self, SolverFigures};
 use tandem::{Config, FingerprintCheck, Gain, Gains, Plant};
 use tandem_cli::{Exit, Failure, run_main};
-use tandem_synth::certificate::{
-    CheckReport, MARGIN, rows, sampled_spectral_radii, spectral_abscissae,
-};
+use tandem_synth::certificate::{CheckReport, MARGIN, sampled_spectral_radii, spectral_abscissae};
 use tandem_synth::incremental;
+use tandem_synth::outcome::{
+    Certified, PairVariables, SolverRun, TheoremCheck, TheoremSolved, TheoremVariables, Tradeoff,
+    TradeoffRow, entries, matrix_rows,
+};
 use tandem_synth::sdp::{SdpError, Verdict};
 use tandem_synth::theorem::{self, TheoremOutcome};
 
@@ -193,15 +194,11 @@ pub fn positive(name: &str, value: f64) -> Result<f64, Failure> {
     }
 }
 
-pub fn print_json(value: &Value) {
+pub fn print_json(value: &impl serde::Serialize) {
     println!(
         "{}",
-        serde_json::to_string_pretty(value).expect("JSON values serialize")
+        serde_json::to_string_pretty(value).expect("outcomes serialize")
     );
-}
-
-pub fn vector(k: &Gain) -> Vec<f64> {
-    k.iter().copied().collect()
 }
 
 fn solve(args: SolveArgs) -> Result<(), Failure> {
@@ -210,7 +207,7 @@ fn solve(args: SolveArgs) -> Result<(), Failure> {
     if args.uncertain.is_some() && args.method != Method::Robust {
         return Err(Failure::usage("--uncertain belongs to --method robust"));
     }
-    let (gains, _report) = match args.method {
+    let gains = match args.method {
         Method::Theorem => {
             if args.maximize_decay || args.max_gain.is_some() {
                 return Err(Failure::usage(
@@ -218,10 +215,22 @@ fn solve(args: SolveArgs) -> Result<(), Failure> {
                 ));
             }
             let alpha = positive("alpha", args.alpha.unwrap_or(1e-4))?;
-            solve_theorem(&plant, alpha, config.timing.rate_hz, args.common.json)?
+            let (gains, solved, report) = solve_theorem(&plant, alpha, config.timing.rate_hz)?;
+            if args.common.json {
+                print_json(&solved);
+            } else {
+                print_theorem(&solved, &report, config.timing.rate_hz);
+            }
+            gains
         }
         Method::Incremental | Method::Robust => {
-            robust_cli::solve(&plant, config.timing.rate_hz, &args)?
+            let (gains, solved, report) = robust_cli::solve(&plant, config.timing.rate_hz, &args)?;
+            if args.common.json {
+                print_json(&solved);
+            } else {
+                robust_cli::print_solved(&solved, &report, config.timing.rate_hz);
+            }
+            gains
         }
     };
     if let Some(path) = &args.output {
@@ -298,18 +307,19 @@ pub fn require_sampled_stability(
         return Err(infeasible(format!(
             "K = {:?} is unstable in the sampled loop at {rate_hz} Hz (spectral radii of \
              Phi_q + Gamma_q K: {radii:?}); lower alpha or bound the gain",
-            vector(k)
+            entries(k)
         )));
     }
     Ok(radii)
 }
 
+/// Theorem 4.1's gain for the plant, checked by nalgebra and in the
+/// sampled loop: the gains file, what `--json` prints, and the check.
 fn solve_theorem(
     plant: &Plant,
     alpha: f64,
     rate_hz: f64,
-    json: bool,
-) -> Result<(Gains, CheckReport), Failure> {
+) -> Result<(Gains, TheoremSolved, CheckReport), Failure> {
     let outcome: TheoremOutcome = theorem::synthesize(plant, alpha).map_err(solver_failure)?;
     let solution = &outcome.solution;
     let what = format!("LMIs (11)(12) with alpha1 = {alpha}");
@@ -326,48 +336,80 @@ fn solve_theorem(
     let mut gains = Gains::new(k, "theorem", &plant.params);
     gains.solver = Some(figures(solution, alpha, None));
     gains.certified_decay_rate = analysis_rate(plant, &k)?;
-    if json {
-        let margin = |name: &str| {
-            report
-                .margins
-                .iter()
-                .find(|m| m.name == name)
-                .map(|m| m.max_eigenvalue)
-        };
-        let pairs: Vec<Value> = outcome
-            .point
-            .pairs
+    let solved = TheoremSolved {
+        method: "theorem".into(),
+        k: entries(&k),
+        alpha,
+        solver: solver_run(solution),
+        certified_decay_rate: gains.certified_decay_rate,
+        spectral_abscissa: spectral_abscissae(plant, &k).to_vec(),
+        sampled_spectral_radius: radii.to_vec(),
+        certificate: theorem_variables(&outcome.point, &report),
+        check: TheoremCheck {
+            passed: report.passed(),
+            margins: report.margins.clone(),
+        },
+    };
+    Ok((gains, solved, report))
+}
+
+/// S, R and each pair's multipliers, with the margins of its LMIs.
+fn theorem_variables(point: &theorem::TheoremPoint, report: &CheckReport) -> TheoremVariables {
+    let margin = |name: String| {
+        report
+            .margins
             .iter()
-            .map(|p| {
-                let tag = format!("({},{})", p.i, p.j);
-                json!({"i": p.i, "j": p.j, "E": [[p.e]], "F": [[p.f]], "beta": p.beta, "xi": p.xi,
-                       "margin_11": margin(&format!("LMI (11){tag}")),
-                       "margin_12": margin(&format!("LMI (12){tag}"))})
-            })
-            .collect();
-        print_json(&json!({
-            "method": "theorem", "K": vector(&k), "alpha": alpha,
-            "status": solution.status_name(), "iterations": solution.iterations,
-            "solve_time_s": solution.solve_time_s,
-            "certified_decay_rate": gains.certified_decay_rate,
-            "spectral_abscissa": spectral_abscissae(plant, &k),
-            "sampled_spectral_radius": radii,
-            "certificate": {"S": rows(&outcome.point.s), "R": vector(&outcome.point.r), "pairs": pairs},
-            "check": {"passed": report.passed(), "margins": report.margins},
-        }));
-    } else {
-        println!("Theorem 4.1, alpha1 = {alpha}");
-        print_solve_summary(&k, solution, plant, gains.certified_decay_rate);
-        print_checks(rate_hz, &radii, &report);
+            .find(|m| m.name == name)
+            .map(|m| m.max_eigenvalue)
+    };
+    let pairs = point
+        .pairs
+        .iter()
+        .map(|p| {
+            let tag = format!("({},{})", p.i, p.j);
+            PairVariables {
+                i: p.i,
+                j: p.j,
+                e: vec![vec![p.e]],
+                f: vec![vec![p.f]],
+                beta: p.beta,
+                xi: p.xi,
+                margin_11: margin(format!("LMI (11){tag}")),
+                margin_12: margin(format!("LMI (12){tag}")),
+            }
+        })
+        .collect();
+    TheoremVariables {
+        s: matrix_rows(&point.s),
+        r: entries(&point.r),
+        pairs,
     }
-    Ok((gains, report))
+}
+
+fn print_theorem(solved: &TheoremSolved, report: &CheckReport, rate_hz: f64) {
+    println!("Theorem 4.1, alpha1 = {}", solved.alpha);
+    print_solve_summary(
+        &solved.k,
+        &solved.solver,
+        &solved.spectral_abscissa,
+        solved.certified_decay_rate,
+    );
+    print_checks(rate_hz, &solved.sampled_spectral_radius, report);
+}
+
+pub fn solver_run(solution: &tandem_synth::sdp::Solution) -> SolverRun {
+    SolverRun {
+        status: solution.status_name(),
+        iterations: solution.iterations,
+        solve_time_s: solution.solve_time_s,
+    }
 }
 
 /// The sampled-loop spectra and the independent check, for people.
-pub fn print_checks(rate_hz: f64, radii: &[f64; 2], report: &CheckReport) {
+pub fn print_checks(rate_hz: f64, radii: &[f64], report: &CheckReport) {
     println!(
-        "sampled loop at {rate_hz} Hz: spectral radii {:.6}, {:.6}",
-        radii[0], radii[1]
+        "sampled loop at {rate_hz} Hz: spectral radii {}",
+        fixed(radii, 6)
     );
     print!(
         "independent check (nalgebra eigenvalues):\n{}",
@@ -375,21 +417,31 @@ pub fn print_checks(rate_hz: f64, radii: &[f64; 2], report: &CheckReport) {
     );
 }
 
-pub fn print_solve_summary(
-    k: &Gain,
-    solution: &tandem_synth::sdp::Solution,
-    plant: &Plant,
-    rate: Option<f64>,
-) {
-    println!("K = {:?}", vector(k));
+/// Numbers with `digits` decimals, comma separated.
+pub fn fixed(values: &[f64], digits: usize) -> String {
+    let each: Vec<String> = values.iter().map(|v| format!("{v:.digits$}")).collect();
+    each.join(", ")
+}
+
+/// Each mode's value, for people: "mode 1 -0.5000, mode 2 -0.2500".
+pub fn per_mode(values: &[f64]) -> String {
+    let each: Vec<String> = values
+        .iter()
+        .enumerate()
+        .map(|(i, v)| format!("mode {} {v:.4}", i + 1))
+        .collect();
+    each.join(", ")
+}
+
+pub fn print_solve_summary(k: &[f64], solver: &SolverRun, abscissa: &[f64], rate: Option<f64>) {
+    println!("K = {k:?}");
     println!(
         "solver: clarabel, status {}, {} iterations, {:.3} ms",
-        solution.status_name(),
-        solution.iterations,
-        solution.solve_time_s * 1e3
+        solver.status,
+        solver.iterations,
+        solver.solve_time_s * 1e3
     );
-    let [m1, m2] = spectral_abscissae(plant, k);
-    println!("spectral abscissa of A_q + BK: mode 1 {m1:.4}, mode 2 {m2:.4}");
+    println!("spectral abscissa of A_q + BK: {}", per_mode(abscissa));
     match rate {
         Some(rate) => println!("certified decay rate (incremental analysis): {rate:.6} 1/s"),
         None => println!("certified decay rate: none found"),
@@ -433,20 +485,6 @@ fn given_gain(args: &CertifyArgs, plant: &Plant) -> Result<Gains, Failure> {
     }
 }
 
-/// What `certify` found about one gain.
-struct Certificate {
-    k: Gain,
-    origin: String,
-    rate: Option<(f64, nalgebra::Matrix4<f64>)>,
-    rate_time: f64,
-    abscissa: [f64; 2],
-    radii: [f64; 2],
-    rate_hz: f64,
-    theorem_feasible: bool,
-    alpha: f64,
-    running: Option<tandem_cli::certificate::LoopCertificate>,
-}
-
 fn certify(args: CertifyArgs) -> Result<(), Failure> {
     let config = Config::load_or_paper(args.common.config.as_deref())?;
     let plant = Plant::new(config.plant);
@@ -480,69 +518,52 @@ fn certify(args: CertifyArgs) -> Result<(), Failure> {
         None
     };
     let robust = uncertain_cli::certify(&config.plant, &k, &args.uncertain)?;
-    let found = Certificate {
-        k,
+    let (robust, robust_line) = robust.unzip();
+    let certified = Certified {
+        k: entries(&k),
         origin: given.origin,
-        rate,
-        rate_time,
-        abscissa: spectral_abscissae(&plant, &k),
-        radii: sampled_spectral_radii(&plant, &k, config.timing.period()),
+        certified_decay_rate: rate.as_ref().map(|(r, _)| *r),
+        certificate_p: rate.as_ref().map(|(_, p)| matrix_rows(p)),
+        spectral_abscissa: spectral_abscissae(&plant, &k).to_vec(),
+        sampled_spectral_radius: sampled_spectral_radii(&plant, &k, config.timing.period())
+            .to_vec(),
         rate_hz: config.timing.rate_hz,
         theorem_feasible,
-        alpha,
+        theorem_alpha: alpha,
+        bisection_time_s: rate_time,
         running,
+        robust,
     };
-    let (robust_json, robust_line) = robust.unzip();
     if args.common.json {
-        print_certificate_json(found, robust_json);
+        print_json(&certified);
     } else {
-        print_certificate(&found);
+        print_certified(&certified);
         robust_line.iter().for_each(|line| println!("{line}"));
     }
     Ok(())
 }
 
-fn print_certificate_json(found: Certificate, robust: Option<Value>) {
-    let mut out = json!({
-        "K": vector(&found.k), "origin": found.origin,
-        "certified_decay_rate": found.rate.map(|(r, _)| r),
-        "certificate_P": found.rate.map(|(_, p)| rows(&p)),
-        "spectral_abscissa": found.abscissa,
-        "sampled_spectral_radius": found.radii, "rate_hz": found.rate_hz,
-        "theorem_feasible": found.theorem_feasible, "theorem_alpha": found.alpha,
-        "bisection_time_s": found.rate_time,
-    });
-    let running = found
-        .running
-        .map(|r| serde_json::to_value(r).expect("a loop certificate serializes"));
-    for extra in [running, robust] {
-        if let (Some(Value::Object(extra)), Value::Object(out)) = (extra, &mut out) {
-            out.extend(extra);
-        }
-    }
-    print_json(&out);
-}
-
-fn print_certificate(found: &Certificate) {
-    println!("K = {:?} ({})", vector(&found.k), found.origin);
-    match found.rate {
-        Some((r, _)) => println!(
+fn print_certified(found: &Certified) {
+    println!("K = {:?} ({})", found.k, found.origin);
+    match found.certified_decay_rate {
+        Some(r) => println!(
             "certified decay rate: {r:.6} 1/s (common quadratic P, bisection to 1e-4 relative, {:.1} ms)",
-            found.rate_time * 1e3
+            found.bisection_time_s * 1e3
         ),
         None => println!("certified decay rate: none (no common quadratic P even at rate 0)"),
     }
     println!(
-        "spectral abscissa of A_q + BK: mode 1 {:.4}, mode 2 {:.4}",
-        found.abscissa[0], found.abscissa[1]
+        "spectral abscissa of A_q + BK: {}",
+        per_mode(&found.spectral_abscissa)
     );
     println!(
-        "sampled loop at {} Hz: spectral radii of Phi_q + Gamma_q K {:.6}, {:.6}",
-        found.rate_hz, found.radii[0], found.radii[1]
+        "sampled loop at {} Hz: spectral radii of Phi_q + Gamma_q K {}",
+        found.rate_hz,
+        fixed(&found.sampled_spectral_radius, 6)
     );
     println!(
         "Theorem 4.1 LMIs (11)(12) with R = K S, alpha1 = {}: {}",
-        found.alpha,
+        found.theorem_alpha,
         if found.theorem_feasible {
             "feasible"
         } else {
@@ -562,7 +583,7 @@ fn tradeoff(args: TradeoffArgs) -> Result<(), Failure> {
         .iter()
         .map(|g| positive("max-gain", *g))
         .collect::<Result<_, _>>()?;
-    let mut rows_out = Vec::new();
+    let mut rows = Vec::new();
     for bound in &bounds {
         let outcome = incremental::Synthesis {
             form: args.gain_bound_form.into(),
@@ -570,56 +591,59 @@ fn tradeoff(args: TradeoffArgs) -> Result<(), Failure> {
         }
         .maximize_decay()
         .map_err(solver_failure)?;
-        rows_out.push((*bound, outcome.map(|o| (o.alpha, o.k))));
-    }
-    let mut csv = String::from("max_gain,certified_decay_rate,k1,k2,k3,k4,gain_norm\n");
-    for (bound, found) in &rows_out {
-        match found {
-            Some((alpha, k)) => csv.push_str(&format!(
-                "{bound},{alpha},{},{},{},{},{}\n",
-                k[0],
-                k[1],
-                k[2],
-                k[3],
-                k.norm()
-            )),
-            None => csv.push_str(&format!("{bound},,,,,,\n")),
-        }
+        rows.push(TradeoffRow {
+            max_gain: *bound,
+            certified_decay_rate: outcome.as_ref().map(|o| o.alpha),
+            k: outcome.as_ref().map(|o| entries(&o.k)),
+            gain_norm: outcome.as_ref().map(|o| o.k.norm()),
+        });
     }
     if let Some(path) = &args.csv {
-        std::fs::write(path, &csv)
+        std::fs::write(path, tradeoff_csv(&rows))
             .map_err(|e| Failure::runtime(format!("cannot write {}: {e}", path.display())))?;
     }
     if args.common.json {
-        let rows_json: Vec<Value> = rows_out
-            .iter()
-            .map(|(bound, found)| match found {
-                Some((alpha, k)) => json!({"max_gain": bound, "certified_decay_rate": alpha, "K": vector(k), "gain_norm": k.norm()}),
-                None => json!({"max_gain": bound, "certified_decay_rate": null, "K": null}),
-            })
-            .collect();
-        print_json(&json!({ "rows": rows_json }));
+        print_json(&Tradeoff { rows: rows.clone() });
     } else {
-        println!("{:>10}  {:>12}  {:>10}  K", "max |K|", "decay 1/s", "|K|");
-        for (bound, found) in &rows_out {
-            match found {
-                Some((alpha, k)) => println!(
-                    "{bound:>10}  {alpha:>12.6}  {:>10.2}  [{:.4}, {:.4}, {:.4}, {:.4}]",
-                    k.norm(),
-                    k[0],
-                    k[1],
-                    k[2],
-                    k[3]
-                ),
-                None => println!("{bound:>10}  {:>12}", "infeasible"),
-            }
-        }
+        print_tradeoff(&rows);
     }
-    if let Some((bound, _)) = rows_out.iter().find(|(_, found)| found.is_none()) {
+    if let Some(row) = rows.iter().find(|row| row.k.is_none()) {
         return Err(Failure::new(
             Exit::NoCertificate,
-            format!("infeasible: no certified gain with |K| <= {bound}"),
+            format!("infeasible: no certified gain with |K| <= {}", row.max_gain),
         ));
     }
     Ok(())
+}
+
+fn tradeoff_csv(rows: &[TradeoffRow]) -> String {
+    let mut csv = String::from("max_gain,certified_decay_rate,k1,k2,k3,k4,gain_norm\n");
+    for row in rows {
+        let bound = row.max_gain;
+        match (&row.k, row.certified_decay_rate, row.gain_norm) {
+            (Some(k), Some(alpha), Some(norm)) => {
+                let k: Vec<String> = k.iter().map(f64::to_string).collect();
+                csv.push_str(&format!("{bound},{alpha},{},{norm}\n", k.join(",")));
+            }
+            _ => csv.push_str(&format!("{bound},,,,,,\n")),
+        }
+    }
+    csv
+}
+
+fn print_tradeoff(rows: &[TradeoffRow]) {
+    println!("{:>10}  {:>12}  {:>10}  K", "max |K|", "decay 1/s", "|K|");
+    for row in rows {
+        let bound = row.max_gain;
+        match (&row.k, row.certified_decay_rate, row.gain_norm) {
+            (Some(k), Some(alpha), Some(norm)) => {
+                let k: Vec<String> = k.iter().map(|v| format!("{v:.4}")).collect();
+                println!(
+                    "{bound:>10}  {alpha:>12.6}  {norm:>10.2}  [{}]",
+                    k.join(", ")
+                );
+            }
+            _ => println!("{bound:>10}  {:>12}", "infeasible"),
+        }
+    }
 }

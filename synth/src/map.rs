@@ -5,11 +5,12 @@
 
 use crate::curves::{self, Axis, Curve};
 use crate::{Common, solver_failure};
-use serde_json::{Value, json};
+use std::collections::BTreeMap;
 use std::path::PathBuf;
 use tandem::gains::{GainSource, resolve};
 use tandem::{Config, FingerprintCheck, Gain, PlantParams};
 use tandem_cli::Failure;
+use tandem_synth::outcome::{Map, MapCurve, entries};
 use tandem_synth::uncertain::{ParamBox, grid, rate_at};
 
 /// Most points a map takes: each is a bisection of about 20 SDPs.
@@ -139,7 +140,7 @@ pub fn run(args: MapArgs) -> Result<(), Failure> {
         curves::draw(path, &title, &axis, &curves).map_err(|e| Failure::runtime(e.to_string()))?;
     }
     if args.common.json {
-        crate::print_json(&map_json(&axis, &curves));
+        crate::print_json(&map_outcome(&axis, &curves));
     } else {
         curves::print_table(
             &format!("{title} (1/s; none: not certified there)"),
@@ -150,13 +151,24 @@ pub fn run(args: MapArgs) -> Result<(), Failure> {
     Ok(())
 }
 
-fn map_json(axis: &Axis, curves: &[Curve]) -> Value {
-    let gains: Vec<Value> = curves
+fn map_outcome(axis: &Axis, curves: &[Curve]) -> Map {
+    let gains = curves
         .iter()
-        .map(|c| {
-            let points = curves::points_json(&axis.values, c, &axis.name, "rate");
-            json!({"name": c.name, "K": crate::vector(&c.k), "points": points})
+        .map(|c| MapCurve {
+            name: c.name.clone(),
+            k: entries(&c.k),
+            points: axis
+                .values
+                .iter()
+                .zip(&c.rates)
+                .map(|(&x, &rate)| {
+                    BTreeMap::from([(axis.name.clone(), Some(x)), ("rate".into(), rate)])
+                })
+                .collect(),
         })
         .collect();
-    json!({"over": axis.name, "gains": gains})
+    Map {
+        over: axis.name.clone(),
+        gains,
+    }
 }

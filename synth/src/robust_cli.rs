@@ -2,15 +2,17 @@
 //! synthesis at the nominal plant, or at every vertex of a box of objects.
 
 use crate::{
-    Method, SolveArgs, figures, positive, print_checks, print_json, print_solve_summary,
-    refuse_failed_check, require_sampled_stability, solver_failure, unsolved, vector,
+    Method, SolveArgs, figures, positive, print_checks, print_solve_summary, refuse_failed_check,
+    require_sampled_stability, solver_failure, solver_run, unsolved,
 };
-use serde_json::json;
 use tandem::param_box::ParamBox;
 use tandem::{Gain, Gains, Plant};
 use tandem_cli::Failure;
-use tandem_synth::certificate::{CheckReport, rows, spectral_abscissae};
+use tandem_synth::certificate::{CheckReport, spectral_abscissae};
 use tandem_synth::incremental::{self, GainBoundForm, IncrementalOutcome, Synthesis};
+use tandem_synth::outcome::{
+    IncrementalCheck, IncrementalSolved, IncrementalVariables, entries, matrix_rows,
+};
 
 /// `--gain-bound-form`.
 #[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -106,13 +108,14 @@ fn find(
     Err(unsolved(&what, "no certified point", verdict))
 }
 
-/// Solves, checks at every plant, refuses a gain the sampled loop cannot
-/// hold at any vertex, and prints.
+/// Solves, checks at every plant and refuses a gain the sampled loop
+/// cannot hold at any vertex: the gains file, what `--json` prints, and
+/// the check.
 pub fn solve(
     plant: &Plant,
     rate_hz: f64,
     args: &SolveArgs,
-) -> Result<(Gains, CheckReport), Failure> {
+) -> Result<(Gains, IncrementalSolved, CheckReport), Failure> {
     let request = request(plant, args)?;
     let synthesis = Synthesis {
         plants: &request.vertices,
@@ -142,58 +145,66 @@ pub fn solve(
             .map(|(rate, _)| rate),
         None => Some(outcome.alpha),
     };
-    if args.common.json {
-        print_json(&json!({
-            "method": method, "K": vector(&k), "alpha": outcome.alpha,
-            "max_gain": request.max_gain, "gain_norm": k.norm(),
-            "gain_bound_form": synthesis.form.name(),
-            "status": outcome.solution.status_name(), "iterations": outcome.solution.iterations,
-            "solve_time_s": outcome.solution.solve_time_s,
-            "certified_decay_rate": outcome.alpha,
-            "robust_decay_rate": request.region.as_ref().map(|_| outcome.alpha),
-            "box": request.region.as_ref().map(|r| r.describe()),
-            "vertices": request.vertices.len(),
-            "nominal_decay_rate": nominal_rate,
-            "spectral_abscissa": spectral_abscissae(plant, &k),
-            "sampled_spectral_radius": radii,
-            "certificate": {"S": rows(&outcome.s), "R": vector(&outcome.r), "margins": report.margins},
-            "check": {"passed": report.passed(), "violations": report.violations},
-        }));
-    } else {
-        print_summary(&request, &outcome, synthesis.form, nominal_rate);
-        print_solve_summary(&k, &outcome.solution, plant, nominal_rate);
-        println!("|K| = {:.4}", k.norm());
-        print_checks(rate_hz, &radii, &report);
-    }
-    Ok((gains, report))
+    let solved = IncrementalSolved {
+        method: method.into(),
+        k: entries(&k),
+        alpha: outcome.alpha,
+        max_gain: request.max_gain,
+        gain_norm: k.norm(),
+        gain_bound_form: synthesis.form.name().into(),
+        solver: solver_run(&outcome.solution),
+        certified_decay_rate: outcome.alpha,
+        robust_decay_rate: request.region.as_ref().map(|_| outcome.alpha),
+        region: request.region.as_ref().map(|r| r.describe()),
+        vertices: request.vertices.len(),
+        nominal_decay_rate: nominal_rate,
+        spectral_abscissa: spectral_abscissae(plant, &k).to_vec(),
+        sampled_spectral_radius: radii.to_vec(),
+        certificate: IncrementalVariables {
+            s: matrix_rows(&outcome.s),
+            r: entries(&outcome.r),
+            margins: report.margins.clone(),
+        },
+        check: IncrementalCheck {
+            passed: report.passed(),
+            violations: report.violations.clone(),
+        },
+    };
+    Ok((gains, solved, report))
 }
 
-fn print_summary(
-    request: &Request,
-    outcome: &IncrementalOutcome,
-    form: GainBoundForm,
-    nominal: Option<f64>,
-) {
-    let bound = request
+/// `solve --method incremental|robust` for people.
+pub fn print_solved(solved: &IncrementalSolved, report: &CheckReport, rate_hz: f64) {
+    print_summary(solved);
+    print_solve_summary(
+        &solved.k,
+        &solved.solver,
+        &solved.spectral_abscissa,
+        solved.nominal_decay_rate,
+    );
+    println!("|K| = {:.4}", solved.gain_norm);
+    print_checks(rate_hz, &solved.sampled_spectral_radius, report);
+}
+
+fn print_summary(solved: &IncrementalSolved) {
+    let bound = solved
         .max_gain
-        .map(|g| format!(", |K| <= {g} by {}", form.name()))
+        .map(|g| format!(", |K| <= {g} by {}", solved.gain_bound_form))
         .unwrap_or_default();
-    match &request.region {
+    match &solved.region {
         Some(region) => {
             println!(
-                "robust certificate over {} ({} vertices), alpha = {}{bound}",
-                region.describe(),
-                request.vertices.len(),
-                outcome.alpha
+                "robust certificate over {region} ({} vertices), alpha = {}{bound}",
+                solved.vertices, solved.alpha
             );
             println!(
                 "certified decay rate for every object in the box: {:.6} 1/s",
-                outcome.alpha
+                solved.alpha
             );
-            if let Some(rate) = nominal {
+            if let Some(rate) = solved.nominal_decay_rate {
                 println!("at the config's object alone: {rate:.6} 1/s");
             }
         }
-        None => println!("incremental certificate, alpha = {}{bound}", outcome.alpha),
+        None => println!("incremental certificate, alpha = {}{bound}", solved.alpha),
     }
 }

@@ -4,12 +4,12 @@
 //! incremental K, at the configured rate.
 
 use crate::curves::{self, Axis, Curve};
-use crate::loop_cli::{check_held, gain_json, loop_rate};
+use crate::loop_cli::{check_held, loop_rate};
 use crate::{Common, positive, solver_failure};
-use serde_json::{Value, json};
 use std::path::PathBuf;
 use tandem::{Config, Gain, Plant};
 use tandem_cli::Failure;
+use tandem_synth::outcome::{HeldCurve, HeldPoint, Robustness, entries};
 use tandem_synth::{incremental, sampled, theorem};
 
 #[derive(clap::Args)]
@@ -150,14 +150,23 @@ pub fn run(args: RobustnessArgs) -> Result<(), Failure> {
         curves::draw(path, &title, &axis, &curves).map_err(|e| Failure::runtime(e.to_string()))?;
     }
     if args.common.json {
-        let rows: Vec<Value> = curves
+        let gains = curves
             .iter()
-            .map(|c| {
-                let points = curves::points_json(&args.held, c, "max_held", "certified_rate");
-                json!({"name": c.name, "K": gain_json(&c.k), "rates": points})
+            .map(|c| HeldCurve {
+                name: c.name.clone(),
+                k: entries(&c.k),
+                rates: args
+                    .held
+                    .iter()
+                    .zip(&c.rates)
+                    .map(|(&max_held, &certified_rate)| HeldPoint {
+                        max_held,
+                        certified_rate,
+                    })
+                    .collect(),
             })
             .collect();
-        crate::print_json(&json!({"rate_hz": rate_hz, "gains": rows}));
+        crate::print_json(&Robustness { rate_hz, gains });
     } else {
         let title = format!(
             "certified decay rate (1/s) at {rate_hz} Hz with at most N consecutive held ticks"

@@ -2,10 +2,9 @@
 //! certificate of one gain, printed and as JSON beside the nominal one.
 
 use crate::solver_failure;
-use serde_json::{Value, json};
 use tandem::{Gain, PlantParams};
 use tandem_cli::Failure;
-use tandem_synth::certificate::rows;
+use tandem_synth::outcome::{BoxCertified, matrix_rows};
 use tandem_synth::uncertain::{BoxVerdict, ParamBox, certify_box};
 
 #[derive(clap::Args)]
@@ -17,12 +16,12 @@ pub struct UncertainArgs {
     pub uncertain: Option<String>,
 }
 
-/// The box certificate: its JSON fields and its line of text.
+/// The box certificate: its fields and its line of text.
 pub fn certify(
     nominal: &PlantParams,
     k: &Gain,
     args: &UncertainArgs,
-) -> Result<Option<(Value, String)>, Failure> {
+) -> Result<Option<(BoxCertified, String)>, Failure> {
     let Some(text) = &args.uncertain else {
         return Ok(None);
     };
@@ -31,13 +30,13 @@ pub fn certify(
     let verdict = certify_box(nominal, &region, k).map_err(solver_failure)?;
     let seconds = started.elapsed().as_secs_f64();
     let corners = region.vertices(nominal);
-    let bounds: serde_json::Map<String, Value> = region
+    let bounds = region
         .ranges
         .iter()
-        .map(|r| (r.param.name().to_string(), json!([r.lo, r.hi])))
+        .map(|r| (r.param.name().to_string(), [r.lo, r.hi]))
         .collect();
     let (rate, p, because, hurwitz) = match &verdict {
-        BoxVerdict::Certified { rate, p } => (Some(*rate), Some(rows(p)), None, true),
+        BoxVerdict::Certified { rate, p } => (Some(*rate), Some(matrix_rows(p)), None, true),
         BoxVerdict::NotHurwitz { vertex } => {
             let at = describe(&region, &corners[*vertex]);
             let why = format!("at vertex {vertex} ({at}) A_q + BK is not Hurwitz");
@@ -62,15 +61,15 @@ pub fn certify(
         (_, Some(why)) => format!("box {text}: not certified: {why}"),
         (None, None) => format!("box {text}: not certified"),
     };
-    let fields = json!({
-        "box": bounds,
-        "vertices": corners.len(),
-        "robust_decay_rate": rate,
-        "robust_certificate_P": p,
-        "not_certified_because": because,
-        "every_vertex_hurwitz": hurwitz,
-        "box_time_s": seconds,
-    });
+    let fields = BoxCertified {
+        bounds,
+        vertices: corners.len(),
+        robust_decay_rate: rate,
+        robust_certificate_p: p,
+        not_certified_because: because,
+        every_vertex_hurwitz: hurwitz,
+        box_time_s: seconds,
+    };
     Ok(Some((fields, line)))
 }
 

@@ -4,7 +4,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 use tandem::sim::Simulation;
 use tandem::{Config, FingerprintCheck};
-use tandem_recorder::read::Recording;
+use tandem_format::read::Recording;
 
 /// Every master, slave, error and control sample of a complete recording
 /// of the paper's scenario over `duration_s` with gain `preset` equals the
@@ -69,7 +69,7 @@ pub fn verify(file: &std::path::Path) -> (std::process::Output, serde_json::Valu
         .expect("tandem-recorder runs");
     let json = serde_json::from_slice(&out.stdout).unwrap_or(serde_json::Value::Null);
     if !json.is_null() {
-        let typed: tandem_recorder::verify::VerifyOutput = serde_json::from_value(json.clone())
+        let typed: tandem_analysis::verify::VerifyOutput = serde_json::from_value(json.clone())
             .unwrap_or_else(|e| panic!("verify --json is not a VerifyOutput: {e}: {json}"));
         assert_eq!(i32::from(typed.exit), out.status.code().unwrap_or(-1));
     }

@@ -3,10 +3,10 @@
 //! fed the recorded held flags, compared bit for bit with what was
 //! recorded. Pure: `verify` feeds it the file's ticks in order.
 
-use crate::schema::{LoopTiming, MasterState, SlaveControl, SlaveState, SyncError};
 use serde::{Deserialize, Serialize};
 use tandem::sim::{MasterSide, SlaveSide};
 use tandem::{Config, Gain, Mode, State};
+use tandem_format::schema::{LoopTiming, MasterState, SlaveControl, SlaveState, SyncError};
 use tandem_runtime::stats::RunLength;
 
 /// The slave's answer to one master tick, as recorded (its four messages).
@@ -207,7 +207,7 @@ fn first_difference(
     master: &MasterState,
     answer: &Answer,
 ) -> Option<Divergence> {
-    use crate::schema::{MASTER_STATE, SLAVE_CONTROL, SLAVE_STATE, SYNC_ERROR};
+    use tandem_format::schema::{MASTER_STATE, SLAVE_CONTROL, SLAVE_STATE, SYNC_ERROR};
     let (s, e) = (&answer.state, &answer.error);
     let x = &replayed.x;
     let y = &replayed.y;

@@ -4,11 +4,11 @@
 
 use crate::completeness::{Completeness, Extent};
 use crate::pairing::Pairing;
-use crate::read::{FileInfo, Recording, Sample, Stored, Visit};
 use crate::replay::{Replay, ReplayOutcome};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 use tandem::{Config, Coverage, FingerprintCheck, Gains};
+use tandem_format::read::{FileInfo, Recording, Sample, Stored, Visit};
 
 /// What a replay needs from the file, each named where it is missing.
 pub struct Scenario {
@@ -31,14 +31,14 @@ pub fn scenario(run: &FileInfo) -> Result<Scenario, String> {
         .map_err(|e| format!("its config.toml attachment: {e}"))?;
     let entry = |name: &str| {
         run.metadata
-            .get(crate::metadata::RUN)
+            .get(tandem_format::metadata::RUN)
             .and_then(|m| m.get(name))
             .ok_or_else(|| format!("has no `{name}` in its `tandem` metadata"))
     };
-    config.timing.rate_hz = entry(crate::metadata::RUN_RATE_HZ)?
+    config.timing.rate_hz = entry(tandem_format::metadata::RUN_RATE_HZ)?
         .parse()
         .map_err(|_| "its `rate_hz` metadata is not a number".to_string())?;
-    let recorded_id = entry(crate::metadata::RUN_SCENARIO_ID)?;
+    let recorded_id = entry(tandem_format::metadata::RUN_SCENARIO_ID)?;
     let id = format!("{:016x}", config.scenario_id());
     if *recorded_id != id {
         return Err(format!(
@@ -65,7 +65,7 @@ pub struct Verifier {
 }
 
 impl Verifier {
-    /// For the file `info` describes ([`crate::read::header`]): its
+    /// For the file `info` describes ([`tandem_format::read::header`]): its
     /// scenario, or why it has none.
     pub fn new(info: &FileInfo) -> Self {
         match scenario(info) {
@@ -547,20 +547,20 @@ mod tests {
         run.attachments
             .insert("gains.toml".into(), gains.to_toml().into_bytes());
         run.metadata.insert(
-            crate::metadata::RUN.into(),
+            tandem_format::metadata::RUN.into(),
             BTreeMap::from([
                 (
-                    crate::metadata::RUN_RATE_HZ.into(),
+                    tandem_format::metadata::RUN_RATE_HZ.into(),
                     config.timing.rate_hz.to_string(),
                 ),
                 (
-                    crate::metadata::RUN_SCENARIO_ID.into(),
+                    tandem_format::metadata::RUN_SCENARIO_ID.into(),
                     format!("{:016x}", config.scenario_id()),
                 ),
             ]),
         );
         run.metadata
-            .insert(crate::metadata::RECORDER.into(), BTreeMap::new());
+            .insert(tandem_format::metadata::RECORDER.into(), BTreeMap::new());
         run
     }
 
@@ -611,7 +611,7 @@ mod tests {
         assert_eq!(uncertified.verdict, Word::Uncertified);
         assert!(uncertified.describe().contains("no sampled certificate"));
         let mut cut = recording();
-        cut.metadata.remove(crate::metadata::RECORDER);
+        cut.metadata.remove(tandem_format::metadata::RECORDER);
         let verdict = Verdict::of(&cut, paper_budget(195)).unwrap();
         assert_eq!(verdict.verdict, Word::Incomplete);
         assert_eq!(verdict.completeness.last_tick, Some(500));
@@ -680,9 +680,9 @@ mod tests {
         }
         let mut run = recording();
         run.metadata
-            .get_mut(crate::metadata::RUN)
+            .get_mut(tandem_format::metadata::RUN)
             .unwrap()
-            .insert(crate::metadata::RUN_RATE_HZ.into(), "500".into());
+            .insert(tandem_format::metadata::RUN_RATE_HZ.into(), "500".into());
         let error = scenario(&run.info()).err().unwrap();
         assert!(error.contains("at 500 Hz is scenario"), "{error}");
         let mut run = recording();

@@ -3,8 +3,8 @@
 //! every run on one log-scale plot).
 
 use crate::downsample::Downsampled;
-use crate::read::{Recording, Sample, Stored, Visit};
 use std::path::Path;
+use tandem_format::read::{Recording, Sample, Stored, Visit};
 use tandem_plot::plotters::prelude::*;
 pub use tandem_plot::{COLORS, FONT_PATHS, PlotError};
 use tandem_plot::{draw_error, panel, register_font};

@@ -1,7 +1,9 @@
 //! Figures of merit of a recorded run, and the side-by-side table.
 
-use crate::read::{FileInfo, Recording, Sample, Stored, Visit};
 use serde::{Deserialize, Serialize};
+use tandem_format::read::{FileInfo, Recording, Sample, Stored, Visit};
+use tandem_format::stream::StreamAccount;
+use tandem_runtime::wire::Flags;
 
 /// What `report --json` prints: each run's figures, and where the table
 /// and the plots were written.
@@ -38,7 +40,8 @@ pub struct Metrics {
     pub peak_abs_v: f64,
     /// ∫ v² dt.
     pub control_energy: f64,
-    /// Master samples missing from the recording (gaps in the sequence).
+    /// Master samples missing from the recording (`tandem_format::stream`:
+    /// the ticks of each stream before its first recorded one, and gaps).
     pub lost_samples: u64,
     /// Ticks the slave reported as lost (it held its input over them).
     pub slave_gaps: u64,
@@ -132,10 +135,7 @@ pub struct Figures {
     settling: Settling,
     span: StreamSpans,
     peak_abs_v: f64,
-    master: u64,
-    last_master_seq: Option<u64>,
-    lost_samples: u64,
-    restarts: u64,
+    master: StreamAccount,
     slave: u64,
     safe_ticks: u64,
     slave_gaps: u64,
@@ -162,10 +162,7 @@ impl Default for Figures {
             settling: Settling::default(),
             span: StreamSpans::default(),
             peak_abs_v: 0.0,
-            master: 0,
-            last_master_seq: None,
-            lost_samples: 0,
-            restarts: 0,
+            master: StreamAccount::default(),
             slave: 0,
             safe_ticks: 0,
             slave_gaps: 0,
@@ -200,12 +197,8 @@ impl Figures {
                 }
             }
             Sample::Master(m) => {
-                self.master += 1;
-                if let Some(last) = self.last_master_seq {
-                    self.lost_samples += m.seq.saturating_sub(last + 1);
-                    self.restarts += u64::from(m.seq < last);
-                }
-                self.last_master_seq = Some(m.seq);
+                self.master
+                    .arrive(m.seq, None, m.flags().contains(Flags::FINAL));
             }
             Sample::Slave(_) => self.slave += 1,
             Sample::Timing(t) => self.timing(t),
@@ -246,7 +239,7 @@ impl Figures {
         }
     }
 
-    fn timing(&mut self, t: &crate::schema::LoopTiming) {
+    fn timing(&mut self, t: &tandem_format::schema::LoopTiming) {
         self.slave_gaps += u64::from(t.gap);
         self.deadline_misses += u64::from(t.deadline_miss);
         if t.safe_mode {
@@ -277,19 +270,19 @@ impl Figures {
             (self.sum_squares / self.errors as f64).sqrt()
         };
         let answers = self.slave - self.safe_ticks.min(self.slave);
-        let gains = info.metadata.get(crate::metadata::GAINS);
+        let gains = info.metadata.get(tandem_format::metadata::GAINS);
         let entry = |name: &str| gains.and_then(|g| g.get(name));
         Metrics {
             label: info.label.clone(),
             path: info.path.display().to_string(),
-            gain: entry(crate::metadata::GAIN_K).cloned(),
-            method: entry(crate::metadata::GAIN_METHOD).cloned(),
-            certified_decay_rate: entry(crate::metadata::GAIN_CERTIFIED_DECAY_RATE)
+            gain: entry(tandem_format::metadata::GAIN_K).cloned(),
+            method: entry(tandem_format::metadata::GAIN_METHOD).cloned(),
+            certified_decay_rate: entry(tandem_format::metadata::GAIN_CERTIFIED_DECAY_RATE)
                 .and_then(|r| r.parse().ok()),
-            object_certified: entry(crate::metadata::GAIN_OBJECT_CERTIFIED)
+            object_certified: entry(tandem_format::metadata::GAIN_OBJECT_CERTIFIED)
                 .and_then(|r| r.parse().ok()),
             samples: self.errors as usize,
-            master_samples: self.master,
+            master_samples: self.master.recorded,
             duration_s: self.span.total(),
             initial_error: self.initial_error,
             settling_time_s: self.settling.time(),
@@ -298,12 +291,12 @@ impl Figures {
             final_error: self.final_error,
             peak_abs_v: self.peak_abs_v,
             control_energy: self.control_energy,
-            lost_samples: self.lost_samples,
+            lost_samples: self.master.lost,
             slave_gaps: self.slave_gaps,
-            unanswered_ticks: self.master.saturating_sub(answers),
+            unanswered_ticks: self.master.recorded.saturating_sub(answers),
             safe_ticks: self.safe_ticks,
             stale_samples: self.stale_samples,
-            streams: self.restarts + u64::from(self.master > 0),
+            streams: self.master.streams,
             deadline_misses: self.deadline_misses,
             latency_p50_us: self.percentile_us(0.5),
             latency_p99_us: self.percentile_us(0.99),
@@ -511,8 +504,8 @@ pub fn markdown(metrics: &[Metrics]) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::schema::{LoopTiming, SlaveControl, SyncError};
     use std::collections::BTreeMap;
+    use tandem_format::schema::{LoopTiming, SlaveControl, SyncError};
 
     /// A run of `n` answers with a wobbling error, a spike of v, latencies
     /// of whole nanoseconds (some above the histogram's exact range) and

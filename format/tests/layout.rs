@@ -2,7 +2,7 @@
 //! panel the way Foxglove reads it, and uses only Plot settings Foxglove has.
 
 use serde_json::Value;
-use tandem_recorder::schema;
+use tandem_format::schema;
 
 fn layout() -> Value {
     let text = std::fs::read_to_string(concat!(

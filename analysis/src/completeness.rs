@@ -2,8 +2,8 @@
 //! killed mid-run, an interrupted copy) still reads and replays up to the
 //! cut, so its verdict must say where the evidence ends, never pass as whole.
 
-use crate::read::{FileInfo, Sample, Stored, Visit};
 use serde::{Deserialize, Serialize};
+use tandem_format::read::{FileInfo, Sample, Stored, Visit};
 
 /// How far a file's master stream reaches, as it is read.
 #[derive(Debug, Default, Clone, Copy, PartialEq)]
@@ -51,12 +51,14 @@ impl Completeness {
     /// The finding for a file read to its end (`info`), whose master stream
     /// reached as far as `extent`.
     pub fn of(info: &FileInfo, extent: &Extent) -> Self {
-        let end_record = info.metadata.contains_key(crate::metadata::RECORDER);
+        let end_record = info
+            .metadata
+            .contains_key(tandem_format::metadata::RECORDER);
         let why = match (&info.damage, end_record) {
             (Some(damage), _) => Some(damage.clone()),
             (None, false) => Some(format!(
                 "no end record (the `{}` metadata the recorder writes last)",
-                crate::metadata::RECORDER
+                tandem_format::metadata::RECORDER
             )),
             (None, true) => None,
         };
@@ -93,8 +95,8 @@ impl Completeness {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::schema::{MasterState, MasterStats};
     use std::collections::BTreeMap;
+    use tandem_format::schema::{MasterState, MasterStats};
 
     fn master(seq: u64) -> Sample {
         Sample::Master(MasterState {
@@ -133,7 +135,10 @@ mod tests {
 
     fn ended() -> FileInfo {
         FileInfo {
-            metadata: BTreeMap::from([(crate::metadata::RECORDER.to_string(), BTreeMap::new())]),
+            metadata: BTreeMap::from([(
+                tandem_format::metadata::RECORDER.to_string(),
+                BTreeMap::new(),
+            )]),
             ..FileInfo::default()
         }
     }

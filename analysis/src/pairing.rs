@@ -5,13 +5,14 @@
 //! little before it at times; a tick is decided (replayed, or skipped with
 //! its reason) as soon as the slave's side has gone past it, or when
 //! [`WINDOW_TICKS`] later master ticks have come without its answer.
-//! Master streams are told apart by a step back in the tick, the slave's
-//! answers to them by a step back in the tick they answer; safe-mode
-//! samples stand in for the tick their time names.
+//! Master streams are told apart as [`tandem_format::stream`] says (a step
+//! back in the tick), the slave's answers to them the same way by the tick
+//! they answer; safe-mode samples stand in for the tick their time names.
 
 use crate::replay::{Answer, Replay, ReplayOutcome};
-use crate::schema::{LoopTiming, MasterState, SlaveControl, SlaveState, SyncError};
 use std::collections::{BTreeMap, VecDeque};
+use tandem_format::schema::{LoopTiming, MasterState, SlaveControl, SlaveState, SyncError};
+use tandem_format::stream::{Arrival, StreamAccount};
 use tandem_runtime::stats::RunLength;
 
 /// How many master ticks an answer may come after its own in the file
@@ -60,7 +61,8 @@ impl Zip {
 #[derive(Default)]
 struct AnswerLedger {
     segment: usize,
-    last_answered: Option<u64>,
+    /// The master ticks answered, as a stream: a new one is a new segment.
+    answered: StreamAccount,
     answers: BTreeMap<(usize, u64), Answer>,
     /// Safe ticks as intervals: (segment, first tick) -> last tick.
     safe: BTreeMap<(usize, u64), u64>,
@@ -76,12 +78,11 @@ impl AnswerLedger {
             return;
         }
         let seq = answer.state.master_seq;
-        if self.last_answered.is_some_and(|last| seq <= last) {
+        if let Arrival::NewStream { .. } = self.answered.arrive(seq, None, false) {
             self.segment += 1;
             self.last_safe = None;
             self.safe_run.end();
         }
-        self.last_answered = Some(seq);
         self.answers.insert((self.segment, seq), answer);
         // Answers whose master ticks never come (a file without the
         // master's stream) wait no longer than ticks do.
@@ -115,7 +116,7 @@ impl AnswerLedger {
     fn past(&self, stream: usize, k: u64) -> bool {
         self.segment > stream
             || (self.segment == stream
-                && (self.last_answered.is_some_and(|last| last > k)
+                && (self.answered.last_seq().is_some_and(|last| last > k)
                     || self.last_safe.is_some_and(|last| last >= k)))
     }
 
@@ -155,7 +156,7 @@ pub struct Pairing {
     rate_hz: f64,
     masters: VecDeque<(usize, MasterState)>,
     master_stream: usize,
-    last_master_seq: Option<u64>,
+    master_account: StreamAccount,
     zip: Zip,
     slave: AnswerLedger,
     at: Option<Position>,
@@ -168,7 +169,7 @@ impl Pairing {
             rate_hz,
             masters: VecDeque::new(),
             master_stream: 0,
-            last_master_seq: None,
+            master_account: StreamAccount::default(),
             zip: Zip::default(),
             slave: AnswerLedger::default(),
             at: None,
@@ -176,10 +177,12 @@ impl Pairing {
     }
 
     pub fn master(&mut self, m: MasterState) {
-        if self.last_master_seq.is_some_and(|last| m.seq <= last) {
-            self.master_stream += 1;
+        match self.master_account.arrive(m.seq, None, false) {
+            Arrival::NewStream { .. } => self.master_stream += 1,
+            // Decided already: the replay takes each tick once.
+            Arrival::Duplicate { .. } => return,
+            _ => {}
         }
-        self.last_master_seq = Some(m.seq);
         self.masters.push_back((self.master_stream, m));
         self.feed(false);
     }
@@ -219,7 +222,7 @@ impl Pairing {
             self.trailing_safe(&at);
         }
         let mut outcome = self.replay.finish();
-        outcome.streams = self.master_stream as u64 + u64::from(self.last_master_seq.is_some());
+        outcome.streams = self.master_account.streams;
         (outcome, self.slave.safe_run.longest())
     }
 

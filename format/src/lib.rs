@@ -1,0 +1,8 @@
+//! The recording format, for every tool that writes or reads a Tandem MCAP
+//! file: the channels and their JSON Schemas, the metadata records, the
+//! streaming reader, and what a lost sample is (`stream`).
+
+pub mod metadata;
+pub mod read;
+pub mod schema;
+pub mod stream;

@@ -1,0 +1,271 @@
+//! What each `tandem-synth` command prints with `--json`, one derived type
+//! per command: the commands fill them, the text printers and the JSON
+//! read the same values, and a reader deserializes the type it was written
+//! from, so a renamed field fails to compile, not to parse.
+
+use crate::certificate::Margin;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use tandem_cli::certificate::LoopCertificate;
+
+/// A gain, entry by entry.
+pub type GainVector = Vec<f64>;
+/// A matrix, row by row.
+pub type Rows = Vec<Vec<f64>>;
+
+/// The solver's account of one solve.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SolverRun {
+    pub status: String,
+    pub iterations: u32,
+    pub solve_time_s: f64,
+}
+
+/// `solve --method theorem --json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TheoremSolved {
+    pub method: String,
+    #[serde(rename = "K")]
+    pub k: GainVector,
+    pub alpha: f64,
+    #[serde(flatten)]
+    pub solver: SolverRun,
+    pub certified_decay_rate: Option<f64>,
+    pub spectral_abscissa: Vec<f64>,
+    pub sampled_spectral_radius: Vec<f64>,
+    pub certificate: TheoremVariables,
+    pub check: TheoremCheck,
+}
+
+/// Theorem 4.1's decision variables: S, R = K S and each mode pair's
+/// multipliers with the margins of its two LMIs.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TheoremVariables {
+    #[serde(rename = "S")]
+    pub s: Rows,
+    #[serde(rename = "R")]
+    pub r: GainVector,
+    pub pairs: Vec<PairVariables>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PairVariables {
+    /// The pair's modes, 1-based as in the paper.
+    pub i: u32,
+    pub j: u32,
+    #[serde(rename = "E")]
+    pub e: Rows,
+    #[serde(rename = "F")]
+    pub f: Rows,
+    pub beta: f64,
+    pub xi: f64,
+    pub margin_11: Option<f64>,
+    pub margin_12: Option<f64>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TheoremCheck {
+    pub passed: bool,
+    pub margins: Vec<Margin>,
+}
+
+/// `solve --method incremental|robust --json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct IncrementalSolved {
+    pub method: String,
+    #[serde(rename = "K")]
+    pub k: GainVector,
+    pub alpha: f64,
+    pub max_gain: Option<f64>,
+    pub gain_norm: f64,
+    pub gain_bound_form: String,
+    #[serde(flatten)]
+    pub solver: SolverRun,
+    pub certified_decay_rate: f64,
+    pub robust_decay_rate: Option<f64>,
+    #[serde(rename = "box")]
+    pub region: Option<String>,
+    pub vertices: usize,
+    pub nominal_decay_rate: Option<f64>,
+    pub spectral_abscissa: Vec<f64>,
+    pub sampled_spectral_radius: Vec<f64>,
+    pub certificate: IncrementalVariables,
+    pub check: IncrementalCheck,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct IncrementalVariables {
+    #[serde(rename = "S")]
+    pub s: Rows,
+    #[serde(rename = "R")]
+    pub r: GainVector,
+    pub margins: Vec<Margin>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct IncrementalCheck {
+    pub passed: bool,
+    pub violations: Vec<String>,
+}
+
+/// `certify --json`: the nominal certificate, then the loop's and the
+/// box's where they were asked for.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Certified {
+    #[serde(rename = "K")]
+    pub k: GainVector,
+    pub origin: String,
+    pub certified_decay_rate: Option<f64>,
+    #[serde(rename = "certificate_P")]
+    pub certificate_p: Option<Rows>,
+    pub spectral_abscissa: Vec<f64>,
+    pub sampled_spectral_radius: Vec<f64>,
+    pub rate_hz: f64,
+    pub theorem_feasible: bool,
+    pub theorem_alpha: f64,
+    pub bisection_time_s: f64,
+    #[serde(flatten)]
+    pub running: Option<LoopCertificate>,
+    #[serde(flatten)]
+    pub robust: Option<BoxCertified>,
+}
+
+/// `certify --uncertain`'s fields beside the nominal ones.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BoxCertified {
+    /// Each uncertain parameter's [lo, hi].
+    #[serde(rename = "box")]
+    pub bounds: BTreeMap<String, [f64; 2]>,
+    pub vertices: usize,
+    pub robust_decay_rate: Option<f64>,
+    #[serde(rename = "robust_certificate_P")]
+    pub robust_certificate_p: Option<Rows>,
+    pub not_certified_because: Option<String>,
+    pub every_vertex_hurwitz: bool,
+    pub box_time_s: f64,
+}
+
+/// `tradeoff --json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Tradeoff {
+    pub rows: Vec<TradeoffRow>,
+}
+
+/// One gain bound's best certified rate; the rate and K are None where
+/// no gain within the bound is certified.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TradeoffRow {
+    pub max_gain: f64,
+    pub certified_decay_rate: Option<f64>,
+    #[serde(rename = "K")]
+    pub k: Option<GainVector>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gain_norm: Option<f64>,
+}
+
+/// `robustness --json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Robustness {
+    pub rate_hz: f64,
+    pub gains: Vec<HeldCurve>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct HeldCurve {
+    pub name: String,
+    #[serde(rename = "K")]
+    pub k: GainVector,
+    pub rates: Vec<HeldPoint>,
+}
+
+/// The certified rate with at most `max_held` consecutive held ticks.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct HeldPoint {
+    pub max_held: usize,
+    pub certified_rate: Option<f64>,
+}
+
+/// `map --json`: each gain's certified rate over one object parameter.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Map {
+    /// The parameter's name; each point names its value by it.
+    pub over: String,
+    pub gains: Vec<MapCurve>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MapCurve {
+    pub name: String,
+    #[serde(rename = "K")]
+    pub k: GainVector,
+    /// `{"<parameter>": value, "rate": rate}` each: the parameter's value
+    /// under its own name, as `over` says.
+    pub points: Vec<BTreeMap<String, Option<f64>>>,
+}
+
+/// A matrix of any size, row by row.
+pub fn matrix_rows<R, C, S>(m: &nalgebra::Matrix<f64, R, C, S>) -> Rows
+where
+    R: nalgebra::Dim,
+    C: nalgebra::Dim,
+    S: nalgebra::RawStorage<f64, R, C>,
+{
+    m.row_iter()
+        .map(|row| row.iter().copied().collect())
+        .collect()
+}
+
+/// A vector or a row (a gain) as its entries, in order.
+pub fn entries<R, C, S>(m: &nalgebra::Matrix<f64, R, C, S>) -> GainVector
+where
+    R: nalgebra::Dim,
+    C: nalgebra::Dim,
+    S: nalgebra::RawStorage<f64, R, C>,
+{
+    m.iter().copied().collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_matrix_is_written_row_by_row() {
+        let m = nalgebra::Matrix2x3::new(1.0, 2.0, 3.0, 4.0, 5.0, 6.0);
+        assert_eq!(
+            matrix_rows(&m),
+            vec![vec![1.0, 2.0, 3.0], vec![4.0, 5.0, 6.0]]
+        );
+        let k = nalgebra::RowVector4::new(1.0, 2.0, 3.0, 4.0);
+        assert_eq!(entries(&k), vec![1.0, 2.0, 3.0, 4.0]);
+    }
+
+    #[test]
+    fn certify_without_the_loop_or_a_box_prints_only_the_nominal_fields() {
+        let certified = Certified {
+            k: vec![1.0; 4],
+            origin: "--gain".into(),
+            certified_decay_rate: None,
+            certificate_p: None,
+            spectral_abscissa: vec![-1.0, -2.0],
+            sampled_spectral_radius: vec![0.5, 0.6],
+            rate_hz: 1000.0,
+            theorem_feasible: false,
+            theorem_alpha: 1e-4,
+            bisection_time_s: 0.0,
+            running: None,
+            robust: None,
+        };
+        let json = serde_json::to_value(&certified).unwrap();
+        let keys: Vec<&str> = json
+            .as_object()
+            .unwrap()
+            .keys()
+            .map(|k| k.as_str())
+            .collect();
+        assert_eq!(keys.first(), Some(&"K"));
+        assert!(!keys.contains(&"loop_rate_hz") && !keys.contains(&"box"));
+        let back: Certified = serde_json::from_value(json).unwrap();
+        assert_eq!(back, certified);
+    }
+}
