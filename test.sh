@@ -8,6 +8,8 @@ scripts/disk.sh check
 
 echo "== cargo fmt --check"
 cargo fmt --all -- --check
+echo "== unused dependencies (cargo-machete)"
+scripts/unused-deps.sh
 # One release build serves the lints, the tests and the soak: clippy-driver
 # wraps rustc for the workspace's crates (as `cargo clippy` does for its
 # check), so the build that the tests run on is the one linted, and the

@@ -102,3 +102,37 @@ fn the_scan_sees_what_it_looks_for() {
     assert!(code("analysis/src/verify.rs").contains("pub struct VerifyOutput"));
     assert!(code("synth/src/outcome.rs").contains("pub struct Certified"));
 }
+
+/// The crates and tools that only read recordings link no live view: the
+/// WebSocket stack (Foxglove's SDK, tokio) is the recorder process's alone.
+#[test]
+fn the_readers_of_a_recording_link_no_websocket_stack() {
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    for reader in [
+        "tandem-format",
+        "tandem-analysis",
+        "tandem-soak",
+        "tandem-chaos",
+    ] {
+        let out = std::process::Command::new(&cargo)
+            .args(["tree", "-p", reader, "-e", "normal", "--prefix", "none"])
+            .output()
+            .expect("cargo runs");
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let tree = String::from_utf8_lossy(&out.stdout);
+        for live in ["foxglove ", "tokio ", "tandem-recorder "] {
+            assert!(
+                !tree.lines().any(|l| l.starts_with(live)),
+                "{reader} links {live}:\n{tree}"
+            );
+        }
+        assert!(
+            reader == "tandem-format" || tree.lines().any(|l| l.starts_with("tandem-format ")),
+            "{reader} reads files through tandem-format:\n{tree}"
+        );
+    }
+}
