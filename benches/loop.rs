@@ -109,7 +109,10 @@ fn main() {
     for rate in rates {
         for variant in &variants {
             let (slave, master) = run_pair(rate, seconds, variant);
-            (misses, lost) = (misses + slave.deadline_misses, lost + slave.lost_samples);
+            (misses, lost) = (
+                misses + slave.counters.deadline_misses,
+                lost + slave.counters.lost_samples,
+            );
             rows.push((rate, variant.name.clone(), (slave, master)));
             let detail = format!(
                 "{rate} Hz {}; misses so far {misses}, lost {lost}",
@@ -152,9 +155,9 @@ fn main() {
             latency.max_us,
             jitter.p99_us,
             jitter.max_us,
-            slave.deadline_misses,
-            slave.deadline_misses as f64 / slave.cycles.max(1) as f64,
-            slave.lost_samples,
+            slave.counters.deadline_misses,
+            slave.counters.deadline_misses as f64 / slave.counters.cycles.max(1) as f64,
+            slave.counters.lost_samples,
             master.cpu_percent,
             slave.cpu_percent,
         );

@@ -161,7 +161,7 @@ fn print(rows: &[Row], seconds: f64) {
         "CPU bridge A/B",
     );
     for row in rows {
-        let share = |n: u64| n as f64 / row.slave.cycles.max(1) as f64;
+        let share = |n: u64| n as f64 / row.slave.counters.cycles.max(1) as f64;
         let rt = &row.round_trip;
         println!(
             "{:>7} {:>18} {:>8.1} {:>8.1} {:>8.1} {:>8.1} {:>7} ({:.1e}) {:>7} ({:.1e}) {:>6} {:>6} {:>15}",
@@ -171,12 +171,12 @@ fn print(rows: &[Row], seconds: f64) {
             rt.p99_us,
             rt.p999_us,
             rt.max_us,
-            row.slave.deadline_misses,
-            share(row.slave.deadline_misses),
+            row.slave.counters.deadline_misses,
+            share(row.slave.counters.deadline_misses),
             row.over_period,
             share(row.over_period),
-            row.slave.safe_ticks,
-            row.slave.lost_samples,
+            row.slave.counters.safe_ticks,
+            row.slave.counters.lost_samples,
             row.bridge_cpu
                 .map_or("-".into(), |(a, b)| format!("{a:.1} % / {b:.1} %")),
         );

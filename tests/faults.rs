@@ -41,7 +41,7 @@ fn a_killed_master_means_safe_ticks_once_a_period_then_exit_5() {
     // slave's own clock (it catches up after a late wake-up), one more for
     // the tick that finds the timeout passed. A VM stall before the kill
     // may have tripped the watchdog earlier too: that adds its own ticks.
-    let (safe_ticks, trips) = (stats.safe_ticks, stats.watchdog_trips);
+    let (safe_ticks, trips) = (stats.counters.safe_ticks, stats.counters.watchdog_trips);
     assert!(trips >= 1);
     assert!(
         (2000..=2001 + 100 * (trips - 1)).contains(&safe_ticks),
@@ -67,7 +67,7 @@ fn sigterm_in_safe_mode_stops_the_slave_with_its_figures() {
     let stats: SlaveReport = read_report(&stats_path);
     assert!(stats.stopped_by_signal);
     assert!(!stats.peer_lost, "stopped before the peer timeout");
-    assert!(stats.safe_ticks >= 400);
+    assert!(stats.counters.safe_ticks >= 400);
 }
 
 #[test]
@@ -83,15 +83,15 @@ fn a_stalled_master_is_ridden_out_in_safe_mode() {
     assert!(master.wait(LIMIT).success());
     assert!(slave.wait(LIMIT).success(), "the slave follows on");
     let stats: SlaveReport = read_report(&stats_path);
-    assert!(stats.watchdog_trips >= 1);
+    assert!(stats.counters.watchdog_trips >= 1);
     // The stall's ticks were covered by safe ticks; the master's late
     // samples for them are recognised, not applied twice: every tick is
     // answered exactly once, by an answer or a safe tick.
-    let safe_ticks = stats.safe_ticks;
+    let safe_ticks = stats.counters.safe_ticks;
     assert!(safe_ticks >= 150, "safe ticks {safe_ticks}");
-    assert!(stats.stale_samples >= 1);
-    assert_eq!(stats.cycles + safe_ticks, 6001);
-    assert_eq!(stats.lost_samples, 0);
+    assert!(stats.counters.stale_samples >= 1);
+    assert_eq!(stats.counters.cycles + safe_ticks, 6001);
+    assert_eq!(stats.counters.lost_samples, 0);
     assert_eq!(stats.final_t, Some(6.0), "it answered the final tick");
 }
 
@@ -112,7 +112,7 @@ fn a_second_master_on_the_same_run_id_is_refused_naming_the_first() {
     assert!(first.wait(LIMIT).success());
     assert!(slave.wait(LIMIT).success());
     let stats: SlaveReport = read_report(&stats_path);
-    assert_eq!(stats.resyncs, 0, "one stream only");
+    assert_eq!(stats.counters.resyncs, 0, "one stream only");
     assert_eq!(stats.final_t, Some(4.0), "it followed the first to its end");
 }
 

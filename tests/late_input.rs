@@ -61,7 +61,7 @@ fn a_stalled_hold_run_equals_the_simulation_replaying_its_held_ticks() {
     let recording = Recording::load(&file).unwrap();
     let report: SlaveReport = read_report(&slave_json);
     assert_eq!(report.late_input, "hold");
-    assert_eq!(report.safe_ticks, 0, "no safe mode to replay");
+    assert_eq!(report.counters.safe_ticks, 0, "no safe mode to replay");
     let held: Vec<u64> = recording
         .slave
         .iter()

@@ -74,8 +74,8 @@ fn lockstep(scratch: &Scratch) -> Master {
 fn lockstep_run_equals_the_reference_sample_for_sample() {
     let scratch = Scratch::new("lockstep");
     let (stats, trace) = run_pair(&scratch, "paper", lockstep(&scratch), 20.0);
-    assert_eq!(stats.cycles, 20_001);
-    assert_eq!(stats.lost_samples, 0);
+    assert_eq!(stats.counters.cycles, 20_001);
+    assert_eq!(stats.counters.lost_samples, 0);
     assert_trace_equals_reference(&trace, &Config::default(), "paper");
 }
 
@@ -83,8 +83,8 @@ fn lockstep_run_equals_the_reference_sample_for_sample() {
 fn real_time_run_loses_nothing_and_equals_the_reference() {
     let scratch = Scratch::new("realtime");
     let (stats, trace) = run_pair(&scratch, "comparison", Master::new(&scratch.id), 2.0);
-    assert_eq!(stats.cycles, 2_001);
-    assert_eq!(stats.lost_samples, 0, "{stats:?}");
+    assert_eq!(stats.counters.cycles, 2_001);
+    assert_eq!(stats.counters.lost_samples, 0, "{stats:?}");
     let mut config = Config::default();
     config.timing.duration_s = 2.0;
     assert_trace_equals_reference(&trace, &config, "comparison");
@@ -110,8 +110,8 @@ fn concurrent_runs_with_different_ids_do_not_collide() {
     let (_scratch_b, stats_b, trace_b) = b.join().unwrap();
     let mut config = Config::default();
     config.timing.duration_s = 5.0;
-    assert_eq!(stats_a.cycles, 5_001);
-    assert_eq!(stats_b.cycles, 5_001);
+    assert_eq!(stats_a.counters.cycles, 5_001);
+    assert_eq!(stats_b.counters.cycles, 5_001);
     assert_trace_equals_reference(&trace_a, &config, "paper");
     assert_trace_equals_reference(&trace_b, &config, "comparison");
 }
@@ -137,10 +137,13 @@ fn sigterm_finishes_the_cycle_and_exits_zero() {
     );
     let master_report: MasterReport = read_report(&master_json);
     assert!(master_report.stopped_by_signal);
-    let cycles = master_report.cycles;
+    let cycles = master_report.counters.cycles;
     assert!(cycles > 100 && cycles < 20_001, "{cycles}");
     let slave_report: SlaveReport = read_report(&slave_json);
-    assert_eq!(slave_report.cycles, cycles, "the slave answered every tick");
+    assert_eq!(
+        slave_report.counters.cycles, cycles,
+        "the slave answered every tick"
+    );
 
     // SIGINT to a waiting slave: statistics, exit 0.
     let lone_run = Scratch::new("sigint-slave");

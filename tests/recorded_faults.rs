@@ -109,8 +109,8 @@ fn sigkill_master_means_safe_mode_then_restart_resynchronizes() {
             .any(|e| e.message.contains("resynchronized"))
     );
     let stats: SlaveReport = read_report(&slave_json);
-    assert!(stats.watchdog_trips >= 1);
-    assert_eq!(stats.resyncs, 1);
+    assert!(stats.counters.watchdog_trips >= 1);
+    assert_eq!(stats.counters.resyncs, 1);
     // The report counts both streams and keeps safe ticks apart.
     let metrics = tandem_analysis::figures::Metrics::of(&recording);
     assert_eq!(metrics.streams, 2);
@@ -183,14 +183,17 @@ fn sigkill_slave_leaves_the_master_alone_and_a_new_slave_takes_over() {
     assert!(master.wait(LIMIT).success());
     assert!(second.wait(LIMIT).success());
     let master_stats: MasterReport = read_report(&master_json);
-    assert_eq!(master_stats.cycles, 6001, "the master ran every tick");
+    assert_eq!(
+        master_stats.counters.cycles, 6001,
+        "the master ran every tick"
+    );
     let slave_stats: SlaveReport = read_report(&slave_json);
-    let cycles = slave_stats.cycles;
+    let cycles = slave_stats.counters.cycles;
     assert!(
         cycles > 2000 && cycles < 6001,
         "the new slave joined mid-run: {cycles}"
     );
-    assert_eq!(slave_stats.lost_samples, 0);
+    assert_eq!(slave_stats.counters.lost_samples, 0);
 }
 
 #[test]

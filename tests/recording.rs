@@ -148,9 +148,9 @@ fn a_stopped_recorder_costs_a_lockstep_run_neither_its_slave_nor_an_allocation()
     let _ = recorder.wait(LIMIT);
     let master: MasterReport = read_report(&master_json);
     let slave: SlaveReport = read_report(&slave_json);
-    assert_eq!(master.cycles, 30_001);
+    assert_eq!(master.counters.cycles, 30_001);
     assert!(master.recorder_dropped, "the stopped recorder was let go");
-    assert_eq!(slave.safe_ticks, 0);
+    assert_eq!(slave.counters.safe_ticks, 0);
     // Connecting to the recorder inside the loop faulted 1287 pages; a
     // couple may remain, from chunks first touched while the stopped
     // recorder holds its whole buffer (2 seen in 1 of 5 runs).

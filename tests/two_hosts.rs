@@ -108,11 +108,11 @@ fn a_real_time_run_across_two_hosts_loses_nothing() {
     assert_eq!(counts["recorder_lost_slave"], "0");
     assert_eq!(recording.master.len(), 20_001);
     let (master, slave) = reports(&scratch.dir);
-    assert_eq!(master.cycles, 20_001);
-    assert_eq!(slave.lost_samples, 0);
+    assert_eq!(master.counters.cycles, 20_001);
+    assert_eq!(slave.counters.lost_samples, 0);
     // Every master sample reached the slave: answered, or (arriving after
     // safe mode had covered its tick) counted stale.
-    assert_eq!(slave.cycles + slave.stale_samples, 20_001);
+    assert_eq!(slave.counters.cycles + slave.counters.stale_samples, 20_001);
     // Safe mode is the slave's answer to a gap of 3 periods, and across the
     // bridge this VM has such gaps (docs/performance.md, two hosts): counted, not hidden.
     // The round trip, measured by the master's bridge on the master's clock.
@@ -122,7 +122,7 @@ fn a_real_time_run_across_two_hosts_loses_nothing() {
     let round_trip = &bridge["round_trip_us"];
     assert_eq!(
         round_trip["count"].as_u64(),
-        Some(slave.cycles),
+        Some(slave.counters.cycles),
         "every answer came back"
     );
     eprintln!(
@@ -138,16 +138,19 @@ fn a_real_time_run_across_two_hosts_loses_nothing() {
     assert!(recorded.windows(2).all(|w| w[0].answers <= w[1].answers));
     let last = recorded.last().unwrap();
     assert!(last.t >= 18.0, "{last:?}");
-    assert!(last.answers > 0 && last.answers <= slave.cycles, "{last:?}");
+    assert!(
+        last.answers > 0 && last.answers <= slave.counters.cycles,
+        "{last:?}"
+    );
     assert!(last.round_trip_p50_us > 0.0, "{last:?}");
     // Each safe tick (zero force) kicks the error, so how far it has
     // converged by 20 s depends on the last one: printed, not gated.
     eprintln!(
         "two hosts, 20 s at 1 kHz: {} deadline misses, {} watchdog trips, {} safe ticks, \
          final |e| {:.2e}",
-        slave.deadline_misses,
-        slave.watchdog_trips,
-        slave.safe_ticks,
+        slave.counters.deadline_misses,
+        slave.counters.watchdog_trips,
+        slave.counters.safe_ticks,
         recording.error.last().unwrap().norm
     );
 }
@@ -164,14 +167,21 @@ fn a_link_down_for_100_ms_means_safe_mode_then_following_again() {
     assert!(recording.complete(), "{:?}", recording.damage);
     let (_, slave) = reports(&scratch.dir);
     // 100 ms at 1 kHz, less the 3 periods the watchdog waits.
-    assert!(slave.safe_ticks >= 90, "{} safe ticks", slave.safe_ticks);
-    assert_eq!(slave.lost_samples, 0, "the link came back, nothing lost");
-    assert_eq!(slave.cycles + slave.stale_samples, 10_001);
+    assert!(
+        slave.counters.safe_ticks >= 90,
+        "{} safe ticks",
+        slave.counters.safe_ticks
+    );
+    assert_eq!(
+        slave.counters.lost_samples, 0,
+        "the link came back, nothing lost"
+    );
+    assert_eq!(slave.counters.cycles + slave.counters.stale_samples, 10_001);
     following_again_after_a_fault_at_4_s(&recording);
     eprintln!(
         "link down 100 ms: {} safe ticks, {} watchdog trips, final |e| {:.2e}",
-        slave.safe_ticks,
-        slave.watchdog_trips,
+        slave.counters.safe_ticks,
+        slave.counters.watchdog_trips,
         recording.error.last().unwrap().norm
     );
 }
@@ -190,9 +200,13 @@ fn a_bridge_restarted_mid_run(side: &str) {
     let recording = Recording::load(&file).unwrap();
     assert!(recording.complete(), "{:?}", recording.damage);
     let (master, slave) = reports(&scratch.dir);
-    assert_eq!(master.cycles, 10_001);
-    assert!(slave.watchdog_trips >= 1, "safe mode was entered");
-    assert!(slave.safe_ticks >= 90, "{} safe ticks", slave.safe_ticks);
+    assert_eq!(master.counters.cycles, 10_001);
+    assert!(slave.counters.watchdog_trips >= 1, "safe mode was entered");
+    assert!(
+        slave.counters.safe_ticks >= 90,
+        "{} safe ticks",
+        slave.counters.safe_ticks
+    );
     // Every tick is accounted for once: answered, covered by a safe tick
     // (its sample came late, stale, or never), or lost while following.
     // A master late with its last samples can put the slave in safe mode
@@ -204,14 +218,14 @@ fn a_bridge_restarted_mid_run(side: &str) {
         .filter(|s| s.flags().contains(tandem_runtime::wire::Flags::SAFE_MODE) && s.t > 10.0 + 1e-9)
         .count() as u64;
     assert_eq!(
-        slave.cycles + slave.safe_ticks + slave.lost_samples,
+        slave.counters.cycles + slave.counters.safe_ticks + slave.counters.lost_samples,
         10_001 + past_end,
         "{} answers + {} safe ticks ({past_end} past the end) + {} lost",
-        slave.cycles,
-        slave.safe_ticks,
-        slave.lost_samples
+        slave.counters.cycles,
+        slave.counters.safe_ticks,
+        slave.counters.lost_samples
     );
-    assert!(slave.stale_samples <= slave.safe_ticks);
+    assert!(slave.counters.stale_samples <= slave.counters.safe_ticks);
     following_again_after_a_fault_at_4_s(&recording);
     // The restarted bridge wrote its own figures.
     let figures = format!("bridge-{side}.json");
@@ -221,10 +235,10 @@ fn a_bridge_restarted_mid_run(side: &str) {
     eprintln!(
         "bridge {side} restarted: {} safe ticks, {} lost, {} stale, {} watchdog trips, \
          final |e| {:.2e}",
-        slave.safe_ticks,
-        slave.lost_samples,
-        slave.stale_samples,
-        slave.watchdog_trips,
+        slave.counters.safe_ticks,
+        slave.counters.lost_samples,
+        slave.counters.stale_samples,
+        slave.counters.watchdog_trips,
         recording.error.last().unwrap().norm
     );
 }

@@ -24,7 +24,7 @@ impl Extent {
     pub fn take(&mut self, sample: &Sample) {
         match sample {
             Sample::Master(m) => self.last_tick = Some((m.seq, m.t)),
-            Sample::MasterStats(s) => self.published = Some((s.cycles, s.last)),
+            Sample::MasterStats(s) => self.published = Some((s.counters.cycles, s.last)),
             _ => {}
         }
     }
@@ -116,8 +116,10 @@ mod tests {
         Sample::MasterStats(MasterStats {
             t: 0.0,
             seq: 0,
-            cycles,
-            overruns: 0,
+            counters: tandem_runtime::stats::Counters {
+                cycles,
+                ..Default::default()
+            },
             cpu_percent: 0.0,
             jitter_p50_us: 0.0,
             jitter_p99_us: 0.0,

@@ -202,7 +202,9 @@ impl Figures {
             }
             Sample::Slave(_) => self.slave += 1,
             Sample::Timing(t) => self.timing(t),
-            Sample::SlaveStats(s) => self.stale_samples = self.stale_samples.max(s.stale_samples),
+            Sample::SlaveStats(s) => {
+                self.stale_samples = self.stale_samples.max(s.counters.stale_samples)
+            }
             _ => {}
         }
     }

@@ -10,7 +10,6 @@ use clap::Parser;
 use std::path::PathBuf;
 use std::sync::Arc;
 use tandem_cli::{Exit, Failure, run_main};
-use tandem_runtime::shutdown::StopFlag;
 use tandem_runtime::wire::RunId;
 
 #[derive(Parser)]
@@ -65,8 +64,7 @@ fn bridge(args: Args) -> Result<(), Failure> {
         connect: args.connect.clone(),
         config: args.zenoh_config.clone(),
     };
-    let stop =
-        StopFlag::install().map_err(|e| Failure::runtime(format!("signal handlers: {e}")))?;
+    let stop = tandem_runtime::lifecycle::stop_flag()?;
     let net = Arc::new(net::Net::open(args.side, &key, &endpoints)?);
     eprintln!(
         "tandem-bridge: {:?} side of run {} as tandem/{key}/** (listen {:?}, connect {:?})",

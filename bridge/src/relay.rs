@@ -14,7 +14,7 @@ use std::time::Duration;
 use tandem_cli::Failure;
 use tandem_runtime::clock::monotonic_ns;
 use tandem_runtime::shutdown::StopFlag;
-use tandem_runtime::stats::{LatencyHistogram, Percentiles};
+use tandem_runtime::stats::{Counters, LatencyHistogram, Percentiles};
 use tandem_runtime::transport::{self, Transport};
 use tandem_runtime::wire::{
     Flags, MasterSample, ROLE_BRIDGE, RecorderProgress, RunId, SlaveSample, StatsSample,
@@ -402,12 +402,14 @@ impl RoundTrip {
             flags: if last { Flags::FINAL } else { Flags::empty() },
             t: answer.t,
             publish_ns: now,
-            cycles: self.histogram.count(),
-            deadline_misses: self.over_period,
             cpu_ns,
             wall_ns,
-            latency: self.histogram.wire(),
-            ..StatsSample::default()
+            counters: Counters {
+                cycles: self.histogram.count(),
+                deadline_misses: self.over_period,
+                ..Counters::default()
+            },
+            latency: self.histogram.summary(),
         };
         frame::encode(&stats, &mut self.buffer);
         net.send(&self.buffer)

@@ -138,7 +138,7 @@ pub fn stream_failures(outcome: &Outcome) -> Vec<String> {
         let master_side = Accounting {
             recorded: get(metadata::MASTER_SAMPLES),
             lost: get(metadata::LOST_MASTER),
-            published: master_report.cycles,
+            published: master_report.counters.cycles,
         };
         failures.extend(
             accounting_failure("master", master_side)
@@ -149,7 +149,7 @@ pub fn stream_failures(outcome: &Outcome) -> Vec<String> {
                 recorded: get(metadata::SLAVE_SAMPLES),
                 lost: get(metadata::LOST_SLAVE),
                 // Each answer and each safe tick is one sample.
-                published: slave.cycles + slave.safe_ticks,
+                published: slave.counters.cycles + slave.counters.safe_ticks,
             };
             failures.extend(
                 accounting_failure("slave", slave_side)

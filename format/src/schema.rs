@@ -4,7 +4,8 @@
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
-use tandem_runtime::wire::{Flags, MasterSample, SlaveSample};
+use tandem_runtime::stats::{Counters, Percentiles};
+use tandem_runtime::wire::{Flags, MasterSample, SlaveSample, StatsSample};
 
 pub const MASTER_STATE: &str = "/master/state";
 pub const SLAVE_STATE: &str = "/slave/state";
@@ -207,10 +208,8 @@ pub struct MasterStats {
     pub t: f64,
     /// sequence number
     pub seq: u64,
-    /// ticks so far
-    pub cycles: u64,
-    /// ticks started over one period late
-    pub overruns: u64,
+    #[serde(flatten)]
+    pub counters: Counters,
     /// CPU share of one core
     pub cpu_percent: f64,
     /// tick start lateness, p50 (µs)
@@ -233,12 +232,8 @@ pub struct SlaveStats {
     pub t: f64,
     /// sequence number
     pub seq: u64,
-    /// answers so far
-    pub cycles: u64,
-    /// master samples never seen
-    pub lost_samples: u64,
-    /// answers later than the deadline
-    pub deadline_misses: u64,
+    #[serde(flatten)]
+    pub counters: Counters,
     /// CPU share of one core
     pub cpu_percent: f64,
     /// master publish -> slave publish, p50 (µs)
@@ -249,14 +244,6 @@ pub struct SlaveStats {
     pub latency_p999_us: f64,
     /// max (µs)
     pub latency_max_us: f64,
-    /// late samples of ticks safe mode covered
-    pub stale_samples: u64,
-    /// ticks sent in safe mode
-    pub safe_ticks: u64,
-    /// entries into safe mode
-    pub watchdog_trips: u64,
-    /// new master streams followed
-    pub resyncs: u64,
     /// final statistics of the process
     pub last: bool,
 }
@@ -286,6 +273,89 @@ pub struct BridgeStats {
     pub cpu_percent: f64,
     /// final statistics of the bridge
     pub last: bool,
+}
+
+/// The CPU share a statistics sample says, and whether it is the last.
+fn cpu_and_last(s: &StatsSample) -> (f64, bool) {
+    (
+        tandem_runtime::clock::cpu_percent(s.cpu_ns, s.wall_ns),
+        s.flags.contains(Flags::FINAL),
+    )
+}
+
+impl MasterStats {
+    pub fn of(s: &StatsSample) -> Self {
+        let (cpu_percent, last) = cpu_and_last(s);
+        let Percentiles {
+            p50_us,
+            p99_us,
+            p999_us,
+            max_us,
+            ..
+        } = s.latency;
+        Self {
+            t: s.t,
+            seq: s.counters.cycles,
+            counters: s.counters,
+            cpu_percent,
+            jitter_p50_us: p50_us,
+            jitter_p99_us: p99_us,
+            jitter_p999_us: p999_us,
+            jitter_max_us: max_us,
+            last,
+        }
+    }
+}
+
+impl SlaveStats {
+    pub fn of(s: &StatsSample) -> Self {
+        let (cpu_percent, last) = cpu_and_last(s);
+        let Percentiles {
+            p50_us,
+            p99_us,
+            p999_us,
+            max_us,
+            ..
+        } = s.latency;
+        Self {
+            t: s.t,
+            seq: s.counters.cycles,
+            counters: s.counters,
+            cpu_percent,
+            latency_p50_us: p50_us,
+            latency_p99_us: p99_us,
+            latency_p999_us: p999_us,
+            latency_max_us: max_us,
+            last,
+        }
+    }
+}
+
+impl BridgeStats {
+    /// The bridge counts answers back as cycles and round trips over one
+    /// period as deadline misses.
+    pub fn of(s: &StatsSample) -> Self {
+        let (cpu_percent, last) = cpu_and_last(s);
+        let Percentiles {
+            p50_us,
+            p99_us,
+            p999_us,
+            max_us,
+            ..
+        } = s.latency;
+        Self {
+            t: s.t,
+            seq: s.counters.cycles,
+            answers: s.counters.cycles,
+            round_trip_p50_us: p50_us,
+            round_trip_p99_us: p99_us,
+            round_trip_p999_us: p999_us,
+            round_trip_max_us: max_us,
+            round_trips_over_period: s.counters.deadline_misses,
+            cpu_percent,
+            last,
+        }
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

@@ -81,7 +81,7 @@ impl MasterCore {
         let late = now_ns.saturating_sub(deadline);
         self.stats.latency.record(late);
         if late > self.grid.period_ns {
-            self.stats.overruns += 1;
+            self.stats.counters.overruns += 1;
         }
     }
 
@@ -119,7 +119,7 @@ impl MasterCore {
 
     /// Counts a published sample of time `t`.
     pub fn published(&mut self, t: f64) {
-        self.stats.cycles += 1;
+        self.stats.counters.cycles += 1;
         self.stats.last_t = t;
     }
 
@@ -127,7 +127,7 @@ impl MasterCore {
     pub fn advance(&mut self) {
         let report = self.master.advance();
         self.crossed = report.crossings > 0;
-        self.stats.crossings += u64::from(report.crossings);
+        self.stats.counters.crossings += u64::from(report.crossings);
     }
 
     /// Whether the once-a-second statistics are due at `now_ns` (then the
@@ -189,12 +189,80 @@ impl StartGate {
     }
 }
 
+/// Whom the master waits for before tick 0 (`--wait-subscribers`) and
+/// what a missing one means once `--wait-timeout` is over.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StartPolicy {
+    pub lockstep: bool,
+    pub subscribers: u64,
+    pub timeout_s: f64,
+}
+
+impl StartPolicy {
+    /// `present` of the wanted subscribers came in time: a lockstep run
+    /// refuses to start (it would wait for every answer of a slave that is
+    /// not there), a paced run starts and says so.
+    pub fn on_missing(&self, present: usize) -> Result<String, String> {
+        let (wanted, timeout) = (self.subscribers, self.timeout_s);
+        if self.lockstep {
+            return Err(format!(
+                "{present} of {wanted} subscribers within {timeout} s (--wait-subscribers); a \
+                 lockstep run needs them all: the slave, and the recorder if one runs"
+            ));
+        }
+        Ok(format!(
+            "{present} of {wanted} subscribers after {timeout} s; starting anyway"
+        ))
+    }
+
+    /// With a second subscriber (the slave beside the recorder), the
+    /// recorder's start gate also waits for the slave's publisher.
+    pub fn awaits_slave_publisher(&self) -> bool {
+        self.subscribers >= 2
+    }
+}
+
+/// How long a lockstep master waits for a lagging recorder: half the peer
+/// timeout, since a lockstep slave waits that whole timeout for the next
+/// sample (both at 2000 ms, a starved recorder cost the run its slave).
+pub fn recorder_wait_ns(peer_timeout_ms: u64) -> u64 {
+    peer_timeout_ms * 1_000_000 / 2
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
     const MS: u64 = 1_000_000;
     const NOW: u64 = 5_000 * MS + 123_456;
+
+    #[test]
+    fn missing_subscribers_stop_a_lockstep_start_and_only_warn_a_paced_one() {
+        let policy = StartPolicy {
+            lockstep: true,
+            subscribers: 2,
+            timeout_s: 10.0,
+        };
+        let refused = policy.on_missing(1).unwrap_err();
+        assert!(
+            refused.contains("1 of 2 subscribers within 10 s"),
+            "{refused}"
+        );
+        let paced = StartPolicy {
+            lockstep: false,
+            ..policy
+        };
+        assert!(paced.on_missing(0).unwrap().ends_with("starting anyway"));
+        assert!(policy.awaits_slave_publisher());
+        assert!(
+            !StartPolicy {
+                subscribers: 1,
+                ..policy
+            }
+            .awaits_slave_publisher()
+        );
+        assert_eq!(recorder_wait_ns(2000), 1_000_000_000);
+    }
 
     fn core(lockstep: bool) -> MasterCore {
         MasterCore::new(&tandem::Config::default(), lockstep, NOW)
@@ -219,15 +287,15 @@ mod tests {
         c.woke(0, due + 30_000);
         c.woke(1, c.grid.deadline(1) + MS);
         assert_eq!(
-            c.stats.overruns, 0,
+            c.stats.counters.overruns, 0,
             "exactly one period late is not an overrun"
         );
         c.woke(2, c.grid.deadline(2) + MS + 1);
-        assert_eq!(c.stats.overruns, 1);
+        assert_eq!(c.stats.counters.overruns, 1);
         // Early (a spin that ended before the deadline) counts as on time.
         c.woke(3, c.grid.deadline(3) - 5);
         assert_eq!(c.stats.latency.count(), 4);
-        assert_eq!(c.stats.overruns, 1);
+        assert_eq!(c.stats.counters.overruns, 1);
     }
 
     #[test]
@@ -235,7 +303,7 @@ mod tests {
         let mut c = core(true);
         assert_eq!(c.deadline(5), None);
         c.woke(5, NOW + 10_000 * MS);
-        assert_eq!((c.stats.latency.count(), c.stats.overruns), (0, 0));
+        assert_eq!((c.stats.latency.count(), c.stats.counters.overruns), (0, 0));
         assert!(c.sample(0, NOW, false).flags.contains(Flags::LOCKSTEP));
     }
 
@@ -270,7 +338,7 @@ mod tests {
             c.advance();
             reference.advance();
         }
-        assert_eq!(c.stats.cycles, 500);
+        assert_eq!(c.stats.counters.cycles, 500);
         assert_eq!(c.tick(), 500);
     }
 

@@ -4,7 +4,8 @@
 use clap::Parser;
 use tandem_cli::{Exit, Failure, run_main};
 use tandem_runtime::cli::RunArgs;
-use tandem_runtime::clock::{monotonic_ns, tighten_timer_slack};
+use tandem_runtime::clock::monotonic_ns;
+use tandem_runtime::lifecycle::LoopProcess;
 use tandem_runtime::shutdown::StopFlag;
 use tandem_runtime::stats_json::MasterReport;
 use tandem_runtime::transport::{self, Transport};
@@ -12,7 +13,7 @@ use tandem_runtime::wait::Spin;
 use tandem_runtime::wire::Flags;
 
 mod decisions;
-use crate::decisions::{MasterCore, RecorderLag, StartGate};
+use crate::decisions::{MasterCore, RecorderLag, StartGate, StartPolicy};
 
 #[derive(Parser)]
 #[command(
@@ -121,7 +122,7 @@ impl Ticker {
     /// Counting after a publish.
     fn after_publish(&mut self, t: f64) {
         self.core.published(t);
-        if self.core.stats.cycles == self.warm_ticks {
+        if self.core.stats.counters.cycles == self.warm_ticks {
             self.resources.mark_warm();
         }
         self.resources.check_faults(monotonic_ns());
@@ -169,11 +170,8 @@ fn run(args: Args) -> Result<(), Failure> {
     let spin = args
         .run
         .spin(tandem_runtime::clock::period_ns(config.timing.rate_hz))?;
-    let stop =
-        StopFlag::install().map_err(|e| Failure::runtime(format!("signal handlers: {e}")))?;
-    tighten_timer_slack();
-    tandem_runtime::realtime::apply("tandem-master", &args.run.realtime);
-    let transport = Transport::open(&run_id, "tandem-master")?;
+    let LoopProcess { stop, transport } =
+        LoopProcess::start("tandem-master", &run_id, &args.run.realtime)?;
     let mut ports = Ports::open(&transport)?;
     wait_for_subscribers(&ports.service, &args, &stop)?;
     ports.recorder.read_progress()?;
@@ -225,29 +223,23 @@ fn wait_for_subscribers(
             return Ok(());
         }
         if monotonic_ns() > give_up {
-            if args.lockstep {
-                return Err(Failure::new(
-                    Exit::PeerLost,
-                    format!(
-                        "{} of {} subscribers within {} s (--wait-subscribers); a lockstep \
-                         run needs them all: the slave, and the recorder if one runs",
-                        transport::subscriber_count(service),
-                        args.wait_subscribers,
-                        args.wait_timeout
-                    ),
-                ));
-            }
-            eprintln!(
-                "tandem-master: warning: {} of {} subscribers after {} s; starting anyway",
-                transport::subscriber_count(service),
-                args.wait_subscribers,
-                args.wait_timeout
-            );
+            let warning = start_policy(args)
+                .on_missing(transport::subscriber_count(service))
+                .map_err(|refusal| Failure::new(Exit::PeerLost, refusal))?;
+            eprintln!("tandem-master: warning: {warning}");
             return Ok(());
         }
         std::thread::sleep(std::time::Duration::from_millis(2));
     }
     Ok(())
+}
+
+fn start_policy(args: &Args) -> StartPolicy {
+    StartPolicy {
+        lockstep: args.lockstep,
+        subscribers: args.wait_subscribers,
+        timeout_s: args.wait_timeout,
+    }
 }
 
 /// A recorder on the run, if one runs: waited for before tick 0, and in
@@ -290,7 +282,8 @@ impl RecorderGate {
         }
         let give_up = monotonic_ns() + tandem_runtime::cli::seconds_to_ns(args.wait_timeout);
         // The slave's publisher comes just after its subscriber.
-        while args.wait_subscribers >= 2 && transport::publisher_count(slave) == 0 {
+        while start_policy(args).awaits_slave_publisher() && transport::publisher_count(slave) == 0
+        {
             if stop.requested() || monotonic_ns() > give_up {
                 return Ok(());
             }
@@ -322,10 +315,7 @@ impl RecorderGate {
         if !self.lag.must_wait(k) || transport::publisher_count(&self.service) == 0 {
             return Ok(());
         }
-        // Half the peer timeout: a lockstep slave waits that whole timeout
-        // for our next sample, so a stalled recorder must not use it all
-        // (both at 2000 ms, a starved recorder cost the run its slave).
-        let give_up = monotonic_ns() + timeout_ms * 1_000_000 / 2;
+        let give_up = monotonic_ns() + decisions::recorder_wait_ns(timeout_ms);
         loop {
             self.read_progress()?;
             if self.lag.caught_up(k) || stop.requested() {
@@ -385,9 +375,7 @@ fn report(
         run_id: args.run.run_id.clone(),
         rate_hz: config.timing.rate_hz,
         lockstep: args.lockstep,
-        cycles: stats.cycles,
-        overruns: stats.overruns,
-        crossings: stats.crossings,
+        counters: stats.counters,
         jitter_us: stats.latency.summary(),
         cpu_percent: stats.cpu_percent(),
         stopped_by_signal,

@@ -16,7 +16,6 @@ use tandem_recorder::live::Live;
 use tandem_recorder::record::{RecordOptions, record};
 use tandem_recorder::sink::McapSink;
 use tandem_runtime::cli::GainArgs;
-use tandem_runtime::shutdown::StopFlag;
 use tandem_runtime::wire::RunId;
 
 #[derive(Parser)]
@@ -324,8 +323,7 @@ fn record_command(args: RecordArgs) -> Result<(), Failure> {
         config.validate()?;
     }
     let (metadata, attachments) = run_records(&args, &run, &config)?;
-    let stop =
-        StopFlag::install().map_err(|e| Failure::runtime(format!("signal handlers: {e}")))?;
+    let stop = tandem_runtime::lifecycle::stop_flag()?;
     // Before the live server's threads start, so they inherit the idle priority.
     tandem_recorder::record::yield_to_the_loop();
     let mut sink = open_sink(&args)?;

@@ -11,7 +11,7 @@ use std::fs::File;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 use tandem_format::schema::{self, *};
-use tandem_runtime::wire::{Flags, MasterSample, Role, SlaveSample, StatsSample};
+use tandem_runtime::wire::{MasterSample, Role, SlaveSample, StatsSample};
 
 /// Chunks close at this size or at the periodic flush, whichever is first.
 pub const CHUNK_BYTES: u64 = 64 * 1024;
@@ -199,61 +199,13 @@ impl McapSink {
 
     /// Running statistics, on the topic of the process that sent them.
     pub fn stats(&mut self, s: &StatsSample) -> Result<(), SinkError> {
-        let us = |ns: u64| ns as f64 / 1e3;
-        let cpu_percent = tandem_runtime::clock::cpu_percent(s.cpu_ns, s.wall_ns);
-        let last = s.flags.contains(Flags::FINAL);
-        let Some(role) = Role::of(s.role) else {
+        match Role::of(s.role) {
+            Some(Role::Master) => self.put_sample(MASTER_STATS, &MasterStats::of(s), s.publish_ns),
+            Some(Role::Bridge) => self.put_sample(BRIDGE_STATS, &BridgeStats::of(s), s.publish_ns),
+            Some(Role::Slave) => self.put_sample(SLAVE_STATS, &SlaveStats::of(s), s.publish_ns),
             // Statistics of a role this build does not know: not a slave's.
-            return Ok(());
-        };
-        if role == Role::Master {
-            let message = MasterStats {
-                t: s.t,
-                seq: s.cycles,
-                cycles: s.cycles,
-                overruns: s.overruns,
-                cpu_percent,
-                jitter_p50_us: us(s.latency.p50_ns),
-                jitter_p99_us: us(s.latency.p99_ns),
-                jitter_p999_us: us(s.latency.p999_ns),
-                jitter_max_us: us(s.latency.max_ns),
-                last,
-            };
-            return self.put_sample(MASTER_STATS, &message, s.publish_ns);
+            None => Ok(()),
         }
-        if role == Role::Bridge {
-            let message = BridgeStats {
-                t: s.t,
-                seq: s.cycles,
-                answers: s.cycles,
-                round_trip_p50_us: us(s.latency.p50_ns),
-                round_trip_p99_us: us(s.latency.p99_ns),
-                round_trip_p999_us: us(s.latency.p999_ns),
-                round_trip_max_us: us(s.latency.max_ns),
-                round_trips_over_period: s.deadline_misses,
-                cpu_percent,
-                last,
-            };
-            return self.put_sample(BRIDGE_STATS, &message, s.publish_ns);
-        }
-        let message = SlaveStats {
-            t: s.t,
-            seq: s.cycles,
-            cycles: s.cycles,
-            lost_samples: s.lost_samples,
-            deadline_misses: s.deadline_misses,
-            cpu_percent,
-            latency_p50_us: us(s.latency.p50_ns),
-            latency_p99_us: us(s.latency.p99_ns),
-            latency_p999_us: us(s.latency.p999_ns),
-            latency_max_us: us(s.latency.max_ns),
-            stale_samples: s.stale_samples,
-            safe_ticks: s.safe_ticks,
-            watchdog_trips: s.watchdog_trips,
-            resyncs: s.resyncs,
-            last,
-        };
-        self.put_sample(SLAVE_STATS, &message, s.publish_ns)
     }
 
     /// A `foxglove.Log` event on `/events`, naming the line that raised it.

@@ -4,12 +4,17 @@
 //! JSON, published once a second.
 
 use crate::clock::{monotonic_ns, process_cpu_ns};
-use crate::wire::{StatsSample, WirePercentiles};
+use crate::wire::StatsSample;
 use hdrhistogram::Histogram;
-use serde::Serialize;
+use iceoryx2::prelude::ZeroCopySend;
+use serde::{Deserialize, Serialize};
 
-/// Latencies from 1 ns to 60 s at 3 significant figures.
-pub struct LatencyHistogram(Histogram<u64>);
+/// Latencies from 1 ns to 60 s at 3 significant figures, and their exact
+/// sum for the mean.
+pub struct LatencyHistogram {
+    histogram: Histogram<u64>,
+    sum_ns: u128,
+}
 
 impl LatencyHistogram {
     pub fn new() -> Self {
@@ -18,46 +23,42 @@ impl LatencyHistogram {
         // Writes every counter once, so recording a rare value later in the
         // loop does not fault a fresh page in.
         histogram.reset();
-        Self(histogram)
+        Self {
+            histogram,
+            sum_ns: 0,
+        }
     }
 
     /// Records a latency; out-of-range values saturate, so this never fails
     /// or allocates.
     pub fn record(&mut self, ns: u64) {
-        self.0.saturating_record(ns.max(1));
+        let ns = ns.max(1);
+        self.histogram.saturating_record(ns);
+        self.sum_ns += u128::from(ns);
     }
 
     pub fn count(&self) -> u64 {
-        self.0.len()
+        self.histogram.len()
     }
 
-    pub fn wire(&self) -> WirePercentiles {
-        let h = &self.0;
-        if h.is_empty() {
-            return WirePercentiles::default();
-        }
-        WirePercentiles {
-            count: h.len(),
-            p50_ns: h.value_at_quantile(0.5),
-            p99_ns: h.value_at_quantile(0.99),
-            p999_ns: h.value_at_quantile(0.999),
-            max_ns: h.max(),
-        }
-    }
-
+    /// The distribution so far; one pass over the counters for every
+    /// quantile, since the loops publish it once a second.
     pub fn summary(&self) -> Percentiles {
-        let h = &self.0;
+        let h = &self.histogram;
         if h.is_empty() {
             return Percentiles::default();
         }
         let us = |ns: u64| ns as f64 / 1e3;
+        let mut quantiles = h.value_at_quantiles([0.5, 0.9, 0.99, 0.999]).map(us);
+        let mut next = || quantiles.next().unwrap_or_default();
+        let (p50_us, p90_us, p99_us, p999_us) = (next(), next(), next(), next());
         Percentiles {
             count: h.len(),
-            mean_us: h.mean() / 1e3,
-            p50_us: us(h.value_at_quantile(0.5)),
-            p90_us: us(h.value_at_quantile(0.9)),
-            p99_us: us(h.value_at_quantile(0.99)),
-            p999_us: us(h.value_at_quantile(0.999)),
+            mean_us: self.sum_ns as f64 / h.len() as f64 / 1e3,
+            p50_us,
+            p90_us,
+            p99_us,
+            p999_us,
             max_us: us(h.max()),
         }
     }
@@ -98,8 +99,22 @@ impl RunLength {
     }
 }
 
-/// Percentiles in microseconds, for people and JSON.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, serde::Deserialize)]
+/// One latency distribution in microseconds: what the statistics sample
+/// carries on the wire, the reports print and the recorder's statistics
+/// messages show.
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Default,
+    Serialize,
+    Deserialize,
+    ZeroCopySend,
+    bytemuck::Pod,
+    bytemuck::Zeroable,
+)]
+#[repr(C)]
 pub struct Percentiles {
     pub count: u64,
     pub mean_us: f64,
@@ -144,21 +159,50 @@ impl CpuMeter {
     }
 }
 
+/// Everything a loop process counts, as one type: the statistics sample
+/// carries it on the wire, the recorder's statistics messages and the
+/// `--stats-json` reports flatten it. A role leaves what it does not count
+/// at 0.
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    Default,
+    Serialize,
+    Deserialize,
+    schemars::JsonSchema,
+    ZeroCopySend,
+    bytemuck::Pod,
+    bytemuck::Zeroable,
+)]
+#[repr(C)]
+pub struct Counters {
+    /// ticks (master) or answers (slave) so far
+    pub cycles: u64,
+    /// master samples never seen
+    pub lost_samples: u64,
+    /// answers later than the deadline
+    pub deadline_misses: u64,
+    /// ticks started over one period late
+    pub overruns: u64,
+    /// crossings of a cell boundary in the plant's steps
+    pub crossings: u64,
+    /// late samples of ticks safe mode covered
+    pub stale_samples: u64,
+    /// ticks sent in safe mode
+    pub safe_ticks: u64,
+    /// entries into safe mode
+    pub watchdog_trips: u64,
+    /// new master streams followed after the first
+    pub resyncs: u64,
+}
+
 /// Everything one process counts in its loop.
 pub struct LoopStats {
     pub role: u32,
-    pub cycles: u64,
-    pub lost_samples: u64,
-    pub deadline_misses: u64,
-    pub overruns: u64,
-    pub crossings: u64,
-    /// Slave: late samples of ticks already covered (by safe mode).
-    pub stale_samples: u64,
-    /// Slave: ticks sent in safe mode, and how often it was entered.
-    pub safe_ticks: u64,
-    pub watchdog_trips: u64,
-    /// Slave: new master streams followed after the first.
-    pub resyncs: u64,
+    pub counters: Counters,
     /// Master: tick jitter. Slave: master publish -> slave publish.
     pub latency: LatencyHistogram,
     /// Slave: master publish -> slave receive.
@@ -174,15 +218,7 @@ impl LoopStats {
     pub fn new(role: u32) -> Self {
         Self {
             role,
-            cycles: 0,
-            lost_samples: 0,
-            deadline_misses: 0,
-            overruns: 0,
-            crossings: 0,
-            stale_samples: 0,
-            safe_ticks: 0,
-            watchdog_trips: 0,
-            resyncs: 0,
+            counters: Counters::default(),
             latency: LatencyHistogram::new(),
             receive: LatencyHistogram::new(),
             compute: LatencyHistogram::new(),
@@ -199,17 +235,10 @@ impl LoopStats {
             flags,
             t: self.last_t,
             publish_ns: monotonic_ns(),
-            cycles: self.cycles,
-            lost_samples: self.lost_samples,
-            deadline_misses: self.deadline_misses,
-            overruns: self.overruns,
             cpu_ns,
             wall_ns,
-            latency: self.latency.wire(),
-            stale_samples: self.stale_samples,
-            safe_ticks: self.safe_ticks,
-            watchdog_trips: self.watchdog_trips,
-            resyncs: self.resyncs,
+            counters: self.counters,
+            latency: self.latency.summary(),
         }
     }
 

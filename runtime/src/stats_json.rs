@@ -3,7 +3,7 @@
 //! benches read them back, so a renamed field breaks the build, not a
 //! string lookup at run time.
 
-use crate::stats::{Miss, Percentiles};
+use crate::stats::{Counters, Miss, Percentiles};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 use tandem_cli::Failure;
@@ -53,7 +53,7 @@ impl MasterReport {
         format!(
             "tandem-master: {} ticks at {} Hz{}{}; tick jitter {}; overruns {}; crossings {}; \
              CPU {:.1} %; {}; {}",
-            self.cycles,
+            self.counters.cycles,
             self.rate_hz,
             if self.lockstep { " (lockstep)" } else { "" },
             if self.stopped_by_signal {
@@ -62,8 +62,8 @@ impl MasterReport {
                 ""
             },
             self.jitter_us,
-            self.overruns,
-            self.crossings,
+            self.counters.overruns,
+            self.counters.crossings,
             self.cpu_percent,
             self.usage.summary(),
             self.wait
@@ -78,18 +78,18 @@ impl SlaveReport {
             "tandem-slave: {} cycles; lost samples {}; deadline misses {} (deadline {} µs); \
              latency master publish -> slave publish {}; receive {}; compute {}; CPU {:.1} %; \
              watchdog trips {}, safe ticks {}, resyncs {}, stale {}; {}; {}{}",
-            self.cycles,
-            self.lost_samples,
-            self.deadline_misses,
+            self.counters.cycles,
+            self.counters.lost_samples,
+            self.counters.deadline_misses,
             self.deadline_us.round(),
             self.latency_us,
             self.receive_latency_us,
             self.compute_us,
             self.cpu_percent,
-            self.watchdog_trips,
-            self.safe_ticks,
-            self.resyncs,
-            self.stale_samples,
+            self.counters.watchdog_trips,
+            self.counters.safe_ticks,
+            self.counters.resyncs,
+            self.counters.stale_samples,
             self.usage.summary(),
             self.wait,
             if self.stopped_by_signal {
@@ -121,9 +121,8 @@ pub struct MasterReport {
     pub run_id: String,
     pub rate_hz: f64,
     pub lockstep: bool,
-    pub cycles: u64,
-    pub overruns: u64,
-    pub crossings: u64,
+    #[serde(flatten)]
+    pub counters: Counters,
     pub jitter_us: Percentiles,
     pub cpu_percent: f64,
     pub stopped_by_signal: bool,
@@ -141,15 +140,9 @@ pub struct SlaveReport {
     pub role: String,
     pub run_id: String,
     pub rate_hz: f64,
-    pub cycles: u64,
-    pub lost_samples: u64,
-    pub deadline_misses: u64,
+    #[serde(flatten)]
+    pub counters: Counters,
     pub deadline_us: f64,
-    pub stale_samples: u64,
-    pub safe_ticks: u64,
-    pub watchdog_trips: u64,
-    pub resyncs: u64,
-    pub crossings: u64,
     /// Master publish to slave publish.
     pub latency_us: Percentiles,
     /// Master publish to the slave's receipt.
@@ -232,15 +225,12 @@ mod tests {
             role: "slave".into(),
             run_id: "r".into(),
             rate_hz: 1000.0,
-            cycles: 3,
-            lost_samples: 0,
-            deadline_misses: 1,
+            counters: Counters {
+                cycles: 3,
+                deadline_misses: 1,
+                ..Default::default()
+            },
             deadline_us: 1000.0,
-            stale_samples: 0,
-            safe_ticks: 0,
-            watchdog_trips: 0,
-            resyncs: 0,
-            crossings: 0,
             latency_us: Percentiles::default(),
             receive_latency_us: Percentiles::default(),
             compute_us: Percentiles::default(),
@@ -271,6 +261,7 @@ mod tests {
             json["loop_allocations"], 7,
             "flat, as the files always had it"
         );
+        assert_eq!(json["deadline_misses"], 1, "the counters flat too");
         let back: SlaveReport = serde_json::from_value(json).unwrap();
         assert_eq!(back, report);
     }

@@ -43,7 +43,7 @@ bitflags::bitflags! {
 
 pub const MASTER_SAMPLE_TYPE: &str = "tandem.MasterSample.v3";
 pub const SLAVE_SAMPLE_TYPE: &str = "tandem.SlaveSample.v2";
-pub const STATS_SAMPLE_TYPE: &str = "tandem.StatsSample.v2";
+pub const STATS_SAMPLE_TYPE: &str = "tandem.StatsSample.v3";
 pub const RECORDER_PROGRESS_TYPE: &str = "tandem.RecorderProgress.v1";
 
 /// Which process a [`StatsSample`] is from.
@@ -130,25 +130,12 @@ pub struct SlaveSample {
     pub flags: Flags,
 }
 
-/// Percentiles of one latency distribution, in nanoseconds.
-#[derive(
-    Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable,
-)]
-#[repr(C)]
-pub struct WirePercentiles {
-    pub count: u64,
-    pub p50_ns: u64,
-    pub p99_ns: u64,
-    pub p999_ns: u64,
-    pub max_ns: u64,
-}
-
 /// Running statistics of one process, published once a second.
 #[derive(
     Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable,
 )]
 #[repr(C)]
-#[type_name("tandem.StatsSample.v2")]
+#[type_name("tandem.StatsSample.v3")]
 pub struct StatsSample {
     /// [`ROLE_MASTER`], [`ROLE_SLAVE`] or [`ROLE_BRIDGE`].
     pub role: u32,
@@ -156,22 +143,12 @@ pub struct StatsSample {
     /// Sim time of the last cycle (s).
     pub t: f64,
     pub publish_ns: u64,
-    pub cycles: u64,
-    pub lost_samples: u64,
-    pub deadline_misses: u64,
-    /// Master: ticks started more than one period late.
-    pub overruns: u64,
     pub cpu_ns: u64,
     pub wall_ns: u64,
+    pub counters: crate::stats::Counters,
     /// Master: tick jitter. Slave: master publish -> slave publish.
-    pub latency: WirePercentiles,
-    /// Slave: late samples of ticks its safe mode had already covered.
-    pub stale_samples: u64,
-    /// Slave: ticks sent in safe mode, and how often it was entered.
-    pub safe_ticks: u64,
-    pub watchdog_trips: u64,
-    /// Slave: new master streams followed after the first.
-    pub resyncs: u64,
+    /// Bridge: the round trip on the master's host.
+    pub latency: crate::stats::Percentiles,
 }
 
 /// How far the recorder has written, so a lockstep master (and only a

@@ -22,10 +22,10 @@ fn the_counter_sees_a_deliberate_allocation_and_none_from_the_hot_path() {
     for ns in [1, 1_000, 1_000_000, 60_000_000_000, u64::MAX] {
         histogram.record(ns);
     }
-    std::hint::black_box(histogram.wire());
+    std::hint::black_box(histogram.summary());
     assert_eq!(
         allocations(),
         before,
-        "recording a latency allocates nothing"
+        "recording a latency and summing the distribution up allocate nothing"
     );
 }

@@ -196,7 +196,7 @@ impl Follower {
         let mut mode = match self.phase {
             Phase::Safe(mode) => mode,
             _ => {
-                self.stats.watchdog_trips += 1;
+                self.stats.counters.watchdog_trips += 1;
                 SafeMode {
                     since_ns: now_ns,
                     next_tick_ns: now_ns,
@@ -229,7 +229,7 @@ impl Follower {
         self.slave.advance(input);
         mode.ticks += 1;
         mode.next_tick_ns += self.params.period_ns;
-        self.stats.safe_ticks += 1;
+        self.stats.counters.safe_ticks += 1;
         self.phase = Phase::Safe(mode);
         Action::SafeTick(sample)
     }
@@ -245,12 +245,12 @@ impl Follower {
         let new_stream = self.stream != Some(master.stream);
         if new_stream {
             if self.stream.is_some() {
-                self.stats.resyncs += 1;
+                self.stats.counters.resyncs += 1;
             }
             self.stream = Some(master.stream);
         } else if master.seq < self.expected_seq(master) {
             // Already covered: a late sample, or one safe mode ticked past.
-            self.stats.stale_samples += 1;
+            self.stats.counters.stale_samples += 1;
             if master.flags.contains(Flags::FINAL) {
                 // The master's last word still ends the run.
                 self.last = Some(*master);
@@ -308,7 +308,7 @@ impl Follower {
             return Flags::empty();
         }
         let gap = master.seq - expected;
-        self.stats.lost_samples += gap;
+        self.stats.counters.lost_samples += gap;
         for _ in 0..gap {
             self.slave.advance(self.held_input);
         }
@@ -340,7 +340,7 @@ impl Follower {
         let latency = publish_ns.saturating_sub(answer.master_publish_ns);
         if latency > self.params.deadline_ns {
             answer.flags |= Flags::DEADLINE_MISS;
-            self.stats.deadline_misses += 1;
+            self.stats.counters.deadline_misses += 1;
             self.misses.push(Miss {
                 master_seq: answer.master_seq,
                 master_publish_ns: answer.master_publish_ns,
@@ -360,7 +360,7 @@ impl Follower {
         self.stats
             .compute
             .record(publish_ns.saturating_sub(answer.receive_ns));
-        self.stats.cycles += 1;
+        self.stats.counters.cycles += 1;
         self.stats.last_t = answer.t;
     }
 
@@ -374,7 +374,7 @@ impl Follower {
         let report = self.slave.advance(input);
         self.held_input = input;
         self.crossed = report.crossings > 0;
-        self.stats.crossings += u64::from(report.crossings);
+        self.stats.counters.crossings += u64::from(report.crossings);
         None
     }
 }
@@ -464,7 +464,7 @@ mod tests {
             assert_eq!(State::from(answer.state), tick.y, "tick {}", tick.k);
             assert_eq!(answer.input, tick.v);
         }
-        assert_eq!(f.stats.cycles, 2001);
+        assert_eq!(f.stats.counters.cycles, 2001);
     }
 
     #[test]
@@ -550,7 +550,7 @@ mod tests {
         let a = answer(&mut f, &samples[7]);
         side.advance(held);
         side.advance(held);
-        assert_eq!(f.stats.lost_samples, 2);
+        assert_eq!(f.stats.counters.lost_samples, 2);
         assert!(a.flags.contains(Flags::GAP));
         assert_eq!(
             State::from(a.state),
@@ -568,7 +568,7 @@ mod tests {
         answer(&mut f, &samples[0]);
         answer(&mut f, &samples[1]);
         assert_eq!(f.on_sample(&samples[1], T0 + 3 * PERIOD), Action::Skip);
-        assert_eq!(f.stats.stale_samples, 1);
+        assert_eq!(f.stats.counters.stale_samples, 1);
         assert_eq!(answer(&mut f, &samples[2]).seq, 2);
     }
 
@@ -605,7 +605,7 @@ mod tests {
         };
         assert!(first.flags.contains(Flags::SAFE_MODE));
         assert_eq!((first.seq, first.master_seq), (5, 4));
-        assert_eq!(f.stats.watchdog_trips, 1);
+        assert_eq!(f.stats.counters.watchdog_trips, 1);
         // Then once a period, the sequence running on.
         assert_eq!(f.deadline(), trip + PERIOD);
         let Action::SafeTick(second) = f.on_timeout(trip + PERIOD) else {
@@ -613,8 +613,8 @@ mod tests {
         };
         assert_eq!(second.seq, 6);
         assert!((second.t - first.t - 0.001).abs() < 1e-12);
-        assert_eq!(f.stats.watchdog_trips, 1, "one trip, two ticks");
-        assert_eq!(f.stats.safe_ticks, 2);
+        assert_eq!(f.stats.counters.watchdog_trips, 1, "one trip, two ticks");
+        assert_eq!(f.stats.counters.safe_ticks, 2);
     }
 
     #[test]
@@ -636,12 +636,12 @@ mod tests {
                 Action::Skip
             );
         }
-        assert_eq!(f.stats.stale_samples, 3);
+        assert_eq!(f.stats.counters.stale_samples, 3);
         let a = answer(&mut f, &samples[8]);
         assert!(!a.flags.intersects(Flags::GAP | Flags::SAFE_MODE));
         assert_eq!(a.seq, 8, "answers and safe ticks share one sequence");
         assert_eq!(f.phase(), Phase::Following { lockstep: false });
-        assert_eq!(f.stats.lost_samples, 0);
+        assert_eq!(f.stats.counters.lost_samples, 0);
     }
 
     #[test]
@@ -696,9 +696,12 @@ mod tests {
         let mut restarted = samples[0];
         restarted.stream = 2;
         let a = answer(&mut f, &restarted);
-        assert_eq!(f.stats.resyncs, 1);
+        assert_eq!(f.stats.counters.resyncs, 1);
         assert_eq!((a.seq, a.master_seq), (10, 0));
-        assert_eq!(f.stats.lost_samples + f.stats.stale_samples, 0);
+        assert_eq!(
+            f.stats.counters.lost_samples + f.stats.counters.stale_samples,
+            0
+        );
     }
 
     #[test]
@@ -714,7 +717,7 @@ mod tests {
             f.on_timeout(f.deadline()),
             Action::Stop(StopReason::PeerLost)
         );
-        assert_eq!(f.stats.safe_ticks, 0);
+        assert_eq!(f.stats.counters.safe_ticks, 0);
     }
 
     #[test]
@@ -790,7 +793,7 @@ mod tests {
         };
         f.stamp(&mut a, s.publish_ns + PERIOD / 2 + 1);
         assert!(a.flags.contains(Flags::DEADLINE_MISS));
-        assert_eq!(f.stats.deadline_misses, 1);
+        assert_eq!(f.stats.counters.deadline_misses, 1);
         assert_eq!(
             f.misses.entries(),
             &[Miss {

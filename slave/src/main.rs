@@ -13,7 +13,8 @@ use tandem::{Config, Coverage, Mode, State};
 use tandem_cli::{Exit, Failure, run_main};
 use tandem_runtime::alloc_count::{LoopResources, LoopUsage};
 use tandem_runtime::cli::{GainArgs, RunArgs};
-use tandem_runtime::clock::{Every, monotonic_ns, tighten_timer_slack};
+use tandem_runtime::clock::{Every, monotonic_ns};
+use tandem_runtime::lifecycle::LoopProcess;
 use tandem_runtime::shutdown::StopFlag;
 use tandem_runtime::stats_json::SlaveReport;
 use tandem_runtime::transport::{self, Transport, TransportError};
@@ -230,7 +231,7 @@ impl Postprocess {
         answer: &SlaveSample,
         stats_port: &transport::StatsPublisher,
     ) -> Result<(), TransportError> {
-        if follower.stats.cycles == self.warm_cycles {
+        if follower.stats.counters.cycles == self.warm_cycles {
             self.resources.mark_warm();
         }
         self.resources.check_faults(monotonic_ns());
@@ -319,11 +320,8 @@ fn run(args: Args) -> Result<(), Failure> {
     check_outputs(&args, &config)?;
     let params = params(&args, &config);
     let spin = args.run.spin(params.period_ns)?;
-    let stop =
-        StopFlag::install().map_err(|e| Failure::runtime(format!("signal handlers: {e}")))?;
-    tighten_timer_slack();
-    tandem_runtime::realtime::apply("tandem-slave", &args.run.realtime);
-    let transport = Transport::open(&run_id, "tandem-slave")?;
+    let LoopProcess { stop, transport } =
+        LoopProcess::start("tandem-slave", &run_id, &args.run.realtime)?;
     let mut ports = Ports::open(&transport, spin)?;
     let mut post = Postprocess::new(&args, &config, &coverage);
     let mut follower = Follower::new(params, &config, gains.k, monotonic_ns());
@@ -451,15 +449,8 @@ fn slave_report(
         role: "slave".into(),
         run_id: run_id.into(),
         rate_hz: config.timing.rate_hz,
-        cycles: stats.cycles,
-        lost_samples: stats.lost_samples,
-        deadline_misses: stats.deadline_misses,
+        counters: stats.counters,
         deadline_us: params(args, config).deadline_ns as f64 / 1e3,
-        stale_samples: stats.stale_samples,
-        safe_ticks: stats.safe_ticks,
-        watchdog_trips: stats.watchdog_trips,
-        resyncs: stats.resyncs,
-        crossings: stats.crossings,
         latency_us: stats.latency.summary(),
         receive_latency_us: stats.receive.summary(),
         compute_us: stats.compute.summary(),

@@ -187,20 +187,20 @@ fn deterministic_gates(f: &Figures, period_ns: u64) -> Vec<Gate> {
         g(
             "every tick answered",
             &format!("{} cycles", f.expected),
-            s.cycles.to_string(),
-            s.cycles == f.expected,
+            s.counters.cycles.to_string(),
+            s.counters.cycles == f.expected,
         ),
         g(
             "no lost samples",
             "0",
-            s.lost_samples.to_string(),
-            s.lost_samples == 0,
+            s.counters.lost_samples.to_string(),
+            s.counters.lost_samples == 0,
         ),
         g(
             "master never missing (1 s)",
             "0 watchdog trips",
-            s.watchdog_trips.to_string(),
-            s.watchdog_trips == 0,
+            s.counters.watchdog_trips.to_string(),
+            s.counters.watchdog_trips == 0,
         ),
         g(
             "MCAP complete, every sample recorded, verify passes",
@@ -223,12 +223,12 @@ fn deterministic_gates(f: &Figures, period_ns: u64) -> Vec<Gate> {
             format!(
                 "master {} for {} ticks, slave {} for {} answers",
                 m.usage.loop_transport_allocations,
-                m.cycles,
+                m.counters.cycles,
                 s.usage.loop_transport_allocations,
-                s.cycles
+                s.counters.cycles
             ),
-            m.usage.loop_transport_allocations <= published_bound(m.cycles)
-                && s.usage.loop_transport_allocations <= published_bound(s.cycles),
+            m.usage.loop_transport_allocations <= published_bound(m.counters.cycles)
+                && s.usage.loop_transport_allocations <= published_bound(s.counters.cycles),
         ),
         zero_in_both("iceoryx2 connections kept", "0 given up", f, |u| {
             u.failed_connections
@@ -289,7 +289,7 @@ pub fn gates(args: &Args, f: &Figures) -> Vec<Gate> {
     let in_envelope = f.in_envelope(args);
     gates.push(tail_gate(
         f.unexplained(),
-        f.slave.cycles,
+        f.slave.counters.cycles,
         args.miss_budget,
         in_envelope,
     ));
@@ -336,8 +336,8 @@ pub fn gates(args: &Args, f: &Figures) -> Vec<Gate> {
     }
     gates.push(envelope);
     if args.strict {
-        let misses = f.slave.deadline_misses;
-        let limit = (args.miss_budget * f.slave.cycles as f64).floor() as u64;
+        let misses = f.slave.counters.deadline_misses;
+        let limit = (args.miss_budget * f.slave.counters.cycles as f64).floor() as u64;
         gates.push(Gate::check(
             "strict",
             "all deadline misses, explained or not",
@@ -420,7 +420,7 @@ fn print_loop(f: &Figures) {
     println!("  slave latency (µs)      {}", s.latency_us);
     println!(
         "  master wake-up (µs)     {}; overruns {}",
-        m.jitter_us, m.overruns
+        m.jitter_us, m.counters.overruns
     );
     println!(
         "  CPU                     master {:.1} %, slave {:.1} %, recorder {} %",
@@ -433,7 +433,7 @@ fn print_loop(f: &Figures) {
     let explained = f.episodes.len() as u64 - f.unexplained();
     println!(
         "  deadline misses         {} (one period), {} episodes: {explained} explained by the probe, {} unexplained{}",
-        s.deadline_misses,
+        s.counters.deadline_misses,
         f.episodes.len(),
         f.unexplained(),
         if s.misses_not_listed > 0 {
