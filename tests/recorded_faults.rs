@@ -121,9 +121,9 @@ fn sigkill_master_means_safe_mode_then_restart_resynchronizes() {
         metrics.duration_s
     );
     assert!(
-        metrics.latency_max_us.unwrap() < 400_000.0,
+        metrics.latency_us.unwrap().max_us < 400_000.0,
         "the 500 ms without a master is not a latency: {:?}",
-        metrics.latency_max_us
+        metrics.latency_us.map(|p| p.max_us)
     );
     // `verify` names the safe-mode interval, replays both streams, and
     // finds the half second without a master outside the certified envelope.

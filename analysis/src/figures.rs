@@ -3,6 +3,7 @@
 use serde::{Deserialize, Serialize};
 use tandem_format::read::{FileInfo, Recording, Sample, Stored, Visit};
 use tandem_format::stream::StreamAccount;
+use tandem_runtime::stats::Percentiles;
 use tandem_runtime::wire::Flags;
 
 /// What `report --json` prints: each run's figures, and where the table
@@ -56,10 +57,10 @@ pub struct Metrics {
     /// last statistics in the file (never applied twice).
     pub stale_samples: u64,
     pub deadline_misses: u64,
-    pub latency_p50_us: Option<f64>,
-    pub latency_p99_us: Option<f64>,
-    pub latency_p999_us: Option<f64>,
-    pub latency_max_us: Option<f64>,
+    /// Master publish to slave publish over the answers (safe-mode ticks
+    /// left out); None without one. Mean and max exact, the quantiles to 5
+    /// significant digits.
+    pub latency_us: Option<Percentiles>,
     pub complete: bool,
     pub damage: Option<String>,
     /// `verify`'s replay, said in a few words (None: not verified).
@@ -143,6 +144,7 @@ pub struct Figures {
     stale_samples: u64,
     latencies: hdrhistogram::Histogram<u32>,
     latency_max_us: Option<f64>,
+    latency_sum_us: f64,
 }
 
 impl Default for Figures {
@@ -175,6 +177,7 @@ impl Default for Figures {
             )
             .expect("valid histogram bounds"),
             latency_max_us: None,
+            latency_sum_us: 0.0,
         }
     }
 }
@@ -251,14 +254,17 @@ impl Figures {
         // The recorder writes whole nanoseconds over 1e3.
         let ns = (t.latency_us * 1e3).round().max(0.0) as u64;
         self.latencies.saturating_record(ns);
+        self.latency_sum_us += t.latency_us;
         self.latency_max_us = Some(
             self.latency_max_us
                 .map_or(t.latency_us, |m| m.max(t.latency_us)),
         );
     }
 
-    fn percentile_us(&self, q: f64) -> Option<f64> {
-        (!self.latencies.is_empty()).then(|| self.latencies.value_at_quantile(q) as f64 / 1e3)
+    fn latency(&self) -> Option<Percentiles> {
+        let max_us = self.latency_max_us?;
+        let mean_us = self.latency_sum_us / self.latencies.len() as f64;
+        Some(Percentiles::of(&self.latencies, mean_us, max_us))
     }
 
     /// The figures, with what the file says besides the samples.
@@ -300,10 +306,7 @@ impl Figures {
             stale_samples: self.stale_samples,
             streams: self.master.streams,
             deadline_misses: self.deadline_misses,
-            latency_p50_us: self.percentile_us(0.5),
-            latency_p99_us: self.percentile_us(0.99),
-            latency_p999_us: self.percentile_us(0.999),
-            latency_max_us: self.latency_max_us,
+            latency_us: self.latency(),
             complete: info.complete(),
             damage: info.damage.clone(),
             replay: None,
@@ -438,6 +441,14 @@ fn error_rows() -> Vec<(&'static str, Cell)> {
     ]
 }
 
+/// One figure of the latency distribution, "–" where there is none.
+fn latency_row(name: &'static str, pick: fn(&Percentiles) -> f64) -> (&'static str, Cell) {
+    (
+        name,
+        Box::new(move |m| opt(m.latency_us.as_ref().map(pick), 1)),
+    )
+}
+
 /// The rows on how the loop ran and what the file holds.
 fn loop_rows() -> Vec<(&'static str, Cell)> {
     let count = |value: fn(&Metrics) -> u64| -> Cell { Box::new(move |m| value(m).to_string()) };
@@ -449,13 +460,10 @@ fn loop_rows() -> Vec<(&'static str, Cell)> {
         ("stale samples (skipped)", count(|m| m.stale_samples)),
         ("master streams", count(|m| m.streams)),
         ("deadline misses", count(|m| m.deadline_misses)),
-        ("latency p50 (µs)", Box::new(|m| opt(m.latency_p50_us, 1))),
-        ("latency p99 (µs)", Box::new(|m| opt(m.latency_p99_us, 1))),
-        (
-            "latency p99.9 (µs)",
-            Box::new(|m| opt(m.latency_p999_us, 1)),
-        ),
-        ("latency max (µs)", Box::new(|m| opt(m.latency_max_us, 1))),
+        latency_row("latency p50 (µs)", |p| p.p50_us),
+        latency_row("latency p99 (µs)", |p| p.p99_us),
+        latency_row("latency p99.9 (µs)", |p| p.p999_us),
+        latency_row("latency max (µs)", |p| p.max_us),
         (
             "replay (verify)",
             Box::new(|m| m.replay.clone().unwrap_or("–".into())),
@@ -594,15 +602,16 @@ mod tests {
         assert!(settling.is_some());
         // p50 lies in the histogram's exact range; p99, p99.9 above it,
         // where it keeps 5 significant digits.
-        assert_eq!(m.latency_p50_us, latencies[0]);
+        let latency = m.latency_us.unwrap();
+        assert_eq!(Some(latency.p50_us), latencies[0]);
         for (got, want) in [
-            (m.latency_p99_us, latencies[1]),
-            (m.latency_p999_us, latencies[2]),
+            (Some(latency.p99_us), latencies[1]),
+            (Some(latency.p999_us), latencies[2]),
         ] {
             let (got, want) = (got.unwrap(), want.unwrap());
             assert!((got - want).abs() <= want * 1e-5, "{got} vs {want}");
         }
-        assert_eq!(m.latency_max_us, latencies[3]);
+        assert_eq!(Some(latency.max_us), latencies[3]);
         assert_eq!((m.safe_ticks, m.slave_gaps, m.deadline_misses), (20, 1, 50));
         assert_eq!(m.samples, 5000);
     }

@@ -48,19 +48,8 @@ impl LatencyHistogram {
         if h.is_empty() {
             return Percentiles::default();
         }
-        let us = |ns: u64| ns as f64 / 1e3;
-        let mut quantiles = h.value_at_quantiles([0.5, 0.9, 0.99, 0.999]).map(us);
-        let mut next = || quantiles.next().unwrap_or_default();
-        let (p50_us, p90_us, p99_us, p999_us) = (next(), next(), next(), next());
-        Percentiles {
-            count: h.len(),
-            mean_us: self.sum_ns as f64 / h.len() as f64 / 1e3,
-            p50_us,
-            p90_us,
-            p99_us,
-            p999_us,
-            max_us: us(h.max()),
-        }
+        let mean_us = self.sum_ns as f64 / h.len() as f64 / 1e3;
+        Percentiles::of(h, mean_us, h.max() as f64 / 1e3)
     }
 }
 
@@ -123,6 +112,27 @@ pub struct Percentiles {
     pub p99_us: f64,
     pub p999_us: f64,
     pub max_us: f64,
+}
+
+impl Percentiles {
+    /// The quantiles of `h` (recorded in ns), in one pass over its
+    /// counters, beside the mean and max the caller keeps exactly.
+    pub fn of<T: hdrhistogram::Counter>(h: &Histogram<T>, mean_us: f64, max_us: f64) -> Self {
+        let mut quantiles = h
+            .value_at_quantiles([0.5, 0.9, 0.99, 0.999])
+            .map(|ns| ns as f64 / 1e3);
+        let mut next = || quantiles.next().unwrap_or_default();
+        let (p50_us, p90_us, p99_us, p999_us) = (next(), next(), next(), next());
+        Self {
+            count: h.len(),
+            mean_us,
+            p50_us,
+            p90_us,
+            p99_us,
+            p999_us,
+            max_us,
+        }
+    }
 }
 
 impl std::fmt::Display for Percentiles {
