@@ -109,15 +109,10 @@ fn main() {
     for rate in rates {
         for variant in &variants {
             let (slave, master) = run_pair(rate, seconds, variant);
-            (misses, lost) = (
-                misses + slave.counters.deadline_misses,
-                lost + slave.counters.lost_samples,
-            );
+            misses += slave.counters.deadline_misses;
+            lost += slave.counters.lost_samples;
             rows.push((rate, variant.name.clone(), (slave, master)));
-            let detail = format!(
-                "{rate} Hz {}; misses so far {misses}, lost {lost}",
-                variant.name
-            );
+            let detail = format!("{rate} Hz {}; misses {misses}, lost {lost}", variant.name);
             let elapsed = started.elapsed().as_secs_f64();
             eprintln!(
                 "{}",
