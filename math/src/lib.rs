@@ -14,6 +14,7 @@ pub mod input;
 pub mod integrate;
 pub mod model;
 pub mod param_box;
+pub mod pwa;
 pub mod sim;
 
 pub use config::Config;

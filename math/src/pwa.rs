@@ -1,0 +1,572 @@
+//! Any piecewise-affine system (docs/model.md, "Any PWA pair"): n states,
+//! m inputs, one input matrix B, and modes q with A_q, b_q and a polyhedral
+//! cell `{ x | H_q^T x + h_q < 0 }` bounded by any number of hyperplanes.
+//! Read from a model file (TOML) and checked entry by entry, or compiled
+//! from the paper's family of objects ([`PwaModel::of_plant`]).
+
+use crate::model::{Mode, Plant};
+use nalgebra::{DMatrix, DVector};
+use serde::Deserialize;
+use std::path::Path;
+
+/// The most states a model may have: a chain of four masses (8 states),
+/// and the fixed-capacity samples the loop sends are sized by it.
+pub const MAX_STATES: usize = 8;
+/// The most inputs: one force per mass of a two-robot pair and two more.
+pub const MAX_INPUTS: usize = 4;
+/// Points of the state space the cover check samples.
+const COVER_SAMPLES: usize = 20_000;
+/// Below this, two numbers of a model are the same number.
+const TOLERANCE: f64 = 1e-9;
+
+/// A state or an input: its name and unit, as figures and channels show it.
+#[derive(Debug, Clone, PartialEq, Eq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Signal {
+    pub name: String,
+    pub unit: String,
+}
+
+/// One side of a cell: `normal . x + offset < 0`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Hyperplane {
+    pub normal: DVector<f64>,
+    pub offset: f64,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct PwaMode {
+    pub name: String,
+    pub a: DMatrix<f64>,
+    pub b: DVector<f64>,
+    pub cell: Vec<Hyperplane>,
+}
+
+impl PwaMode {
+    /// Whether `x` lies strictly inside the cell.
+    pub fn holds(&self, x: &DVector<f64>) -> bool {
+        self.cell.iter().all(|h| h.normal.dot(x) + h.offset < 0.0)
+    }
+}
+
+/// A checked model: every dimension agrees, every number is finite, the
+/// cells cover the sampled state space once.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PwaModel {
+    pub name: String,
+    pub states: Vec<Signal>,
+    pub inputs: Vec<Signal>,
+    /// B, n x m.
+    pub input_matrix: DMatrix<f64>,
+    pub modes: Vec<PwaMode>,
+}
+
+/// A mistake in a model, naming its entry.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{entry}: {message}")]
+pub struct ModelError {
+    pub entry: String,
+    pub message: String,
+}
+
+fn error(entry: impl Into<String>, message: impl Into<String>) -> ModelError {
+    ModelError {
+        entry: entry.into(),
+        message: message.into(),
+    }
+}
+
+/// Whether the vector field is continuous across every boundary two cells
+/// share: the incremental certificate needs it.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Continuity {
+    Continuous,
+    /// The field jumps across the boundary `normal . x + offset = 0` of
+    /// modes `modes`.
+    Jumps {
+        modes: (String, String),
+        boundary: String,
+    },
+}
+
+/// The file as written: `[[state]]`, `[[input]]`, `B`, `[[mode]]`.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ModelFile {
+    name: String,
+    state: Vec<Signal>,
+    input: Vec<Signal>,
+    #[serde(rename = "B")]
+    input_matrix: Vec<Vec<f64>>,
+    mode: Vec<ModeFile>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ModeFile {
+    name: String,
+    #[serde(rename = "A")]
+    a: Vec<Vec<f64>>,
+    b: Vec<f64>,
+    cell: Vec<HyperplaneFile>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct HyperplaneFile {
+    normal: Vec<f64>,
+    offset: f64,
+}
+
+impl PwaModel {
+    /// Reads and checks a model file; the error names the file and entry.
+    pub fn load(path: &Path) -> Result<Self, String> {
+        let text = crate::input::read_text(path)
+            .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+        Self::parse(&text).map_err(|e| format!("{}: {e}", path.display()))
+    }
+
+    pub fn parse(text: &str) -> Result<Self, ModelError> {
+        let file: ModelFile = toml::from_str(text).map_err(|e| error("model", e.to_string()))?;
+        let model = file.checked()?;
+        model.check_cover()?;
+        Ok(model)
+    }
+
+    pub fn n_states(&self) -> usize {
+        self.states.len()
+    }
+
+    pub fn n_inputs(&self) -> usize {
+        self.inputs.len()
+    }
+
+    /// The mode whose cell holds `x`, if one does (a point on a boundary
+    /// lies in none).
+    pub fn mode_of(&self, x: &DVector<f64>) -> Option<usize> {
+        self.modes.iter().position(|m| m.holds(x))
+    }
+
+    /// The paper's object as a model: states p1, v1, p2, v2, one force,
+    /// the free and engaged modes split by p2 = d2 (docs/model.md).
+    pub fn of_plant(plant: &Plant) -> Self {
+        let signal = |name: &str, unit: &str| Signal {
+            name: name.into(),
+            unit: unit.into(),
+        };
+        let mode = |mode: Mode, name: &str| {
+            let cell = plant.cell(mode);
+            PwaMode {
+                name: name.into(),
+                a: DMatrix::from_fn(4, 4, |i, j| plant.a(mode)[(i, j)]),
+                b: DVector::from_iterator(4, plant.affine(mode).iter().copied()),
+                cell: vec![Hyperplane {
+                    normal: DVector::from_iterator(4, cell.normal.iter().copied()),
+                    offset: cell.offset,
+                }],
+            }
+        };
+        Self {
+            name: "paper".into(),
+            states: vec![
+                signal("p1", "m"),
+                signal("v1", "m/s"),
+                signal("p2", "m"),
+                signal("v2", "m/s"),
+            ],
+            inputs: vec![signal("u", "N")],
+            input_matrix: DMatrix::from_iterator(4, 1, plant.input_matrix().iter().copied()),
+            modes: vec![mode(Mode::Free, "free"), mode(Mode::Engaged, "engaged")],
+        }
+    }
+
+    /// Continuity across every boundary two cells share (a hyperplane of one
+    /// that is the other's, facing the other way): on it, A_p x + b_p =
+    /// A_q x + b_q for every x.
+    pub fn continuity(&self) -> Continuity {
+        for (p, first) in self.modes.iter().enumerate() {
+            for second in &self.modes[p + 1..] {
+                for side in &first.cell {
+                    let shared = second.cell.iter().any(|other| opposite(side, other));
+                    if shared && !agrees_on(first, second, side) {
+                        return Continuity::Jumps {
+                            modes: (first.name.clone(), second.name.clone()),
+                            boundary: describe(side, &self.states),
+                        };
+                    }
+                }
+            }
+        }
+        Continuity::Continuous
+    }
+
+    /// Every sampled point of the state space lies in exactly one cell
+    /// (points on a boundary aside): no gap, no overlap, no empty cell.
+    fn check_cover(&self) -> Result<(), ModelError> {
+        let scale = self.scale();
+        let mut seen = vec![false; self.modes.len()];
+        for k in 0..COVER_SAMPLES {
+            let x = halton_point(k + 1, self.n_states(), scale);
+            let holding: Vec<usize> = (0..self.modes.len())
+                .filter(|&q| self.modes[q].holds(&x))
+                .collect();
+            match holding.as_slice() {
+                [] if !self.on_a_boundary(&x) => {
+                    return Err(error(
+                        "mode",
+                        format!(
+                            "no cell holds x = {:?} (the cells leave a gap; checked on \
+                             {COVER_SAMPLES} samples of |x_i| <= {scale})",
+                            x.as_slice()
+                        ),
+                    ));
+                }
+                [] => {}
+                [q] => seen[*q] = true,
+                [p, q, ..] => {
+                    return Err(error(
+                        "mode",
+                        format!(
+                            "the cells of {} and {} overlap at x = {:?} (checked on \
+                             {COVER_SAMPLES} samples of |x_i| <= {scale})",
+                            self.modes[*p].name,
+                            self.modes[*q].name,
+                            x.as_slice()
+                        ),
+                    ));
+                }
+            }
+        }
+        if let Some(q) = seen.iter().position(|s| !s) {
+            return Err(error(
+                format!("mode[{q}].cell"),
+                format!(
+                    "the cell of {} holds none of {COVER_SAMPLES} samples of |x_i| <= {scale}: \
+                     it is empty or too small to find",
+                    self.modes[q].name
+                ),
+            ));
+        }
+        Ok(())
+    }
+
+    fn on_a_boundary(&self, x: &DVector<f64>) -> bool {
+        let plane = |h: &Hyperplane| (h.normal.dot(x) + h.offset).abs() <= TOLERANCE;
+        self.modes.iter().any(|m| m.cell.iter().any(plane))
+    }
+
+    /// The half-width of the sampled box: ten times the farthest boundary
+    /// from the origin, at least 1.
+    fn scale(&self) -> f64 {
+        let distance = |h: &Hyperplane| h.offset.abs() / h.normal.norm().max(f64::MIN_POSITIVE);
+        let farthest = self
+            .modes
+            .iter()
+            .flat_map(|m| m.cell.iter().map(distance))
+            .fold(0.0, f64::max);
+        (10.0 * farthest).max(1.0)
+    }
+}
+
+impl ModelFile {
+    /// Dimensions, sizes and finiteness, each named by its entry.
+    fn checked(self) -> Result<PwaModel, ModelError> {
+        let (n, m) = (self.state.len(), self.input.len());
+        if n == 0 || n > MAX_STATES {
+            return Err(error(
+                "state",
+                format!("{n} states; a model has 1 to {MAX_STATES}"),
+            ));
+        }
+        if m == 0 || m > MAX_INPUTS {
+            return Err(error(
+                "input",
+                format!("{m} inputs; a model has 1 to {MAX_INPUTS}"),
+            ));
+        }
+        names("state", &self.state)?;
+        names("input", &self.input)?;
+        let input_matrix = matrix("B", &self.input_matrix, n, m)?;
+        if self.mode.is_empty() {
+            return Err(error("mode", "a model has at least one mode"));
+        }
+        let modes = self
+            .mode
+            .into_iter()
+            .enumerate()
+            .map(|(q, mode)| mode.checked(q, n))
+            .collect::<Result<Vec<_>, _>>()?;
+        Ok(PwaModel {
+            name: self.name,
+            states: self.state,
+            inputs: self.input,
+            input_matrix,
+            modes,
+        })
+    }
+}
+
+impl ModeFile {
+    fn checked(self, q: usize, n: usize) -> Result<PwaMode, ModelError> {
+        let at = |what: &str| format!("mode[{q}].{what}");
+        let a = matrix(&at("A"), &self.a, n, n)?;
+        let b = vector(&at("b"), &self.b, n)?;
+        if self.cell.is_empty() {
+            return Err(error(
+                at("cell"),
+                "a cell needs at least one hyperplane (one mode alone covers all: give it \
+                 none of the others' boundaries and a single mode is an affine system)",
+            ));
+        }
+        let cell = self
+            .cell
+            .iter()
+            .enumerate()
+            .map(|(r, h)| {
+                let normal = vector(&at(&format!("cell[{r}].normal")), &h.normal, n)?;
+                if normal.norm() == 0.0 {
+                    return Err(error(at(&format!("cell[{r}].normal")), "is zero"));
+                }
+                finite(&at(&format!("cell[{r}].offset")), h.offset)?;
+                Ok(Hyperplane {
+                    normal,
+                    offset: h.offset,
+                })
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        Ok(PwaMode {
+            name: self.name,
+            a,
+            b,
+            cell,
+        })
+    }
+}
+
+fn names(entry: &str, signals: &[Signal]) -> Result<(), ModelError> {
+    for (i, s) in signals.iter().enumerate() {
+        if s.name.trim().is_empty() {
+            return Err(error(format!("{entry}[{i}].name"), "is empty"));
+        }
+        if signals[..i].iter().any(|other| other.name == s.name) {
+            return Err(error(
+                format!("{entry}[{i}].name"),
+                format!("{:?} is named twice", s.name),
+            ));
+        }
+    }
+    Ok(())
+}
+
+fn finite(entry: &str, value: f64) -> Result<(), ModelError> {
+    if value.is_finite() {
+        Ok(())
+    } else {
+        Err(error(entry, format!("{value} is not a finite number")))
+    }
+}
+
+fn vector(entry: &str, values: &[f64], n: usize) -> Result<DVector<f64>, ModelError> {
+    if values.len() != n {
+        return Err(error(
+            entry,
+            format!("{} entries; the model has {n} states", values.len()),
+        ));
+    }
+    for (i, v) in values.iter().enumerate() {
+        finite(&format!("{entry}[{i}]"), *v)?;
+    }
+    Ok(DVector::from_column_slice(values))
+}
+
+fn matrix(entry: &str, rows: &[Vec<f64>], n: usize, m: usize) -> Result<DMatrix<f64>, ModelError> {
+    if rows.len() != n {
+        return Err(error(
+            entry,
+            format!("{} rows; it needs {n} (one per state)", rows.len()),
+        ));
+    }
+    for (i, row) in rows.iter().enumerate() {
+        if row.len() != m {
+            return Err(error(
+                format!("{entry}[{i}]"),
+                format!("{} columns; it needs {m}", row.len()),
+            ));
+        }
+        for (j, v) in row.iter().enumerate() {
+            finite(&format!("{entry}[{i}][{j}]"), *v)?;
+        }
+    }
+    Ok(DMatrix::from_fn(n, m, |i, j| rows[i][j]))
+}
+
+/// The same hyperplane, facing the other way (up to a positive scale).
+fn opposite(a: &Hyperplane, b: &Hyperplane) -> bool {
+    let (na, nb) = (a.normal.norm(), b.normal.norm());
+    let normals = (&a.normal / na + &b.normal / nb).norm() <= TOLERANCE;
+    normals && (a.offset / na + b.offset / nb).abs() <= TOLERANCE
+}
+
+/// A_p x + b_p = A_q x + b_q for every x on `side`: the difference vanishes
+/// at one point of the plane and along every direction in it.
+fn agrees_on(p: &PwaMode, q: &PwaMode, side: &Hyperplane) -> bool {
+    let da = &p.a - &q.a;
+    let db = &p.b - &q.b;
+    let unit = &side.normal / side.normal.norm();
+    let point = &unit * (-side.offset / side.normal.norm());
+    let scale = 1.0 + da.abs().max() + db.abs().max();
+    let at_point = (&da * &point + &db).abs().max() <= TOLERANCE * scale;
+    // Along the plane: da restricted to the complement of the normal.
+    let n = unit.len();
+    let projector = DMatrix::identity(n, n) - &unit * unit.transpose();
+    at_point && (&da * projector).abs().max() <= TOLERANCE * scale
+}
+
+fn describe(side: &Hyperplane, states: &[Signal]) -> String {
+    let terms: Vec<String> = side
+        .normal
+        .iter()
+        .zip(states)
+        .filter(|(c, _)| **c != 0.0)
+        .map(|(c, s)| format!("{c} {}", s.name))
+        .collect();
+    format!("{} + {} = 0", terms.join(" + "), side.offset)
+}
+
+/// The k-th point of a Halton sequence in `[-scale, scale]^n`: spread
+/// evenly and the same on every run.
+fn halton_point(k: usize, n: usize, scale: f64) -> DVector<f64> {
+    const PRIMES: [usize; MAX_STATES] = [2, 3, 5, 7, 11, 13, 17, 19];
+    DVector::from_fn(n, |i, _| {
+        let (base, mut index, mut f, mut r) = (PRIMES[i], k, 1.0, 0.0);
+        while index > 0 {
+            f /= base as f64;
+            r += f * (index % base) as f64;
+            index /= base;
+        }
+        scale * (2.0 * r - 1.0)
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::PlantParams;
+
+    fn chua() -> PwaModel {
+        PwaModel::parse(include_str!("../../models/chua.toml")).expect("chua.toml is a model")
+    }
+
+    #[test]
+    fn the_paper_as_a_model_has_its_matrices_and_cells() {
+        let plant = Plant::new(PlantParams::PAPER);
+        let model = PwaModel::of_plant(&plant);
+        assert_eq!(
+            (model.n_states(), model.n_inputs(), model.modes.len()),
+            (4, 1, 2)
+        );
+        for (q, mode) in Mode::ALL.into_iter().enumerate() {
+            let a = &model.modes[q].a;
+            assert!((0..4).all(|i| (0..4).all(|j| a[(i, j)] == plant.a(mode)[(i, j)])));
+            assert!((0..4).all(|i| model.modes[q].b[i] == plant.affine(mode)[i]));
+        }
+        assert_eq!(model.continuity(), Continuity::Continuous);
+        let inside = DVector::from_vec(vec![0.0, 0.0, 0.5, 0.0]);
+        assert_eq!(model.mode_of(&inside), Some(1), "p2 > d2 is engaged");
+        model.check_cover().unwrap();
+    }
+
+    #[test]
+    fn the_paper_written_out_as_matrices_is_the_family() {
+        let file = PwaModel::parse(include_str!("../../models/paper.toml")).unwrap();
+        let family = PwaModel::of_plant(&Plant::new(PlantParams::PAPER));
+        assert_eq!(file.states, family.states);
+        assert_eq!(file.input_matrix, family.input_matrix);
+        for (a, b) in file.modes.iter().zip(&family.modes) {
+            assert!((&a.a - &b.a).abs().max() < 1e-15, "{}", a.name);
+            assert!((&a.b - &b.b).abs().max() < 1e-15, "{}", a.name);
+            assert_eq!(a.cell, b.cell, "{}", a.name);
+        }
+    }
+
+    #[test]
+    fn chua_s_circuit_has_three_cells_the_middle_one_bounded_twice_and_is_continuous() {
+        let model = chua();
+        assert_eq!(
+            (model.n_states(), model.n_inputs(), model.modes.len()),
+            (3, 1, 3)
+        );
+        let cells: Vec<usize> = model.modes.iter().map(|m| m.cell.len()).collect();
+        assert_eq!(cells, [1, 2, 1]);
+        assert_eq!(model.continuity(), Continuity::Continuous);
+        let (alpha, m0, m1) = (9.0, -1.0 / 7.0, 2.0 / 7.0);
+        assert!((model.modes[1].a[(0, 0)] + alpha * (1.0 + m0)).abs() < 1e-12);
+        assert!((model.modes[0].a[(0, 0)] + alpha * (1.0 + m1)).abs() < 1e-12);
+        // f(x1) continuous at x1 = 1: the outer field meets the inner one.
+        let edge = DVector::from_vec(vec![1.0, 0.3, -0.2]);
+        let outer = &model.modes[2].a * &edge + &model.modes[2].b;
+        let inner = &model.modes[1].a * &edge + &model.modes[1].b;
+        assert!((outer - inner).abs().max() < 1e-12);
+    }
+
+    fn with(text: &str, from: &str, to: &str) -> Result<PwaModel, ModelError> {
+        assert!(text.contains(from), "{from}");
+        PwaModel::parse(&text.replacen(from, to, 1))
+    }
+
+    #[test]
+    fn every_mistake_names_its_entry() {
+        let text = include_str!("../../models/chua.toml");
+        let cases = [
+            ("A = [[", "A = [[1, ", "mode[0].A[0]"),
+            ("b = [", "b = [1, ", "mode[0].b"),
+            ("normal = [", "normal = [nan, ", "mode[0].cell[0].normal"),
+            ("offset = 1", "offset = inf", "mode[0].cell[0].offset"),
+            ("B = [[1], ", "B = [[1, 2], ", "B[0]"),
+            ("name = \"x2\"", "name = \"x1\"", "state[1].name"),
+            ("offset = 1", "offset = 2", "mode"),
+        ];
+        for (from, to, entry) in cases {
+            let got = with(text, from, to).unwrap_err();
+            assert_eq!(got.entry, entry, "{from} -> {to}: {got}");
+        }
+        let gap = with(text, "offset = 1", "offset = 2").unwrap_err();
+        assert!(gap.message.contains("no cell holds"), "{gap}");
+    }
+
+    #[test]
+    fn overlapping_cells_and_a_jump_are_found() {
+        let text = include_str!("../../models/chua.toml");
+        let overlap = with(text, "offset = 1", "offset = 0.5").unwrap_err();
+        assert!(overlap.message.contains("overlap"), "{overlap}");
+        let jump = with(text, "b = [-3.857142857142857, 0, 0]", "b = [-1, 0, 0]").unwrap();
+        match jump.continuity() {
+            Continuity::Jumps { modes, boundary } => {
+                assert_eq!(modes.0, "x1 < -1", "{boundary}");
+                assert!(boundary.contains("x1"), "{boundary}");
+            }
+            other => panic!("{other:?}"),
+        }
+    }
+
+    #[test]
+    fn more_states_than_the_maximum_are_refused() {
+        let n = MAX_STATES + 1;
+        let row = |n: usize| format!("[{}]", vec!["0"; n].join(", "));
+        let mut text = String::from("name = \"chain\"\n");
+        text.push_str(&format!("B = [{}]\n", vec!["[1]"; n].join(", ")));
+        for i in 0..n {
+            text.push_str(&format!("[[state]]\nname = \"x{i}\"\nunit = \"m\"\n"));
+        }
+        text.push_str("[[input]]\nname = \"u\"\nunit = \"N\"\n");
+        text.push_str(&format!(
+            "[[mode]]\nname = \"one\"\nA = [{}]\nb = {}\ncell = [{{ normal = {}, offset = 1 }}]\n",
+            vec![row(n); n].join(", "),
+            row(n),
+            row(n)
+        ));
+        let got = PwaModel::parse(&text).unwrap_err();
+        assert_eq!(got.entry, "state", "{got}");
+        assert!(got.message.contains("1 to 8"), "{got}");
+    }
+}
