@@ -293,7 +293,7 @@ pub fn check_over_plants(plants: &[Plant], outcome: &IncrementalOutcome) -> Chec
 
 /// Bisection for the largest alpha for which `feasible(alpha)` holds, from
 /// `lo` (known feasible) up; `hi` doubles until infeasible first.
-fn bisect_largest<T>(
+pub(crate) fn bisect_largest<T>(
     mut feasible: impl FnMut(f64) -> Result<Option<T>, SdpError>,
     start: f64,
     ceiling: f64,

@@ -9,6 +9,7 @@ extern crate lapack_src;
 pub mod certificate;
 pub mod incremental;
 pub mod outcome;
+pub mod pwa;
 pub mod sampled;
 pub mod sdp;
 pub mod theorem;

@@ -3,6 +3,7 @@
 mod curves;
 mod loop_cli;
 mod map;
+mod pwa_cli;
 mod robust_cli;
 mod robustness;
 mod uncertain_cli;
@@ -47,6 +48,9 @@ enum Command {
     /// Certified rate of each gain over one object parameter, point by
     /// point: where a gain works and how fast (table, CSV, PNG).
     Map(map::MapArgs),
+    /// Any piecewise-affine model file: a gain's incremental certificate,
+    /// or the gain certified fastest under a bound.
+    Pwa(pwa_cli::PwaArgs),
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -157,6 +161,7 @@ fn main() -> std::process::ExitCode {
             Command::Tradeoff(args) => tradeoff(args),
             Command::Robustness(args) => robustness::run(args),
             Command::Map(args) => map::run(args),
+            Command::Pwa(args) => pwa_cli::run(args),
         }
     })
 }

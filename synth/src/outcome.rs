@@ -203,6 +203,22 @@ pub struct MapCurve {
     pub points: Vec<BTreeMap<String, Option<f64>>>,
 }
 
+/// `pwa --json`: a gain for a model file and its incremental certificate.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PwaCertified {
+    pub model: String,
+    /// `given` (--gain) or `incremental` (--max-gain).
+    pub method: String,
+    /// K, inputs x states, row by row.
+    #[serde(rename = "K")]
+    pub k: Rows,
+    /// The spectral norm of K.
+    pub gain_norm: f64,
+    pub certified_decay_rate: Option<f64>,
+    #[serde(rename = "certificate_P")]
+    pub certificate_p: Option<Rows>,
+}
+
 /// A matrix of any size, row by row.
 pub fn matrix_rows<R, C, S>(m: &nalgebra::Matrix<f64, R, C, S>) -> Rows
 where

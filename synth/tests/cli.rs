@@ -656,3 +656,62 @@ fn robust_solve_writes_a_gain_that_carries_its_box_and_refuses_bad_requests() {
         stderr(&out)
     );
 }
+
+/// Any PWA model file: Chua's circuit gets a gain certified within its
+/// bound, the paper's object written as matrices keeps its gain's rate, a
+/// mistake names the file and entry, a field that jumps is refused.
+#[test]
+fn pwa_certifies_and_synthesizes_for_a_model_file() {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..");
+    let chua = root.join("models/chua.toml");
+    let out = synth(&[
+        "pwa",
+        "--model",
+        chua.to_str().unwrap(),
+        "--max-gain",
+        "50",
+        "--json",
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let found: tandem_synth::outcome::PwaCertified = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!((found.k.len(), found.k[0].len()), (1, 3));
+    assert!(found.gain_norm <= 50.0 * (1.0 + 1e-6), "{found:?}");
+    assert!(found.certified_decay_rate.unwrap() > 1.0, "{found:?}");
+
+    let paper = root.join("models/paper.toml");
+    let gain = "--gain=-1700.3,-400.2,783.0,-238.9";
+    let out = synth(&["pwa", "--model", paper.to_str().unwrap(), gain, "--json"]);
+    let found: tandem_synth::outcome::PwaCertified = serde_json::from_slice(&out.stdout).unwrap();
+    let rate = found.certified_decay_rate.unwrap();
+    assert!(
+        (rate - 0.786).abs() < 1e-3,
+        "the paper's K on the explicit model: {rate}"
+    );
+
+    let dir = scratch("pwa");
+    let text = std::fs::read_to_string(&chua).unwrap();
+    let bad = dir.join("bad.toml");
+    std::fs::write(&bad, text.replacen("A = [[", "A = [[1, ", 1)).unwrap();
+    let out = synth(&["pwa", "--model", bad.to_str().unwrap(), "--max-gain", "50"]);
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+    assert!(
+        stderr(&out).contains("bad.toml: mode[0].A[0]"),
+        "{}",
+        stderr(&out)
+    );
+    let jumps = dir.join("jumps.toml");
+    std::fs::write(
+        &jumps,
+        text.replacen("b = [-3.857142857142857, 0, 0]", "b = [-1, 0, 0]", 1),
+    )
+    .unwrap();
+    let out = synth(&[
+        "pwa",
+        "--model",
+        jumps.to_str().unwrap(),
+        "--max-gain",
+        "50",
+    ]);
+    assert_eq!(out.status.code(), Some(3), "{}", stderr(&out));
+    assert!(stderr(&out).contains("jumps across"), "{}", stderr(&out));
+}

@@ -1,0 +1,349 @@
+//! The incremental certificate and its synthesis for any piecewise-affine
+//! model (`tandem::pwa`, docs/model.md "Any PWA pair"): with a field that is
+//! continuous across every shared boundary, f(y) - f(x) = M e with M in the
+//! convex hull of the A_q, so one P > 0 with
+//! (A_q + BK)^T P + P (A_q + BK) + 2 alpha P <= 0 for every mode q certifies
+//! |e(t)| <= sqrt(cond P) e^{-alpha t} |e(0)|. K is m x n.
+
+use crate::certificate::{CheckReport, MARGIN};
+use crate::incremental::{COND_BOUND, bisect_largest};
+use crate::sdp::{Constraint, Problem, SdpError, Solution};
+use nalgebra::DMatrix;
+use tandem::pwa::{Continuity, PwaModel};
+
+/// Why a model gets no incremental certificate at all.
+#[derive(Debug, thiserror::Error)]
+pub enum Refusal {
+    #[error(
+        "the field of {model} jumps across {boundary} (modes {first:?} and {second:?}): \
+         the incremental certificate needs it continuous there"
+    )]
+    Discontinuous {
+        model: String,
+        first: String,
+        second: String,
+        boundary: String,
+    },
+    #[error("K is {rows}x{cols}; {model} needs {m}x{n} (inputs x states)")]
+    GainShape {
+        model: String,
+        rows: usize,
+        cols: usize,
+        m: usize,
+        n: usize,
+    },
+    #[error(transparent)]
+    Solver(#[from] SdpError),
+}
+
+/// A certified synthesis: the gain, its rate and the solver's account.
+#[derive(Debug, Clone)]
+pub struct Synthesized {
+    pub k: DMatrix<f64>,
+    pub alpha: f64,
+    pub s: DMatrix<f64>,
+    pub solution: Solution,
+}
+
+fn require_continuous(model: &PwaModel) -> Result<(), Refusal> {
+    match model.continuity() {
+        Continuity::Continuous => Ok(()),
+        Continuity::Jumps { modes, boundary } => Err(Refusal::Discontinuous {
+            model: model.name.clone(),
+            first: modes.0,
+            second: modes.1,
+            boundary,
+        }),
+    }
+}
+
+/// The symmetric n x n matrix whose upper triangle, row by row, is `x`.
+fn symmetric(x: &[f64], n: usize) -> DMatrix<f64> {
+    let mut m = DMatrix::zeros(n, n);
+    let mut next = 0;
+    for i in 0..n {
+        for j in i..n {
+            m[(i, j)] = x[next];
+            m[(j, i)] = x[next];
+            next += 1;
+        }
+    }
+    m
+}
+
+fn triangle(n: usize) -> usize {
+    n * (n + 1) / 2
+}
+
+/// I <= X <= COND_BOUND I, as two `<= 0` constraints.
+fn conditioning(name: &str, x: &DMatrix<f64>) -> [Constraint; 2] {
+    let identity = DMatrix::identity(x.nrows(), x.ncols());
+    [
+        Constraint {
+            name: format!("{name} >= I"),
+            matrix: &identity - x,
+            margin: 0.0,
+        },
+        Constraint {
+            name: format!("{name} <= {COND_BOUND:e} I"),
+            matrix: x - identity * COND_BOUND,
+            margin: 0.0,
+        },
+    ]
+}
+
+/// `(A_q + BK)^T P + P (A_q + BK) + 2 alpha P` of every mode, named by it.
+fn lyapunov_blocks(
+    model: &PwaModel,
+    k: &DMatrix<f64>,
+    alpha: f64,
+    p: &DMatrix<f64>,
+) -> Vec<(String, DMatrix<f64>)> {
+    model
+        .modes
+        .iter()
+        .map(|mode| {
+            let a = &mode.a + &model.input_matrix * k;
+            let m = a.transpose() * p + p * &a + p * (2.0 * alpha);
+            (format!("Lyapunov mode {}", mode.name), m)
+        })
+        .collect()
+}
+
+/// The independent check of a P for `k` at `alpha`, by nalgebra alone.
+pub fn check(model: &PwaModel, k: &DMatrix<f64>, alpha: f64, p: &DMatrix<f64>) -> CheckReport {
+    let mut report = CheckReport::new();
+    report.negative("P > 0", &-p);
+    for (name, matrix) in lyapunov_blocks(model, k, alpha, p) {
+        report.negative(name, &matrix);
+    }
+    report
+}
+
+/// Whether one P, I <= P <= COND_BOUND I, certifies `k` at `alpha`.
+fn certifies(
+    model: &PwaModel,
+    k: &DMatrix<f64>,
+    alpha: f64,
+) -> Result<Option<DMatrix<f64>>, SdpError> {
+    let n = model.n_states();
+    let system = move |x: &[f64]| {
+        let p = symmetric(x, n);
+        let mut out: Vec<Constraint> = lyapunov_blocks(model, k, alpha, &p)
+            .into_iter()
+            .map(|(name, matrix)| Constraint {
+                name,
+                matrix,
+                margin: MARGIN,
+            })
+            .collect();
+        out.extend(conditioning("P", &p));
+        out
+    };
+    let solution = Problem {
+        n_vars: triangle(n),
+        objective: vec![0.0; triangle(n)],
+        system: Box::new(system),
+        bound: None,
+    }
+    .solve()?;
+    if !solution.solved() {
+        return Ok(None);
+    }
+    let p = symmetric(&solution.x, n);
+    Ok(check(model, k, alpha, &p).passed().then_some(p))
+}
+
+/// The largest decay rate one quadratic P certifies for `k` (bisection to
+/// 1e-4 relative), with its P; None if not even at rate 0.
+pub fn certified_decay_rate(
+    model: &PwaModel,
+    k: &DMatrix<f64>,
+) -> Result<Option<(f64, DMatrix<f64>)>, Refusal> {
+    require_continuous(model)?;
+    let (m, n) = (model.n_inputs(), model.n_states());
+    if k.shape() != (m, n) {
+        return Err(Refusal::GainShape {
+            model: model.name.clone(),
+            rows: k.nrows(),
+            cols: k.ncols(),
+            m,
+            n,
+        });
+    }
+    let abscissa = model
+        .modes
+        .iter()
+        .map(|mode| {
+            let a = &mode.a + &model.input_matrix * k;
+            a.complex_eigenvalues()
+                .iter()
+                .map(|e| e.re)
+                .fold(f64::NEG_INFINITY, f64::max)
+        })
+        .fold(f64::NEG_INFINITY, f64::max);
+    if abscissa >= 0.0 {
+        return Ok(None);
+    }
+    // No quadratic certificate can beat the slowest eigenvalue.
+    Ok(bisect_largest(
+        |alpha| certifies(model, k, alpha),
+        0.0,
+        -abscissa,
+    )?)
+}
+
+/// The gain certified fastest under |K| <= `max_gain`: S = P^{-1}, R = K S,
+/// A_q S + S A_q^T + B R + R^T B^T + 2 alpha S < 0 for every mode,
+/// [[t I, R], [R^T, S]] >= 0 with t <= max_gain^2, bisected on alpha.
+pub fn maximize_decay(model: &PwaModel, max_gain: f64) -> Result<Option<Synthesized>, Refusal> {
+    require_continuous(model)?;
+    let found = bisect_largest(|alpha| synthesize_at(model, max_gain, alpha), 0.0, 1e4)?;
+    Ok(found.map(|(_, synthesized)| synthesized))
+}
+
+/// The synthesis at one `alpha`, if the solver's point passes the check.
+fn synthesize_at(
+    model: &PwaModel,
+    max_gain: f64,
+    alpha: f64,
+) -> Result<Option<Synthesized>, SdpError> {
+    let (m, n) = (model.n_inputs(), model.n_states());
+    let vars = triangle(n) + m * n + 1;
+    let split = move |x: &[f64]| {
+        let s = symmetric(&x[..triangle(n)], n);
+        let r = DMatrix::from_row_slice(m, n, &x[triangle(n)..triangle(n) + m * n]);
+        (s, r, x[vars - 1])
+    };
+    let system = move |x: &[f64]| {
+        let (s, r, t) = split(x);
+        let b = &model.input_matrix;
+        let mut out: Vec<Constraint> = model
+            .modes
+            .iter()
+            .map(|mode| Constraint {
+                name: format!("synthesis mode {}", mode.name),
+                matrix: &mode.a * &s
+                    + &s * mode.a.transpose()
+                    + b * &r
+                    + r.transpose() * b.transpose()
+                    + &s * (2.0 * alpha),
+                margin: MARGIN,
+            })
+            .collect();
+        out.extend(conditioning("S", &s));
+        out.push(gain_bound(t, &r, &s));
+        out.push(Constraint {
+            name: "t <= max_gain^2".into(),
+            matrix: DMatrix::from_element(1, 1, t - max_gain * max_gain),
+            margin: 0.0,
+        });
+        out
+    };
+    let mut objective = vec![0.0; vars];
+    objective[vars - 1] = 1.0;
+    let solution = Problem {
+        n_vars: vars,
+        objective,
+        system: Box::new(system),
+        bound: None,
+    }
+    .solve()?;
+    if !solution.solved() {
+        return Ok(None);
+    }
+    let (s, r, _) = split(&solution.x);
+    let Some(k) = s.clone().try_inverse().map(|inverse| &r * inverse) else {
+        return Ok(None);
+    };
+    let p = s.clone().try_inverse().unwrap_or_else(|| s.clone());
+    let within = k.norm() <= max_gain * (1.0 + 1e-6);
+    let certified = within && check(model, &k, alpha, &p).passed();
+    Ok(certified.then_some(Synthesized {
+        k,
+        alpha,
+        s,
+        solution,
+    }))
+}
+
+/// [[t I_m, R], [R^T, S]] >= 0, in `<= 0` form: K S K^T <= t I, and with
+/// S >= I the spectral norm of K is at most sqrt(t).
+fn gain_bound(t: f64, r: &DMatrix<f64>, s: &DMatrix<f64>) -> Constraint {
+    let (m, n) = r.shape();
+    let mut block = DMatrix::zeros(m + n, m + n);
+    block.view_mut((0, 0), (m, m)).fill_with_identity();
+    block.view_mut((0, 0), (m, m)).scale_mut(t);
+    block.view_mut((0, m), (m, n)).copy_from(r);
+    block.view_mut((m, 0), (n, m)).copy_from(&r.transpose());
+    block.view_mut((m, m), (n, n)).copy_from(s);
+    Constraint {
+        name: "[[t I, R], [R^T, S]] >= 0".into(),
+        matrix: -block,
+        margin: 0.0,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use tandem::gains::K_PAPER;
+    use tandem::{Gain, Plant, PlantParams};
+
+    fn chua() -> PwaModel {
+        PwaModel::parse(include_str!("../../models/chua.toml")).unwrap()
+    }
+
+    #[test]
+    fn the_general_certificate_gives_the_paper_s_rate_for_the_paper_s_gain() {
+        let plant = Plant::new(PlantParams::PAPER);
+        let model = PwaModel::of_plant(&plant);
+        let k = DMatrix::from_row_slice(1, 4, &K_PAPER);
+        let (general, p) = certified_decay_rate(&model, &k).unwrap().unwrap();
+        let (paper, _) = crate::incremental::certified_decay_rate(&plant, &Gain::from(K_PAPER))
+            .unwrap()
+            .unwrap();
+        assert_eq!(general, paper, "the same bisection on the same LMIs");
+        assert!(check(&model, &k, general, &p).passed());
+    }
+
+    #[test]
+    fn chua_s_circuit_gets_a_certified_gain_within_its_bound() {
+        let model = chua();
+        let found = maximize_decay(&model, 50.0).unwrap().expect("certified");
+        assert!(found.alpha > 0.1, "rate {}", found.alpha);
+        assert!(
+            found.k.norm() <= 50.0 * (1.0 + 1e-6),
+            "|K| = {}",
+            found.k.norm()
+        );
+        assert_eq!(found.k.shape(), (1, 3));
+        let (rate, _) = certified_decay_rate(&model, &found.k).unwrap().unwrap();
+        assert!(
+            rate >= found.alpha * (1.0 - 1e-3),
+            "{rate} vs {}",
+            found.alpha
+        );
+        // Without a gain, the outer cells' A is unstable (the attractor).
+        let none = DMatrix::zeros(1, 3);
+        assert!(certified_decay_rate(&model, &none).unwrap().is_none());
+    }
+
+    #[test]
+    fn a_field_that_jumps_is_refused_naming_the_boundary() {
+        let text = include_str!("../../models/chua.toml").replacen(
+            "b = [-3.857142857142857, 0, 0]",
+            "b = [-1, 0, 0]",
+            1,
+        );
+        let model = PwaModel::parse(&text).unwrap();
+        let k = DMatrix::from_row_slice(1, 3, &[-10.0, 0.0, 0.0]);
+        let refused = certified_decay_rate(&model, &k).unwrap_err().to_string();
+        assert!(
+            refused.contains("jumps across") && refused.contains("x1"),
+            "{refused}"
+        );
+        let wrong = certified_decay_rate(&chua(), &DMatrix::zeros(1, 4)).unwrap_err();
+        assert!(wrong.to_string().contains("needs 1x3"), "{wrong}");
+    }
+}
