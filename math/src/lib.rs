@@ -15,6 +15,7 @@ pub mod integrate;
 pub mod model;
 pub mod param_box;
 pub mod pwa;
+pub mod pwa_integrate;
 pub mod sim;
 
 pub use config::Config;

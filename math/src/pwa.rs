@@ -500,8 +500,8 @@ mod tests {
         assert_eq!(cells, [1, 2, 1]);
         assert_eq!(model.continuity(), Continuity::Continuous);
         let (alpha, m0, m1) = (9.0, -1.0 / 7.0, 2.0 / 7.0);
-        assert!((model.modes[1].a[(0, 0)] + alpha * (1.0 + m0)).abs() < 1e-12);
-        assert!((model.modes[0].a[(0, 0)] + alpha * (1.0 + m1)).abs() < 1e-12);
+        assert!((model.modes[1].a[(0, 0)] + alpha * m0).abs() < 1e-12);
+        assert!((model.modes[0].a[(0, 0)] + alpha * m1).abs() < 1e-12);
         // f(x1) continuous at x1 = 1: the outer field meets the inner one.
         let edge = DVector::from_vec(vec![1.0, 0.3, -0.2]);
         let outer = &model.modes[2].a * &edge + &model.modes[2].b;

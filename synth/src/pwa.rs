@@ -329,6 +329,37 @@ mod tests {
         assert!(certified_decay_rate(&model, &none).unwrap().is_none());
     }
 
+    /// The certificate's claim, |e(t)| <= sqrt(cond P) e^{-alpha t} |e(0)|,
+    /// on the digital loop at 1 kHz: the master on its double scroll, the
+    /// slave from elsewhere, v = K (y - x) held over each tick.
+    #[test]
+    fn chua_s_slave_follows_its_chaotic_master_inside_the_certified_envelope() {
+        let model = chua();
+        let k = maximize_decay(&model, 50.0).unwrap().unwrap().k;
+        let (alpha, p) = certified_decay_rate(&model, &k).unwrap().unwrap();
+        let eigen = p.symmetric_eigenvalues();
+        let overshoot = (eigen.max() / eigen.min()).sqrt();
+        let integrator = tandem::pwa_integrate::PwaIntegrator::new(&model);
+        let mut x = nalgebra::DVector::from_vec(vec![0.1, 0.0, 0.0]);
+        let mut y = nalgebra::DVector::from_vec(vec![-0.6, 0.2, 0.4]);
+        let e0 = (&y - &x).norm();
+        let (period, mut worst) = (1e-3, 0.0_f64);
+        for tick in 0..10_000 {
+            let v = &k * (&y - &x);
+            integrator.advance(&mut x, &nalgebra::DVector::zeros(1), period);
+            integrator.advance(&mut y, &v, period);
+            let t = (tick + 1) as f64 * period;
+            let envelope = overshoot * (-alpha * t).exp() * e0;
+            worst = worst.max((&y - &x).norm() / envelope);
+        }
+        let e_end = (&y - &x).norm();
+        println!(
+            "chua: alpha {alpha}, sqrt(cond P) {overshoot}, worst |e|/envelope {worst}, |e(10 s)| {e_end:e}"
+        );
+        assert!(worst <= 1.0, "the error left the envelope: {worst}");
+        assert!(e_end < 1e-6 * e0, "|e(10 s)| = {e_end:e}");
+    }
+
     #[test]
     fn a_field_that_jumps_is_refused_naming_the_boundary() {
         let text = include_str!("../../models/chua.toml").replacen(
