@@ -25,20 +25,7 @@ fn scalar(v: f64) -> DMatrix<f64> {
 
 /// I <= X <= COND_BOUND I, as two `<= 0` constraints.
 fn conditioning(name: &str, x: &Matrix4<f64>) -> [Constraint; 2] {
-    let x = to_dmatrix(x);
-    let identity = DMatrix::identity(4, 4);
-    [
-        Constraint {
-            name: format!("{name} >= I"),
-            matrix: &identity - &x,
-            margin: 0.0,
-        },
-        Constraint {
-            name: format!("{name} <= {COND_BOUND:e} I"),
-            matrix: x - identity * COND_BOUND,
-            margin: 0.0,
-        },
-    ]
+    crate::pwa::conditioning(name, &to_dmatrix(x))
 }
 
 /// `A_q S + S A_q^T + B R + R^T B^T + 2 alpha S`, the synthesis form.

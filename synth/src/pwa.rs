@@ -75,8 +75,8 @@ fn triangle(n: usize) -> usize {
     n * (n + 1) / 2
 }
 
-/// I <= X <= COND_BOUND I, as two `<= 0` constraints.
-fn conditioning(name: &str, x: &DMatrix<f64>) -> [Constraint; 2] {
+/// I <= X <= COND_BOUND I, as two `<= 0` constraints, for any size.
+pub(crate) fn conditioning(name: &str, x: &DMatrix<f64>) -> [Constraint; 2] {
     let identity = DMatrix::identity(x.nrows(), x.ncols());
     [
         Constraint {
