@@ -16,6 +16,7 @@ pub mod model;
 pub mod param_box;
 pub mod pwa;
 pub mod pwa_integrate;
+pub mod pwa_scenario;
 pub mod sim;
 
 pub use config::Config;

@@ -4,9 +4,12 @@
 //! Read from a model file (TOML) and checked entry by entry, or compiled
 //! from the paper's family of objects ([`PwaModel::of_plant`]).
 
+use crate::config::Config;
 use crate::model::{Mode, Plant};
+use crate::pwa_scenario::{self, DriveFile, InitialFile, InputDrive, Scenario};
 use nalgebra::{DMatrix, DVector};
 use serde::Deserialize;
+use sha2::{Digest, Sha256};
 use std::path::Path;
 
 /// The most states a model may have: a chain of four masses (8 states),
@@ -59,6 +62,8 @@ pub struct PwaModel {
     /// B, n x m.
     pub input_matrix: DMatrix<f64>,
     pub modes: Vec<PwaMode>,
+    /// The master's drive and the initial states of a run of it.
+    pub scenario: Scenario,
 }
 
 /// A mistake in a model, naming its entry.
@@ -99,6 +104,9 @@ struct ModelFile {
     #[serde(rename = "B")]
     input_matrix: Vec<Vec<f64>>,
     mode: Vec<ModeFile>,
+    #[serde(default)]
+    drive: DriveFile,
+    initial: Option<InitialFile>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -147,8 +155,49 @@ impl PwaModel {
         self.modes.iter().position(|m| m.holds(x))
     }
 
+    /// What a gain made for this model depends on, and nothing else: the
+    /// dimensions and every number of B, A_q, b_q and the cells, in order
+    /// (names, units, drive and initial states left out). A gains file
+    /// carries it, so a gain never loads on another model.
+    pub fn fingerprint(&self) -> String {
+        let mut hasher = Sha256::new();
+        hasher.update(b"tandem.model.v1");
+        let mut put = |v: f64| hasher.update(v.to_bits().to_le_bytes());
+        put(self.n_states() as f64);
+        put(self.n_inputs() as f64);
+        self.input_matrix.iter().for_each(|&v| put(v));
+        for mode in &self.modes {
+            put(mode.cell.len() as f64);
+            mode.a.iter().chain(mode.b.iter()).for_each(|&v| put(v));
+            for plane in &mode.cell {
+                plane.normal.iter().for_each(|&v| put(v));
+                put(plane.offset);
+            }
+        }
+        let digest = hasher.finalize();
+        let hex: String = digest[..16].iter().map(|b| format!("{b:02x}")).collect();
+        format!("sha256:{hex}")
+    }
+
+    /// The paper's scenario as a model: [`PwaModel::of_plant`] with the
+    /// config's sinusoidal drive and initial states.
+    pub fn of_config(config: &Config) -> Self {
+        let mut model = Self::of_plant(&Plant::new(config.plant));
+        model.scenario = Scenario {
+            drive: vec![InputDrive::Sine {
+                amplitude: config.drive.amplitude,
+                omega: config.drive.omega,
+            }],
+            master_initial: DVector::from_column_slice(config.master_initial().as_slice()),
+            slave_initial: DVector::from_column_slice(config.slave_initial().as_slice()),
+        };
+        model
+    }
+
     /// The paper's object as a model: states p1, v1, p2, v2, one force,
-    /// the free and engaged modes split by p2 = d2 (docs/model.md).
+    /// the free and engaged modes split by p2 = d2 (docs/model.md); not
+    /// driven, both at rest at the origin (its config holds the scenario:
+    /// [`PwaModel::of_config`]).
     pub fn of_plant(plant: &Plant) -> Self {
         let signal = |name: &str, unit: &str| Signal {
             name: name.into(),
@@ -177,6 +226,11 @@ impl PwaModel {
             inputs: vec![signal("u", "N")],
             input_matrix: DMatrix::from_iterator(4, 1, plant.input_matrix().iter().copied()),
             modes: vec![mode(Mode::Free, "free"), mode(Mode::Engaged, "engaged")],
+            scenario: Scenario {
+                drive: vec![InputDrive::Zero],
+                master_initial: DVector::zeros(4),
+                slave_initial: DVector::zeros(4),
+            },
         }
     }
 
@@ -296,12 +350,14 @@ impl ModelFile {
             .enumerate()
             .map(|(q, mode)| mode.checked(q, n))
             .collect::<Result<Vec<_>, _>>()?;
+        let scenario = pwa_scenario::checked(&self.input, n, self.drive, self.initial)?;
         Ok(PwaModel {
             name: self.name,
             states: self.state,
             inputs: self.input,
             input_matrix,
             modes,
+            scenario,
         })
     }
 }
@@ -568,5 +624,63 @@ mod tests {
         let got = PwaModel::parse(&text).unwrap_err();
         assert_eq!(got.entry, "state", "{got}");
         assert!(got.message.contains("1 to 8"), "{got}");
+    }
+
+    #[test]
+    fn drive_and_initial_states_are_read_and_their_mistakes_named() {
+        let paper = PwaModel::parse(include_str!("../../models/paper.toml")).unwrap();
+        let config = PwaModel::of_config(&Config::default());
+        assert_eq!(paper.scenario, config.scenario);
+        assert!((paper.scenario.drive_at(1.0)[0] - 1.5 * 1.5f64.sin()).abs() < 1e-15);
+        assert_eq!(chua().scenario.drive_at(3.0)[0], 0.0);
+        let text = include_str!("../../models/chua.toml");
+        let cases = [
+            ("v = { kind", "w = { kind", "drive.w"),
+            (
+                "v = { kind = \"zero\" }",
+                "v = { kind = \"sine\", amplitude = nan, omega = 1 }",
+                "drive.v.amplitude",
+            ),
+            (
+                "master = [0.1, 0.0, 0.0]",
+                "master = [0.1, 0.0]",
+                "initial.master",
+            ),
+            ("slave = [-0.6,", "slave = [inf,", "initial.slave[0]"),
+            ("[initial]", "[initial_states]", "model"),
+        ];
+        for (from, to, entry) in cases {
+            let got = with(text, from, to).unwrap_err();
+            assert_eq!(got.entry, entry, "{from} -> {to}: {got}");
+        }
+        let unknown_kind = with(text, "kind = \"zero\"", "kind = \"ramp\"").unwrap_err();
+        assert!(unknown_kind.message.contains("ramp"), "{unknown_kind}");
+        let start = text.find("[initial]").unwrap();
+        let missing = PwaModel::parse(&text[..start]).unwrap_err();
+        assert_eq!(missing.entry, "initial", "{missing}");
+    }
+
+    #[test]
+    fn the_fingerprint_follows_the_dynamics_and_nothing_else() {
+        let chua_text = include_str!("../../models/chua.toml");
+        let paper = PwaModel::parse(include_str!("../../models/paper.toml")).unwrap();
+        assert_ne!(chua().fingerprint(), paper.fingerprint());
+        let renamed = with(chua_text, "name = \"chua\"", "name = \"other\"").unwrap();
+        let restarted = with(chua_text, "master = [0.1,", "master = [0.2,").unwrap();
+        assert_eq!(renamed.fingerprint(), chua().fingerprint());
+        assert_eq!(restarted.fingerprint(), chua().fingerprint());
+        let changed = with(
+            chua_text,
+            "[0, -14.285714285714286, 0]]\nb = [0",
+            "[0, -14, 0]]\nb = [0",
+        )
+        .unwrap();
+        assert_ne!(changed.fingerprint(), chua().fingerprint());
+        let family = PwaModel::of_plant(&Plant::new(PlantParams::PAPER));
+        println!(
+            "paper.toml {} family {}",
+            paper.fingerprint(),
+            family.fingerprint()
+        );
     }
 }

@@ -45,6 +45,25 @@ impl Flow {
     }
 }
 
+/// The error's zero-order-hold maps in mode `mode` over `period`:
+/// Phi = exp(A T) and Gam = int_0^T exp(A s) ds B, both from one
+/// exponential of `[[A, B], [0, 0]] T` (docs/model.md, "The loop as it runs").
+pub fn input_zoh(model: &PwaModel, mode: usize, period: f64) -> (DMatrix<f64>, DMatrix<f64>) {
+    let (n, m) = (model.n_states(), model.n_inputs());
+    let mut augmented = DMatrix::zeros(n + m, n + m);
+    augmented
+        .view_mut((0, 0), (n, n))
+        .copy_from(&(&model.modes[mode].a * period));
+    augmented
+        .view_mut((0, n), (n, m))
+        .copy_from(&(&model.input_matrix * period));
+    let exp = augmented.exp();
+    (
+        exp.view((0, 0), (n, n)).into_owned(),
+        exp.view((0, n), (n, m)).into_owned(),
+    )
+}
+
 /// What one step did.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct PwaStep {

@@ -12,6 +12,25 @@ pub const MARGIN: f64 = 1e-6;
 /// Number of free entries of a symmetric 4×4 matrix.
 pub const SYM4: usize = 10;
 
+/// The number of free entries of a symmetric `n`×`n` matrix.
+pub fn triangle(n: usize) -> usize {
+    n * (n + 1) / 2
+}
+
+/// The symmetric `n`×`n` matrix whose upper triangle, row by row, is `x`.
+pub fn symmetric(n: usize, x: &[f64]) -> DMatrix<f64> {
+    let mut m = DMatrix::zeros(n, n);
+    let mut next = 0;
+    for i in 0..n {
+        for j in i..n {
+            m[(i, j)] = x[next];
+            m[(j, i)] = x[next];
+            next += 1;
+        }
+    }
+    m
+}
+
 /// The symmetric 4×4 matrix whose upper triangle, row by row, is `x[..10]`.
 pub fn sym4(x: &[f64]) -> Matrix4<f64> {
     let mut m = Matrix4::zeros();

@@ -10,6 +10,7 @@ pub mod certificate;
 pub mod incremental;
 pub mod outcome;
 pub mod pwa;
+pub mod pwa_theorem;
 pub mod sampled;
 pub mod sdp;
 pub mod theorem;

@@ -3,7 +3,6 @@
 //! `robustness` for the four gains side by side.
 
 use crate::{positive, solver_failure};
-use tandem::{Gain, Plant};
 use tandem_cli::Failure;
 use tandem_cli::certificate::{HeldRate, LoopCertificate, MaxHeld};
 use tandem_synth::outcome::matrix_rows;
@@ -61,15 +60,15 @@ pub fn check_held(held: &[usize]) -> Result<(), Failure> {
 }
 
 /// The certificates `args` asks for.
+/// `maps_at(period)` gives the object's error maps under the gain.
 pub fn certify_loop(
-    plant: &Plant,
-    k: &Gain,
+    maps_at: impl Fn(f64) -> sampled::LoopMaps,
     args: &LoopArgs,
     config_rate: f64,
 ) -> Result<LoopCertificate, Failure> {
     let rate_hz = loop_rate(args.rate, config_rate)?;
     check_held(&args.held)?;
-    let period = 1.0 / rate_hz;
+    let maps = maps_at(1.0 / rate_hz);
     let mut out = LoopCertificate {
         loop_rate_hz: rate_hz,
         sampled_decay_rate: None,
@@ -78,12 +77,12 @@ pub fn certify_loop(
         max_held_for_rate: None,
     };
     if args.sampled {
-        let found = sampled::sampled_decay_rate(plant, k, period).map_err(solver_failure)?;
+        let found = sampled::sampled_decay_rate(&maps).map_err(solver_failure)?;
         out.sampled_decay_rate = Some(found.as_ref().map(|(r, _)| *r));
         out.sampled_certificate_p = Some(found.as_ref().map(|(_, p)| matrix_rows(p)));
     }
     if !args.held.is_empty() {
-        let rates = sampled::held_curve(plant, k, period, &args.held).map_err(solver_failure)?;
+        let rates = sampled::held_curve(&maps, &args.held).map_err(solver_failure)?;
         out.held = args
             .held
             .iter()
@@ -97,8 +96,7 @@ pub fn certify_loop(
     if let Some(rate) = args.max_held_for_rate {
         let rate = positive("alpha", rate)
             .map_err(|_| Failure::usage(format!("--max-held-for-rate must be > 0, got {rate}")))?;
-        let n =
-            sampled::max_held_for_rate(plant, k, period, rate, MAX_HELD).map_err(solver_failure)?;
+        let n = sampled::max_held_for_rate(&maps, rate, MAX_HELD).map_err(solver_failure)?;
         out.max_held_for_rate = Some(MaxHeld {
             rate,
             max_held: n.map(|n| n as u64),

@@ -19,6 +19,7 @@ use tandem_synth::outcome::{
     Certified, PairVariables, SolverRun, TheoremCheck, TheoremSolved, TheoremVariables, Tradeoff,
     TradeoffRow, entries, matrix_rows,
 };
+use tandem_synth::sampled::LoopMaps;
 use tandem_synth::sdp::{SdpError, Verdict};
 use tandem_synth::theorem::{self, TheoremOutcome};
 
@@ -514,8 +515,7 @@ fn certify(args: CertifyArgs) -> Result<(), Failure> {
     let running = if args.loop_args.asked() {
         let config_rate = config.timing.rate_hz;
         Some(loop_cli::certify_loop(
-            &plant,
-            &k,
+            |period| LoopMaps::of_plant(&plant, &k, period),
             &args.loop_args,
             config_rate,
         )?)

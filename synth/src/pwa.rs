@@ -5,7 +5,7 @@
 //! (A_q + BK)^T P + P (A_q + BK) + 2 alpha P <= 0 for every mode q certifies
 //! |e(t)| <= sqrt(cond P) e^{-alpha t} |e(0)|. K is m x n.
 
-use crate::certificate::{CheckReport, MARGIN};
+use crate::certificate::{CheckReport, MARGIN, symmetric, triangle};
 use crate::incremental::{COND_BOUND, bisect_largest};
 use crate::sdp::{Constraint, Problem, SdpError, Solution};
 use nalgebra::DMatrix;
@@ -55,24 +55,6 @@ fn require_continuous(model: &PwaModel) -> Result<(), Refusal> {
             boundary,
         }),
     }
-}
-
-/// The symmetric n x n matrix whose upper triangle, row by row, is `x`.
-fn symmetric(x: &[f64], n: usize) -> DMatrix<f64> {
-    let mut m = DMatrix::zeros(n, n);
-    let mut next = 0;
-    for i in 0..n {
-        for j in i..n {
-            m[(i, j)] = x[next];
-            m[(j, i)] = x[next];
-            next += 1;
-        }
-    }
-    m
-}
-
-fn triangle(n: usize) -> usize {
-    n * (n + 1) / 2
 }
 
 /// I <= X <= COND_BOUND I, as two `<= 0` constraints, for any size.
@@ -128,7 +110,7 @@ fn certifies(
 ) -> Result<Option<DMatrix<f64>>, SdpError> {
     let n = model.n_states();
     let system = move |x: &[f64]| {
-        let p = symmetric(x, n);
+        let p = symmetric(n, x);
         let mut out: Vec<Constraint> = lyapunov_blocks(model, k, alpha, &p)
             .into_iter()
             .map(|(name, matrix)| Constraint {
@@ -150,7 +132,7 @@ fn certifies(
     if !solution.solved() {
         return Ok(None);
     }
-    let p = symmetric(&solution.x, n);
+    let p = symmetric(n, &solution.x);
     Ok(check(model, k, alpha, &p).passed().then_some(p))
 }
 
@@ -211,7 +193,7 @@ fn synthesize_at(
     let (m, n) = (model.n_inputs(), model.n_states());
     let vars = triangle(n) + m * n + 1;
     let split = move |x: &[f64]| {
-        let s = symmetric(&x[..triangle(n)], n);
+        let s = symmetric(n, &x[..triangle(n)]);
         let r = DMatrix::from_row_slice(m, n, &x[triangle(n)..triangle(n) + m * n]);
         (s, r, x[vars - 1])
     };

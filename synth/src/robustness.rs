@@ -97,8 +97,11 @@ pub fn curves(
                 scope.spawn(move || {
                     mine.iter()
                         .map(|&(name, k)| {
-                            let rates = sampled::held_curve(plant, &k, period, held)
-                                .map_err(solver_failure)?;
+                            let rates = sampled::held_curve(
+                                &sampled::LoopMaps::of_plant(plant, &k, period),
+                                held,
+                            )
+                            .map_err(solver_failure)?;
                             Ok(Curve {
                                 name: name.to_string(),
                                 k,

@@ -9,11 +9,12 @@
 //! `M^T P M <= exp(-2 alpha h) P`: at 1 kHz the margins of the latter are
 //! ~1e-4 of P, below the solver's tolerance.
 
-use crate::certificate::{CheckReport, MARGIN};
+use crate::certificate::{CheckReport, MARGIN, symmetric};
 use crate::incremental::COND_BOUND;
 use crate::sdp::{Constraint, Problem, SdpError};
 use nalgebra::DMatrix;
 use tandem::integrate::Discretization;
+use tandem::pwa::PwaModel;
 use tandem::{Gain, Mode, Plant};
 
 /// One step map of a certificate: `M` over `h` seconds, in mode `mode`.
@@ -44,72 +45,98 @@ impl Block {
     }
 }
 
-/// The symmetric `dim`×`dim` matrix whose upper triangle, row by row, is `x`.
-fn symmetric(dim: usize, x: &[f64]) -> DMatrix<f64> {
-    let mut m = DMatrix::zeros(dim, dim);
-    let mut next = 0;
-    for i in 0..dim {
-        for j in i..dim {
-            m[(i, j)] = x[next];
-            m[(j, i)] = x[next];
-            next += 1;
+/// The zero-order-hold error maps of one object under one gain at one
+/// period: per mode, Phi_q = exp(A_q T) and Gam_q = int_0^T exp(A_q s) ds B,
+/// and K (m x n). Every certificate of the loop is built from these alone.
+#[derive(Debug, Clone)]
+pub struct LoopMaps {
+    pub period: f64,
+    pub k: DMatrix<f64>,
+    /// (Phi_q, Gam_q) per mode, in the object's mode order.
+    pub modes: Vec<(DMatrix<f64>, DMatrix<f64>)>,
+}
+
+impl LoopMaps {
+    /// The paper's family, by the plant's own exponential.
+    pub fn of_plant(plant: &Plant, k: &Gain, period: f64) -> Self {
+        let modes = Mode::ALL
+            .iter()
+            .map(|&mode| {
+                let step = Discretization::new(plant, mode, period);
+                (
+                    DMatrix::from_fn(4, 4, |i, j| step.phi[(i, j)]),
+                    DMatrix::from_fn(4, 1, |i, _| step.gamma_input[i]),
+                )
+            })
+            .collect();
+        let k = DMatrix::from_fn(1, 4, |_, j| k[j]);
+        Self { period, k, modes }
+    }
+
+    /// Any model file, by its modes' exponentials.
+    pub fn of_model(model: &PwaModel, k: &DMatrix<f64>, period: f64) -> Self {
+        let modes = (0..model.modes.len())
+            .map(|q| tandem::pwa_integrate::input_zoh(model, q, period))
+            .collect();
+        Self {
+            period,
+            k: k.clone(),
+            modes,
         }
     }
-    m
-}
 
-/// Phi_q and Gam_q at `period` (the plant's own exponential).
-fn zoh(plant: &Plant, mode: Mode, period: f64) -> (DMatrix<f64>, DMatrix<f64>) {
-    let step = Discretization::new(plant, mode, period);
-    (
-        DMatrix::from_fn(4, 4, |i, j| step.phi[(i, j)]),
-        DMatrix::from_fn(4, 1, |i, _| step.gamma_input[i]),
-    )
-}
-
-fn gain_row(k: &Gain) -> DMatrix<f64> {
-    DMatrix::from_fn(1, 4, |_, j| k[j])
+    /// The largest spectral radius of Phi_q + Gam_q K over the modes.
+    pub fn spectral_radius(&self) -> f64 {
+        self.modes
+            .iter()
+            .map(|(phi, gam)| {
+                (phi + gam * &self.k)
+                    .complex_eigenvalues()
+                    .iter()
+                    .map(|l| l.norm())
+                    .fold(0.0, f64::max)
+            })
+            .fold(0.0, f64::max)
+    }
 }
 
 /// On-time answers: e_{k+1} = (Phi_q + Gam_q K) e_k, per mode.
-pub fn on_time_blocks(plant: &Plant, k: &Gain, period: f64) -> Vec<Block> {
-    Mode::ALL
+pub fn on_time_blocks(maps: &LoopMaps) -> Vec<Block> {
+    maps.modes
         .iter()
-        .map(|&mode| {
-            let (phi, gam) = zoh(plant, mode, period);
-            let name = format!("on time, mode {}", mode.number());
-            Block::new(name, phi + gam * gain_row(k), period)
+        .enumerate()
+        .map(|(q, (phi, gam))| {
+            let name = format!("on time, mode {}", q + 1);
+            Block::new(name, phi + gam * &maps.k, maps.period)
         })
         .collect()
 }
 
 /// The scale of the held correction in z = [e; s c]: s = 1 / max(1, |K|).
-pub fn correction_scale(k: &Gain) -> f64 {
+pub fn correction_scale(k: &DMatrix<f64>) -> f64 {
     1.0 / k.norm().max(1.0)
 }
 
-/// Held answers on z = [e_k; s c_{k-1}]: per mode, one on-time tick then n
-/// held ticks, M_n = H_q^n R_q, for n = 0..=max_held.
-pub fn held_blocks(plant: &Plant, k: &Gain, period: f64, max_held: usize) -> Vec<Block> {
+/// Held answers on z = [e_k; s c_{k-1}] (n + m states): per mode, one
+/// on-time tick then n held ticks, M_n = H_q^n R_q, for n = 0..=max_held.
+pub fn held_blocks(maps: &LoopMaps, max_held: usize) -> Vec<Block> {
+    let k = &maps.k;
+    let (m, n) = k.shape();
     let s = correction_scale(k);
-    let mut blocks = Vec::with_capacity(2 * (max_held + 1));
-    for mode in Mode::ALL {
-        let (phi, gam) = zoh(plant, mode, period);
-        let mut on_time = DMatrix::zeros(5, 5);
-        on_time
-            .view_mut((0, 0), (4, 4))
-            .copy_from(&(&phi + &gam * gain_row(k)));
-        on_time
-            .view_mut((4, 0), (1, 4))
-            .copy_from(&(gain_row(k) * s));
-        let mut held = DMatrix::zeros(5, 5);
-        held.view_mut((0, 0), (4, 4)).copy_from(&phi);
-        held.view_mut((0, 4), (4, 1)).copy_from(&(&gam / s));
-        held[(4, 4)] = 1.0;
+    let mut blocks = Vec::with_capacity(maps.modes.len() * (max_held + 1));
+    for (q, (phi, gam)) in maps.modes.iter().enumerate() {
+        let mut on_time = DMatrix::zeros(n + m, n + m);
+        on_time.view_mut((0, 0), (n, n)).copy_from(&(phi + gam * k));
+        on_time.view_mut((n, 0), (m, n)).copy_from(&(k * s));
+        let mut held = DMatrix::zeros(n + m, n + m);
+        held.view_mut((0, 0), (n, n)).copy_from(phi);
+        held.view_mut((0, n), (n, m)).copy_from(&(gam / s));
+        held.view_mut((n, n), (m, m)).fill_with_identity();
         let mut product = on_time;
-        for n in 0..=max_held {
-            let name = format!("{n} held after an on-time tick, mode {}", mode.number());
-            blocks.push(Block::new(name, product.clone(), (n + 1) as f64 * period));
+        for held_ticks in 0..=max_held {
+            let name = format!("{held_ticks} held after an on-time tick, mode {}", q + 1);
+            let h = (held_ticks + 1) as f64 * maps.period;
+            blocks.push(Block::new(name, product.clone(), h));
             product = &held * product;
         }
     }
@@ -245,11 +272,8 @@ fn solve_blocks(blocks: &[Block], alpha: f64) -> Result<Option<DMatrix<f64>>, Sd
 }
 
 /// No quadratic certificate beats the slowest on-time mode: -ln(rho)/T.
-fn rate_ceiling(plant: &Plant, k: &Gain, period: f64) -> f64 {
-    let rho = crate::certificate::sampled_spectral_radii(plant, k, period)
-        .into_iter()
-        .fold(0.0, f64::max);
-    -rho.ln() / period
+fn rate_ceiling(maps: &LoopMaps) -> f64 {
+    -maps.spectral_radius().ln() / maps.period
 }
 
 /// Relative tolerance of the rate bisections: a tenth of a percent, as
@@ -283,12 +307,10 @@ fn rate_of(blocks: &[Block], p: &DMatrix<f64>) -> Option<f64> {
 /// The largest rate the blocks certify (1/s) with its P, by bisection
 /// below the on-time ceiling; None if not even rate 0.
 pub fn largest_rate(
-    plant: &Plant,
-    k: &Gain,
-    period: f64,
+    maps: &LoopMaps,
     blocks: &[Block],
 ) -> Result<Option<(f64, DMatrix<f64>)>, SdpError> {
-    largest_rate_below(rate_ceiling(plant, k, period), blocks)
+    largest_rate_below(rate_ceiling(maps), blocks)
 }
 
 /// The same, below a known upper bound on the rate.
@@ -323,42 +345,31 @@ fn improved(blocks: &[Block], alpha: f64, p: DMatrix<f64>) -> (f64, DMatrix<f64>
 }
 
 /// The sampled decay rate of on-time answers at `period`.
-pub fn sampled_decay_rate(
-    plant: &Plant,
-    k: &Gain,
-    period: f64,
-) -> Result<Option<(f64, DMatrix<f64>)>, SdpError> {
-    largest_rate(plant, k, period, &on_time_blocks(plant, k, period))
+pub fn sampled_decay_rate(maps: &LoopMaps) -> Result<Option<(f64, DMatrix<f64>)>, SdpError> {
+    largest_rate(maps, &on_time_blocks(maps))
 }
 
 /// The rate certified with at most `max_held` consecutive held ticks.
 pub fn held_decay_rate(
-    plant: &Plant,
-    k: &Gain,
-    period: f64,
+    maps: &LoopMaps,
     max_held: usize,
 ) -> Result<Option<(f64, DMatrix<f64>)>, SdpError> {
-    largest_rate(plant, k, period, &held_blocks(plant, k, period, max_held))
+    largest_rate(maps, &held_blocks(maps, max_held))
 }
 
 /// The held rate for each N of `held` (any order): ascending, each N's
 /// rate bounds the next one's from above (more blocks certify less), which
 /// narrows its bisection.
-pub fn held_curve(
-    plant: &Plant,
-    k: &Gain,
-    period: f64,
-    held: &[usize],
-) -> Result<Vec<Option<f64>>, SdpError> {
+pub fn held_curve(maps: &LoopMaps, held: &[usize]) -> Result<Vec<Option<f64>>, SdpError> {
     let mut order: Vec<usize> = (0..held.len()).collect();
     order.sort_by_key(|&i| held[i]);
     let mut rates = vec![None; held.len()];
-    let mut ceiling = rate_ceiling(plant, k, period);
+    let mut ceiling = rate_ceiling(maps);
     for i in order {
         if !(ceiling.is_finite() && ceiling > 0.0) {
             break;
         }
-        let blocks = held_blocks(plant, k, period, held[i]);
+        let blocks = held_blocks(maps, held[i]);
         let found = largest_rate_below(ceiling, &blocks)?;
         rates[i] = found.as_ref().map(|(r, _)| *r);
         // A hair above: the bound came from a bisection, not exactly.
@@ -383,14 +394,12 @@ pub fn held_curve(
 /// `limit` (None: not even with every answer on time). Feasibility only
 /// shrinks as N grows (more blocks), so bisection on N is exact.
 pub fn max_held_for_rate(
-    plant: &Plant,
-    k: &Gain,
-    period: f64,
+    maps: &LoopMaps,
     rate: f64,
     limit: usize,
 ) -> Result<Option<usize>, SdpError> {
     let holds = |n: usize| -> Result<bool, SdpError> {
-        Ok(certifies(&held_blocks(plant, k, period, n), rate)?.is_some())
+        Ok(certifies(&held_blocks(maps, n), rate)?.is_some())
     };
     if !holds(0)? {
         return Ok(None);
@@ -446,7 +455,7 @@ mod tests {
     fn the_subset_solve_decides_as_the_whole_set_does() {
         let plant = Plant::new(tandem::Config::default().plant);
         let k = Gain::from(tandem::gains::K_PAPER);
-        let blocks = held_blocks(&plant, &k, 1e-3, 50);
+        let blocks = held_blocks(&LoopMaps::of_plant(&plant, &k, 1e-3), 50);
         for alpha in [0.5, 0.76, 0.78, 0.9] {
             let subset = certifies(&blocks, alpha).unwrap();
             let whole = solve_blocks(&blocks, alpha).unwrap();
@@ -462,19 +471,20 @@ mod tests {
         let plant = Plant::new(tandem::Config::default().plant);
         let k = Gain::from(tandem::gains::K_PAPER);
         let period = 1e-3;
-        let blocks = held_blocks(&plant, &k, period, 2);
+        let maps = LoopMaps::of_plant(&plant, &k, period);
+        let blocks = held_blocks(&maps, 2);
         // Mode 1, n = 1: one on-time tick then one held tick.
         let one_held = &blocks[1];
         let m = &one_held.f * one_held.h + DMatrix::identity(5, 5);
-        let (phi, gam) = zoh(&plant, Mode::ALL[0], period);
+        let (phi, gam) = &maps.modes[0];
         let e0 = DMatrix::from_column_slice(4, 1, &[0.1, -0.2, 0.05, 0.3]);
-        let c = gain_row(&k) * &e0;
-        let e1 = &phi * &e0 + &gam * &c;
-        let e2 = &phi * &e1 + &gam * &c;
+        let c = &maps.k * &e0;
+        let e1 = phi * &e0 + gam * &c;
+        let e2 = phi * &e1 + gam * &c;
         let mut z0 = DMatrix::zeros(5, 1);
         z0.view_mut((0, 0), (4, 1)).copy_from(&e0);
         let z2 = m * z0;
-        let s = correction_scale(&k);
+        let s = correction_scale(&maps.k);
         assert!((z2.rows(0, 4) - e2).abs().max() < 1e-9);
         assert!((z2[(4, 0)] - s * c[(0, 0)]).abs() < 1e-12);
     }
