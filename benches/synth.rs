@@ -2,12 +2,16 @@
 //! certification of a fixed gain with its bisection (target ≤ 200 ms), and
 //! the held-input certificates of the four gains for N up to 200 (target
 //! ≤ 5 s; one thread here, `tandem-synth robustness` uses every CPU).
+//! Beside them, the general code for any model file: Theorem 4.1 for
+//! Chua's circuit (9 mode pairs, target < 1 s) and for the paper's object
+//! written as a model (the same problem as the family's, so the same time).
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use std::hint::black_box;
 use std::time::Duration;
+use tandem::pwa::PwaModel;
 use tandem::{Config, Gain, Plant};
-use tandem_synth::{incremental, sampled, theorem};
+use tandem_synth::{incremental, pwa_theorem, sampled, theorem};
 
 fn solves(c: &mut Criterion) {
     let plant = Plant::new(Config::default().plant);
@@ -24,6 +28,14 @@ fn solves(c: &mut Criterion) {
     });
     group.bench_function("incremental_maximize_decay_2000", |b| {
         b.iter(|| incremental::maximize_decay(black_box(&plant), 2000.0).unwrap())
+    });
+    let chua = PwaModel::parse(include_str!("../models/chua.toml")).unwrap();
+    group.bench_function("model_theorem_chua_9_pairs", |b| {
+        b.iter(|| pwa_theorem::synthesize(black_box(&chua), 1e-4).unwrap())
+    });
+    let paper = PwaModel::parse(include_str!("../models/paper.toml")).unwrap();
+    group.bench_function("model_theorem_paper_file", |b| {
+        b.iter(|| pwa_theorem::synthesize(black_box(&paper), 1e-4).unwrap())
     });
     group.finish();
 }
@@ -51,12 +63,16 @@ fn loop_certificates(c: &mut Criterion) {
     group.bench_function("four_gains_held_0_to_200", |b| {
         b.iter(|| {
             for k in &gains {
-                sampled::held_curve(black_box(&plant), k, 1e-3, &held).unwrap();
+                let maps = sampled::LoopMaps::of_plant(black_box(&plant), k, 1e-3);
+                sampled::held_curve(&maps, &held).unwrap();
             }
         })
     });
     group.bench_function("paper_sampled_rate_1khz", |b| {
-        b.iter(|| sampled::sampled_decay_rate(black_box(&plant), &gains[0], 1e-3).unwrap())
+        b.iter(|| {
+            let maps = sampled::LoopMaps::of_plant(black_box(&plant), &gains[0], 1e-3);
+            sampled::sampled_decay_rate(&maps).unwrap()
+        })
     });
     group.finish();
 }

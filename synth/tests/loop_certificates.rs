@@ -20,16 +20,17 @@ fn the_paper_gains_sampled_rate_at_1_khz_is_its_continuous_rate_within_1_percent
     let (continuous, _) = incremental::certified_decay_rate(&plant, &k)
         .unwrap()
         .unwrap();
-    let (sampled, p) = sampled::sampled_decay_rate(&plant, &k, ONE_KHZ)
-        .unwrap()
-        .unwrap();
+    let (sampled, p) =
+        sampled::sampled_decay_rate(&sampled::LoopMaps::of_plant(&plant, &k, ONE_KHZ))
+            .unwrap()
+            .unwrap();
     let relative = (sampled - continuous).abs() / continuous;
     assert!(
         relative < 0.01,
         "sampled {sampled} vs continuous {continuous}"
     );
     // The returned P passes the nalgebra check on its own.
-    let blocks = sampled::on_time_blocks(&plant, &k, ONE_KHZ);
+    let blocks = sampled::on_time_blocks(&sampled::LoopMaps::of_plant(&plant, &k, ONE_KHZ));
     assert!(sampled::check(&blocks, &p, sampled).passed());
 }
 
@@ -40,7 +41,7 @@ fn certified_rates_fall_as_more_consecutive_answers_may_be_late() {
         let rates: Vec<f64> = [0, 1, 10, 50]
             .iter()
             .map(|&n| {
-                sampled::held_decay_rate(&plant, &k, ONE_KHZ, n)
+                sampled::held_decay_rate(&sampled::LoopMaps::of_plant(&plant, &k, ONE_KHZ), n)
                     .unwrap()
                     .map_or(0.0, |(r, _)| r)
             })
@@ -56,12 +57,14 @@ fn certified_rates_fall_as_more_consecutive_answers_may_be_late() {
 fn held_n_0_is_the_sampled_rate() {
     let plant = paper_plant();
     let k = Gain::from(K_PAPER);
-    let (on_time, _) = sampled::sampled_decay_rate(&plant, &k, ONE_KHZ)
-        .unwrap()
-        .unwrap();
-    let (held_0, _) = sampled::held_decay_rate(&plant, &k, ONE_KHZ, 0)
-        .unwrap()
-        .unwrap();
+    let (on_time, _) =
+        sampled::sampled_decay_rate(&sampled::LoopMaps::of_plant(&plant, &k, ONE_KHZ))
+            .unwrap()
+            .unwrap();
+    let (held_0, _) =
+        sampled::held_decay_rate(&sampled::LoopMaps::of_plant(&plant, &k, ONE_KHZ), 0)
+            .unwrap()
+            .unwrap();
     assert!(
         (held_0 - on_time).abs() <= 1e-3 * on_time,
         "{held_0} vs {on_time}"
@@ -75,19 +78,26 @@ fn a_gain_stable_on_time_but_not_under_long_holds_is_reported_as_such() {
     // correction held for long drives the error (found with `robustness`
     // and `certify --held`).
     let k = Gain::from(K_PAPER) * 3.0;
-    let on_time = sampled::held_decay_rate(&plant, &k, ONE_KHZ, 0).unwrap();
+    let on_time =
+        sampled::held_decay_rate(&sampled::LoopMaps::of_plant(&plant, &k, ONE_KHZ), 0).unwrap();
     assert!(on_time.is_some(), "certified with answers on time");
-    let long_holds = sampled::held_decay_rate(&plant, &k, ONE_KHZ, 200).unwrap();
+    let long_holds =
+        sampled::held_decay_rate(&sampled::LoopMaps::of_plant(&plant, &k, ONE_KHZ), 200).unwrap();
     assert!(
         long_holds.is_none(),
         "200 held ticks: {long_holds:?} should not be certified"
     );
-    let n_max = sampled::max_held_for_rate(&plant, &k, ONE_KHZ, 1e-3, 2000)
-        .unwrap()
-        .expect("rate 1e-3 with answers on time");
+    let n_max = sampled::max_held_for_rate(
+        &sampled::LoopMaps::of_plant(&plant, &k, ONE_KHZ),
+        1e-3,
+        2000,
+    )
+    .unwrap()
+    .expect("rate 1e-3 with answers on time");
     assert!(n_max < 200, "N_max(1e-3) = {n_max}");
     // N_max is tight: one more held tick loses the rate.
-    let at = |n| sampled::held_decay_rate(&plant, &k, ONE_KHZ, n).unwrap();
+    let at =
+        |n| sampled::held_decay_rate(&sampled::LoopMaps::of_plant(&plant, &k, ONE_KHZ), n).unwrap();
     assert!(at(n_max).is_some_and(|(r, _)| r >= 1e-3 * (1.0 - 1e-3)));
     assert!(at(n_max + 1).is_none_or(|(r, _)| r < 1e-3));
 }
