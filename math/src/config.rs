@@ -88,6 +88,34 @@ impl Timing {
         (self.duration_s * self.rate_hz).round() as u64
     }
 
+    /// The rate within the accepted range, a positive duration of at most
+    /// 1e10 ticks.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let rate = self.rate_hz;
+        require_finite("loop.rate_hz", rate)?;
+        if !(MIN_RATE_HZ..=MAX_RATE_HZ).contains(&rate) {
+            return Err(ConfigError::invalid(
+                "loop.rate_hz",
+                format!("must be within {MIN_RATE_HZ}..{MAX_RATE_HZ} Hz, got {rate}"),
+            ));
+        }
+        let duration = self.duration_s;
+        require_finite("loop.duration_s", duration)?;
+        if duration <= 0.0 {
+            return Err(ConfigError::invalid(
+                "loop.duration_s",
+                format!("must be > 0, got {duration}"),
+            ));
+        }
+        if duration * rate > 1e10 {
+            return Err(ConfigError::invalid(
+                "loop.duration_s",
+                format!("{duration} s at {rate} Hz is more than 1e10 ticks"),
+            ));
+        }
+        Ok(())
+    }
+
     /// Time of tick `k`, computed from k (never accumulated) so every
     /// process derives the same bits.
     pub fn tick_time(&self, k: u64) -> f64 {
@@ -125,6 +153,14 @@ impl Config {
 
     /// Parses and validates TOML text; `origin` names it in errors.
     pub fn parse(text: &str, origin: &Path) -> Result<Self, ConfigError> {
+        if crate::model_config::names_a_model(text) {
+            return Err(ConfigError::Parse {
+                path: origin.to_path_buf(),
+                message: "names a model file (`model = ...`): tandem-synth takes such a config; \
+                          the loop processes run only the paper's family ([plant]) so far"
+                    .into(),
+            });
+        }
         let config: Config = toml::from_str(text).map_err(|e| ConfigError::Parse {
             path: origin.to_path_buf(),
             message: e.to_string(),
@@ -184,29 +220,8 @@ impl Config {
                 require_finite(&format!("{side}[{i}]"), *value)?;
             }
         }
-        let rate = self.timing.rate_hz;
-        require_finite("loop.rate_hz", rate)?;
-        if !(MIN_RATE_HZ..=MAX_RATE_HZ).contains(&rate) {
-            return Err(ConfigError::invalid(
-                "loop.rate_hz",
-                format!("must be within {MIN_RATE_HZ}..{MAX_RATE_HZ} Hz, got {rate}"),
-            ));
-        }
+        self.timing.validate()?;
         self.validate_drive_sampling()?;
-        let duration = self.timing.duration_s;
-        require_finite("loop.duration_s", duration)?;
-        if duration <= 0.0 {
-            return Err(ConfigError::invalid(
-                "loop.duration_s",
-                format!("must be > 0, got {duration}"),
-            ));
-        }
-        if duration * rate > 1e10 {
-            return Err(ConfigError::invalid(
-                "loop.duration_s",
-                format!("{duration} s at {rate} Hz is more than 1e10 ticks"),
-            ));
-        }
         Ok(())
     }
 }

@@ -51,6 +51,15 @@ pub enum GainsError {
         found: String,
     },
     #[error(
+        "gains file {path} was made for model {made_for}, not for the model in use, {in_use}; \
+         synthesize a gain for this model"
+    )]
+    ModelMismatch {
+        path: PathBuf,
+        made_for: String,
+        in_use: String,
+    },
+    #[error(
         "gains file {path} was certified on the box {region}, and the config's object is not in \
          it ({why}); certify a box that holds it, or override the check explicitly"
     )]

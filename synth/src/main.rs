@@ -3,7 +3,7 @@
 mod curves;
 mod loop_cli;
 mod map;
-mod pwa_cli;
+mod model_cli;
 mod robust_cli;
 mod robustness;
 mod uncertain_cli;
@@ -11,7 +11,7 @@ mod uncertain_cli;
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use std::path::{Path, PathBuf};
 use tandem::gains::{self, SolverFigures};
-use tandem::{Config, FingerprintCheck, Gain, Gains, Plant};
+use tandem::{FingerprintCheck, Gain, Gains, Plant};
 use tandem_cli::{Exit, Failure, run_main};
 use tandem_synth::certificate::{CheckReport, MARGIN, sampled_spectral_radii, spectral_abscissae};
 use tandem_synth::incremental;
@@ -49,9 +49,6 @@ enum Command {
     /// Certified rate of each gain over one object parameter, point by
     /// point: where a gain works and how fast (table, CSV, PNG).
     Map(map::MapArgs),
-    /// Any piecewise-affine model file: a gain's incremental certificate,
-    /// or the gain certified fastest under a bound.
-    Pwa(pwa_cli::PwaArgs),
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -67,9 +64,14 @@ pub enum Method {
 
 #[derive(Args)]
 pub struct Common {
-    /// Scenario TOML (default: the paper's §4.2).
+    /// Scenario TOML (default: the paper's §4.2): the family's named
+    /// parameters, or `model = "PATH"` naming a model file.
     #[arg(long)]
     pub config: Option<PathBuf>,
+    /// A piecewise-affine model file (models/chua.toml, docs/model.md),
+    /// at the default loop timing.
+    #[arg(long, conflicts_with = "config")]
+    pub model: Option<PathBuf>,
     /// Print JSON instead of text.
     #[arg(long)]
     pub json: bool,
@@ -162,7 +164,6 @@ fn main() -> std::process::ExitCode {
             Command::Tradeoff(args) => tradeoff(args),
             Command::Robustness(args) => robustness::run(args),
             Command::Map(args) => map::run(args),
-            Command::Pwa(args) => pwa_cli::run(args),
         }
     })
 }
@@ -208,7 +209,10 @@ pub fn print_json(value: &impl serde::Serialize) {
 }
 
 fn solve(args: SolveArgs) -> Result<(), Failure> {
-    let config = Config::load_or_paper(args.common.config.as_deref())?;
+    let config = match model_cli::object(&args.common)? {
+        model_cli::Object::Family(config) => config,
+        model_cli::Object::Model(found) => return model_cli::solve(&args, &found),
+    };
     let plant = Plant::new(config.plant);
     if args.uncertain.is_some() && args.method != Method::Robust {
         return Err(Failure::usage("--uncertain belongs to --method robust"));
@@ -492,7 +496,10 @@ fn given_gain(args: &CertifyArgs, plant: &Plant) -> Result<Gains, Failure> {
 }
 
 fn certify(args: CertifyArgs) -> Result<(), Failure> {
-    let config = Config::load_or_paper(args.common.config.as_deref())?;
+    let config = match model_cli::object(&args.common)? {
+        model_cli::Object::Family(config) => config,
+        model_cli::Object::Model(found) => return model_cli::certify(&args, &found),
+    };
     let plant = Plant::new(config.plant);
     let mut given = given_gain(&args, &plant)?;
     let k = given.k;
@@ -581,13 +588,17 @@ fn print_certified(found: &Certified) {
 }
 
 fn tradeoff(args: TradeoffArgs) -> Result<(), Failure> {
-    let config = Config::load_or_paper(args.common.config.as_deref())?;
-    let plant = Plant::new(config.plant);
+    let object = model_cli::object(&args.common)?;
     let bounds: Vec<f64> = args
         .max_gain
         .iter()
         .map(|g| positive("max-gain", *g))
         .collect::<Result<_, _>>()?;
+    let config = match object {
+        model_cli::Object::Family(config) => config,
+        model_cli::Object::Model(found) => return model_cli::tradeoff(&args, &found, &bounds),
+    };
+    let plant = Plant::new(config.plant);
     let mut rows = Vec::new();
     for bound in &bounds {
         let outcome = incremental::Synthesis {
@@ -603,14 +614,27 @@ fn tradeoff(args: TradeoffArgs) -> Result<(), Failure> {
             gain_norm: outcome.as_ref().map(|o| o.k.norm()),
         });
     }
+    let names: Vec<String> = (1..=4).map(|i| format!("k{i}")).collect();
+    finish_tradeoff(&args, &rows, &names)
+}
+
+/// The table's CSV (columns `k_names` for K's entries), JSON or text, and
+/// exit 3 if a bound has no certified gain.
+fn finish_tradeoff(
+    args: &TradeoffArgs,
+    rows: &[TradeoffRow],
+    k_names: &[String],
+) -> Result<(), Failure> {
     if let Some(path) = &args.csv {
-        std::fs::write(path, tradeoff_csv(&rows))
+        std::fs::write(path, tradeoff_csv(rows, k_names))
             .map_err(|e| Failure::runtime(format!("cannot write {}: {e}", path.display())))?;
     }
     if args.common.json {
-        print_json(&Tradeoff { rows: rows.clone() });
+        print_json(&Tradeoff {
+            rows: rows.to_vec(),
+        });
     } else {
-        print_tradeoff(&rows);
+        print_tradeoff(rows);
     }
     if let Some(row) = rows.iter().find(|row| row.k.is_none()) {
         return Err(Failure::new(
@@ -621,8 +645,11 @@ fn tradeoff(args: TradeoffArgs) -> Result<(), Failure> {
     Ok(())
 }
 
-fn tradeoff_csv(rows: &[TradeoffRow]) -> String {
-    let mut csv = String::from("max_gain,certified_decay_rate,k1,k2,k3,k4,gain_norm\n");
+fn tradeoff_csv(rows: &[TradeoffRow], k_names: &[String]) -> String {
+    let mut csv = format!(
+        "max_gain,certified_decay_rate,{},gain_norm\n",
+        k_names.join(",")
+    );
     for row in rows {
         let bound = row.max_gain;
         match (&row.k, row.certified_decay_rate, row.gain_norm) {
@@ -630,7 +657,7 @@ fn tradeoff_csv(rows: &[TradeoffRow]) -> String {
                 let k: Vec<String> = k.iter().map(f64::to_string).collect();
                 csv.push_str(&format!("{bound},{alpha},{},{norm}\n", k.join(",")));
             }
-            _ => csv.push_str(&format!("{bound},,,,,,\n")),
+            _ => csv.push_str(&format!("{bound},,{},\n", ",".repeat(k_names.len() - 1))),
         }
     }
     csv

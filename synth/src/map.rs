@@ -8,7 +8,7 @@ use crate::{Common, solver_failure};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 use tandem::gains::{GainSource, resolve};
-use tandem::{Config, FingerprintCheck, Gain, PlantParams};
+use tandem::{FingerprintCheck, Gain, PlantParams};
 use tandem_cli::Failure;
 use tandem_synth::outcome::{Map, MapCurve, entries};
 use tandem_synth::uncertain::{ParamBox, grid, rate_at};
@@ -116,7 +116,7 @@ fn axis(args: &MapArgs) -> Result<(tandem_synth::uncertain::Param, Axis), Failur
 }
 
 pub fn run(args: MapArgs) -> Result<(), Failure> {
-    let config = Config::load_or_paper(args.common.config.as_deref())?;
+    let config = crate::model_cli::family_only(&args.common, "map")?;
     let (param, axis) = axis(&args)?;
     for (flag, path) in [("--csv", &args.csv), ("--png", &args.png)] {
         if let Some(path) = path {

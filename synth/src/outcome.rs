@@ -203,20 +203,39 @@ pub struct MapCurve {
     pub points: Vec<BTreeMap<String, Option<f64>>>,
 }
 
-/// `pwa --json`: a gain for a model file and its incremental certificate.
+/// `solve --model ... --json` and `certify --model ... --json`: a gain
+/// for a model file with every certificate of it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct PwaCertified {
+pub struct ModelCertified {
     pub model: String,
-    /// `given` (--gain) or `incremental` (--max-gain).
+    pub model_fingerprint: String,
+    /// `theorem`, `incremental`, `given`, or a gains file's method.
     pub method: String,
+    /// `--gain`, a gains file's path, or `solve`.
+    pub origin: String,
     /// K, inputs x states, row by row.
     #[serde(rename = "K")]
     pub k: Rows,
     /// The spectral norm of K.
     pub gain_norm: f64,
+    /// The incremental certificate's rate; None where no P exists or the
+    /// certificate does not apply (`incremental_refused` says why).
     pub certified_decay_rate: Option<f64>,
+    pub incremental_refused: Option<String>,
     #[serde(rename = "certificate_P")]
     pub certificate_p: Option<Rows>,
+    /// Per mode, the largest real part of the eigenvalues of A_q + BK.
+    pub spectral_abscissa: Vec<f64>,
+    /// Per mode, the spectral radius of Phi_q + Gam_q K at `rate_hz`.
+    pub sampled_spectral_radius: Vec<f64>,
+    pub rate_hz: f64,
+    pub theorem_alpha: f64,
+    /// Whether LMIs (11) and (12) hold with R = K S.
+    pub theorem_feasible: bool,
+    /// The synthesis's solver run, for `solve`.
+    pub solver: Option<SolverRun>,
+    #[serde(flatten)]
+    pub running: Option<LoopCertificate>,
 }
 
 /// A matrix of any size, row by row.

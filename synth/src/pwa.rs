@@ -136,6 +136,21 @@ fn certifies(
     Ok(check(model, k, alpha, &p).passed().then_some(p))
 }
 
+/// Per mode, the largest real part of the eigenvalues of A_q + BK.
+pub fn spectral_abscissae(model: &PwaModel, k: &DMatrix<f64>) -> Vec<f64> {
+    model
+        .modes
+        .iter()
+        .map(|mode| {
+            let a = &mode.a + &model.input_matrix * k;
+            a.complex_eigenvalues()
+                .iter()
+                .map(|e| e.re)
+                .fold(f64::NEG_INFINITY, f64::max)
+        })
+        .collect()
+}
+
 /// The largest decay rate one quadratic P certifies for `k` (bisection to
 /// 1e-4 relative), with its P; None if not even at rate 0.
 pub fn certified_decay_rate(
@@ -153,16 +168,8 @@ pub fn certified_decay_rate(
             n,
         });
     }
-    let abscissa = model
-        .modes
-        .iter()
-        .map(|mode| {
-            let a = &mode.a + &model.input_matrix * k;
-            a.complex_eigenvalues()
-                .iter()
-                .map(|e| e.re)
-                .fold(f64::NEG_INFINITY, f64::max)
-        })
+    let abscissa = spectral_abscissae(model, k)
+        .into_iter()
         .fold(f64::NEG_INFINITY, f64::max);
     if abscissa >= 0.0 {
         return Ok(None);
@@ -185,7 +192,7 @@ pub fn maximize_decay(model: &PwaModel, max_gain: f64) -> Result<Option<Synthesi
 }
 
 /// The synthesis at one `alpha`, if the solver's point passes the check.
-fn synthesize_at(
+pub fn synthesize_at(
     model: &PwaModel,
     max_gain: f64,
     alpha: f64,

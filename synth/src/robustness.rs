@@ -7,7 +7,7 @@ use crate::curves::{self, Axis, Curve};
 use crate::loop_cli::{check_held, loop_rate};
 use crate::{Common, positive, solver_failure};
 use std::path::PathBuf;
-use tandem::{Config, Gain, Plant};
+use tandem::{Gain, Plant};
 use tandem_cli::Failure;
 use tandem_synth::outcome::{HeldCurve, HeldPoint, Robustness, entries};
 use tandem_synth::{incremental, sampled, theorem};
@@ -125,7 +125,8 @@ pub fn curves(
 }
 
 pub fn run(args: RobustnessArgs) -> Result<(), Failure> {
-    let config = Config::load_or_paper(args.common.config.as_deref())?;
+    let config =
+        crate::model_cli::family_only(&args.common, "robustness (the paper's four gains)")?;
     let plant = Plant::new(config.plant);
     let rate_hz = loop_rate(args.rate, config.timing.rate_hz)?;
     check_held(&args.held)?;

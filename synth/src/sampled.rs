@@ -85,8 +85,8 @@ impl LoopMaps {
         }
     }
 
-    /// The largest spectral radius of Phi_q + Gam_q K over the modes.
-    pub fn spectral_radius(&self) -> f64 {
+    /// Per mode, the spectral radius of Phi_q + Gam_q K.
+    pub fn spectral_radii(&self) -> Vec<f64> {
         self.modes
             .iter()
             .map(|(phi, gam)| {
@@ -96,7 +96,12 @@ impl LoopMaps {
                     .map(|l| l.norm())
                     .fold(0.0, f64::max)
             })
-            .fold(0.0, f64::max)
+            .collect()
+    }
+
+    /// The largest of them.
+    pub fn spectral_radius(&self) -> f64 {
+        self.spectral_radii().into_iter().fold(0.0, f64::max)
     }
 }
 

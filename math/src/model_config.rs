@@ -1,0 +1,112 @@
+//! A config that names a model file instead of describing the paper's
+//! family: `model = "PATH"` (relative to the config's directory) and an
+//! optional `[loop]`. The model file holds the dynamics, the drive and the
+//! initial states; the config only says which model and how fast.
+
+use crate::config::{ConfigError, Timing};
+use crate::pwa::PwaModel;
+use serde::Deserialize;
+use std::path::{Path, PathBuf};
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ModelConfigFile {
+    model: PathBuf,
+    #[serde(rename = "loop", default)]
+    timing: Timing,
+}
+
+/// A checked model with the loop timing it runs at.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ModelConfig {
+    /// The model file, as resolved.
+    pub model_path: PathBuf,
+    pub model: PwaModel,
+    pub timing: Timing,
+}
+
+/// Whether a config's text names a model file (a top-level `model` key).
+pub fn names_a_model(text: &str) -> bool {
+    text.parse::<toml::Table>()
+        .is_ok_and(|table| table.contains_key("model"))
+}
+
+fn model_error(path: &Path, message: String) -> ConfigError {
+    ConfigError::Parse {
+        path: path.to_path_buf(),
+        message,
+    }
+}
+
+impl ModelConfig {
+    /// A model file on its own, at the default timing (1 kHz, 20 s).
+    pub fn of_model_file(path: &Path) -> Result<Self, ConfigError> {
+        Self::with_timing(path, Timing::default())
+    }
+
+    fn with_timing(model_path: &Path, timing: Timing) -> Result<Self, ConfigError> {
+        timing.validate()?;
+        let text = crate::input::read_text(model_path).map_err(|source| ConfigError::Io {
+            path: model_path.to_path_buf(),
+            source,
+        })?;
+        let model = PwaModel::parse(&text).map_err(|e| model_error(model_path, e.to_string()))?;
+        Ok(Self {
+            model_path: model_path.to_path_buf(),
+            model,
+            timing,
+        })
+    }
+
+    /// A config naming a model, and the model it names.
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let text = crate::input::read_text(path).map_err(|source| ConfigError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Self::parse(&text, path)
+    }
+
+    /// Parses a config naming a model; `origin` locates the model's path.
+    pub fn parse(text: &str, origin: &Path) -> Result<Self, ConfigError> {
+        let file: ModelConfigFile =
+            toml::from_str(text).map_err(|e| model_error(origin, e.to_string()))?;
+        let base = origin.parent().unwrap_or(Path::new("."));
+        Self::with_timing(&base.join(&file.model), file.timing)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn config_path() -> PathBuf {
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/any.toml")
+    }
+
+    #[test]
+    fn a_config_names_its_model_relative_to_itself() {
+        let text = "model = \"../models/chua.toml\"\n[loop]\nrate_hz = 2000.0\nduration_s = 5.0\n";
+        assert!(names_a_model(text));
+        let got = ModelConfig::parse(text, &config_path()).unwrap();
+        assert_eq!(got.model.name, "chua");
+        assert_eq!(got.timing.rate_hz, 2000.0);
+        let family = crate::config::Config::parse(text, Path::new("c.toml")).unwrap_err();
+        assert!(
+            family.to_string().contains("names a model file"),
+            "{family}"
+        );
+        assert!(!names_a_model(crate::config::PAPER_TOML));
+    }
+
+    #[test]
+    fn a_missing_model_or_a_bad_loop_is_named() {
+        let missing = ModelConfig::parse("model = \"nowhere.toml\"\n", &config_path()).unwrap_err();
+        assert!(missing.to_string().contains("nowhere.toml"), "{missing}");
+        let slow = "model = \"../models/chua.toml\"\n[loop]\nrate_hz = 0.1\nduration_s = 5.0\n";
+        let got = ModelConfig::parse(slow, &config_path()).unwrap_err();
+        assert_eq!(got.field(), Some("loop.rate_hz"), "{got}");
+        let typo = ModelConfig::parse("model = \"x\"\nplant = 1\n", &config_path()).unwrap_err();
+        assert!(typo.to_string().contains("plant"), "{typo}");
+    }
+}

@@ -1,0 +1,168 @@
+//! Gains files for a model file: K (inputs x states, row by row), how it
+//! was made, its certified rate, and the model it was made for by name and
+//! fingerprint ([`PwaModel::fingerprint`]), so a gain never loads on
+//! another model. The paper's family keeps its own files (`gains`), which
+//! carry the plant's fingerprint instead.
+
+use crate::gains::{GainsError, SolverFigures};
+use crate::pwa::PwaModel;
+use nalgebra::DMatrix;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// A model's gains file, as stored.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModelGainsFile {
+    /// The name of the model K was made for.
+    pub model: String,
+    /// [`PwaModel::fingerprint`] of that model.
+    pub model_fingerprint: String,
+    /// How K was made: `theorem`, `incremental`, `given`.
+    pub method: String,
+    /// K, one row per input, one column per state.
+    #[serde(rename = "K")]
+    pub k: Vec<Vec<f64>>,
+    /// The incremental certificate's decay rate of the error (1/s), where
+    /// one exists.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub certified_decay_rate: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub solver: Option<SolverFigures>,
+}
+
+/// A checked gain for one model, with where it came from.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ModelGains {
+    pub k: DMatrix<f64>,
+    pub file: ModelGainsFile,
+    pub origin: PathBuf,
+}
+
+impl ModelGainsFile {
+    /// A file for `k` made for `model`.
+    pub fn new(model: &PwaModel, method: &str, k: &DMatrix<f64>) -> Self {
+        Self {
+            model: model.name.clone(),
+            model_fingerprint: model.fingerprint(),
+            method: method.into(),
+            k: k.row_iter()
+                .map(|row| row.iter().copied().collect())
+                .collect(),
+            certified_decay_rate: None,
+            solver: None,
+        }
+    }
+
+    pub fn save(&self, path: &Path) -> Result<(), GainsError> {
+        let text = toml::to_string(self).expect("a gains file always serializes");
+        std::fs::write(path, text).map_err(|source| GainsError::Write {
+            path: path.to_path_buf(),
+            source,
+        })
+    }
+}
+
+impl ModelGains {
+    /// Reads a gains file and checks it was made for `model`.
+    pub fn load(path: &Path, model: &PwaModel) -> Result<Self, GainsError> {
+        let text = crate::input::read_text(path).map_err(|source| GainsError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Self::parse(&text, path, model)
+    }
+
+    /// Parses a model's gains TOML; `origin` names it in errors.
+    pub fn parse(text: &str, origin: &Path, model: &PwaModel) -> Result<Self, GainsError> {
+        let file: ModelGainsFile = toml::from_str(text).map_err(|e| GainsError::Parse {
+            path: origin.to_path_buf(),
+            message: e.to_string(),
+        })?;
+        let invalid = |field, reason: String| GainsError::Invalid {
+            path: origin.to_path_buf(),
+            field,
+            reason,
+        };
+        if file.model_fingerprint != model.fingerprint() {
+            return Err(GainsError::ModelMismatch {
+                path: origin.to_path_buf(),
+                made_for: format!("{} ({})", file.model, file.model_fingerprint),
+                in_use: format!("{} ({})", model.name, model.fingerprint()),
+            });
+        }
+        let (m, n) = (model.n_inputs(), model.n_states());
+        let shape_ok = file.k.len() == m && file.k.iter().all(|row| row.len() == n);
+        if !shape_ok {
+            let rows: Vec<usize> = file.k.iter().map(Vec::len).collect();
+            let reason = format!("must be {m}x{n} (inputs x states), got rows of {rows:?}");
+            return Err(invalid("K", reason));
+        }
+        if let Some(v) = file.k.iter().flatten().find(|v| !v.is_finite()) {
+            return Err(invalid("K", format!("every entry must be finite, got {v}")));
+        }
+        if let Some(rate) = file.certified_decay_rate.filter(|r| !r.is_finite()) {
+            let reason = format!("must be finite, got {rate}");
+            return Err(invalid("certified_decay_rate", reason));
+        }
+        let k = DMatrix::from_fn(m, n, |i, j| file.k[i][j]);
+        Ok(Self {
+            k,
+            file,
+            origin: origin.to_path_buf(),
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn model(text: &str) -> PwaModel {
+        PwaModel::parse(text).unwrap()
+    }
+
+    #[test]
+    fn a_gain_loads_on_its_model_and_on_no_other() {
+        let chua = model(include_str!("../../models/chua.toml"));
+        let paper = model(include_str!("../../models/paper.toml"));
+        let k = DMatrix::from_row_slice(1, 3, &[-10.0, 0.0, 0.0]);
+        let mut file = ModelGainsFile::new(&chua, "given", &k);
+        file.certified_decay_rate = Some(0.5);
+        let text = toml::to_string(&file).unwrap();
+        let path = Path::new("chua-gains.toml");
+        let back = ModelGains::parse(&text, path, &chua).unwrap();
+        assert_eq!((back.k, back.file), (k, file));
+        let refused = ModelGains::parse(&text, path, &paper)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            refused.contains("made for model chua") && refused.contains("paper"),
+            "{refused}"
+        );
+    }
+
+    #[test]
+    fn a_gain_of_the_wrong_shape_or_not_finite_is_refused_naming_k() {
+        let chua = model(include_str!("../../models/chua.toml"));
+        let path = Path::new("g.toml");
+        let good = toml::to_string(&ModelGainsFile::new(
+            &chua,
+            "given",
+            &DMatrix::from_row_slice(1, 3, &[-10.0, 0.0, 0.0]),
+        ))
+        .unwrap();
+        for (from, to) in [("0.0]]", "0.0, 1.0]]"), ("-10.0,", "nan,")] {
+            let text = good.replacen(from, to, 1);
+            let got = ModelGains::parse(&text, path, &chua)
+                .unwrap_err()
+                .to_string();
+            assert!(got.contains("field `K`"), "{from} -> {to}: {got}");
+        }
+        let unknown = format!("{good}\nextra = 1\n");
+        let got = ModelGains::parse(&unknown, path, &chua)
+            .unwrap_err()
+            .to_string();
+        assert!(got.contains("extra"), "{got}");
+    }
+}

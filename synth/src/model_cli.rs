@@ -1,0 +1,382 @@
+//! Every `tandem-synth` command on a model file (docs/model.md, "Any PWA
+//! pair"): `--model FILE`, or `--config` naming one (`model = "PATH"`).
+//! `solve` gives Theorem 4.1's K or the incremental synthesis's, `certify`
+//! every certificate of a gain, `tradeoff` the rate per gain bound; a
+//! model written as matrices has no named parameters, so `--uncertain`,
+//! `--method robust` and `map` say so.
+
+use crate::loop_cli::{self, LoopArgs};
+use crate::{
+    CertifyArgs, Common, Method, SolveArgs, TradeoffArgs, infeasible, positive, print_json,
+    solver_failure, solver_run, unsolved,
+};
+use nalgebra::DMatrix;
+use std::path::Path;
+use tandem::Config;
+use tandem::model_config::{ModelConfig, names_a_model};
+use tandem::pwa::PwaModel;
+use tandem::pwa_gains::{ModelGains, ModelGainsFile};
+use tandem_cli::{Exit, Failure};
+use tandem_synth::outcome::{ModelCertified, SolverRun, TradeoffRow, matrix_rows};
+use tandem_synth::pwa::{self, Refusal};
+use tandem_synth::pwa_theorem;
+use tandem_synth::sampled::LoopMaps;
+
+/// What a command works on: the paper's family (a config of named
+/// parameters) or a model file.
+pub enum Object {
+    Family(Config),
+    Model(ModelConfig),
+}
+
+/// `--model FILE`, or `--config` (a family's or one naming a model), or
+/// the paper's scenario.
+pub fn object(common: &Common) -> Result<Object, Failure> {
+    if let Some(path) = &common.model {
+        return Ok(Object::Model(ModelConfig::of_model_file(path)?));
+    }
+    let Some(path) = &common.config else {
+        return Ok(Object::Family(Config::default()));
+    };
+    let text = tandem::input::read_text(path)
+        .map_err(|e| Failure::usage(format!("cannot read config file {}: {e}", path.display())))?;
+    if names_a_model(&text) {
+        Ok(Object::Model(ModelConfig::parse(&text, path)?))
+    } else {
+        Ok(Object::Family(Config::parse(&text, path)?))
+    }
+}
+
+/// The family's config, or a usage error naming what needs it.
+pub fn family_only(common: &Common, what: &str) -> Result<Config, Failure> {
+    match object(common)? {
+        Object::Family(config) => Ok(config),
+        Object::Model(found) => Err(no_parameters(&found, what)),
+    }
+}
+
+fn no_parameters(found: &ModelConfig, what: &str) -> Failure {
+    Failure::usage(format!(
+        "{what} needs the paper's family of named parameters ([plant] in a config); the model \
+         {} ({}) is given as explicit matrices and has no box or parameter to vary",
+        found.model.name,
+        found.model_path.display()
+    ))
+}
+
+fn refused(e: Refusal) -> Failure {
+    match e {
+        Refusal::Solver(e) => solver_failure(e),
+        Refusal::GainShape { .. } => Failure::usage(format!("--gain: {e}")),
+        Refusal::Discontinuous { .. } => Failure::new(Exit::NoCertificate, e.to_string()),
+    }
+}
+
+/// A gain with what it came from, before it is assessed.
+struct Candidate {
+    k: DMatrix<f64>,
+    method: String,
+    origin: String,
+    solver: Option<SolverRun>,
+}
+
+/// Every certificate of `k` on the model at the config's rate.
+fn assess(
+    found: &ModelConfig,
+    candidate: Candidate,
+    theorem_alpha: f64,
+    loop_args: Option<&LoopArgs>,
+) -> Result<ModelCertified, Failure> {
+    let (model, k) = (&found.model, &candidate.k);
+    let (rate, refused_why) = match pwa::certified_decay_rate(model, k) {
+        Ok(rate) => (rate, None),
+        Err(e @ Refusal::Discontinuous { .. }) => (None, Some(e.to_string())),
+        Err(e) => return Err(refused(e)),
+    };
+    let (theorem_feasible, _) =
+        pwa_theorem::feasible_for_gain(model, theorem_alpha, k).map_err(solver_failure)?;
+    let rate_hz = found.timing.rate_hz;
+    let running = match loop_args.filter(|a| a.asked()) {
+        Some(args) => Some(loop_cli::certify_loop(
+            |period| LoopMaps::of_model(model, k, period),
+            args,
+            rate_hz,
+        )?),
+        None => None,
+    };
+    Ok(ModelCertified {
+        model: model.name.clone(),
+        model_fingerprint: model.fingerprint(),
+        method: candidate.method,
+        origin: candidate.origin,
+        k: matrix_rows(k),
+        gain_norm: k.norm(),
+        certified_decay_rate: rate.as_ref().map(|(r, _)| *r),
+        incremental_refused: refused_why,
+        certificate_p: rate.as_ref().map(|(_, p)| matrix_rows(p)),
+        spectral_abscissa: pwa::spectral_abscissae(model, k),
+        sampled_spectral_radius: LoopMaps::of_model(model, k, found.timing.period())
+            .spectral_radii(),
+        rate_hz,
+        theorem_alpha,
+        theorem_feasible,
+        solver: candidate.solver,
+        running,
+    })
+}
+
+fn print_certified(found: &ModelCertified, model: &PwaModel) {
+    println!(
+        "model {} ({} states, {} inputs, {} modes), {}",
+        found.model,
+        model.n_states(),
+        model.n_inputs(),
+        model.modes.len(),
+        found.model_fingerprint
+    );
+    println!(
+        "K = {:?} ({}, {}), |K| = {:.4}",
+        found.k, found.method, found.origin, found.gain_norm
+    );
+    if let Some(solver) = &found.solver {
+        println!(
+            "solver: clarabel, status {}, {} iterations, {:.3} ms",
+            solver.status,
+            solver.iterations,
+            solver.solve_time_s * 1e3
+        );
+    }
+    match (found.certified_decay_rate, &found.incremental_refused) {
+        (Some(r), _) => println!(
+            "certified decay rate: {r:.6} 1/s (incremental: common quadratic P over every mode)"
+        ),
+        (None, Some(why)) => println!("certified decay rate: not applicable: {why}"),
+        (None, None) => {
+            println!("certified decay rate: none (no common quadratic P even at rate 0)")
+        }
+    }
+    println!(
+        "spectral abscissa of A_q + BK: {}",
+        crate::per_mode(&found.spectral_abscissa)
+    );
+    println!(
+        "sampled loop at {} Hz: spectral radii of Phi_q + Gamma_q K {}",
+        found.rate_hz,
+        crate::fixed(&found.sampled_spectral_radius, 6)
+    );
+    let verdict = if found.theorem_feasible {
+        "feasible"
+    } else {
+        "infeasible"
+    };
+    println!(
+        "Theorem 4.1 LMIs (11)(12) with R = K S, alpha1 = {}: {verdict}",
+        found.theorem_alpha
+    );
+    if let Some(running) = &found.running {
+        loop_cli::print_loop(running);
+    }
+}
+
+fn report(found: &ModelCertified, model: &PwaModel, json: bool) {
+    if json {
+        print_json(found);
+    } else {
+        print_certified(found, model);
+    }
+}
+
+/// Writes K with its certified rate as a gains file for the model.
+fn save(
+    found: &ModelCertified,
+    model: &PwaModel,
+    k: &DMatrix<f64>,
+    path: &Path,
+    json: bool,
+) -> Result<(), Failure> {
+    let mut file = ModelGainsFile::new(model, &found.method, k);
+    file.certified_decay_rate = found.certified_decay_rate;
+    file.save(path)?;
+    if !json {
+        println!("wrote {}", path.display());
+    }
+    Ok(())
+}
+
+/// `certify --model`: the gain from --gain (m x n, row by row) or --gains.
+pub fn certify(args: &CertifyArgs, found: &ModelConfig) -> Result<(), Failure> {
+    let model = &found.model;
+    if args.preset.is_some() {
+        return Err(Failure::usage(
+            "--preset names a gain of the paper's family; on a model give --gain or --gains",
+        ));
+    }
+    if args.uncertain.uncertain.is_some() {
+        return Err(no_parameters(found, "--uncertain"));
+    }
+    let alpha = positive("alpha", args.alpha)?;
+    loop_cli::loop_rate(args.loop_args.rate, found.timing.rate_hz)?;
+    let candidate = match (&args.gain, &args.gains) {
+        (Some(values), None) => Candidate {
+            k: gain_of(values, model)?,
+            method: "given".into(),
+            origin: "--gain".into(),
+            solver: None,
+        },
+        (None, Some(path)) => {
+            let loaded = ModelGains::load(path, model)?;
+            Candidate {
+                k: loaded.k,
+                method: loaded.file.method,
+                origin: path.display().to_string(),
+                solver: None,
+            }
+        }
+        _ => return Err(Failure::usage("give exactly one of --gain, --gains")),
+    };
+    let k = candidate.k.clone();
+    let certified = assess(found, candidate, alpha, Some(&args.loop_args))?;
+    report(&certified, model, args.common.json);
+    if let Some(path) = &args.output {
+        save(&certified, model, &k, path, args.common.json)?;
+    }
+    Ok(())
+}
+
+fn gain_of(values: &[f64], model: &PwaModel) -> Result<DMatrix<f64>, Failure> {
+    let (m, n) = (model.n_inputs(), model.n_states());
+    if values.len() != m * n || values.iter().any(|v| !v.is_finite()) {
+        return Err(Failure::usage(format!(
+            "--gain needs {} finite numbers for {} ({m}x{n}, inputs x states, row by row), got \
+             {values:?}",
+            m * n,
+            model.name
+        )));
+    }
+    Ok(DMatrix::from_row_slice(m, n, values))
+}
+
+/// `solve --model`: Theorem 4.1 or the incremental synthesis under
+/// --max-gain, assessed, and its gains file.
+pub fn solve(args: &SolveArgs, found: &ModelConfig) -> Result<(), Failure> {
+    let model = &found.model;
+    if args.uncertain.is_some() || args.method == Method::Robust {
+        return Err(no_parameters(found, "--method robust (--uncertain)"));
+    }
+    if args.gain_bound_form != crate::robust_cli::BoundForm::ThroughS {
+        return Err(Failure::usage(
+            "--gain-bound-form: a model's synthesis bounds |K| through S only",
+        ));
+    }
+    let (candidate, theorem_alpha) = match args.method {
+        Method::Theorem => {
+            if args.maximize_decay || args.max_gain.is_some() {
+                return Err(Failure::usage(
+                    "--maximize-decay and --max-gain belong to --method incremental",
+                ));
+            }
+            let alpha = positive("alpha", args.alpha.unwrap_or(1e-4))?;
+            (solve_theorem(model, alpha)?, alpha)
+        }
+        _ => (solve_incremental(model, args)?, 1e-4),
+    };
+    let k = candidate.k.clone();
+    let certified = assess(found, candidate, theorem_alpha, None)?;
+    require_sampled_stability(&certified)?;
+    report(&certified, model, args.common.json);
+    if let Some(path) = &args.output {
+        save(&certified, model, &k, path, args.common.json)?;
+    }
+    Ok(())
+}
+
+fn require_sampled_stability(found: &ModelCertified) -> Result<(), Failure> {
+    let radii = &found.sampled_spectral_radius;
+    if radii.iter().any(|r| r.is_nan() || *r >= 1.0) {
+        return Err(infeasible(format!(
+            "K = {:?} is unstable in the sampled loop at {} Hz (spectral radii of Phi_q + \
+             Gamma_q K: {radii:?}); lower alpha or bound the gain",
+            found.k, found.rate_hz
+        )));
+    }
+    Ok(())
+}
+
+fn solve_theorem(model: &PwaModel, alpha: f64) -> Result<Candidate, Failure> {
+    let outcome = pwa_theorem::synthesize(model, alpha).map_err(solver_failure)?;
+    let solution = &outcome.solution;
+    let passed = outcome
+        .point
+        .gain()
+        .filter(|_| solution.solved())
+        .filter(|k| pwa_theorem::check(model, alpha, k, &outcome.point).passed());
+    let Some(k) = passed else {
+        let verdict = pwa_theorem::diagnose(model, alpha).map_err(solver_failure)?;
+        let what = format!("LMIs (11)(12) of {} with alpha1 = {alpha}", model.name);
+        return Err(unsolved(&what, &solution.status_name(), verdict));
+    };
+    Ok(Candidate {
+        k,
+        method: "theorem".into(),
+        origin: "solve".into(),
+        solver: Some(solver_run(solution)),
+    })
+}
+
+fn solve_incremental(model: &PwaModel, args: &SolveArgs) -> Result<Candidate, Failure> {
+    let Some(bound) = args.max_gain else {
+        return Err(Failure::usage(
+            "--method incremental on a model needs --max-gain G (a bound on |K|)",
+        ));
+    };
+    let bound = positive("max-gain", bound)?;
+    let synthesized = match args.alpha {
+        Some(alpha) => {
+            let alpha = positive("alpha", alpha)?;
+            pwa::synthesize_at(model, bound, alpha).map_err(solver_failure)?
+        }
+        None => pwa::maximize_decay(model, bound).map_err(refused)?,
+    };
+    let found = synthesized.ok_or_else(|| {
+        infeasible(format!(
+            "no gain with |K| <= {bound} is certified on {}",
+            model.name
+        ))
+    })?;
+    Ok(Candidate {
+        k: found.k,
+        method: "incremental".into(),
+        origin: "solve".into(),
+        solver: Some(solver_run(&found.solution)),
+    })
+}
+
+/// `tradeoff --model`: the fastest certified gain per bound.
+pub fn tradeoff(args: &TradeoffArgs, found: &ModelConfig, bounds: &[f64]) -> Result<(), Failure> {
+    let model = &found.model;
+    if args.gain_bound_form != crate::robust_cli::BoundForm::ThroughS {
+        return Err(Failure::usage(
+            "--gain-bound-form: a model's synthesis bounds |K| through S only",
+        ));
+    }
+    let mut rows = Vec::new();
+    for &bound in bounds {
+        let outcome = pwa::maximize_decay(model, bound).map_err(refused)?;
+        rows.push(TradeoffRow {
+            max_gain: bound,
+            certified_decay_rate: outcome.as_ref().map(|o| o.alpha),
+            k: outcome.as_ref().map(|o| row_major(&o.k)),
+            gain_norm: outcome.as_ref().map(|o| o.k.norm()),
+        });
+    }
+    let names: Vec<String> = (0..model.n_inputs())
+        .flat_map(|i| (0..model.n_states()).map(move |j| format!("K[{i}][{j}]")))
+        .collect();
+    crate::finish_tradeoff(args, &rows, &names)?;
+    Ok(())
+}
+
+/// Row-major entries of a matrix.
+fn row_major(k: &DMatrix<f64>) -> Vec<f64> {
+    k.transpose().iter().copied().collect()
+}

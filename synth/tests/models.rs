@@ -1,0 +1,259 @@
+//! `tandem-synth` on model files end to end (docs/model.md, "Any PWA
+//! pair"): the paper's object written as matrices gives the family's
+//! figures, Chua's circuit gets its certificates, gains files are bound to
+//! their model, and every mistake is a usage error naming its file or entry.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use tandem_synth::outcome::{Certified, ModelCertified, TheoremSolved};
+
+fn synth(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_tandem-synth"))
+        .args(args)
+        .output()
+        .expect("tandem-synth runs")
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let dir =
+        std::env::temp_dir().join(format!("tandem-synth-models-{}-{name}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+fn stderr(out: &Output) -> String {
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+fn model(name: &str) -> String {
+    root().join("models").join(name).display().to_string()
+}
+
+fn parsed<T: serde::de::DeserializeOwned>(out: &Output) -> T {
+    assert!(out.status.success(), "{}", stderr(out));
+    serde_json::from_slice(&out.stdout).expect("the documented JSON")
+}
+
+fn certify_chua(gain: &str) -> ModelCertified {
+    parsed(&synth(&[
+        "certify",
+        "--model",
+        &model("chua.toml"),
+        &format!("--gain={gain}"),
+        "--json",
+    ]))
+}
+
+/// The acceptance of issue 34 on the paper's example: its object written
+/// as matrices gives the family's Theorem 4.1 K to the last bit, and the
+/// same certified, sampled and held rates for it.
+#[test]
+fn the_paper_s_object_as_a_model_file_gives_the_family_s_figures() {
+    let family: TheoremSolved = parsed(&synth(&["solve", "--method", "theorem", "--json"]));
+    let paper = model("paper.toml");
+    let general: ModelCertified = parsed(&synth(&[
+        "solve", "--model", &paper, "--method", "theorem", "--json",
+    ]));
+    assert_eq!(general.k, vec![family.k.to_vec()]);
+    assert_eq!(general.certified_decay_rate, family.certified_decay_rate);
+    assert_eq!(
+        general.sampled_spectral_radius,
+        family.sampled_spectral_radius
+    );
+
+    let gain = "--gain=-1700.3,-400.2,783.0,-238.9";
+    let loops = ["--sampled", "--held", "0,10"];
+    let mut args = vec!["certify", gain, "--json"];
+    args.extend(loops);
+    let family: Certified = parsed(&synth(&args));
+    args.extend(["--model", &paper]);
+    let general: ModelCertified = parsed(&synth(&args));
+    assert_eq!(general.certified_decay_rate, family.certified_decay_rate);
+    assert_eq!(general.theorem_feasible, family.theorem_feasible);
+    let (f, g) = (family.running.unwrap(), general.running.unwrap());
+    let close =
+        |a: Option<f64>, b: Option<f64>| (a.unwrap() - b.unwrap()).abs() <= 1e-9 * a.unwrap();
+    assert!(close(
+        f.sampled_decay_rate.unwrap(),
+        g.sampled_decay_rate.unwrap()
+    ));
+    for (a, b) in f.held.iter().zip(&g.held) {
+        assert!(close(a.certified_rate, b.certified_rate), "{a:?} vs {b:?}");
+    }
+}
+
+/// Chua's circuit: no certificate without a gain (the master is chaotic),
+/// none for K = -5 e1 (its inner cell's closed loop is unstable), a rate
+/// growing with k from k = 10; Theorem 4.1 gives a gain, checked.
+#[test]
+fn chua_s_certificates_grow_with_the_gain_and_theorem_4_1_gives_one() {
+    let none = certify_chua("0,0,0");
+    assert_eq!(none.certified_decay_rate, None);
+    assert!(!none.theorem_feasible);
+    let five = certify_chua("-5,0,0");
+    assert_eq!(five.certified_decay_rate, None);
+    assert!(five.spectral_abscissa[1] > 0.1, "{five:?}");
+    let rates: Vec<f64> = ["-10,0,0", "-20,0,0", "-40,0,0"]
+        .iter()
+        .map(|k| certify_chua(k).certified_decay_rate.expect("certified"))
+        .collect();
+    assert!(
+        rates[0] > 0.0 && rates[0] < rates[1] && rates[1] < rates[2],
+        "{rates:?}"
+    );
+
+    let theorem: ModelCertified = parsed(&synth(&[
+        "solve",
+        "--config",
+        &root().join("config/chua.toml").display().to_string(),
+        "--method",
+        "theorem",
+        "--json",
+    ]));
+    assert!(theorem.theorem_feasible);
+    assert_eq!(theorem.solver.as_ref().unwrap().status, "Solved");
+    assert!(theorem.certified_decay_rate.unwrap() > 0.1, "{theorem:?}");
+    assert!(theorem.sampled_spectral_radius.iter().all(|r| *r < 1.0));
+}
+
+/// A gains file names its model: it loads on it, and on no other.
+#[test]
+fn a_model_s_gains_file_loads_on_its_model_only() {
+    let dir = scratch("gains");
+    let path = dir.join("chua.toml");
+    let out = synth(&[
+        "solve",
+        "--model",
+        &model("chua.toml"),
+        "--method",
+        "incremental",
+        "--max-gain",
+        "50",
+        "-o",
+        path.to_str().unwrap(),
+        "--json",
+    ]);
+    let solved: ModelCertified = parsed(&out);
+    assert!(solved.gain_norm <= 50.0 * (1.0 + 1e-6), "{solved:?}");
+    let reloaded: ModelCertified = parsed(&synth(&[
+        "certify",
+        "--model",
+        &model("chua.toml"),
+        "--gains",
+        path.to_str().unwrap(),
+        "--json",
+    ]));
+    assert_eq!(reloaded.k, solved.k);
+    assert_eq!(reloaded.method, "incremental");
+    let out = synth(&[
+        "certify",
+        "--model",
+        &model("paper.toml"),
+        "--gains",
+        path.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+    assert!(
+        stderr(&out).contains("made for model chua"),
+        "{}",
+        stderr(&out)
+    );
+}
+
+fn edited(dir: &Path, name: &str, from: &str, to: &str) -> String {
+    let text = std::fs::read_to_string(model("chua.toml")).unwrap();
+    assert!(text.contains(from), "{from}");
+    let path = dir.join(name);
+    std::fs::write(&path, text.replacen(from, to, 1)).unwrap();
+    path.display().to_string()
+}
+
+/// A malformed model is exit 2 naming file and entry; a field that jumps
+/// gets no incremental certificate (exit 3 for its synthesis, said in
+/// certify's output) while Theorem 4.1, which allows jumps, still runs.
+#[test]
+fn malformed_and_discontinuous_models_are_refused_saying_why() {
+    let dir = scratch("bad");
+    let bad = edited(&dir, "bad.toml", "A = [[", "A = [[1, ");
+    let out = synth(&["certify", "--model", &bad, "--gain=-10,0,0"]);
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+    assert!(
+        stderr(&out).contains("bad.toml: mode[0].A[0]"),
+        "{}",
+        stderr(&out)
+    );
+
+    let jumps = edited(
+        &dir,
+        "jumps.toml",
+        "b = [-3.857142857142857, 0, 0]",
+        "b = [-1, 0, 0]",
+    );
+    let solve = [
+        "solve",
+        "--model",
+        &jumps,
+        "--method",
+        "incremental",
+        "--max-gain",
+        "50",
+    ];
+    let out = synth(&solve);
+    assert_eq!(out.status.code(), Some(3), "{}", stderr(&out));
+    assert!(stderr(&out).contains("jumps across"), "{}", stderr(&out));
+    let certified: ModelCertified = parsed(&synth(&[
+        "certify",
+        "--model",
+        &jumps,
+        "--gain=-20,0,0",
+        "--json",
+    ]));
+    assert_eq!(certified.certified_decay_rate, None);
+    assert!(
+        certified
+            .incremental_refused
+            .unwrap()
+            .contains("jumps across")
+    );
+
+    let short = synth(&["certify", "--model", &model("chua.toml"), "--gain=-10,0"]);
+    assert_eq!(short.status.code(), Some(2));
+    assert!(
+        stderr(&short).contains("3 finite numbers"),
+        "{}",
+        stderr(&short)
+    );
+}
+
+/// What needs named parameters says a model has none.
+#[test]
+fn boxes_maps_and_presets_need_the_family() {
+    let chua = model("chua.toml");
+    let cases: [&[&str]; 5] = [
+        &[
+            "certify",
+            "--model",
+            &chua,
+            "--gain=-10,0,0",
+            "--uncertain",
+            "k=1:2",
+        ],
+        &["solve", "--model", &chua, "--method", "robust"],
+        &["map", "--model", &chua, "--over", "k=1:2"],
+        &["robustness", "--model", &chua],
+        &["certify", "--model", &chua, "--preset", "paper"],
+    ];
+    for args in cases {
+        let out = synth(args);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {}", stderr(&out));
+        let said = stderr(&out);
+        assert!(
+            said.contains("explicit matrices") || said.contains("paper's family"),
+            "{args:?}: {said}"
+        );
+    }
+}
