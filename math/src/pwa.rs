@@ -414,11 +414,16 @@ fn names(entry: &str, signals: &[Signal]) -> Result<(), ModelError> {
     Ok(())
 }
 
+/// A finite number within ±[`MAX_MODEL_ENTRY`](crate::config::MAX_MODEL_ENTRY):
+/// past it the exponentials and the LMIs lose every digit.
 fn finite(entry: &str, value: f64) -> Result<(), ModelError> {
-    if value.is_finite() {
-        Ok(())
-    } else {
+    let bound = crate::config::MAX_MODEL_ENTRY;
+    if !value.is_finite() {
         Err(error(entry, format!("{value} is not a finite number")))
+    } else if value.abs() > bound {
+        Err(error(entry, format!("{value:e} is outside ±{bound:e}")))
+    } else {
+        Ok(())
     }
 }
 
@@ -578,6 +583,7 @@ mod tests {
             ("b = [", "b = [1, ", "mode[0].b"),
             ("normal = [", "normal = [nan, ", "mode[0].cell[0].normal"),
             ("offset = 1", "offset = inf", "mode[0].cell[0].offset"),
+            ("b = [0, 0, 0]", "b = [1e11, 0, 0]", "mode[1].b[0]"),
             ("B = [[1], ", "B = [[1, 2], ", "B[0]"),
             ("name = \"x2\"", "name = \"x1\"", "state[1].name"),
             ("offset = 1", "offset = 2", "mode"),

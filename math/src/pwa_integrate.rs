@@ -253,4 +253,39 @@ mod tests {
         assert_eq!(crossings, paper_crossings, "the same crossings of p2 = d2");
         assert!((&x - &paper_state).norm() < 1e-9, "{x} vs {paper_state}");
     }
+
+    /// Four quadrants around (0.5, 0.5), a constant field in each: from
+    /// (0, 0.2) at (1, 1) the trajectory meets x2 = 0.5 at t = 0.3, then at
+    /// (1, 2) meets x1 = 0.5 at t = 0.5 (x2 = 0.9), then runs at (3, 2): at
+    /// t = 1 it is at (2.0, 1.9), two crossings of two hyperplanes in one step.
+    #[test]
+    fn two_hyperplanes_crossed_in_one_step_are_located_exactly() {
+        let quadrant = |name: &str, field: [f64; 2], sides: [f64; 2]| {
+            format!(
+                "[[mode]]\nname = \"{name}\"\nA = [[0, 0], [0, 0]]\nb = {field:?}\n\
+                 cell = [{{ normal = [{}, 0], offset = {} }}, {{ normal = [0, {}], offset = {} }}]\n",
+                sides[0],
+                -0.5 * sides[0],
+                sides[1],
+                -0.5 * sides[1],
+            )
+        };
+        let mut text = String::from(
+            "name = \"quadrants\"\nB = [[1], [0]]\n[initial]\nmaster = [0, 0.2]\nslave = [0, 0]\n\
+             [[state]]\nname = \"x1\"\nunit = \"m\"\n[[state]]\nname = \"x2\"\nunit = \"m\"\n\
+             [[input]]\nname = \"u\"\nunit = \"N\"\n",
+        );
+        text += &quadrant("low-low", [1.0, 1.0], [1.0, 1.0]);
+        text += &quadrant("low-high", [1.0, 2.0], [1.0, -1.0]);
+        text += &quadrant("high-high", [3.0, 2.0], [-1.0, -1.0]);
+        text += &quadrant("high-low", [1.0, 1.0], [-1.0, 1.0]);
+        let model = PwaModel::parse(&text).unwrap();
+        let mut x = model.scenario.master_initial.clone();
+        let step = PwaIntegrator::new(&model).advance(&mut x, &DVector::zeros(1), 1.0);
+        assert_eq!(step.crossings, 2);
+        assert!(
+            (x[0] - 2.0).abs() < 1e-12 && (x[1] - 1.9).abs() < 1e-12,
+            "{x}"
+        );
+    }
 }

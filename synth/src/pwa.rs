@@ -367,3 +367,19 @@ mod tests {
         assert!(wrong.to_string().contains("needs 1x3"), "{wrong}");
     }
 }
+#[cfg(test)]
+mod probe {
+    use super::*;
+    #[test]
+    fn probe_synth() {
+        let model = PwaModel::parse(include_str!("../../models/chua.toml")).unwrap();
+        for alpha in [1.2, 1.24, 1.25, 1.26, 1.28, 1.29] {
+            let out = synthesize_at(&model, 20.0, alpha);
+            match out {
+                Ok(Some(s)) => println!("{alpha}: ok {:?} |K| {}", s.solution.status, s.k.norm()),
+                Ok(None) => println!("{alpha}: none"),
+                Err(e) => println!("{alpha}: err {e}"),
+            }
+        }
+    }
+}
