@@ -3,13 +3,13 @@
 //! against one object parameter) print the same shapes.
 
 use std::path::Path;
-use tandem::Gain;
 use tandem_cli::Failure;
 
 /// One gain's certified rate at each value of the axis (None: not certified).
 pub struct Curve {
     pub name: String,
-    pub k: Gain,
+    /// K's entries, row by row.
+    pub k: Vec<f64>,
     pub rates: Vec<Option<f64>>,
 }
 
@@ -56,7 +56,7 @@ pub fn print_table(title: &str, axis: &Axis, curves: &[Curve]) {
         println!();
     }
     for c in curves {
-        println!("{}: K = {:?}", c.name, tandem_synth::outcome::entries(&c.k));
+        println!("{}: K = {:?}", c.name, c.k);
     }
 }
 

@@ -130,6 +130,7 @@ pub fn run(args: MapArgs) -> Result<(), Failure> {
             .iter()
             .map(|&v| rate_at(&config.plant, param, v, &k).map_err(solver_failure))
             .collect::<Result<Vec<_>, _>>()?;
+        let k = entries(&k);
         curves.push(Curve { name, k, rates });
     }
     if let Some(path) = &args.csv {
@@ -156,7 +157,7 @@ fn map_outcome(axis: &Axis, curves: &[Curve]) -> Map {
         .iter()
         .map(|c| MapCurve {
             name: c.name.clone(),
-            k: entries(&c.k),
+            k: c.k.clone(),
             points: axis
                 .values
                 .iter()

@@ -1,9 +1,10 @@
 //! Every `tandem-synth` command on a model file (docs/model.md, "Any PWA
 //! pair"): `--model FILE`, or `--config` naming one (`model = "PATH"`).
 //! `solve` gives Theorem 4.1's K or the incremental synthesis's, `certify`
-//! every certificate of a gain, `tradeoff` the rate per gain bound; a
-//! model written as matrices has no named parameters, so `--uncertain`,
-//! `--method robust` and `map` say so.
+//! every certificate of a gain, `tradeoff` the rate per gain bound,
+//! `robustness` the held curves of its two gains; a model written as
+//! matrices has no named parameters, so `--uncertain`, `--method robust`
+//! and `map` say so.
 
 use crate::loop_cli::{self, LoopArgs};
 use crate::{
@@ -302,6 +303,11 @@ fn require_sampled_stability(found: &ModelCertified) -> Result<(), Failure> {
     Ok(())
 }
 
+/// Theorem 4.1's K for the model, checked, or why there is none.
+pub fn theorem_gain(model: &PwaModel, alpha: f64) -> Result<DMatrix<f64>, Failure> {
+    Ok(solve_theorem(model, alpha)?.k)
+}
+
 fn solve_theorem(model: &PwaModel, alpha: f64) -> Result<Candidate, Failure> {
     let outcome = pwa_theorem::synthesize(model, alpha).map_err(solver_failure)?;
     let solution = &outcome.solution;
@@ -323,26 +329,44 @@ fn solve_theorem(model: &PwaModel, alpha: f64) -> Result<Candidate, Failure> {
     })
 }
 
-fn solve_incremental(model: &PwaModel, args: &SolveArgs) -> Result<Candidate, Failure> {
-    let Some(bound) = args.max_gain else {
-        return Err(Failure::usage(
-            "--method incremental on a model needs --max-gain G (a bound on |K|)",
-        ));
-    };
-    let bound = positive("max-gain", bound)?;
-    let synthesized = match args.alpha {
+/// The incremental synthesis under |K| <= `bound`: at `alpha`, or the
+/// fastest certified.
+fn synthesized(
+    model: &PwaModel,
+    bound: f64,
+    alpha: Option<f64>,
+) -> Result<pwa::Synthesized, Failure> {
+    let found = match alpha {
         Some(alpha) => {
             let alpha = positive("alpha", alpha)?;
             pwa::synthesize_at(model, bound, alpha).map_err(solver_failure)?
         }
         None => pwa::maximize_decay(model, bound).map_err(refused)?,
     };
-    let found = synthesized.ok_or_else(|| {
+    found.ok_or_else(|| {
         infeasible(format!(
             "no gain with |K| <= {bound} is certified on {}",
             model.name
         ))
-    })?;
+    })
+}
+
+/// The incremental K under |K| <= `bound`.
+pub fn incremental_gain(
+    model: &PwaModel,
+    bound: f64,
+    alpha: Option<f64>,
+) -> Result<DMatrix<f64>, Failure> {
+    Ok(synthesized(model, bound, alpha)?.k)
+}
+
+fn solve_incremental(model: &PwaModel, args: &SolveArgs) -> Result<Candidate, Failure> {
+    let Some(bound) = args.max_gain else {
+        return Err(Failure::usage(
+            "--method incremental on a model needs --max-gain G (a bound on |K|)",
+        ));
+    };
+    let found = synthesized(model, positive("max-gain", bound)?, args.alpha)?;
     Ok(Candidate {
         k: found.k,
         method: "incremental".into(),

@@ -1,15 +1,18 @@
 //! `tandem-synth robustness`: how many consecutive late answers each gain
 //! tolerates, as the certified rate against N (at most N consecutive held
 //! ticks), for the paper's K, the comparison K, the theorem K and the
-//! incremental K, at the configured rate.
+//! incremental K, at the configured rate; on a model file, for its
+//! Theorem 4.1 K and its incremental K.
 
 use crate::curves::{self, Axis, Curve};
 use crate::loop_cli::{check_held, loop_rate};
+use crate::model_cli::Object;
 use crate::{Common, positive, solver_failure};
 use std::path::PathBuf;
 use tandem::{Gain, Plant};
 use tandem_cli::Failure;
-use tandem_synth::outcome::{HeldCurve, HeldPoint, Robustness, entries};
+use tandem_synth::outcome::{HeldCurve, HeldPoint, Robustness};
+use tandem_synth::sampled::LoopMaps;
 use tandem_synth::{incremental, sampled, theorem};
 
 #[derive(clap::Args)]
@@ -25,7 +28,7 @@ pub struct RobustnessArgs {
     )]
     held: Vec<usize>,
     /// |K| bound of the incremental K (default: |K| of the paper's K, so the
-    /// two are compared at the same gain size).
+    /// two are compared at the same gain size; a model needs it given).
     #[arg(long)]
     max_gain: Option<f64>,
     /// Theorem 4.1's alpha1 for the theorem K.
@@ -81,13 +84,9 @@ fn gains(plant: &Plant, args: &RobustnessArgs) -> Result<Vec<(&'static str, Gain
 }
 
 /// Each gain's curve, the gains shared among the CPUs (the solves are
-/// independent and single-threaded).
-pub fn curves(
-    plant: &Plant,
-    gains: Vec<(&'static str, Gain)>,
-    period: f64,
-    held: &[usize],
-) -> Result<Vec<Curve>, Failure> {
+/// independent and single-threaded); `gains` are the error maps of each
+/// gain at the loop's period.
+pub fn curves(gains: Vec<(&'static str, LoopMaps)>, held: &[usize]) -> Result<Vec<Curve>, Failure> {
     let workers = std::thread::available_parallelism().map_or(1, |n| n.get());
     let chunk = gains.len().div_ceil(workers).max(1);
     let results: Vec<Result<Vec<Curve>, Failure>> = std::thread::scope(|scope| {
@@ -96,15 +95,11 @@ pub fn curves(
             .map(|mine| {
                 scope.spawn(move || {
                     mine.iter()
-                        .map(|&(name, k)| {
-                            let rates = sampled::held_curve(
-                                &sampled::LoopMaps::of_plant(plant, &k, period),
-                                held,
-                            )
-                            .map_err(solver_failure)?;
+                        .map(|(name, maps)| {
+                            let rates = sampled::held_curve(maps, held).map_err(solver_failure)?;
                             Ok(Curve {
                                 name: name.to_string(),
-                                k,
+                                k: maps.k.transpose().iter().copied().collect(),
                                 rates,
                             })
                         })
@@ -124,11 +119,50 @@ pub fn curves(
     Ok(all)
 }
 
+/// The gains of the comparison as error maps at `period`: the paper's
+/// four on the family; Theorem 4.1's and the incremental one on a model.
+fn compared(
+    object: &Object,
+    args: &RobustnessArgs,
+    period: f64,
+) -> Result<Vec<(&'static str, LoopMaps)>, Failure> {
+    match object {
+        Object::Family(config) => {
+            let plant = Plant::new(config.plant);
+            Ok(gains(&plant, args)?
+                .into_iter()
+                .map(|(name, k)| (name, LoopMaps::of_plant(&plant, &k, period)))
+                .collect())
+        }
+        Object::Model(found) => {
+            let model = &found.model;
+            let Some(bound) = args.max_gain else {
+                return Err(Failure::usage(
+                    "robustness on a model needs --max-gain G for its incremental gain",
+                ));
+            };
+            let alpha = positive("alpha", args.alpha)?;
+            let bound = positive("max-gain", bound)?;
+            let theorem = crate::model_cli::theorem_gain(model, alpha)?;
+            let incremental = crate::model_cli::incremental_gain(model, bound, None)?;
+            Ok(vec![
+                ("theorem", LoopMaps::of_model(model, &theorem, period)),
+                (
+                    "incremental",
+                    LoopMaps::of_model(model, &incremental, period),
+                ),
+            ])
+        }
+    }
+}
+
 pub fn run(args: RobustnessArgs) -> Result<(), Failure> {
-    let config =
-        crate::model_cli::family_only(&args.common, "robustness (the paper's four gains)")?;
-    let plant = Plant::new(config.plant);
-    let rate_hz = loop_rate(args.rate, config.timing.rate_hz)?;
+    let object = crate::model_cli::object(&args.common)?;
+    let config_rate = match &object {
+        Object::Family(config) => config.timing.rate_hz,
+        Object::Model(found) => found.timing.rate_hz,
+    };
+    let rate_hz = loop_rate(args.rate, config_rate)?;
     check_held(&args.held)?;
     if args.held.is_empty() {
         return Err(Failure::usage("--held needs at least one N"));
@@ -139,8 +173,8 @@ pub fn run(args: RobustnessArgs) -> Result<(), Failure> {
     if let Some(path) = &args.csv {
         tandem_cli::check_output("--csv", path)?;
     }
-    let gains = gains(&plant, &args)?;
-    let curves = curves(&plant, gains, 1.0 / rate_hz, &args.held)?;
+    let gains = compared(&object, &args, 1.0 / rate_hz)?;
+    let curves = curves(gains, &args.held)?;
     let axis = Axis {
         name: "max_held".into(),
         values: args.held.iter().map(|&n| n as f64).collect(),
@@ -158,7 +192,7 @@ pub fn run(args: RobustnessArgs) -> Result<(), Failure> {
             .iter()
             .map(|c| HeldCurve {
                 name: c.name.clone(),
-                k: entries(&c.k),
+                k: c.k.clone(),
                 rates: args
                     .held
                     .iter()

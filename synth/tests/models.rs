@@ -233,7 +233,7 @@ fn malformed_and_discontinuous_models_are_refused_saying_why() {
 #[test]
 fn boxes_maps_and_presets_need_the_family() {
     let chua = model("chua.toml");
-    let cases: [&[&str]; 5] = [
+    let cases: [&[&str]; 4] = [
         &[
             "certify",
             "--model",
@@ -244,7 +244,6 @@ fn boxes_maps_and_presets_need_the_family() {
         ],
         &["solve", "--model", &chua, "--method", "robust"],
         &["map", "--model", &chua, "--over", "k=1:2"],
-        &["robustness", "--model", &chua],
         &["certify", "--model", &chua, "--preset", "paper"],
     ];
     for args in cases {
@@ -254,6 +253,41 @@ fn boxes_maps_and_presets_need_the_family() {
         assert!(
             said.contains("explicit matrices") || said.contains("paper's family"),
             "{args:?}: {said}"
+        );
+    }
+}
+
+/// `robustness` on a model compares its Theorem 4.1 and incremental gains
+/// under late answers; the bound of the latter must be given.
+#[test]
+fn robustness_on_a_model_compares_its_two_gains() {
+    let chua = model("chua.toml");
+    let out = synth(&["robustness", "--model", &chua, "--held", "0,10"]);
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+    assert!(stderr(&out).contains("--max-gain"), "{}", stderr(&out));
+    let found: tandem_synth::outcome::Robustness = parsed(&synth(&[
+        "robustness",
+        "--model",
+        &chua,
+        "--max-gain",
+        "50",
+        "--held",
+        "0,10",
+        "--json",
+    ]));
+    let names: Vec<&str> = found.gains.iter().map(|g| g.name.as_str()).collect();
+    assert_eq!(names, ["theorem", "incremental"]);
+    for curve in &found.gains {
+        assert_eq!(curve.k.len(), 3);
+        let rates: Vec<f64> = curve
+            .rates
+            .iter()
+            .map(|p| p.certified_rate.unwrap())
+            .collect();
+        assert!(
+            rates[0] >= rates[1] && rates[1] > 0.0,
+            "{}: {rates:?}",
+            curve.name
         );
     }
 }
