@@ -601,6 +601,13 @@ mod tests {
         let text = include_str!("../../models/chua.toml");
         let overlap = with(text, "offset = 1", "offset = 0.5").unwrap_err();
         assert!(overlap.message.contains("overlap"), "{overlap}");
+        let never = "\n[[mode]]\nname = \"never\"\nA = [[0, 0, 0], [0, 0, 0], [0, 0, 0]]\n\
+                     b = [0, 0, 0]\ncell = [{ normal = [1, 0, 0], offset = 5 }, \
+                     { normal = [-1, 0, 0], offset = 5 }]\n";
+        let at = text.find("\n[drive]").unwrap();
+        let empty = PwaModel::parse(&format!("{}{never}{}", &text[..at], &text[at..])).unwrap_err();
+        assert_eq!(empty.entry, "mode[3].cell", "{empty}");
+        assert!(empty.message.contains("empty"), "{empty}");
         let jump = with(text, "b = [-3.857142857142857, 0, 0]", "b = [-1, 0, 0]").unwrap();
         match jump.continuity() {
             Continuity::Jumps { modes, boundary } => {

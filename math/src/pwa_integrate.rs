@@ -251,7 +251,9 @@ mod tests {
         }
         let paper_state = DVector::from_iterator(4, s.iter().copied());
         assert_eq!(crossings, paper_crossings, "the same crossings of p2 = d2");
-        assert!((&x - &paper_state).norm() < 1e-9, "{x} vs {paper_state}");
+        // Not the same arithmetic (one exponential of [[A, c], [0, 0]]
+        // against the paper's per-mode ZOH), so not bit for bit: 2e-14 here.
+        assert!((&x - &paper_state).norm() < 1e-12, "{x} vs {paper_state}");
     }
 
     /// Four quadrants around (0.5, 0.5), a constant field in each: from
