@@ -1,12 +1,16 @@
 //! Cross-process latency of one fixed-layout sample (`MasterSample`, 88
-//! bytes): iceoryx2 busy-poll and event-woken, next to Unix domain sockets
-//! and TCP loopback, in the same run. The bench re-runs itself as the echo
+//! bytes): Tandem's transport busy-poll and event-woken beside its floor,
+//! iceoryx2's own API with its default settings and nothing of Tandem's
+//! (same two processes, payload, clock and histogram), next to Unix domain
+//! sockets and TCP loopback, in the same run. The bench re-runs itself as the echo
 //! process. One-way is echo → bench (both read CLOCK_MONOTONIC); round trip
 //! is bench → echo → bench. Prints a table and writes `target/latency.csv`.
 //!
 //! `cargo bench --bench latency` (LATENCY_SAMPLES=N, default 20000).
 
 use hdrhistogram::Histogram;
+use iceoryx2::port::listener::Listener;
+use iceoryx2::prelude::ipc;
 use std::io::{Read, Write};
 use std::net::{TcpListener, TcpStream};
 use std::os::unix::net::{UnixListener, UnixStream};
@@ -14,7 +18,7 @@ use std::process::{Child, Command};
 use std::time::Duration;
 use tandem_runtime::clock::monotonic_ns;
 use tandem_runtime::transport::{self, Transport};
-use tandem_runtime::wire::{MasterSample, RunId};
+use tandem_runtime::wire::{MasterSample, RunId, SlaveSample};
 
 const ROLE: &str = "TANDEM_LATENCY_ECHO";
 const WARMUP: u64 = 1000;
@@ -24,6 +28,8 @@ const DONE: u64 = u64::MAX;
 enum Kind {
     IoxPoll,
     IoxEvent,
+    BarePoll,
+    BareEvent,
     Uds,
     Tcp,
 }
@@ -33,6 +39,8 @@ impl Kind {
         match self {
             Kind::IoxPoll => "iceoryx2 busy-poll",
             Kind::IoxEvent => "iceoryx2 event-woken",
+            Kind::BarePoll => "floor: iox2 API busy-poll",
+            Kind::BareEvent => "floor: iox2 API event",
             Kind::Uds => "unix domain socket",
             Kind::Tcp => "tcp loopback",
         }
@@ -41,9 +49,15 @@ impl Kind {
         match self {
             Kind::IoxPoll => "iox-poll",
             Kind::IoxEvent => "iox-event",
+            Kind::BarePoll => "bare-poll",
+            Kind::BareEvent => "bare-event",
             Kind::Uds => "uds",
             Kind::Tcp => "tcp",
         }
+    }
+
+    fn woken(self) -> bool {
+        matches!(self, Kind::IoxEvent | Kind::BareEvent)
     }
 }
 
@@ -67,8 +81,43 @@ fn run_id(tag: &str) -> RunId {
     RunId::new(&format!("lat-{tag}-{}", std::process::id())).unwrap()
 }
 
+/// Answers pings with pongs until the closing one: `take` the next ping,
+/// `wait` between polls, `answer` with its pong.
+fn echo_loop(
+    mut take: impl FnMut() -> Option<MasterSample>,
+    mut wait: impl FnMut(),
+    mut answer: impl FnMut(SlaveSample),
+) {
+    let mut sample = SlaveSample::default();
+    loop {
+        let ping = loop {
+            if let Some(p) = take() {
+                break p;
+            }
+            wait();
+        };
+        sample.master_seq = ping.seq;
+        sample.publish_ns = monotonic_ns();
+        answer(sample);
+        if ping.seq == DONE {
+            return;
+        }
+    }
+}
+
+/// Between two polls: the event's wake-up, or a spin.
+fn waiter(listener: Option<&Listener<ipc::Service>>) -> impl FnMut() + '_ {
+    move || match listener {
+        Some(l) => {
+            let _ = l.timed_wait(|_| {}, Duration::from_millis(100));
+        }
+        None => std::hint::spin_loop(),
+    }
+}
+
 /// The echo side.
 fn echo(kind: &str, target: &str) {
+    let woken = kind.ends_with("event");
     match kind {
         "iox-poll" | "iox-event" => {
             let run = RunId::new(target).unwrap();
@@ -77,50 +126,132 @@ fn echo(kind: &str, target: &str) {
             let pongs = transport::publisher(&t.slave_service().unwrap()).unwrap();
             let ping_events = transport::listener(&t.master_event().unwrap()).unwrap();
             let pong_events = transport::notifier(&t.slave_event().unwrap()).unwrap();
-            let pong_service = t.slave_service().unwrap();
-            let mut sample = tandem_runtime::wire::SlaveSample::default();
-            let _ = &pong_service;
-            loop {
-                let ping = loop {
-                    if let Some(p) = transport::take(&pings).unwrap() {
-                        break p;
+            echo_loop(
+                || transport::take(&pings).unwrap(),
+                waiter(woken.then_some(&ping_events)),
+                |pong| {
+                    transport::publish(&pongs, pong).unwrap();
+                    if woken {
+                        let _ = pong_events.notify();
                     }
-                    if kind == "iox-event" {
-                        let _ = ping_events.timed_wait(|_| {}, Duration::from_millis(100));
-                    } else {
-                        std::hint::spin_loop();
-                    }
-                };
-                sample.master_seq = ping.seq;
-                sample.publish_ns = monotonic_ns();
-                transport::publish(&pongs, sample).unwrap();
-                if kind == "iox-event" {
-                    let _ = pong_events.notify();
-                }
-                if ping.seq == DONE {
-                    return;
-                }
+                },
+            );
+        }
+        "bare-poll" | "bare-event" => {
+            let ends = bare::Ends::<SlaveSample, MasterSample>::open(target, "pong", "ping");
+            echo_loop(
+                || ends.take(),
+                waiter(woken.then_some(&ends.listener)),
+                |pong| ends.send(pong, woken),
+            );
+        }
+        _ => echo_stream(kind, target),
+    }
+}
+
+fn echo_stream(kind: &str, target: &str) {
+    let mut stream: Box<dyn ReadWrite> = if kind == "uds" {
+        Box::new(UnixStream::connect(target).unwrap())
+    } else {
+        let s = TcpStream::connect(target).unwrap();
+        s.set_nodelay(true).unwrap();
+        Box::new(s)
+    };
+    let mut buf = [0u8; size_of::<MasterSample>()];
+    loop {
+        stream.read_exact(&mut buf).unwrap();
+        let mut ping = sample_of(&buf);
+        let done = ping.seq == DONE;
+        ping.publish_ns = monotonic_ns();
+        stream.write_all(bytes_of(&ping)).unwrap();
+        if done {
+            return;
+        }
+    }
+}
+
+/// The floor: iceoryx2's API as its examples use it, a node and services
+/// with the default settings, plain loan-write-send and receive.
+mod bare {
+    use iceoryx2::port::listener::Listener;
+    use iceoryx2::port::notifier::Notifier;
+    use iceoryx2::port::publisher::Publisher;
+    use iceoryx2::port::subscriber::Subscriber;
+    use iceoryx2::prelude::*;
+    use iceoryx2::service::port_factory::publish_subscribe;
+    use std::fmt::Debug;
+
+    /// One side's ends: it publishes `Out` and notifies, takes `In` and listens.
+    pub struct Ends<
+        Out: ZeroCopySend + Debug + Copy + 'static,
+        In: ZeroCopySend + Debug + Copy + 'static,
+    > {
+        pub publisher: Publisher<ipc::Service, Out, ()>,
+        pub subscriber: Subscriber<ipc::Service, In, ()>,
+        pub notifier: Notifier<ipc::Service>,
+        pub listener: Listener<ipc::Service>,
+        out_service: publish_subscribe::PortFactory<ipc::Service, Out, ()>,
+        _node: Node<ipc::Service>,
+    }
+
+    impl<Out: ZeroCopySend + Debug + Copy + 'static, In: ZeroCopySend + Debug + Copy + 'static>
+        Ends<Out, In>
+    {
+        /// Services `{prefix}/{out}`, `{prefix}/{inbound}` and their events.
+        pub fn open(prefix: &str, out: &str, inbound: &str) -> Self {
+            let node = NodeBuilder::new().create::<ipc::Service>().unwrap();
+            let name = |n: &str| ServiceName::new(&format!("{prefix}/{n}")).unwrap();
+            let out_service = node
+                .service_builder(&name(out))
+                .publish_subscribe::<Out>()
+                .open_or_create()
+                .unwrap();
+            let publisher = out_service.publisher_builder().create().unwrap();
+            let subscriber = node
+                .service_builder(&name(inbound))
+                .publish_subscribe::<In>()
+                .open_or_create()
+                .unwrap()
+                .subscriber_builder()
+                .create()
+                .unwrap();
+            let event = |n: &str| {
+                node.service_builder(&name(&format!("{n}-event")))
+                    .event()
+                    .open_or_create()
+                    .unwrap()
+            };
+            let notifier = event(out).notifier_builder().create().unwrap();
+            let listener = event(inbound).listener_builder().create().unwrap();
+            Self {
+                publisher,
+                subscriber,
+                notifier,
+                listener,
+                out_service,
+                _node: node,
             }
         }
-        _ => {
-            let mut stream: Box<dyn ReadWrite> = if kind == "uds" {
-                Box::new(UnixStream::connect(target).unwrap())
-            } else {
-                let s = TcpStream::connect(target).unwrap();
-                s.set_nodelay(true).unwrap();
-                Box::new(s)
-            };
-            let mut buf = [0u8; size_of::<MasterSample>()];
-            loop {
-                stream.read_exact(&mut buf).unwrap();
-                let mut ping = sample_of(&buf);
-                let done = ping.seq == DONE;
-                ping.publish_ns = monotonic_ns();
-                stream.write_all(bytes_of(&ping)).unwrap();
-                if done {
-                    return;
-                }
+
+        pub fn send(&self, value: Out, notify: bool) {
+            self.publisher
+                .loan_uninit()
+                .unwrap()
+                .write_payload(value)
+                .send()
+                .unwrap();
+            if notify {
+                let _ = self.notifier.notify();
             }
+        }
+
+        pub fn take(&self) -> Option<In> {
+            self.subscriber.receive().unwrap().map(|s| *s.payload())
+        }
+
+        /// Whether the other side's subscriber is there.
+        pub fn peer_subscribed(&self) -> bool {
+            self.out_service.dynamic_config().number_of_subscribers() > 0
         }
     }
 }
@@ -167,6 +298,35 @@ fn histogram() -> Histogram<u64> {
     Histogram::new_with_bounds(1, 10_000_000_000, 3).unwrap()
 }
 
+/// The bench's side of a ping-pong: `send` a ping, `take` the pong,
+/// `wait` between polls; the closing ping ends the echo.
+fn ping_pong(
+    kind: Kind,
+    samples: u64,
+    mut send: impl FnMut(MasterSample),
+    mut take: impl FnMut() -> Option<SlaveSample>,
+    mut wait: impl FnMut(),
+) -> Result {
+    let mut result = Result::new(kind, samples);
+    for i in 0..WARMUP + samples + 1 {
+        let seq = if i == WARMUP + samples { DONE } else { i };
+        let sent = monotonic_ns();
+        send(MasterSample {
+            seq,
+            publish_ns: sent,
+            ..Default::default()
+        });
+        let pong = loop {
+            if let Some(p) = take() {
+                break p;
+            }
+            wait();
+        };
+        result.record(i, sent, pong.publish_ns, monotonic_ns());
+    }
+    result
+}
+
 fn measure_iceoryx2(kind: Kind, samples: u64) -> Result {
     let run = run_id(kind.tag());
     let t = Transport::open(&run, "latency-bench").unwrap();
@@ -180,31 +340,40 @@ fn measure_iceoryx2(kind: Kind, samples: u64) -> Result {
         std::thread::sleep(Duration::from_millis(5));
     }
     std::thread::sleep(Duration::from_millis(50));
-    let mut result = Result::new(kind, samples);
-    for i in 0..WARMUP + samples + 1 {
-        let seq = if i == WARMUP + samples { DONE } else { i };
-        let sent = monotonic_ns();
-        let ping = MasterSample {
-            seq,
-            publish_ns: sent,
-            ..Default::default()
-        };
-        transport::publish(&pings, ping).unwrap();
-        if kind == Kind::IoxEvent {
-            let _ = ping_events.notify();
-        }
-        let pong = loop {
-            if let Some(p) = transport::take(&pongs).unwrap() {
-                break p;
+    let woken = kind.woken();
+    let result = ping_pong(
+        kind,
+        samples,
+        |ping| {
+            transport::publish(&pings, ping).unwrap();
+            if woken {
+                let _ = ping_events.notify();
             }
-            if kind == Kind::IoxEvent {
-                let _ = pong_events.timed_wait(|_| {}, Duration::from_millis(100));
-            } else {
-                std::hint::spin_loop();
-            }
-        };
-        result.record(i, sent, pong.publish_ns, monotonic_ns());
+        },
+        || transport::take(&pongs).unwrap(),
+        waiter(woken.then_some(&pong_events)),
+    );
+    child.wait().unwrap();
+    result
+}
+
+/// The same exchange on iceoryx2's own API ([`bare`]): the floor.
+fn measure_bare(kind: Kind, samples: u64) -> Result {
+    let prefix = format!("tandem-floor-{}-{}", kind.tag(), std::process::id());
+    let ends = bare::Ends::<MasterSample, SlaveSample>::open(&prefix, "ping", "pong");
+    let mut child = spawn_echo(kind, &prefix);
+    while !ends.peer_subscribed() {
+        std::thread::sleep(Duration::from_millis(5));
     }
+    std::thread::sleep(Duration::from_millis(50));
+    let woken = kind.woken();
+    let result = ping_pong(
+        kind,
+        samples,
+        |ping| ends.send(ping, woken),
+        || ends.take(),
+        waiter(woken.then_some(&ends.listener)),
+    );
     child.wait().unwrap();
     result
 }
@@ -273,7 +442,9 @@ fn main() {
         .and_then(|s| s.parse().ok())
         .unwrap_or(20_000);
     let results = vec![
+        measure_bare(Kind::BarePoll, samples),
         measure_iceoryx2(Kind::IoxPoll, samples),
+        measure_bare(Kind::BareEvent, samples),
         measure_iceoryx2(Kind::IoxEvent, samples),
         measure_stream(Kind::Uds, samples),
         measure_stream(Kind::Tcp, samples),
@@ -310,8 +481,22 @@ fn main() {
             ));
         }
     }
-    let ratio = results[2].one_way.value_at_quantile(0.5) as f64
-        / results[0].one_way.value_at_quantile(0.5).max(1) as f64;
+    let p50 = |kind: Kind| {
+        let r = results.iter().find(|r| r.kind == kind).expect("measured");
+        r.one_way.value_at_quantile(0.5).max(1) as f64
+    };
+    for (ours, floor) in [
+        (Kind::IoxPoll, Kind::BarePoll),
+        (Kind::IoxEvent, Kind::BareEvent),
+    ] {
+        println!(
+            "one-way p50: {} / {} = {:.2}x (target <= 1.3x)",
+            ours.name(),
+            floor.name(),
+            p50(ours) / p50(floor)
+        );
+    }
+    let ratio = p50(Kind::Uds) / p50(Kind::IoxPoll);
     println!("one-way p50: unix domain socket / iceoryx2 busy-poll = {ratio:.1}x (target >= 3x)");
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../target/latency.csv");
     std::fs::write(&path, csv).unwrap();
