@@ -6,7 +6,10 @@
 //! process. One-way is echo → bench (both read CLOCK_MONOTONIC); round trip
 //! is bench → echo → bench. Prints a table and writes `target/latency.csv`.
 //!
-//! `cargo bench --bench latency` (LATENCY_SAMPLES=N, default 20000).
+//! `cargo bench --bench latency` (LATENCY_SAMPLES=N, default 20000);
+//! `cargo test --release -p tandem-benches --bench latency` runs every
+//! transport, the floor's included, on 300 samples and checks each
+//! exchange came back.
 
 use hdrhistogram::Histogram;
 use iceoryx2::port::listener::Listener;
@@ -437,10 +440,12 @@ fn main() {
         echo(kind, target);
         return;
     }
+    // `cargo bench` passes --bench; `cargo test` runs it as a short check.
+    let benched = std::env::args().any(|a| a == "--bench");
     let samples: u64 = std::env::var("LATENCY_SAMPLES")
         .ok()
         .and_then(|s| s.parse().ok())
-        .unwrap_or(20_000);
+        .unwrap_or(if benched { 20_000 } else { 300 });
     let results = vec![
         measure_bare(Kind::BarePoll, samples),
         measure_iceoryx2(Kind::IoxPoll, samples),
@@ -498,7 +503,18 @@ fn main() {
     }
     let ratio = p50(Kind::Uds) / p50(Kind::IoxPoll);
     println!("one-way p50: unix domain socket / iceoryx2 busy-poll = {ratio:.1}x (target >= 3x)");
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../target/latency.csv");
-    std::fs::write(&path, csv).unwrap();
-    println!("csv: {}", path.display());
+    for r in &results {
+        let counted = r.one_way.len();
+        assert_eq!(
+            counted,
+            samples,
+            "{}: {counted} of {samples} exchanges",
+            r.kind.name()
+        );
+    }
+    if benched {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../target/latency.csv");
+        std::fs::write(&path, csv).unwrap();
+        println!("csv: {}", path.display());
+    }
 }

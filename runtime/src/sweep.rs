@@ -24,8 +24,58 @@ pub fn prefixes_in<'a>(names: impl IntoIterator<Item = &'a str>) -> BTreeSet<Str
         .collect()
 }
 
+/// The run-id prefixes of management segments named in /dev/shm:
+/// `tandem_<id>_<40 hex>_node.<version>.global_mgmt` (the id may hold
+/// underscores, so the prefix is what precedes the hash).
+pub fn segment_prefixes_in<'a>(names: impl IntoIterator<Item = &'a str>) -> BTreeSet<String> {
+    names
+        .into_iter()
+        .filter_map(|name| {
+            let before = &name[..name.strip_suffix(".global_mgmt")?.rfind("_node.")?];
+            let hash_at = before.len().checked_sub(40)?;
+            let hash = &before[hash_at..];
+            let prefix = &before[..hash_at];
+            let is_hash = hash.bytes().all(|b| b.is_ascii_hexdigit());
+            (is_hash && prefix.starts_with("tandem_") && prefix.ends_with('_'))
+                .then(|| prefix.to_string())
+        })
+        .collect()
+}
+
+/// Removes the management segment and orphaned files of runs that have
+/// no node file at all, once the segment is [`SETTLED`]: every process of
+/// such a run was killed after iceoryx2 made the segment and before it
+/// made the node's monitor, so no node-based sweep can see it.
+fn sweep_nodeless_runs(config: &Config, own_prefix: &str, node_names: &[String]) {
+    let Ok(entries) = std::fs::read_dir(SHM_DIR) else {
+        return;
+    };
+    // Only this user's: another user's run keeps its nodes where this
+    // process cannot see them, and root could remove its live segment.
+    // SAFETY: geteuid has no preconditions.
+    let me = unsafe { libc::geteuid() };
+    let segments: Vec<String> = entries
+        .flatten()
+        .filter(|e| {
+            use std::os::unix::fs::MetadataExt;
+            e.metadata().is_ok_and(|m| m.uid() == me)
+        })
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| n.ends_with(".global_mgmt"))
+        .collect();
+    for prefix in segment_prefixes_in(segments.iter().map(String::as_str)) {
+        let has_nodes = node_names.iter().any(|n| n.starts_with(&prefix));
+        let files = segments.iter().filter(|n| n.starts_with(&prefix));
+        let settled = older_than(files.map(|n| Path::new(SHM_DIR).join(n)), SETTLED);
+        if prefix != own_prefix && !has_nodes && settled {
+            remove_run_leftovers(config, &prefix, SETTLED);
+        }
+    }
+}
+
 /// Removes the resources of every run in `config`'s root but `own_prefix`
-/// whose nodes are all dead and settled, and its management segment.
+/// whose nodes are all dead and settled, and its management segment; and
+/// those of runs that left only a management segment.
 /// Returns how many dead nodes were removed.
 pub fn sweep_dead_runs(config: &Config, own_prefix: &str) -> usize {
     let node_dir = node_dir_of(config);
@@ -36,6 +86,7 @@ pub fn sweep_dead_runs(config: &Config, own_prefix: &str) -> usize {
         .flatten()
         .map(|e| e.file_name().to_string_lossy().into_owned())
         .collect();
+    sweep_nodeless_runs(config, own_prefix, &names);
     let mut removed = 0;
     for prefix in prefixes_in(names.iter().map(String::as_str)) {
         if prefix == own_prefix || !settled(&node_dir, &names, &prefix) {
@@ -372,5 +423,57 @@ mod tests {
         ];
         let found: Vec<String> = prefixes_in(names).into_iter().collect();
         assert_eq!(found, ["tandem_run-a_", "tandem_with_underscores_"]);
+    }
+
+    /// A chaos run whose three processes were killed within 233 ms left
+    /// only this segment (CI, 2026-12-17): its prefix must be found.
+    #[test]
+    fn run_prefixes_are_read_from_management_segment_names() {
+        let hash = "9204dd183d1c4d8e1ff592a30766ffa6765aa8b5";
+        let names = [
+            format!("tandem_chaos-14131-287d000d-1_{hash}_node.0_10_0.global_mgmt"),
+            format!("tandem_with_under_scores_{hash}_node.0_10_0.global_mgmt"),
+            format!("iox2_{hash}_node.0_10_0.global_mgmt"),
+            format!("tandem_short_{}_node.0_10_0.global_mgmt", &hash[..12]),
+            format!("tandem_run-a_{hash}_node.0_10_0.dynamic"),
+        ];
+        let found: Vec<String> = segment_prefixes_in(names.iter().map(String::as_str))
+            .into_iter()
+            .collect();
+        assert_eq!(
+            found,
+            [
+                "tandem_chaos-14131-287d000d-1_",
+                "tandem_with_under_scores_"
+            ]
+        );
+    }
+
+    /// A settled segment of a run with no node goes; a young one stays.
+    #[test]
+    fn a_run_that_left_only_its_management_segment_is_swept() {
+        let hash = "9204dd183d1c4d8e1ff592a30766ffa6765aa8b5";
+        let segment = |run: &str, age: Duration| {
+            let path = Path::new(SHM_DIR).join(format!(
+                "tandem_{run}-{}_{hash}_node.0_10_0.global_mgmt",
+                std::process::id()
+            ));
+            let file = std::fs::File::create(&path).unwrap();
+            file.set_modified(std::time::SystemTime::now() - age)
+                .unwrap();
+            path
+        };
+        let killed = segment("sweep-nodeless", SETTLED * 2);
+        let starting = segment("sweep-starting", Duration::ZERO);
+        // Opening a transport sweeps, as every process does.
+        let run = crate::wire::RunId::new(&format!("sweep-own-{}", std::process::id())).unwrap();
+        let transport = crate::transport::Transport::open(&run, "sweeper").unwrap();
+        assert!(
+            !killed.exists(),
+            "the settled segment of a run without nodes stays"
+        );
+        assert!(starting.exists(), "a run that is starting lost its segment");
+        let _ = std::fs::remove_file(&starting);
+        drop(transport);
     }
 }

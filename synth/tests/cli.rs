@@ -1,23 +1,14 @@
 //! The `tandem-synth` binary end to end: outputs, files and exit codes.
 
 use std::path::PathBuf;
-use std::process::{Command, Output};
+use std::process::Command;
 
-fn synth(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_tandem-synth"))
-        .args(args)
-        .output()
-        .expect("tandem-synth runs")
-}
+mod common;
+
+use common::{stderr, synth};
 
 fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("tandem-synth-cli-{}-{name}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
-
-fn stderr(out: &Output) -> String {
-    String::from_utf8_lossy(&out.stderr).into_owned()
+    common::scratch("cli", name)
 }
 
 #[test]

@@ -4,25 +4,15 @@
 //! their model, and every mistake is a usage error naming its file or entry.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Output;
 use tandem_synth::outcome::{Certified, ModelCertified, TheoremSolved};
 
-fn synth(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_tandem-synth"))
-        .args(args)
-        .output()
-        .expect("tandem-synth runs")
-}
+mod common;
+
+use common::{stderr, synth};
 
 fn scratch(name: &str) -> PathBuf {
-    let dir =
-        std::env::temp_dir().join(format!("tandem-synth-models-{}-{name}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
-
-fn stderr(out: &Output) -> String {
-    String::from_utf8_lossy(&out.stderr).into_owned()
+    common::scratch("models", name)
 }
 
 fn root() -> PathBuf {
