@@ -328,21 +328,95 @@ fn report_writes_the_table_and_the_papers_figures() {
     assert_eq!(p.lost_samples, 0);
     assert!(p.peak_abs_v > c.peak_abs_v);
     assert_eq!(report.table, out_dir.join("report.md"));
-    assert_eq!(report.plots.len(), 5, "{:?}", report.plots);
+    assert_eq!(report.plots.len(), 10, "{:?}", report.plots);
     for name in [
-        "paper-fig4.png",
-        "paper-fig5.png",
-        "comparison-fig4.png",
-        "comparison-fig5.png",
-        "fig6.png",
+        "paper-fig4",
+        "paper-fig5",
+        "comparison-fig4",
+        "comparison-fig5",
+        "fig6",
     ] {
-        let path = out_dir.join(name);
+        let path = out_dir.join(format!("{name}.png"));
         let bytes = std::fs::read(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
         assert_eq!(&bytes[1..4], b"PNG", "{name}");
         assert!(bytes.len() > 10_000, "{name} looks empty");
+        let texts = svg_texts(&out_dir.join(format!("{name}.svg")));
+        assert!(texts.iter().any(|t| t == "t (s)"), "{name}: {texts:?}");
     }
+    let fig4 = svg_texts(&out_dir.join("paper-fig4.svg"));
+    for label in [
+        "position (m)",
+        "velocity (m/s)",
+        "p1 master (m)",
+        "v2 slave (m/s)",
+    ] {
+        assert!(
+            fig4.iter().any(|t| t == label),
+            "fig4 lacks {label:?}: {fig4:?}"
+        );
+    }
+    let fig5 = svg_texts(&out_dir.join("paper-fig5.svg"));
+    for label in [
+        "force (N)",
+        "u, the master's drive (N)",
+        "v, the slave's control law (N)",
+    ] {
+        assert!(
+            fig5.iter().any(|t| t == label),
+            "fig5 lacks {label:?}: {fig5:?}"
+        );
+    }
+    let fig6 = svg_texts(&out_dir.join("fig6.svg"));
+    assert!(
+        fig6.iter().any(|t| t == tandem_analysis::plots::ERROR_AXIS),
+        "{fig6:?}"
+    );
+    for run in &report.runs {
+        assert!(
+            fig6.contains(&run.legend()),
+            "fig6 lacks {:?}: {fig6:?}",
+            run.legend()
+        );
+        let bound = run.error_bound.expect("both gains are certified at 1 kHz");
+        assert!(
+            fig6.iter().any(|t| t.contains(&bound.describe())),
+            "{fig6:?}"
+        );
+        assert_bound_holds(&run.path, bound);
+    }
+    let decades: Vec<&String> = fig6.iter().filter(|t| t.starts_with("1e")).collect();
+    assert!(decades.len() >= 10, "every decade labelled: {decades:?}");
     let table = std::fs::read_to_string(out_dir.join("report.md")).unwrap();
     assert!(table.contains("| figure | paper | comparison |"));
+}
+
+/// The text of every `<text>` of an SVG, which must be well-formed XML.
+fn svg_texts(path: &Path) -> Vec<String> {
+    let svg = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let document = roxmltree::Document::parse(&svg)
+        .unwrap_or_else(|e| panic!("{} is not XML: {e}", path.display()));
+    document
+        .descendants()
+        .filter(|n| n.has_tag_name("text"))
+        .filter_map(|n| n.text())
+        .map(|t| t.trim().to_string())
+        .collect()
+}
+
+/// The certified bound lies above |e| at every point Fig. 6 draws of the
+/// recording, and above every recorded |e|.
+fn assert_bound_holds(path: &str, bound: tandem_analysis::error_bound::ErrorBound) {
+    let recording = Recording::load(Path::new(path)).unwrap();
+    let curves = tandem_analysis::plots::Curves::of(&recording);
+    let plotted = curves.error_points();
+    assert!(plotted.len() > 1000, "{path}: {} points", plotted.len());
+    let worst = plotted
+        .iter()
+        .map(|&(t, e)| e / bound.at(t))
+        .fold(0.0, f64::max);
+    assert!(worst <= 1.0, "{path}: |e| / bound reaches {worst}");
+    let recorded = recording.error.iter().map(|e| e.norm / bound.at(e.t));
+    assert!(recorded.fold(0.0, f64::max) <= 1.0, "{path}");
 }
 
 #[test]

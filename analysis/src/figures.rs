@@ -32,6 +32,13 @@ pub struct Metrics {
     pub master_samples: u64,
     pub duration_s: f64,
     pub initial_error: f64,
+    /// When the first error sample was taken (s).
+    pub first_error_t: Option<f64>,
+    /// The certificate's bound on |e| for the run as it ran (Fig. 6 draws
+    /// it), from `verify`'s figures; None with `error_bound_missing` saying
+    /// why.
+    pub error_bound: Option<crate::error_bound::ErrorBound>,
+    pub error_bound_missing: Option<String>,
     /// First time after which |e| stays under 2 % of |e(0)|.
     pub settling_time_s: Option<f64>,
     /// ∫ |e|² dt.
@@ -89,7 +96,22 @@ impl Metrics {
             Some(why) => format!("no: {why}"),
         });
         self.verdict = Some(verdict.verdict);
+        let first = self.first_error_t.map(|t| (t, self.initial_error));
+        match crate::error_bound::ErrorBound::of(t, first) {
+            Ok(bound) => (self.error_bound, self.error_bound_missing) = (Some(bound), None),
+            Err(why) => self.error_bound_missing = Some(why),
+        }
         self
+    }
+
+    /// Fig. 6's legend for the run: its label, how its gain was made and
+    /// the rate certified for the loop as it ran.
+    pub fn legend(&self) -> String {
+        let method = self.method.as_deref().unwrap_or("gain not recorded");
+        match &self.error_bound {
+            Some(b) => format!("{}: {method}, certified {:.4} 1/s", self.label, b.rate),
+            None => format!("{}: {method}, no certified bound", self.label),
+        }
     }
 
     /// The figures with the completeness finding of the same file.
@@ -293,6 +315,9 @@ impl Figures {
             master_samples: self.master.recorded,
             duration_s: self.span.total(),
             initial_error: self.initial_error,
+            first_error_t: self.first_t,
+            error_bound: None,
+            error_bound_missing: Some("not verified".into()),
             settling_time_s: self.settling.time(),
             ise: self.ise,
             rms_error,
@@ -421,6 +446,14 @@ fn error_rows() -> Vec<(&'static str, Cell)> {
                 Some(true) => "yes".into(),
                 Some(false) => "no".into(),
                 None => "–".into(),
+            }),
+        ),
+        (
+            "certified bound on ‖e‖ (as run)",
+            Box::new(|m| match (&m.error_bound, &m.error_bound_missing) {
+                (Some(b), _) => b.describe(),
+                (None, Some(why)) => format!("none: {why}"),
+                (None, None) => "–".into(),
             }),
         ),
         ("samples", Box::new(|m| m.samples.to_string())),

@@ -4,6 +4,7 @@
 
 pub mod completeness;
 pub mod downsample;
+pub mod error_bound;
 pub mod figures;
 pub mod pairing;
 pub mod plots;

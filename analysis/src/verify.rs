@@ -166,6 +166,8 @@ impl Verifier {
 pub struct Envelope {
     /// The sampled rate with every answer on time (1/s), None: no certificate.
     pub on_time_rate: Option<f64>,
+    /// sqrt(cond P) of that certificate.
+    pub on_time_overshoot: Option<f64>,
     /// Half of it: the rate held ticks may cost.
     pub rate: Option<f64>,
     /// N_max(rate): the most consecutive held ticks that still certify it.
@@ -252,6 +254,7 @@ pub fn envelope(
     };
     Envelope {
         on_time_rate: budget.on_time_rate,
+        on_time_overshoot: budget.on_time_overshoot,
         rate: budget.rate,
         max_held: budget.max_held,
         longest_held_run,
@@ -577,6 +580,7 @@ mod tests {
         move |_| {
             Ok(Budget {
                 on_time_rate: Some(0.7858),
+                on_time_overshoot: Some(9.0),
                 rate: Some(0.7858 / 2.0),
                 max_held: Some(max_held),
             })
@@ -602,6 +606,7 @@ mod tests {
         let uncertified = Verdict::of(&run, |_| {
             Ok(Budget {
                 on_time_rate: None,
+                on_time_overshoot: None,
                 rate: None,
                 max_held: None,
             })

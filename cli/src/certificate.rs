@@ -64,11 +64,15 @@ pub struct MaxHeld {
 }
 
 /// What a gain is certified for in the loop as it runs: the on-time
-/// sampled rate, the rate held ticks may cost (half of it unless given),
-/// and N_max at that rate. None where there is no certificate.
+/// sampled rate and its P's overshoot, the rate held ticks may cost (half
+/// of it unless given), and N_max at that rate. None where there is no
+/// certificate.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct HeldBudget {
     pub on_time_rate: Option<f64>,
+    /// sqrt(cond P) of the on-time certificate: with every answer on time,
+    /// |e(t_k)| <= overshoot e^(-on_time_rate t_k) |e(0)|.
+    pub on_time_overshoot: Option<f64>,
     pub rate: Option<f64>,
     pub max_held: Option<u64>,
 }
@@ -111,9 +115,14 @@ pub fn held_budget(
 ) -> Result<HeldBudget, String> {
     let sampled = certify(synth, gain, &["--sampled".into()])?;
     let on_time_rate = sampled.sampled_decay_rate.flatten();
+    let on_time_overshoot = sampled
+        .sampled_certificate_p
+        .flatten()
+        .and_then(|p| overshoot(&p));
     let Some(rate) = rate.or(on_time_rate.map(|r| r / 2.0)) else {
         return Ok(HeldBudget {
             on_time_rate,
+            on_time_overshoot,
             rate: None,
             max_held: None,
         });
@@ -125,14 +134,51 @@ pub fn held_budget(
     )?;
     Ok(HeldBudget {
         on_time_rate,
+        on_time_overshoot,
         rate: Some(rate),
         max_held: held.max_held_for_rate.and_then(|m| m.max_held),
     })
 }
 
+/// sqrt(cond P) of a certificate's P given row by row: how far |e| may
+/// grow before the P-norm's decay shows. None unless P is square,
+/// symmetric and positive definite.
+pub fn overshoot(rows: &[Vec<f64>]) -> Option<f64> {
+    let n = rows.len();
+    if n == 0 || rows.iter().any(|r| r.len() != n) {
+        return None;
+    }
+    let p = nalgebra::DMatrix::from_fn(n, n, |i, j| rows[i][j]);
+    let scale = p.amax().max(f64::MIN_POSITIVE);
+    if (&p - p.transpose()).amax() > 1e-9 * scale {
+        return None;
+    }
+    let eigen = p.symmetric_eigenvalues();
+    let (low, high) = (eigen.min(), eigen.max());
+    (low > 0.0 && high.is_finite()).then(|| (high / low).sqrt())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_overshoot_is_the_root_of_p_s_condition_number() {
+        let p = vec![vec![4.0, 0.0], vec![0.0, 1.0]];
+        assert_eq!(overshoot(&p), Some(2.0));
+        assert_eq!(
+            overshoot(&[vec![1.0, 2.0], vec![2.0, 1.0]]),
+            None,
+            "indefinite"
+        );
+        assert_eq!(
+            overshoot(&[vec![1.0, 1.0], vec![0.0, 1.0]]),
+            None,
+            "not symmetric"
+        );
+        assert_eq!(overshoot(&[vec![1.0, 0.0]]), None, "not square");
+        assert_eq!(overshoot(&[]), None);
+    }
 
     #[test]
     fn only_what_was_asked_is_written_and_a_null_reads_as_asked() {

@@ -402,14 +402,13 @@ fn report_command(args: ReportArgs) -> Result<(), Failure> {
     let mut metrics: Vec<Metrics> = Vec::new();
     let mut curves: Vec<Curves> = Vec::new();
     for path in &args.files {
-        let (mut m, mut c) = report_on(path)?;
+        let (mut m, c) = report_on(path)?;
         let clashes = metrics.iter().filter(|r| r.label == m.label).count();
         if clashes > 0 {
             m.label = format!("{}-{}", m.label, clashes + 1);
         }
-        c.label = m.label.clone();
+        curves.push(c.with_metrics(&m));
         metrics.push(m);
-        curves.push(c);
     }
     write_report(&args, &metrics, &curves)?;
     let cut: Vec<String> = args
@@ -437,7 +436,7 @@ fn write_report(args: &ReportArgs, metrics: &[Metrics], curves: &[Curves]) -> Re
     let md_path = args.out.join("report.md");
     std::fs::write(&md_path, &table)
         .map_err(|e| Failure::runtime(format!("cannot write {}: {e}", md_path.display())))?;
-    let plot_paths = draw_plots(curves, &args.out)?;
+    let plot_paths = plots::draw_all(curves, &args.out).map_err(Failure::runtime)?;
     if args.json {
         print_json(&ReportOutput {
             runs: metrics.to_vec(),
@@ -452,26 +451,4 @@ fn write_report(args: &ReportArgs, metrics: &[Metrics], curves: &[Curves]) -> Re
         }
     }
     Ok(())
-}
-
-/// Fig. 4 and 5 of each run, Fig. 6 of all.
-fn draw_plots(curves: &[Curves], out: &Path) -> Result<Vec<PathBuf>, Failure> {
-    let mut plot_paths = Vec::new();
-    for run in curves {
-        for (suffix, draw) in [
-            (
-                "fig4",
-                plots::fig4 as fn(&Curves, &Path) -> Result<(), plots::PlotError>,
-            ),
-            ("fig5", plots::fig5),
-        ] {
-            let path = out.join(format!("{}-{suffix}.png", run.label));
-            draw(run, &path).map_err(Failure::runtime)?;
-            plot_paths.push(path);
-        }
-    }
-    let fig6 = out.join("fig6.png");
-    plots::fig6(curves, &fig6).map_err(Failure::runtime)?;
-    plot_paths.push(fig6);
-    Ok(plot_paths)
 }

@@ -64,6 +64,7 @@ mod tests {
     fn the_longest_held_run_may_reach_the_certified_budget_and_no_further() {
         let budget = |max_held| HeldBudget {
             on_time_rate: Some(0.78),
+            on_time_overshoot: Some(9.0),
             rate: Some(0.39),
             max_held,
         };

@@ -60,34 +60,64 @@ pub fn print_table(title: &str, axis: &Axis, curves: &[Curve]) {
     }
 }
 
-/// The curves as a PNG, one line per gain; points without a certificate
-/// are left out.
+/// The curves as a PNG at `path` and an SVG beside it, one line per gain;
+/// points without a certificate are left out.
 pub fn draw(
     path: &Path,
     title: &str,
     axis: &Axis,
     curves: &[Curve],
 ) -> Result<(), tandem_plot::PlotError> {
-    use tandem_plot::plotters::prelude::*;
-    tandem_plot::register_font()?;
-    let root = BitMapBackend::new(path, (1000, 600)).into_drawing_area();
-    let fail = tandem_plot::draw_error(path);
-    root.fill(&WHITE).map_err(|e| fail(Box::new(e)))?;
-    let series: Vec<tandem_plot::Series> = curves
-        .iter()
-        .enumerate()
-        .map(|(i, c)| {
-            let points = axis
-                .values
-                .iter()
-                .zip(&c.rates)
-                .filter_map(|(&x, r)| r.map(|r| (x, r)))
-                .collect();
-            let color = tandem_plot::COLORS[i % tandem_plot::COLORS.len()];
-            (c.name.as_str(), points, color, false)
-        })
-        .collect();
-    tandem_plot::panel(&root, title, &axis.label, "certified rate (1/s)", &series)
-        .map_err(&fail)?;
-    root.present().map_err(|e| fail(Box::new(e)))
+    tandem_plot::save(
+        &CurvesFigure {
+            title,
+            axis,
+            curves,
+        },
+        path,
+    )
+    .map(|_| ())
+}
+
+struct CurvesFigure<'a> {
+    title: &'a str,
+    axis: &'a Axis,
+    curves: &'a [Curve],
+}
+
+impl tandem_plot::Figure for CurvesFigure<'_> {
+    fn size(&self) -> (u32, u32) {
+        (1200, 720)
+    }
+
+    fn draw<DB: tandem_plot::plotters::prelude::DrawingBackend>(
+        &self,
+        root: &tandem_plot::plotters::prelude::DrawingArea<DB, tandem_plot::plotters::coord::Shift>,
+    ) -> tandem_plot::DrawResult
+    where
+        DB::ErrorType: 'static,
+    {
+        let series: Vec<tandem_plot::Series> = self
+            .curves
+            .iter()
+            .enumerate()
+            .map(|(i, c)| {
+                let points = self
+                    .axis
+                    .values
+                    .iter()
+                    .zip(&c.rates)
+                    .filter_map(|(&x, r)| r.map(|r| (x, r)))
+                    .collect();
+                let color = tandem_plot::COLORS[i % tandem_plot::COLORS.len()];
+                tandem_plot::Series::solid(c.name.as_str(), points, color)
+            })
+            .collect();
+        let entries: Vec<tandem_plot::Entry> = series.iter().map(tandem_plot::Entry::of).collect();
+        let strip = tandem_plot::legend_height(entries.len(), 2);
+        let (chart, legend) = root.split_vertically(self.size().1 - strip);
+        let labels = (self.axis.label.as_str(), "certified rate (1/s)");
+        tandem_plot::panel(&chart, self.title, labels, &series, None)?;
+        tandem_plot::legend_strip(&legend, &entries, 2)
+    }
 }

@@ -39,7 +39,7 @@ pub struct MapArgs {
     /// Write the table as CSV here.
     #[arg(long)]
     csv: Option<PathBuf>,
-    /// Draw the curves as a PNG here.
+    /// Draw the curves as a PNG here, and as an SVG beside it.
     #[arg(long)]
     png: Option<PathBuf>,
     #[command(flatten)]

@@ -34,7 +34,7 @@ pub struct RobustnessArgs {
     /// Theorem 4.1's alpha1 for the theorem K.
     #[arg(long, default_value_t = 1e-4)]
     alpha: f64,
-    /// Draw the curves as a PNG here.
+    /// Draw the curves as a PNG here, and as an SVG beside it.
     #[arg(long)]
     png: Option<PathBuf>,
     /// Write the table as CSV here.

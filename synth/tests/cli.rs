@@ -453,6 +453,10 @@ fn robustness_compares_the_four_gains_in_a_table_a_csv_and_a_png() {
     assert_eq!(table.lines().count(), 3);
     let bytes = std::fs::read(&png).unwrap();
     assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n");
+    let svg = std::fs::read_to_string(png.with_extension("svg")).expect("an SVG beside the PNG");
+    for text in ["certified rate (1/s)", "paper", "incremental"] {
+        assert!(svg.contains(text), "the SVG lacks {text:?}");
+    }
     let bad = synth(&["robustness", "--png", "/nonexistent-dir/curve.png"]);
     assert_eq!(bad.status.code(), Some(2));
     assert!(stderr(&bad).contains("--png"), "{}", stderr(&bad));
@@ -542,6 +546,8 @@ fn map_gives_each_gains_rate_point_by_point_in_a_table_a_csv_and_a_png() {
     let table = std::fs::read_to_string(&csv).unwrap();
     assert!(table.starts_with("k,paper,comparison\n5,"), "{table}");
     assert_eq!(&std::fs::read(&png).unwrap()[..4], b"\x89PNG");
+    let svg = std::fs::read_to_string(png.with_extension("svg")).expect("an SVG beside the PNG");
+    assert!(svg.contains("certified rate (1/s)"), "{svg}");
     for (args, needle) in [
         (
             vec!["map", "--preset", "paper", "--over", "k=5:20,c=1:2"],

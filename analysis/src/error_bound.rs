@@ -1,0 +1,112 @@
+//! The bound a gain's certificate puts on a run's error, drawn over the
+//! measured error in Fig. 6: |e(t_k)| <= sqrt(cond P) e^(-rate (t_k - t_0))
+//! |e(t_0)| for the sampled loop at the recorded object and rate with every
+//! answer on time (docs/model.md, "The loop as it runs").
+
+use crate::verify::Envelope;
+use serde::{Deserialize, Serialize};
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ErrorBound {
+    /// sqrt(cond P) of the on-time sampled certificate.
+    pub overshoot: f64,
+    /// Its decay rate (1/s).
+    pub rate: f64,
+    /// The first recorded error sample: its time (s) and norm.
+    pub t0: f64,
+    pub e0: f64,
+}
+
+impl ErrorBound {
+    /// The bound of the loop as it ran, or why there is none: no
+    /// certificate for the object, none at this rate, or answers that were
+    /// not all on time (the on-time certificate does not cover held ticks).
+    pub fn of(timing: &Envelope, first_error: Option<(f64, f64)>) -> Result<Self, String> {
+        if !timing.object_certified {
+            return Err("the object lies outside the gain's certificate".into());
+        }
+        let (Some(rate), Some(overshoot)) = (timing.on_time_rate, timing.on_time_overshoot) else {
+            return Err("the gain has no sampled certificate at the recorded rate".into());
+        };
+        let held = timing.longest_held_run.max(timing.longest_safe_run);
+        if held > 0 {
+            return Err(format!(
+                "up to {held} consecutive ticks were held: the on-time bound does not cover them"
+            ));
+        }
+        let (t0, e0) = first_error.ok_or("the file holds no error sample")?;
+        Ok(Self {
+            overshoot,
+            rate,
+            t0,
+            e0,
+        })
+    }
+
+    /// The bound at time `t` (s).
+    pub fn at(&self, t: f64) -> f64 {
+        self.overshoot * (-self.rate * (t - self.t0)).exp() * self.e0
+    }
+
+    /// `9.41 e^(-0.786 t) ‖e(0)‖`, for a legend.
+    pub fn describe(&self) -> String {
+        format!("{:.3} e^(-{:.4} t) ‖e(0)‖", self.overshoot, self.rate)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::verify::Timing;
+
+    fn certified() -> Envelope {
+        Envelope {
+            on_time_rate: Some(0.5),
+            on_time_overshoot: Some(4.0),
+            rate: Some(0.25),
+            max_held: Some(100),
+            longest_held_run: 0,
+            longest_safe_run: 0,
+            inside: true,
+            finding: Timing::Inside,
+            object: "certified: the plant it was made for".into(),
+            object_certified: true,
+            why: None,
+        }
+    }
+
+    #[test]
+    fn the_bound_starts_at_the_overshoot_times_the_first_error_and_decays_at_the_rate() {
+        let bound = ErrorBound::of(&certified(), Some((1.0, 2.0))).unwrap();
+        assert_eq!(bound.at(1.0), 8.0);
+        assert!((bound.at(3.0) - 8.0 * (-1.0f64).exp()).abs() < 1e-15);
+        assert_eq!(bound.describe(), "4.000 e^(-0.5000 t) ‖e(0)‖");
+    }
+
+    #[test]
+    fn there_is_no_bound_without_an_on_time_certificate_for_the_run_as_it_ran() {
+        let why = |timing: Envelope| ErrorBound::of(&timing, Some((0.0, 1.0))).unwrap_err();
+        let outside = Envelope {
+            object_certified: false,
+            object: "outside its certificate: k = 2.5".into(),
+            ..certified()
+        };
+        assert!(why(outside).contains("outside the gain's certificate"));
+        let no_rate = Envelope {
+            on_time_rate: None,
+            ..certified()
+        };
+        assert!(why(no_rate).contains("no sampled certificate"));
+        let held = Envelope {
+            longest_held_run: 3,
+            ..certified()
+        };
+        assert!(why(held).contains("3 consecutive ticks were held"));
+        let safe = Envelope {
+            longest_safe_run: 7,
+            ..certified()
+        };
+        assert!(why(safe).contains("7 consecutive"));
+        assert!(ErrorBound::of(&certified(), None).is_err());
+    }
+}
