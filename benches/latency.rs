@@ -6,10 +6,16 @@
 //! process. One-way is echo → bench (both read CLOCK_MONOTONIC); round trip
 //! is bench → echo → bench. Prints a table and writes `target/latency.csv`.
 //!
-//! `cargo bench --bench latency` (LATENCY_SAMPLES=N, default 20000);
-//! `cargo test --release -p tandem-benches --bench latency` runs every
-//! transport, the floor's included, on 300 samples and checks each
-//! exchange came back.
+//! Tandem and its floor are measured in alternating rounds (the floor first
+//! in even rounds, Tandem first in odd ones), because a single pass each is
+//! dominated by which ran first: the ratio is the median of the rounds',
+//! printed with its range and with the floor's own p50 spread across
+//! rounds, the platform's noise for the same code.
+//!
+//! `cargo bench --bench latency` (LATENCY_SAMPLES=N per round, default
+//! 20000; LATENCY_ROUNDS=R, default 6); `cargo test --release -p
+//! tandem-benches --bench latency` runs every transport, the floor's
+//! included, on 2 rounds of 300 samples and checks each exchange came back.
 
 use hdrhistogram::Histogram;
 use iceoryx2::port::listener::Listener;
@@ -80,8 +86,8 @@ fn sample_of(bytes: &[u8]) -> MasterSample {
     unsafe { std::ptr::read_unaligned(bytes.as_ptr().cast::<MasterSample>()) }
 }
 
-fn run_id(tag: &str) -> RunId {
-    RunId::new(&format!("lat-{tag}-{}", std::process::id())).unwrap()
+fn run_id(tag: &str, round: usize) -> RunId {
+    RunId::new(&format!("lat-{tag}-{round}-{}", std::process::id())).unwrap()
 }
 
 /// Answers pings with pongs until the closing one: `take` the next ping,
@@ -286,6 +292,17 @@ impl Result {
         }
     }
 
+    /// Another round of the same transport counted in.
+    fn absorb(&mut self, round: &Result) {
+        self.samples += round.samples;
+        self.one_way.add(&round.one_way).unwrap();
+        self.round_trip.add(&round.round_trip).unwrap();
+    }
+
+    fn one_way_p50_us(&self) -> f64 {
+        self.one_way.value_at_quantile(0.5).max(1) as f64 / 1e3
+    }
+
     /// One exchange: sent by us at `sent`, echoed at `echoed`, back at `now`
     /// (warm-up and the closing sample are not counted).
     fn record(&mut self, i: u64, sent: u64, echoed: u64, now: u64) {
@@ -330,8 +347,8 @@ fn ping_pong(
     result
 }
 
-fn measure_iceoryx2(kind: Kind, samples: u64) -> Result {
-    let run = run_id(kind.tag());
+fn measure_iceoryx2(kind: Kind, samples: u64, round: usize) -> Result {
+    let run = run_id(kind.tag(), round);
     let t = Transport::open(&run, "latency-bench").unwrap();
     let ping_service = t.master_service().unwrap();
     let pings = transport::publisher(&ping_service).unwrap();
@@ -361,8 +378,8 @@ fn measure_iceoryx2(kind: Kind, samples: u64) -> Result {
 }
 
 /// The same exchange on iceoryx2's own API ([`bare`]): the floor.
-fn measure_bare(kind: Kind, samples: u64) -> Result {
-    let prefix = format!("tandem-floor-{}-{}", kind.tag(), std::process::id());
+fn measure_bare(kind: Kind, samples: u64, round: usize) -> Result {
+    let prefix = format!("tandem-floor-{}-{round}-{}", kind.tag(), std::process::id());
     let ends = bare::Ends::<MasterSample, SlaveSample>::open(&prefix, "ping", "pong");
     let mut child = spawn_echo(kind, &prefix);
     while !ends.peer_subscribed() {
@@ -417,6 +434,75 @@ fn measure_stream(kind: Kind, samples: u64) -> Result {
     result
 }
 
+/// Tandem's transport against its floor over rounds of alternating order.
+struct Comparison {
+    ours: Kind,
+    floor: Kind,
+    /// One-way p50 (µs) of each round: (Tandem, floor).
+    rounds: Vec<(f64, f64)>,
+}
+
+fn median(mut values: Vec<f64>) -> f64 {
+    values.sort_by(f64::total_cmp);
+    let n = values.len();
+    (values[(n - 1) / 2] + values[n / 2]) / 2.0
+}
+
+fn range(values: &[f64]) -> (f64, f64) {
+    let low = values.iter().copied().fold(f64::INFINITY, f64::min);
+    (low, values.iter().copied().fold(low, f64::max))
+}
+
+impl std::fmt::Display for Comparison {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let ratios: Vec<f64> = self.rounds.iter().map(|(o, b)| o / b).collect();
+        let floors: Vec<f64> = self.rounds.iter().map(|r| r.1).collect();
+        let (r0, r1) = range(&ratios);
+        let (f0, f1) = range(&floors);
+        write!(
+            f,
+            "one-way p50: {} / {} = {:.2}x, the median of {} rounds (range {r0:.2}-{r1:.2}x; \
+             target <= 1.3x); the floor's own p50 across rounds {f0:.2}-{f1:.2} µs ({:.2}x)",
+            self.ours.name(),
+            self.floor.name(),
+            median(ratios.clone()),
+            ratios.len(),
+            f1 / f0,
+        )
+    }
+}
+
+/// `rounds` rounds of Tandem's transport and its floor, the floor first in
+/// even rounds: each transport's samples pooled, and each round's p50s.
+fn interleaved(
+    ours: Kind,
+    floor: Kind,
+    samples: u64,
+    rounds: usize,
+) -> (Result, Result, Comparison) {
+    let mut pooled = (Result::new(ours, 0), Result::new(floor, 0));
+    let mut comparison = Comparison {
+        ours,
+        floor,
+        rounds: Vec::new(),
+    };
+    for round in 0..rounds {
+        let (o, b) = if round % 2 == 0 {
+            let b = measure_bare(floor, samples, round);
+            (measure_iceoryx2(ours, samples, round), b)
+        } else {
+            let o = measure_iceoryx2(ours, samples, round);
+            (o, measure_bare(floor, samples, round))
+        };
+        comparison
+            .rounds
+            .push((o.one_way_p50_us(), b.one_way_p50_us()));
+        pooled.0.absorb(&o);
+        pooled.1.absorb(&b);
+    }
+    (pooled.0, pooled.1, comparison)
+}
+
 const QUANTILES: [(&str, f64); 5] = [
     ("p50", 0.5),
     ("p90", 0.9),
@@ -446,16 +532,28 @@ fn main() {
         .ok()
         .and_then(|s| s.parse().ok())
         .unwrap_or(if benched { 20_000 } else { 300 });
-    let results = vec![
-        measure_bare(Kind::BarePoll, samples),
-        measure_iceoryx2(Kind::IoxPoll, samples),
-        measure_bare(Kind::BareEvent, samples),
-        measure_iceoryx2(Kind::IoxEvent, samples),
-        measure_stream(Kind::Uds, samples),
-        measure_stream(Kind::Tcp, samples),
-    ];
+    let rounds: usize = std::env::var("LATENCY_ROUNDS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(if benched { 6 } else { 2 })
+        .max(1);
+    let mut results = Vec::new();
+    let mut comparisons = Vec::new();
+    for (ours, floor) in [
+        (Kind::IoxPoll, Kind::BarePoll),
+        (Kind::IoxEvent, Kind::BareEvent),
+    ] {
+        let (ours, floor, comparison) = interleaved(ours, floor, samples, rounds);
+        results.extend([floor, ours]);
+        comparisons.push(comparison);
+    }
+    results.push(measure_stream(Kind::Uds, samples));
+    results.push(measure_stream(Kind::Tcp, samples));
     let header: Vec<&str> = QUANTILES.iter().map(|(n, _)| *n).chain(["max"]).collect();
-    println!("\ncross-process latency, {samples} samples of an 88-byte sample, µs");
+    println!(
+        "\ncross-process latency of an 88-byte sample, µs: {samples} samples a round, \
+         {rounds} rounds of Tandem and its floor, one of each socket"
+    );
     println!(
         "{:<24} {:<10} {}",
         "transport",
@@ -486,28 +584,20 @@ fn main() {
             ));
         }
     }
+    for comparison in &comparisons {
+        println!("{comparison}");
+    }
     let p50 = |kind: Kind| {
         let r = results.iter().find(|r| r.kind == kind).expect("measured");
-        r.one_way.value_at_quantile(0.5).max(1) as f64
+        r.one_way_p50_us()
     };
-    for (ours, floor) in [
-        (Kind::IoxPoll, Kind::BarePoll),
-        (Kind::IoxEvent, Kind::BareEvent),
-    ] {
-        println!(
-            "one-way p50: {} / {} = {:.2}x (target <= 1.3x)",
-            ours.name(),
-            floor.name(),
-            p50(ours) / p50(floor)
-        );
-    }
     let ratio = p50(Kind::Uds) / p50(Kind::IoxPoll);
     println!("one-way p50: unix domain socket / iceoryx2 busy-poll = {ratio:.1}x (target >= 3x)");
     for r in &results {
         let counted = r.one_way.len();
         assert_eq!(
             counted,
-            samples,
+            r.samples,
             "{}: {counted} of {samples} exchanges",
             r.kind.name()
         );
