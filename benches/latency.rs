@@ -1,4 +1,4 @@
-//! Cross-process latency of one fixed-layout sample (`MasterSample`, 88
+//! Cross-process latency of one fixed-layout sample (`MasterSample`, 160
 //! bytes): Tandem's transport busy-poll and event-woken beside its floor,
 //! iceoryx2's own API with its default settings and nothing of Tandem's
 //! (same two processes, payload, clock and histogram), next to Unix domain
@@ -71,7 +71,7 @@ impl Kind {
 }
 
 fn bytes_of(sample: &MasterSample) -> &[u8] {
-    // SAFETY: MasterSample is repr(C) plain data without padding (88 bytes).
+    // SAFETY: MasterSample is repr(C) plain data without padding.
     unsafe {
         std::slice::from_raw_parts(
             (sample as *const MasterSample).cast::<u8>(),
@@ -551,8 +551,9 @@ fn main() {
     results.push(measure_stream(Kind::Tcp, samples));
     let header: Vec<&str> = QUANTILES.iter().map(|(n, _)| *n).chain(["max"]).collect();
     println!(
-        "\ncross-process latency of an 88-byte sample, µs: {samples} samples a round, \
-         {rounds} rounds of Tandem and its floor, one of each socket"
+        "\ncross-process latency of a {}-byte sample, µs: {samples} samples a round, \
+         {rounds} rounds of Tandem and its floor, one of each socket",
+        size_of::<MasterSample>()
     );
     println!(
         "{:<24} {:<10} {}",

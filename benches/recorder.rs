@@ -13,20 +13,22 @@ use std::collections::BTreeMap;
 use std::sync::Arc;
 use tandem_format::schema::{self, MasterState, SlaveMessages};
 use tandem_recorder::sink::{CHUNK_BYTES, McapSink};
-use tandem_runtime::wire::{Flags, MasterSample, SlaveSample};
+use tandem_runtime::wire::{Flags, MasterSample, ModelTag, SlaveSample, padded};
 
 const SAMPLES: u64 = 20_000;
 
 fn samples(k: u64) -> (MasterSample, SlaveSample) {
     let t = k as f64 * 1e-3;
+    let model = ModelTag::of_config(&tandem::Config::default());
     let master = MasterSample {
         seq: k,
         t,
         publish_ns: 1_000_000 * k,
         scenario: 7,
         stream: 1,
-        state: [1.0 + t, (t * 3.0).sin(), 0.01 + t * 0.5, (t * 2.0).cos()],
-        input: 1.5 * (1.5 * t).sin(),
+        model,
+        state: padded(&[1.0 + t, (t * 3.0).sin(), 0.01 + t * 0.5, (t * 2.0).cos()]),
+        input: padded(&[1.5 * (1.5 * t).sin()]),
         mode: 1 + (k % 2) as u32,
         flags: Flags::empty(),
     };
@@ -37,9 +39,10 @@ fn samples(k: u64) -> (MasterSample, SlaveSample) {
         master_publish_ns: 1_000_000 * k,
         receive_ns: 1_000_000 * k + 5_000,
         publish_ns: 1_000_000 * k + 9_000,
-        state: [0.5 * t, t.sin(), t.cos(), 0.3],
-        input: 12.0 * t.sin(),
-        error: [1e-3 * t, 2e-3, -3e-3 * t, 4e-4],
+        model,
+        state: padded(&[0.5 * t, t.sin(), t.cos(), 0.3]),
+        input: padded(&[12.0 * t.sin()]),
+        error: padded(&[1e-3 * t, 2e-3, -3e-3 * t, 4e-4]),
         mode: 1,
         flags: Flags::empty(),
     };

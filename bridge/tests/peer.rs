@@ -76,7 +76,7 @@ fn bridge_meets(test: &str, bad: &[u8]) -> (Option<i32>, String) {
 #[test]
 fn a_sample_of_another_size_is_refused_by_name_with_exit_2() {
     // The current name, but 8 bytes: another build's layout under it.
-    let name = "tandem.MasterSample.v3";
+    let name = tandem_runtime::wire::MASTER_SAMPLE_TYPE;
     let (code, stderr) = bridge_meets("size", &frame(name, &[0; 8]));
     assert_eq!(code, Some(2), "{stderr}");
     assert!(stderr.contains(name), "{stderr}");
@@ -92,7 +92,7 @@ fn a_sample_type_this_build_lacks_is_refused_by_name_with_exit_2() {
     assert!(stderr.contains(name), "{stderr}");
     assert!(stderr.contains("another build"), "{stderr}");
     assert!(
-        stderr.contains("tandem.MasterSample.v3"),
+        stderr.contains(tandem_runtime::wire::MASTER_SAMPLE_TYPE),
         "names what it has: {stderr}"
     );
 }

@@ -58,7 +58,7 @@ impl MasterState {
             v1: s.state[1],
             p2: s.state[2],
             v2: s.state[3],
-            u: s.input,
+            u: s.input[0],
             mode: s.mode,
             flags: s.flags.bits(),
         }
@@ -182,7 +182,7 @@ impl SlaveMessages {
             control: SlaveControl {
                 t: s.t,
                 seq: s.master_seq,
-                v: s.input,
+                v: s.input[0],
             },
             timing: LoopTiming {
                 t: s.t,

@@ -7,7 +7,7 @@
 use tandem::sim::MasterSide;
 use tandem_runtime::clock::Every;
 use tandem_runtime::stats::LoopStats;
-use tandem_runtime::wire::{Flags, MasterSample, ROLE_MASTER};
+use tandem_runtime::wire::{Flags, MasterSample, ModelTag, ROLE_MASTER, padded};
 
 /// Tick k is due at `start_ns + k * period_ns` (absolute, so lateness never
 /// accumulates).
@@ -41,6 +41,7 @@ pub struct MasterCore {
     pub grid: Grid,
     last_tick: u64,
     scenario: u64,
+    model: ModelTag,
     lockstep: bool,
     crossed: bool,
     stats_cadence: Every,
@@ -56,6 +57,7 @@ impl MasterCore {
             grid,
             last_tick: config.timing.last_tick(),
             scenario: config.scenario_id(),
+            model: ModelTag::of_config(config),
             lockstep,
             crossed: false,
             stats_cadence: Every::second_after(grid.start_ns),
@@ -110,8 +112,9 @@ impl MasterCore {
             publish_ns: now_ns,
             scenario: self.scenario,
             stream: self.grid.start_ns,
-            state: (*self.master.state()).into(),
-            input: self.master.input(),
+            model: self.model,
+            state: padded(&<[f64; 4]>::from(*self.master.state())),
+            input: padded(&[self.master.input()]),
             mode: self.master.mode().number(),
             flags,
         }
@@ -331,7 +334,8 @@ mod tests {
             let sample = c.sample(k, NOW, false);
             assert_eq!(sample.seq, k);
             assert_eq!(sample.t, reference.time());
-            assert_eq!(sample.state, <[f64; 4]>::from(*reference.state()));
+            assert_eq!(sample.x(), <[f64; 4]>::from(*reference.state()));
+            assert_eq!(sample.model, ModelTag::of_config(&config));
             assert_eq!(sample.stream, c.grid.start_ns, "a restart is a new stream");
             assert_eq!(sample.scenario, config.scenario_id());
             c.published(sample.t);

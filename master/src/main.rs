@@ -10,7 +10,7 @@ use tandem_runtime::shutdown::StopFlag;
 use tandem_runtime::stats_json::MasterReport;
 use tandem_runtime::transport::{self, Transport};
 use tandem_runtime::wait::Spin;
-use tandem_runtime::wire::Flags;
+use tandem_runtime::wire::{Flags, ModelTag};
 
 mod decisions;
 use crate::decisions::{MasterCore, RecorderLag, StartGate, StartPolicy};
@@ -148,7 +148,8 @@ fn tick_loop(
         ticker.after_publish(sample.t);
         if args.lockstep {
             let timeout = args.peer_timeout_ms;
-            if !await_answer(&ports.answers, &ports.answer_events, k, timeout, stop)? {
+            let tick = (k, sample.model);
+            if !await_answer(&ports.answers, &ports.answer_events, tick, timeout, stop)? {
                 return Ok(false);
             }
             ports.recorder.keep_in_step(k, timeout, stop)?;
@@ -332,17 +333,26 @@ impl RecorderGate {
 }
 
 /// Lockstep: waits until the slave's answer to tick `k` arrives. False if
-/// the slave is lost (no answer within the timeout).
+/// the slave is lost (no answer within the timeout); exit 2 if its answers
+/// are of another model than `ours`.
 fn await_answer(
     answers: &transport::SlaveSubscriber,
     events: &transport::EventListener,
-    k: u64,
+    (k, ours): (u64, ModelTag),
     timeout_ms: u64,
     stop: &StopFlag,
 ) -> Result<bool, Failure> {
     let give_up = monotonic_ns() + timeout_ms * 1_000_000;
     loop {
         while let Some(answer) = transport::take(answers)? {
+            if answer.model != ours {
+                return Err(Failure::usage(format!(
+                    "the slave's answers are of another model ({}; ours: {}): \
+                     give both processes the same --config",
+                    answer.model.describe(),
+                    ours.describe()
+                )));
+            }
             if answer.master_seq >= k {
                 return Ok(true);
             }

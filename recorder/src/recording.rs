@@ -601,7 +601,7 @@ mod tests {
         r.on_master(&master(3, 1), T0);
         let mut a = answer(0, 3);
         a.t = 0.003;
-        a.error = [3.0, 4.0, 0.0, 0.0];
+        a.error = tandem_runtime::wire::padded(&[3.0, 4.0, 0.0, 0.0]);
         r.on_slave(&a, T0);
         r.on_slave(&answer(2, 4), T0 + MS);
         let status = r.status();

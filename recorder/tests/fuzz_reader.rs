@@ -6,7 +6,7 @@ use std::path::Path;
 use std::sync::OnceLock;
 use tandem_format::read::Recording;
 use tandem_recorder::sink::McapSink;
-use tandem_runtime::wire::{MasterSample, SlaveSample};
+use tandem_runtime::wire::{MasterSample, ModelTag, SlaveSample, padded};
 
 /// A small but complete recording, made once.
 fn valid_file() -> &'static [u8] {
@@ -16,11 +16,13 @@ fn valid_file() -> &'static [u8] {
         let mut sink = McapSink::create(&path).unwrap();
         for k in 0..300u64 {
             let t = k as f64 * 1e-3;
+            let model = ModelTag::of_config(&tandem::Config::default());
             let master = MasterSample {
+                model,
                 seq: k,
                 t,
-                state: [t, 0.1, 0.2, 0.3],
-                input: t.sin(),
+                state: padded(&[t, 0.1, 0.2, 0.3]),
+                input: padded(&[t.sin()]),
                 mode: 1,
                 ..Default::default()
             };
@@ -28,7 +30,8 @@ fn valid_file() -> &'static [u8] {
                 seq: k,
                 master_seq: k,
                 t,
-                error: [1e-3, 0.0, 0.0, 0.0],
+                model,
+                error: padded(&[1e-3, 0.0, 0.0, 0.0]),
                 ..Default::default()
             };
             sink.master(&master).unwrap();

@@ -19,7 +19,7 @@ pub struct Space {
 /// A whole run (master, slave and recorder, at any rate: the segments are
 /// sized by buffer lengths, not by the rate), measured in
 /// `tests/hostile.rs`, for the message.
-pub const RUN_NEED_MIB: u64 = 32;
+pub const RUN_NEED_MIB: u64 = 48;
 
 /// A segment that does not fit.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

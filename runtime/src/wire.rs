@@ -41,8 +41,76 @@ bitflags::bitflags! {
     }
 }
 
-pub const MASTER_SAMPLE_TYPE: &str = "tandem.MasterSample.v3";
-pub const SLAVE_SAMPLE_TYPE: &str = "tandem.SlaveSample.v2";
+pub const MASTER_SAMPLE_TYPE: &str = "tandem.MasterSample.v4";
+pub const SLAVE_SAMPLE_TYPE: &str = "tandem.SlaveSample.v3";
+
+/// The capacity of a sample's state and input vectors: the largest model
+/// a model file may describe (`tandem::pwa`), so any model's samples have
+/// one fixed layout.
+pub use tandem::pwa::{MAX_INPUTS, MAX_STATES};
+
+/// Which object a sample's vectors belong to: its model's fingerprint and
+/// how many of the vectors' entries it uses. Master and slave on
+/// different models refuse each other by it, naming both.
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable,
+)]
+#[repr(C)]
+pub struct ModelTag {
+    /// The first 64 bits of [`tandem::pwa::PwaModel::fingerprint`].
+    pub fingerprint: u64,
+    pub states: u32,
+    pub inputs: u32,
+}
+
+impl ModelTag {
+    pub fn of(model: &tandem::pwa::PwaModel) -> Self {
+        let digest = model.fingerprint();
+        let hex = digest.trim_start_matches("sha256:");
+        Self {
+            fingerprint: u64::from_str_radix(&hex[..16], 16).expect("a sha256 in hex"),
+            states: model.n_states() as u32,
+            inputs: model.n_inputs() as u32,
+        }
+    }
+
+    /// The paper's family at `config`'s plant.
+    pub fn of_config(config: &tandem::Config) -> Self {
+        Self::of(&tandem::pwa::PwaModel::of_plant(&tandem::Plant::new(
+            config.plant,
+        )))
+    }
+
+    /// `4 states, 1 input, model 5f0c…` for people.
+    pub fn describe(&self) -> String {
+        let plural = |n: u32, one: &str| format!("{n} {one}{}", if n == 1 { "" } else { "s" });
+        format!(
+            "{}, {}, model {:016x}",
+            plural(self.states, "state"),
+            plural(self.inputs, "input"),
+            self.fingerprint
+        )
+    }
+
+    fn states(&self) -> usize {
+        (self.states as usize).min(MAX_STATES)
+    }
+
+    fn inputs(&self) -> usize {
+        (self.inputs as usize).min(MAX_INPUTS)
+    }
+}
+
+/// `values` in a vector of capacity `N`, zero beyond them.
+pub fn padded<const N: usize>(values: &[f64]) -> [f64; N] {
+    std::array::from_fn(|i| values.get(i).copied().unwrap_or(0.0))
+}
+
+/// The first `N` of `values`, zero where there are fewer: the paper's
+/// object reads its 4 states and its one input so.
+pub fn head<const N: usize>(values: &[f64]) -> [f64; N] {
+    padded(values)
+}
 pub const STATS_SAMPLE_TYPE: &str = "tandem.StatsSample.v3";
 pub const RECORDER_PROGRESS_TYPE: &str = "tandem.RecorderProgress.v1";
 
@@ -80,7 +148,7 @@ impl Role {
     Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable,
 )]
 #[repr(C)]
-#[type_name("tandem.MasterSample.v3")]
+#[type_name("tandem.MasterSample.v4")]
 pub struct MasterSample {
     /// Tick number k (0-based, no gaps on the sender's side).
     pub seq: u64,
@@ -94,13 +162,27 @@ pub struct MasterSample {
     /// Identity of this master's run (its start time): a restarted master
     /// is a new stream, and the slave resynchronizes on it.
     pub stream: u64,
-    /// x_k = [p1, v1, p2, v2].
-    pub state: [f64; 4],
-    /// u_k, held over [t_k, t_k + T).
-    pub input: f64,
-    /// 1 or 2.
+    /// The model `state` and `input` belong to, and how much of them.
+    pub model: ModelTag,
+    /// x_k, `model.states` entries used (the paper's: [p1, v1, p2, v2]).
+    pub state: [f64; MAX_STATES],
+    /// u_k, held over [t_k, t_k + T), `model.inputs` entries used.
+    pub input: [f64; MAX_INPUTS],
+    /// The model's mode, from 1 (the paper's: 1 or 2).
     pub mode: u32,
     pub flags: Flags,
+}
+
+impl MasterSample {
+    /// x_k: the entries of `state` the model uses.
+    pub fn x(&self) -> &[f64] {
+        &self.state[..self.model.states()]
+    }
+
+    /// u_k: the entries of `input` the model uses.
+    pub fn u(&self) -> &[f64] {
+        &self.input[..self.model.inputs()]
+    }
 }
 
 /// The slave's answer to master tick `master_seq`.
@@ -108,7 +190,7 @@ pub struct MasterSample {
     Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable,
 )]
 #[repr(C)]
-#[type_name("tandem.SlaveSample.v2")]
+#[type_name("tandem.SlaveSample.v3")]
 pub struct SlaveSample {
     pub seq: u64,
     /// The master tick this sample answers.
@@ -120,14 +202,33 @@ pub struct SlaveSample {
     pub receive_ns: u64,
     /// CLOCK_MONOTONIC at publish (ns).
     pub publish_ns: u64,
-    /// y_k.
-    pub state: [f64; 4],
+    /// The model `state`, `input` and `error` belong to.
+    pub model: ModelTag,
+    /// y_k, `model.states` entries used.
+    pub state: [f64; MAX_STATES],
     /// v_k = u_k + K (y_k - x_k), held over [t_k, t_k + T).
-    pub input: f64,
+    pub input: [f64; MAX_INPUTS],
     /// e_k = y_k - x_k.
-    pub error: [f64; 4],
+    pub error: [f64; MAX_STATES],
     pub mode: u32,
     pub flags: Flags,
+}
+
+impl SlaveSample {
+    /// y_k: the entries of `state` the model uses.
+    pub fn y(&self) -> &[f64] {
+        &self.state[..self.model.states()]
+    }
+
+    /// v_k: the entries of `input` the model uses.
+    pub fn v(&self) -> &[f64] {
+        &self.input[..self.model.inputs()]
+    }
+
+    /// e_k: the entries of `error` the model uses.
+    pub fn e(&self) -> &[f64] {
+        &self.error[..self.model.states()]
+    }
 }
 
 /// Running statistics of one process, published once a second.
@@ -284,8 +385,49 @@ mod tests {
 
     #[test]
     fn layouts_are_fixed() {
-        assert_eq!(std::mem::size_of::<MasterSample>(), 88);
-        assert_eq!(std::mem::size_of::<SlaveSample>(), 128);
+        assert_eq!(std::mem::size_of::<MasterSample>(), 160);
+        assert_eq!(std::mem::size_of::<SlaveSample>(), 232);
+    }
+
+    #[test]
+    fn a_sample_shows_only_what_its_model_uses() {
+        let model =
+            tandem::pwa::PwaModel::of_plant(&tandem::Plant::new(tandem::PlantParams::PAPER));
+        let tag = ModelTag::of(&model);
+        assert_eq!((tag.states, tag.inputs), (4, 1));
+        assert!(
+            model
+                .fingerprint()
+                .contains(&format!("{:016x}", tag.fingerprint))
+        );
+        assert_eq!(
+            tag.describe(),
+            format!("4 states, 1 input, model {:016x}", tag.fingerprint)
+        );
+        let sample = MasterSample {
+            model: tag,
+            state: padded(&[1.0, 2.0, 3.0, 4.0]),
+            input: padded(&[5.0]),
+            ..Default::default()
+        };
+        assert_eq!(sample.x(), &[1.0, 2.0, 3.0, 4.0]);
+        assert_eq!(sample.u(), &[5.0]);
+        assert_eq!(sample.state[4..], [0.0; 4]);
+        assert_eq!(head::<4>(sample.x()), [1.0, 2.0, 3.0, 4.0]);
+        let hostile = MasterSample {
+            model: ModelTag {
+                fingerprint: 0,
+                states: u32::MAX,
+                inputs: 99,
+            },
+            ..sample
+        };
+        assert_eq!(
+            hostile.x().len(),
+            MAX_STATES,
+            "a count off the wire is capped"
+        );
+        assert_eq!(hostile.u().len(), MAX_INPUTS);
     }
 
     #[test]

@@ -9,7 +9,7 @@ use tandem::model::Gain;
 use tandem::sim::SlaveSide;
 use tandem::{Config, State};
 use tandem_runtime::stats::{LoopStats, Miss, MissLog, RunLength};
-use tandem_runtime::wire::{Flags, MasterSample, ROLE_SLAVE, SlaveSample};
+use tandem_runtime::wire::{Flags, MasterSample, ModelTag, ROLE_SLAVE, SlaveSample, head, padded};
 
 /// The input held in safe mode: zero force, or the last v.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -77,6 +77,8 @@ pub enum StopReason {
     Diverged { tick: u64 },
     /// The master runs another scenario (its id).
     ForeignScenario { theirs: u64 },
+    /// The master's samples are of another model (its tag).
+    ForeignModel { theirs: ModelTag },
 }
 
 /// What to do after an event.
@@ -95,6 +97,7 @@ pub struct Follower {
     params: Params,
     rate_hz: f64,
     scenario: u64,
+    model: ModelTag,
     slave: SlaveSide,
     phase: Phase,
     last: Option<MasterSample>,
@@ -119,6 +122,7 @@ impl Follower {
             params,
             rate_hz: config.timing.rate_hz,
             scenario: config.scenario_id(),
+            model: ModelTag::of_config(config),
             slave: SlaveSide::new(config, k),
             phase: Phase::AwaitingFirst,
             last: None,
@@ -137,6 +141,11 @@ impl Follower {
     /// [`Config::scenario_id`] of our scenario.
     pub fn scenario(&self) -> u64 {
         self.scenario
+    }
+
+    /// The model our samples are of.
+    pub fn model(&self) -> ModelTag {
+        self.model
     }
 
     /// For tests, which check the phase after each event.
@@ -212,7 +221,7 @@ impl Follower {
             SafeInput::Zero => 0.0,
             SafeInput::Hold => self.held_input,
         };
-        let x = State::from(previous.state);
+        let x = State::from(head::<4>(previous.x()));
         let sample = SlaveSample {
             seq: self.next_seq(),
             master_seq: previous.seq,
@@ -220,9 +229,10 @@ impl Follower {
             master_publish_ns: previous.publish_ns,
             receive_ns: now_ns,
             publish_ns: now_ns,
-            state: (*self.slave.state()).into(),
-            input,
-            error: self.slave.error(&x).into(),
+            model: self.model,
+            state: padded(&<[f64; 4]>::from(*self.slave.state())),
+            input: padded(&[input]),
+            error: padded(&<[f64; 4]>::from(self.slave.error(&x))),
             mode: self.slave.mode().number(),
             flags: Flags::SAFE_MODE,
         };
@@ -237,6 +247,11 @@ impl Follower {
     /// A master sample, taken at `receive_ns`.
     pub fn on_sample(&mut self, master: &MasterSample, receive_ns: u64) -> Action {
         self.last_receive_ns = receive_ns;
+        if master.model != self.model {
+            return Action::Stop(StopReason::ForeignModel {
+                theirs: master.model,
+            });
+        }
         if master.scenario != self.scenario {
             return Action::Stop(StopReason::ForeignScenario {
                 theirs: master.scenario,
@@ -259,8 +274,8 @@ impl Follower {
             return Action::Skip;
         }
         let mut flags = self.catch_up(master, new_stream);
-        let x = State::from(master.state);
-        let v = self.slave.control(&x, master.input);
+        let x = State::from(head::<4>(master.x()));
+        let v = self.slave.control(&x, master.u()[0]);
         let e = self.slave.error(&x);
         if !(v.is_finite() && e.norm().is_finite()) {
             return Action::Stop(StopReason::Diverged { tick: master.seq });
@@ -279,9 +294,10 @@ impl Follower {
             master_publish_ns: master.publish_ns,
             receive_ns,
             publish_ns: 0,
-            state: (*self.slave.state()).into(),
-            input: v,
-            error: e.into(),
+            model: self.model,
+            state: padded(&<[f64; 4]>::from(*self.slave.state())),
+            input: padded(&[v]),
+            error: padded(&<[f64; 4]>::from(e)),
             mode: self.slave.mode().number(),
             flags: flags | (master.flags & Flags::FINAL),
         })
@@ -320,7 +336,7 @@ impl Follower {
     fn applied(&mut self, answer: &SlaveSample) -> f64 {
         if !answer.flags.contains(Flags::HELD) {
             self.held_run.end();
-            return answer.input;
+            return answer.v()[0];
         }
         self.held_ticks += 1;
         self.held_run.extend();
@@ -417,8 +433,9 @@ mod tests {
                     publish_ns: T0 + k * PERIOD,
                     scenario: config.scenario_id(),
                     stream: 1,
-                    state: (*master.state()).into(),
-                    input: master.input(),
+                    model: ModelTag::of_config(config),
+                    state: padded(&<[f64; 4]>::from(*master.state())),
+                    input: padded(&[master.input()]),
                     mode: master.mode().number(),
                     flags: flags
                         | if k == last_tick {
@@ -461,8 +478,13 @@ mod tests {
             .zip(&reference)
         {
             let answer = answer(&mut f, sample);
-            assert_eq!(State::from(answer.state), tick.y, "tick {}", tick.k);
-            assert_eq!(answer.input, tick.v);
+            assert_eq!(
+                State::from(head::<4>(answer.y())),
+                tick.y,
+                "tick {}",
+                tick.k
+            );
+            assert_eq!(answer.v()[0], tick.v);
         }
         assert_eq!(f.stats.counters.cycles, 2001);
     }
@@ -501,8 +523,13 @@ mod tests {
                 held.contains(&sample.seq)
             );
             f.advance(&answer);
-            assert_eq!(State::from(answer.state), tick.y, "tick {}", tick.k);
-            assert_eq!(answer.input, tick.v, "v as computed, held or not");
+            assert_eq!(
+                State::from(head::<4>(answer.y())),
+                tick.y,
+                "tick {}",
+                tick.k
+            );
+            assert_eq!(answer.v()[0], tick.v, "v as computed, held or not");
         }
         assert_eq!((f.held_ticks, f.longest_held_run()), (6, 5));
         // Holding changed the run: the ideal reference differs after tick 100.
@@ -543,7 +570,7 @@ mod tests {
         let mut side = SlaveSide::new(&config, gain());
         for s in &samples[..5] {
             let a = answer(&mut f, s);
-            side.advance(a.input);
+            side.advance(a.v()[0]);
         }
         let held = f.held_input;
         // Ticks 5 and 6 never arrive.
@@ -553,7 +580,7 @@ mod tests {
         assert_eq!(f.stats.counters.lost_samples, 2);
         assert!(a.flags.contains(Flags::GAP));
         assert_eq!(
-            State::from(a.state),
+            State::from(head::<4>(a.y())),
             *side.state(),
             "the plant stayed on the master's clock"
         );
@@ -761,6 +788,31 @@ mod tests {
     }
 
     #[test]
+    fn a_master_of_another_model_is_refused_before_its_vectors_are_read() {
+        let config = Config::default();
+        let mut f = follower(&config);
+        let ours = f.model();
+        assert_eq!((ours.states, ours.inputs), (4, 1));
+        let good = master_samples(&config, 1, Flags::empty())[0];
+        let other_numbers = ModelTag {
+            fingerprint: ours.fingerprint ^ 1,
+            ..ours
+        };
+        let chua_shaped = ModelTag { states: 3, ..ours };
+        for theirs in [other_numbers, chua_shaped] {
+            let s = MasterSample {
+                model: theirs,
+                ..good
+            };
+            assert_eq!(
+                f.on_sample(&s, T0),
+                Action::Stop(StopReason::ForeignModel { theirs })
+            );
+        }
+        assert!(matches!(f.on_sample(&good, T0), Action::Answer(_)));
+    }
+
+    #[test]
     fn a_diverging_gain_stops_before_a_non_finite_answer() {
         let mut config = Config::default();
         config.timing.duration_s = 20.0;
@@ -769,7 +821,9 @@ mod tests {
         for sample in master_samples(&config, 20_001, Flags::empty()) {
             match f.on_sample(&sample, sample.publish_ns) {
                 Action::Answer(mut answer) => {
-                    assert!(answer.input.is_finite() && answer.error.iter().all(|e| e.is_finite()));
+                    assert!(
+                        answer.v()[0].is_finite() && answer.error.iter().all(|e| e.is_finite())
+                    );
                     f.stamp(&mut answer, sample.publish_ns);
                     f.advance(&answer);
                 }

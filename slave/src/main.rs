@@ -19,7 +19,7 @@ use tandem_runtime::shutdown::StopFlag;
 use tandem_runtime::stats_json::SlaveReport;
 use tandem_runtime::transport::{self, Transport, TransportError};
 use tandem_runtime::wait::Spin;
-use tandem_runtime::wire::{Flags, MasterSample, SlaveSample};
+use tandem_runtime::wire::{Flags, MasterSample, SlaveSample, head};
 
 #[derive(Parser)]
 #[command(
@@ -240,10 +240,10 @@ impl Postprocess {
                 trace.push(Tick {
                     k: master.seq,
                     t: master.t,
-                    x: State::from(master.state),
-                    y: State::from(answer.state),
-                    u: master.input,
-                    v: answer.input,
+                    x: State::from(head::<4>(master.x())),
+                    y: State::from(head::<4>(answer.y())),
+                    u: master.u()[0],
+                    v: answer.v()[0],
                     mode_x: Mode::from_number(master.mode).unwrap_or(Mode::Free),
                     mode_y: Mode::from_number(answer.mode).unwrap_or(Mode::Free),
                 });
@@ -375,6 +375,12 @@ fn outcome(ended: Ended, follower: &Follower, args: &Args) -> Result<(), Failure
             "the loop diverged at tick {tick}: v or the error is no longer finite \
              (the gain does not stabilize this plant); stopped before sending it"
         ))),
+        Ended::Follower(StopReason::ForeignModel { theirs }) => Err(Failure::usage(format!(
+            "the master's samples are of another model ({}; ours: {}): \
+             give both processes the same --config",
+            theirs.describe(),
+            follower.model().describe()
+        ))),
         Ended::Follower(StopReason::ForeignScenario { theirs }) => Err(Failure::usage(format!(
             "the master runs another scenario (id {theirs:016x}, ours {:016x}): \
              give both processes the same --config and --rate",
@@ -456,7 +462,12 @@ fn slave_report(
         compute_us: stats.compute.summary(),
         cpu_percent: stats.cpu_percent(),
         final_t: last.map(|m| m.t),
-        final_error_norm: last.map(|m| follower.slave().error(&State::from(m.state)).norm()),
+        final_error_norm: last.map(|m| {
+            follower
+                .slave()
+                .error(&State::from(head::<4>(m.x())))
+                .norm()
+        }),
         stopped_by_signal: matches!(ended, Ended::Signal),
         peer_lost: matches!(ended, Ended::Follower(StopReason::PeerLost)),
         wait: spin.describe(),
