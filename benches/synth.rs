@@ -42,11 +42,7 @@ fn solves(c: &mut Criterion) {
 
 fn loop_certificates(c: &mut Criterion) {
     let plant = Plant::new(Config::default().plant);
-    let theorem_k = theorem::synthesize(&plant, 1e-4)
-        .unwrap()
-        .point
-        .gain()
-        .unwrap();
+    let theorem_k = theorem::gain(&theorem::synthesize(&plant, 1e-4).unwrap().point).unwrap();
     let incremental_k = incremental::maximize_decay(&plant, 1865.0)
         .unwrap()
         .unwrap()

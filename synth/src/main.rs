@@ -9,6 +9,7 @@ mod robustness;
 mod uncertain_cli;
 
 use clap::{Args, Parser, Subcommand, ValueEnum};
+use nalgebra::{DMatrix, DVector};
 use std::path::{Path, PathBuf};
 use tandem::gains::{self, SolverFigures};
 use tandem::{FingerprintCheck, Gain, Gains, Plant};
@@ -333,9 +334,7 @@ fn solve_theorem(
     let outcome: TheoremOutcome = theorem::synthesize(plant, alpha).map_err(solver_failure)?;
     let solution = &outcome.solution;
     let what = format!("LMIs (11)(12) with alpha1 = {alpha}");
-    let candidate = outcome
-        .point
-        .gain()
+    let candidate = theorem::gain(&outcome.point)
         .filter(|_| solution.solved())
         .map(|k| (k, theorem::check(plant, alpha, &k, &outcome.point)));
     let Some((k, report)) = candidate.filter(|(_, report)| report.passed()) else {
@@ -376,12 +375,15 @@ fn theorem_variables(point: &theorem::TheoremPoint, report: &CheckReport) -> The
         .pairs
         .iter()
         .map(|p| {
-            let tag = format!("({},{})", p.i, p.j);
+            let (i, j) = (p.i as u32 + 1, p.j as u32 + 1);
+            let tag = format!("({i},{j})");
+            let diagonal =
+                |d: &[f64]| matrix_rows(&DMatrix::from_diagonal(&DVector::from_column_slice(d)));
             PairVariables {
-                i: p.i,
-                j: p.j,
-                e: vec![vec![p.e]],
-                f: vec![vec![p.f]],
+                i,
+                j,
+                e: diagonal(&p.e),
+                f: diagonal(&p.f),
                 beta: p.beta,
                 xi: p.xi,
                 margin_11: margin(format!("LMI (11){tag}")),

@@ -7,9 +7,11 @@
 
 use crate::certificate::{CheckReport, MARGIN, symmetric, triangle};
 use crate::sdp::{Constraint, Problem, SdpError, Solution, Verdict};
-use crate::theorem::VARIABLE_BOUND;
 use nalgebra::{DMatrix, DVector};
 use tandem::pwa::{PwaMode, PwaModel};
+
+/// Box bound on every decision variable: keeps the feasibility problem bounded.
+pub const VARIABLE_BOUND: f64 = 1e6;
 
 /// The multipliers of one pair: slave in mode `i`, master in mode `j`
 /// (indices into the model's modes).
@@ -334,7 +336,7 @@ mod tests {
         let family = crate::theorem::synthesize(&plant, 1e-4).unwrap();
         let model = PwaModel::parse(include_str!("../../models/paper.toml")).unwrap();
         let general = synthesize(&model, 1e-4).unwrap();
-        let k_family = family.point.gain().unwrap();
+        let k_family = crate::theorem::gain(&family.point).unwrap();
         let k_general = general.point.gain().unwrap();
         for c in 0..4 {
             let (a, b) = (k_family[c], k_general[(0, c)]);

@@ -47,9 +47,7 @@ pub struct RobustnessArgs {
 /// The theorem K, solved and checked as `solve --method theorem` does.
 fn theorem_gain(plant: &Plant, alpha: f64) -> Result<Gain, Failure> {
     let outcome = theorem::synthesize(plant, alpha).map_err(solver_failure)?;
-    outcome
-        .point
-        .gain()
+    theorem::gain(&outcome.point)
         .filter(|k| {
             outcome.solution.solved() && theorem::check(plant, alpha, k, &outcome.point).passed()
         })

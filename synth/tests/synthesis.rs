@@ -17,7 +17,7 @@ fn theorem_gain_is_hurwitz_and_synchronizes_by_five_seconds() {
     for (alpha, bound_at_5s) in [(1e-4, 1e-2), (2.0, 1e-3)] {
         let outcome = theorem::synthesize(&plant, alpha).unwrap();
         assert!(outcome.solution.solved(), "{:?}", outcome.solution.status);
-        let k = outcome.point.gain().unwrap();
+        let k = theorem::gain(&outcome.point).unwrap();
         let report = theorem::check(&plant, alpha, &k, &outcome.point);
         assert!(report.passed(), "{}", report.describe());
         for abscissa in spectral_abscissae(&plant, &k) {
@@ -98,7 +98,7 @@ fn the_independent_check_rejects_tampered_certificates() {
     let plant = paper_plant();
     let alpha = 1e-4;
     let outcome = theorem::synthesize(&plant, alpha).unwrap();
-    let k = outcome.point.gain().unwrap();
+    let k = theorem::gain(&outcome.point).unwrap();
     assert!(theorem::check(&plant, alpha, &k, &outcome.point).passed());
 
     let mut indefinite = outcome.point.clone();
