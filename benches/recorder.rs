@@ -5,6 +5,11 @@
 //! Side by side, the same messages through the `foxglove` crate's own MCAP
 //! writer (a sink on a context, as its live server is) with the same write
 //! options: the figures behind keeping our writer or moving to the SDK's.
+//!
+//! Then the compression choices a user would weigh (zstd levels, lz4,
+//! none), each writing the same 20 000 ticks flushed every 100 ms of a 1 kHz
+//! and of a 10 kHz run (every 100 and every 1000 ticks): process CPU per
+//! tick (the median of 5 passes) and bytes per tick, printed as a table.
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use foxglove::{ChannelBuilder, Context, McapWriter, PartialMetadata, RawChannel, Schema};
@@ -12,7 +17,7 @@ use serde::Serialize;
 use std::collections::BTreeMap;
 use std::sync::Arc;
 use tandem_format::schema::{self, MasterState, SlaveMessages};
-use tandem_recorder::sink::{CHUNK_BYTES, McapSink};
+use tandem_recorder::sink::{CHUNK_BYTES, Compression, McapSink};
 use tandem_runtime::wire::{Flags, MasterSample, ModelTag, SlaveSample, padded};
 
 const SAMPLES: u64 = 20_000;
@@ -149,5 +154,67 @@ mod erased {
     }
 }
 
-criterion_group!(benches, ingest);
+/// Ticks between flushes: 100 ms at 1 and at 10 kHz.
+const FLUSH_EVERY: [(u64, &str); 2] = [(100, "1 kHz"), (1000, "10 kHz")];
+
+/// One pass of `data` through a sink of `compression`, flushed every
+/// `flush_every` ticks: its process CPU (ns) and the file's bytes.
+fn write_pass(
+    path: &std::path::Path,
+    data: &[(MasterSample, SlaveSample)],
+    compression: Compression,
+    flush_every: u64,
+) -> (u64, u64) {
+    let cpu = tandem_runtime::clock::process_cpu_ns();
+    let mut sink = McapSink::create_with(path, compression).unwrap();
+    for (k, (m, s)) in data.iter().enumerate() {
+        sink.master(m).unwrap();
+        sink.slave(s).unwrap();
+        if k as u64 % flush_every == flush_every - 1 {
+            sink.flush().unwrap();
+        }
+    }
+    sink.finish().unwrap();
+    let spent = tandem_runtime::clock::process_cpu_ns() - cpu;
+    (spent, std::fs::metadata(path).unwrap().len())
+}
+
+/// The compression choices side by side: CPU and bytes per tick.
+fn compression_choices(_: &mut Criterion) {
+    let dir = std::env::temp_dir().join(format!("tandem-bench-z-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("choice.mcap");
+    let data: Vec<_> = (0..SAMPLES).map(samples).collect();
+    let choices = [
+        ("zstd 1 (the recorder's)", Compression::RECORDER),
+        ("zstd 3", Compression::Zstd { level: 3 }),
+        ("zstd 9", Compression::Zstd { level: 9 }),
+        ("lz4", Compression::Lz4),
+        ("none", Compression::None),
+    ];
+    println!("\ncompression choices, {SAMPLES} ticks (5 messages each), median of 5 passes:");
+    println!(
+        "{:<26} {:>7} {:>16} {:>15} {:>12}",
+        "chunks", "rate", "CPU µs per tick", "bytes per tick", "GB per hour"
+    );
+    for (name, compression) in choices {
+        for (flush_every, rate) in FLUSH_EVERY {
+            let mut passes: Vec<(u64, u64)> = (0..5)
+                .map(|_| write_pass(&path, &data, compression, flush_every))
+                .collect();
+            passes.sort();
+            let (cpu, bytes) = passes[2];
+            let per_tick = bytes as f64 / SAMPLES as f64;
+            let ticks_per_hour = 3600.0 * if flush_every == 100 { 1e3 } else { 1e4 };
+            println!(
+                "{name:<26} {rate:>7} {:>16.2} {per_tick:>15.1} {:>12.2}",
+                cpu as f64 / SAMPLES as f64 / 1e3,
+                per_tick * ticks_per_hour / 1e9
+            );
+        }
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+criterion_group!(benches, ingest, compression_choices);
 criterion_main!(benches);

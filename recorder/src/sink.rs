@@ -68,8 +68,37 @@ pub fn unix_ns() -> u64 {
         .unwrap_or(0)
 }
 
+/// How chunks are compressed. The recorder writes zstd level 1; the bench
+/// weighs the others (`cargo bench --bench recorder`), and Tandem's readers
+/// (the mcap crate's) read all three.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Compression {
+    Zstd { level: u32 },
+    Lz4,
+    None,
+}
+
+impl Compression {
+    pub const RECORDER: Self = Self::Zstd { level: 1 };
+
+    fn options(self, options: WriteOptions) -> WriteOptions {
+        match self {
+            Self::Zstd { level } => options
+                .compression(Some(mcap::Compression::Zstd))
+                .compression_level(level),
+            Self::Lz4 => options.compression(Some(mcap::Compression::Lz4)),
+            Self::None => options.compression(None),
+        }
+    }
+}
+
 impl McapSink {
+    /// A recording as the recorder writes it ([`Compression::RECORDER`]).
     pub fn create(path: &Path) -> Result<Self, SinkError> {
+        Self::create_with(path, Compression::RECORDER)
+    }
+
+    pub fn create_with(path: &Path, compression: Compression) -> Result<Self, SinkError> {
         use std::os::unix::fs::OpenOptionsExt;
         // Owner read-write, group read, nothing for others.
         let file = std::fs::OpenOptions::new()
@@ -94,10 +123,9 @@ impl McapSink {
             path: path.to_path_buf(),
             source,
         };
-        let mut writer = WriteOptions::new()
-            .compression(Some(mcap::Compression::Zstd))
+        let mut writer = compression
+            .options(WriteOptions::new())
             .chunk_size(Some(CHUNK_BYTES))
-            .compression_level(1)
             // No compression threads: two cores serve the loop and the recorder.
             .compression_threads(0)
             .profile("")
