@@ -40,3 +40,66 @@ impl GainArgs {
             .ok_or_else(|| Failure::usage("give one of --gains FILE or --preset NAME"))
     }
 }
+
+/// The gain a slave runs, for either kind of object, with what its
+/// certificate covers.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LoopGain {
+    /// K, m x n of the run's model.
+    pub k: nalgebra::DMatrix<f64>,
+    /// Where it came from: a file's path or `preset:NAME`.
+    pub origin: String,
+    /// What its certificate covers, for people.
+    pub certificate: String,
+    pub certified: bool,
+}
+
+impl GainArgs {
+    /// The gain for `run`: the family's gains file or preset, checked
+    /// against its plant; a model's gains file, checked against its
+    /// fingerprint and shape.
+    pub fn require_for(&self, run: &tandem::run_config::RunConfig) -> Result<LoopGain, Failure> {
+        use tandem::run_config::RunConfig;
+        let config = match run {
+            RunConfig::Family(config) => config,
+            RunConfig::Model(config) => return self.model_gain(config),
+        };
+        let gains = self.require(&config.plant)?;
+        let coverage = gains.coverage(&config.plant);
+        Ok(LoopGain {
+            k: nalgebra::DMatrix::from_row_slice(1, 4, gains.k.as_slice()),
+            certificate: coverage.describe(&gains),
+            certified: coverage.is_certified(),
+            origin: gains.origin,
+        })
+    }
+
+    fn model_gain(&self, config: &tandem::model_config::ModelConfig) -> Result<LoopGain, Failure> {
+        let name = &config.model.name;
+        if self.preset.is_some() {
+            return Err(Failure::usage(format!(
+                "--preset names the paper's published gains; model {name} takes a gains file \
+                 (tandem-synth solve --config ... --output FILE, then --gains FILE)"
+            )));
+        }
+        let Some(path) = &self.gains else {
+            return Err(Failure::usage(format!(
+                "model {name} needs --gains FILE (from tandem-synth solve --config ... --output FILE)"
+            )));
+        };
+        let gains = tandem::pwa_gains::ModelGains::load(path, &config.model)?;
+        let certificate = match gains.file.certified_decay_rate {
+            Some(rate) => format!(
+                "certified: model {name} ({}), decay rate {rate:.4} 1/s",
+                gains.file.method
+            ),
+            None => format!("model {name} ({}), no certified rate", gains.file.method),
+        };
+        Ok(LoopGain {
+            k: gains.k,
+            certified: gains.file.certified_decay_rate.is_some(),
+            certificate,
+            origin: path.display().to_string(),
+        })
+    }
+}

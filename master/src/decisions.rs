@@ -4,10 +4,11 @@
 //! a recorder fall behind, and when a recorder at the start has caught up.
 //! `main.rs` only waits, publishes and reads the clock around it.
 
-use tandem::sim::MasterSide;
+use tandem::loop_side::Master;
+use tandem::run_config::RunConfig;
 use tandem_runtime::clock::Every;
 use tandem_runtime::stats::LoopStats;
-use tandem_runtime::wire::{Flags, MasterSample, ModelTag, ROLE_MASTER, padded};
+use tandem_runtime::wire::{Flags, MasterSample, ModelTag, ROLE_MASTER};
 
 /// Tick k is due at `start_ns + k * period_ns` (absolute, so lateness never
 /// accumulates).
@@ -36,7 +37,7 @@ impl Grid {
 
 /// The master's loop state between ticks.
 pub struct MasterCore {
-    pub master: MasterSide,
+    pub master: Master,
     pub stats: LoopStats,
     pub grid: Grid,
     last_tick: u64,
@@ -48,16 +49,16 @@ pub struct MasterCore {
 }
 
 impl MasterCore {
-    pub fn new(config: &tandem::Config, lockstep: bool, now_ns: u64) -> Self {
-        let period_ns = tandem_runtime::clock::period_ns(config.timing.rate_hz);
+    pub fn new(run: &RunConfig, lockstep: bool, now_ns: u64) -> Self {
+        let period_ns = tandem_runtime::clock::period_ns(run.timing().rate_hz);
         let grid = Grid::after(now_ns, period_ns);
         Self {
-            master: MasterSide::new(config),
+            master: Master::new(run),
             stats: LoopStats::new(ROLE_MASTER),
             grid,
-            last_tick: config.timing.last_tick(),
-            scenario: config.scenario_id(),
-            model: ModelTag::of_config(config),
+            last_tick: run.timing().last_tick(),
+            scenario: run.scenario_id(),
+            model: ModelTag::of(&run.model()),
             lockstep,
             crossed: false,
             stats_cadence: Every::second_after(grid.start_ns),
@@ -113,9 +114,9 @@ impl MasterCore {
             scenario: self.scenario,
             stream: self.grid.start_ns,
             model: self.model,
-            state: padded(&<[f64; 4]>::from(*self.master.state())),
-            input: padded(&[self.master.input()]),
-            mode: self.master.mode().number(),
+            state: self.master.state().into(),
+            input: self.master.input().into(),
+            mode: self.master.mode(),
             flags,
         }
     }
@@ -128,9 +129,9 @@ impl MasterCore {
 
     /// The plant's step to the next tick.
     pub fn advance(&mut self) {
-        let report = self.master.advance();
-        self.crossed = report.crossings > 0;
-        self.stats.counters.crossings += u64::from(report.crossings);
+        let crossings = self.master.advance();
+        self.crossed = crossings > 0;
+        self.stats.counters.crossings += u64::from(crossings);
     }
 
     /// Whether the once-a-second statistics are due at `now_ns` (then the
@@ -268,7 +269,7 @@ mod tests {
     }
 
     fn core(lockstep: bool) -> MasterCore {
-        MasterCore::new(&tandem::Config::default(), lockstep, NOW)
+        MasterCore::new(&RunConfig::Family(tandem::Config::default()), lockstep, NOW)
     }
 
     #[test]
@@ -329,7 +330,7 @@ mod tests {
     fn samples_follow_the_reference_master_and_name_their_stream() {
         let config = tandem::Config::default();
         let mut c = core(false);
-        let mut reference = MasterSide::new(&config);
+        let mut reference = tandem::sim::MasterSide::new(&config);
         for k in 0..500 {
             let sample = c.sample(k, NOW, false);
             assert_eq!(sample.seq, k);
@@ -344,6 +345,29 @@ mod tests {
         }
         assert_eq!(c.stats.counters.cycles, 500);
         assert_eq!(c.tick(), 500);
+    }
+
+    #[test]
+    fn a_model_s_samples_carry_its_states_inputs_and_tag() {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/chua.toml");
+        let run = RunConfig::load_or_paper(Some(&path)).unwrap();
+        let mut c = MasterCore::new(&run, false, NOW);
+        let mut reference = Master::new(&run);
+        let mut crossed = 0;
+        for k in 0..3000 {
+            let sample = c.sample(k, NOW, false);
+            assert_eq!(sample.x().len(), 3);
+            assert_eq!(sample.u(), [0.0], "Chua's master is not driven");
+            assert_eq!(sample.state, <[f64; 8]>::from(reference.state()));
+            assert_eq!(sample.mode, reference.mode());
+            assert_eq!(sample.model, ModelTag::of(&run.model()));
+            assert_eq!(sample.scenario, run.scenario_id());
+            crossed += u32::from(sample.flags.contains(Flags::CROSSED));
+            c.advance();
+            reference.advance();
+        }
+        assert!(crossed > 0, "the double scroll crosses x1 = ±1");
+        assert_ne!(run.scenario_id(), tandem::Config::default().scenario_id());
     }
 
     #[test]

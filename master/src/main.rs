@@ -100,12 +100,12 @@ struct Ticker {
 }
 
 impl Ticker {
-    fn new(config: &tandem::Config, args: &Args, spin: Spin) -> Self {
+    fn new(run: &tandem::run_config::RunConfig, args: &Args, spin: Spin) -> Self {
         Self {
-            core: MasterCore::new(config, args.lockstep, monotonic_ns()),
+            core: MasterCore::new(run, args.lockstep, monotonic_ns()),
             resources: tandem_runtime::alloc_count::LoopResources::default(),
             spin,
-            warm_ticks: tandem_runtime::alloc_count::warm_cycles(config.timing.rate_hz),
+            warm_ticks: tandem_runtime::alloc_count::warm_cycles(run.timing().rate_hz),
         }
     }
 
@@ -165,12 +165,12 @@ fn tick_loop(
 }
 
 fn run(args: Args) -> Result<(), Failure> {
-    let config = args.run.config(args.rate, args.duration)?;
+    let run = args.run.run_config(args.rate, args.duration)?;
     let run_id = args.run.run_id()?;
     args.run.check_outputs()?;
     let spin = args
         .run
-        .spin(tandem_runtime::clock::period_ns(config.timing.rate_hz))?;
+        .spin(tandem_runtime::clock::period_ns(run.timing().rate_hz))?;
     let LoopProcess { stop, transport } =
         LoopProcess::start("tandem-master", &run_id, &args.run.realtime)?;
     let mut ports = Ports::open(&transport)?;
@@ -179,7 +179,7 @@ fn run(args: Args) -> Result<(), Failure> {
     ports
         .recorder
         .await_connected(&ports.slave_service, &args, &stop)?;
-    let mut ticker = Ticker::new(&config, &args, spin);
+    let mut ticker = Ticker::new(&run, &args, spin);
     tandem_runtime::alloc_count::prefault_stack();
 
     let ended = tick_loop(&mut ticker, &mut ports, &args, &stop);
@@ -191,7 +191,7 @@ fn run(args: Args) -> Result<(), Failure> {
     let recorder_dropped = ports.recorder.lag.ignored;
     report(
         &args,
-        &config,
+        run.timing().rate_hz,
         &ticker,
         usage,
         stop.requested(),
@@ -367,7 +367,7 @@ fn await_answer(
 
 fn report(
     args: &Args,
-    config: &tandem::Config,
+    rate_hz: f64,
     ticker: &Ticker,
     usage: tandem_runtime::alloc_count::LoopUsage,
     stopped_by_signal: bool,
@@ -383,7 +383,7 @@ fn report(
     let report = MasterReport {
         role: "master".into(),
         run_id: args.run.run_id.clone(),
-        rate_hz: config.timing.rate_hz,
+        rate_hz,
         lockstep: args.lockstep,
         counters: stats.counters,
         jitter_us: stats.latency.summary(),

@@ -156,8 +156,9 @@ impl Config {
         if crate::model_config::names_a_model(text) {
             return Err(ConfigError::Parse {
                 path: origin.to_path_buf(),
-                message: "names a model file (`model = ...`): tandem-synth takes such a config; \
-                          the loop processes run only the paper's family ([plant]) so far"
+                message: "names a model file (`model = ...`): tandem-master, tandem-slave and \
+                          tandem-synth take such a config; the recorder and what reads its \
+                          recordings take only the paper's family ([plant]) so far"
                     .into(),
             });
         }

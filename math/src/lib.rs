@@ -12,6 +12,8 @@ pub mod config;
 pub mod gains;
 pub mod input;
 pub mod integrate;
+pub mod loop_side;
+pub mod loop_sim;
 pub mod model;
 pub mod model_config;
 pub mod param_box;
@@ -19,6 +21,7 @@ pub mod pwa;
 pub mod pwa_gains;
 pub mod pwa_integrate;
 pub mod pwa_scenario;
+pub mod run_config;
 pub mod sim;
 
 pub use config::Config;

@@ -67,6 +67,29 @@ impl ModelConfig {
         Self::parse(&text, path)
     }
 
+    /// Identity of what both loop processes must agree on: the model's
+    /// fingerprint, the master's drive, both initial states and the rate
+    /// (the run's length aside, as for the family's [`Config::scenario_id`]).
+    ///
+    /// [`Config::scenario_id`]: crate::config::Config::scenario_id
+    pub fn scenario_id(&self) -> u64 {
+        use sha2::{Digest, Sha256};
+        let mut hasher = Sha256::new();
+        hasher.update(b"tandem.model-scenario.v1");
+        hasher.update(self.model.fingerprint().as_bytes());
+        let scenario = &self.model.scenario;
+        let mut put = |v: f64| hasher.update(v.to_bits().to_le_bytes());
+        for drive in &scenario.drive {
+            put(drive.numbers().len() as f64);
+            drive.numbers().iter().for_each(|&(_, v)| put(v));
+        }
+        scenario.master_initial.iter().for_each(|&v| put(v));
+        scenario.slave_initial.iter().for_each(|&v| put(v));
+        put(self.timing.rate_hz);
+        let digest = hasher.finalize();
+        u64::from_le_bytes(digest[..8].try_into().expect("8 bytes"))
+    }
+
     /// Parses a config naming a model; `origin` locates the model's path.
     pub fn parse(text: &str, origin: &Path) -> Result<Self, ConfigError> {
         let file: ModelConfigFile =

@@ -6,8 +6,8 @@
 //! in the cell the field enters. Several crossings in one step are taken in
 //! order.
 
-use crate::pwa::PwaModel;
-use nalgebra::{DMatrix, DVector};
+use crate::pwa::{MAX_INPUTS, MAX_STATES, PwaModel};
+use nalgebra::{DMatrix, DVector, SMatrix, SVector};
 
 /// Crossings located to this many seconds.
 pub const CROSSING_TOLERANCE_S: f64 = 1e-13;
@@ -18,50 +18,103 @@ const GRID: usize = 16;
 /// Pieces per step past which the rest of the step stays in one mode.
 const MAX_CROSSINGS_PER_STEP: u32 = 16;
 
-/// `x(tau) = Phi x(0) + Gamma c` in one mode, `c = b + B u` held.
+/// A state at the loop's capacity: a model's n states, zeros after them.
+pub type StateVector = SVector<f64, MAX_STATES>;
+/// An input at the loop's capacity: a model's m inputs, zeros after them.
+pub type InputVector = SVector<f64, MAX_INPUTS>;
+type StateMatrix = SMatrix<f64, MAX_STATES, MAX_STATES>;
+/// `[[A tau, c tau], [0, 0]]`, whose exponential is one mode's flow.
+type Augmented = SMatrix<f64, { MAX_STATES + 1 }, { MAX_STATES + 1 }>;
+
+/// `x(tau) = Phi x(0) + gamma` in one mode, `c = b + B u` held.
+#[derive(Debug, Clone, Copy)]
 struct Flow {
-    phi: DMatrix<f64>,
-    gamma: DVector<f64>,
+    phi: StateMatrix,
+    gamma: StateVector,
 }
 
 impl Flow {
-    fn new(model: &PwaModel, mode: usize, input: &DVector<f64>, tau: f64) -> Self {
-        let n = model.n_states();
-        let drift = &model.modes[mode].b + &model.input_matrix * input;
-        let mut augmented = DMatrix::zeros(n + 1, n + 1);
+    /// From one exponential on the stack: no allocation, so the loop's
+    /// step after a crossing stays allocation-free.
+    fn new(a: &StateMatrix, drift: &StateVector, tau: f64) -> Self {
+        let mut augmented = Augmented::zeros();
         augmented
-            .view_mut((0, 0), (n, n))
-            .copy_from(&(&model.modes[mode].a * tau));
-        augmented.view_mut((0, n), (n, 1)).copy_from(&(drift * tau));
+            .fixed_view_mut::<MAX_STATES, MAX_STATES>(0, 0)
+            .copy_from(&(a * tau));
+        augmented
+            .fixed_view_mut::<MAX_STATES, 1>(0, MAX_STATES)
+            .copy_from(&(drift * tau));
         let exp = augmented.exp();
         Self {
-            phi: exp.view((0, 0), (n, n)).into_owned(),
-            gamma: exp.view((0, n), (n, 1)).column(0).into_owned(),
+            phi: exp.fixed_view::<MAX_STATES, MAX_STATES>(0, 0).into_owned(),
+            gamma: exp.fixed_view::<MAX_STATES, 1>(0, MAX_STATES).into_owned(),
         }
     }
 
-    fn apply(&self, x: &DVector<f64>) -> DVector<f64> {
-        &self.phi * x + &self.gamma
+    fn apply(&self, x: &StateVector) -> StateVector {
+        self.phi * x + self.gamma
     }
+}
+
+/// A full step's maps in one mode, for any held drift:
+/// `x(T) = phi x + gamma c`, made once, so a step without a crossing
+/// takes no exponential.
+#[derive(Debug, Clone, Copy)]
+struct Zoh {
+    phi: StateMatrix,
+    gamma: StateMatrix,
+}
+
+impl Zoh {
+    fn new(a: &StateMatrix, tau: f64) -> Self {
+        let (phi, gamma) = zoh(a, &StateMatrix::identity(), tau);
+        Self {
+            phi: StateMatrix::from_fn(|i, j| phi[(i, j)]),
+            gamma: StateMatrix::from_fn(|i, j| gamma[(i, j)]),
+        }
+    }
+
+    fn flow(&self, drift: &StateVector) -> Flow {
+        Flow {
+            phi: self.phi,
+            gamma: self.gamma * drift,
+        }
+    }
+}
+
+/// `exp(A T)` and `int_0^T exp(A s) ds B`, from one exponential of
+/// `[[A, B], [0, 0]] T`.
+fn zoh<R: nalgebra::Dim, C: nalgebra::Dim, S, SB>(
+    a: &nalgebra::Matrix<f64, R, R, S>,
+    b: &nalgebra::Matrix<f64, R, C, SB>,
+    period: f64,
+) -> (DMatrix<f64>, DMatrix<f64>)
+where
+    S: nalgebra::RawStorage<f64, R, R>,
+    SB: nalgebra::RawStorage<f64, R, C>,
+{
+    let (n, m) = (a.nrows(), b.ncols());
+    let mut augmented = DMatrix::zeros(n + m, n + m);
+    for i in 0..n {
+        for j in 0..n {
+            augmented[(i, j)] = a[(i, j)] * period;
+        }
+        for j in 0..m {
+            augmented[(i, n + j)] = b[(i, j)] * period;
+        }
+    }
+    let exp = augmented.exp();
+    (
+        exp.view((0, 0), (n, n)).into_owned(),
+        exp.view((0, n), (n, m)).into_owned(),
+    )
 }
 
 /// The error's zero-order-hold maps in mode `mode` over `period`:
 /// Phi = exp(A T) and Gam = int_0^T exp(A s) ds B, both from one
 /// exponential of `[[A, B], [0, 0]] T` (docs/model.md, "The loop as it runs").
 pub fn input_zoh(model: &PwaModel, mode: usize, period: f64) -> (DMatrix<f64>, DMatrix<f64>) {
-    let (n, m) = (model.n_states(), model.n_inputs());
-    let mut augmented = DMatrix::zeros(n + m, n + m);
-    augmented
-        .view_mut((0, 0), (n, n))
-        .copy_from(&(&model.modes[mode].a * period));
-    augmented
-        .view_mut((0, n), (n, m))
-        .copy_from(&(&model.input_matrix * period));
-    let exp = augmented.exp();
-    (
-        exp.view((0, 0), (n, n)).into_owned(),
-        exp.view((0, n), (n, m)).into_owned(),
-    )
+    zoh(&model.modes[mode].a, &model.input_matrix, period)
 }
 
 /// What one step did.
@@ -70,34 +123,115 @@ pub struct PwaStep {
     pub crossings: u32,
 }
 
-/// Integrates one model with a held input, step by step.
-pub struct PwaIntegrator<'a> {
-    model: &'a PwaModel,
+/// One side of a cell at capacity: `normal . x + offset < 0`.
+#[derive(Debug, Clone, Copy)]
+struct Plane {
+    normal: StateVector,
+    offset: f64,
 }
 
-impl<'a> PwaIntegrator<'a> {
-    pub fn new(model: &'a PwaModel) -> Self {
-        Self { model }
+/// One mode at capacity, with its full step and its grid slice made once.
+#[derive(Debug, Clone)]
+struct FixedMode {
+    a: StateMatrix,
+    b: StateVector,
+    cell: Vec<Plane>,
+    step: Zoh,
+    slice: Zoh,
+}
+
+/// Pads a model's vector to the loop's capacity.
+pub fn state_vector(x: &DVector<f64>) -> StateVector {
+    StateVector::from_fn(|i, _| x.get(i).copied().unwrap_or(0.0))
+}
+
+/// Pads a model's input to the loop's capacity.
+pub fn input_vector(u: &DVector<f64>) -> InputVector {
+    InputVector::from_fn(|i, _| u.get(i).copied().unwrap_or(0.0))
+}
+
+/// Any model at the loop's fixed capacity (zeros past its n states and m
+/// inputs, which the flows keep at zero), stepping at one period: made
+/// once, a step allocates nothing, as the loop's per-cycle code must.
+#[derive(Debug, Clone)]
+pub struct FixedPwa {
+    period: f64,
+    input_matrix: SMatrix<f64, MAX_STATES, MAX_INPUTS>,
+    modes: Vec<FixedMode>,
+}
+
+impl FixedPwa {
+    pub fn new(model: &PwaModel, period: f64) -> Self {
+        let modes = model
+            .modes
+            .iter()
+            .map(|mode| {
+                let a = StateMatrix::from_fn(|i, j| mode.a.get((i, j)).copied().unwrap_or(0.0));
+                FixedMode {
+                    a,
+                    b: state_vector(&mode.b),
+                    cell: (mode.cell.iter())
+                        .map(|h| Plane {
+                            normal: state_vector(&h.normal),
+                            offset: h.offset,
+                        })
+                        .collect(),
+                    step: Zoh::new(&a, period),
+                    slice: Zoh::new(&a, period / GRID as f64),
+                }
+            })
+            .collect();
+        let b = &model.input_matrix;
+        Self {
+            period,
+            input_matrix: SMatrix::from_fn(|i, j| b.get((i, j)).copied().unwrap_or(0.0)),
+            modes,
+        }
+    }
+
+    pub fn period(&self) -> f64 {
+        self.period
+    }
+
+    /// The mode whose cell holds `x`, if one does.
+    pub fn mode_of(&self, x: &StateVector) -> Option<usize> {
+        self.modes.iter().position(|m| self.depth(m, x) < 0.0)
+    }
+
+    /// How far outside a cell a state is: positive outside.
+    fn depth(&self, mode: &FixedMode, x: &StateVector) -> f64 {
+        mode.cell
+            .iter()
+            .map(|h| h.normal.dot(x) + h.offset)
+            .fold(f64::NEG_INFINITY, f64::max)
+    }
+
+    fn drift(&self, mode: usize, input: &InputVector) -> StateVector {
+        self.modes[mode].b + self.input_matrix * input
     }
 
     /// The mode a trajectory from `x` runs in: the cell that holds it, or,
     /// on a boundary, the one its field enters.
-    pub fn entering_mode(&self, x: &DVector<f64>, input: &DVector<f64>) -> usize {
-        if let Some(q) = self.model.mode_of(x) {
+    pub fn entering_mode(&self, x: &StateVector, input: &InputVector) -> usize {
+        if let Some(q) = self.mode_of(x) {
             return q;
         }
-        let nudge = |q: usize| {
-            let m = &self.model.modes[q];
-            let field = &m.a * x + &m.b + &self.model.input_matrix * input;
-            x + field * 1e-9
-        };
-        (0..self.model.modes.len())
-            .find(|&q| self.model.modes[q].holds(&nudge(q)))
+        (0..self.modes.len())
+            .find(|&q| {
+                let m = &self.modes[q];
+                let nudged = x + (m.a * x + self.drift(q, input)) * 1e-9;
+                self.depth(m, &nudged) < 0.0
+            })
             .unwrap_or(0)
     }
 
+    /// Advances `x` by one period with `input` held.
+    pub fn step(&self, x: &mut StateVector, input: &InputVector) -> PwaStep {
+        self.advance(x, input, self.period)
+    }
+
     /// Advances `x` by `duration` with `input` held.
-    pub fn advance(&self, x: &mut DVector<f64>, input: &DVector<f64>, duration: f64) -> PwaStep {
+    pub fn advance(&self, x: &mut StateVector, input: &InputVector, duration: f64) -> PwaStep {
         let mut step = PwaStep::default();
         let mut remaining = duration;
         let mut mode = self.entering_mode(x, input);
@@ -106,10 +240,10 @@ impl<'a> PwaIntegrator<'a> {
                 .then(|| self.first_exit(x, mode, input, remaining))
                 .flatten();
             let Some(tau) = exit else {
-                *x = Flow::new(self.model, mode, input, remaining).apply(x);
+                *x = self.flow(mode, input, remaining).apply(x);
                 return step;
             };
-            *x = Flow::new(self.model, mode, input, tau).apply(x);
+            *x = self.flow(mode, input, tau).apply(x);
             remaining -= tau;
             step.crossings += 1;
             let next = self.entering_mode(x, input);
@@ -122,36 +256,41 @@ impl<'a> PwaIntegrator<'a> {
         step
     }
 
-    /// At a crossing the state sits on the boundary: the cell past it.
-    fn next_cell(&self, x: &DVector<f64>, mode: usize, input: &DVector<f64>) -> usize {
-        let past = Flow::new(self.model, mode, input, CROSSING_TOLERANCE_S * 10.0).apply(x);
-        self.model.mode_of(&past).unwrap_or(mode)
+    /// The flow over `tau`: the maps made once for a full period or its
+    /// grid slice, an exponential otherwise.
+    fn flow(&self, mode: usize, input: &InputVector, tau: f64) -> Flow {
+        let drift = self.drift(mode, input);
+        let m = &self.modes[mode];
+        if tau == self.period {
+            m.step.flow(&drift)
+        } else if tau == self.period / GRID as f64 {
+            m.slice.flow(&drift)
+        } else {
+            Flow::new(&m.a, &drift, tau)
+        }
     }
 
-    /// How far outside the cell of `mode` a state is: positive outside.
-    fn outside(&self, mode: usize, x: &DVector<f64>) -> f64 {
-        self.model.modes[mode]
-            .cell
-            .iter()
-            .map(|h| h.normal.dot(x) + h.offset)
-            .fold(f64::NEG_INFINITY, f64::max)
+    /// At a crossing the state sits on the boundary: the cell past it.
+    fn next_cell(&self, x: &StateVector, mode: usize, input: &InputVector) -> usize {
+        let past = self.flow(mode, input, CROSSING_TOLERANCE_S * 10.0).apply(x);
+        self.mode_of(&past).unwrap_or(mode)
     }
 
     /// The first time in (0, duration] the trajectory from `x` leaves its
     /// cell, bracketed on the grid and bisected.
     fn first_exit(
         &self,
-        x: &DVector<f64>,
+        x: &StateVector,
         mode: usize,
-        input: &DVector<f64>,
+        input: &InputVector,
         duration: f64,
     ) -> Option<f64> {
         let h = duration / GRID as f64;
-        let slice = Flow::new(self.model, mode, input, h);
-        let mut at = x.clone();
+        let slice = self.flow(mode, input, h);
+        let mut at = *x;
         for i in 0..GRID {
             let next = slice.apply(&at);
-            if self.outside(mode, &next) > 0.0 {
+            if self.depth(&self.modes[mode], &next) > 0.0 {
                 let (lo, hi) = (i as f64 * h, (i + 1) as f64 * h);
                 return Some(self.bisect(x, mode, input, lo, hi));
             }
@@ -162,18 +301,50 @@ impl<'a> PwaIntegrator<'a> {
 
     /// The crossing in [lo, hi], where the state is inside at lo and
     /// outside at hi, to [`CROSSING_TOLERANCE_S`].
-    fn bisect(&self, x: &DVector<f64>, mode: usize, input: &DVector<f64>, lo: f64, hi: f64) -> f64 {
+    fn bisect(&self, x: &StateVector, mode: usize, input: &InputVector, lo: f64, hi: f64) -> f64 {
         let (mut lo, mut hi) = (lo, hi);
         while hi - lo > CROSSING_TOLERANCE_S {
             let mid = 0.5 * (lo + hi);
-            let state = Flow::new(self.model, mode, input, mid).apply(x);
-            if self.outside(mode, &state) > 0.0 {
+            let state = self.flow(mode, input, mid).apply(x);
+            if self.depth(&self.modes[mode], &state) > 0.0 {
                 hi = mid;
             } else {
                 lo = mid;
             }
         }
         hi
+    }
+}
+
+/// Integrates one model with a held input, step by step, on the model's
+/// own vectors: [`FixedPwa`] behind them.
+pub struct PwaIntegrator {
+    n_states: usize,
+    fixed: FixedPwa,
+}
+
+impl PwaIntegrator {
+    pub fn new(model: &PwaModel, period: f64) -> Self {
+        Self {
+            n_states: model.n_states(),
+            fixed: FixedPwa::new(model, period),
+        }
+    }
+
+    /// The mode a trajectory from `x` runs in (see [`FixedPwa::entering_mode`]).
+    pub fn entering_mode(&self, x: &DVector<f64>, input: &DVector<f64>) -> usize {
+        self.fixed
+            .entering_mode(&state_vector(x), &input_vector(input))
+    }
+
+    /// Advances `x` by `duration` with `input` held.
+    pub fn advance(&self, x: &mut DVector<f64>, input: &DVector<f64>, duration: f64) -> PwaStep {
+        let mut fixed = state_vector(x);
+        let step = self
+            .fixed
+            .advance(&mut fixed, &input_vector(input), duration);
+        *x = DVector::from_iterator(self.n_states, fixed.iter().take(self.n_states).copied());
+        step
     }
 }
 
@@ -214,7 +385,7 @@ mod tests {
     #[test]
     fn chua_s_master_visits_every_cell_and_agrees_with_a_fine_rk4() {
         let model = chua();
-        let integrator = PwaIntegrator::new(&model);
+        let integrator = PwaIntegrator::new(&model, 1e-3);
         let zero = DVector::zeros(1);
         let mut x = DVector::from_vec(vec![0.1, 0.0, 0.0]);
         let (mut seen, mut crossings) = ([false; 3], 0);
@@ -238,7 +409,7 @@ mod tests {
     fn the_paper_s_object_as_a_model_steps_as_the_paper_s_integrator_does() {
         let plant = Plant::new(PlantParams::PAPER);
         let model = PwaModel::of_plant(&plant);
-        let integrator = PwaIntegrator::new(&model);
+        let integrator = PwaIntegrator::new(&model, 1e-3);
         let paper = crate::integrate::Integrator::new(plant.clone(), 1e-3);
         let mut x = DVector::from_vec(vec![1.0, 0.01, 0.01, 0.01]);
         let mut s = crate::model::State::new(1.0, 0.01, 0.01, 0.01);
@@ -283,7 +454,7 @@ mod tests {
         text += &quadrant("high-low", [1.0, 1.0], [-1.0, 1.0]);
         let model = PwaModel::parse(&text).unwrap();
         let mut x = model.scenario.master_initial.clone();
-        let step = PwaIntegrator::new(&model).advance(&mut x, &DVector::zeros(1), 1.0);
+        let step = PwaIntegrator::new(&model, 1.0).advance(&mut x, &DVector::zeros(1), 1.0);
         assert_eq!(step.crossings, 2);
         assert!(
             (x[0] - 2.0).abs() < 1e-12 && (x[1] - 1.9).abs() < 1e-12,

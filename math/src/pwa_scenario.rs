@@ -32,7 +32,7 @@ impl InputDrive {
         }
     }
 
-    fn numbers(&self) -> Vec<(&'static str, f64)> {
+    pub(crate) fn numbers(&self) -> Vec<(&'static str, f64)> {
         match *self {
             InputDrive::Zero => vec![],
             InputDrive::Constant { value } => vec![("value", value)],

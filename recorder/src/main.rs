@@ -334,6 +334,7 @@ fn record_command(args: RecordArgs) -> Result<(), Failure> {
         metadata,
         attachments,
         rate_hz: config.timing.rate_hz,
+        model: tandem_runtime::wire::ModelTag::of_config(&config),
         progress: args.progress.then(|| {
             let label = args.output.file_stem().unwrap_or_default();
             let total = args.duration.unwrap_or(config.timing.duration_s);
@@ -356,6 +357,15 @@ fn record_command(args: RecordArgs) -> Result<(), Failure> {
         counts.cpu_percent,
         tandem_runtime::transport::failed_connections()
     );
+    if let Some(theirs) = counts.foreign_model {
+        return Err(Failure::usage(format!(
+            "the run's samples are of another model ({}; ours: {}): none recorded, {} holds \
+             none of them; the recorder takes only the paper's family ([plant]) so far",
+            theirs.describe(),
+            tandem_runtime::wire::ModelTag::of_config(&config).describe(),
+            args.output.display()
+        )));
+    }
     if counts.nothing_arrived {
         return Err(Failure::new(
             Exit::PeerLost,

@@ -38,6 +38,8 @@ pub struct RecordOptions {
     pub attachments: Vec<(String, String, Vec<u8>)>,
     /// The run's loop rate: 100 ms of unanswered master ticks is news.
     pub rate_hz: f64,
+    /// The model the channels are of: samples of another are refused.
+    pub model: tandem_runtime::wire::ModelTag,
     /// A status line under this label, of this many seconds in total.
     pub progress: Option<(String, Option<f64>)>,
 }
@@ -57,6 +59,8 @@ pub struct RecordCounts {
     pub cpu_percent: f64,
     /// No sample arrived within the start timeout.
     pub nothing_arrived: bool,
+    /// The run's samples were of this other model (none recorded).
+    pub foreign_model: Option<tandem_runtime::wire::ModelTag>,
 }
 
 /// Subscriber buffer: the largest the services allow, 100 ms at the highest
@@ -112,13 +116,17 @@ impl Ports {
         let mut drained = 0u64;
         while let Some(s) = transport::take(&self.master)? {
             drained += 1;
-            core.on_master(&s, monotonic_ns());
-            sink.master(&s)?;
+            if core.admits(s.model) {
+                core.on_master(&s, monotonic_ns());
+                sink.master(&s)?;
+            }
         }
         while let Some(s) = transport::take(&self.slave)? {
             drained += 1;
-            core.on_slave(&s, monotonic_ns());
-            sink.slave(&s)?;
+            if core.admits(s.model) {
+                core.on_slave(&s, monotonic_ns());
+                sink.slave(&s)?;
+            }
         }
         while let Some(s) = transport::take(&self.stats)? {
             core.on_stats(&s);
@@ -160,8 +168,11 @@ pub fn record(
     let cpu = tandem_runtime::stats::CpuMeter::start();
     let mut core = RecorderCore::new(
         options.rate_hz,
-        options.idle_timeout.as_nanos() as u64,
-        options.start_timeout.as_nanos() as u64,
+        options.model,
+        (
+            options.idle_timeout.as_nanos() as u64,
+            options.start_timeout.as_nanos() as u64,
+        ),
         monotonic_ns(),
     );
     let mut next_flush = monotonic_ns() + FLUSH_PERIOD_NS;
@@ -214,6 +225,10 @@ pub fn record(
         slave_gaps: core.slave_gaps,
         cpu_percent: tandem_runtime::clock::cpu_percent(cpu_ns, wall_ns),
         nothing_arrived: ending == Some(Ending::NothingArrived),
+        foreign_model: match ending {
+            Some(Ending::ForeignModel { theirs }) => Some(theirs),
+            _ => None,
+        },
     };
     write_summary(sink, &counts)?;
     Ok(counts)

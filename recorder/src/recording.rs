@@ -8,7 +8,8 @@ use crate::progress::Status;
 use tandem_format::schema::{LOG_ERROR, LOG_INFO, LOG_WARNING};
 use tandem_format::stream::{Arrival, StreamAccount};
 use tandem_runtime::wire::{
-    Flags, MasterSample, ROLE_MASTER, ROLE_SLAVE, RecorderProgress, Role, SlaveSample, StatsSample,
+    Flags, MasterSample, ModelTag, ROLE_MASTER, ROLE_SLAVE, RecorderProgress, Role, SlaveSample,
+    StatsSample,
 };
 
 /// Events about misses and gaps are summarized at most this often.
@@ -25,6 +26,8 @@ pub enum Ending {
     Idle,
     /// No sample within the start timeout.
     NothingArrived,
+    /// Samples of another model than the recorder's came (none recorded).
+    ForeignModel { theirs: ModelTag },
 }
 
 /// Summaries that wait for the event period.
@@ -56,11 +59,20 @@ pub struct RecorderCore {
     events: Vec<(u8, String)>,
     /// The slave's stats said OUTSIDE_CERTIFICATE (reported once).
     pub outside_certificate: bool,
+    /// The model the recording's channels are of.
+    model: ModelTag,
+    /// The first other model a sample was of.
+    foreign: Option<ModelTag>,
 }
 
 impl RecorderCore {
     /// `rate_hz`: 100 ms of unanswered master ticks is news.
-    pub fn new(rate_hz: f64, idle_timeout_ns: u64, start_timeout_ns: u64, now_ns: u64) -> Self {
+    pub fn new(
+        rate_hz: f64,
+        model: ModelTag,
+        (idle_timeout_ns, start_timeout_ns): (u64, u64),
+        now_ns: u64,
+    ) -> Self {
         Self {
             master: StreamAccount::default(),
             slave: StreamAccount::default(),
@@ -78,7 +90,30 @@ impl RecorderCore {
             status: Status::default(),
             events: Vec::new(),
             outside_certificate: false,
+            model,
+            foreign: None,
         }
+    }
+
+    /// Whether a sample of model `tag` may be recorded: the recording's
+    /// channels name one model's states, so another's are refused, said
+    /// once, and end the recording.
+    pub fn admits(&mut self, tag: ModelTag) -> bool {
+        if tag == self.model {
+            return true;
+        }
+        if self.foreign.is_none() {
+            self.foreign = Some(tag);
+            self.event(
+                LOG_ERROR,
+                format!(
+                    "samples of another model ({}; ours: {}), not recorded",
+                    tag.describe(),
+                    self.model.describe()
+                ),
+            );
+        }
+        false
     }
 
     fn event(&mut self, level: u8, text: String) {
@@ -195,6 +230,9 @@ impl RecorderCore {
 
     /// After each drain: news that waited for it, and whether to stop.
     pub fn after_drain(&mut self, now_ns: u64) -> Option<Ending> {
+        if let Some(theirs) = self.foreign {
+            return Some(Ending::ForeignModel { theirs });
+        }
         if let Some(news) = self.answers.check() {
             self.answer_news(news);
         }
@@ -293,7 +331,11 @@ mod tests {
     const T0: u64 = 7 * S;
 
     fn recording() -> RecorderCore {
-        RecorderCore::new(1000.0, 5 * S, 30 * S, T0)
+        RecorderCore::new(1000.0, paper_tag(), (5 * S, 30 * S), T0)
+    }
+
+    fn paper_tag() -> ModelTag {
+        ModelTag::of_config(&tandem::Config::default())
     }
 
     fn master(seq: u64, stream: u64) -> MasterSample {
@@ -530,6 +572,31 @@ mod tests {
         let last = T0 + 9 * MS;
         assert_eq!(r.after_drain(last + 5 * S), None);
         assert_eq!(r.after_drain(last + 5 * S + 1), Some(Ending::Idle));
+    }
+
+    #[test]
+    fn samples_of_another_model_are_refused_once_and_end_the_recording() {
+        let mut r = recording();
+        let chua = ModelTag {
+            fingerprint: 0x3c89_8c54_b4e7_32e2,
+            states: 3,
+            inputs: 1,
+        };
+        assert!(r.admits(paper_tag()));
+        assert!(!r.admits(chua));
+        assert!(!r.admits(chua), "every such sample is refused");
+        let events = r.take_events();
+        assert_eq!(events.len(), 1, "said once: {events:?}");
+        assert_eq!(events[0].0, LOG_ERROR);
+        assert!(
+            events[0].1.contains("another model (3 states, 1 input")
+                && events[0].1.contains("ours: 4 states, 1 input"),
+            "{events:?}"
+        );
+        assert_eq!(
+            r.after_drain(T0 + MS),
+            Some(Ending::ForeignModel { theirs: chua })
+        );
     }
 
     #[test]

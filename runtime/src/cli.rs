@@ -3,7 +3,6 @@
 
 use crate::wire::RunId;
 use std::path::{Path, PathBuf};
-use tandem::config::Config;
 use tandem_cli::Failure;
 
 /// Flags common to the loop processes.
@@ -78,19 +77,24 @@ impl RunArgs {
         RunId::new(&self.run_id).map_err(|e| Failure::usage(format!("--run-id: {e}")))
     }
 
-    /// The config file with `rate`/`duration` overrides, validated again.
-    pub fn config(&self, rate: Option<f64>, duration: Option<f64>) -> Result<Config, Failure> {
-        let mut config = Config::load_or_paper(self.config.as_deref())?;
+    /// The config file of either kind (the family's or one naming a model
+    /// file) with `rate`/`duration` overrides, validated again.
+    pub fn run_config(
+        &self,
+        rate: Option<f64>,
+        duration: Option<f64>,
+    ) -> Result<tandem::run_config::RunConfig, Failure> {
+        let mut run = tandem::run_config::RunConfig::load_or_paper(self.config.as_deref())?;
+        let timing = run.timing_mut();
         if let Some(rate) = rate {
-            config.timing.rate_hz = rate;
+            timing.rate_hz = rate;
         }
         if let Some(duration) = duration {
-            config.timing.duration_s = duration;
+            timing.duration_s = duration;
         }
-        config
-            .validate()
+        run.validate()
             .map_err(|e| Failure::usage(format!("{e} (after --rate/--duration)")))?;
-        Ok(config)
+        Ok(run)
     }
 }
 

@@ -5,11 +5,12 @@
 //! `main.rs` keeps the ports, the wait, publishing and the statistics
 //! service (ros2_control's `update` apart from its lifecycle).
 
-use tandem::model::Gain;
-use tandem::sim::SlaveSide;
-use tandem::{Config, State};
+use nalgebra::DMatrix;
+use tandem::loop_side::Slave;
+use tandem::pwa_integrate::{InputVector, StateVector};
+use tandem::run_config::RunConfig;
 use tandem_runtime::stats::{LoopStats, Miss, MissLog, RunLength};
-use tandem_runtime::wire::{Flags, MasterSample, ModelTag, ROLE_SLAVE, SlaveSample, head, padded};
+use tandem_runtime::wire::{Flags, MasterSample, ModelTag, ROLE_SLAVE, SlaveSample};
 
 /// The input held in safe mode: zero force, or the last v.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -98,14 +99,14 @@ pub struct Follower {
     rate_hz: f64,
     scenario: u64,
     model: ModelTag,
-    slave: SlaveSide,
+    slave: Slave,
     phase: Phase,
     last: Option<MasterSample>,
     stream: Option<u64>,
     last_receive_ns: u64,
     /// The input the plant got last: what a lost sample's ticks, safe mode
     /// (`--safe-input hold`) and a held tick keep.
-    held_input: f64,
+    held_input: InputVector,
     /// Held ticks so far, the current run of them and the longest.
     pub held_ticks: u64,
     held_run: RunLength,
@@ -117,18 +118,19 @@ pub struct Follower {
 }
 
 impl Follower {
-    pub fn new(params: Params, config: &Config, k: Gain, now_ns: u64) -> Self {
+    /// The follower of `run`'s slave with gain `k` (m x n of its model).
+    pub fn new(params: Params, run: &RunConfig, k: &DMatrix<f64>, now_ns: u64) -> Self {
         Self {
             params,
-            rate_hz: config.timing.rate_hz,
-            scenario: config.scenario_id(),
-            model: ModelTag::of_config(config),
-            slave: SlaveSide::new(config, k),
+            rate_hz: run.timing().rate_hz,
+            scenario: run.scenario_id(),
+            model: ModelTag::of(&run.model()),
+            slave: Slave::new(run, k),
             phase: Phase::AwaitingFirst,
             last: None,
             stream: None,
             last_receive_ns: now_ns,
-            held_input: 0.0,
+            held_input: InputVector::zeros(),
             held_ticks: 0,
             held_run: RunLength::default(),
             crossed: false,
@@ -138,7 +140,7 @@ impl Follower {
         }
     }
 
-    /// [`Config::scenario_id`] of our scenario.
+    /// [`RunConfig::scenario_id`] of our scenario.
     pub fn scenario(&self) -> u64 {
         self.scenario
     }
@@ -159,7 +161,7 @@ impl Follower {
         self.last.as_ref()
     }
 
-    pub fn slave(&self) -> &SlaveSide {
+    pub fn slave(&self) -> &Slave {
         &self.slave
     }
 
@@ -218,10 +220,10 @@ impl Follower {
             return Action::Stop(StopReason::PeerLost);
         }
         let input = match self.params.safe_input {
-            SafeInput::Zero => 0.0,
+            SafeInput::Zero => InputVector::zeros(),
             SafeInput::Hold => self.held_input,
         };
-        let x = State::from(head::<4>(previous.x()));
+        let x = state_of(previous.x());
         let sample = SlaveSample {
             seq: self.next_seq(),
             master_seq: previous.seq,
@@ -230,13 +232,13 @@ impl Follower {
             receive_ns: now_ns,
             publish_ns: now_ns,
             model: self.model,
-            state: padded(&<[f64; 4]>::from(*self.slave.state())),
-            input: padded(&[input]),
-            error: padded(&<[f64; 4]>::from(self.slave.error(&x))),
-            mode: self.slave.mode().number(),
+            state: self.slave.state().into(),
+            input: input.into(),
+            error: self.slave.error(&x).into(),
+            mode: self.slave.mode(),
             flags: Flags::SAFE_MODE,
         };
-        self.slave.advance(input);
+        self.slave.advance(&input);
         mode.ticks += 1;
         mode.next_tick_ns += self.params.period_ns;
         self.stats.counters.safe_ticks += 1;
@@ -274,10 +276,10 @@ impl Follower {
             return Action::Skip;
         }
         let mut flags = self.catch_up(master, new_stream);
-        let x = State::from(head::<4>(master.x()));
-        let v = self.slave.control(&x, master.u()[0]);
+        let x = state_of(master.x());
+        let v = self.slave.control(&x, &input_of(master.u()));
         let e = self.slave.error(&x);
-        if !(v.is_finite() && e.norm().is_finite()) {
+        if !(v.norm().is_finite() && e.norm().is_finite()) {
             return Action::Stop(StopReason::Diverged { tick: master.seq });
         }
         if self.crossed {
@@ -295,10 +297,10 @@ impl Follower {
             receive_ns,
             publish_ns: 0,
             model: self.model,
-            state: padded(&<[f64; 4]>::from(*self.slave.state())),
-            input: padded(&[v]),
-            error: padded(&<[f64; 4]>::from(e)),
-            mode: self.slave.mode().number(),
+            state: self.slave.state().into(),
+            input: v.into(),
+            error: e.into(),
+            mode: self.slave.mode(),
             flags: flags | (master.flags & Flags::FINAL),
         })
     }
@@ -326,17 +328,17 @@ impl Follower {
         let gap = master.seq - expected;
         self.stats.counters.lost_samples += gap;
         for _ in 0..gap {
-            self.slave.advance(self.held_input);
+            self.slave.advance(&self.held_input);
         }
         Flags::GAP
     }
 
     /// What the plant gets over the answer's tick: v, or on a held tick
     /// the input it already has.
-    fn applied(&mut self, answer: &SlaveSample) -> f64 {
+    fn applied(&mut self, answer: &SlaveSample) -> InputVector {
         if !answer.flags.contains(Flags::HELD) {
             self.held_run.end();
-            return answer.v()[0];
+            return input_of(answer.v());
         }
         self.held_ticks += 1;
         self.held_run.extend();
@@ -387,19 +389,32 @@ impl Follower {
             return Some(StopReason::Final);
         }
         let input = self.applied(answer);
-        let report = self.slave.advance(input);
+        let crossings = self.slave.advance(&input);
         self.held_input = input;
-        self.crossed = report.crossings > 0;
-        self.stats.counters.crossings += u64::from(report.crossings);
+        self.crossed = crossings > 0;
+        self.stats.counters.crossings += u64::from(crossings);
         None
     }
+}
+
+/// A sample's used states at capacity (zeros past them, whatever the
+/// wire held there).
+fn state_of(used: &[f64]) -> StateVector {
+    StateVector::from_fn(|i, _| used.get(i).copied().unwrap_or(0.0))
+}
+
+/// A sample's used inputs at capacity.
+fn input_of(used: &[f64]) -> InputVector {
+    InputVector::from_fn(|i, _| used.get(i).copied().unwrap_or(0.0))
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use tandem::sim::{MasterSide, Simulation};
-    use tandem_runtime::wire::Flags;
+    use tandem::model::Gain;
+    use tandem::sim::{MasterSide, Simulation, SlaveSide};
+    use tandem::{Config, State};
+    use tandem_runtime::wire::{Flags, head, padded};
 
     const PERIOD: u64 = 1_000_000;
     /// CLOCK_MONOTONIC of tick 0 in these tests.
@@ -463,8 +478,14 @@ mod tests {
         }
     }
 
+    /// A follower of the family's `config`.
+    fn family_follower(params: Params, config: &Config, k: Gain, now_ns: u64) -> Follower {
+        let k = DMatrix::from_row_slice(1, 4, k.as_slice());
+        Follower::new(params, &RunConfig::Family(*config), &k, now_ns)
+    }
+
     fn follower(config: &Config) -> Follower {
-        Follower::new(params(), config, gain(), T0 - 1_000_000)
+        family_follower(params(), config, gain(), T0 - 1_000_000)
     }
 
     #[test]
@@ -497,7 +518,7 @@ mod tests {
             late_input: LateInput::Hold,
             ..params()
         };
-        let mut f = Follower::new(hold, &config, gain(), T0 - 1_000_000);
+        let mut f = family_follower(hold, &config, gain(), T0 - 1_000_000);
         // Ticks 100..=104, 700 and the final 2000 answered 1.5 periods
         // late; the rest at 3 µs. The final one is not held: no tick follows.
         let late = |k: u64| (100..=104).contains(&k) || k == 700 || k == 2000;
@@ -533,7 +554,10 @@ mod tests {
         }
         assert_eq!((f.held_ticks, f.longest_held_run()), (6, 5));
         // Holding changed the run: the ideal reference differs after tick 100.
-        assert_ne!(f.slave().state(), &ideal.last().unwrap().y);
+        assert_ne!(
+            f.slave().state().fixed_rows::<4>(0),
+            ideal.last().unwrap().y
+        );
     }
 
     #[test]
@@ -572,7 +596,7 @@ mod tests {
             let a = answer(&mut f, s);
             side.advance(a.v()[0]);
         }
-        let held = f.held_input;
+        let held = f.held_input[0];
         // Ticks 5 and 6 never arrive.
         let a = answer(&mut f, &samples[7]);
         side.advance(held);
@@ -585,6 +609,44 @@ mod tests {
             "the plant stayed on the master's clock"
         );
         assert_eq!(a.seq, 5, "our own sequence has no gap");
+    }
+
+    #[test]
+    fn a_model_s_follower_answers_as_the_reference_loop_bit_for_bit() {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/chua.toml");
+        let mut run = RunConfig::load_or_paper(Some(&path)).unwrap();
+        run.timing_mut().duration_s = 3.0;
+        let k = DMatrix::from_row_slice(1, 3, &[-20.0, -9.0, 0.0]);
+        let mut f = Follower::new(params(), &run, &k, T0 - 1_000_000);
+        let mut master = tandem::loop_side::Master::new(&run);
+        let reference = tandem::loop_sim::LoopSimulation::new(&run, &k);
+        let mut crossings = 0;
+        for tick in reference {
+            let k = tick.k;
+            let sample = MasterSample {
+                seq: k,
+                t: master.time(),
+                publish_ns: T0 + k * PERIOD,
+                scenario: run.scenario_id(),
+                stream: 1,
+                model: ModelTag::of(&run.model()),
+                state: master.state().into(),
+                input: master.input().into(),
+                mode: master.mode(),
+                flags: if k == run.timing().last_tick() {
+                    Flags::FINAL
+                } else {
+                    Flags::empty()
+                },
+            };
+            let answer = answer(&mut f, &sample);
+            assert_eq!(answer.state, <[f64; 8]>::from(tick.y), "tick {k}");
+            assert_eq!(answer.input, <[f64; 4]>::from(tick.v), "tick {k}");
+            assert_eq!(answer.mode, tick.mode_y);
+            assert_eq!((answer.y().len(), answer.v().len()), (3, 1));
+            crossings += master.advance();
+        }
+        assert!(crossings > 0 && f.stats.counters.crossings > 0);
     }
 
     #[test]
@@ -696,7 +758,7 @@ mod tests {
     #[test]
     fn a_zero_peer_timeout_keeps_safe_mode_until_a_master_returns() {
         let config = Config::default();
-        let mut f = Follower::new(
+        let mut f = family_follower(
             Params {
                 peer_timeout_ns: 0,
                 ..params()
@@ -817,7 +879,7 @@ mod tests {
         let mut config = Config::default();
         config.timing.duration_s = 20.0;
         // Finite and destabilizing: |v| overflows within a few seconds.
-        let mut f = Follower::new(params(), &config, Gain::from([1e6; 4]), T0);
+        let mut f = family_follower(params(), &config, Gain::from([1e6; 4]), T0);
         for sample in master_samples(&config, 20_001, Flags::empty()) {
             match f.on_sample(&sample, sample.publish_ns) {
                 Action::Answer(mut answer) => {

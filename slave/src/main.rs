@@ -8,8 +8,8 @@ use clap::Parser;
 use follower::{Action, Follower, LateInput, Params, SafeInput, StopReason};
 use std::io::Write;
 use std::path::PathBuf;
-use tandem::sim::Tick;
-use tandem::{Config, Coverage, Mode, State};
+use tandem::loop_sim::{Dimensions, LoopTick};
+use tandem::run_config::RunConfig;
 use tandem_cli::{Exit, Failure, run_main};
 use tandem_runtime::alloc_count::{LoopResources, LoopUsage};
 use tandem_runtime::cli::{GainArgs, RunArgs};
@@ -19,7 +19,7 @@ use tandem_runtime::shutdown::StopFlag;
 use tandem_runtime::stats_json::SlaveReport;
 use tandem_runtime::transport::{self, Transport, TransportError};
 use tandem_runtime::wait::Spin;
-use tandem_runtime::wire::{Flags, MasterSample, SlaveSample, head};
+use tandem_runtime::wire::{Flags, MasterSample, SlaveSample};
 
 #[derive(Parser)]
 #[command(
@@ -149,8 +149,8 @@ enum Ended {
 }
 
 /// The knobs in nanoseconds, validated by clap and the config.
-fn params(args: &Args, config: &Config) -> Params {
-    let period_ns = tandem_runtime::clock::period_ns(config.timing.rate_hz);
+fn params(args: &Args, rate_hz: f64) -> Params {
+    let period_ns = tandem_runtime::clock::period_ns(rate_hz);
     Params {
         period_ns,
         deadline_ns: args.deadline_us.map_or(period_ns / 2, |us| us * 1000),
@@ -196,7 +196,7 @@ struct Postprocess {
     /// Set on every stats sample: OUTSIDE_CERTIFICATE when the gain's
     /// certificate does not cover the configured object.
     stats_flags: Flags,
-    trace: Option<Vec<Tick>>,
+    trace: Option<Vec<LoopTick>>,
     trace_overflow: u64,
     resources: LoopResources,
     warm_cycles: u64,
@@ -204,9 +204,10 @@ struct Postprocess {
 }
 
 impl Postprocess {
-    fn new(args: &Args, config: &Config, coverage: &Coverage) -> Self {
+    fn new(args: &Args, run: &RunConfig, certified: bool) -> Self {
+        let timing = run.timing();
         Self {
-            stats_flags: if coverage.is_certified() {
+            stats_flags: if certified {
                 Flags::empty()
             } else {
                 Flags::OUTSIDE_CERTIFICATE
@@ -214,10 +215,10 @@ impl Postprocess {
             trace: args
                 .trace
                 .as_ref()
-                .map(|_| Vec::with_capacity(config.timing.last_tick() as usize + 1)),
+                .map(|_| Vec::with_capacity(timing.last_tick() as usize + 1)),
             trace_overflow: 0,
             resources: LoopResources::default(),
-            warm_cycles: tandem_runtime::alloc_count::warm_cycles(config.timing.rate_hz),
+            warm_cycles: tandem_runtime::alloc_count::warm_cycles(timing.rate_hz),
             stats_cadence: Every::second_after(monotonic_ns()),
         }
     }
@@ -237,15 +238,15 @@ impl Postprocess {
         self.resources.check_faults(monotonic_ns());
         if let Some(trace) = self.trace.as_mut() {
             if trace.len() < trace.capacity() {
-                trace.push(Tick {
+                trace.push(LoopTick {
                     k: master.seq,
                     t: master.t,
-                    x: State::from(head::<4>(master.x())),
-                    y: State::from(head::<4>(answer.y())),
-                    u: master.u()[0],
-                    v: answer.v()[0],
-                    mode_x: Mode::from_number(master.mode).unwrap_or(Mode::Free),
-                    mode_y: Mode::from_number(answer.mode).unwrap_or(Mode::Free),
+                    x: master.state.into(),
+                    y: answer.state.into(),
+                    u: master.input.into(),
+                    v: answer.input.into(),
+                    mode_x: master.mode,
+                    mode_y: answer.mode,
                 });
             } else {
                 self.trace_overflow += 1;
@@ -313,24 +314,23 @@ fn follow(
 }
 
 fn run(args: Args) -> Result<(), Failure> {
-    let config = args.run.config(args.rate, args.duration)?;
+    let run = args.run.run_config(args.rate, args.duration)?;
     let run_id = args.run.run_id()?;
-    let gains = args.gain.require(&config.plant)?;
-    let coverage = gains.coverage(&config.plant);
-    check_outputs(&args, &config)?;
-    let params = params(&args, &config);
+    let gain = args.gain.require_for(&run)?;
+    check_outputs(&args, &run)?;
+    let params = params(&args, run.timing().rate_hz);
     let spin = args.run.spin(params.period_ns)?;
     let LoopProcess { stop, transport } =
         LoopProcess::start("tandem-slave", &run_id, &args.run.realtime)?;
     let mut ports = Ports::open(&transport, spin)?;
-    let mut post = Postprocess::new(&args, &config, &coverage);
-    let mut follower = Follower::new(params, &config, gains.k, monotonic_ns());
+    let mut post = Postprocess::new(&args, &run, gain.certified);
+    let mut follower = Follower::new(params, &run, &gain.k, monotonic_ns());
     tandem_runtime::alloc_count::prefault_stack();
-    eprintln!("tandem-slave: ready (run {run_id}, gain {})", gains.origin);
-    if !coverage.is_certified() {
+    eprintln!("tandem-slave: ready (run {run_id}, gain {})", gain.origin);
+    if !gain.certified {
         eprintln!(
             "tandem-slave: warning: the gain runs {} (--allow-plant-mismatch)",
-            coverage.describe(&gains)
+            gain.certificate
         );
     }
 
@@ -342,7 +342,7 @@ fn run(args: Args) -> Result<(), Failure> {
         follower.stats.wire(Flags::FINAL | post.stats_flags),
     );
     if let (Some(path), Some(trace)) = (&args.trace, &post.trace) {
-        write_trace(path, trace)?;
+        write_trace(path, Dimensions::of(&run), trace)?;
         if post.trace_overflow > 0 {
             eprintln!(
                 "tandem-slave: warning: trace full, {} ticks not traced (raise --duration)",
@@ -352,15 +352,15 @@ fn run(args: Args) -> Result<(), Failure> {
     }
     let mut figures = slave_report(
         &args,
-        &config,
+        run.timing().rate_hz,
         &run_id.to_string(),
         &follower,
         &usage,
         &ended,
         &ports.inbox.spin,
     );
-    figures.certificate = coverage.describe(&gains);
-    figures.object_certified = coverage.is_certified();
+    figures.certificate = gain.certificate;
+    figures.object_certified = gain.certified;
     report(&args, &figures)?;
     final_stats?;
     outcome(ended, &follower, &args)
@@ -403,11 +403,11 @@ fn outcome(ended: Ended, follower: &Follower, args: &Args) -> Result<(), Failure
 const MAX_TRACE_TICKS: u64 = 10_000_000;
 
 /// Output paths and the trace's size, checked before anything is created.
-fn check_outputs(args: &Args, config: &Config) -> Result<(), Failure> {
+fn check_outputs(args: &Args, run: &RunConfig) -> Result<(), Failure> {
     args.run.check_outputs()?;
     if let Some(path) = &args.trace {
         tandem_runtime::cli::check_output("--trace", path)?;
-        let ticks = config.timing.last_tick() + 1;
+        let ticks = run.timing().last_tick() + 1;
         if ticks > MAX_TRACE_TICKS {
             return Err(Failure::usage(format!(
                 "--trace keeps every tick in memory: {ticks} ticks (--duration x --rate) \
@@ -418,14 +418,18 @@ fn check_outputs(args: &Args, config: &Config) -> Result<(), Failure> {
     Ok(())
 }
 
-fn write_trace(path: &std::path::Path, trace: &[Tick]) -> Result<(), Failure> {
+fn write_trace(
+    path: &std::path::Path,
+    dimensions: Dimensions,
+    trace: &[LoopTick],
+) -> Result<(), Failure> {
     let fail =
         |e: std::io::Error| Failure::runtime(format!("cannot write trace {}: {e}", path.display()));
     let file = std::fs::File::create(path).map_err(fail)?;
     let mut out = std::io::BufWriter::new(file);
-    writeln!(out, "{}", Tick::CSV_HEADER).map_err(fail)?;
+    writeln!(out, "{}", dimensions.csv_header()).map_err(fail)?;
     for tick in trace {
-        writeln!(out, "{}", tick.csv_row()).map_err(fail)?;
+        writeln!(out, "{}", dimensions.csv_row(tick)).map_err(fail)?;
     }
     out.flush().map_err(fail)
 }
@@ -442,7 +446,7 @@ fn report(args: &Args, figures: &SlaveReport) -> Result<(), Failure> {
 /// The run's figures, as `--stats-json` writes them and stderr prints them.
 fn slave_report(
     args: &Args,
-    config: &Config,
+    rate_hz: f64,
     run_id: &str,
     follower: &Follower,
     usage: &LoopUsage,
@@ -454,9 +458,9 @@ fn slave_report(
     SlaveReport {
         role: "slave".into(),
         run_id: run_id.into(),
-        rate_hz: config.timing.rate_hz,
+        rate_hz,
         counters: stats.counters,
-        deadline_us: params(args, config).deadline_ns as f64 / 1e3,
+        deadline_us: params(args, rate_hz).deadline_ns as f64 / 1e3,
         latency_us: stats.latency.summary(),
         receive_latency_us: stats.receive.summary(),
         compute_us: stats.compute.summary(),
@@ -465,7 +469,7 @@ fn slave_report(
         final_error_norm: last.map(|m| {
             follower
                 .slave()
-                .error(&State::from(head::<4>(m.x())))
+                .error(&tandem::pwa_integrate::StateVector::from(m.state))
                 .norm()
         }),
         stopped_by_signal: matches!(ended, Ended::Signal),

@@ -12,6 +12,7 @@ use clap::{Args, Parser, Subcommand, ValueEnum};
 use nalgebra::{DMatrix, DVector};
 use std::path::{Path, PathBuf};
 use tandem::gains::{self, SolverFigures};
+use tandem::run_config::RunConfig;
 use tandem::{FingerprintCheck, Gain, Gains, Plant};
 use tandem_cli::{Exit, Failure, run_main};
 use tandem_synth::certificate::{CheckReport, MARGIN, sampled_spectral_radii, spectral_abscissae};
@@ -211,8 +212,8 @@ pub fn print_json(value: &impl serde::Serialize) {
 
 fn solve(args: SolveArgs) -> Result<(), Failure> {
     let config = match model_cli::object(&args.common)? {
-        model_cli::Object::Family(config) => config,
-        model_cli::Object::Model(found) => return model_cli::solve(&args, &found),
+        RunConfig::Family(config) => config,
+        RunConfig::Model(found) => return model_cli::solve(&args, &found),
     };
     let plant = Plant::new(config.plant);
     if args.uncertain.is_some() && args.method != Method::Robust {
@@ -499,8 +500,8 @@ fn given_gain(args: &CertifyArgs, plant: &Plant) -> Result<Gains, Failure> {
 
 fn certify(args: CertifyArgs) -> Result<(), Failure> {
     let config = match model_cli::object(&args.common)? {
-        model_cli::Object::Family(config) => config,
-        model_cli::Object::Model(found) => return model_cli::certify(&args, &found),
+        RunConfig::Family(config) => config,
+        RunConfig::Model(found) => return model_cli::certify(&args, &found),
     };
     let plant = Plant::new(config.plant);
     let mut given = given_gain(&args, &plant)?;
@@ -597,8 +598,8 @@ fn tradeoff(args: TradeoffArgs) -> Result<(), Failure> {
         .map(|g| positive("max-gain", *g))
         .collect::<Result<_, _>>()?;
     let config = match object {
-        model_cli::Object::Family(config) => config,
-        model_cli::Object::Model(found) => return model_cli::tradeoff(&args, &found, &bounds),
+        RunConfig::Family(config) => config,
+        RunConfig::Model(found) => return model_cli::tradeoff(&args, &found, &bounds),
     };
     let plant = Plant::new(config.plant);
     let mut rows = Vec::new();

@@ -14,45 +14,30 @@ use crate::{
 use nalgebra::DMatrix;
 use std::path::Path;
 use tandem::Config;
-use tandem::model_config::{ModelConfig, names_a_model};
+use tandem::model_config::ModelConfig;
 use tandem::pwa::PwaModel;
 use tandem::pwa_gains::{ModelGains, ModelGainsFile};
+use tandem::run_config::RunConfig;
 use tandem_cli::{Exit, Failure};
 use tandem_synth::outcome::{ModelCertified, SolverRun, TradeoffRow, matrix_rows};
 use tandem_synth::pwa::{self, Refusal};
 use tandem_synth::pwa_theorem;
 use tandem_synth::sampled::LoopMaps;
 
-/// What a command works on: the paper's family (a config of named
-/// parameters) or a model file.
-pub enum Object {
-    Family(Config),
-    Model(ModelConfig),
-}
-
 /// `--model FILE`, or `--config` (a family's or one naming a model), or
 /// the paper's scenario.
-pub fn object(common: &Common) -> Result<Object, Failure> {
+pub fn object(common: &Common) -> Result<RunConfig, Failure> {
     if let Some(path) = &common.model {
-        return Ok(Object::Model(ModelConfig::of_model_file(path)?));
+        return Ok(RunConfig::Model(ModelConfig::of_model_file(path)?));
     }
-    let Some(path) = &common.config else {
-        return Ok(Object::Family(Config::default()));
-    };
-    let text = tandem::input::read_text(path)
-        .map_err(|e| Failure::usage(format!("cannot read config file {}: {e}", path.display())))?;
-    if names_a_model(&text) {
-        Ok(Object::Model(ModelConfig::parse(&text, path)?))
-    } else {
-        Ok(Object::Family(Config::parse(&text, path)?))
-    }
+    Ok(RunConfig::load_or_paper(common.config.as_deref())?)
 }
 
 /// The family's config, or a usage error naming what needs it.
 pub fn family_only(common: &Common, what: &str) -> Result<Config, Failure> {
     match object(common)? {
-        Object::Family(config) => Ok(config),
-        Object::Model(found) => Err(no_parameters(&found, what)),
+        RunConfig::Family(config) => Ok(config),
+        RunConfig::Model(found) => Err(no_parameters(&found, what)),
     }
 }
 

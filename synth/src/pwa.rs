@@ -328,7 +328,7 @@ mod tests {
         let (alpha, p) = certified_decay_rate(&model, &k).unwrap().unwrap();
         let eigen = p.symmetric_eigenvalues();
         let overshoot = (eigen.max() / eigen.min()).sqrt();
-        let integrator = tandem::pwa_integrate::PwaIntegrator::new(&model);
+        let integrator = tandem::pwa_integrate::PwaIntegrator::new(&model, 1e-3);
         let mut x = nalgebra::DVector::from_vec(vec![0.1, 0.0, 0.0]);
         let mut y = nalgebra::DVector::from_vec(vec![-0.6, 0.2, 0.4]);
         let e0 = (&y - &x).norm();
@@ -365,21 +365,5 @@ mod tests {
         );
         let wrong = certified_decay_rate(&chua(), &DMatrix::zeros(1, 4)).unwrap_err();
         assert!(wrong.to_string().contains("needs 1x3"), "{wrong}");
-    }
-}
-#[cfg(test)]
-mod probe {
-    use super::*;
-    #[test]
-    fn probe_synth() {
-        let model = PwaModel::parse(include_str!("../../models/chua.toml")).unwrap();
-        for alpha in [1.2, 1.24, 1.25, 1.26, 1.28, 1.29] {
-            let out = synthesize_at(&model, 20.0, alpha);
-            match out {
-                Ok(Some(s)) => println!("{alpha}: ok {:?} |K| {}", s.solution.status, s.k.norm()),
-                Ok(None) => println!("{alpha}: none"),
-                Err(e) => println!("{alpha}: err {e}"),
-            }
-        }
     }
 }

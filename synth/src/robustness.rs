@@ -6,9 +6,9 @@
 
 use crate::curves::{self, Axis, Curve};
 use crate::loop_cli::{check_held, loop_rate};
-use crate::model_cli::Object;
 use crate::{Common, positive, solver_failure};
 use std::path::PathBuf;
+use tandem::run_config::RunConfig;
 use tandem::{Gain, Plant};
 use tandem_cli::Failure;
 use tandem_synth::outcome::{HeldCurve, HeldPoint, Robustness};
@@ -120,19 +120,19 @@ pub fn curves(gains: Vec<(&'static str, LoopMaps)>, held: &[usize]) -> Result<Ve
 /// The gains of the comparison as error maps at `period`: the paper's
 /// four on the family; Theorem 4.1's and the incremental one on a model.
 fn compared(
-    object: &Object,
+    object: &RunConfig,
     args: &RobustnessArgs,
     period: f64,
 ) -> Result<Vec<(&'static str, LoopMaps)>, Failure> {
     match object {
-        Object::Family(config) => {
+        RunConfig::Family(config) => {
             let plant = Plant::new(config.plant);
             Ok(gains(&plant, args)?
                 .into_iter()
                 .map(|(name, k)| (name, LoopMaps::of_plant(&plant, &k, period)))
                 .collect())
         }
-        Object::Model(found) => {
+        RunConfig::Model(found) => {
             let model = &found.model;
             let Some(bound) = args.max_gain else {
                 return Err(Failure::usage(
@@ -157,8 +157,8 @@ fn compared(
 pub fn run(args: RobustnessArgs) -> Result<(), Failure> {
     let object = crate::model_cli::object(&args.common)?;
     let config_rate = match &object {
-        Object::Family(config) => config.timing.rate_hz,
-        Object::Model(found) => found.timing.rate_hz,
+        RunConfig::Family(config) => config.timing.rate_hz,
+        RunConfig::Model(found) => found.timing.rate_hz,
     };
     let rate_hz = loop_rate(args.rate, config_rate)?;
     check_held(&args.held)?;
