@@ -109,6 +109,7 @@ fn each_program_lists_the_codes_the_docs_give_it() {
         "tandem-recorder record",
         "tandem-recorder report",
         "tandem-recorder verify",
+        "tandem-recorder layout",
         "tandem-synth",
         "tandem-probe",
         "tandem-soak",

@@ -3,11 +3,15 @@
 //! samples carry) in real time at 1 kHz, against the in-process reference
 //! loop, and two processes on different models refusing each other.
 
+mod common;
+
+use common::exit::assert_exit;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::Duration;
 use tandem::loop_sim::{Dimensions, LoopSimulation};
 use tandem::run_config::RunConfig;
+use tandem_cli::Exit;
 use tandem_testkit::{
     Launch, Master, MasterReport, Recorder, Scratch, Slave, SlaveReport, edited, read_report,
 };
@@ -121,6 +125,18 @@ fn the_largest_model_runs_at_1_khz_with_nothing_lost_bit_for_bit() {
     assert_eq!(slave.rate_hz, 1000.0);
 }
 
+/// The process stopped with exit 2 naming the samples' model and its own.
+fn assert_refused_naming_both(process: &mut tandem_testkit::Proc, theirs: &str, ours: &str) {
+    let status = process.wait(LIMIT);
+    let stderr = process.stderr_text();
+    assert_eq!(status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.contains(&format!("another model ({theirs}"))
+            && stderr.contains(&format!("ours: {ours}")),
+        "{stderr}"
+    );
+}
+
 #[test]
 fn master_and_slave_on_different_models_refuse_each_other_naming_both() {
     let scratch = Scratch::new("model-foreign");
@@ -132,14 +148,7 @@ fn master_and_slave_on_different_models_refuse_each_other_naming_both() {
     })
     .spawn_piped();
     let mut master = edited(Master::new(&scratch.id), |m| m.duration = Some(2.0)).spawn();
-    let status = slave.wait(LIMIT);
-    let stderr = slave.stderr_text();
-    assert_eq!(status.code(), Some(2), "{stderr}");
-    assert!(
-        stderr.contains("another model (4 states, 1 input")
-            && stderr.contains("ours: 3 states, 1 input"),
-        "{stderr}"
-    );
+    assert_refused_naming_both(&mut slave, "4 states, 1 input", "3 states, 1 input");
     assert!(
         master.wait(LIMIT).success(),
         "the master never depends on the slave"
@@ -185,14 +194,7 @@ fn a_recorder_of_the_paper_s_family_refuses_a_model_s_samples_naming_both() {
         m.duration = Some(2.0);
     })
     .spawn();
-    let status = recorder.wait(LIMIT);
-    let stderr = recorder.stderr_text();
-    assert_eq!(status.code(), Some(2), "{stderr}");
-    assert!(
-        stderr.contains("another model (3 states, 1 input")
-            && stderr.contains("ours: 4 states, 1 input"),
-        "{stderr}"
-    );
+    assert_refused_naming_both(&mut recorder, "3 states, 1 input", "4 states, 1 input");
     assert!(
         master.wait(LIMIT).success(),
         "the loop does not depend on it"
@@ -217,5 +219,152 @@ fn a_recorder_of_the_paper_s_family_refuses_a_model_s_samples_naming_both() {
     assert_eq!(
         samples, 0,
         "no sample of another model recorded: {topics:?}"
+    );
+}
+
+/// Records `seconds` of a real-time run of the config's model.
+fn record_model_run(scratch: &Scratch, name: &str, seconds: f64) -> PathBuf {
+    let path = config(name);
+    let gains = theorem_gain(scratch, &path);
+    let file = scratch.path("run.mcap");
+    let _machine = tandem_testkit::exclusive();
+    let mut recorder = edited(Recorder::new(&scratch.id, file.clone()), |r| {
+        r.config = Some(path.clone());
+        r.gains = Some(gains.clone());
+    })
+    .spawn();
+    let mut slave = edited(Slave::new(&scratch.id), |s| {
+        s.run.config = Some(path.clone());
+        s.gains = Some(gains.clone());
+        s.duration = Some(seconds);
+    })
+    .spawn();
+    let mut master = edited(Master::new(&scratch.id), |m| {
+        m.run.config = Some(path.clone());
+        m.duration = Some(seconds);
+        m.wait_subscribers = Some(2);
+    })
+    .spawn();
+    assert!(master.wait(LIMIT).success());
+    assert!(slave.wait(LIMIT).success());
+    assert!(recorder.wait(LIMIT).success(), "the recorder failed");
+    file
+}
+
+#[test]
+fn a_model_s_recording_names_its_states_and_every_message_fits_its_schema() {
+    let scratch = Scratch::new("model-recording");
+    let file = record_model_run(&scratch, "chua.toml", 2.0);
+    let bytes = std::fs::read(&file).unwrap();
+    let mut validators = std::collections::BTreeMap::new();
+    let mut per_topic = std::collections::BTreeMap::<String, u64>::new();
+    for message in mcap::MessageStream::new(&bytes).unwrap() {
+        let message = message.unwrap();
+        let channel = &message.channel;
+        let validator = validators.entry(channel.topic.clone()).or_insert_with(|| {
+            let schema = channel.schema.as_ref().expect("a schema per channel");
+            let schema: serde_json::Value = serde_json::from_slice(&schema.data).unwrap();
+            jsonschema::validator_for(&schema).unwrap()
+        });
+        let value: serde_json::Value = serde_json::from_slice(&message.data).unwrap();
+        if let Err(error) = validator.validate(&value) {
+            panic!("{}: {value} fails its schema: {error}", channel.topic);
+        }
+        if channel.topic == "/master/state" && !per_topic.contains_key("/master/state") {
+            let fields: Vec<&str> = value
+                .as_object()
+                .unwrap()
+                .keys()
+                .map(String::as_str)
+                .collect();
+            assert_eq!(fields, ["t", "seq", "x1", "x2", "x3", "v", "mode", "flags"]);
+        }
+        *per_topic.entry(channel.topic.clone()).or_default() += 1;
+    }
+    for topic in [
+        "/master/state",
+        "/slave/state",
+        "/sync/error",
+        "/slave/control",
+        "/loop/timing",
+    ] {
+        assert_eq!(per_topic.get(topic), Some(&2001), "{topic}: {per_topic:?}");
+    }
+    let info = tandem_format::read::header(&file).unwrap();
+    let run = &info.metadata[tandem_format::metadata::RUN];
+    assert_eq!(run[tandem_format::metadata::RUN_MODEL], "chua");
+    let model_file =
+        std::fs::read(Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/chua.toml")).unwrap();
+    assert_eq!(
+        info.attachments["model.toml"], model_file,
+        "the model file is attached"
+    );
+    assert!(info.attachments.contains_key("gains.toml"));
+    // report and verify say what they cannot do yet, naming the model.
+    let recorder = tandem_testkit::binaries::path("tandem-recorder");
+    let report = Command::new(&recorder)
+        .arg("report")
+        .arg(&file)
+        .output()
+        .unwrap();
+    assert_eq!(report.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&report.stderr).contains("a recording of model chua"));
+    let verify = Command::new(&recorder)
+        .arg("verify")
+        .arg(&file)
+        .output()
+        .unwrap();
+    assert!(!verify.status.success());
+    assert!(
+        String::from_utf8_lossy(&verify.stdout).contains("a recording of model chua"),
+        "{verify:?}"
+    );
+}
+
+#[test]
+fn a_model_s_layout_plots_its_fields_and_its_recording_passes_foxglove_s_checks() {
+    let scratch = Scratch::new("model-foxglove");
+    let file = record_model_run(&scratch, "chain.toml", 2.0);
+    let layout = scratch.path("layout.json");
+    let recorder = tandem_testkit::binaries::path("tandem-recorder");
+    let write_layout = |file: &Path, to: &Path| {
+        (Command::new(&recorder)
+            .arg("layout")
+            .arg(file)
+            .arg("-o")
+            .arg(to))
+        .output()
+        .unwrap()
+    };
+    assert_exit(
+        "tandem-recorder layout",
+        Exit::Ok,
+        &write_layout(&file, &layout),
+    );
+    let full = write_layout(&file, Path::new("/dev/full"));
+    assert_exit("tandem-recorder layout", Exit::Runtime, &full);
+    let not_mcap = scratch.file("not.mcap", "not a recording\n");
+    let refused = write_layout(&not_mcap, &scratch.path("no.json"));
+    assert_exit("tandem-recorder layout", Exit::Usage, &refused);
+    assert!(String::from_utf8_lossy(&refused.stderr).contains("not.mcap"));
+    let written: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(&layout).unwrap()).unwrap();
+    let paths = written["configById"]["Plot!error_components"]["paths"]
+        .as_array()
+        .unwrap();
+    assert_eq!(paths.len(), 8, "one line per state of the chain");
+    assert_eq!(paths[7]["value"], "/sync/error.e8");
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let check = tandem_testkit::node::script("check_recording.mjs")
+        .arg(&file)
+        .arg(&layout)
+        .arg(root.join("format/src/foxglove_log.schema.json"))
+        .output()
+        .expect("node runs");
+    assert!(
+        check.status.success(),
+        "{}{}",
+        String::from_utf8_lossy(&check.stdout),
+        String::from_utf8_lossy(&check.stderr)
     );
 }

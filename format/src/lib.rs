@@ -3,6 +3,8 @@
 //! streaming reader, and what a lost sample is (`stream`).
 
 pub mod metadata;
+pub mod model_channels;
+pub mod model_layout;
 pub mod read;
 pub mod schema;
 pub mod stream;

@@ -45,3 +45,12 @@ pub const DEADLINE_MISSES: &str = "deadline_misses";
 pub const SLAVE_GAPS: &str = "slave_gaps";
 pub const FAILED_CONNECTIONS: &str = "failed_connections";
 pub const CPU_PERCENT: &str = "cpu_percent";
+
+/// Entries of [`RUN`] of a model's run (a config naming a model file): the
+/// model's name and [`tandem::pwa::PwaModel::fingerprint`], in place of
+/// the family's plant fingerprint. A reader of the family's recordings
+/// only refuses a file that has them.
+pub const RUN_MODEL: &str = "model";
+pub const RUN_MODEL_FINGERPRINT: &str = "model_fingerprint";
+/// Entry of [`GAINS`] of a model's gain: the model it was made for.
+pub const GAIN_MODEL_FINGERPRINT: &str = "model_fingerprint";

@@ -5,6 +5,7 @@
 
 pub mod answers;
 pub mod live;
+pub mod model_records;
 pub mod progress;
 pub mod record;
 pub mod recording;

@@ -5,14 +5,18 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 use tandem::Config;
+use tandem::model_config::ModelConfig;
+use tandem::run_config::RunConfig;
 use tandem_analysis::completeness::{Completeness, Extent};
 use tandem_analysis::figures::{Figures, Metrics, ReportOutput, markdown};
 use tandem_analysis::plots::{self, Curves};
 use tandem_analysis::verify::{self, Judgement, Verifier, VerifyError, VerifyOutput, Word};
 use tandem_cli::{Exit, Failure, run_main};
 use tandem_format::metadata;
+use tandem_format::model_channels::ModelChannels;
 use tandem_format::read::{self, FileInfo, ReadError, Visit};
 use tandem_recorder::live::Live;
+use tandem_recorder::model_records::{Records, model_records};
 use tandem_recorder::record::{RecordOptions, record};
 use tandem_recorder::sink::McapSink;
 use tandem_runtime::cli::GainArgs;
@@ -44,6 +48,20 @@ enum Command {
     /// incomplete, diverged or unreadable; the exit status is the worst's.
     #[command(after_help = verify_help())]
     Verify(VerifyArgs),
+    /// Write a Foxglove layout for a recording: the paper's for the
+    /// family's runs, its panels drawing the model's states, inputs and
+    /// error components for a model's run (from its attached model file).
+    #[command(after_help = Exit::help(&[Exit::Ok, Exit::Runtime, Exit::Usage]))]
+    Layout(LayoutArgs),
+}
+
+#[derive(Args)]
+struct LayoutArgs {
+    /// A recorded run.
+    file: PathBuf,
+    /// The layout JSON to write (Foxglove: Layout, Import from file).
+    #[arg(short = 'o', long)]
+    output: PathBuf,
 }
 
 #[derive(Args)]
@@ -126,6 +144,7 @@ fn main() -> std::process::ExitCode {
         Command::Record(args) => record_command(args),
         Command::Report(args) => report_command(args),
         Command::Verify(args) => verify_command(args),
+        Command::Layout(args) => layout_command(args),
     })
 }
 
@@ -145,6 +164,17 @@ fn read_into<V: Visit>(
     visit: impl FnOnce(&FileInfo) -> V,
 ) -> Result<(FileInfo, V), Failure> {
     let header = read::header(path).map_err(unreadable)?;
+    if let Some(model) = header
+        .metadata
+        .get(metadata::RUN)
+        .and_then(|run| run.get(metadata::RUN_MODEL))
+    {
+        return Err(Failure::usage(format!(
+            "{}: a recording of model {model}: report and verify read only the paper's \
+             family's recordings so far (Foxglove opens it)",
+            path.display()
+        )));
+    }
     let mut visit = visit(&header);
     let info = read::read(path, &mut visit).map_err(unreadable)?;
     Ok((info, visit))
@@ -212,12 +242,6 @@ fn read_file(path: &Path) -> Result<Vec<u8>, Failure> {
     tandem::input::read_regular(path, Some(tandem::input::MAX_TEXT_BYTES))
         .map_err(|e| Failure::usage(format!("cannot read {}: {e}", path.display())))
 }
-
-/// Metadata records and attachments.
-type Records = (
-    Vec<(String, BTreeMap<String, String>)>,
-    Vec<(String, String, Vec<u8>)>,
-);
 
 /// What a recording says about its run before any sample: the scenario,
 /// the versions and sample types, and the gain with its file.
@@ -289,6 +313,53 @@ fn run_records(args: &RecordArgs, run: &RunId, config: &Config) -> Result<Record
     Ok((metadata, attachments))
 }
 
+fn layout_command(args: LayoutArgs) -> Result<(), Failure> {
+    tandem_cli::check_output("--output", &args.output)?;
+    let header = read::header(&args.file).map_err(unreadable)?;
+    let run = header.metadata.get(metadata::RUN);
+    let text = match run.and_then(|run| run.get(metadata::RUN_MODEL)) {
+        None => tandem_format::model_layout::FAMILY_LAYOUT.to_string(),
+        Some(name) => {
+            let file = args.file.display();
+            let attached = header.attachments.get("model.toml").ok_or_else(|| {
+                Failure::usage(format!(
+                    "{file}: a run of model {name} with no model.toml attached"
+                ))
+            })?;
+            let text = String::from_utf8_lossy(attached);
+            let model = tandem::pwa::PwaModel::parse(&text)
+                .map_err(|e| Failure::usage(format!("{file}: its model.toml: {e}")))?;
+            let channels = ModelChannels::of(&model).map_err(Failure::usage)?;
+            let layout = tandem_format::model_layout::Layout::of_model(&channels);
+            serde_json::to_string_pretty(&layout).expect("a layout serializes") + "\n"
+        }
+    };
+    std::fs::write(&args.output, text)
+        .map_err(|e| Failure::runtime(format!("cannot write {}: {e}", args.output.display())))
+}
+
+/// A model's run: its records, and its channels (exit 2 for a name that
+/// clashes with a channel's field, or a preset, which is the family's).
+fn model_run_records(
+    args: &RecordArgs,
+    run: &RunId,
+    config: &ModelConfig,
+) -> Result<(Records, Option<ModelChannels>), Failure> {
+    if args.gain.preset.is_some() {
+        return Err(Failure::usage(format!(
+            "--preset names the paper's published gains; model {} takes --gains FILE",
+            config.model.name
+        )));
+    }
+    let path = args
+        .config
+        .as_deref()
+        .expect("a model's run comes from --config");
+    let records = model_records(path, config, &run.to_string(), args.gain.gains.as_deref())?;
+    let channels = ModelChannels::of(&config.model).map_err(Failure::usage)?;
+    Ok((records, Some(channels)))
+}
+
 fn owned<const N: usize>(entries: [(&str, String); N]) -> BTreeMap<String, String> {
     entries
         .into_iter()
@@ -298,13 +369,14 @@ fn owned<const N: usize>(entries: [(&str, String); N]) -> BTreeMap<String, Strin
 
 /// The file, with the live view on it when asked for (started first: a
 /// taken address leaves no half-written recording).
-fn open_sink(args: &RecordArgs) -> Result<McapSink, Failure> {
+fn open_sink(args: &RecordArgs, channels: Option<ModelChannels>) -> Result<McapSink, Failure> {
     let live = args
         .live
         .map(Live::start)
         .transpose()
         .map_err(Failure::usage)?;
-    let mut sink = McapSink::create(&args.output)?;
+    let compression = tandem_recorder::sink::Compression::RECORDER;
+    let mut sink = McapSink::create_of(&args.output, compression, channels)?;
     if let Some(live) = live {
         eprintln!(
             "tandem-recorder: live view on ws://{} (Foxglove: Open connection)",
@@ -317,27 +389,32 @@ fn open_sink(args: &RecordArgs) -> Result<McapSink, Failure> {
 
 fn record_command(args: RecordArgs) -> Result<(), Failure> {
     let run = RunId::new(&args.run_id).map_err(|e| Failure::usage(format!("--run-id: {e}")))?;
-    let mut config = Config::load_or_paper(args.config.as_deref())?;
+    let mut config = RunConfig::load_or_paper(args.config.as_deref())?;
     if let Some(rate) = args.rate {
-        config.timing.rate_hz = rate;
+        config.timing_mut().rate_hz = rate;
         config.validate()?;
     }
-    let (metadata, attachments) = run_records(&args, &run, &config)?;
+    let ((metadata, attachments), channels) = match &config {
+        RunConfig::Family(family) => (run_records(&args, &run, family)?, None),
+        RunConfig::Model(model) => model_run_records(&args, &run, model)?,
+    };
+    let timing = *config.timing();
+    let ours = tandem_runtime::wire::ModelTag::of(&config.model());
     let stop = tandem_runtime::lifecycle::stop_flag()?;
     // Before the live server's threads start, so they inherit the idle priority.
     tandem_recorder::record::yield_to_the_loop();
-    let mut sink = open_sink(&args)?;
+    let mut sink = open_sink(&args, channels)?;
     let options = RecordOptions {
         run,
         idle_timeout: Duration::from_secs_f64(args.idle_timeout),
         start_timeout: Duration::from_secs_f64(args.start_timeout),
         metadata,
         attachments,
-        rate_hz: config.timing.rate_hz,
-        model: tandem_runtime::wire::ModelTag::of_config(&config),
+        rate_hz: timing.rate_hz,
+        model: ours,
         progress: args.progress.then(|| {
             let label = args.output.file_stem().unwrap_or_default();
-            let total = args.duration.unwrap_or(config.timing.duration_s);
+            let total = args.duration.unwrap_or(timing.duration_s);
             (label.to_string_lossy().into_owned(), Some(total))
         }),
     };
@@ -360,9 +437,9 @@ fn record_command(args: RecordArgs) -> Result<(), Failure> {
     if let Some(theirs) = counts.foreign_model {
         return Err(Failure::usage(format!(
             "the run's samples are of another model ({}; ours: {}): none recorded, {} holds \
-             none of them; the recorder takes only the paper's family ([plant]) so far",
+             none of them; give the recorder the run's --config",
             theirs.describe(),
-            tandem_runtime::wire::ModelTag::of_config(&config).describe(),
+            ours.describe(),
             args.output.display()
         )));
     }

@@ -10,6 +10,8 @@ use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
+use std::rc::Rc;
+use tandem_format::model_channels::ModelChannels;
 use tandem_format::schema::{self, *};
 use tandem_runtime::wire::{MasterSample, Role, SlaveSample, StatsSample};
 
@@ -58,6 +60,8 @@ pub struct McapSink {
     /// Serves every message to Foxglove clients as it is written.
     live: Option<Live>,
     pub messages: u64,
+    /// A model's vector channels; `None`, the family's.
+    model: Option<Rc<ModelChannels>>,
 }
 
 /// Nanoseconds since the Unix epoch.
@@ -99,6 +103,16 @@ impl McapSink {
     }
 
     pub fn create_with(path: &Path, compression: Compression) -> Result<Self, SinkError> {
+        Self::create_of(path, compression, None)
+    }
+
+    /// A recording of a model's run: its vector channels name the model's
+    /// states and inputs ([`ModelChannels`]); `None` is the family's.
+    pub fn create_of(
+        path: &Path,
+        compression: Compression,
+        model: Option<ModelChannels>,
+    ) -> Result<Self, SinkError> {
         use std::os::unix::fs::OpenOptionsExt;
         // Owner read-write, group read, nothing for others.
         let file = std::fs::OpenOptions::new()
@@ -133,7 +147,10 @@ impl McapSink {
             .create(BufWriter::new(file))
             .map_err(write_error)?;
         let mut channels = BTreeMap::new();
-        for (topic, name, schema_json) in schema::channels() {
+        let schemas = model
+            .as_ref()
+            .map_or_else(schema::channels, ModelChannels::channels);
+        for (topic, name, schema_json) in schemas {
             let text = serde_json::to_vec(&schema_json).expect("schemas serialize");
             let schema_id = writer
                 .add_schema(name, "jsonschema", &text)
@@ -152,6 +169,7 @@ impl McapSink {
             epoch_offset_ns,
             live: None,
             messages: 0,
+            model: model.map(Rc::new),
         })
     }
 
@@ -213,16 +231,31 @@ impl McapSink {
     }
 
     pub fn master(&mut self, s: &MasterSample) -> Result<(), SinkError> {
-        self.put_sample(MASTER_STATE, &MasterState::of(s), s.publish_ns)
+        match self.model.clone() {
+            None => self.put_sample(MASTER_STATE, &MasterState::of(s), s.publish_ns),
+            Some(model) => self.put_sample(MASTER_STATE, &model.master(s), s.publish_ns),
+        }
     }
 
     /// One slave sample is four messages: state, error, control, timing.
     pub fn slave(&mut self, s: &SlaveSample) -> Result<(), SinkError> {
         let m = SlaveMessages::of(s);
-        self.put_sample(SLAVE_STATE, &m.state, s.publish_ns)?;
-        self.put_sample(SYNC_ERROR, &m.error, s.publish_ns)?;
-        self.put_sample(SLAVE_CONTROL, &m.control, s.publish_ns)?;
+        match self.model.clone() {
+            None => {
+                self.put_sample(SLAVE_STATE, &m.state, s.publish_ns)?;
+                self.put_sample(SYNC_ERROR, &m.error, s.publish_ns)?;
+                self.put_sample(SLAVE_CONTROL, &m.control, s.publish_ns)?;
+            }
+            Some(model) => self.model_slave(&model, s)?,
+        }
         self.put_sample(LOOP_TIMING, &m.timing, s.publish_ns)
+    }
+
+    fn model_slave(&mut self, model: &ModelChannels, s: &SlaveSample) -> Result<(), SinkError> {
+        let rows = model.slave(s);
+        self.put_sample(SLAVE_STATE, &rows.state(), s.publish_ns)?;
+        self.put_sample(SYNC_ERROR, &rows.error(), s.publish_ns)?;
+        self.put_sample(SLAVE_CONTROL, &rows.control(), s.publish_ns)
     }
 
     /// Running statistics, on the topic of the process that sent them.
