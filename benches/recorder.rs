@@ -179,12 +179,16 @@ fn write_pass(
     (spent, std::fs::metadata(path).unwrap().len())
 }
 
-/// The compression choices side by side: CPU and bytes per tick.
+/// The compression choices side by side: CPU and bytes per tick. Under
+/// `cargo test` (no `--bench`) one short pass of each, so the path cannot
+/// rot unseen; its figures then mean nothing.
 fn compression_choices(_: &mut Criterion) {
+    let benched = std::env::args().any(|a| a == "--bench");
+    let (ticks, passes) = if benched { (SAMPLES, 5) } else { (1_000, 1) };
     let dir = std::env::temp_dir().join(format!("tandem-bench-z-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("choice.mcap");
-    let data: Vec<_> = (0..SAMPLES).map(samples).collect();
+    let data: Vec<_> = (0..ticks).map(samples).collect();
     let choices = [
         ("zstd 1 (the recorder's)", Compression::RECORDER),
         ("zstd 3", Compression::Zstd { level: 3 }),
@@ -192,23 +196,23 @@ fn compression_choices(_: &mut Criterion) {
         ("lz4", Compression::Lz4),
         ("none", Compression::None),
     ];
-    println!("\ncompression choices, {SAMPLES} ticks (5 messages each), median of 5 passes:");
+    println!("\ncompression choices, {ticks} ticks (5 messages each), median of {passes} passes:");
     println!(
         "{:<26} {:>7} {:>16} {:>15} {:>12}",
         "chunks", "rate", "CPU µs per tick", "bytes per tick", "GB per hour"
     );
     for (name, compression) in choices {
         for (flush_every, rate) in FLUSH_EVERY {
-            let mut passes: Vec<(u64, u64)> = (0..5)
+            let mut runs: Vec<(u64, u64)> = (0..passes)
                 .map(|_| write_pass(&path, &data, compression, flush_every))
                 .collect();
-            passes.sort();
-            let (cpu, bytes) = passes[2];
-            let per_tick = bytes as f64 / SAMPLES as f64;
+            runs.sort();
+            let (cpu, bytes) = runs[passes / 2];
+            let per_tick = bytes as f64 / ticks as f64;
             let ticks_per_hour = 3600.0 * if flush_every == 100 { 1e3 } else { 1e4 };
             println!(
                 "{name:<26} {rate:>7} {:>16.2} {per_tick:>15.1} {:>12.2}",
-                cpu as f64 / SAMPLES as f64 / 1e3,
+                cpu as f64 / ticks as f64 / 1e3,
                 per_tick * ticks_per_hour / 1e9
             );
         }

@@ -2,7 +2,8 @@
 //! input: within a mode the solution is the zero-order-hold exponential of
 //! `[[A, c], [0, 0]]` with `c = b + B u`; a step whose trajectory leaves its
 //! cell through any of its hyperplanes is split at the first such crossing
-//! (bracketed on a grid of the step, then bisected to 1e-13 s) and goes on
+//! (bracketed on a grid of the step, then located to 1e-13 s by Newton
+//! kept inside the bracket) and goes on
 //! in the cell the field enters. Several crossings in one step are taken in
 //! order.
 
@@ -17,6 +18,9 @@ pub const CROSSING_TOLERANCE_S: f64 = 1e-13;
 const GRID: usize = 16;
 /// Pieces per step past which the rest of the step stays in one mode.
 const MAX_CROSSINGS_PER_STEP: u32 = 16;
+/// Newton iterates per crossing at most (bisection's 30 to 1e-13 s of a
+/// sixteenth of a millisecond step, and some to spare).
+const MAX_ROOT_ITERATIONS: usize = 60;
 
 /// A state at the loop's capacity: a model's n states, zeros after them.
 pub type StateVector = SVector<f64, MAX_STATES>;
@@ -277,7 +281,7 @@ impl FixedPwa {
     }
 
     /// The first time in (0, duration] the trajectory from `x` leaves its
-    /// cell, bracketed on the grid and bisected.
+    /// cell, bracketed on the grid and located.
     fn first_exit(
         &self,
         x: &StateVector,
@@ -292,7 +296,7 @@ impl FixedPwa {
             let next = slice.apply(&at);
             if self.depth(&self.modes[mode], &next) > 0.0 {
                 let (lo, hi) = (i as f64 * h, (i + 1) as f64 * h);
-                return Some(self.bisect(x, mode, input, lo, hi));
+                return Some(self.locate(x, mode, input, lo, hi));
             }
             at = next;
         }
@@ -300,19 +304,51 @@ impl FixedPwa {
     }
 
     /// The crossing in [lo, hi], where the state is inside at lo and
-    /// outside at hi, to [`CROSSING_TOLERANCE_S`].
-    fn bisect(&self, x: &StateVector, mode: usize, input: &InputVector, lo: f64, hi: f64) -> f64 {
+    /// outside at hi, to [`CROSSING_TOLERANCE_S`]: Newton on the depth of
+    /// the hyperplane that is out (its rate is the field along the
+    /// normal), kept inside the bracket, bisecting where Newton leaves it.
+    /// Each iterate costs an exponential, and Newton takes a few where
+    /// bisection takes 30.
+    fn locate(&self, x: &StateVector, mode: usize, input: &InputVector, lo: f64, hi: f64) -> f64 {
         let (mut lo, mut hi) = (lo, hi);
-        while hi - lo > CROSSING_TOLERANCE_S {
-            let mid = 0.5 * (lo + hi);
-            let state = self.flow(mode, input, mid).apply(x);
-            if self.depth(&self.modes[mode], &state) > 0.0 {
-                hi = mid;
+        let cell = &self.modes[mode];
+        let drift = self.drift(mode, input);
+        let mut tau = hi;
+        for _ in 0..MAX_ROOT_ITERATIONS {
+            let state = self.flow(mode, input, tau).apply(x);
+            let (depth, plane) = self.deepest(cell, &state);
+            if depth > 0.0 {
+                hi = tau;
             } else {
-                lo = mid;
+                lo = tau;
             }
+            if hi - lo <= CROSSING_TOLERANCE_S {
+                break;
+            }
+            let rate = plane.normal.dot(&(cell.a * state + drift));
+            let newton = tau - depth / rate;
+            // A Newton step this short has the crossing to the tolerance
+            // (it may land on the side already known: depth is 0 there).
+            if newton.is_finite() && (newton - tau).abs() <= CROSSING_TOLERANCE_S {
+                return hi.min(newton.max(lo) + CROSSING_TOLERANCE_S);
+            }
+            tau = if newton.is_finite() && newton > lo && newton < hi {
+                newton
+            } else {
+                0.5 * (lo + hi)
+            };
         }
         hi
+    }
+
+    /// The hyperplane of a cell a state is furthest outside of (or least
+    /// inside), and by how much.
+    fn deepest<'a>(&self, mode: &'a FixedMode, x: &StateVector) -> (f64, &'a Plane) {
+        let depth = |h: &Plane| h.normal.dot(x) + h.offset;
+        let plane = (mode.cell.iter())
+            .max_by(|a, b| depth(a).total_cmp(&depth(b)))
+            .expect("a cell has a hyperplane");
+        (depth(plane), plane)
     }
 }
 
