@@ -5,7 +5,9 @@
 # tandem-master over iceoryx2) three times: the paper's published K, our
 # synthesized theorem K and the comparison gain; then once more on a 4x
 # softer object (config/soft-object.toml) with the paper's K, which has no
-# certificate there, and a robust K certified on the box k = 2.5..10. Ends
+# certificate there, and a robust K certified on the box k = 2.5..10; then
+# Chua's circuit (config/chua.toml, a model file) twice: Theorem 4.1's K and
+# the incremental synthesis' K under |K| <= 50. Ends
 # with the reports and each run verified (replayed from its file, its timing
 # against its certificate, the file whole) against the verdict expected of
 # it; a summary, one line a run, is the last thing printed. Exit codes as
@@ -19,9 +21,9 @@ usage: ./run.sh [--duration S] [--rate HZ] [--out DIR] [--live] [--verify-only]
 
 Synthesizes and certifies the gains, runs the paper's scenario three times
 (paper, theorem and comparison gain), then a 4x softer object twice (the
-paper's K and a robust K), writes the two reports and verifies every run:
-the softer object with the paper's K must be judged uncertified, every
-other run ok.
+paper's K and a robust K), then Chua's circuit twice (Theorem 4.1's K and an
+incremental K), writes the three reports and verifies every run: the softer
+object with the paper's K must be judged uncertified, every other run ok.
   --duration S   length of each run in seconds (default 20)
   --rate HZ      loop rate (default 1000)
   --out DIR      where the recordings and the report go (default target/tandem-run)
@@ -56,7 +58,7 @@ while (($#)); do
     esac
 done
 
-runs=(paper theorem comparison soft-paper soft-robust)
+runs=(paper theorem comparison soft-paper soft-robust chua-theorem chua-incremental)
 # What each run must be judged: the paper's K has no certificate for the
 # softer object (the demonstration), every other run is certified.
 expected_verdict() {
@@ -91,9 +93,9 @@ verify_runs() {
         [ "$verdict" = "$want" ] || cat "$out/$name-verify.err" >&2
         rm -f "$out/$name-verify.err"
         if [ "$verdict" = "$want" ]; then
-            lines+=("$(printf '  %-12s %-20s as expected: %s' "$name" "$verdict" "$(why_expected "$name")")")
+            lines+=("$(printf '  %-16s %-20s as expected: %s' "$name" "$verdict" "$(why_expected "$name")")")
         else
-            lines+=("$(printf '  %-12s %-20s NOT AS EXPECTED (expected %s): %s' "$name" "$verdict" "$want" "$out/$name.mcap")")
+            lines+=("$(printf '  %-16s %-20s NOT AS EXPECTED (expected %s): %s' "$name" "$verdict" "$want" "$out/$name.mcap")")
             if [ -z "$first_name" ]; then
                 first_name=$name
                 first_verdict=$verdict
@@ -108,7 +110,7 @@ verify_runs() {
         echo "run.sh: FAILED: run $first_name was judged $first_verdict where $(expected_verdict "$first_name") was expected (exit $first_code)" >&2
         exit "$first_code"
     fi
-    echo "run.sh: all ${#runs[@]} runs judged as expected; recordings $out/*.mcap (Foxglove: layout foxglove/tandem-layout.json, docs/recording.md), reports $out/report and $out/report-soft"
+    echo "run.sh: all ${#runs[@]} runs judged as expected; recordings $out/*.mcap (Foxglove: layout foxglove/tandem-layout.json, a model's from tandem-recorder layout; docs/recording.md), reports $out/report, $out/report-soft and $out/report-chua"
 }
 
 bin=target/release
@@ -146,6 +148,11 @@ echo "== robust synthesis: one K certified for every object with $box, |K| <= |K
 "$bin/tandem-synth" solve --method robust --uncertain "$box" -o "$out/robust.toml" | grep -v '^  '
 echo "== the paper's K on the softer object ($soft): stable, but certified?"
 "$bin/tandem-synth" certify --preset paper --config "$soft" --allow-plant-mismatch | sed -n 1,3p
+chua=config/chua.toml
+echo "== Chua's circuit ($chua, a model file): Theorem 4.1, then the incremental synthesis under |K| <= 50"
+"$bin/tandem-synth" solve --config "$chua" --method theorem -o "$out/chua-theorem.toml"
+"$bin/tandem-synth" solve --config "$chua" --method incremental --max-gain 50 \
+    -o "$out/chua-incremental.toml"
 
 # run_pair NAME CONFIG GAIN-FLAGS...: recorder, slave, then master (which
 # waits for both); stopped in that order by their own ends; all must exit 0.
@@ -186,10 +193,16 @@ done
 # slave and the recording say so); the robust K's box holds the object.
 run_pair soft-paper "$soft" --gains "$out/paper.toml" --allow-plant-mismatch
 run_pair soft-robust "$soft" --gains "$out/robust.toml"
+for name in chua-theorem chua-incremental; do
+    run_pair "$name" "$chua" --gains "$out/$name.toml"
+done
 
 echo "== report"
 "$bin/tandem-recorder" report "$out/paper.mcap" "$out/theorem.mcap" "$out/comparison.mcap" \
     --out "$out/report"
 echo "== report: the softer object"
 "$bin/tandem-recorder" report "$out/soft-paper.mcap" "$out/soft-robust.mcap" --out "$out/report-soft"
+echo "== report: Chua's circuit"
+"$bin/tandem-recorder" report "$out/chua-theorem.mcap" "$out/chua-incremental.mcap" \
+    --out "$out/report-chua"
 verify_runs

@@ -1,4 +1,4 @@
-//! The end of the main job, `./run.sh`: its five recordings judged against
+//! The end of the main job, `./run.sh`: its seven recordings judged against
 //! the verdict it expects of each (the softer object with the paper's K
 //! uncertified, every other run ok), a summary line a run, and any other
 //! verdict a non-zero exit naming the run. `./run.sh --verify-only` runs
@@ -16,12 +16,14 @@ use tandem_cli::Exit;
 use tandem_testkit::{Launch, LoopFlags, Master, Recorder, Scratch, Slave, exclusive};
 
 const LIMIT: Duration = Duration::from_secs(120);
-const RUNS: [&str; 5] = [
+const RUNS: [&str; 7] = [
     "paper",
     "theorem",
     "comparison",
     "soft-paper",
     "soft-robust",
+    "chua-theorem",
+    "chua-incremental",
 ];
 
 fn repo() -> PathBuf {
@@ -98,16 +100,24 @@ fn the_main_job_passes_with_the_softer_object_uncertified_and_fails_naming_any_o
     }
     let certified = std::fs::read(at("paper")).unwrap();
     let soft = std::fs::read(at("soft-paper")).unwrap();
-    for name in ["theorem", "comparison", "soft-robust"] {
+    // The judging is what is tested here: a run expected ok gets a certified
+    // file (Chua's own runs verify in tests/models.rs).
+    for name in [
+        "theorem",
+        "comparison",
+        "soft-robust",
+        "chua-theorem",
+        "chua-incremental",
+    ] {
         std::fs::write(at(name), &certified).unwrap();
     }
 
     let out = judged(&dir);
     assert_exit("run.sh", Exit::Ok, &out);
     let (stdout, _) = said(&out);
-    let tail: Vec<&str> = stdout.lines().rev().take(6).collect();
+    let tail: Vec<&str> = stdout.lines().rev().take(8).collect();
     assert!(
-        tail[0].starts_with("run.sh: all 5 runs judged as expected"),
+        tail[0].starts_with("run.sh: all 7 runs judged as expected"),
         "{stdout}"
     );
     for name in RUNS {
@@ -143,7 +153,7 @@ fn the_main_job_passes_with_the_softer_object_uncertified_and_fails_naming_any_o
         stderr.contains("run theorem was judged diverged where ok was expected"),
         "{stderr}"
     );
-    assert!(stdout.contains("theorem      diverged             NOT AS EXPECTED (expected ok)"));
+    assert!(stdout.contains("theorem          diverged             NOT AS EXPECTED (expected ok)"));
     std::fs::write(at("theorem"), &certified).unwrap();
 
     // A file cut short.

@@ -6,6 +6,7 @@
 mod common;
 
 use common::exit::assert_exit;
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::Duration;
@@ -27,15 +28,7 @@ fn config(name: &str) -> PathBuf {
 /// Theorem 4.1's gain for the config's model, as a user makes it.
 fn theorem_gain(scratch: &Scratch, config: &Path) -> PathBuf {
     let gains = scratch.path("gains.toml");
-    let synth = tandem_testkit::binaries::path("tandem-synth");
-    let output = Command::new(synth)
-        .args(["solve", "--method", "theorem", "--config"])
-        .arg(config)
-        .arg("--output")
-        .arg(&gains)
-        .output()
-        .unwrap();
-    assert!(output.status.success(), "{output:?}");
+    tandem_testkit::binaries::solve_theorem(config, &gains).unwrap();
     gains
 }
 
@@ -237,6 +230,11 @@ fn record_model_run(scratch: &Scratch, name: &str, seconds: f64) -> PathBuf {
         s.run.config = Some(path.clone());
         s.gains = Some(gains.clone());
         s.duration = Some(seconds);
+        // As in `real_time_run`: a stall of this VM past 3 periods would
+        // tick safe mode, whose ticks the on-time envelope does not cover,
+        // and the report would rightly draw none (the chaos test checks
+        // safe mode, on a model too).
+        s.watchdog_periods = Some(1000);
     })
     .spawn();
     let mut master = edited(Master::new(&scratch.id), |m| {
@@ -251,13 +249,13 @@ fn record_model_run(scratch: &Scratch, name: &str, seconds: f64) -> PathBuf {
     file
 }
 
-#[test]
-fn a_model_s_recording_names_its_states_and_every_message_fits_its_schema() {
-    let scratch = Scratch::new("model-recording");
-    let file = record_model_run(&scratch, "chua.toml", 2.0);
-    let bytes = std::fs::read(&file).unwrap();
-    let mut validators = std::collections::BTreeMap::new();
-    let mut per_topic = std::collections::BTreeMap::<String, u64>::new();
+/// Every message of `file` validates against its channel's schema; the
+/// messages per topic, and the first `/master/state` message's fields.
+fn assert_every_message_fits_its_schema(file: &Path) -> (BTreeMap<String, u64>, Vec<String>) {
+    let bytes = std::fs::read(file).unwrap();
+    let mut validators = BTreeMap::new();
+    let mut per_topic = BTreeMap::<String, u64>::new();
+    let mut master_fields = Vec::new();
     for message in mcap::MessageStream::new(&bytes).unwrap() {
         let message = message.unwrap();
         let channel = &message.channel;
@@ -270,14 +268,8 @@ fn a_model_s_recording_names_its_states_and_every_message_fits_its_schema() {
         if let Err(error) = validator.validate(&value) {
             panic!("{}: {value} fails its schema: {error}", channel.topic);
         }
-        if channel.topic == "/master/state" && !per_topic.contains_key("/master/state") {
-            let fields: Vec<&str> = value
-                .as_object()
-                .unwrap()
-                .keys()
-                .map(String::as_str)
-                .collect();
-            assert_eq!(fields, ["t", "seq", "x1", "x2", "x3", "v", "mode", "flags"]);
+        if channel.topic == "/master/state" && master_fields.is_empty() {
+            master_fields = value.as_object().unwrap().keys().cloned().collect();
         }
         *per_topic.entry(channel.topic.clone()).or_default() += 1;
     }
@@ -290,73 +282,25 @@ fn a_model_s_recording_names_its_states_and_every_message_fits_its_schema() {
     ] {
         assert_eq!(per_topic.get(topic), Some(&2001), "{topic}: {per_topic:?}");
     }
-    let info = tandem_format::read::header(&file).unwrap();
-    let run = &info.metadata[tandem_format::metadata::RUN];
-    assert_eq!(run[tandem_format::metadata::RUN_MODEL], "chua");
-    let model_file =
-        std::fs::read(Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/chua.toml")).unwrap();
-    assert_eq!(
-        info.attachments["model.toml"], model_file,
-        "the model file is attached"
-    );
-    assert!(info.attachments.contains_key("gains.toml"));
-    // report and verify say what they cannot do yet, naming the model.
-    let recorder = tandem_testkit::binaries::path("tandem-recorder");
-    let report = Command::new(&recorder)
-        .arg("report")
-        .arg(&file)
-        .output()
-        .unwrap();
-    assert_eq!(report.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&report.stderr).contains("a recording of model chua"));
-    let verify = Command::new(&recorder)
-        .arg("verify")
-        .arg(&file)
-        .output()
-        .unwrap();
-    assert!(!verify.status.success());
-    assert!(
-        String::from_utf8_lossy(&verify.stdout).contains("a recording of model chua"),
-        "{verify:?}"
-    );
+    (per_topic, master_fields)
 }
 
-#[test]
-fn a_model_s_layout_plots_its_fields_and_its_recording_passes_foxglove_s_checks() {
-    let scratch = Scratch::new("model-foxglove");
-    let file = record_model_run(&scratch, "chain.toml", 2.0);
+/// `tandem-recorder layout` for `file`, then Foxglove's own reader, ajv
+/// against every schema and the layout's panels
+/// (`foxglove/check/check_recording.mjs`); the layout written.
+fn assert_foxglove_opens_it_with_its_layout(scratch: &Scratch, file: &Path) -> serde_json::Value {
     let layout = scratch.path("layout.json");
-    let recorder = tandem_testkit::binaries::path("tandem-recorder");
-    let write_layout = |file: &Path, to: &Path| {
-        (Command::new(&recorder)
-            .arg("layout")
-            .arg(file)
-            .arg("-o")
-            .arg(to))
+    let written = Command::new(tandem_testkit::binaries::path("tandem-recorder"))
+        .arg("layout")
+        .arg(file)
+        .arg("-o")
+        .arg(&layout)
         .output()
-        .unwrap()
-    };
-    assert_exit(
-        "tandem-recorder layout",
-        Exit::Ok,
-        &write_layout(&file, &layout),
-    );
-    let full = write_layout(&file, Path::new("/dev/full"));
-    assert_exit("tandem-recorder layout", Exit::Runtime, &full);
-    let not_mcap = scratch.file("not.mcap", "not a recording\n");
-    let refused = write_layout(&not_mcap, &scratch.path("no.json"));
-    assert_exit("tandem-recorder layout", Exit::Usage, &refused);
-    assert!(String::from_utf8_lossy(&refused.stderr).contains("not.mcap"));
-    let written: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(&layout).unwrap()).unwrap();
-    let paths = written["configById"]["Plot!error_components"]["paths"]
-        .as_array()
         .unwrap();
-    assert_eq!(paths.len(), 8, "one line per state of the chain");
-    assert_eq!(paths[7]["value"], "/sync/error.e8");
+    assert_exit("tandem-recorder layout", Exit::Ok, &written);
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
     let check = tandem_testkit::node::script("check_recording.mjs")
-        .arg(&file)
+        .arg(file)
         .arg(&layout)
         .arg(root.join("format/src/foxglove_log.schema.json"))
         .output()
@@ -367,4 +311,154 @@ fn a_model_s_layout_plots_its_fields_and_its_recording_passes_foxglove_s_checks(
         String::from_utf8_lossy(&check.stdout),
         String::from_utf8_lossy(&check.stderr)
     );
+    serde_json::from_slice(&std::fs::read(&layout).unwrap()).unwrap()
+}
+
+#[test]
+fn a_model_s_recording_names_its_states_and_every_message_fits_its_schema() {
+    let scratch = Scratch::new("model-recording");
+    let file = record_model_run(&scratch, "chua.toml", 2.0);
+    let (_, master_fields) = assert_every_message_fits_its_schema(&file);
+    assert_eq!(
+        master_fields,
+        ["t", "seq", "x1", "x2", "x3", "v", "mode", "flags"]
+    );
+    let layout = assert_foxglove_opens_it_with_its_layout(&scratch, &file);
+    let paths = layout["configById"]["Plot!error_components"]["paths"]
+        .as_array()
+        .unwrap();
+    assert_eq!(paths.len(), 3, "one line per state of Chua's circuit");
+    let info = tandem_format::read::header(&file).unwrap();
+    let run = &info.metadata[tandem_format::metadata::RUN];
+    assert_eq!(run[tandem_format::metadata::RUN_MODEL], "chua");
+    let model_file =
+        std::fs::read(Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/chua.toml")).unwrap();
+    assert_eq!(
+        info.attachments["model.toml"], model_file,
+        "the model file is attached"
+    );
+    assert!(info.attachments.contains_key("gains.toml"));
+    assert_verifies_bit_for_bit(&file, 2001);
+    assert_reported_with_its_names_inside_its_envelope(&scratch, &file);
+    assert_a_changed_value_is_named(&scratch, &file);
+}
+
+/// `verify` replays a model's recording from the file alone: ok, every
+/// tick identical but those the slave ticked in safe mode (this VM stalls
+/// a process past the watchdog's 3 periods now and then), which are named.
+fn assert_verifies_bit_for_bit(file: &Path, ticks: u64) {
+    let (out, json) = common::recorded::verify(file);
+    assert_exit("tandem-recorder verify", Exit::Ok, &out);
+    let verdict: tandem_analysis::verify::Verdict =
+        serde_json::from_value(json["verdicts"][0].clone()).unwrap();
+    let replay = &verdict.replay;
+    assert!(replay.identical_where_replayable(), "{json}");
+    let skipped: u64 = (replay.not_replayable.iter())
+        .inspect(|gap| assert_eq!(gap.reason, "slave in safe mode", "{json}"))
+        .map(|gap| gap.to - gap.from + 1)
+        .sum();
+    assert_eq!(replay.compared + skipped, ticks, "{json}");
+    assert!(verdict.timing.object_certified, "{json}");
+}
+
+/// `report` draws the model's own states, drive and control with their
+/// units, and the error stays under its certified envelope at every point.
+fn assert_reported_with_its_names_inside_its_envelope(scratch: &Scratch, file: &Path) {
+    let out_dir = scratch.path("report");
+    let recorder = tandem_testkit::binaries::path("tandem-recorder");
+    let out = Command::new(&recorder)
+        .args(["report", "--json", "--out"])
+        .arg(&out_dir)
+        .arg(file)
+        .output()
+        .unwrap();
+    assert_exit("tandem-recorder report", Exit::Ok, &out);
+    let report: tandem_analysis::figures::ReportOutput =
+        serde_json::from_slice(&out.stdout).expect("report --json is a ReportOutput");
+    let run = &report.runs[0];
+    assert!(run.final_error < run.initial_error / 3.0, "{run:?}");
+    let Some(bound) = run.error_bound else {
+        panic!("no envelope: {:?}", run.error_bound_missing);
+    };
+    let recording = tandem_format::read::Recording::load(file).unwrap();
+    let curves = tandem_analysis::plots::Curves::of(&recording);
+    let worst = (curves.error_points().iter())
+        .map(|&(t, e)| e / bound.at(t))
+        .fold(0.0, f64::max);
+    assert!(worst <= 1.0, "|e| / envelope reaches {worst}");
+    let texts = |name: &str| common::svg::texts(&out_dir.join(name));
+    let fig4 = texts("run-fig4.svg");
+    for label in ["x1, x2, x3 (1)", "x1 master (1)", "x3 slave (1)"] {
+        assert!(
+            fig4.iter().any(|t| t == label),
+            "fig4 lacks {label:?}: {fig4:?}"
+        );
+    }
+    let fig5 = texts("run-fig5.svg");
+    for label in [
+        "v, the master's drive (1)",
+        "v, the slave's control of v (1)",
+    ] {
+        assert!(
+            fig5.iter().any(|t| t == label),
+            "fig5 lacks {label:?}: {fig5:?}"
+        );
+    }
+    let fig6 = texts("fig6.svg");
+    let axis = "‖e‖₂ = ‖y − x‖₂ (x1, x2, x3 in 1)";
+    assert!(fig6.iter().any(|t| t == axis), "{fig6:?}");
+}
+
+/// One control value changed by a unit in the last place: `verify` says
+/// diverged, naming the tick and the model's field.
+fn assert_a_changed_value_is_named(scratch: &Scratch, file: &Path) {
+    let changed = scratch.path("changed.mcap");
+    common::recorded::rewrite(
+        file,
+        &changed,
+        |topic, index, data| {
+            if topic == "/slave/control" && index == 1000 {
+                let mut value: serde_json::Value = serde_json::from_slice(data).unwrap();
+                let v = value["v"].as_f64().unwrap();
+                value["v"] = serde_json::json!(f64::from_bits(v.to_bits() ^ 1));
+                *data = serde_json::to_vec(&value).unwrap();
+            }
+        },
+        |_| true,
+    );
+    let (out, json) = common::recorded::verify(&changed);
+    assert_exit("tandem-recorder verify", Exit::Diverged, &out);
+    let divergence = &json["verdicts"][0]["replay"]["first_divergence"];
+    assert_eq!(divergence["field"], "v", "{json}");
+    assert_eq!(divergence["topic"], "/slave/control", "{json}");
+}
+
+#[test]
+fn a_model_s_layout_plots_its_fields_and_its_recording_passes_foxglove_s_checks() {
+    let scratch = Scratch::new("model-foxglove");
+    let file = record_model_run(&scratch, "chain.toml", 2.0);
+    assert_every_message_fits_its_schema(&file);
+    let written = assert_foxglove_opens_it_with_its_layout(&scratch, &file);
+    let paths = written["configById"]["Plot!error_components"]["paths"]
+        .as_array()
+        .unwrap();
+    assert_eq!(paths.len(), 8, "one line per state of the chain");
+    assert_eq!(paths[7]["value"], "/sync/error.e8");
+    assert_verifies_bit_for_bit(&file, 2001);
+    let recorder = tandem_testkit::binaries::path("tandem-recorder");
+    let write_layout = |file: &Path, to: &Path| {
+        (Command::new(&recorder)
+            .arg("layout")
+            .arg(file)
+            .arg("-o")
+            .arg(to))
+        .output()
+        .unwrap()
+    };
+    let full = write_layout(&file, Path::new("/dev/full"));
+    assert_exit("tandem-recorder layout", Exit::Runtime, &full);
+    let not_mcap = scratch.file("not.mcap", "not a recording\n");
+    let refused = write_layout(&not_mcap, &scratch.path("no.json"));
+    assert_exit("tandem-recorder layout", Exit::Usage, &refused);
+    assert!(String::from_utf8_lossy(&refused.stderr).contains("not.mcap"));
 }

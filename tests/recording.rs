@@ -340,10 +340,10 @@ fn report_writes_the_table_and_the_papers_figures() {
         let bytes = std::fs::read(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
         assert_eq!(&bytes[1..4], b"PNG", "{name}");
         assert!(bytes.len() > 10_000, "{name} looks empty");
-        let texts = svg_texts(&out_dir.join(format!("{name}.svg")));
+        let texts = common::svg::texts(&out_dir.join(format!("{name}.svg")));
         assert!(texts.iter().any(|t| t == "t (s)"), "{name}: {texts:?}");
     }
-    let fig4 = svg_texts(&out_dir.join("paper-fig4.svg"));
+    let fig4 = common::svg::texts(&out_dir.join("paper-fig4.svg"));
     for label in [
         "position (m)",
         "velocity (m/s)",
@@ -355,7 +355,7 @@ fn report_writes_the_table_and_the_papers_figures() {
             "fig4 lacks {label:?}: {fig4:?}"
         );
     }
-    let fig5 = svg_texts(&out_dir.join("paper-fig5.svg"));
+    let fig5 = common::svg::texts(&out_dir.join("paper-fig5.svg"));
     for label in [
         "force (N)",
         "u, the master's drive (N)",
@@ -366,9 +366,10 @@ fn report_writes_the_table_and_the_papers_figures() {
             "fig5 lacks {label:?}: {fig5:?}"
         );
     }
-    let fig6 = svg_texts(&out_dir.join("fig6.svg"));
+    let fig6 = common::svg::texts(&out_dir.join("fig6.svg"));
     assert!(
-        fig6.iter().any(|t| t == tandem_analysis::plots::ERROR_AXIS),
+        fig6.iter()
+            .any(|t| *t == tandem_analysis::signals::Signals::family().error_axis),
         "{fig6:?}"
     );
     for run in &report.runs {
@@ -388,19 +389,6 @@ fn report_writes_the_table_and_the_papers_figures() {
     assert!(decades.len() >= 10, "every decade labelled: {decades:?}");
     let table = std::fs::read_to_string(out_dir.join("report.md")).unwrap();
     assert!(table.contains("| figure | paper | comparison |"));
-}
-
-/// The text of every `<text>` of an SVG, which must be well-formed XML.
-fn svg_texts(path: &Path) -> Vec<String> {
-    let svg = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    let document = roxmltree::Document::parse(&svg)
-        .unwrap_or_else(|e| panic!("{} is not XML: {e}", path.display()));
-    document
-        .descendants()
-        .filter(|n| n.has_tag_name("text"))
-        .filter_map(|n| n.text())
-        .map(|t| t.trim().to_string())
-        .collect()
 }
 
 /// The certified bound lies above |e| at every point Fig. 6 draws of the

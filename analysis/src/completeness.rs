@@ -96,17 +96,15 @@ impl Completeness {
 mod tests {
     use super::*;
     use std::collections::BTreeMap;
-    use tandem_format::schema::{MasterState, MasterStats};
+    use tandem_format::schema::MasterStats;
+    use tandem_format::ticks::MasterTick;
 
     fn master(seq: u64) -> Sample {
-        Sample::Master(MasterState {
+        Sample::Master(MasterTick {
             t: seq as f64 / 1000.0,
             seq,
-            p1: 0.0,
-            v1: 0.0,
-            p2: 0.0,
-            v2: 0.0,
-            u: 0.0,
+            x: Default::default(),
+            u: Default::default(),
             mode: 1,
             flags: 0,
         })

@@ -48,6 +48,9 @@ pub struct Metrics {
     pub peak_abs_v: f64,
     /// ∫ v² dt.
     pub control_energy: f64,
+    /// The controls' unit (the family's N; a model's inputs', joined).
+    #[serde(default = "newton")]
+    pub control_unit: String,
     /// Master samples missing from the recording (`tandem_format::stream`:
     /// the ticks of each stream before its first recorded one, and gaps).
     pub lost_samples: u64,
@@ -215,10 +218,12 @@ impl Figures {
         match sample {
             Sample::Error(e) => self.error(e.t, e.norm),
             Sample::Control(c) => {
-                self.peak_abs_v = self.peak_abs_v.max(c.v.abs());
+                // |v|² and max |v_i| over the inputs (the padding is zeros).
+                let square = c.v.norm_squared();
+                self.peak_abs_v = self.peak_abs_v.max(c.v.amax());
                 match self.dt {
-                    Some(dt) => self.control_energy += c.v * c.v * dt,
-                    None => self.early_energy.push(c.v * c.v),
+                    Some(dt) => self.control_energy += square * dt,
+                    None => self.early_energy.push(square),
                 }
             }
             Sample::Master(m) => {
@@ -303,6 +308,7 @@ impl Figures {
         let gains = info.metadata.get(tandem_format::metadata::GAINS);
         let entry = |name: &str| gains.and_then(|g| g.get(name));
         Metrics {
+            control_unit: control_unit(info),
             label: info.label.clone(),
             path: info.path.display().to_string(),
             gain: entry(tandem_format::metadata::GAIN_K).cloned(),
@@ -414,11 +420,34 @@ fn if_samples(m: &Metrics, value: f64, precision: usize) -> String {
     }
 }
 
+fn newton() -> String {
+    "N".into()
+}
+
+/// The unit of the recording's controls: its model's inputs', or N.
+fn control_unit(info: &FileInfo) -> String {
+    let fields = tandem_format::ticks::ChannelFields::of_file(info);
+    let Ok(fields) = fields else { return newton() };
+    let mut units: Vec<&str> = (fields.channels().controls().iter())
+        .map(|c| c.unit.as_str())
+        .collect();
+    units.dedup();
+    units.join(", ")
+}
+
+/// `unit²s`, or `s` for a dimensionless one.
+fn energy_unit(unit: &str) -> String {
+    match unit {
+        "1" => "s".into(),
+        unit => format!("{unit}²s"),
+    }
+}
+
 /// How one row of the table shows a run.
 type Cell = Box<dyn Fn(&Metrics) -> String>;
 
-/// The rows on the run's error and effort.
-fn error_rows() -> Vec<(&'static str, Cell)> {
+/// The rows on the run's error and effort; `unit`, the controls'.
+fn error_rows(unit: &str) -> Vec<(String, Cell)> {
     let unless_empty = |precision: usize, value: fn(&Metrics) -> f64| -> Cell {
         Box::new(move |m| {
             if m.samples == 0 {
@@ -428,7 +457,7 @@ fn error_rows() -> Vec<(&'static str, Cell)> {
             }
         })
     };
-    vec![
+    let rows: Vec<(&str, Cell)> = vec![
         (
             "gain method",
             Box::new(|m| m.method.clone().unwrap_or("–".into())),
@@ -466,12 +495,21 @@ fn error_rows() -> Vec<(&'static str, Cell)> {
         ("ISE ∫|e|² dt", Box::new(|m| if_samples(m, m.ise, 4))),
         ("RMS error", Box::new(|m| if_samples(m, m.rms_error, 4))),
         ("final error", Box::new(|m| if_samples(m, m.final_error, 3))),
-        ("peak abs v (N)", unless_empty(2, |m| m.peak_abs_v)),
+    ];
+    let effort: [(String, Cell); 2] = [
         (
-            "control energy ∫v² dt (N²s)",
+            format!("peak abs v ({unit})"),
+            unless_empty(2, |m| m.peak_abs_v),
+        ),
+        (
+            format!("control energy ∫v² dt ({})", energy_unit(unit)),
             Box::new(|m| if_samples(m, m.control_energy, 4)),
         ),
-    ]
+    ];
+    (rows.into_iter())
+        .map(|(name, cell)| (name.to_string(), cell))
+        .chain(effort)
+        .collect()
 }
 
 /// One figure of the latency distribution, "–" where there is none.
@@ -534,7 +572,9 @@ pub fn markdown(metrics: &[Metrics]) -> String {
     out.push_str("\n|---|");
     out.push_str(&"---|".repeat(metrics.len()));
     out.push('\n');
-    for (name, cell) in error_rows().into_iter().chain(loop_rows()) {
+    let unit = metrics.first().map_or("N", |m| m.control_unit.as_str());
+    let loop_rows = loop_rows().into_iter().map(|(n, c)| (n.to_string(), c));
+    for (name, cell) in error_rows(unit).into_iter().chain(loop_rows) {
         out.push_str(&format!("| {name} |"));
         for m in metrics {
             out.push_str(&format!(" {} |", cell(m)));
@@ -548,7 +588,9 @@ pub fn markdown(metrics: &[Metrics]) -> String {
 mod tests {
     use super::*;
     use std::collections::BTreeMap;
-    use tandem_format::schema::{LoopTiming, SlaveControl, SyncError};
+    use tandem::pwa_integrate::{InputVector, StateVector};
+    use tandem_format::schema::LoopTiming;
+    use tandem_format::ticks::{ControlTick, ErrorTick};
 
     /// A run of `n` answers with a wobbling error, a spike of v, latencies
     /// of whole nanoseconds (some above the histogram's exact range) and
@@ -560,19 +602,17 @@ mod tests {
             let norm = (-(k as f64) / 300.0).exp() * (1.0 + 0.3 * (k as f64).sin());
             let safe = (500..520).contains(&k);
             let latency_ns = 20_000 + (k * 7919) % 400_000 + if k == 777 { 9_000_000 } else { 0 };
-            run.error.push(SyncError {
+            run.error.push(ErrorTick {
                 t,
                 seq: k,
-                e1: norm,
-                e2: 0.0,
-                e3: 0.0,
-                e4: 0.0,
+                e: StateVector::from_fn(|i, _| if i == 0 { norm } else { 0.0 }),
                 norm,
             });
-            run.control.push(SlaveControl {
+            let v = if k == 42 { -900.0 } else { t.cos() };
+            run.control.push(ControlTick {
                 t,
                 seq: k,
-                v: if k == 42 { -900.0 } else { t.cos() },
+                v: InputVector::from_fn(|i, _| if i == 0 { v } else { 0.0 }),
             });
             run.timing.push(LoopTiming {
                 t,
@@ -593,9 +633,12 @@ mod tests {
         let e = &run.error;
         let dt = e[1].t - e[0].t;
         let ise = e.iter().fold(0.0, |a, e| a + e.norm * e.norm * dt);
-        let energy = run.control.iter().fold(0.0, |a, c| a + c.v * c.v * dt);
+        let energy = run
+            .control
+            .iter()
+            .fold(0.0, |a, c| a + c.v[0] * c.v[0] * dt);
         let rms = (e.iter().map(|e| e.norm * e.norm).sum::<f64>() / e.len() as f64).sqrt();
-        let peak = run.control.iter().map(|c| c.v.abs()).fold(0.0, f64::max);
+        let peak = run.control.iter().map(|c| c.v[0].abs()).fold(0.0, f64::max);
         let threshold = 0.02 * e[0].norm;
         let settling = match e.iter().rposition(|e| e.norm >= threshold) {
             None => Some(e[0].t),

@@ -9,4 +9,5 @@ pub mod figures;
 pub mod pairing;
 pub mod plots;
 pub mod replay;
+pub mod signals;
 pub mod verify;

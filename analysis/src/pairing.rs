@@ -11,8 +11,9 @@
 
 use crate::replay::{Answer, Replay, ReplayOutcome};
 use std::collections::{BTreeMap, VecDeque};
-use tandem_format::schema::{LoopTiming, MasterState, SlaveControl, SlaveState, SyncError};
+use tandem_format::schema::LoopTiming;
 use tandem_format::stream::{Arrival, StreamAccount};
+use tandem_format::ticks::{ControlTick, ErrorTick, MasterTick, SlaveTick};
 use tandem_runtime::stats::RunLength;
 
 /// How many master ticks an answer may come after its own in the file
@@ -22,9 +23,9 @@ pub const WINDOW_TICKS: usize = 1 << 16;
 /// The slave's four messages of one answer, zipped as they arrive.
 #[derive(Default)]
 struct Zip {
-    state: VecDeque<SlaveState>,
-    error: VecDeque<SyncError>,
-    control: VecDeque<SlaveControl>,
+    state: VecDeque<SlaveTick>,
+    error: VecDeque<ErrorTick>,
+    control: VecDeque<ControlTick>,
     timing: VecDeque<LoopTiming>,
 }
 
@@ -154,7 +155,7 @@ struct Position {
 pub struct Pairing {
     replay: Replay,
     rate_hz: f64,
-    masters: VecDeque<(usize, MasterState)>,
+    masters: VecDeque<(usize, MasterTick)>,
     master_stream: usize,
     master_account: StreamAccount,
     zip: Zip,
@@ -176,7 +177,7 @@ impl Pairing {
         }
     }
 
-    pub fn master(&mut self, m: MasterState) {
+    pub fn master(&mut self, m: MasterTick) {
         match self.master_account.arrive(m.seq, None, false) {
             Arrival::NewStream { .. } => self.master_stream += 1,
             // Decided already: the replay takes each tick once.
@@ -187,17 +188,17 @@ impl Pairing {
         self.feed(false);
     }
 
-    pub fn slave_state(&mut self, s: SlaveState) {
+    pub fn slave_state(&mut self, s: SlaveTick) {
         self.zip.state.push_back(s);
         self.answered();
     }
 
-    pub fn error(&mut self, e: SyncError) {
+    pub fn error(&mut self, e: ErrorTick) {
         self.zip.error.push_back(e);
         self.answered();
     }
 
-    pub fn control(&mut self, c: SlaveControl) {
+    pub fn control(&mut self, c: ControlTick) {
         self.zip.control.push_back(c);
         self.answered();
     }
@@ -300,27 +301,33 @@ mod tests {
     use super::*;
     use crate::replay::Interval;
     use crate::replay::tests::recorded;
-    use tandem::sim::Simulation;
-    use tandem::{Config, Gain};
+    use nalgebra::DMatrix;
+    use tandem::Config;
+    use tandem::loop_sim::LoopSimulation;
+    use tandem::run_config::RunConfig;
+    use tandem_format::ticks::ChannelFields;
 
-    fn config(seconds: f64) -> Config {
+    fn run(seconds: f64) -> RunConfig {
         let mut config = Config::default();
         config.timing.duration_s = seconds;
-        config
+        RunConfig::Family(config)
     }
 
-    fn reference(seconds: f64) -> Vec<(MasterState, Answer)> {
-        let config = config(seconds);
-        Simulation::new(&config, Gain::from(tandem::gains::K_PAPER))
+    fn gain() -> DMatrix<f64> {
+        DMatrix::from_row_slice(1, 4, &tandem::gains::K_PAPER)
+    }
+
+    fn reference(seconds: f64) -> Vec<(MasterTick, Answer)> {
+        LoopSimulation::new(&run(seconds), &gain())
             .map(|tick| recorded(&tick, false))
             .collect()
     }
 
     fn pairing(seconds: f64) -> Pairing {
-        let config = config(seconds);
+        let run = run(seconds);
         Pairing::new(
-            Replay::new(&config, Gain::from(tandem::gains::K_PAPER)),
-            config.timing.rate_hz,
+            Replay::new(&run, &gain(), &ChannelFields::family()),
+            run.timing().rate_hz,
         )
     }
 
@@ -333,7 +340,7 @@ mod tests {
 
     /// The ticks with each answer `lag` master ticks after its own (a
     /// negative lag: before it).
-    fn fed(ticks: &[(MasterState, Answer)], lag: i64) -> (ReplayOutcome, u64) {
+    fn fed(ticks: &[(MasterTick, Answer)], lag: i64) -> (ReplayOutcome, u64) {
         let mut p = pairing(ticks.len() as f64 / 1000.0);
         // (place in the file, answer after master at one place, tick)
         let mut order: Vec<(i64, bool, usize)> = (0..ticks.len())
@@ -435,7 +442,7 @@ mod tests {
     }
 
     /// After a whole run nothing is left waiting.
-    fn p_is_empty_after(ticks: &[(MasterState, Answer)]) -> bool {
+    fn p_is_empty_after(ticks: &[(MasterTick, Answer)]) -> bool {
         let mut p = pairing(1.0);
         for (master, a) in ticks {
             p.master(*master);

@@ -7,8 +7,10 @@
 use crate::downsample::Downsampled;
 use crate::error_bound::ErrorBound;
 use crate::figures::Metrics;
+use crate::signals::Signals;
 use std::path::{Path, PathBuf};
 use tandem_format::read::{Recording, Sample, Stored, Visit};
+use tandem_format::ticks::ChannelFields;
 use tandem_plot::plotters::coord::Shift;
 use tandem_plot::plotters::prelude::*;
 pub use tandem_plot::{COLORS, FONT_PATHS, PlotError};
@@ -17,12 +19,6 @@ use tandem_plot::{DrawResult, Entry, Figure, Series, legend_height, legend_strip
 /// The first seconds, where the transient is, drawn in a panel of their
 /// own beside the whole run.
 pub const TRANSIENT_S: f64 = 2.0;
-
-/// The object's states in sample order, with their units.
-const STATES: [(&str, &str); 4] = [("p1", "m"), ("v1", "m/s"), ("p2", "m"), ("v2", "m/s")];
-
-/// Fig. 6's axis: the norm and the units of what it is taken over.
-pub const ERROR_AXIS: &str = "‖e‖₂ = ‖y − x‖₂ (p1, p2 in m; v1, v2 in m/s)";
 
 /// What the figures draw of one run, downsampled as it is read (so a plot
 /// of an hour costs what a plot of a minute does).
@@ -35,50 +31,58 @@ pub struct Curves {
     pub bound: Option<ErrorBound>,
     /// Why it has none, said in the legend.
     pub bound_missing: Option<String>,
-    /// p1, v1, p2, v2 of the master.
-    master: [Downsampled; 4],
-    /// p1, v1, p2, v2 of the slave.
-    slave: [Downsampled; 4],
-    drive: Downsampled,
-    control: Downsampled,
+    /// The names, units and panels of what is drawn.
+    pub signals: Signals,
+    /// Each state of the master, in the model's order.
+    master: Vec<Downsampled>,
+    slave: Vec<Downsampled>,
+    /// Each input: the master's drive, the slave's control.
+    drive: Vec<Downsampled>,
+    control: Vec<Downsampled>,
     error: Downsampled,
     last_error_t: Option<f64>,
     error_high: f64,
+    /// The largest |x_i| of the master (the scale of round-off in e).
+    state_high: f64,
     /// The smallest |e| above 0 (the log axis' floor).
     error_low_positive: f64,
 }
 
 impl Default for Curves {
     fn default() -> Self {
+        Self::of_signals(Signals::family())
+    }
+}
+
+impl Curves {
+    /// Empty curves for a run of these signals.
+    pub fn of_signals(signals: Signals) -> Self {
+        let curves = |n: usize| vec![Downsampled::default(); n];
         Self {
             label: String::new(),
             legend: String::new(),
             bound: None,
             bound_missing: None,
-            master: Default::default(),
-            slave: Default::default(),
-            drive: Downsampled::default(),
-            control: Downsampled::default(),
+            master: curves(signals.states.len()),
+            slave: curves(signals.states.len()),
+            drive: curves(signals.drives.len()),
+            control: curves(signals.drives.len()),
+            signals,
             error: Downsampled::default(),
             last_error_t: None,
             error_high: 1e-12,
+            state_high: 0.0,
             error_low_positive: f64::INFINITY,
-        }
-    }
-}
-
-impl Curves {
-    pub fn new(label: &str) -> Self {
-        Self {
-            label: label.to_string(),
-            legend: label.to_string(),
-            ..Self::default()
         }
     }
 
     /// The curves of a recording in memory.
     pub fn of(run: &Recording) -> Self {
-        let mut curves = Self::new(&run.label);
+        let fields =
+            ChannelFields::of_file(&run.info()).unwrap_or_else(|_| ChannelFields::family());
+        let mut curves = Self::of_signals(Signals::of_fields(&fields));
+        curves.label = run.label.clone();
+        curves.legend = run.label.clone();
         for sample in run.samples() {
             curves.take(&sample);
         }
@@ -99,6 +103,24 @@ impl Curves {
         self.error.points()
     }
 
+    /// Where the drawn |e| first lies above its bound, and whether all of
+    /// it that does lies within double precision's round-off of the states
+    /// ([`ROUND_OFF_ULPS`] ε max|x|): the bound is exact arithmetic's.
+    pub fn above_bound(&self) -> Option<AboveBound> {
+        let bound = self.bound?;
+        let above: Vec<(f64, f64)> = (self.error_points().into_iter())
+            .filter(|&(t, e)| e > bound.at(t))
+            .collect();
+        let &(from, _) = above.first()?;
+        let floor = ROUND_OFF_ULPS * f64::EPSILON * self.state_high;
+        let highest = above.iter().map(|p| p.1).fold(0.0, f64::max);
+        Some(AboveBound {
+            from,
+            highest,
+            floor,
+        })
+    }
+
     /// The bound at each point Fig. 6 draws of |e|, where there is one.
     pub fn bound_points(&self) -> Option<Vec<(f64, f64)>> {
         let bound = self.bound?;
@@ -113,17 +135,12 @@ impl Curves {
     fn take(&mut self, sample: &Sample) {
         match sample {
             Sample::Master(s) => {
-                for (curve, value) in self.master.iter_mut().zip([s.p1, s.v1, s.p2, s.v2]) {
-                    curve.push(s.t, value);
-                }
-                self.drive.push(s.t, s.u);
+                self.state_high = self.state_high.max(s.x.amax());
+                push_each(&mut self.master, s.t, s.x.as_slice());
+                push_each(&mut self.drive, s.t, s.u.as_slice());
             }
-            Sample::Slave(s) => {
-                for (curve, value) in self.slave.iter_mut().zip([s.p1, s.v1, s.p2, s.v2]) {
-                    curve.push(s.t, value);
-                }
-            }
-            Sample::Control(c) => self.control.push(c.t, c.v),
+            Sample::Slave(s) => push_each(&mut self.slave, s.t, s.y.as_slice()),
+            Sample::Control(c) => push_each(&mut self.control, c.t, c.v.as_slice()),
             Sample::Error(e) => {
                 self.error.push(e.t, e.norm);
                 self.last_error_t = Some(e.t);
@@ -141,6 +158,51 @@ impl Curves {
         let end = self.last_error_t.unwrap_or(TRANSIENT_S).max(1e-9);
         let split = TRANSIENT_S.min(end);
         [(0.0, split), (split, end)]
+    }
+}
+
+/// Each value at `t` onto its curve (the values past the curves' count are
+/// the capacity's padding).
+fn push_each(curves: &mut [Downsampled], t: f64, values: &[f64]) {
+    for (curve, &value) in curves.iter_mut().zip(values) {
+        curve.push(t, value);
+    }
+}
+
+/// How far above double precision's unit round-off, times the largest
+/// state, an error may lie and still be round-off: master and slave each
+/// integrate every tick in floating point.
+pub const ROUND_OFF_ULPS: f64 = 64.0;
+
+/// The drawn |e| above its certified bound from `from` (s).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AboveBound {
+    pub from: f64,
+    /// The largest |e| above the bound.
+    pub highest: f64,
+    /// [`ROUND_OFF_ULPS`] ε max|x|.
+    pub floor: f64,
+}
+
+impl AboveBound {
+    /// Whether it is all round-off.
+    pub fn round_off(&self) -> bool {
+        self.highest <= self.floor
+    }
+
+    /// For the bound's legend entry.
+    pub fn describe(&self) -> String {
+        if self.round_off() {
+            format!(
+                "; ‖e‖ meets it from t = {:.1} s at double precision's round-off (≤ {:.1e} = {} ε max|x|)",
+                self.from, self.floor, ROUND_OFF_ULPS
+            )
+        } else {
+            format!(
+                "; ‖e‖ ABOVE it from t = {:.1} s (up to {:.2e})",
+                self.from, self.highest
+            )
+        }
     }
 }
 
@@ -167,12 +229,38 @@ where
     Ok(rest)
 }
 
-/// Fig. 4: (a) positions, (b) velocities of m1 and m2, master vs slave.
+/// Fig. 4: master and slave of every state, a row of panels per unit (the
+/// paper's: (a) positions, (b) velocities), the transient beside the run.
 pub struct Fig4<'a>(pub &'a Curves);
+
+impl Fig4<'_> {
+    /// A panel's curves: master solid, slave dashed, a colour per state.
+    fn series(&self, states: &[usize]) -> Vec<Series> {
+        let run = self.0;
+        let pair = |i: usize| {
+            let signal = &run.signals.states[i];
+            let (name, unit) = (&signal.name, &signal.unit);
+            let color = COLORS[i % COLORS.len()];
+            [
+                Series::solid(
+                    format!("{name} master ({unit})"),
+                    run.master[i].points(),
+                    color,
+                ),
+                Series::dashed(
+                    format!("{name} slave ({unit})"),
+                    run.slave[i].points(),
+                    color,
+                ),
+            ]
+        };
+        states.iter().flat_map(|&i| pair(i)).collect()
+    }
+}
 
 impl Figure for Fig4<'_> {
     fn size(&self) -> (u32, u32) {
-        (1600, 1100)
+        (1600, 200 + 450 * self.0.signals.panels.len() as u32)
     }
 
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult
@@ -180,40 +268,33 @@ impl Figure for Fig4<'_> {
         DB::ErrorType: 'static,
     {
         let run = self.0;
-        let pair = |i: usize| {
-            let (name, unit) = STATES[i];
-            [
-                Series::solid(
-                    format!("{name} master ({unit})"),
-                    run.master[i].points(),
-                    COLORS[i],
-                ),
-                Series::dashed(
-                    format!("{name} slave ({unit})"),
-                    run.slave[i].points(),
-                    COLORS[i],
-                ),
-            ]
-        };
-        let positions = [pair(0), pair(2)].concat();
-        let velocities = [pair(1), pair(3)].concat();
+        let panels = &run.signals.panels;
+        let series: Vec<Vec<Series>> = panels.iter().map(|p| self.series(&p.states)).collect();
         let title = format!("Fig. 4 ({}): master (solid) and slave (dashed)", run.label);
         let rest = titled(root, &title)?;
-        let legend: Vec<Entry> = [entries(&positions), entries(&velocities)].concat();
+        let legend: Vec<Entry> = series.iter().flat_map(|s| entries(s)).collect();
         let (strip, grid) = rest.split_vertically(legend_height(legend.len(), 4));
         legend_strip(&strip, &legend, 4)?;
-        let rows = grid.split_evenly((2, 2));
+        let rows = grid.split_evenly((panels.len(), 2));
         let [transient, whole] = run.windows();
         let whole = (transient.0, whole.1);
-        let axes = [("t (s)", "position (m)"), ("t (s)", "velocity (m/s)")];
-        let panels = [
-            ("(a) positions, transient", &positions, axes[0], transient),
-            ("(a) positions, whole run", &positions, axes[0], whole),
-            ("(b) velocities, transient", &velocities, axes[1], transient),
-            ("(b) velocities, whole run", &velocities, axes[1], whole),
-        ];
-        for (area, (name, series, axes, window)) in rows.iter().zip(panels) {
-            panel(area, name, axes, series, Some(window))?;
+        for (row, (panel_of, series)) in panels.iter().zip(&series).enumerate() {
+            let axes = ("t (s)", panel_of.axis.as_str());
+            let name = |part: &str| format!("{}, {part}", panel_of.name);
+            panel(
+                &rows[2 * row],
+                &name("transient"),
+                axes,
+                series,
+                Some(transient),
+            )?;
+            panel(
+                &rows[2 * row + 1],
+                &name("whole run"),
+                axes,
+                series,
+                Some(whole),
+            )?;
         }
         Ok(())
     }
@@ -232,14 +313,24 @@ impl Figure for Fig5<'_> {
         DB::ErrorType: 'static,
     {
         let run = self.0;
-        let series = [
-            Series::solid("u, the master's drive (N)", run.drive.points(), COLORS[0]),
-            Series::solid(
-                "v, the slave's control law (N)",
-                run.control.points(),
-                COLORS[1],
-            ),
-        ];
+        let signals = &run.signals;
+        let series: Vec<Series> = (0..signals.drives.len())
+            .flat_map(|j| {
+                let drive = &signals.drives[j];
+                [
+                    Series::solid(
+                        format!("{} ({})", drive.name, drive.unit),
+                        run.drive[j].points(),
+                        COLORS[(2 * j) % COLORS.len()],
+                    ),
+                    Series::solid(
+                        signals.controls[j].clone(),
+                        run.control[j].points(),
+                        COLORS[(2 * j + 1) % COLORS.len()],
+                    ),
+                ]
+            })
+            .collect();
         let title = format!("Fig. 5 ({}): the control law v and the drive u", run.label);
         let rest = titled(root, &title)?;
         let legend = entries(&series);
@@ -247,7 +338,7 @@ impl Figure for Fig5<'_> {
         legend_strip(&strip, &legend, 2)?;
         let columns = grid.split_evenly((1, 2));
         let [transient, after] = run.windows();
-        let axes = ("t (s)", "force (N)");
+        let axes = ("t (s)", signals.input_axis.as_str());
         panel(&columns[0], "transient", axes, &series, Some(transient))?;
         panel(
             &columns[1],
@@ -267,6 +358,15 @@ pub struct Fig6<'a>(pub &'a [Curves]);
 const ERROR_FLOOR: f64 = 1e-16;
 
 impl Fig6<'_> {
+    /// The runs' own axis when they agree; the norm alone when not.
+    fn error_axis(&self) -> String {
+        let axis = |run: &Curves| run.signals.error_axis.clone();
+        match self.0.split_first() {
+            Some((first, rest)) if rest.iter().all(|r| axis(r) == axis(first)) => axis(first),
+            _ => "‖e‖₂ = ‖y − x‖₂".into(),
+        }
+    }
+
     /// The curves, two a run: |e| solid, its bound dashed, each with its
     /// legend entry (the bound's says why it is missing).
     fn series(&self) -> (Vec<Series>, Vec<Entry>) {
@@ -280,7 +380,9 @@ impl Fig6<'_> {
             legend.push(Entry::of(series.last().expect("just pushed")));
             match (run.bound, run.bound_points()) {
                 (Some(bound), Some(points)) => {
-                    let name = format!("{}: certified bound {}", run.label, bound.describe());
+                    let above = run.above_bound().map_or(String::new(), |a| a.describe());
+                    let name =
+                        format!("{}: certified bound {}{above}", run.label, bound.describe());
                     series.push(Series::dashed(name, points, color));
                     legend.push(Entry::of(series.last().expect("just pushed")));
                 }
@@ -327,7 +429,7 @@ impl Figure for Fig6<'_> {
         chart
             .configure_mesh()
             .x_desc("t (s)")
-            .y_desc(ERROR_AXIS)
+            .y_desc(self.error_axis())
             .y_label_formatter(&tandem_plot::decade_label)
             .label_style(("sans-serif", tandem_plot::LABEL_SIZE))
             .axis_desc_style(("sans-serif", tandem_plot::LABEL_SIZE))
@@ -349,4 +451,61 @@ pub fn draw_all(curves: &[Curves], out: &Path) -> Result<Vec<PathBuf>, PlotError
     }
     paths.extend(tandem_plot::save(&Fig6(curves), &out.join("fig6.png"))?);
     Ok(paths)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use tandem::pwa_integrate::StateVector;
+    use tandem_format::ticks::{ErrorTick, MasterTick};
+
+    /// |e| at the given times under the bound e^(-t), the master's x1 at
+    /// `state`.
+    fn curves(errors: &[(f64, f64)], state: f64) -> Curves {
+        let mut curves = Curves {
+            bound: Some(ErrorBound {
+                overshoot: 1.0,
+                rate: 1.0,
+                t0: 0.0,
+                e0: 1.0,
+            }),
+            ..Curves::default()
+        };
+        for (seq, &(t, norm)) in errors.iter().enumerate() {
+            let x = StateVector::from_fn(|i, _| if i == 0 { state } else { 0.0 });
+            let (seq, u, e) = (seq as u64, Default::default(), Default::default());
+            curves.take(&Sample::Master(MasterTick {
+                t,
+                seq,
+                x,
+                u,
+                mode: 1,
+                flags: 0,
+            }));
+            curves.take(&Sample::Error(ErrorTick { t, seq, e, norm }));
+        }
+        curves
+    }
+
+    #[test]
+    fn an_error_above_its_bound_is_told_round_off_only_within_the_floor() {
+        assert_eq!(curves(&[(0.0, 0.5), (1.0, 0.3)], 1.0).above_bound(), None);
+        // e^-40 = 4e-18 under an error of 1e-15 with |x| = 2: round-off.
+        let floor = curves(&[(0.0, 0.5), (40.0, 1e-15)], 2.0)
+            .above_bound()
+            .unwrap();
+        assert!(floor.round_off(), "{floor:?}");
+        assert_eq!(floor.from, 40.0);
+        assert!(
+            floor.describe().contains("round-off"),
+            "{}",
+            floor.describe()
+        );
+        // 0.5 at t = 2 over e^-2 = 0.135: the bound broken, said so.
+        let broken = curves(&[(0.0, 0.5), (2.0, 0.5)], 2.0)
+            .above_bound()
+            .unwrap();
+        assert!(!broken.round_off());
+        assert!(broken.describe().contains("ABOVE it from t = 2.0 s"));
+    }
 }

@@ -1,20 +1,24 @@
 //! The replay of a recorded run, tick by tick: the loop's arithmetic
-//! (`tandem::sim`'s master and slave sides, the ones the processes use)
-//! fed the recorded held flags, compared bit for bit with what was
-//! recorded. Pure: `verify` feeds it the file's ticks in order.
+//! (`tandem::loop_side`'s master and slave, the ones the processes use,
+//! for the paper's family or any model) fed the recorded held flags,
+//! compared bit for bit with what was recorded. Pure: `verify` feeds it the
+//! file's ticks in order.
 
+use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
-use tandem::sim::{MasterSide, SlaveSide};
-use tandem::{Config, Gain, Mode, State};
-use tandem_format::schema::{LoopTiming, MasterState, SlaveControl, SlaveState, SyncError};
+use tandem::loop_side::{Master, Slave};
+use tandem::pwa_integrate::{InputVector, StateVector};
+use tandem::run_config::RunConfig;
+use tandem_format::schema::LoopTiming;
+use tandem_format::ticks::{ChannelFields, ControlTick, ErrorTick, MasterTick, SlaveTick};
 use tandem_runtime::stats::RunLength;
 
 /// The slave's answer to one master tick, as recorded (its four messages).
 #[derive(Debug, Clone, Copy)]
 pub struct Answer {
-    pub state: SlaveState,
-    pub error: SyncError,
-    pub control: SlaveControl,
+    pub state: SlaveTick,
+    pub error: ErrorTick,
+    pub control: ControlTick,
     pub timing: LoopTiming,
 }
 
@@ -60,31 +64,35 @@ impl ReplayOutcome {
 
 /// The loop as the replay runs it, from the last replayed tick.
 struct Loop {
-    master: MasterSide,
-    slave: SlaveSide,
+    master: Master,
+    slave: Slave,
     /// What the slave's plant got on the last tick (for a held one).
-    applied: Option<f64>,
+    applied: Option<InputVector>,
 }
 
 pub struct Replay {
-    config: Config,
-    gain: Gain,
+    run: RunConfig,
+    gain: DMatrix<f64>,
+    names: Names,
     running: Option<Loop>,
     held_run: RunLength,
     outcome: ReplayOutcome,
 }
 
 impl Replay {
-    pub fn new(config: &Config, gain: Gain) -> Self {
+    /// The run `run` with gain `gain` (m x n of its model), its messages
+    /// named by `fields`.
+    pub fn new(run: &RunConfig, gain: &DMatrix<f64>, fields: &ChannelFields) -> Self {
         Self {
-            config: *config,
-            gain,
             // From the config's initial states: tick 0 checks them too.
             running: Some(Loop {
-                master: MasterSide::new(config),
-                slave: SlaveSide::new(config, gain),
+                master: Master::new(run),
+                slave: Slave::new(run, gain),
                 applied: None,
             }),
+            run: run.clone(),
+            gain: gain.clone(),
+            names: Names::of(fields),
             held_run: RunLength::default(),
             outcome: ReplayOutcome::default(),
         }
@@ -123,27 +131,27 @@ impl Replay {
     }
 
     /// One recorded tick: compare, then advance as the slave did.
-    pub fn tick(&mut self, master: &MasterState, answer: &Answer) {
+    pub fn tick(&mut self, master: &MasterTick, answer: &Answer) {
         let tick = master.seq;
         let mut running = match self.running.take() {
             Some(running) if running.master.tick() == tick => running,
             _ => self.resume(master, answer),
         };
-        let x = *running.master.state();
+        let x = running.master.state();
         let u = running.master.input();
-        let v = running.slave.control(&x, u);
+        let v = running.slave.control(&x, &u);
         let replayed = Replayed {
             t: running.master.time(),
             x,
             u,
             mode_x: running.master.mode(),
-            y: *running.slave.state(),
+            y: running.slave.state(),
             mode_y: running.slave.mode(),
             v,
             e: running.slave.error(&x),
         };
         self.outcome.compared += 1;
-        if let Some(divergence) = first_difference(tick, &replayed, master, answer) {
+        if let Some(divergence) = self.first_difference(tick, &replayed, master, answer) {
             self.outcome.first_divergence.get_or_insert(divergence);
             // From the recorded states again: one wrong value is one tick.
             return;
@@ -156,7 +164,7 @@ impl Replay {
             return; // held on the first tick after a resume: input unknown
         };
         running.master.advance();
-        running.slave.advance(applied);
+        running.slave.advance(&applied);
         running.applied = Some(applied);
         self.running = Some(running);
     }
@@ -171,13 +179,10 @@ impl Replay {
         }
     }
 
-    fn resume(&self, master: &MasterState, answer: &Answer) -> Loop {
-        let x = State::from([master.p1, master.v1, master.p2, master.v2]);
-        let s = &answer.state;
-        let y = State::from([s.p1, s.v1, s.p2, s.v2]);
+    fn resume(&self, master: &MasterTick, answer: &Answer) -> Loop {
         Loop {
-            master: MasterSide::resumed(&self.config, master.seq, x),
-            slave: SlaveSide::resumed(&self.config, self.gain, y),
+            master: Master::resumed(&self.run, master.seq, &master.x),
+            slave: Slave::resumed(&self.run, &self.gain, &answer.state.y),
             applied: None,
         }
     }
@@ -185,77 +190,137 @@ impl Replay {
     pub fn finish(self) -> ReplayOutcome {
         self.outcome
     }
+
+    /// The first recorded value that differs from the replay's, in the
+    /// order master state, slave state, control, error.
+    fn first_difference(
+        &self,
+        tick: u64,
+        replayed: &Replayed,
+        master: &MasterTick,
+        answer: &Answer,
+    ) -> Option<Divergence> {
+        use tandem_format::schema::{MASTER_STATE, SLAVE_CONTROL, SLAVE_STATE, SYNC_ERROR};
+        let names = &self.names;
+        let first = |topic, names: &[String], recorded: &[f64], replayed: &[f64]| {
+            first_differing(tick, topic, names, recorded, replayed)
+        };
+        let scalar = |topic, name: &str, recorded: f64, replayed: f64| {
+            first_differing(tick, topic, &[name], &[recorded], &[replayed])
+        };
+        let mode = f64::from;
+        let (s, e, c) = (&answer.state, &answer.error, &answer.control);
+        scalar(MASTER_STATE, "t", master.t, replayed.t)
+            .or_else(|| {
+                first(
+                    MASTER_STATE,
+                    &names.states,
+                    master.x.as_slice(),
+                    replayed.x.as_slice(),
+                )
+            })
+            .or_else(|| {
+                first(
+                    MASTER_STATE,
+                    &names.inputs,
+                    master.u.as_slice(),
+                    replayed.u.as_slice(),
+                )
+            })
+            .or_else(|| {
+                scalar(
+                    MASTER_STATE,
+                    "mode",
+                    mode(master.mode),
+                    mode(replayed.mode_x),
+                )
+            })
+            .or_else(|| {
+                first(
+                    SLAVE_STATE,
+                    &names.states,
+                    s.y.as_slice(),
+                    replayed.y.as_slice(),
+                )
+            })
+            .or_else(|| scalar(SLAVE_STATE, "mode", mode(s.mode), mode(replayed.mode_y)))
+            .or_else(|| {
+                first(
+                    SLAVE_CONTROL,
+                    &names.controls,
+                    c.v.as_slice(),
+                    replayed.v.as_slice(),
+                )
+            })
+            .or_else(|| {
+                first(
+                    SYNC_ERROR,
+                    &names.errors,
+                    e.e.as_slice(),
+                    replayed.e.as_slice(),
+                )
+            })
+    }
 }
 
-/// One tick's values as the replay computes them.
-struct Replayed {
-    t: f64,
-    x: State,
-    u: f64,
-    mode_x: Mode,
-    y: State,
-    mode_y: Mode,
-    v: f64,
-    e: State,
-}
-
-/// The first recorded value that differs from the replay's, in the order
-/// master state, slave state, control, error.
-fn first_difference(
+/// The first of `names` whose recorded value is not the replayed one.
+fn first_differing(
     tick: u64,
-    replayed: &Replayed,
-    master: &MasterState,
-    answer: &Answer,
+    topic: &str,
+    names: &[impl AsRef<str>],
+    recorded: &[f64],
+    replayed: &[f64],
 ) -> Option<Divergence> {
-    use tandem_format::schema::{MASTER_STATE, SLAVE_CONTROL, SLAVE_STATE, SYNC_ERROR};
-    let (s, e) = (&answer.state, &answer.error);
-    let x = &replayed.x;
-    let y = &replayed.y;
-    let r = &replayed.e;
-    let values: [(&'static str, &'static str, f64, f64); 17] = [
-        (MASTER_STATE, "t", master.t, replayed.t),
-        (MASTER_STATE, "p1", master.p1, x[0]),
-        (MASTER_STATE, "v1", master.v1, x[1]),
-        (MASTER_STATE, "p2", master.p2, x[2]),
-        (MASTER_STATE, "v2", master.v2, x[3]),
-        (MASTER_STATE, "u", master.u, replayed.u),
-        (
-            MASTER_STATE,
-            "mode",
-            master.mode.into(),
-            replayed.mode_x.number().into(),
-        ),
-        (SLAVE_STATE, "p1", s.p1, y[0]),
-        (SLAVE_STATE, "v1", s.v1, y[1]),
-        (SLAVE_STATE, "p2", s.p2, y[2]),
-        (SLAVE_STATE, "v2", s.v2, y[3]),
-        (
-            SLAVE_STATE,
-            "mode",
-            s.mode.into(),
-            replayed.mode_y.number().into(),
-        ),
-        (SLAVE_CONTROL, "v", answer.control.v, replayed.v),
-        (SYNC_ERROR, "e1", e.e1, r[0]),
-        (SYNC_ERROR, "e2", e.e2, r[1]),
-        (SYNC_ERROR, "e3", e.e3, r[2]),
-        (SYNC_ERROR, "e4", e.e4, r[3]),
-    ];
-    values
-        .into_iter()
-        .find(|(_, _, recorded, replayed)| recorded.to_bits() != replayed.to_bits())
-        .map(|(topic, field, recorded, replayed)| Divergence {
+    (names.iter().zip(recorded).zip(replayed))
+        .find(|((_, recorded), replayed)| recorded.to_bits() != replayed.to_bits())
+        .map(|((name, &recorded), &replayed)| Divergence {
             tick,
             topic: topic.to_string(),
-            field: field.to_string(),
+            field: name.as_ref().to_string(),
             recorded,
             replayed,
         })
 }
 
+/// The field names of the values a replay compares, per vector.
+#[derive(Debug, Clone)]
+struct Names {
+    states: Vec<String>,
+    inputs: Vec<String>,
+    controls: Vec<String>,
+    errors: Vec<String>,
+}
+
+impl Names {
+    fn of(fields: &ChannelFields) -> Self {
+        let own = |names: Vec<&str>| names.into_iter().map(String::from).collect();
+        let channels = fields.channels();
+        Self {
+            states: own(channels.state_names()),
+            inputs: own(channels.input_names()),
+            controls: own(channels.control_names()),
+            errors: own(channels.error_names()),
+        }
+    }
+}
+
+/// One tick's values as the replay computes them.
+struct Replayed {
+    t: f64,
+    x: StateVector,
+    u: InputVector,
+    mode_x: u32,
+    y: StateVector,
+    mode_y: u32,
+    v: InputVector,
+    e: StateVector,
+}
+
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
+    use tandem::Config;
+    use tandem::loop_sim::{LoopSimulation, LoopTick};
     use tandem::sim::{Simulation, Tick};
 
     fn config() -> Config {
@@ -264,46 +329,59 @@ pub(crate) mod tests {
         config
     }
 
-    fn gain() -> Gain {
-        Gain::from(tandem::gains::K_PAPER)
+    fn run() -> RunConfig {
+        RunConfig::Family(config())
+    }
+
+    fn gain() -> DMatrix<f64> {
+        DMatrix::from_row_slice(1, 4, &tandem::gains::K_PAPER)
+    }
+
+    fn padded(x: &tandem::State) -> StateVector {
+        StateVector::from_fn(|i, _| if i < 4 { x[i] } else { 0.0 })
+    }
+
+    /// A tick of the family's reference as the loop's.
+    pub(crate) fn of_family(tick: &Tick) -> LoopTick {
+        LoopTick {
+            k: tick.k,
+            t: tick.t,
+            x: padded(&tick.x),
+            y: padded(&tick.y),
+            u: InputVector::from_fn(|i, _| if i == 0 { tick.u } else { 0.0 }),
+            v: InputVector::from_fn(|i, _| if i == 0 { tick.v } else { 0.0 }),
+            mode_x: tick.mode_x.number(),
+            mode_y: tick.mode_y.number(),
+        }
     }
 
     /// A tick of the reference as the recorder writes it.
-    pub(crate) fn recorded(tick: &Tick, held: bool) -> (MasterState, Answer) {
-        let (x, y, e) = (tick.x, tick.y, tick.error());
-        let master = MasterState {
+    pub(crate) fn recorded(tick: &LoopTick, held: bool) -> (MasterTick, Answer) {
+        let e = tick.y - tick.x;
+        let master = MasterTick {
             t: tick.t,
             seq: tick.k,
-            p1: x[0],
-            v1: x[1],
-            p2: x[2],
-            v2: x[3],
+            x: tick.x,
             u: tick.u,
-            mode: tick.mode_x.number(),
+            mode: tick.mode_x,
             flags: 0,
         };
         let answer = Answer {
-            state: SlaveState {
+            state: SlaveTick {
                 t: tick.t,
                 seq: tick.k,
                 master_seq: tick.k,
-                p1: y[0],
-                v1: y[1],
-                p2: y[2],
-                v2: y[3],
-                mode: tick.mode_y.number(),
+                y: tick.y,
+                mode: tick.mode_y,
                 flags: 0,
             },
-            error: SyncError {
+            error: ErrorTick {
                 t: tick.t,
                 seq: tick.k,
-                e1: e[0],
-                e2: e[1],
-                e3: e[2],
-                e4: e[3],
+                e,
                 norm: e.norm(),
             },
-            control: SlaveControl {
+            control: ControlTick {
                 t: tick.t,
                 seq: tick.k,
                 v: tick.v,
@@ -322,14 +400,15 @@ pub(crate) mod tests {
         (master, answer)
     }
 
-    fn reference(held: &[u64]) -> Vec<(MasterState, Answer)> {
-        Simulation::replaying_held(&config(), gain(), held.iter().copied())
-            .map(|tick| recorded(&tick, held.contains(&tick.k)))
+    pub(crate) fn reference(held: &[u64]) -> Vec<(MasterTick, Answer)> {
+        let k = tandem::Gain::from(tandem::gains::K_PAPER);
+        Simulation::replaying_held(&config(), k, held.iter().copied())
+            .map(|tick| recorded(&of_family(&tick), held.contains(&tick.k)))
             .collect()
     }
 
-    fn replay(ticks: &[(MasterState, Answer)]) -> ReplayOutcome {
-        let mut replay = Replay::new(&config(), gain());
+    fn replay(ticks: &[(MasterTick, Answer)]) -> ReplayOutcome {
+        let mut replay = Replay::new(&run(), &gain(), &ChannelFields::family());
         for (master, answer) in ticks {
             replay.tick(master, answer);
         }
@@ -358,7 +437,7 @@ pub(crate) mod tests {
     #[test]
     fn one_unit_in_the_last_place_is_found_at_its_tick_and_only_there() {
         let mut ticks = reference(&[]);
-        let v = &mut ticks[250].1.control.v;
+        let v = &mut ticks[250].1.control.v[0];
         *v = f64::from_bits(v.to_bits() + 1);
         let outcome = replay(&ticks);
         let divergence = outcome.first_divergence.clone().unwrap();
@@ -380,7 +459,7 @@ pub(crate) mod tests {
     #[test]
     fn skipped_ticks_are_named_as_intervals_and_the_replay_resumes_after_them() {
         let ticks = reference(&[]);
-        let mut replay = Replay::new(&config(), gain());
+        let mut replay = Replay::new(&run(), &gain(), &ChannelFields::family());
         for (master, answer) in &ticks {
             match master.seq {
                 10..=19 => replay.skip(master.seq, "slave in safe mode"),
@@ -411,8 +490,41 @@ pub(crate) mod tests {
     #[test]
     fn a_wrong_initial_state_is_a_divergence_at_tick_zero() {
         let mut ticks = reference(&[]);
-        ticks[0].1.state.v2 = 0.5;
+        ticks[0].1.state.y[3] = 0.5;
         let divergence = replay(&ticks).first_divergence.unwrap();
         assert_eq!((divergence.tick, divergence.field.as_str()), (0, "v2"));
+    }
+
+    #[test]
+    fn a_model_s_run_replays_identical_and_names_its_own_fields() {
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../config/chua.toml");
+        let mut run = RunConfig::load_or_paper(Some(path.as_ref())).unwrap();
+        run.timing_mut().duration_s = 2.0;
+        let k = DMatrix::from_row_slice(1, 3, &[-18.4, -16.9, -0.21]);
+        let RunConfig::Model(config) = &run else {
+            panic!("chua is a model")
+        };
+        let fields = ChannelFields::of_model(&config.model).unwrap();
+        let mut ticks: Vec<_> = LoopSimulation::new(&run, &k)
+            .map(|tick| recorded(&tick, false))
+            .collect();
+        let outcome = |ticks: &[(MasterTick, Answer)]| {
+            let mut replay = Replay::new(&run, &k, &fields);
+            ticks.iter().for_each(|(m, a)| replay.tick(m, a));
+            replay.finish()
+        };
+        let clean = outcome(&ticks);
+        assert_eq!((clean.compared, clean.identical), (2001, 2001), "{clean:?}");
+        let x3 = &mut ticks[1500].0.x[2];
+        *x3 = f64::from_bits(x3.to_bits() ^ 1);
+        let divergence = outcome(&ticks).first_divergence.unwrap();
+        assert_eq!(
+            (
+                divergence.tick,
+                divergence.topic.as_str(),
+                divergence.field.as_str()
+            ),
+            (1500, "/master/state", "x3")
+        );
     }
 }

@@ -5,19 +5,109 @@
 use crate::completeness::{Completeness, Extent};
 use crate::pairing::Pairing;
 use crate::replay::{Replay, ReplayOutcome};
+use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
+use tandem::model_config::{ModelConfig, names_a_model};
+use tandem::pwa_gains::ModelGains;
+use tandem::run_config::RunConfig;
 use tandem::{Config, Coverage, FingerprintCheck, Gains};
 use tandem_format::read::{FileInfo, Recording, Sample, Stored, Visit};
+use tandem_format::ticks::ChannelFields;
 
 /// What a replay needs from the file, each named where it is missing.
 pub struct Scenario {
-    pub config: Config,
-    pub gains: Gains,
+    pub run: RunConfig,
+    pub gains: ScenarioGains,
+    /// How its vector channels name their fields.
+    pub fields: ChannelFields,
+}
+
+/// The gains a run was recorded with, of its kind of object.
+pub enum ScenarioGains {
+    Family(Gains),
+    /// A model's gains file, with the texts of it and of the model file
+    /// as attached (what `tandem-synth certify` is given again).
+    Model {
+        gains: Box<ModelGains>,
+        gains_text: String,
+        model_text: String,
+    },
+}
+
+/// What a gain's certificate says of the recorded object.
+struct ObjectCoverage {
+    describe: String,
+    certified: bool,
+    /// Why the object lies outside it, where it does.
+    outside: Option<String>,
+}
+
+impl Scenario {
+    /// K, m x n of the run's model.
+    pub fn k(&self) -> DMatrix<f64> {
+        match &self.gains {
+            ScenarioGains::Family(gains) => DMatrix::from_row_slice(1, 4, gains.k.as_slice()),
+            ScenarioGains::Model { gains, .. } => gains.k.clone(),
+        }
+    }
+
+    pub fn rate_hz(&self) -> f64 {
+        self.run.timing().rate_hz
+    }
+
+    fn coverage(&self) -> ObjectCoverage {
+        match (&self.gains, &self.run) {
+            (ScenarioGains::Family(gains), RunConfig::Family(config)) => {
+                let coverage = gains.coverage(&config.plant);
+                ObjectCoverage {
+                    describe: coverage.describe(gains),
+                    certified: coverage.is_certified(),
+                    outside: match coverage {
+                        Coverage::Outside(why) => Some(why),
+                        _ => None,
+                    },
+                }
+            }
+            (ScenarioGains::Model { gains, .. }, _) => ObjectCoverage {
+                describe: format!(
+                    "model {} ({}), made for its fingerprint {}",
+                    gains.file.model, gains.file.method, gains.file.model_fingerprint
+                ),
+                certified: true,
+                outside: None,
+            },
+            _ => unreachable!("a scenario's gains are of its object's kind"),
+        }
+    }
+
+    /// The files `tandem-synth certify` takes for this scenario, by name.
+    fn files(&self) -> Vec<(&'static str, String)> {
+        match (&self.run, &self.gains) {
+            (RunConfig::Family(config), ScenarioGains::Family(gains)) => vec![
+                ("config.toml", config.to_toml()),
+                ("gains.toml", gains.to_toml()),
+            ],
+            (
+                RunConfig::Model(config),
+                ScenarioGains::Model {
+                    gains_text,
+                    model_text,
+                    ..
+                },
+            ) => vec![
+                ("config.toml", config.to_toml("model.toml".as_ref())),
+                ("model.toml", model_text.clone()),
+                ("gains.toml", gains_text.clone()),
+            ],
+            _ => unreachable!("a scenario's gains are of its object's kind"),
+        }
+    }
 }
 
 /// The scenario of a recording: the `config.toml` attachment at the
-/// recorded rate (checked against the recorded scenario id) and the
+/// recorded rate (checked against the recorded scenario id), with the
+/// `model.toml` attachment where the config names a model, and the
 /// `gains.toml` attachment.
 pub fn scenario(run: &FileInfo) -> Result<Scenario, String> {
     let text = |name: &str| {
@@ -27,15 +117,31 @@ pub fn scenario(run: &FileInfo) -> Result<Scenario, String> {
             .ok_or_else(|| format!("has no {name} attachment (a replay needs it)"))?;
         String::from_utf8(bytes.clone()).map_err(|_| format!("its {name} attachment is not UTF-8"))
     };
-    let mut config = Config::parse(&text("config.toml")?, "config.toml".as_ref())
-        .map_err(|e| format!("its config.toml attachment: {e}"))?;
+    let config_text = text("config.toml")?;
+    let model_text = names_a_model(&config_text)
+        .then(|| text("model.toml"))
+        .transpose()?;
+    let mut config = if let Some(model_text) = &model_text {
+        let model = ModelConfig::parse_with_model(
+            &config_text,
+            "config.toml".as_ref(),
+            model_text,
+            "model.toml".as_ref(),
+        );
+        RunConfig::Model(
+            model.map_err(|e| format!("its config.toml and model.toml attachments: {e}"))?,
+        )
+    } else {
+        let family = Config::parse(&config_text, "config.toml".as_ref());
+        RunConfig::Family(family.map_err(|e| format!("its config.toml attachment: {e}"))?)
+    };
     let entry = |name: &str| {
         run.metadata
             .get(tandem_format::metadata::RUN)
             .and_then(|m| m.get(name))
             .ok_or_else(|| format!("has no `{name}` in its `tandem` metadata"))
     };
-    config.timing.rate_hz = entry(tandem_format::metadata::RUN_RATE_HZ)?
+    config.timing_mut().rate_hz = entry(tandem_format::metadata::RUN_RATE_HZ)?
         .parse()
         .map_err(|_| "its `rate_hz` metadata is not a number".to_string())?;
     let recorded_id = entry(tandem_format::metadata::RUN_SCENARIO_ID)?;
@@ -43,17 +149,38 @@ pub fn scenario(run: &FileInfo) -> Result<Scenario, String> {
     if *recorded_id != id {
         return Err(format!(
             "its config.toml attachment at {} Hz is scenario {id}, the run recorded {recorded_id}",
-            config.timing.rate_hz
+            config.timing().rate_hz
         ));
     }
-    let gains = Gains::parse(
-        &text("gains.toml")?,
-        "gains.toml".as_ref(),
-        &config.plant,
-        FingerprintCheck::Override,
-    )
-    .map_err(|e| format!("its gains.toml attachment: {e}"))?;
-    Ok(Scenario { config, gains })
+    let gains_text = text("gains.toml")?;
+    let (gains, fields) = match &config {
+        RunConfig::Family(family) => {
+            let gains = Gains::parse(
+                &gains_text,
+                "gains.toml".as_ref(),
+                &family.plant,
+                FingerprintCheck::Override,
+            );
+            let gains = gains.map_err(|e| format!("its gains.toml attachment: {e}"))?;
+            (ScenarioGains::Family(gains), ChannelFields::family())
+        }
+        RunConfig::Model(model) => {
+            let gains = ModelGains::parse(&gains_text, "gains.toml".as_ref(), &model.model)
+                .map_err(|e| format!("its gains.toml attachment: {e}"))?;
+            let fields = ChannelFields::of_model(&model.model)?;
+            let gains = ScenarioGains::Model {
+                gains: Box::new(gains),
+                gains_text,
+                model_text: model_text.clone().unwrap_or_default(),
+            };
+            (gains, fields)
+        }
+    };
+    Ok(Scenario {
+        run: config,
+        gains,
+        fields,
+    })
 }
 
 /// Replays a file as it is read: the scenario from what precedes the first
@@ -71,8 +198,8 @@ impl Verifier {
         match scenario(info) {
             Ok(scenario) => Self {
                 pairing: Ok(Pairing::new(
-                    Replay::new(&scenario.config, scenario.gains.k),
-                    scenario.config.timing.rate_hz,
+                    Replay::new(&scenario.run, &scenario.k(), &scenario.fields),
+                    scenario.rate_hz(),
                 )),
                 scenario: Some(scenario),
                 extent: Extent::default(),
@@ -194,13 +321,13 @@ pub fn certified_budget(scenario: &Scenario) -> Result<Budget, String> {
     let dir = std::env::temp_dir().join(format!(
         "tandem-verify-{}-{:x}",
         std::process::id(),
-        scenario.config.scenario_id()
+        scenario.run.scenario_id()
     ));
     std::fs::create_dir_all(&dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
     let config = dir.join("config.toml");
     let gains = dir.join("gains.toml");
-    let written = std::fs::write(&config, scenario.config.to_toml())
-        .and_then(|()| std::fs::write(&gains, scenario.gains.to_toml()));
+    let written = (scenario.files().into_iter())
+        .try_for_each(|(name, text)| std::fs::write(dir.join(name), text));
     let gain_args: Vec<std::ffi::OsString> = vec![
         "--allow-plant-mismatch".into(),
         "--gains".into(),
@@ -231,14 +358,19 @@ pub fn envelope(
     longest_held_run: u64,
     longest_safe_run: u64,
 ) -> Envelope {
-    let coverage = scenario.gains.coverage(&scenario.config.plant);
+    let coverage = scenario.coverage();
     let longest = longest_held_run.max(longest_safe_run);
     let (finding, why) = match (budget.max_held, &coverage) {
         (None, _) => (
             Timing::Uncertified,
             Some("the gain has no sampled certificate for this object".to_string()),
         ),
-        (_, Coverage::Outside(why)) => (
+        (
+            _,
+            ObjectCoverage {
+                outside: Some(why), ..
+            },
+        ) => (
             Timing::Uncertified,
             Some(format!(
                 "the object lies outside the gain's certificate: {why}"
@@ -261,8 +393,8 @@ pub fn envelope(
         longest_safe_run,
         inside: why.is_none(),
         finding,
-        object: coverage.describe(&scenario.gains),
-        object_certified: coverage.is_certified(),
+        object: coverage.describe,
+        object_certified: coverage.certified,
         why,
     }
 }
@@ -525,7 +657,7 @@ impl Verdict {
 mod tests {
     use super::*;
     use crate::replay::Answer;
-    use crate::replay::tests::recorded;
+    use crate::replay::tests::{of_family, recorded};
     use std::collections::BTreeMap;
     use tandem::sim::Simulation;
 
@@ -541,7 +673,7 @@ mod tests {
         let gains = Gains::preset("paper").unwrap();
         let mut run = Recording::default();
         for tick in Simulation::new(&config, gains.k) {
-            let (master, answer) = recorded(&tick, false);
+            let (master, answer) = recorded(&of_family(&tick), false);
             run.master.push(master);
             push_answer(&mut run, answer);
         }
@@ -710,9 +842,11 @@ mod tests {
         run.timing.truncate(201);
         let config = config();
         let (_, template) = recorded(
-            &Simulation::new(&config, tandem::Gain::from(tandem::gains::K_PAPER))
-                .next()
-                .unwrap(),
+            &of_family(
+                &Simulation::new(&config, tandem::Gain::from(tandem::gains::K_PAPER))
+                    .next()
+                    .unwrap(),
+            ),
             false,
         );
         for tick in 201..=260u64 {

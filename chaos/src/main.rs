@@ -46,6 +46,14 @@ struct Args {
     /// Also write the summary as JSON to this file.
     #[arg(long)]
     json: Option<PathBuf>,
+    /// What the processes run (default: the paper's §4.2): the family's
+    /// named parameters, or `model = "PATH"` naming a model file.
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// The slave's and recorder's gains file (default: the paper's
+    /// published K); a model's run needs one.
+    #[arg(long)]
+    gains: Option<PathBuf>,
 }
 
 fn main() -> std::process::ExitCode {
@@ -73,6 +81,7 @@ fn chaos(args: Args) -> Result<(), Failure> {
             )));
         }
     }
+    tandem_cli::gain::check_run_files(args.config.as_deref(), args.gains.as_deref())?;
     let indices: Vec<u64> = match args.only {
         Some(index) => vec![index],
         None => (0..args.runs).collect(),
@@ -121,6 +130,8 @@ fn one_run(
         dir: args.out.join(format!("{seed}-{index}")),
         run_id: run_id(seed, index),
         seconds: args.seconds,
+        config: args.config.clone(),
+        gains: args.gains.clone(),
     };
     let outcome = run::execute(&setup, &plan).map_err(Failure::runtime)?;
     let mut failures: Vec<String> = outcome

@@ -15,6 +15,10 @@ pub struct Setup {
     pub dir: PathBuf,
     pub run_id: String,
     pub seconds: f64,
+    /// What the processes run; None: the paper's scenario.
+    pub config: Option<PathBuf>,
+    /// The gains file; None: the paper's published K.
+    pub gains: Option<PathBuf>,
 }
 
 /// Once the last fault is done, every process must have ended within the
@@ -89,6 +93,7 @@ impl Outcome {
 fn command(setup: &Setup, role: Role, number: usize) -> (Command, PathBuf) {
     let run = LoopFlags {
         run_id: Some(setup.run_id.clone()),
+        config: setup.config.clone(),
         ..LoopFlags::default()
     };
     let file = |ext: &str| setup.dir.join(format!("{}-{number}.{ext}", role.name()));
@@ -98,6 +103,8 @@ fn command(setup: &Setup, role: Role, number: usize) -> (Command, PathBuf) {
             let recorder = Recorder {
                 output: output.clone(),
                 run_id: Some(setup.run_id.clone()),
+                config: setup.config.clone(),
+                gains: setup.gains.clone(),
                 ..Recorder::default()
             };
             (recorder.command_in(&setup.bin_dir), output)
@@ -109,7 +116,8 @@ fn command(setup: &Setup, role: Role, number: usize) -> (Command, PathBuf) {
                     stats_json: Some(stats.clone()),
                     ..run
                 },
-                preset: Some("paper".into()),
+                gains: setup.gains.clone(),
+                preset: setup.gains.is_none().then(|| "paper".into()),
                 ..Slave::default()
             };
             (slave.command_in(&setup.bin_dir), stats)

@@ -103,3 +103,20 @@ impl GainArgs {
         })
     }
 }
+
+/// The gain a tool that starts the loop's processes passes them: its
+/// `--gains` file, or the paper's preset without one; checked against the
+/// run `config` names before anything starts (exit 2 naming the file).
+pub fn check_run_files(
+    config: Option<&std::path::Path>,
+    gains: Option<&std::path::Path>,
+) -> Result<LoopGain, Failure> {
+    let run = tandem::run_config::RunConfig::load_or_paper(config)
+        .map_err(|e| Failure::usage(format!("--config: {e}")))?;
+    let gain = GainArgs {
+        gains: gains.map(std::path::Path::to_path_buf),
+        preset: (gains.is_none() && run.family().is_some()).then(|| "paper".into()),
+        allow_plant_mismatch: false,
+    };
+    gain.require_for(&run)
+}

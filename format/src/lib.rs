@@ -8,3 +8,4 @@ pub mod model_layout;
 pub mod read;
 pub mod schema;
 pub mod stream;
+pub mod ticks;

@@ -15,10 +15,11 @@ use tandem_runtime::wire::{MasterSample, SlaveSample};
 /// named so would be two fields of one name.
 const RESERVED: [&str; 5] = ["t", "seq", "master_seq", "mode", "flags"];
 
-/// A field of a model's channel: its name and what it is, with its unit.
+/// A field of a model's channel: its name and unit, and what it is.
 #[derive(Debug, Clone, PartialEq)]
-struct Field {
-    name: String,
+pub struct Field {
+    pub name: String,
+    pub unit: String,
     description: String,
 }
 
@@ -36,8 +37,9 @@ impl ModelChannels {
     /// The channels of `model`, or which of its names clashes with a
     /// channel's own field.
     pub fn of(model: &PwaModel) -> Result<Self, String> {
-        let field = |name: &str, description: String| Field {
+        let field = |name: &str, unit: &str, description: String| Field {
             name: name.into(),
+            unit: unit.into(),
             description,
         };
         for signal in model.states.iter().chain(&model.inputs) {
@@ -52,12 +54,13 @@ impl ModelChannels {
             }
         }
         let states = (model.states.iter())
-            .map(|s| field(&s.name, format!("{} ({})", s.name, s.unit)))
+            .map(|s| field(&s.name, &s.unit, format!("{} ({})", s.name, s.unit)))
             .collect();
         let inputs: Vec<Field> = (model.inputs.iter())
             .map(|u| {
                 field(
                     &u.name,
+                    &u.unit,
                     format!("drive {} ({}), held over the tick", u.name, u.unit),
                 )
             })
@@ -65,12 +68,14 @@ impl ModelChannels {
         let controls = match model.inputs.as_slice() {
             [only] => vec![field(
                 "v",
+                &only.unit,
                 format!("control v_k = u_k + K e_k of {} ({})", only.name, only.unit),
             )],
             all => (all.iter())
                 .map(|u| {
                     field(
                         &u.name,
+                        &u.unit,
                         format!("control of {}: v = u + K e ({})", u.name, u.unit),
                     )
                 })
@@ -80,6 +85,7 @@ impl ModelChannels {
             .map(|(i, s)| {
                 field(
                     &format!("e{}", i + 1),
+                    &s.unit,
                     format!("{} error y - x ({})", s.name, s.unit),
                 )
             })
@@ -161,6 +167,29 @@ impl ModelChannels {
         schema.required = out.keys().cloned().collect();
         schema.properties = out;
         to_value(schema)
+    }
+
+    /// The family's channels: the paper's object as a model (any of the
+    /// family's parameters give the same names and units).
+    pub fn family() -> Self {
+        let paper = PwaModel::of_config(&tandem::Config::default());
+        Self::of(&paper).expect("the paper's names are not reserved")
+    }
+
+    pub fn states(&self) -> &[Field] {
+        &self.states
+    }
+
+    pub fn inputs(&self) -> &[Field] {
+        &self.inputs
+    }
+
+    pub fn controls(&self) -> &[Field] {
+        &self.controls
+    }
+
+    pub fn errors(&self) -> &[Field] {
+        &self.errors
     }
 
     pub fn state_names(&self) -> Vec<&str> {

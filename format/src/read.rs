@@ -5,6 +5,7 @@
 //! before the damage is still read, and the damage is reported, never hidden.
 
 use crate::schema::*;
+use crate::ticks::{ChannelFields, ControlTick, ErrorTick, MasterTick, SlaveTick};
 use mcap::records::Record;
 use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
 use std::collections::{BTreeMap, HashMap};
@@ -21,6 +22,9 @@ pub enum ReadError {
     },
     #[error("{path} is not an MCAP file: {reason}")]
     NotMcap { path: PathBuf, reason: String },
+    /// The file names a model it does not carry, or one that does not parse.
+    #[error("{reason}")]
+    NotTandem { path: PathBuf, reason: String },
     #[error("{path}: message {index} on {topic} does not decode: {reason}")]
     BadMessage {
         path: PathBuf,
@@ -67,10 +71,10 @@ impl FileInfo {
 /// One decoded message of a known topic.
 #[derive(Debug, Clone)]
 pub enum Sample {
-    Master(MasterState),
-    Slave(SlaveState),
-    Error(SyncError),
-    Control(SlaveControl),
+    Master(MasterTick),
+    Slave(SlaveTick),
+    Error(ErrorTick),
+    Control(ControlTick),
     Timing(LoopTiming),
     MasterStats(MasterStats),
     SlaveStats(SlaveStats),
@@ -109,21 +113,27 @@ impl<A: Visit, B: Visit> Visit for (A, B) {
     }
 }
 
-/// Reads `path` in pieces into `visit`; the file's own records come back.
-pub fn read(path: &Path, visit: &mut impl Visit) -> Result<FileInfo, ReadError> {
-    read_from(open(path)?, path, Some(visit))
+/// Reads `path` in pieces into `visit`, its vector channels' messages by
+/// `fields` ([`ChannelFields::of_file`] of its [`header`]); the file's own
+/// records come back.
+pub fn read(
+    path: &Path,
+    fields: &ChannelFields,
+    visit: &mut impl Visit,
+) -> Result<FileInfo, ReadError> {
+    read_from(open(path)?, path, Some((fields, visit)))
 }
 
 /// The file's metadata and attachments wherever they are (another writer
 /// may put them after the messages), its chunks passed over unopened: a
 /// quick pass before [`read`] for a reader that needs them first.
 pub fn header(path: &Path) -> Result<FileInfo, ReadError> {
-    read_from(open(path)?, path, None::<&mut Skip>)
+    read_from(open(path)?, path, None::<(&ChannelFields, &mut Skip)>)
 }
 
 /// As [`header`], from bytes in memory.
 pub fn header_bytes(bytes: &[u8], path: &Path) -> Result<FileInfo, ReadError> {
-    read_from(bytes, path, None::<&mut Skip>)
+    read_from(bytes, path, None::<(&ChannelFields, &mut Skip)>)
 }
 
 fn open(path: &Path) -> Result<impl Read, ReadError> {
@@ -138,9 +148,10 @@ fn open(path: &Path) -> Result<impl Read, ReadError> {
 pub fn read_bytes(
     bytes: &[u8],
     path: &Path,
+    fields: &ChannelFields,
     visit: &mut impl Visit,
 ) -> Result<FileInfo, ReadError> {
-    read_from(bytes, path, Some(visit))
+    read_from(bytes, path, Some((fields, visit)))
 }
 
 /// Records longer than this are taken as damage (a corrupt length could ask
@@ -154,15 +165,15 @@ const READ_BYTES: usize = 1 << 20;
 struct Walk<'v, V> {
     info: FileInfo,
     /// None: the messages are passed over.
-    visit: Option<&'v mut V>,
+    visit: Option<(&'v ChannelFields, &'v mut V)>,
     topics: HashMap<u16, String>,
     footer_seen: bool,
 }
 
-fn read_from<V: Visit>(
+fn read_from<'v, V: Visit>(
     mut source: impl Read,
     path: &Path,
-    visit: Option<&mut V>,
+    visit: Option<(&'v ChannelFields, &'v mut V)>,
 ) -> Result<FileInfo, ReadError> {
     let options = LinearReaderOptions::default()
         .with_prevalidate_chunk_crcs(visit.is_some())
@@ -248,7 +259,7 @@ impl<V: Visit> Walk<'_, V> {
             }
             Record::Footer(_) => self.footer_seen = true,
             Record::Message { header, data } => {
-                let Some(visit) = self.visit.as_deref_mut() else {
+                let Some((fields, visit)) = self.visit.as_mut() else {
                     return Ok(Ok(()));
                 };
                 let Some(topic) = self.topics.get(&header.channel_id) else {
@@ -263,7 +274,7 @@ impl<V: Visit> Walk<'_, V> {
                     log_time: header.log_time,
                     publish_time: header.publish_time,
                 };
-                let sample = decode(&stored).map_err(|reason| ReadError::BadMessage {
+                let sample = decode(fields, &stored).map_err(|reason| ReadError::BadMessage {
                     path: self.info.path.clone(),
                     index: self.info.messages,
                     topic: topic.clone(),
@@ -294,16 +305,15 @@ impl<V: Visit> Walk<'_, V> {
     }
 }
 
-fn decode(stored: &Stored<'_>) -> Result<Sample, String> {
+fn decode(fields: &ChannelFields, stored: &Stored<'_>) -> Result<Sample, String> {
     fn json<T: serde::de::DeserializeOwned>(data: &[u8]) -> Result<T, String> {
         serde_json::from_slice(data).map_err(|e| e.to_string())
     }
+    if let Some(vector) = fields.decode(stored.topic, stored.data) {
+        return vector;
+    }
     let data = stored.data;
     Ok(match stored.topic {
-        MASTER_STATE => Sample::Master(json(data)?),
-        SLAVE_STATE => Sample::Slave(json(data)?),
-        SYNC_ERROR => Sample::Error(json(data)?),
-        SLAVE_CONTROL => Sample::Control(json(data)?),
         LOOP_TIMING => Sample::Timing(json(data)?),
         MASTER_STATS => Sample::MasterStats(json(data)?),
         SLAVE_STATS => Sample::SlaveStats(json(data)?),
@@ -319,10 +329,10 @@ fn decode(stored: &Stored<'_>) -> Result<Sample, String> {
 pub struct Recording {
     pub path: PathBuf,
     pub label: String,
-    pub master: Vec<MasterState>,
-    pub slave: Vec<SlaveState>,
-    pub error: Vec<SyncError>,
-    pub control: Vec<SlaveControl>,
+    pub master: Vec<MasterTick>,
+    pub slave: Vec<SlaveTick>,
+    pub error: Vec<ErrorTick>,
+    pub control: Vec<ControlTick>,
     pub timing: Vec<LoopTiming>,
     pub master_stats: Vec<MasterStats>,
     pub slave_stats: Vec<SlaveStats>,
@@ -387,9 +397,17 @@ impl Recording {
             run: Recording::default(),
             keep_raw,
         };
+        let header = match bytes {
+            Some(bytes) => header_bytes(bytes, path)?,
+            None => header(path)?,
+        };
+        let fields = ChannelFields::of_file(&header).map_err(|reason| ReadError::NotTandem {
+            path: path.to_path_buf(),
+            reason,
+        })?;
         let info = match bytes {
-            Some(bytes) => read_bytes(bytes, path, &mut collect)?,
-            None => read(path, &mut collect)?,
+            Some(bytes) => read_bytes(bytes, path, &fields, &mut collect)?,
+            None => read(path, &fields, &mut collect)?,
         };
         let mut run = collect.run;
         run.path = info.path;

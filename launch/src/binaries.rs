@@ -38,3 +38,25 @@ pub fn path(name: &str) -> PathBuf {
 }
 
 pub use tandem_cli::beside_current_exe;
+
+/// Theorem 4.1's gain for the object `config` names, written to `output`
+/// as a user makes it (`tandem-synth solve --method theorem`, beside the
+/// other binaries); Err with what it said when it fails.
+pub fn solve_theorem(config: &Path, output: &Path) -> Result<(), String> {
+    let made = std::process::Command::new(path("tandem-synth"))
+        .args(["solve", "--method", "theorem", "--config"])
+        .arg(config)
+        .arg("--output")
+        .arg(output)
+        .output()
+        .map_err(|e| format!("cannot run tandem-synth: {e}"))?;
+    if made.status.success() {
+        Ok(())
+    } else {
+        Err(format!(
+            "tandem-synth solve on {} failed: {}",
+            config.display(),
+            String::from_utf8_lossy(&made.stderr)
+        ))
+    }
+}

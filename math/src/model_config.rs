@@ -16,6 +16,13 @@ struct ModelConfigFile {
     timing: Timing,
 }
 
+#[derive(serde::Serialize)]
+struct ModelConfigFileOut<'a> {
+    model: &'a Path,
+    #[serde(rename = "loop")]
+    timing: Timing,
+}
+
 /// A checked model with the loop timing it runs at.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ModelConfig {
@@ -45,17 +52,43 @@ impl ModelConfig {
     }
 
     fn with_timing(model_path: &Path, timing: Timing) -> Result<Self, ConfigError> {
-        timing.validate()?;
         let text = crate::input::read_text(model_path).map_err(|source| ConfigError::Io {
             path: model_path.to_path_buf(),
             source,
         })?;
-        let model = PwaModel::parse(&text).map_err(|e| model_error(model_path, e.to_string()))?;
+        Self::of_model_text(&text, model_path, timing)
+    }
+
+    fn of_model_text(text: &str, model_path: &Path, timing: Timing) -> Result<Self, ConfigError> {
+        timing.validate()?;
+        let model = PwaModel::parse(text).map_err(|e| model_error(model_path, e.to_string()))?;
         Ok(Self {
             model_path: model_path.to_path_buf(),
             model,
             timing,
         })
+    }
+
+    /// A config and its model as texts (a recording's attachments): the
+    /// config's `model` path is not followed, `model_text` is that model.
+    pub fn parse_with_model(
+        text: &str,
+        origin: &Path,
+        model_text: &str,
+        model_origin: &Path,
+    ) -> Result<Self, ConfigError> {
+        let file: ModelConfigFile =
+            toml::from_str(text).map_err(|e| model_error(origin, e.to_string()))?;
+        Self::of_model_text(model_text, model_origin, file.timing)
+    }
+
+    /// The config as a file naming its model at `model_path`.
+    pub fn to_toml(&self, model_path: &Path) -> String {
+        let file = ModelConfigFileOut {
+            model: model_path,
+            timing: self.timing,
+        };
+        toml::to_string(&file).expect("a path and two numbers serialize")
     }
 
     /// A config naming a model, and the model it names.
@@ -120,6 +153,31 @@ mod tests {
             "{family}"
         );
         assert!(!names_a_model(crate::config::PAPER_TOML));
+    }
+
+    #[test]
+    fn a_config_and_its_model_as_texts_give_the_config_loaded_from_files() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/chua.toml");
+        let loaded = ModelConfig::load(&path).unwrap();
+        let model_text = std::fs::read_to_string(&loaded.model_path).unwrap();
+        let written = loaded.to_toml(Path::new("model.toml"));
+        let again = ModelConfig::parse_with_model(
+            &written,
+            Path::new("config.toml"),
+            &model_text,
+            Path::new("model.toml"),
+        )
+        .unwrap();
+        assert_eq!((&again.model, again.timing), (&loaded.model, loaded.timing));
+        assert_eq!(again.scenario_id(), loaded.scenario_id());
+        let bad = ModelConfig::parse_with_model(
+            &written,
+            Path::new("config.toml"),
+            "name = 3",
+            Path::new("model.toml"),
+        )
+        .unwrap_err();
+        assert!(bad.to_string().contains("model.toml"), "{bad}");
     }
 
     #[test]

@@ -10,11 +10,13 @@ use tandem::run_config::RunConfig;
 use tandem_analysis::completeness::{Completeness, Extent};
 use tandem_analysis::figures::{Figures, Metrics, ReportOutput, markdown};
 use tandem_analysis::plots::{self, Curves};
+use tandem_analysis::signals::Signals;
 use tandem_analysis::verify::{self, Judgement, Verifier, VerifyError, VerifyOutput, Word};
 use tandem_cli::{Exit, Failure, run_main};
 use tandem_format::metadata;
 use tandem_format::model_channels::ModelChannels;
 use tandem_format::read::{self, FileInfo, ReadError, Visit};
+use tandem_format::ticks::ChannelFields;
 use tandem_recorder::live::Live;
 use tandem_recorder::model_records::{Records, model_records};
 use tandem_recorder::record::{RecordOptions, record};
@@ -151,32 +153,23 @@ fn main() -> std::process::ExitCode {
 /// A file that cannot be read is exit 2, naming it.
 fn unreadable(e: ReadError) -> Failure {
     match e {
-        ReadError::Io { .. } | ReadError::NotMcap { .. } | ReadError::BadMessage { .. } => {
-            Failure::usage(e)
-        }
+        ReadError::Io { .. }
+        | ReadError::NotMcap { .. }
+        | ReadError::NotTandem { .. }
+        | ReadError::BadMessage { .. } => Failure::usage(e),
     }
 }
 
 /// A recording's header, then one pass over it into `visit` (made from
-/// the header).
+/// the header and its channels' fields: the family's, or its model's).
 fn read_into<V: Visit>(
     path: &Path,
-    visit: impl FnOnce(&FileInfo) -> V,
+    visit: impl FnOnce(&FileInfo, &ChannelFields) -> V,
 ) -> Result<(FileInfo, V), Failure> {
     let header = read::header(path).map_err(unreadable)?;
-    if let Some(model) = header
-        .metadata
-        .get(metadata::RUN)
-        .and_then(|run| run.get(metadata::RUN_MODEL))
-    {
-        return Err(Failure::usage(format!(
-            "{}: a recording of model {model}: report and verify read only the paper's \
-             family's recordings so far (Foxglove opens it)",
-            path.display()
-        )));
-    }
-    let mut visit = visit(&header);
-    let info = read::read(path, &mut visit).map_err(unreadable)?;
+    let fields = ChannelFields::of_file(&header).map_err(Failure::usage)?;
+    let mut visit = visit(&header, &fields);
+    let info = read::read(path, &fields, &mut visit).map_err(unreadable)?;
     Ok((info, visit))
 }
 
@@ -184,7 +177,7 @@ fn read_into<V: Visit>(
 /// what a replay needs; Err only when the certificate's figures cannot be
 /// had (the tool is broken, not the file).
 fn judge(path: &Path) -> Result<Judgement, Failure> {
-    let (info, verifier) = match read_into(path, Verifier::new) {
+    let (info, verifier) = match read_into(path, |header, _| Verifier::new(header)) {
         Ok(read) => read,
         Err(failure) => return Ok(Judgement::unreadable(path, failure.message)),
     };
@@ -316,21 +309,11 @@ fn run_records(args: &RecordArgs, run: &RunId, config: &Config) -> Result<Record
 fn layout_command(args: LayoutArgs) -> Result<(), Failure> {
     tandem_cli::check_output("--output", &args.output)?;
     let header = read::header(&args.file).map_err(unreadable)?;
-    let run = header.metadata.get(metadata::RUN);
-    let text = match run.and_then(|run| run.get(metadata::RUN_MODEL)) {
+    let fields = ChannelFields::of_file(&header).map_err(Failure::usage)?;
+    let text = match fields.model() {
         None => tandem_format::model_layout::FAMILY_LAYOUT.to_string(),
-        Some(name) => {
-            let file = args.file.display();
-            let attached = header.attachments.get("model.toml").ok_or_else(|| {
-                Failure::usage(format!(
-                    "{file}: a run of model {name} with no model.toml attached"
-                ))
-            })?;
-            let text = String::from_utf8_lossy(attached);
-            let model = tandem::pwa::PwaModel::parse(&text)
-                .map_err(|e| Failure::usage(format!("{file}: its model.toml: {e}")))?;
-            let channels = ModelChannels::of(&model).map_err(Failure::usage)?;
-            let layout = tandem_format::model_layout::Layout::of_model(&channels);
+        Some(_) => {
+            let layout = tandem_format::model_layout::Layout::of_model(fields.channels());
             serde_json::to_string_pretty(&layout).expect("a layout serializes") + "\n"
         }
     };
@@ -459,10 +442,11 @@ fn record_command(args: RecordArgs) -> Result<(), Failure> {
 
 /// One file's figures, curves and verdict, from one pass over it.
 fn report_on(path: &Path) -> Result<(Metrics, Curves), Failure> {
-    let (info, visit) = read_into(path, |header| {
+    let (info, visit) = read_into(path, |header, fields| {
+        let curves = Curves::of_signals(Signals::of_fields(fields));
         (
             (Figures::default(), Extent::default()),
-            (Curves::default(), Verifier::new(header)),
+            (curves, Verifier::new(header)),
         )
     })?;
     let ((figures, extent), (curves, verifier)) = visit;

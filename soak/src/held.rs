@@ -9,21 +9,18 @@ use tandem_runtime::stats_json::SlaveReport;
 
 pub use tandem_cli::certificate::HeldBudget;
 
-/// The budget for this run, from `tandem-synth certify --preset paper
-/// --rate HZ` beside us: `--hold-rate`, or half the on-time rate.
+/// The budget for this run, from `tandem-synth certify` of its gain
+/// (`--preset paper` unless `--gains`) at `--rate HZ`, beside us:
+/// `--hold-rate`, or half the on-time rate.
 pub fn budget(args: &Args) -> Result<HeldBudget, Failure> {
-    let gain: Vec<std::ffi::OsString> = vec![
-        "--preset".into(),
-        "paper".into(),
-        "--rate".into(),
-        args.rate.to_string().into(),
-    ];
+    let mut gain = args.gain_flags();
+    gain.extend(["--rate".into(), args.rate.to_string().into()]);
     let synth = tandem_cli::certificate::synth_beside_current_exe();
     let budget = tandem_cli::certificate::held_budget(&synth, &gain, args.hold_rate)
         .map_err(Failure::runtime)?;
     if budget.on_time_rate.is_none() {
         return Err(Failure::runtime(
-            "the paper's K has no sampled certificate at this rate",
+            "the gain has no sampled certificate at this rate",
         ));
     }
     Ok(budget)

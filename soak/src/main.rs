@@ -71,6 +71,28 @@ pub struct Args {
     /// sampled rate with every answer on time).
     #[arg(long, requires = "late_input")]
     pub hold_rate: Option<f64>,
+    /// What master, slave and recorder run (default: the paper's §4.2): the
+    /// family's named parameters, or `model = "PATH"` naming a model file.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// The slave's gains file (default: the paper's published K); a
+    /// model's run needs one (tandem-synth solve --config ... -o FILE).
+    #[arg(long)]
+    pub gains: Option<PathBuf>,
+}
+
+impl Args {
+    /// The gain flags slave, recorder and `tandem-synth certify` take.
+    pub fn gain_flags(&self) -> Vec<std::ffi::OsString> {
+        let mut flags: Vec<std::ffi::OsString> = match &self.gains {
+            Some(gains) => vec!["--gains".into(), gains.into()],
+            None => vec!["--preset".into(), "paper".into()],
+        };
+        if let Some(config) = &self.config {
+            flags.extend(["--config".into(), config.into()]);
+        }
+        flags
+    }
 }
 
 fn share(text: &str) -> Result<f64, String> {
@@ -107,6 +129,7 @@ fn soak(args: Args) -> Result<(), Failure> {
             "--hold-rate must be > 0, got {rate}"
         )));
     }
+    tandem_cli::gain::check_run_files(args.config.as_deref(), args.gains.as_deref())?;
     // Before the run: a missing tandem-synth is an error at once.
     let budget = match args.late_input.as_str() {
         "hold" => Some(held::budget(&args)?),

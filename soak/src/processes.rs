@@ -64,6 +64,7 @@ fn knobs(args: &Args, run: LoopFlags, cpu: usize) -> LoopFlags {
 fn loop_flags(args: &Args, run_id: &str, stats_json: &std::path::Path, cpu: usize) -> LoopFlags {
     let run = LoopFlags {
         run_id: Some(run_id.into()),
+        config: args.config.clone(),
         stats_json: Some(stats_json.to_path_buf()),
         ..LoopFlags::default()
     };
@@ -74,7 +75,8 @@ fn loop_flags(args: &Args, run_id: &str, stats_json: &std::path::Path, cpu: usiz
 fn slave(args: &Args, run_id: &str, outputs: &Outputs) -> Slave {
     Slave {
         run: loop_flags(args, run_id, &outputs.slave_json, 1),
-        preset: Some("paper".into()),
+        gains: args.gains.clone(),
+        preset: args.gains.is_none().then(|| "paper".into()),
         rate: Some(args.rate),
         duration: Some(args.seconds),
         // A second of periods: a master missing that long is a fault of the
@@ -127,7 +129,9 @@ pub fn run(args: &Args, run_id: &str) -> Result<Outputs, Failure> {
     let recorder = Recorder {
         output: outputs.mcap.clone(),
         run_id: Some(run_id.into()),
-        preset: Some("paper".into()),
+        config: args.config.clone(),
+        gains: args.gains.clone(),
+        preset: args.gains.is_none().then(|| "paper".into()),
         rate: Some(args.rate),
         live: args.live.clone(),
         progress: true,

@@ -34,6 +34,9 @@ pub struct Figures {
     pub recorder_cpu: String,
     /// `--late-input hold`: the certificate's budget of held ticks.
     pub held_budget: Option<crate::held::HeldBudget>,
+    /// A gains file's run: its certified envelope at the run's end (Err:
+    /// why it has none). None for the paper's K, held to [`CONVERGED`].
+    pub envelope_at_end: Option<Result<f64, String>>,
 }
 
 impl Figures {
@@ -51,9 +54,19 @@ impl Figures {
             tandem_analysis::figures::Figures::default(),
             tandem_analysis::verify::Verifier::new(&header),
         );
-        let recording = tandem_format::read::read(&outputs.mcap, &mut visit).map_err(unreadable)?;
+        let fields =
+            tandem_format::ticks::ChannelFields::of_file(&header).map_err(Failure::runtime)?;
+        let recording =
+            tandem_format::read::read(&outputs.mcap, &fields, &mut visit).map_err(unreadable)?;
         let (figures, verifier) = visit;
         let metrics = figures.metrics(&recording);
+        let (verdict, bound) = verified(verifier, &recording, &metrics);
+        let envelope_at_end = args.gains.as_ref().map(|_| {
+            bound.and_then(|bound| {
+                let t_end = metrics.first_error_t.unwrap_or(0.0) + metrics.duration_s;
+                bound.map(|b| b.at(t_end))
+            })
+        });
         let period_ns = tandem_runtime::clock::period_ns(args.rate);
         let episodes = episodes(&slave.misses, &probe, period_ns);
         let recorder_cpu = recording
@@ -68,7 +81,8 @@ impl Figures {
             recorded_slave: metrics.samples as u64,
             recorder_lost: metrics.lost_samples,
             recording_complete: recording.complete(),
-            verdict: verified(verifier, &recording),
+            verdict,
+            envelope_at_end,
             recorder_cpu,
             slave,
             master,
@@ -118,13 +132,27 @@ pub struct Verified {
 
 /// `tandem-recorder verify` on the recording: the replay and the timing
 /// against the gain's certificate.
+/// Also the certified bound on |e| of the run as it ran, or why none.
+type Bound = Result<Result<tandem_analysis::error_bound::ErrorBound, String>, String>;
+
 fn verified(
     verifier: tandem_analysis::verify::Verifier,
     info: &tandem_format::read::FileInfo,
-) -> Result<Verified, String> {
-    let verdict = verifier
-        .finish(info, tandem_analysis::verify::certified_budget)
-        .map_err(|e| e.to_string())?;
+    metrics: &tandem_analysis::figures::Metrics,
+) -> (Result<Verified, String>, Bound) {
+    match verifier.finish(info, tandem_analysis::verify::certified_budget) {
+        Ok(verdict) => {
+            let bound = metrics.clone().with_verdict(&verdict);
+            let bound = bound
+                .error_bound
+                .ok_or_else(|| (bound.error_bound_missing).unwrap_or_else(|| "no bound".into()));
+            (Ok(said(&verdict)), Ok(bound))
+        }
+        Err(e) => (Err(e.to_string()), Err(e.to_string())),
+    }
+}
+
+fn said(verdict: &tandem_analysis::verify::Verdict) -> Verified {
     let r = &verdict.replay;
     let replay = match &r.first_divergence {
         None => format!("replay {} of {} identical", r.identical, r.compared),
@@ -143,23 +171,33 @@ fn verified(
         ),
         Some(why) => format!("timing outside: {why}"),
     };
-    Ok(Verified {
+    Verified {
         compared: r.compared,
         identical: r.identical,
         passed: verdict.passed,
         said: format!("{}: {replay}; {timing}", verdict.verdict),
-    })
+    }
 }
 
-/// G0: the error converged (on-time semantics: every run must).
-fn convergence_gate(s: &SlaveReport) -> Gate {
-    let final_error = s.final_error_norm.unwrap_or(f64::NAN);
+/// G0: the error converged (on-time semantics: every run must): the
+/// paper's K below [`CONVERGED`], a gains file's K under its certified
+/// envelope at the end (a slower gain is not held to the paper's).
+fn convergence_gate(f: &Figures) -> Gate {
+    let final_error = f.slave.final_error_norm.unwrap_or(f64::NAN);
+    let (threshold, ok) = match &f.envelope_at_end {
+        None => (format!("|e| < {CONVERGED:.0e}"), final_error < CONVERGED),
+        Some(Ok(bound)) => (
+            format!("|e| <= the certified envelope at the end, {bound:.3e}"),
+            final_error <= *bound,
+        ),
+        Some(Err(why)) => (format!("a certified envelope: none, {why}"), false),
+    };
     Gate::check(
         "G0",
         "synchronization converged",
-        format!("|e| < {CONVERGED:.0e}"),
+        threshold,
         format!("{final_error:.3e}"),
-        final_error < CONVERGED,
+        ok,
     )
 }
 
@@ -284,7 +322,7 @@ pub fn gates(args: &Args, f: &Figures) -> Vec<Gate> {
         // Held ticks kick the error whenever the host stalls the slave, up
         // to the run's last second: the certificate judges them, not |e|.
         Some(budget) => crate::held::gate(budget, &f.slave),
-        None => convergence_gate(&f.slave),
+        None => convergence_gate(f),
     });
     let in_envelope = f.in_envelope(args);
     gates.push(tail_gate(

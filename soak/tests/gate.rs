@@ -124,3 +124,60 @@ fn help_is_help_and_bad_values_are_exit_2() {
         assert_eq!(out.status.code(), Some(2), "{env}={value}: {stderr}");
     }
 }
+
+/// A model's soak: every G0 gate, the counts that must hold on any host,
+/// passes; the convergence gate holds Chua's error to its certified
+/// envelope. The host's gates (G1-G3) are not this test's to judge.
+#[test]
+fn a_model_s_soak_records_and_verifies_every_tick_and_converges_in_its_envelope() {
+    let run_id = format!("soak-model-{}", std::process::id());
+    let out = std::env::temp_dir().join(&run_id);
+    std::fs::create_dir_all(&out).unwrap();
+    let config = concat!(env!("CARGO_MANIFEST_DIR"), "/../config/chua.toml");
+    let gains = out.join("gains.toml");
+    binaries::solve_theorem(config.as_ref(), &gains).unwrap();
+    let json = out.join("soak.json");
+    let soak = Command::new(binaries::path("tandem-soak"))
+        .args([
+            "--seconds",
+            "5",
+            "--run-id",
+            &run_id,
+            "--config",
+            config,
+            "--gains",
+        ])
+        .arg(&gains)
+        .arg("--out")
+        .arg(&out)
+        .arg("--json")
+        .arg(&json)
+        .stdout(Stdio::null())
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&soak.stderr);
+    assert!(matches!(soak.status.code(), Some(0 | 4)), "{stderr}");
+    let report: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+    let gates = report["gates"].as_array().unwrap();
+    let g0: Vec<&serde_json::Value> = gates.iter().filter(|g| g["id"] == "G0").collect();
+    assert!(g0.len() >= 8, "{report}");
+    for gate in &g0 {
+        assert_eq!(gate["verdict"], "pass", "{gate}");
+    }
+    let converged = g0
+        .iter()
+        .find(|g| g["name"] == "synchronization converged")
+        .unwrap();
+    let threshold = converged["threshold"].as_str().unwrap();
+    assert!(threshold.contains("certified envelope"), "{converged}");
+    let refused = Command::new(binaries::path("tandem-soak"))
+        .args(["--seconds", "5", "--config", config])
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&refused.stderr);
+    assert_eq!(refused.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("model chua needs --gains FILE"), "{stderr}");
+    let _ = std::fs::remove_dir_all(&out);
+}

@@ -3,3 +3,4 @@
 
 pub mod exit;
 pub mod recorded;
+pub mod svg;

@@ -40,22 +40,22 @@ pub fn assert_equals_simulation(recording: &Recording, simulation: Simulation) {
         let m = &recording.master[k];
         assert_eq!((m.seq, m.t), (tick.k, tick.t));
         assert_eq!(
-            [m.p1, m.v1, m.p2, m.v2],
+            m.x.as_slice()[..4],
             <[f64; 4]>::from(tick.x),
             "master at {k}"
         );
-        assert_eq!(m.u, tick.u);
+        assert_eq!(m.u[0], tick.u);
         assert_eq!(m.mode, tick.mode_x.number());
         let s = &recording.slave[k];
         assert_eq!(s.master_seq, tick.k);
         assert_eq!(
-            [s.p1, s.v1, s.p2, s.v2],
+            s.y.as_slice()[..4],
             <[f64; 4]>::from(tick.y),
             "slave at {k}"
         );
-        assert_eq!(recording.control[k].v, tick.v);
+        assert_eq!(recording.control[k].v[0], tick.v);
         let e = &recording.error[k];
-        assert_eq!([e.e1, e.e2, e.e3, e.e4], <[f64; 4]>::from(tick.error()));
+        assert_eq!(e.e.as_slice()[..4], <[f64; 4]>::from(tick.error()));
     }
 }
 
