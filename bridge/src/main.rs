@@ -59,7 +59,7 @@ fn bridge(args: Args) -> Result<(), Failure> {
     let run = RunId::new(&args.run_id).map_err(|e| Failure::usage(format!("--run-id: {e}")))?;
     let key = args.key.clone().unwrap_or_else(|| args.run_id.clone());
     RunId::new(&key).map_err(|e| Failure::usage(format!("--key: {e}")))?;
-    let endpoints = net::Endpoints {
+    let endpoints = tandem_bridge::session::Endpoints {
         listen: args.listen.clone(),
         connect: args.connect.clone(),
         config: args.zenoh_config.clone(),

@@ -1,7 +1,8 @@
 //! `tandem-zenoh-floor`: the floor under tandem-bridge, a bare Zenoh
-//! ping-pong with the bridge's session (peer mode, no multicast scouting,
-//! TCP) and QoS (blocking congestion control, real-time priority, express),
-//! frames of the bridge's sizes each way. The two-hosts bench sets the
+//! ping-pong with the bridge's own session and QoS (the same code,
+//! `tandem_bridge::session`: peer mode, TCP, no multicast scouting;
+//! blocking congestion control, real-time priority, express), frames of the
+//! bridge's sizes each way. The two-hosts bench sets the
 //! bridged loop's round trip beside it, over the same veth pair.
 
 use clap::{Parser, ValueEnum};
@@ -9,15 +10,13 @@ use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
+use tandem_bridge::session::{self, Inbox, zenoh_error};
 use tandem_cli::{Exit, Failure, run_main};
 use tandem_runtime::clock::{monotonic_ns, period_ns};
 use tandem_runtime::stats::{LatencyHistogram, Percentiles};
 use tandem_runtime::wire::{MASTER_SAMPLE_TYPE, MasterSample, SLAVE_SAMPLE_TYPE, SlaveSample};
 use zenoh::Wait;
-use zenoh::handlers::FifoChannelHandler;
 use zenoh::pubsub::Publisher;
-use zenoh::qos::{CongestionControl, Priority};
-use zenoh::sample::Sample;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 enum Role {
@@ -86,53 +85,20 @@ struct FloorReport {
     round_trips_over_period: u64,
 }
 
-fn zenoh_error(what: &str) -> impl Fn(zenoh::Error) -> Failure + '_ {
-    move |e| Failure::runtime(format!("zenoh: {what}: {e}"))
-}
-
-fn session(args: &Args) -> Result<zenoh::Session, Failure> {
-    let mut config = zenoh::Config::default();
-    let list = |items: &[String]| {
-        let quoted: Vec<String> = items.iter().map(|i| format!("{i:?}")).collect();
-        format!("[{}]", quoted.join(","))
-    };
-    for (key, value) in [
-        ("mode", "\"peer\"".to_string()),
-        ("scouting/multicast/enabled", "false".into()),
-        ("listen/endpoints", list(&args.listen)),
-        ("connect/endpoints", list(&args.connect)),
-    ] {
-        config
-            .insert_json5(key, &value)
-            .map_err(|e| Failure::usage(format!("zenoh config {key} = {value}: {e}")))?;
-    }
-    zenoh::open(config)
-        .wait()
-        .map_err(zenoh_error("opening the session"))
-}
-
-type Inbox = zenoh::pubsub::Subscriber<FifoChannelHandler<Sample>>;
-
-/// The session, a publisher on `out` with the bridge's QoS and a queued
-/// subscriber on `inbox`, both under the ping-pong's key.
+/// The bridge's own session and QoS ([`tandem_bridge::session`]), under
+/// the ping-pong's key.
 fn open(
     args: &Args,
     out: &str,
     inbox: &str,
 ) -> Result<(zenoh::Session, Publisher<'static>, Inbox), Failure> {
-    let session = session(args)?;
-    let publisher = session
-        .declare_publisher(format!("tandem-floor/{}/{out}", args.key))
-        .congestion_control(CongestionControl::Block)
-        .priority(Priority::RealTime)
-        .express(true)
-        .wait()
-        .map_err(zenoh_error("declaring the publisher"))?;
-    let subscriber = session
-        .declare_subscriber(format!("tandem-floor/{}/{inbox}", args.key))
-        .with(zenoh::handlers::FifoChannel::new(10_000))
-        .wait()
-        .map_err(zenoh_error("declaring the subscriber"))?;
+    let session = session::open(&session::Endpoints {
+        listen: args.listen.clone(),
+        connect: args.connect.clone(),
+        config: None,
+    })?;
+    let publisher = session::loop_publisher(&session, format!("tandem-floor/{}/{out}", args.key))?;
+    let subscriber = session::inbox(&session, format!("tandem-floor/{}/{inbox}", args.key))?;
     Ok((session, publisher, subscriber))
 }
 
