@@ -9,7 +9,9 @@
 //! Then the compression choices a user would weigh (zstd levels, lz4,
 //! none), each writing the same 20 000 ticks flushed every 100 ms of a 1 kHz
 //! and of a 10 kHz run (every 100 and every 1000 ticks): process CPU per
-//! tick (the median of 5 passes) and bytes per tick, printed as a table.
+//! tick (the median of 5 passes) and bytes per tick, printed as a table;
+//! beside them zstd's own one-shot cost for the same chunks, the floor
+//! under the writer's compression fed field by field.
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use foxglove::{ChannelBuilder, Context, McapWriter, PartialMetadata, RawChannel, Schema};
@@ -21,6 +23,8 @@ use tandem_recorder::sink::{CHUNK_BYTES, Compression, McapSink};
 use tandem_runtime::wire::{Flags, MasterSample, ModelTag, SlaveSample, padded};
 
 const SAMPLES: u64 = 20_000;
+/// [`Compression::RECORDER`]'s level.
+const RECORDER_ZSTD_LEVEL: i32 = 1;
 
 fn samples(k: u64) -> (MasterSample, SlaveSample) {
     let t = k as f64 * 1e-3;
@@ -221,6 +225,32 @@ fn encode_pass(data: &[(MasterSample, SlaveSample)]) -> u64 {
     tandem_runtime::clock::process_cpu_ns() - cpu
 }
 
+/// The chunks of an uncompressed recording, each compressed by zstd level 1
+/// in one call (a reused context): zstd's own cost for these bytes, against
+/// the writer's stream fed field by field. Its process CPU (ns) and bytes.
+fn one_shot_zstd_pass(uncompressed: &std::path::Path) -> (u64, u64) {
+    let file = std::fs::read(uncompressed).unwrap();
+    let chunks: Vec<Vec<u8>> = mcap::read::LinearReader::new(&file)
+        .unwrap()
+        .filter_map(|record| match record.unwrap() {
+            mcap::records::Record::Chunk { data, .. } => Some(data.into_owned()),
+            _ => None,
+        })
+        .collect();
+    let cpu = tandem_runtime::clock::process_cpu_ns();
+    let mut compressor = zstd::bulk::Compressor::new(RECORDER_ZSTD_LEVEL).unwrap();
+    let mut out = Vec::with_capacity(2 << 20);
+    let mut bytes = 0;
+    for chunk in &chunks {
+        out.clear();
+        compressor
+            .compress_to_buffer(chunk.as_slice(), &mut out)
+            .unwrap();
+        bytes += out.len() as u64;
+    }
+    (tandem_runtime::clock::process_cpu_ns() - cpu, bytes)
+}
+
 /// The median of `passes` runs of `pass`.
 fn median<T: Ord + Copy>(passes: usize, mut pass: impl FnMut() -> T) -> T {
     let mut runs: Vec<T> = (0..passes).map(|_| pass()).collect();
@@ -229,14 +259,19 @@ fn median<T: Ord + Copy>(passes: usize, mut pass: impl FnMut() -> T) -> T {
 }
 
 /// Where a 10 kHz tick's writing time goes, from the rows of the table:
-/// encoding, the MCAP writer without compression, and zstd level 1 on top.
-fn print_where_the_time_goes(encode_us: f64, none_us: f64, zstd_us: f64) {
+/// encoding, the MCAP writer without compression, and zstd level 1 on top,
+/// of which zstd itself (one call a chunk) and the rest the writer's
+/// stream of small writes (seven a message) costs.
+fn print_where_the_time_goes(encode_us: f64, none_us: f64, zstd_us: f64, one_shot_us: f64) {
+    let streamed = zstd_us - none_us;
     println!(
         "where a tick's time goes at 10 kHz (zstd 1): JSON encoding {encode_us:.2} µs, \
-         the MCAP writer without compression {:.2} µs, zstd {:.2} µs: {zstd_us:.2} µs in all, \
-         against the 5 µs a tick that 5 % of a CPU at 10 kHz allows (before the receive and the drain loop)",
+         the MCAP writer without compression {:.2} µs, zstd {streamed:.2} µs \
+         (zstd's own work {one_shot_us:.2} µs, feeding it field by field {:.2} µs): \
+         {zstd_us:.2} µs in all, against the 5 µs a tick that 5 % of a CPU at 10 kHz allows \
+         (before the receive and the drain loop)",
         none_us - encode_us,
-        zstd_us - none_us,
+        streamed - one_shot_us,
     );
 }
 
@@ -293,6 +328,16 @@ fn compression_choices(_: &mut Criterion) {
         );
         sdk_at_10_khz = per_tick_us(cpu);
     }
+    write_pass(&path, &data, Compression::None, 1000);
+    let (one_shot_ns, one_shot_bytes) = median(passes, || one_shot_zstd_pass(&path));
+    let one_shot = per_tick_us(one_shot_ns);
+    println!(
+        "{:<26} {:>7} {one_shot:>16.2} {:>15.1} {:>12}",
+        "zstd 1 alone, a call a chunk",
+        "10 kHz",
+        one_shot_bytes as f64 / ticks as f64,
+        "-"
+    );
     let encode = per_tick_us(median(passes, || encode_pass(&data)));
     println!(
         "{:<26} {:>7} {encode:>16.2} {:>15} {:>12}",
@@ -303,7 +348,7 @@ fn compression_choices(_: &mut Criterion) {
         "ours / the foxglove SDK's writer (its floor), CPU per tick at 10 kHz: {:.2}x",
         ours / sdk_at_10_khz
     );
-    print_where_the_time_goes(encode, at_10_khz["none"], ours);
+    print_where_the_time_goes(encode, at_10_khz["none"], ours, one_shot);
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
