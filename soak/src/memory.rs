@@ -16,7 +16,10 @@ pub const FLAT_BYTES: u64 = 1_000_000;
 /// One process's resident memory (bytes): at [`SETTLED_S`], at the loop's
 /// end (the last reading up to it), the most between the two, and the most
 /// seen at all (which includes the start and what a process does after
-/// the loop, such as writing its statistics).
+/// the loop, such as writing its statistics). Of it, the shared memory
+/// (`RssShmem`: iceoryx2's segments, resident once a slot is first
+/// touched) at [`SETTLED_S`] and at the end, so that growth can be told
+/// apart from the process's own heap.
 #[derive(Debug, Clone, Default, PartialEq, Serialize)]
 pub struct Resident {
     pub process: String,
@@ -24,6 +27,17 @@ pub struct Resident {
     pub at_end: Option<u64>,
     pub max_settled_to_end: Option<u64>,
     pub max: u64,
+    pub shared_at_settled: Option<u64>,
+    pub shared_at_end: Option<u64>,
+}
+
+/// One reading of a process's memory (bytes).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Reading {
+    /// `VmRSS`: everything resident.
+    pub resident: u64,
+    /// `RssShmem`: of it, shared memory.
+    pub shared: u64,
 }
 
 impl Resident {
@@ -35,13 +49,16 @@ impl Resident {
     }
 
     /// A reading `elapsed_s` into a run that ends at `end_s`.
-    pub fn observe(&mut self, elapsed_s: f64, bytes: u64, end_s: f64) {
+    pub fn observe(&mut self, elapsed_s: f64, reading: Reading, end_s: f64) {
+        let bytes = reading.resident;
         self.max = self.max.max(bytes);
         if elapsed_s >= SETTLED_S && self.at_settled.is_none() {
             self.at_settled = Some(bytes);
+            self.shared_at_settled = Some(reading.shared);
         }
         if elapsed_s <= end_s {
             self.at_end = Some(bytes);
+            self.shared_at_end = Some(reading.shared);
             if self.at_settled.is_some() {
                 self.max_settled_to_end = Some(self.max_settled_to_end.unwrap_or(0).max(bytes));
             }
@@ -56,6 +73,13 @@ impl Resident {
     }
 }
 
+impl Resident {
+    /// How its shared memory changed from the first minute to the end.
+    pub fn shared_growth(&self) -> Option<i64> {
+        Some(self.shared_at_end? as i64 - self.shared_at_settled? as i64)
+    }
+}
+
 /// G4, for a run long enough to have a settled value and a minute after
 /// it; `None` for a shorter one.
 pub fn gate(residents: &[Resident], seconds: f64) -> Option<Gate> {
@@ -65,7 +89,15 @@ pub fn gate(residents: &[Resident], seconds: f64) -> Option<Gate> {
     let growths: Vec<String> = residents
         .iter()
         .map(|r| match r.growth() {
-            Some(g) => format!("{} {:+.2} MB", r.process, g as f64 / 1e6),
+            Some(g) => format!(
+                "{} {:+.2} MB{}",
+                r.process,
+                g as f64 / 1e6,
+                r.shared_growth().map_or(String::new(), |s| format!(
+                    " (shared memory {:+.2})",
+                    s as f64 / 1e6
+                ))
+            ),
             None => format!("{} not read", r.process),
         })
         .collect();
@@ -84,12 +116,23 @@ pub fn gate(residents: &[Resident], seconds: f64) -> Option<Gate> {
     ))
 }
 
-/// `VmRSS` of a live process, in bytes.
-fn resident_bytes(pid: u32) -> Option<u64> {
+/// `VmRSS` and `RssShmem` of a live process.
+fn read_memory(pid: u32) -> Option<Reading> {
     let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
-    let line = status.lines().find(|l| l.starts_with("VmRSS:"))?;
-    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
-    Some(kb * 1024)
+    parse_status(&status)
+}
+
+/// The two fields of a `/proc/PID/status` text, in bytes.
+fn parse_status(status: &str) -> Option<Reading> {
+    let kib = |field: &str| -> Option<u64> {
+        let line = status.lines().find(|l| l.starts_with(field))?;
+        let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+        Some(kb * 1024)
+    };
+    Some(Reading {
+        resident: kib("VmRSS:")?,
+        shared: kib("RssShmem:").unwrap_or(0),
+    })
 }
 
 /// Reads the processes' memory once a second until stopped.
@@ -112,8 +155,8 @@ impl Watch {
             while !stopped.load(Ordering::Relaxed) {
                 let elapsed = start.elapsed().as_secs_f64();
                 for ((_, pid), resident) in processes.iter().zip(&mut residents) {
-                    if let Some(bytes) = resident_bytes(*pid) {
-                        resident.observe(elapsed, bytes, end_s);
+                    if let Some(reading) = read_memory(*pid) {
+                        resident.observe(elapsed, reading, end_s);
                     }
                 }
                 std::thread::sleep(Duration::from_secs(1));
@@ -133,15 +176,37 @@ impl Watch {
 mod tests {
     use super::*;
 
+    /// A reading of `resident` bytes, a tenth of them shared.
+    fn at(resident: u64) -> Reading {
+        Reading {
+            resident,
+            shared: resident / 10,
+        }
+    }
+
+    #[test]
+    fn status_gives_resident_and_shared_memory_in_bytes() {
+        let status = "Name:\ttandem-recorder\nVmRSS:\t   11868 kB\nRssAnon:\t    4096 kB\n\
+                      RssFile:\t    5000 kB\nRssShmem:\t    2772 kB\n";
+        assert_eq!(
+            parse_status(status),
+            Some(Reading {
+                resident: 11868 * 1024,
+                shared: 2772 * 1024
+            })
+        );
+        assert_eq!(parse_status("Name:\tx\n"), None, "no VmRSS: not read");
+    }
+
     #[test]
     fn growth_runs_from_the_first_minute_to_the_last_reading_of_the_loop() {
         let mut r = Resident::new("tandem-recorder");
-        r.observe(1.0, 5_000_000, 120.0);
-        r.observe(60.5, 10_000_000, 120.0);
-        r.observe(90.0, 10_400_000, 120.0);
-        r.observe(119.5, 10_100_000, 120.0);
+        r.observe(1.0, at(5_000_000), 120.0);
+        r.observe(60.5, at(10_000_000), 120.0);
+        r.observe(90.0, at(10_400_000), 120.0);
+        r.observe(119.5, at(10_100_000), 120.0);
         // After the loop's end: writing its summary, not growth with the run.
-        r.observe(121.0, 30_000_000, 120.0);
+        r.observe(121.0, at(30_000_000), 120.0);
         assert_eq!(r.at_settled, Some(10_000_000));
         assert_eq!(r.at_end, Some(10_100_000));
         assert_eq!(
@@ -150,13 +215,16 @@ mod tests {
             "the most it grew, not where it ended"
         );
         assert_eq!(r.max, 30_000_000);
+        assert_eq!(r.shared_growth(), Some(10_000));
         let judged = gate(&[r.clone()], 120.0).unwrap();
         assert_eq!(judged.verdict, crate::gates::Verdict::Pass, "{judged:?}");
-        r.observe(119.9, 11_000_001, 120.0);
+        r.observe(119.9, at(11_000_001), 120.0);
         let judged = gate(&[r], 120.0).unwrap();
         assert_eq!(judged.verdict, crate::gates::Verdict::Fail, "{judged:?}");
         assert!(
-            judged.observed.contains("tandem-recorder +1.00 MB"),
+            judged
+                .observed
+                .contains("tandem-recorder +1.00 MB (shared memory +0.10)"),
             "{}",
             judged.observed
         );

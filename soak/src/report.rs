@@ -462,13 +462,17 @@ fn resident_line(residents: &[crate::memory::Resident]) -> String {
         .iter()
         .map(|r| {
             format!(
-                "{} {} at {:.0} s, at most {} from then to the end, {} at the end (max {})",
+                "{} {} at {:.0} s, at most {} from then to the end, {} at the end (max {}; \
+                 shared {} at {:.0} s, {} at the end)",
                 r.process.trim_start_matches("tandem-"),
                 mb(r.at_settled),
                 crate::memory::SETTLED_S,
                 mb(r.max_settled_to_end),
                 mb(r.at_end),
-                mb(Some(r.max))
+                mb(Some(r.max)),
+                mb(r.shared_at_settled),
+                crate::memory::SETTLED_S,
+                mb(r.shared_at_end),
             )
         })
         .collect();
