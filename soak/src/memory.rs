@@ -16,10 +16,11 @@ pub const FLAT_BYTES: u64 = 1_000_000;
 /// One process's resident memory (bytes): at [`SETTLED_S`], at the loop's
 /// end (the last reading up to it), the most between the two, and the most
 /// seen at all (which includes the start and what a process does after
-/// the loop, such as writing its statistics). Of it, the shared memory
-/// (`RssShmem`: iceoryx2's segments, resident once a slot is first
-/// touched) at [`SETTLED_S`] and at the end, so that growth can be told
-/// apart from the process's own heap.
+/// the loop, such as writing its statistics). Of it, at [`SETTLED_S`] and
+/// at the end, the file-backed pages (`RssFile`: code paged in at first
+/// use) and the shared memory (`RssShmem`: iceoryx2's segments, resident
+/// once a slot is first touched), so that growth can be told apart from
+/// the process's own heap.
 #[derive(Debug, Clone, Default, PartialEq, Serialize)]
 pub struct Resident {
     pub process: String,
@@ -29,6 +30,8 @@ pub struct Resident {
     pub max: u64,
     pub shared_at_settled: Option<u64>,
     pub shared_at_end: Option<u64>,
+    pub file_at_settled: Option<u64>,
+    pub file_at_end: Option<u64>,
 }
 
 /// One reading of a process's memory (bytes).
@@ -38,6 +41,8 @@ pub struct Reading {
     pub resident: u64,
     /// `RssShmem`: of it, shared memory.
     pub shared: u64,
+    /// `RssFile`: of it, pages of files (the binary and its libraries).
+    pub file: u64,
 }
 
 impl Resident {
@@ -55,10 +60,12 @@ impl Resident {
         if elapsed_s >= SETTLED_S && self.at_settled.is_none() {
             self.at_settled = Some(bytes);
             self.shared_at_settled = Some(reading.shared);
+            self.file_at_settled = Some(reading.file);
         }
         if elapsed_s <= end_s {
             self.at_end = Some(bytes);
             self.shared_at_end = Some(reading.shared);
+            self.file_at_end = Some(reading.file);
             if self.at_settled.is_some() {
                 self.max_settled_to_end = Some(self.max_settled_to_end.unwrap_or(0).max(bytes));
             }
@@ -78,6 +85,23 @@ impl Resident {
     pub fn shared_growth(&self) -> Option<i64> {
         Some(self.shared_at_end? as i64 - self.shared_at_settled? as i64)
     }
+
+    /// How its file-backed pages changed from the first minute to the end.
+    pub fn file_growth(&self) -> Option<i64> {
+        Some(self.file_at_end? as i64 - self.file_at_settled? as i64)
+    }
+
+    /// " (files +0.01, shared memory +0.28)": where its growth is, if read.
+    fn growth_parts(&self) -> String {
+        match (self.file_growth(), self.shared_growth()) {
+            (Some(file), Some(shared)) => format!(
+                " (files {:+.2}, shared memory {:+.2})",
+                file as f64 / 1e6,
+                shared as f64 / 1e6
+            ),
+            _ => String::new(),
+        }
+    }
 }
 
 /// G4, for a run long enough to have a settled value and a minute after
@@ -93,10 +117,7 @@ pub fn gate(residents: &[Resident], seconds: f64) -> Option<Gate> {
                 "{} {:+.2} MB{}",
                 r.process,
                 g as f64 / 1e6,
-                r.shared_growth().map_or(String::new(), |s| format!(
-                    " (shared memory {:+.2})",
-                    s as f64 / 1e6
-                ))
+                r.growth_parts()
             ),
             None => format!("{} not read", r.process),
         })
@@ -132,6 +153,7 @@ fn parse_status(status: &str) -> Option<Reading> {
     Some(Reading {
         resident: kib("VmRSS:")?,
         shared: kib("RssShmem:").unwrap_or(0),
+        file: kib("RssFile:").unwrap_or(0),
     })
 }
 
@@ -181,6 +203,7 @@ mod tests {
         Reading {
             resident,
             shared: resident / 10,
+            file: resident / 5,
         }
     }
 
@@ -192,7 +215,8 @@ mod tests {
             parse_status(status),
             Some(Reading {
                 resident: 11868 * 1024,
-                shared: 2772 * 1024
+                shared: 2772 * 1024,
+                file: 5000 * 1024,
             })
         );
         assert_eq!(parse_status("Name:\tx\n"), None, "no VmRSS: not read");
@@ -216,6 +240,7 @@ mod tests {
         );
         assert_eq!(r.max, 30_000_000);
         assert_eq!(r.shared_growth(), Some(10_000));
+        assert_eq!(r.file_growth(), Some(20_000));
         let judged = gate(&[r.clone()], 120.0).unwrap();
         assert_eq!(judged.verdict, crate::gates::Verdict::Pass, "{judged:?}");
         r.observe(119.9, at(11_000_001), 120.0);
@@ -224,7 +249,7 @@ mod tests {
         assert!(
             judged
                 .observed
-                .contains("tandem-recorder +1.00 MB (shared memory +0.10)"),
+                .contains("tandem-recorder +1.00 MB (files +0.20, shared memory +0.10)"),
             "{}",
             judged.observed
         );

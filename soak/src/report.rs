@@ -463,15 +463,17 @@ fn resident_line(residents: &[crate::memory::Resident]) -> String {
         .map(|r| {
             format!(
                 "{} {} at {:.0} s, at most {} from then to the end, {} at the end (max {}; \
-                 shared {} at {:.0} s, {} at the end)",
+                 files {} and shared {} at {:.0} s, {} and {} at the end)",
                 r.process.trim_start_matches("tandem-"),
                 mb(r.at_settled),
                 crate::memory::SETTLED_S,
                 mb(r.max_settled_to_end),
                 mb(r.at_end),
                 mb(Some(r.max)),
+                mb(r.file_at_settled),
                 mb(r.shared_at_settled),
                 crate::memory::SETTLED_S,
+                mb(r.file_at_end),
                 mb(r.shared_at_end),
             )
         })
