@@ -54,9 +54,20 @@ struct Channel {
     sequence: u32,
 }
 
+/// What writing to a part that could not be opened says.
+fn not_open(path: &Path) -> SinkError {
+    SinkError::Create {
+        path: path.to_path_buf(),
+        source: std::io::Error::other("this part could not be opened"),
+    }
+}
+
 /// An open MCAP file with every channel registered.
 pub struct McapSink {
-    writer: Writer<BufWriter<File>>,
+    /// `None` only between one part's end and the next part's start: the
+    /// finished writer's buffers and zstd context are freed before the next
+    /// writer allocates its own, so the two never coexist on the heap.
+    writer: Option<Writer<BufWriter<File>>>,
     /// The part being written, and the first, which names the run.
     path: PathBuf,
     first_path: PathBuf,
@@ -243,7 +254,7 @@ impl McapSink {
         let writer = open_writer(path, compression, model.as_deref(), &mut channels)?;
         let epoch_offset_ns = unix_ns() as i128 - tandem_runtime::clock::monotonic_ns() as i128;
         Ok(Self {
-            writer,
+            writer: Some(writer),
             path: path.to_path_buf(),
             first_path: path.to_path_buf(),
             part: 1,
@@ -278,17 +289,19 @@ impl McapSink {
             metadata::NEXT_PART,
             BTreeMap::from([(metadata::NEXT_PART_FILE.to_string(), next_name)]),
         )?;
-        let result = self.writer.finish();
+        let result = self.writer()?.finish();
         result.map_err(|e| self.error(e))?;
+        self.writer = None;
+        self.path = next;
         let mut channels = std::mem::take(&mut self.channels);
-        self.writer = open_writer(
-            &next,
+        let writer = open_writer(
+            &self.path,
             self.compression,
             self.model.as_deref(),
             &mut channels,
         )?;
+        self.writer = Some(writer);
         self.channels = channels;
-        self.path = next;
         self.part += 1;
         let part = BTreeMap::from([
             (metadata::PART_INDEX.to_string(), self.part.to_string()),
@@ -310,6 +323,15 @@ impl McapSink {
     /// From now on every message also goes to `live`'s clients.
     pub fn serve_live(&mut self, live: Live) {
         self.live = Some(live);
+    }
+
+    /// The open part's writer; an error naming the part that could not be
+    /// opened, if a split failed there.
+    fn writer(&mut self) -> Result<&mut Writer<BufWriter<File>>, SinkError> {
+        match self.writer.as_mut() {
+            Some(writer) => Ok(writer),
+            None => Err(not_open(&self.path)),
+        }
     }
 
     fn error(&self, source: mcap::McapError) -> SinkError {
@@ -355,7 +377,10 @@ impl McapSink {
             log_time,
             publish_time,
         };
-        let result = self.writer.write_to_known_channel(&header, &self.buffer);
+        let Some(writer) = self.writer.as_mut() else {
+            return Err(not_open(&self.path));
+        };
+        let result = writer.write_to_known_channel(&header, &self.buffer);
         result.map_err(|e| self.error(e))?;
         self.messages += 1;
         if let Some(live) = &self.live {
@@ -427,7 +452,7 @@ impl McapSink {
             name: name.to_string(),
             metadata: entries,
         };
-        let result = self.writer.write_metadata(&record);
+        let result = self.writer()?.write_metadata(&record);
         result.map_err(|e| self.error(e))
     }
 
@@ -440,20 +465,20 @@ impl McapSink {
             media_type: media_type.to_string(),
             data: std::borrow::Cow::Borrowed(data),
         };
-        let result = self.writer.attach(&attachment);
+        let result = self.writer()?.attach(&attachment);
         result.map_err(|e| self.error(e))
     }
 
     /// Closes the current chunk and hands it to the OS: what a SIGKILL can
     /// lose is what came after the last flush.
     pub fn flush(&mut self) -> Result<(), SinkError> {
-        let result = self.writer.flush();
+        let result = self.writer()?.flush();
         result.map_err(|e| self.error(e))
     }
 
     /// Writes the summary and index; the file is then complete.
     pub fn finish(mut self) -> Result<(), SinkError> {
-        let result = self.writer.finish();
+        let result = self.writer()?.finish();
         result.map_err(|e| self.error(e))?;
         Ok(())
     }
