@@ -4,13 +4,15 @@
 //! ≤ 5 s; one thread here, `tandem-synth robustness` uses every CPU).
 //! Beside them, the general code for any model file: Theorem 4.1 for
 //! Chua's circuit (9 mode pairs, target < 1 s) and for the paper's object
-//! written as a model (the same problem as the family's, so the same time).
+//! written as a model (the same problem as the family's, so the same time),
+//! and at the mode limit (`models/thin-cells.toml`, 576 mode pairs).
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use std::hint::black_box;
 use std::time::Duration;
 use tandem::pwa::PwaModel;
 use tandem::{Config, Gain, Plant};
+use tandem_synth::progress::Progress;
 use tandem_synth::{incremental, pwa_theorem, sampled, theorem};
 
 fn solves(c: &mut Criterion) {
@@ -31,11 +33,11 @@ fn solves(c: &mut Criterion) {
     });
     let chua = PwaModel::parse(include_str!("../models/chua.toml")).unwrap();
     group.bench_function("model_theorem_chua_9_pairs", |b| {
-        b.iter(|| pwa_theorem::synthesize(black_box(&chua), 1e-4).unwrap())
+        b.iter(|| pwa_theorem::synthesize(black_box(&chua), 1e-4, &Progress::silent()).unwrap())
     });
     let paper = PwaModel::parse(include_str!("../models/paper.toml")).unwrap();
     group.bench_function("model_theorem_paper_file", |b| {
-        b.iter(|| pwa_theorem::synthesize(black_box(&paper), 1e-4).unwrap())
+        b.iter(|| pwa_theorem::synthesize(black_box(&paper), 1e-4, &Progress::silent()).unwrap())
     });
     group.finish();
 }
@@ -73,5 +75,21 @@ fn loop_certificates(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, solves, loop_certificates);
+/// Theorem 4.1 on a model of the most modes a model may have (24 cells,
+/// 576 mode pairs: `models/thin-cells.toml`): what the mode limit was
+/// chosen from. Ten solves of several seconds each.
+fn at_the_mode_limit(c: &mut Criterion) {
+    let thin = PwaModel::parse(include_str!("../models/thin-cells.toml")).unwrap();
+    assert_eq!(thin.modes.len(), tandem::pwa::MAX_MODES);
+    let mut group = c.benchmark_group("synth_limit");
+    group
+        .sample_size(10)
+        .measurement_time(Duration::from_secs(60));
+    group.bench_function("model_theorem_at_the_mode_limit", |b| {
+        b.iter(|| pwa_theorem::synthesize(black_box(&thin), 1e-4, &Progress::silent()).unwrap())
+    });
+    group.finish();
+}
+
+criterion_group!(benches, solves, loop_certificates, at_the_mode_limit);
 criterion_main!(benches);

@@ -439,7 +439,7 @@ fn a_file_missing_its_last_byte_is_reported_cut_short() {
     bytes.pop();
     let cut = Recording::parse(&bytes, &file).unwrap();
     assert!(!cut.complete(), "one byte short is not complete");
-    assert!(cut.damage.unwrap().contains("end magic"));
+    assert!(cut.damage.unwrap().why.contains("end magic"));
     assert_eq!(cut.master.len(), 1001, "the intact part is still read");
 }
 

@@ -3,7 +3,7 @@
 //! cut, so its verdict must say where the evidence ends, never pass as whole.
 
 use serde::{Deserialize, Serialize};
-use tandem_format::read::{FileInfo, Sample, Stored, Visit};
+use tandem_format::read::{DamageKind, FileInfo, Sample, Stored, Visit};
 
 /// How far a file's master stream reaches, as it is read.
 #[derive(Debug, Default, Clone, Copy, PartialEq)]
@@ -45,6 +45,10 @@ pub struct Completeness {
     pub published_final: bool,
     /// Why the file is not complete.
     pub why: Option<String>,
+    /// The files named as its parts are not one recording (the file set
+    /// is wrong, not the run).
+    #[serde(default)]
+    pub file_set_wrong: bool,
 }
 
 impl Completeness {
@@ -55,7 +59,7 @@ impl Completeness {
             .metadata
             .contains_key(tandem_format::metadata::RECORDER);
         let why = match (&info.damage, end_record) {
-            (Some(damage), _) => Some(damage.clone()),
+            (Some(damage), _) => Some(damage.why.clone()),
             (None, false) => Some(format!(
                 "no end record (the `{}` metadata the recorder writes last)",
                 tandem_format::metadata::RECORDER
@@ -69,6 +73,10 @@ impl Completeness {
             published: extent.published.map(|(n, _)| n),
             published_final: extent.published.is_some_and(|(_, last)| last),
             why,
+            file_set_wrong: info
+                .damage
+                .as_ref()
+                .is_some_and(|d| d.kind == DamageKind::FileSet),
         }
     }
 
@@ -87,6 +95,9 @@ impl Completeness {
         };
         match &self.why {
             None => format!("complete ({tick}{published})"),
+            Some(why) if self.file_set_wrong => {
+                format!("the parts do not make one recording: {why} ({tick}{published})")
+            }
             Some(why) => format!("cut short: {why} ({tick}{published})"),
         }
     }
@@ -157,7 +168,9 @@ mod tests {
     #[test]
     fn damage_or_a_missing_end_record_is_cut_short_naming_the_last_tick() {
         let mut damaged = ended();
-        damaged.damage = Some("the file ends at byte 9000 inside a record".into());
+        damaged.damage = Some(tandem_format::read::Damage::cut_short(
+            "the file ends at byte 9000 inside a record",
+        ));
         let samples = [master(0), stats(1, false), master(1), master(2)];
         let found = Completeness::of(&damaged, &extent(&samples));
         assert!(!found.complete);
@@ -172,6 +185,22 @@ mod tests {
             found.describe(),
             "cut short: no end record (the `tandem.recorder` metadata the recorder writes last) \
              (no master tick present, no master statistics in the file)"
+        );
+    }
+
+    #[test]
+    fn parts_that_are_not_one_recording_are_said_so_never_cut_short() {
+        let mut mixed = ended();
+        mixed.damage = Some(tandem_format::read::Damage::file_set(
+            "b/run.002.mcap is of run x, not of run y that b/run.mcap records",
+        ));
+        let found = Completeness::of(&mixed, &extent(&[master(0)]));
+        assert!(!found.complete && found.file_set_wrong);
+        let said = found.describe();
+        assert!(
+            said.starts_with("the parts do not make one recording: b/run.002.mcap")
+                && !said.contains("cut short"),
+            "{said}"
         );
     }
 }

@@ -339,7 +339,7 @@ impl Figures {
             deadline_misses: self.deadline_misses,
             latency_us: self.latency(),
             complete: info.complete(),
-            damage: info.damage.clone(),
+            damage: info.damage.as_ref().map(ToString::to_string),
             replay: None,
             timing_certificate: None,
             verdict: None,
@@ -546,6 +546,10 @@ fn loop_rows() -> Vec<(&'static str, Cell)> {
         (
             "file",
             Box::new(|m| match (&m.completeness, &m.damage) {
+                (Some(c), _) if c.file_set_wrong => match c.last_tick {
+                    Some(tick) => format!("parts not one recording, read to tick {tick}"),
+                    None => "parts not one recording, no tick".into(),
+                },
                 (Some(c), _) if !c.complete => match c.last_tick {
                     Some(tick) => format!("cut short after tick {tick} (intact part read)"),
                     None => "cut short, no tick (intact part read)".into(),
@@ -567,7 +571,7 @@ fn loop_rows() -> Vec<(&'static str, Cell)> {
 pub fn markdown(metrics: &[Metrics]) -> String {
     let mut out = String::from("| figure |");
     for m in metrics {
-        out.push_str(&format!(" {} |", m.label));
+        out.push_str(&format!(" {} |", tandem::printable::text(&m.label)));
     }
     out.push_str("\n|---|");
     out.push_str(&"---|".repeat(metrics.len()));
@@ -577,7 +581,7 @@ pub fn markdown(metrics: &[Metrics]) -> String {
     for (name, cell) in error_rows(unit).into_iter().chain(loop_rows) {
         out.push_str(&format!("| {name} |"));
         for m in metrics {
-            out.push_str(&format!(" {} |", cell(m)));
+            out.push_str(&format!(" {} |", tandem::printable::text(&cell(m))));
         }
         out.push('\n');
     }

@@ -112,9 +112,11 @@ impl Failure {
         Self::new(Exit::Runtime, message)
     }
 
-    /// Prints the message to stderr under the program's name and returns the code.
+    /// Prints the message to stderr under the program's name and returns
+    /// the code; a control character from a file or path in it is escaped.
     pub fn report(&self, program: &str) -> std::process::ExitCode {
-        eprintln!("{program}: error: {}", self.message);
+        let message = tandem::printable::lines(&self.message);
+        eprintln!("{program}: error: {message}");
         self.exit.into()
     }
 }

@@ -5,6 +5,7 @@
 pub mod metadata;
 pub mod model_channels;
 pub mod model_layout;
+pub mod parts;
 pub mod read;
 pub mod schema;
 pub mod stream;

@@ -14,10 +14,15 @@ pub const RECORDER: &str = "tandem.recorder";
 pub const PART: &str = "tandem.part";
 pub const PART_INDEX: &str = "index";
 pub const PART_FIRST: &str = "first";
+/// The recording's own id, made when its first part is created: in every
+/// part's [`PART`] record and every [`NEXT_PART`] record, so a part of
+/// another recording is told apart even under the same run id.
+pub const PART_RECORDING: &str = "recording";
 /// Written last in every part but the last: the next part's file name, in
 /// the same directory. The readers follow it and judge the parts as one run.
 pub const NEXT_PART: &str = "tandem.next_part";
 pub const NEXT_PART_FILE: &str = "file";
+pub const NEXT_PART_RECORDING: &str = PART_RECORDING;
 
 /// Entries of [`RUN`].
 pub const RUN_VERSION: &str = "version";

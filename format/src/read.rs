@@ -4,6 +4,7 @@
 //! short by SIGKILL has no summary and may end inside a chunk: everything
 //! before the damage is still read, and the damage is reported, never hidden.
 
+use crate::parts::{FileId, PartChain};
 use crate::schema::*;
 use crate::ticks::{ChannelFields, ControlTick, ErrorTick, MasterTick, SlaveTick};
 use mcap::records::Record;
@@ -46,11 +47,51 @@ pub struct FileInfo {
     pub attachments: BTreeMap<String, Vec<u8>>,
     /// Publish time (Unix ns) of the last message read.
     pub last_publish_ns: u64,
-    /// Why reading stopped early, if it did (a file cut short).
-    pub damage: Option<String>,
+    /// Why reading stopped early, if it did (a file cut short, or a part
+    /// that does not belong to the recording).
+    pub damage: Option<Damage>,
     /// The files read, in order: the first, then any further parts of a
     /// split recording.
     pub parts: Vec<PathBuf>,
+}
+
+/// Why a recording's reading stopped before its end.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Damage {
+    pub kind: DamageKind,
+    pub why: String,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum DamageKind {
+    /// The file ends early or is corrupt: the run stopped being written.
+    CutShort,
+    /// The files named as the recording's parts do not make one recording
+    /// (a chain that loops back, a part of another run or recording): the
+    /// file set is wrong, not the run.
+    FileSet,
+}
+
+impl Damage {
+    pub fn cut_short(why: impl Into<String>) -> Self {
+        Self {
+            kind: DamageKind::CutShort,
+            why: why.into(),
+        }
+    }
+
+    pub fn file_set(why: impl Into<String>) -> Self {
+        Self {
+            kind: DamageKind::FileSet,
+            why: why.into(),
+        }
+    }
+}
+
+impl std::fmt::Display for Damage {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.why)
+    }
 }
 
 impl FileInfo {
@@ -137,36 +178,37 @@ pub fn header(path: &Path) -> Result<FileInfo, ReadError> {
 
 /// `first` and the parts it goes on in ([`crate::metadata::NEXT_PART`]),
 /// read as one recording: a part that is missing or unreadable is damage
-/// at the end of the one before it, so the run reads as cut short there.
+/// at the end of the one before it, so the run reads as cut short there; a
+/// file read before, or one that is not the next part of this recording
+/// ([`PartChain`]), ends it as a wrong file set, its contents unread.
 fn read_parts<'v, V: Visit>(
     first: &Path,
     visit: Option<(&'v ChannelFields, &'v mut V)>,
 ) -> Result<FileInfo, ReadError> {
-    let mut walk = Walk::new(first, visit);
-    let mut source = open(first)?;
+    let (mut source, id) = open(first)?;
+    let mut walk = Walk::new(first, Some(id), visit);
     loop {
         match read_from(source, &walk.part(), &mut walk) {
             // A later part the recorder was killed in as it began it.
             Err(ReadError::NotMcap { path, reason }) if walk.info.parts.len() > 1 => {
-                walk.info.damage = Some(format!(
+                walk.info.damage = Some(Damage::cut_short(format!(
                     "the recording goes on in {}, which holds no MCAP: {reason}",
-                    path.display()
-                ));
+                    tandem::printable::path(&path)
+                )));
                 return Ok(walk.info);
             }
             result => result?,
         }
+        if walk.info.damage.is_none() {
+            walk.info.damage = walk.chain.end_of_part().err();
+        }
         let Some(next) = walk.next_part() else {
             return Ok(walk.info);
         };
-        let opened = next.and_then(|path| {
-            open(&path)
-                .map_err(|e| format!("the recording goes on in a part that is not there: {e}"))
-        });
-        match opened {
+        match next.and_then(|(path, recording)| walk.open_part(&path, recording)) {
             Ok(file) => source = file,
-            Err(reason) => {
-                walk.info.damage = Some(reason);
+            Err(damage) => {
+                walk.info.damage = Some(damage);
                 return Ok(walk.info);
             }
         }
@@ -175,17 +217,20 @@ fn read_parts<'v, V: Visit>(
 
 /// As [`header`], from bytes in memory.
 pub fn header_bytes(bytes: &[u8], path: &Path) -> Result<FileInfo, ReadError> {
-    let mut walk = Walk::new(path, None::<(&ChannelFields, &mut Skip)>);
+    let mut walk = Walk::new(path, None, None::<(&ChannelFields, &mut Skip)>);
     read_from(bytes, path, &mut walk)?;
     Ok(walk.info)
 }
 
-fn open(path: &Path) -> Result<impl Read + use<>, ReadError> {
-    let (file, _) = tandem::input::open_regular(path).map_err(|source| ReadError::Io {
+type Source = std::io::BufReader<std::fs::File>;
+
+fn open(path: &Path) -> Result<(Source, FileId), ReadError> {
+    let (file, meta) = tandem::input::open_regular(path).map_err(|source| ReadError::Io {
         path: path.to_path_buf(),
         source,
     })?;
-    Ok(std::io::BufReader::with_capacity(READ_BYTES, file))
+    let source = std::io::BufReader::with_capacity(READ_BYTES, file);
+    Ok((source, FileId::of(&meta)))
 }
 
 /// As [`read`], from bytes in memory.
@@ -195,7 +240,7 @@ pub fn read_bytes(
     fields: &ChannelFields,
     visit: &mut impl Visit,
 ) -> Result<FileInfo, ReadError> {
-    let mut walk = Walk::new(path, Some((fields, visit)));
+    let mut walk = Walk::new(path, None, Some((fields, visit)));
     read_from(bytes, path, &mut walk)?;
     Ok(walk.info)
 }
@@ -214,15 +259,21 @@ struct Walk<'v, V> {
     visit: Option<(&'v ChannelFields, &'v mut V)>,
     topics: HashMap<u16, String>,
     footer_seen: bool,
+    chain: PartChain,
 }
 
 impl<'v, V: Visit> Walk<'v, V> {
-    fn new(first: &Path, visit: Option<(&'v ChannelFields, &'v mut V)>) -> Self {
+    fn new(
+        first: &Path,
+        id: Option<FileId>,
+        visit: Option<(&'v ChannelFields, &'v mut V)>,
+    ) -> Self {
         Self {
             info: FileInfo::new(first),
             visit,
             topics: HashMap::new(),
             footer_seen: false,
+            chain: PartChain::new(first, id),
         }
     }
 
@@ -232,9 +283,10 @@ impl<'v, V: Visit> Walk<'v, V> {
     }
 
     /// After a part: `None` when the recording ends in it (or was damaged
-    /// there), else where it goes on. Only a plain file name beside it is
-    /// followed, never a path elsewhere.
-    fn next_part(&mut self) -> Option<Result<PathBuf, String>> {
+    /// there), else where it goes on and the recording id its next-part
+    /// record gives. Only a plain file name beside it is followed, never a
+    /// path elsewhere.
+    fn next_part(&mut self) -> Option<Result<(PathBuf, Option<String>), Damage>> {
         let mut record = self.info.metadata.remove(crate::metadata::NEXT_PART)?;
         let name = record
             .remove(crate::metadata::NEXT_PART_FILE)
@@ -247,16 +299,39 @@ impl<'v, V: Visit> Walk<'v, V> {
             && Path::new(&name).file_name() == Some(std::ffi::OsStr::new(&name))
             && name != "..";
         if !plain {
-            return Some(Err(format!(
-                "{} names its next part {name:?}, not a file beside it",
-                part.display()
-            )));
+            return Some(Err(Damage::file_set(format!(
+                "{} names its next part {:?}, not a file beside it",
+                tandem::printable::path(&part),
+                tandem::printable::text(&name)
+            ))));
         }
         let next = part.with_file_name(&name);
         self.topics.clear();
         self.footer_seen = false;
         self.info.parts.push(next.clone());
-        Some(Ok(next))
+        let recording = record.remove(crate::metadata::NEXT_PART_RECORDING);
+        Some(Ok((next, recording)))
+    }
+
+    /// Opens the part `path` the one before names, if it is not one read
+    /// before; one that is not opened is not among the parts read.
+    fn open_part(&mut self, path: &Path, recording: Option<String>) -> Result<Source, Damage> {
+        let opened = open(path).map_err(|e| {
+            Damage::cut_short(format!(
+                "the recording goes on in a part that is not there: {}",
+                tandem::printable::text(&e.to_string())
+            ))
+        });
+        let parts = &self.info.parts;
+        let previous = parts[parts.len().saturating_sub(2)].clone();
+        let joined = opened.and_then(|(source, id)| {
+            self.chain.go_on(&previous, path, id, recording)?;
+            Ok(source)
+        });
+        if joined.is_err() {
+            self.info.parts.pop();
+        }
+        joined
     }
 }
 
@@ -285,8 +360,8 @@ fn read_from<V: Visit>(
                 offset += got as u64;
             }
             Ok(LinearReadEvent::Record { opcode, data }) => {
-                if let Err(reason) = walk.record(opcode, data)? {
-                    walk.info.damage = Some(reason);
+                if let Err(damage) = walk.record(opcode, data)? {
+                    walk.info.damage = Some(damage);
                     break;
                 }
             }
@@ -297,7 +372,7 @@ fn read_from<V: Visit>(
                 });
             }
             Err(e) => {
-                walk.info.damage = Some(walk.damage(&e, offset));
+                walk.info.damage = Some(Damage::cut_short(walk.damage(&e, offset)));
                 break;
             }
         }
@@ -321,36 +396,45 @@ fn read_some(source: &mut impl Read, buffer: &mut [u8]) -> std::io::Result<usize
 }
 
 impl<V: Visit> Walk<'_, V> {
-    /// One record: Ok(Err(why)) is damage that ends the reading.
-    fn record(&mut self, opcode: u8, data: &[u8]) -> Result<Result<(), String>, ReadError> {
+    /// One record: Ok(Err(damage)) ends the reading.
+    fn record(&mut self, opcode: u8, data: &[u8]) -> Result<Result<(), Damage>, ReadError> {
         use mcap::records::op;
         if self.visit.is_none() && matches!(opcode, op::CHUNK | op::MESSAGE) {
             return Ok(Ok(()));
         }
         let record = match mcap::parse_record(opcode, data) {
             Ok(record) => record,
-            Err(e) => return Ok(Err(format!("a record does not parse: {e}"))),
+            Err(e) => return Ok(Err(Damage::cut_short(format!("a record does not parse: {e}")))),
         };
         match record {
             Record::Channel(channel) => {
                 self.topics.insert(channel.id, channel.topic);
             }
             Record::Metadata(m) => {
+                if let Err(damage) = self.chain.metadata(&m.name, &m.metadata) {
+                    return Ok(Err(damage));
+                }
                 self.info.metadata.insert(m.name, m.metadata);
             }
             Record::Attachment { header, data, .. } => {
+                if let Err(damage) = self.chain.content() {
+                    return Ok(Err(damage));
+                }
                 self.info.attachments.insert(header.name, data.into_owned());
             }
             Record::Footer(_) => self.footer_seen = true,
             Record::Message { header, data } => {
+                if let Err(damage) = self.chain.content() {
+                    return Ok(Err(damage));
+                }
                 let Some((fields, visit)) = self.visit.as_mut() else {
                     return Ok(Ok(()));
                 };
                 let Some(topic) = self.topics.get(&header.channel_id) else {
-                    return Ok(Err(format!(
+                    return Ok(Err(Damage::cut_short(format!(
                         "a message on channel {} before that channel's record",
                         header.channel_id
-                    )));
+                    ))));
                 };
                 let stored = Stored {
                     topic,
@@ -430,7 +514,7 @@ pub struct Recording {
     pub metadata: BTreeMap<String, BTreeMap<String, String>>,
     pub attachments: BTreeMap<String, Vec<u8>>,
     pub last_publish_ns: u64,
-    pub damage: Option<String>,
+    pub damage: Option<Damage>,
 }
 
 /// One message as stored, owned.
@@ -582,7 +666,7 @@ impl Recording {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::metadata::{NEXT_PART, NEXT_PART_FILE, RECORDER};
+    use crate::metadata::{NEXT_PART, NEXT_PART_FILE, PART, PART_INDEX, RECORDER};
 
     /// A directory of this test's own (tests run in parallel).
     fn scratch(name: &str) -> PathBuf {
@@ -614,11 +698,14 @@ mod tests {
         );
         part(
             &dir.join("run.002.mcap"),
-            &[(NEXT_PART, NEXT_PART_FILE, "run.003.mcap")],
+            &[
+                (PART, PART_INDEX, "2"),
+                (NEXT_PART, NEXT_PART_FILE, "run.003.mcap"),
+            ],
         );
         part(
             &dir.join("run.003.mcap"),
-            &[(RECORDER, "master_samples", "0")],
+            &[(PART, PART_INDEX, "3"), (RECORDER, "master_samples", "0")],
         );
         let info = header(&dir.join("run.mcap")).unwrap();
         let names: Vec<_> = info.parts.iter().map(|p| p.file_name().unwrap()).collect();
@@ -628,7 +715,7 @@ mod tests {
 
         std::fs::remove_file(dir.join("run.002.mcap")).unwrap();
         let info = header(&dir.join("run.mcap")).unwrap();
-        let damage = info.damage.unwrap();
+        let damage = info.damage.unwrap().why;
         assert!(
             damage.contains("not there") && damage.contains("run.002.mcap"),
             "{damage}"
@@ -637,7 +724,7 @@ mod tests {
         // Killed as it began the second part: nothing of it was written.
         std::fs::write(dir.join("run.002.mcap"), b"").unwrap();
         let info = header(&dir.join("run.mcap")).unwrap();
-        let damage = info.damage.unwrap();
+        let damage = info.damage.unwrap().why;
         assert!(
             damage.contains("holds no MCAP") && damage.contains("run.002.mcap"),
             "{damage}"
@@ -651,13 +738,55 @@ mod tests {
         for name in ["../run.002.mcap", "/etc/passwd", "", ".."] {
             part(&dir.join("run.mcap"), &[(NEXT_PART, NEXT_PART_FILE, name)]);
             let info = header(&dir.join("run.mcap")).unwrap();
-            let damage = info.damage.unwrap_or_default();
+            let damage = info.damage.map(|d| d.why).unwrap_or_default();
             assert!(
                 damage.contains("not a file beside it"),
                 "{name:?}: {damage}"
             );
             assert_eq!(info.parts.len(), 1);
         }
+        std::fs::remove_dir_all(dir).unwrap();
+    }
+
+    #[test]
+    fn a_chain_that_loops_back_ends_at_the_part_read_before_naming_both() {
+        let dir = scratch("loops");
+        // A loop of one: a part that names itself.
+        part(
+            &dir.join("run.mcap"),
+            &[(NEXT_PART, NEXT_PART_FILE, "run.002.mcap")],
+        );
+        part(
+            &dir.join("run.002.mcap"),
+            &[
+                (PART, PART_INDEX, "2"),
+                (NEXT_PART, NEXT_PART_FILE, "run.002.mcap"),
+            ],
+        );
+        let info = header(&dir.join("run.mcap")).unwrap();
+        let damage = info.damage.unwrap();
+        assert_eq!(damage.kind, DamageKind::FileSet);
+        assert!(
+            damage.why.contains("run.002.mcap names")
+                && damage.why.contains("read before as part 2"),
+            "{damage}"
+        );
+        assert_eq!(info.parts.len(), 2);
+        // A loop of two: the second names the first.
+        part(
+            &dir.join("run.002.mcap"),
+            &[
+                (PART, PART_INDEX, "2"),
+                (NEXT_PART, NEXT_PART_FILE, "run.mcap"),
+            ],
+        );
+        let damage = header(&dir.join("run.mcap")).unwrap().damage.unwrap();
+        assert!(damage.why.contains("read before as part 1"), "{damage}");
+        // The first part copied over the second: no part record.
+        std::fs::copy(dir.join("run.mcap"), dir.join("run.002.mcap")).unwrap();
+        let damage = header(&dir.join("run.mcap")).unwrap().damage.unwrap();
+        assert_eq!(damage.kind, DamageKind::FileSet);
+        assert!(damage.why.contains("not a part of that recording"), "{damage}");
         std::fs::remove_dir_all(dir).unwrap();
     }
 }

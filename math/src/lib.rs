@@ -17,6 +17,7 @@ pub mod loop_sim;
 pub mod model;
 pub mod model_config;
 pub mod param_box;
+pub mod printable;
 pub mod pwa;
 pub mod pwa_gains;
 pub mod pwa_integrate;

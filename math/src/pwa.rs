@@ -17,6 +17,19 @@ use std::path::Path;
 pub const MAX_STATES: usize = 8;
 /// The most inputs: one force per mass of a two-robot pair and two more.
 pub const MAX_INPUTS: usize = 4;
+/// The most modes a model may have: Theorem 4.1 solves an LMI pair per
+/// pair of modes, Q² of them, and `tandem-synth solve --method theorem`
+/// (two such solves) takes about 17 s at 24 modes here, 49 s at 32
+/// (docs/model.md, "How large a model may be").
+pub const MAX_MODES: usize = 24;
+/// The most hyperplanes a cell may have: each adds a multiplier to every
+/// pair the mode is in, and a row and column to its LMIs.
+pub const MAX_HYPERPLANES: usize = 8;
+/// The longest name of a model, a state or an input, in characters.
+pub const MAX_NAME_CHARS: usize = 32;
+/// The longest mode name or unit, in characters (they are labels, shown in
+/// figures and legends, never part of a message path).
+pub const MAX_LABEL_CHARS: usize = 64;
 /// Points of the state space the cover check samples.
 const COVER_SAMPLES: usize = 20_000;
 /// Below this, two numbers of a model are the same number.
@@ -338,11 +351,22 @@ impl ModelFile {
                 format!("{m} inputs; a model has 1 to {MAX_INPUTS}"),
             ));
         }
+        identifier("name", &self.name)?;
         names("state", &self.state)?;
         names("input", &self.input)?;
         let input_matrix = matrix("B", &self.input_matrix, n, m)?;
         if self.mode.is_empty() {
             return Err(error("mode", "a model has at least one mode"));
+        }
+        if self.mode.len() > MAX_MODES {
+            return Err(error(
+                "mode",
+                format!(
+                    "{} modes; a model has at most {MAX_MODES} (Theorem 4.1 solves an LMI pair \
+                     for each of the Q² pairs of modes: docs/model.md, \"How large a model may be\")",
+                    self.mode.len()
+                ),
+            ));
         }
         let modes = self
             .mode
@@ -365,6 +389,10 @@ impl ModelFile {
 impl ModeFile {
     fn checked(self, q: usize, n: usize) -> Result<PwaMode, ModelError> {
         let at = |what: &str| format!("mode[{q}].{what}");
+        if self.name.trim().is_empty() {
+            return Err(error(at("name"), "is empty"));
+        }
+        label(&at("name"), &self.name)?;
         let a = matrix(&at("A"), &self.a, n, n)?;
         let b = vector(&at("b"), &self.b, n)?;
         if self.cell.is_empty() {
@@ -372,6 +400,16 @@ impl ModeFile {
                 at("cell"),
                 "a cell needs at least one hyperplane (one mode alone covers all: give it \
                  none of the others' boundaries and a single mode is an affine system)",
+            ));
+        }
+        if self.cell.len() > MAX_HYPERPLANES {
+            return Err(error(
+                at("cell"),
+                format!(
+                    "{} hyperplanes; a cell has at most {MAX_HYPERPLANES} (docs/model.md, \
+                     \"How large a model may be\")",
+                    self.cell.len()
+                ),
             ));
         }
         let cell = self
@@ -401,15 +439,64 @@ impl ModeFile {
 
 fn names(entry: &str, signals: &[Signal]) -> Result<(), ModelError> {
     for (i, s) in signals.iter().enumerate() {
-        if s.name.trim().is_empty() {
-            return Err(error(format!("{entry}[{i}].name"), "is empty"));
-        }
+        identifier(&format!("{entry}[{i}].name"), &s.name)?;
+        label(&format!("{entry}[{i}].unit"), &s.unit)?;
         if signals[..i].iter().any(|other| other.name == s.name) {
             return Err(error(
                 format!("{entry}[{i}].name"),
                 format!("{:?} is named twice", s.name),
             ));
         }
+    }
+    Ok(())
+}
+
+/// A name that is a field of the recording's messages and a word in a
+/// Foxglove message path (`/master/state.x1`) and that prints as itself:
+/// an ASCII letter, then letters, digits and underscores.
+fn identifier(entry: &str, name: &str) -> Result<(), ModelError> {
+    let mut chars = name.chars();
+    let first_letter = chars.next().is_some_and(|c| c.is_ascii_alphabetic());
+    let rest = chars.all(|c| c.is_ascii_alphanumeric() || c == '_');
+    if name.is_empty() {
+        return Err(error(entry, "is empty"));
+    }
+    if name.chars().count() > MAX_NAME_CHARS {
+        return Err(error(
+            entry,
+            format!(
+                "{:?} has {} characters; a name has at most {MAX_NAME_CHARS}",
+                name,
+                name.chars().count()
+            ),
+        ));
+    }
+    if !(first_letter && rest) {
+        return Err(error(
+            entry,
+            format!(
+                "{name:?} is not a name: a name is an ASCII letter, then letters, digits and \
+                 underscores (a field in Foxglove's message paths, and text any terminal prints)"
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// A label (a mode's name, a unit): any text but control characters, which
+/// a terminal would act on.
+fn label(entry: &str, text: &str) -> Result<(), ModelError> {
+    if text.chars().any(char::is_control) {
+        return Err(error(
+            entry,
+            format!("{text:?} holds a control character"),
+        ));
+    }
+    if text.chars().count() > MAX_LABEL_CHARS {
+        return Err(error(
+            entry,
+            format!("{text:?} is longer than {MAX_LABEL_CHARS} characters"),
+        ));
     }
     Ok(())
 }
@@ -597,6 +684,31 @@ mod tests {
     }
 
     #[test]
+    fn names_foxglove_and_a_terminal_cannot_take_are_refused_naming_the_entry() {
+        let text = include_str!("../../models/chua.toml");
+        let long = format!("name = \"x{}\"", "a".repeat(MAX_NAME_CHARS));
+        let cases = [
+            ("name = \"x1\"", "name = \"x.1 [m]\"", "state[0].name"),
+            ("name = \"x2\"", "name = \"x2\\n\\u0007\"", "state[1].name"),
+            ("name = \"v\"", "name = \"1v\"", "input[0].name"),
+            ("name = \"chua\"", "name = \"chua circuit\"", "name"),
+            ("name = \"chua\"", long.as_str(), "name"),
+            ("unit = \"1\"", "unit = \"\\u001b[31m\"", "state[0].unit"),
+            ("name = \"x1 < -1\"", "name = \"low\\u0007\"", "mode[0].name"),
+        ];
+        for (from, to, entry) in cases {
+            let got = with(text, from, to).unwrap_err();
+            assert_eq!(got.entry, entry, "{from} -> {to}: {got}");
+            assert!(!got.to_string().chars().any(|c| c.is_control()), "{got:?}");
+        }
+        let dotted = with(text, "name = \"x1\"", "name = \"x.1 [m]\"").unwrap_err();
+        assert!(dotted.message.contains("letters, digits and underscores"), "{dotted}");
+        let long = with(text, "name = \"chua\"", &long).unwrap_err();
+        assert!(long.message.contains("at most 32"), "{long}");
+        assert!(with(text, "name = \"x1\"", "name = \"X_1b\"").is_ok());
+    }
+
+    #[test]
     fn overlapping_cells_and_a_jump_are_found() {
         let text = include_str!("../../models/chua.toml");
         let overlap = with(text, "offset = 1", "offset = 0.5").unwrap_err();
@@ -637,6 +749,24 @@ mod tests {
         let got = PwaModel::parse(&text).unwrap_err();
         assert_eq!(got.entry, "state", "{got}");
         assert!(got.message.contains("1 to 8"), "{got}");
+    }
+
+    #[test]
+    fn more_modes_or_hyperplanes_than_the_limits_are_refused_naming_them() {
+        let text = include_str!("../../models/chua.toml");
+        let start = text.find("[[mode]]").unwrap();
+        let end = text.find("# The master runs").unwrap();
+        let modes = text[start..end].repeat(MAX_MODES / 3 + 1);
+        let many = format!("{}{modes}{}", &text[..start], &text[end..]);
+        let got = PwaModel::parse(&many).unwrap_err();
+        assert_eq!(got.entry, "mode", "{got}");
+        assert!(got.message.contains("at most 24"), "{got}");
+        let plane = "{ normal = [1, 0, 0], offset = 1 }";
+        let planes = vec![plane; MAX_HYPERPLANES + 1].join(", ");
+        let thick = with(text, &format!("cell = [{plane}]"), &format!("cell = [{planes}]"));
+        let got = thick.unwrap_err();
+        assert_eq!(got.entry, "mode[0].cell", "{got}");
+        assert!(got.message.contains("at most 8"), "{got}");
     }
 
     #[test]

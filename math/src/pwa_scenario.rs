@@ -98,7 +98,8 @@ pub(crate) fn checked(
     if let Some(name) = drive.keys().find(|k| !inputs.iter().any(|i| &i.name == *k)) {
         let names: Vec<&str> = inputs.iter().map(|i| i.name.as_str()).collect();
         let message = format!("the model has no input {name:?} (its inputs: {names:?})");
-        return Err(error(format!("drive.{name}"), message));
+        let entry = format!("drive.{}", crate::printable::text(name));
+        return Err(error(entry, message));
     }
     for (name, d) in &drive {
         if let Some((field, v)) = d.numbers().into_iter().find(|(_, v)| !v.is_finite()) {

@@ -206,7 +206,7 @@ fn verify_command(args: VerifyArgs) -> Result<(), Failure> {
     for path in &args.files {
         let judgement = judge(path)?;
         if !args.json {
-            println!("{}", judgement.describe());
+            println!("{}", tandem::printable::lines(&judgement.describe()));
         }
         judgements.push(judgement);
     }
@@ -478,8 +478,8 @@ fn report_on(path: &Path) -> Result<(Metrics, Curves), Failure> {
     if !completeness.complete {
         eprintln!(
             "tandem-recorder: warning: {} is {}; reporting its intact part",
-            path.display(),
-            completeness.describe()
+            tandem::printable::path(path),
+            tandem::printable::text(&completeness.describe())
         );
     }
     let metrics = figures.metrics(&info).with_completeness(completeness);

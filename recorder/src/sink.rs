@@ -72,6 +72,9 @@ pub struct McapSink {
     path: PathBuf,
     first_path: PathBuf,
     part: u32,
+    /// This recording's id ([`metadata::PART_RECORDING`]): its parts say
+    /// it, so a part of another recording is told apart from the next one.
+    recording: String,
     compression: Compression,
     channels: BTreeMap<&'static str, Channel>,
     buffer: Vec<u8>,
@@ -258,6 +261,7 @@ impl McapSink {
             path: path.to_path_buf(),
             first_path: path.to_path_buf(),
             part: 1,
+            recording: format!("{:x}-{:x}", unix_ns(), std::process::id()),
             compression,
             channels,
             buffer: Vec::with_capacity(512),
@@ -285,10 +289,14 @@ impl McapSink {
     pub fn next_part(&mut self, records: &PartRecords<'_>) -> Result<(), SinkError> {
         let next = part_path(&self.first_path, self.part + 1);
         let next_name = file_name(&next);
-        self.metadata(
-            metadata::NEXT_PART,
-            BTreeMap::from([(metadata::NEXT_PART_FILE.to_string(), next_name)]),
-        )?;
+        let next_record = BTreeMap::from([
+            (metadata::NEXT_PART_FILE.to_string(), next_name),
+            (
+                metadata::NEXT_PART_RECORDING.to_string(),
+                self.recording.clone(),
+            ),
+        ]);
+        self.metadata(metadata::NEXT_PART, next_record)?;
         let result = self.writer()?.finish();
         result.map_err(|e| self.error(e))?;
         self.writer = None;
@@ -309,6 +317,7 @@ impl McapSink {
                 metadata::PART_FIRST.to_string(),
                 file_name(&self.first_path),
             ),
+            (metadata::PART_RECORDING.to_string(), self.recording.clone()),
         ]);
         self.metadata(metadata::PART, part)?;
         for (name, entries) in records.metadata {

@@ -9,6 +9,7 @@ extern crate lapack_src;
 pub mod certificate;
 pub mod incremental;
 pub mod outcome;
+pub mod progress;
 pub mod pwa;
 pub mod pwa_theorem;
 pub mod sampled;

@@ -21,6 +21,7 @@ use tandem::run_config::RunConfig;
 use tandem_cli::{Exit, Failure};
 use tandem_synth::outcome::{ModelCertified, SolverRun, TradeoffRow, matrix_rows};
 use tandem_synth::pwa::{self, Refusal};
+use tandem_synth::progress::Progress;
 use tandem_synth::pwa_theorem;
 use tandem_synth::sampled::LoopMaps;
 
@@ -79,8 +80,9 @@ fn assess(
         Err(e @ Refusal::Discontinuous { .. }) => (None, Some(e.to_string())),
         Err(e) => return Err(refused(e)),
     };
-    let (theorem_feasible, _) =
-        pwa_theorem::feasible_for_gain(model, theorem_alpha, k).map_err(solver_failure)?;
+    let progress = theorem_progress(model, "the gain against Theorem 4.1");
+    let (theorem_feasible, _) = pwa_theorem::feasible_for_gain(model, theorem_alpha, k, &progress)
+        .map_err(solver_failure)?;
     let rate_hz = found.timing.rate_hz;
     let running = match loop_args.filter(|a| a.asked()) {
         Some(args) => Some(loop_cli::certify_loop(
@@ -293,8 +295,17 @@ pub fn theorem_gain(model: &PwaModel, alpha: f64) -> Result<DMatrix<f64>, Failur
     Ok(solve_theorem(model, alpha)?.k)
 }
 
+/// Says before a Theorem 4.1 solve how large it is (it grows with the
+/// square of the modes), and gives the progress that says where it is.
+fn theorem_progress(model: &PwaModel, what: &str) -> Progress {
+    let size = pwa_theorem::Size::of(model);
+    eprintln!("tandem-synth: {what}: {}", size.describe());
+    Progress::to_stderr(format!("tandem-synth: {what}"))
+}
+
 fn solve_theorem(model: &PwaModel, alpha: f64) -> Result<Candidate, Failure> {
-    let outcome = pwa_theorem::synthesize(model, alpha).map_err(solver_failure)?;
+    let progress = theorem_progress(model, "solving for K");
+    let outcome = pwa_theorem::synthesize(model, alpha, &progress).map_err(solver_failure)?;
     let solution = &outcome.solution;
     let passed = outcome
         .point
@@ -302,7 +313,7 @@ fn solve_theorem(model: &PwaModel, alpha: f64) -> Result<Candidate, Failure> {
         .filter(|_| solution.solved())
         .filter(|k| pwa_theorem::check(model, alpha, k, &outcome.point).passed());
     let Some(k) = passed else {
-        let verdict = pwa_theorem::diagnose(model, alpha).map_err(solver_failure)?;
+        let verdict = pwa_theorem::diagnose(model, alpha, &progress).map_err(solver_failure)?;
         let what = format!("LMIs (11)(12) of {} with alpha1 = {alpha}", model.name);
         return Err(unsolved(&what, &solution.status_name(), verdict));
     };

@@ -6,6 +6,7 @@
 //! `theorem` builds, variable for variable and constraint for constraint.
 
 use crate::certificate::{CheckReport, MARGIN, symmetric, triangle};
+use crate::progress::Progress;
 use crate::sdp::{Constraint, Problem, SdpError, Solution, Verdict};
 use nalgebra::{DMatrix, DVector};
 use tandem::pwa::{PwaMode, PwaModel};
@@ -279,20 +280,62 @@ fn problem<'a>(model: &'a PwaModel, alpha: f64, unknowns: Unknowns<'a>) -> Probl
     }
 }
 
-fn solve(model: &PwaModel, alpha: f64, unknowns: Unknowns) -> Result<TheoremOutcome, SdpError> {
-    let solution = problem(model, alpha, unknowns).solve()?;
+fn solve(
+    model: &PwaModel,
+    alpha: f64,
+    unknowns: Unknowns,
+    progress: &Progress,
+) -> Result<TheoremOutcome, SdpError> {
+    let solution = problem(model, alpha, unknowns).solve_reporting(progress)?;
     let point = unknowns.decode(model, &solution.x);
     Ok(TheoremOutcome { solution, point })
 }
 
+/// How large Theorem 4.1's problem is on a model: it grows with the
+/// square of the modes, an LMI pair (11), (12) per pair of modes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Size {
+    pub modes: usize,
+    pub pairs: usize,
+    /// Every inequality: S > 0, and per pair (11), (12) and the signs of
+    /// E, F, beta and xi.
+    pub inequalities: usize,
+    pub variables: usize,
+}
+
+impl Size {
+    pub fn of(model: &PwaModel) -> Self {
+        let pairs = model.modes.len() * model.modes.len();
+        Self {
+            modes: model.modes.len(),
+            pairs,
+            inequalities: 1 + 6 * pairs,
+            variables: Unknowns::Synthesis.count(model),
+        }
+    }
+
+    /// What a command says before it starts the solve.
+    pub fn describe(&self) -> String {
+        format!(
+            "Theorem 4.1 on {} modes: LMIs (11) and (12) for each of {} mode pairs, {} \
+             inequalities in {} variables",
+            self.modes, self.pairs, self.inequalities, self.variables
+        )
+    }
+}
+
 /// Theorem 4.1: S, R and the multipliers; K = R S^{-1}.
-pub fn synthesize(model: &PwaModel, alpha: f64) -> Result<TheoremOutcome, SdpError> {
-    solve(model, alpha, Unknowns::Synthesis)
+pub fn synthesize(
+    model: &PwaModel,
+    alpha: f64,
+    progress: &Progress,
+) -> Result<TheoremOutcome, SdpError> {
+    solve(model, alpha, Unknowns::Synthesis, progress)
 }
 
 /// Decides, by a phase-one solve, whether the synthesis LMIs are infeasible.
-pub fn diagnose(model: &PwaModel, alpha: f64) -> Result<Verdict, SdpError> {
-    problem(model, alpha, Unknowns::Synthesis).phase_one()
+pub fn diagnose(model: &PwaModel, alpha: f64, progress: &Progress) -> Result<Verdict, SdpError> {
+    problem(model, alpha, Unknowns::Synthesis).phase_one_reporting(progress)
 }
 
 /// The independent check: every matrix rebuilt with R = K S, each largest
@@ -319,8 +362,9 @@ pub fn feasible_for_gain(
     model: &PwaModel,
     alpha: f64,
     k: &DMatrix<f64>,
+    progress: &Progress,
 ) -> Result<(bool, TheoremOutcome), SdpError> {
-    let outcome = solve(model, alpha, Unknowns::FixedGain(k))?;
+    let outcome = solve(model, alpha, Unknowns::FixedGain(k), progress)?;
     let feasible = outcome.solution.solved() && check(model, alpha, k, &outcome.point).passed();
     Ok((feasible, outcome))
 }
@@ -335,7 +379,7 @@ mod tests {
         let plant = Plant::new(PlantParams::PAPER);
         let family = crate::theorem::synthesize(&plant, 1e-4).unwrap();
         let model = PwaModel::parse(include_str!("../../models/paper.toml")).unwrap();
-        let general = synthesize(&model, 1e-4).unwrap();
+        let general = synthesize(&model, 1e-4, &Progress::silent()).unwrap();
         let k_family = crate::theorem::gain(&family.point).unwrap();
         let k_general = general.point.gain().unwrap();
         for c in 0..4 {
@@ -361,5 +405,8 @@ mod tests {
         assert_eq!(size("LMI (12)(2,2)"), 3 + 3 + 8);
         assert_eq!(size("LMI (12)(1,2)"), 3 + 3 + 6);
         assert_eq!(size("LMI (11)(2,1)"), 1 + 2 + 1);
+        let whole = Size::of(&model);
+        assert_eq!((whole.pairs, whole.inequalities), (9, lmis.len()));
+        assert_eq!(whole.variables, Unknowns::Synthesis.count(&model));
     }
 }

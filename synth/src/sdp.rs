@@ -4,9 +4,10 @@
 //! for the solver rebuilds it from a solution for the independent check.
 
 use clarabel::algebra::CscMatrix;
+use crate::progress::Progress;
 use clarabel::solver::{
-    DefaultSettings, DefaultSolver, IPSolver, NonnegativeConeT, PSDTriangleConeT, SolverStatus,
-    SupportedConeT,
+    DefaultInfo, DefaultSettings, DefaultSolver, IPSolver, NonnegativeConeT, PSDTriangleConeT,
+    SolverStatus, SupportedConeT,
 };
 use nalgebra::DMatrix;
 
@@ -92,22 +93,20 @@ impl Problem<'_> {
     /// Solves with Clarabel. `s = b - A x` must lie in the cones: for each
     /// LMI, `s = svec(-M(x) - margin I)`, so column i of A is `svec(F_i)`.
     pub fn solve(&self) -> Result<Solution, SdpError> {
+        self.solve_reporting(&Progress::silent())
+    }
+
+    /// As [`Problem::solve`], saying where it is on `progress`. The
+    /// coefficients are read one variable at a time, so memory grows with
+    /// the nonzeros, not with variables times LMIs.
+    pub fn solve_reporting(&self, progress: &Progress) -> Result<Solution, SdpError> {
         let n = self.n_vars;
-        let zero = vec![0.0; n];
-        let mut rows: Vec<(usize, usize, f64)> = Vec::new();
+        let mut unit = vec![0.0; n];
+        let at_zero = (self.system)(&unit);
         let mut b: Vec<f64> = Vec::new();
         let mut cones: Vec<SupportedConeT<f64>> = Vec::new();
-        let at_zero = (self.system)(&zero);
-        let mut unit = zero.clone();
-        let at_units: Vec<Vec<Constraint>> = (0..n)
-            .map(|var| {
-                unit[var] = 1.0;
-                let out = (self.system)(&unit);
-                unit[var] = 0.0;
-                out
-            })
-            .collect();
-        for (index, lmi) in at_zero.iter().enumerate() {
+        let mut first_rows = Vec::with_capacity(at_zero.len());
+        for lmi in &at_zero {
             let f0 = &lmi.matrix;
             let asymmetry = (f0 - f0.transpose()).abs().max();
             if asymmetry > 1e-9 * (1.0 + f0.abs().max()) {
@@ -117,40 +116,39 @@ impl Problem<'_> {
                 });
             }
             let dim = f0.nrows();
-            let row0 = b.len();
+            first_rows.push(b.len());
             let rhs = -f0 - DMatrix::<f64>::identity(dim, dim) * lmi.margin;
             b.extend(svec(&rhs));
-            for (var, at_unit) in at_units.iter().enumerate() {
-                let fi = &at_unit[index].matrix - f0;
+            cones.push(PSDTriangleConeT(dim));
+        }
+        let (mut ri, mut ci, mut vi) = (Vec::new(), Vec::new(), Vec::new());
+        for var in 0..n {
+            unit[var] = 1.0;
+            let at_unit = (self.system)(&unit);
+            unit[var] = 0.0;
+            for ((lmi, f0), row0) in at_unit.iter().zip(&at_zero).zip(&first_rows) {
+                let fi = &lmi.matrix - &f0.matrix;
                 for (offset, value) in svec(&fi).into_iter().enumerate() {
                     if value != 0.0 {
-                        rows.push((row0 + offset, var, value));
+                        ri.push(row0 + offset);
+                        ci.push(var);
+                        vi.push(value);
                     }
                 }
             }
-            cones.push(PSDTriangleConeT(dim));
+            progress.at(|| format!("reading the coefficients: variable {} of {n}", var + 1));
         }
         if let Some(bound) = self.bound {
             let row0 = b.len();
             for var in 0..n {
-                rows.push((row0 + 2 * var, var, 1.0));
-                rows.push((row0 + 2 * var + 1, var, -1.0));
-                b.push(bound);
-                b.push(bound);
+                ri.extend([row0 + 2 * var, row0 + 2 * var + 1]);
+                ci.extend([var, var]);
+                vi.extend([1.0, -1.0]);
+                b.extend([bound, bound]);
             }
             cones.push(NonnegativeConeT(2 * n));
         }
-        let m = b.len();
-        let (ri, ci, vi) = rows.into_iter().fold(
-            (Vec::new(), Vec::new(), Vec::new()),
-            |(mut ri, mut ci, mut vi), (r, c, v)| {
-                ri.push(r);
-                ci.push(c);
-                vi.push(v);
-                (ri, ci, vi)
-            },
-        );
-        let a = CscMatrix::new_from_triplets(m, n, ri, ci, vi);
+        let a = CscMatrix::new_from_triplets(b.len(), n, ri, ci, vi);
         let p = CscMatrix::zeros((n, n));
         let settings = DefaultSettings {
             verbose: false,
@@ -159,6 +157,11 @@ impl Problem<'_> {
         };
         let mut solver = DefaultSolver::new(&p, &self.objective, &a, &b, &cones, settings)
             .map_err(|e| SdpError::Setup(e.to_string()))?;
+        let report = progress.clone();
+        solver.set_termination_callback(move |info: &DefaultInfo<f64>| {
+            report.at(|| format!("Clarabel, iteration {}", info.iterations));
+            false
+        });
         solver.solve();
         let sol = &solver.solution;
         Ok(Solution {
@@ -187,15 +190,27 @@ impl Problem<'_> {
     /// always feasible, so its optimum decides feasibility robustly even
     /// where the main solve ends with InsufficientProgress.
     pub fn phase_one(&self) -> Result<Verdict, SdpError> {
-        Ok(self.phase_one_point()?.0)
+        self.phase_one_reporting(&Progress::silent())
+    }
+
+    /// As [`Problem::phase_one`], saying where it is on `progress`.
+    pub fn phase_one_reporting(&self, progress: &Progress) -> Result<Verdict, SdpError> {
+        Ok(self.phase_one_point_reporting(progress)?.0)
     }
 
     /// Phase one's verdict, and its point when that meets every margin:
     /// a strictly feasible point that does not optimize the objective.
     pub fn phase_one_point(&self) -> Result<(Verdict, Option<Solution>), SdpError> {
+        self.phase_one_point_reporting(&Progress::silent())
+    }
+
+    fn phase_one_point_reporting(
+        &self,
+        progress: &Progress,
+    ) -> Result<(Verdict, Option<Solution>), SdpError> {
         let n = self.n_vars;
         let margin = self.system_margin().max(f64::MIN_POSITIVE);
-        let solution = self.relaxed().solve()?;
+        let solution = self.relaxed().solve_reporting(progress)?;
         if !solution.solved() {
             let status = solution.status_name();
             return Ok((Verdict::Undecided { status }, None));

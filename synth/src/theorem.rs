@@ -5,6 +5,7 @@
 //! file, so the two cannot drift apart.
 
 use crate::certificate::CheckReport;
+use crate::progress::Progress;
 use crate::pwa_theorem;
 use crate::sdp::{SdpError, Verdict};
 use nalgebra::DMatrix;
@@ -31,12 +32,12 @@ pub fn gain(point: &TheoremPoint) -> Option<Gain> {
 
 /// Theorem 4.1: S, R and the multipliers; K = [`gain`].
 pub fn synthesize(plant: &Plant, alpha: f64) -> Result<TheoremOutcome, SdpError> {
-    pwa_theorem::synthesize(&model(plant), alpha)
+    pwa_theorem::synthesize(&model(plant), alpha, &Progress::silent())
 }
 
 /// Decides, by a phase-one solve, whether the synthesis LMIs are infeasible.
 pub fn diagnose(plant: &Plant, alpha: f64) -> Result<Verdict, SdpError> {
-    pwa_theorem::diagnose(&model(plant), alpha)
+    pwa_theorem::diagnose(&model(plant), alpha, &Progress::silent())
 }
 
 /// The independent check: every matrix rebuilt with R = K S, each largest
@@ -51,7 +52,7 @@ pub fn feasible_for_gain(
     alpha: f64,
     k: &Gain,
 ) -> Result<(bool, TheoremOutcome), SdpError> {
-    pwa_theorem::feasible_for_gain(&model(plant), alpha, &matrix(k))
+    pwa_theorem::feasible_for_gain(&model(plant), alpha, &matrix(k), &Progress::silent())
 }
 
 #[cfg(test)]

@@ -281,3 +281,41 @@ fn robustness_on_a_model_compares_its_two_gains() {
         );
     }
 }
+
+/// A model of more modes than Theorem 4.1 can take in reasonable time is
+/// exit 2 at once naming the limit; at the limit, a solve says first how
+/// large it is.
+#[test]
+fn a_model_past_the_mode_limit_is_refused_at_once_and_a_large_one_says_its_size_first() {
+    let dir = scratch("mode-limit");
+    let text = std::fs::read_to_string(model("thin-cells.toml")).unwrap();
+    let start = text.find("[[mode]]").unwrap();
+    let end = text.find("[initial]").unwrap();
+    let many = format!("{}{}{}", &text[..start], text[start..end].repeat(17), &text[end..]);
+    let path = dir.join("many.toml");
+    std::fs::write(&path, many).unwrap();
+    let path = path.display().to_string();
+    for args in [
+        &["solve", "--model", &path, "--method", "theorem"][..],
+        &["certify", "--model", &path, "--gain=-100,-15"],
+    ] {
+        let began = std::time::Instant::now();
+        let out = synth(args);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {}", stderr(&out));
+        assert!(began.elapsed() < std::time::Duration::from_secs(5));
+        let said = stderr(&out);
+        assert!(
+            said.contains("many.toml") && said.contains("408 modes; a model has at most 24"),
+            "{said}"
+        );
+    }
+    let out = synth(&["certify", "--model", &model("chua.toml"), "--gain=-20,0,0"]);
+    let said = stderr(&out);
+    assert!(
+        said.contains(
+            "Theorem 4.1 on 3 modes: LMIs (11) and (12) for each of 9 mode pairs, 55 \
+             inequalities in"
+        ),
+        "{said}"
+    );
+}
