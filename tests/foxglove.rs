@@ -43,12 +43,49 @@ fn a_real_time_recording_passes_foxglove_s_own_reader_and_schemas() {
     let mut recorder = Recorder::new(&scratch.id, file.clone()).spawn();
     run_loop(&scratch);
     assert!(recorder.wait(LIMIT).success());
-    let out = node::script("check_recording.mjs")
-        .arg(&file)
-        .arg(workspace_file("foxglove/tandem-layout.json"))
-        .arg(workspace_file("format/src/foxglove_log.schema.json"))
+    assert_succeeded(&check_recording(
+        &file,
+        &workspace_file("foxglove/tandem-layout.json"),
+    ));
+    // A Plot path Foxglove's syntax cannot address, or one naming no field
+    // of the recording's schema, fails the check naming it.
+    let shipped = std::fs::read_to_string(workspace_file("foxglove/tandem-layout.json")).unwrap();
+    for (bad, why) in [
+        ("/master/state.x.1 [m]", "not a message path"),
+        ("/master/state.x1", "/master/state has no field"),
+    ] {
+        let layout = scratch.path("bad-layout.json");
+        std::fs::write(&layout, shipped.replacen("/master/state.p1", bad, 1)).unwrap();
+        let out = check_recording(&file, &layout);
+        let said = String::from_utf8_lossy(&out.stdout);
+        assert!(!out.status.success(), "{bad} passed: {said}");
+        assert!(said.contains(bad) && said.contains(why), "{said}");
+    }
+}
+
+/// The message path parser of the checks against Foxglove's documented
+/// forms (`foxglove/check/message_path.test.mjs`, node's own test runner).
+#[test]
+fn the_layout_check_parses_foxglove_s_documented_message_paths() {
+    let out = node::script("--test")
+        .arg("message_path.test.mjs")
         .output()
         .expect("node runs");
+    assert_succeeded(&out);
+}
+
+/// `check_recording.mjs FILE LAYOUT`: Foxglove's reader, the schemas and
+/// the layout's panels and paths.
+fn check_recording(file: &std::path::Path, layout: &std::path::Path) -> std::process::Output {
+    node::script("check_recording.mjs")
+        .arg(file)
+        .arg(layout)
+        .arg(workspace_file("format/src/foxglove_log.schema.json"))
+        .output()
+        .expect("node runs")
+}
+
+fn assert_succeeded(out: &std::process::Output) {
     assert!(
         out.status.success(),
         "{}{}",

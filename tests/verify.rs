@@ -7,46 +7,15 @@
 mod common;
 
 use common::exit::assert_exit;
-use common::recorded::{nudge_v, rewrite, verify};
+use common::recorded::{nudge_v, parts_of, recorded_with, rewrite, verify};
 use std::path::PathBuf;
 use std::process::Command;
-use std::time::Duration;
 use tandem_cli::Exit;
-use tandem_testkit::{Launch, Master, Recorder, Scratch, Slave, exclusive};
-
-const LIMIT: Duration = Duration::from_secs(120);
+use tandem_testkit::{Launch, Scratch};
 
 /// A lockstep run of `seconds` with the paper's K, recorded.
 fn recorded(scratch: &Scratch, seconds: f64) -> PathBuf {
     recorded_with(scratch, seconds, None)
-}
-
-/// As [`recorded`], the recording in a new part every `split_seconds`.
-fn recorded_with(scratch: &Scratch, seconds: f64, split_seconds: Option<f64>) -> PathBuf {
-    let _machine = exclusive();
-    let file = scratch.path("run.mcap");
-    let mut recorder = Recorder {
-        preset: Some("paper".into()),
-        split_seconds,
-        ..Recorder::new(&scratch.id, file.clone())
-    }
-    .spawn();
-    let mut slave = Slave {
-        duration: Some(seconds),
-        ..Slave::paper(&scratch.id)
-    }
-    .spawn();
-    let mut master = Master {
-        duration: Some(seconds),
-        wait_subscribers: Some(2),
-        lockstep: true,
-        ..Master::new(&scratch.id)
-    }
-    .spawn();
-    assert!(master.wait(LIMIT).success());
-    assert!(slave.wait(LIMIT).success());
-    assert!(recorder.wait(LIMIT).success());
-    file
 }
 
 #[test]
@@ -262,14 +231,6 @@ fn assert_foxglove_reads(part: &std::path::Path) {
         String::from_utf8_lossy(&out.stdout),
         String::from_utf8_lossy(&out.stderr)
     );
-}
-
-/// The parts of `first` that exist, in order.
-fn parts_of(first: &std::path::Path) -> Vec<PathBuf> {
-    (1..)
-        .map(|index| tandem_recorder::sink::part_path(first, index))
-        .take_while(|part| part.exists())
-        .collect()
 }
 
 #[test]

@@ -2,6 +2,7 @@
 //! file: the channels and their JSON Schemas, the metadata records, the
 //! streaming reader, and what a lost sample is (`stream`).
 
+pub mod damage;
 pub mod metadata;
 pub mod model_channels;
 pub mod model_layout;

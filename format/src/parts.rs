@@ -4,8 +4,8 @@
 //! run dropped in) must end the reading as a wrong file set, naming both
 //! files, never loop or be judged as the loop's doing.
 
+use crate::damage::Damage;
 use crate::metadata;
-use crate::read::Damage;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use tandem::printable;
@@ -93,7 +93,11 @@ impl PartChain {
     }
 
     /// A metadata record of the part being read.
-    pub fn metadata(&mut self, name: &str, entries: &BTreeMap<String, String>) -> Result<(), Damage> {
+    pub fn metadata(
+        &mut self,
+        name: &str,
+        entries: &BTreeMap<String, String>,
+    ) -> Result<(), Damage> {
         match &mut self.expected {
             Some(expected) if !expected.confirmed => {
                 if name != metadata::PART {
@@ -188,7 +192,7 @@ impl PartChain {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::read::DamageKind;
+    use crate::damage::DamageKind;
 
     fn id(inode: u64) -> FileId {
         FileId { device: 1, inode }
@@ -257,9 +261,15 @@ mod tests {
             chain
         };
         let copy = go().content().unwrap_err();
-        assert!(copy.why.contains("does not begin with a part record"), "{copy}");
+        assert!(
+            copy.why.contains("does not begin with a part record"),
+            "{copy}"
+        );
         let copy = go().metadata(metadata::RUN, &BTreeMap::new()).unwrap_err();
-        assert!(copy.why.contains("run.002.mcap is named as part 2"), "{copy}");
+        assert!(
+            copy.why.contains("run.002.mcap is named as part 2"),
+            "{copy}"
+        );
         let third = go().metadata(metadata::PART, &part("3", "r")).unwrap_err();
         assert!(third.why.contains("says it is part 3"), "{third}");
         let other = go().metadata(metadata::PART, &part("2", "s")).unwrap_err();
@@ -269,7 +279,9 @@ mod tests {
         let run = entries(&[(metadata::RUN_ID, "b")]);
         let swapped = chain.metadata(metadata::RUN, &run).unwrap_err();
         assert!(
-            swapped.why.contains("of run b, not of run a that run.mcap records"),
+            swapped
+                .why
+                .contains("of run b, not of run a that run.mcap records"),
             "{swapped}"
         );
         assert_eq!(swapped.kind, DamageKind::FileSet);

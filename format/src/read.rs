@@ -4,6 +4,7 @@
 //! short by SIGKILL has no summary and may end inside a chunk: everything
 //! before the damage is still read, and the damage is reported, never hidden.
 
+pub use crate::damage::{Damage, DamageKind};
 use crate::parts::{FileId, PartChain};
 use crate::schema::*;
 use crate::ticks::{ChannelFields, ControlTick, ErrorTick, MasterTick, SlaveTick};
@@ -53,45 +54,6 @@ pub struct FileInfo {
     /// The files read, in order: the first, then any further parts of a
     /// split recording.
     pub parts: Vec<PathBuf>,
-}
-
-/// Why a recording's reading stopped before its end.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct Damage {
-    pub kind: DamageKind,
-    pub why: String,
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum DamageKind {
-    /// The file ends early or is corrupt: the run stopped being written.
-    CutShort,
-    /// The files named as the recording's parts do not make one recording
-    /// (a chain that loops back, a part of another run or recording): the
-    /// file set is wrong, not the run.
-    FileSet,
-}
-
-impl Damage {
-    pub fn cut_short(why: impl Into<String>) -> Self {
-        Self {
-            kind: DamageKind::CutShort,
-            why: why.into(),
-        }
-    }
-
-    pub fn file_set(why: impl Into<String>) -> Self {
-        Self {
-            kind: DamageKind::FileSet,
-            why: why.into(),
-        }
-    }
-}
-
-impl std::fmt::Display for Damage {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(&self.why)
-    }
 }
 
 impl FileInfo {
@@ -404,7 +366,11 @@ impl<V: Visit> Walk<'_, V> {
         }
         let record = match mcap::parse_record(opcode, data) {
             Ok(record) => record,
-            Err(e) => return Ok(Err(Damage::cut_short(format!("a record does not parse: {e}")))),
+            Err(e) => {
+                return Ok(Err(Damage::cut_short(format!(
+                    "a record does not parse: {e}"
+                ))));
+            }
         };
         match record {
             Record::Channel(channel) => {
@@ -786,7 +752,10 @@ mod tests {
         std::fs::copy(dir.join("run.mcap"), dir.join("run.002.mcap")).unwrap();
         let damage = header(&dir.join("run.mcap")).unwrap().damage.unwrap();
         assert_eq!(damage.kind, DamageKind::FileSet);
-        assert!(damage.why.contains("not a part of that recording"), "{damage}");
+        assert!(
+            damage.why.contains("not a part of that recording"),
+            "{damage}"
+        );
         std::fs::remove_dir_all(dir).unwrap();
     }
 }

@@ -2,7 +2,8 @@
 // @mcap/core's indexed and stream readers, every message against its
 // channel's JSON schema (ajv, draft-07 as Foxglove's tools), /events against
 // the official foxglove.Log schema from @foxglove/schemas, per-sample times,
-// and the layout's Plot settings.
+// and the layout's Plot settings, each Plot path parsed by the message path
+// syntax Foxglove documents and resolved to a field of its topic's schema.
 //
 //   node check_recording.mjs FILE.mcap LAYOUT.json VENDORED_LOG_SCHEMA.json
 //
@@ -12,6 +13,7 @@ import { Log as officialLog } from "@foxglove/schemas/jsonschema.js";
 import Ajv from "ajv";
 import { decompress } from "fzstd";
 import { readFileSync } from "node:fs";
+import { parseMessagePath, unresolved } from "./message_path.mjs";
 
 const [file, layoutFile, vendoredLogFile] = process.argv.slice(2);
 if (!file || !layoutFile || !vendoredLogFile) {
@@ -44,6 +46,7 @@ const ajv = new Ajv({ allErrors: true, strict: false });
 const officialValidator = ajv.compile(officialLog);
 const validators = new Map();
 const topics = new Map();
+const schemasByTopic = new Map();
 for (const [id, channel] of indexed.channelsById) {
   const schema = indexed.schemasById.get(channel.schemaId);
   if (schema.encoding !== "jsonschema" || channel.messageEncoding !== "json") {
@@ -51,6 +54,7 @@ for (const [id, channel] of indexed.channelsById) {
   }
   const parsed = JSON.parse(new TextDecoder().decode(schema.data));
   validators.set(id, ajv.compile(parsed));
+  schemasByTopic.set(channel.topic, parsed);
   topics.set(id, channel.topic);
 }
 
@@ -124,6 +128,11 @@ for (const [id, panel] of Object.entries(layout.configById)) {
   if (!id.startsWith("Plot!")) continue;
   for (const key of Object.keys(panel)) {
     if (!PLOT_KEYS.has(key)) fail(`layout ${id}: unknown Plot key ${key}`);
+  }
+  for (const { value } of panel.paths ?? []) {
+    const path = parseMessagePath(value);
+    const why = path ? unresolved(path, schemasByTopic) : "not a message path";
+    if (why) fail(`layout ${id}: path ${JSON.stringify(value)}: ${why}`);
   }
 }
 

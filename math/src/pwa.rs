@@ -487,10 +487,7 @@ fn identifier(entry: &str, name: &str) -> Result<(), ModelError> {
 /// a terminal would act on.
 fn label(entry: &str, text: &str) -> Result<(), ModelError> {
     if text.chars().any(char::is_control) {
-        return Err(error(
-            entry,
-            format!("{text:?} holds a control character"),
-        ));
+        return Err(error(entry, format!("{text:?} holds a control character")));
     }
     if text.chars().count() > MAX_LABEL_CHARS {
         return Err(error(
@@ -694,7 +691,11 @@ mod tests {
             ("name = \"chua\"", "name = \"chua circuit\"", "name"),
             ("name = \"chua\"", long.as_str(), "name"),
             ("unit = \"1\"", "unit = \"\\u001b[31m\"", "state[0].unit"),
-            ("name = \"x1 < -1\"", "name = \"low\\u0007\"", "mode[0].name"),
+            (
+                "name = \"x1 < -1\"",
+                "name = \"low\\u0007\"",
+                "mode[0].name",
+            ),
         ];
         for (from, to, entry) in cases {
             let got = with(text, from, to).unwrap_err();
@@ -702,7 +703,10 @@ mod tests {
             assert!(!got.to_string().chars().any(|c| c.is_control()), "{got:?}");
         }
         let dotted = with(text, "name = \"x1\"", "name = \"x.1 [m]\"").unwrap_err();
-        assert!(dotted.message.contains("letters, digits and underscores"), "{dotted}");
+        assert!(
+            dotted.message.contains("letters, digits and underscores"),
+            "{dotted}"
+        );
         let long = with(text, "name = \"chua\"", &long).unwrap_err();
         assert!(long.message.contains("at most 32"), "{long}");
         assert!(with(text, "name = \"x1\"", "name = \"X_1b\"").is_ok());
@@ -762,8 +766,12 @@ mod tests {
         assert_eq!(got.entry, "mode", "{got}");
         assert!(got.message.contains("at most 24"), "{got}");
         let plane = "{ normal = [1, 0, 0], offset = 1 }";
-        let planes = vec![plane; MAX_HYPERPLANES + 1].join(", ");
-        let thick = with(text, &format!("cell = [{plane}]"), &format!("cell = [{planes}]"));
+        let planes = [plane; MAX_HYPERPLANES + 1].join(", ");
+        let thick = with(
+            text,
+            &format!("cell = [{plane}]"),
+            &format!("cell = [{planes}]"),
+        );
         let got = thick.unwrap_err();
         assert_eq!(got.entry, "mode[0].cell", "{got}");
         assert!(got.message.contains("at most 8"), "{got}");

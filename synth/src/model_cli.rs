@@ -20,8 +20,8 @@ use tandem::pwa_gains::{ModelGains, ModelGainsFile};
 use tandem::run_config::RunConfig;
 use tandem_cli::{Exit, Failure};
 use tandem_synth::outcome::{ModelCertified, SolverRun, TradeoffRow, matrix_rows};
-use tandem_synth::pwa::{self, Refusal};
 use tandem_synth::progress::Progress;
+use tandem_synth::pwa::{self, Refusal};
 use tandem_synth::pwa_theorem;
 use tandem_synth::sampled::LoopMaps;
 

@@ -3,8 +3,8 @@
 //! matrices are read off that function, so the same code that builds an LMI
 //! for the solver rebuilds it from a solution for the independent check.
 
-use clarabel::algebra::CscMatrix;
 use crate::progress::Progress;
+use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
     DefaultInfo, DefaultSettings, DefaultSolver, IPSolver, NonnegativeConeT, PSDTriangleConeT,
     SolverStatus, SupportedConeT,

@@ -291,7 +291,12 @@ fn a_model_past_the_mode_limit_is_refused_at_once_and_a_large_one_says_its_size_
     let text = std::fs::read_to_string(model("thin-cells.toml")).unwrap();
     let start = text.find("[[mode]]").unwrap();
     let end = text.find("[initial]").unwrap();
-    let many = format!("{}{}{}", &text[..start], text[start..end].repeat(17), &text[end..]);
+    let many = format!(
+        "{}{}{}",
+        &text[..start],
+        text[start..end].repeat(17),
+        &text[end..]
+    );
     let path = dir.join("many.toml");
     std::fs::write(&path, many).unwrap();
     let path = path.display().to_string();

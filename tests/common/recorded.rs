@@ -146,3 +146,46 @@ pub fn nudge_v(data: &mut Vec<u8>) {
     value["v"] = serde_json::json!(f64::from_bits(v.to_bits() + 1));
     *data = serde_json::to_vec(&value).unwrap();
 }
+
+/// A lockstep run of `seconds` with the paper's K, recorded in a new part
+/// every `split_seconds` (the recorder's default when None).
+pub fn recorded_with(
+    scratch: &tandem_testkit::Scratch,
+    seconds: f64,
+    split_seconds: Option<f64>,
+) -> std::path::PathBuf {
+    use tandem_testkit::{Launch, Master, Recorder, Slave, exclusive};
+    let limit = std::time::Duration::from_secs(120);
+    let _machine = exclusive();
+    let file = scratch.path("run.mcap");
+    let mut recorder = Recorder {
+        preset: Some("paper".into()),
+        split_seconds,
+        ..Recorder::new(&scratch.id, file.clone())
+    }
+    .spawn();
+    let mut slave = Slave {
+        duration: Some(seconds),
+        ..Slave::paper(&scratch.id)
+    }
+    .spawn();
+    let mut master = Master {
+        duration: Some(seconds),
+        wait_subscribers: Some(2),
+        lockstep: true,
+        ..Master::new(&scratch.id)
+    }
+    .spawn();
+    assert!(master.wait(limit).success());
+    assert!(slave.wait(limit).success());
+    assert!(recorder.wait(limit).success());
+    file
+}
+
+/// The parts of `first` that exist, in order.
+pub fn parts_of(first: &Path) -> Vec<std::path::PathBuf> {
+    (1..)
+        .map(|index| tandem_recorder::sink::part_path(first, index))
+        .take_while(|part| part.exists())
+        .collect()
+}
