@@ -81,7 +81,10 @@ fn assert_wrong_file_set(first: &Path, needles: &[&str], intact_peak_kb: u64) {
     let json: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let verdict = &json["verdicts"][0];
     assert_eq!(verdict["verdict"], "incomplete", "{verdict}");
-    assert_eq!(verdict["replay_identical"], true, "what is read replays");
+    // What is read replays (a first part of 50 ms may hold no tick at all).
+    let replay = &verdict["replay"];
+    assert!(replay["first_divergence"].is_null(), "{replay}");
+    assert_eq!(replay["identical"], replay["compared"], "{replay}");
     let said = verdict["completeness"]["why"].as_str().unwrap_or_default();
     assert_eq!(verdict["completeness"]["file_set_wrong"], true, "{said}");
     for needle in needles {
