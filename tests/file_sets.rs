@@ -103,7 +103,8 @@ fn assert_wrong_file_set(first: &Path, needles: &[&str], intact_peak_kb: u64) {
     assert!(took < QUICK, "report took {took:?}");
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(
-        stderr.contains("the parts do not make one recording") && !stderr.contains("cut short"),
+        stderr.contains("run.mcap is in parts that are not one recording")
+            && !stderr.contains("cut short"),
         "{stderr}"
     );
 }

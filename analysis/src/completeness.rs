@@ -96,7 +96,7 @@ impl Completeness {
         match &self.why {
             None => format!("complete ({tick}{published})"),
             Some(why) if self.file_set_wrong => {
-                format!("the parts do not make one recording: {why} ({tick}{published})")
+                format!("in parts that are not one recording: {why} ({tick}{published})")
             }
             Some(why) => format!("cut short: {why} ({tick}{published})"),
         }
@@ -198,7 +198,7 @@ mod tests {
         assert!(!found.complete && found.file_set_wrong);
         let said = found.describe();
         assert!(
-            said.starts_with("the parts do not make one recording: b/run.002.mcap")
+            said.starts_with("in parts that are not one recording: b/run.002.mcap")
                 && !said.contains("cut short"),
             "{said}"
         );
