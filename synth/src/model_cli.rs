@@ -98,7 +98,7 @@ fn assess(
         method: candidate.method,
         origin: candidate.origin,
         k: matrix_rows(k),
-        gain_norm: k.norm(),
+        gain_norm: pwa::spectral_norm(k),
         certified_decay_rate: rate.as_ref().map(|(r, _)| *r),
         incremental_refused: refused_why,
         certificate_p: rate.as_ref().map(|(_, p)| matrix_rows(p)),
@@ -386,7 +386,7 @@ pub fn tradeoff(args: &TradeoffArgs, found: &ModelConfig, bounds: &[f64]) -> Res
             max_gain: bound,
             certified_decay_rate: outcome.as_ref().map(|o| o.alpha),
             k: outcome.as_ref().map(|o| row_major(&o.k)),
-            gain_norm: outcome.as_ref().map(|o| o.k.norm()),
+            gain_norm: outcome.as_ref().map(|o| pwa::spectral_norm(&o.k)),
         });
     }
     let names: Vec<String> = (0..model.n_inputs())

@@ -245,15 +245,28 @@ pub fn synthesize_at(
     let Some(k) = s.clone().try_inverse().map(|inverse| &r * inverse) else {
         return Ok(None);
     };
+    // The bound the LMI gives is on K's largest singular value (the
+    // Frobenius norm, larger with more than one input, would refuse gains
+    // the LMI certifies within it).
+    if spectral_norm(&k) > max_gain * (1.0 + 1e-6) {
+        return Ok(None);
+    }
+    // The solver's S meets the S-form inequality with its margin, but where
+    // S is ill-conditioned (the chain's spans 1 to 1e6) P = S^{-1} meets the
+    // P-form one only to round-off: the gain then gets a P of its own.
     let p = s.clone().try_inverse().unwrap_or_else(|| s.clone());
-    let within = k.norm() <= max_gain * (1.0 + 1e-6);
-    let certified = within && check(model, &k, alpha, &p).passed();
+    let certified = check(model, &k, alpha, &p).passed() || certifies(model, &k, alpha)?.is_some();
     Ok(certified.then_some(Synthesized {
         k,
         alpha,
         s,
         solution,
     }))
+}
+
+/// K's largest singular value: what [[t I, R], [R^T, S]] >= 0 bounds.
+pub fn spectral_norm(k: &DMatrix<f64>) -> f64 {
+    k.singular_values().max()
 }
 
 /// [[t I_m, R], [R^T, S]] >= 0, in `<= 0` form: K S K^T <= t I, and with

@@ -324,3 +324,47 @@ fn a_model_past_the_mode_limit_is_refused_at_once_and_a_large_one_says_its_size_
         "{said}"
     );
 }
+
+/// The chain of four masses under |K| <= 100 gets a certified gain (the
+/// general synthesis once called it infeasible: P = S^{-1} of the chain's
+/// ill-conditioned S met the P-form LMIs only to round-off, and the gain's
+/// Frobenius norm was held to the bound on its spectral norm). The rate is
+/// the one `scripts/check_chain_cvxpy.py` certifies for this gain on its
+/// own model code (docs/model.md, "Any PWA pair").
+#[test]
+fn the_chain_gets_a_certified_incremental_gain_within_its_bound() {
+    let dir = scratch("chain");
+    let gains = dir.join("chain-gains.toml").display().to_string();
+    let chain = model("chain.toml");
+    let found: ModelCertified = parsed(&synth(&[
+        "solve",
+        "--model",
+        &chain,
+        "--method",
+        "incremental",
+        "--maximize-decay",
+        "--max-gain",
+        "100",
+        "--json",
+        "-o",
+        &gains,
+    ]));
+    assert!(
+        found.gain_norm <= 100.0 * (1.0 + 1e-6),
+        "{}",
+        found.gain_norm
+    );
+    let rate = found.certified_decay_rate.expect("a certified rate");
+    assert!((rate - 4.5833).abs() <= 0.01 * 4.5833, "{rate}");
+    let again: ModelCertified = parsed(&synth(&[
+        "certify", "--model", &chain, "--gains", &gains, "--json",
+    ]));
+    assert_eq!(again.k, found.k);
+    let recertified = again
+        .certified_decay_rate
+        .expect("the gains file certifies");
+    assert!(
+        (recertified - rate).abs() <= 1e-3 * rate,
+        "{recertified} vs {rate}"
+    );
+}
