@@ -14,8 +14,9 @@ for the solve, numpy for every check; compared with
 Not part of CI (it needs PyPI). For each bound G it prints Tandem's gain's
 certified rate beside the rate an own bisection certifies for that gain
 (must agree within 1 %), and the fastest rate at which the same synthesis
-LMIs are feasible here (Tandem's certified rate must not fall more than
-1 % short of it). Exits 1 if either fails."""
+LMIs give a point numpy accepts here (a lower bound only: SCS's points
+often break an LMI; Tandem's rate must not fall 1 % short of it). Exits 1
+if either fails. Measured 2026-12-22: docs/model.md, "Any PWA pair"."""
 import json
 import subprocess
 import sys
