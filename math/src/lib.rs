@@ -9,6 +9,7 @@
 //! clocks, stats).
 
 pub mod config;
+pub mod expression;
 pub mod gains;
 pub mod input;
 pub mod integrate;
@@ -16,6 +17,7 @@ pub mod loop_side;
 pub mod loop_sim;
 pub mod model;
 pub mod model_config;
+pub mod model_parameters;
 pub mod param_box;
 pub mod printable;
 pub mod pwa;

@@ -6,11 +6,13 @@
 
 use crate::config::Config;
 use crate::model::{Mode, Plant};
+use crate::model_parameters::{self, Entry, Parameter};
 use crate::pwa_scenario::{self, DriveFile, InitialFile, InputDrive, Scenario};
 use nalgebra::{DMatrix, DVector};
 use serde::Deserialize;
 use sha2::{Digest, Sha256};
 use std::path::Path;
+use std::sync::Arc;
 
 /// The most states a model may have: a chain of four masses (8 states),
 /// and the fixed-capacity samples the loop sends are sized by it.
@@ -77,6 +79,23 @@ pub struct PwaModel {
     pub modes: Vec<PwaMode>,
     /// The master's drive and the initial states of a run of it.
     pub scenario: Scenario,
+    /// The named parameters at the values the numbers above were made at.
+    pub parameters: Vec<Parameter>,
+    /// What a reader should know but that is not an error (a parameter
+    /// declared and used nowhere).
+    pub warnings: Vec<String>,
+    /// Fingerprints of this model as an earlier file wrote it (the same
+    /// dynamics to round-off): gains made for those still load.
+    pub earlier_fingerprints: Vec<String>,
+    /// The entries as written, to make the model again at other values.
+    template: Option<Arc<Template>>,
+}
+
+/// B and the modes as a file writes them, numbers or expressions.
+#[derive(Debug, Clone, PartialEq)]
+struct Template {
+    input_matrix: Vec<Vec<Entry>>,
+    modes: Vec<ModeFile>,
 }
 
 /// A mistake in a model, naming its entry.
@@ -87,7 +106,7 @@ pub struct ModelError {
     pub message: String,
 }
 
-fn error(entry: impl Into<String>, message: impl Into<String>) -> ModelError {
+pub(crate) fn error(entry: impl Into<String>, message: impl Into<String>) -> ModelError {
     ModelError {
         entry: entry.into(),
         message: message.into(),
@@ -112,31 +131,35 @@ pub enum Continuity {
 #[serde(deny_unknown_fields)]
 struct ModelFile {
     name: String,
+    #[serde(default)]
+    earlier_fingerprints: Vec<String>,
+    #[serde(default)]
+    parameter: Vec<Parameter>,
     state: Vec<Signal>,
     input: Vec<Signal>,
     #[serde(rename = "B")]
-    input_matrix: Vec<Vec<f64>>,
+    input_matrix: Vec<Vec<Entry>>,
     mode: Vec<ModeFile>,
     #[serde(default)]
     drive: DriveFile,
     initial: Option<InitialFile>,
 }
 
-#[derive(Debug, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct ModeFile {
     name: String,
     #[serde(rename = "A")]
-    a: Vec<Vec<f64>>,
-    b: Vec<f64>,
+    a: Vec<Vec<Entry>>,
+    b: Vec<Entry>,
     cell: Vec<HyperplaneFile>,
 }
 
-#[derive(Debug, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct HyperplaneFile {
-    normal: Vec<f64>,
-    offset: f64,
+    normal: Vec<Entry>,
+    offset: Entry,
 }
 
 impl PwaModel {
@@ -192,6 +215,13 @@ impl PwaModel {
         format!("sha256:{hex}")
     }
 
+    /// Whether a gain made for the model with `fingerprint` is made for
+    /// this one: its fingerprint now or as an earlier file wrote it.
+    pub fn answers_to(&self, fingerprint: &str) -> bool {
+        fingerprint == self.fingerprint()
+            || self.earlier_fingerprints.iter().any(|f| f == fingerprint)
+    }
+
     /// The paper's scenario as a model: [`PwaModel::of_plant`] with the
     /// config's sinusoidal drive and initial states.
     pub fn of_config(config: &Config) -> Self {
@@ -244,7 +274,34 @@ impl PwaModel {
                 master_initial: DVector::zeros(4),
                 slave_initial: DVector::zeros(4),
             },
+            parameters: Vec::new(),
+            warnings: Vec::new(),
+            earlier_fingerprints: Vec::new(),
+            template: None,
         }
+    }
+
+    /// The model again with some parameters at other values (the rest as
+    /// they are), checked as a file is; an unknown name or a value outside
+    /// its domain is an error naming it.
+    pub fn at(&self, values: &[(String, f64)]) -> Result<Self, ModelError> {
+        let parameters = model_parameters::with_values(&self.parameters, values)?;
+        let Some(template) = &self.template else {
+            return Err(error(
+                "parameter",
+                format!("{} declares no parameters", self.name),
+            ));
+        };
+        let (input_matrix, modes) =
+            template.instantiate(&parameters, self.n_states(), self.n_inputs())?;
+        let model = Self {
+            input_matrix,
+            modes,
+            parameters,
+            ..self.clone()
+        };
+        model.check_cover()?;
+        Ok(model)
     }
 
     /// Continuity across every boundary two cells share (a hyperplane of one
@@ -354,7 +411,7 @@ impl ModelFile {
         identifier("name", &self.name)?;
         names("state", &self.state)?;
         names("input", &self.input)?;
-        let input_matrix = matrix("B", &self.input_matrix, n, m)?;
+        model_parameters::check(&self.parameter)?;
         if self.mode.is_empty() {
             return Err(error("mode", "a model has at least one mode"));
         }
@@ -368,12 +425,11 @@ impl ModelFile {
                 ),
             ));
         }
-        let modes = self
-            .mode
-            .into_iter()
-            .enumerate()
-            .map(|(q, mode)| mode.checked(q, n))
-            .collect::<Result<Vec<_>, _>>()?;
+        let template = Template {
+            input_matrix: self.input_matrix,
+            modes: self.mode,
+        };
+        let (input_matrix, modes) = template.instantiate(&self.parameter, n, m)?;
         let scenario = pwa_scenario::checked(&self.input, n, self.drive, self.initial)?;
         Ok(PwaModel {
             name: self.name,
@@ -382,19 +438,102 @@ impl ModelFile {
             input_matrix,
             modes,
             scenario,
+            warnings: template.unused(&self.parameter),
+            parameters: self.parameter,
+            earlier_fingerprints: self.earlier_fingerprints,
+            template: Some(Arc::new(template)),
         })
     }
 }
 
+impl Template {
+    /// B and the modes at the parameters' values, each entry checked.
+    fn instantiate(
+        &self,
+        parameters: &[Parameter],
+        n: usize,
+        m: usize,
+    ) -> Result<(DMatrix<f64>, Vec<PwaMode>), ModelError> {
+        let input_matrix = matrix("B", &rows("B", &self.input_matrix, parameters)?, n, m)?;
+        let modes = self
+            .modes
+            .iter()
+            .enumerate()
+            .map(|(q, mode)| mode.checked(q, n, parameters))
+            .collect::<Result<Vec<_>, _>>()?;
+        Ok((input_matrix, modes))
+    }
+
+    /// Every entry as written with its name (`mode[0].A[1][2]`), in order.
+    fn entries(&self) -> Vec<(String, &Entry)> {
+        let mut out = Vec::new();
+        push_rows(&mut out, "B", &self.input_matrix);
+        for (q, mode) in self.modes.iter().enumerate() {
+            push_rows(&mut out, &format!("mode[{q}].A"), &mode.a);
+            let b = mode.b.iter().enumerate();
+            out.extend(b.map(|(i, e)| (format!("mode[{q}].b[{i}]"), e)));
+            for (r, h) in mode.cell.iter().enumerate() {
+                let at = format!("mode[{q}].cell[{r}]");
+                let normal = h.normal.iter().enumerate();
+                out.extend(normal.map(|(i, e)| (format!("{at}.normal[{i}]"), e)));
+                out.push((format!("{at}.offset"), &h.offset));
+            }
+        }
+        out
+    }
+
+    /// A warning for each parameter no entry reads.
+    fn unused(&self, parameters: &[Parameter]) -> Vec<String> {
+        let read: Vec<String> = self.entries().iter().flat_map(|(_, e)| e.names()).collect();
+        parameters
+            .iter()
+            .filter(|p| !read.contains(&p.name))
+            .map(|p| format!("parameter {} is declared but no entry uses it", p.name))
+            .collect()
+    }
+}
+
+fn push_rows<'a>(out: &mut Vec<(String, &'a Entry)>, name: &str, rows: &'a [Vec<Entry>]) {
+    for (i, row) in rows.iter().enumerate() {
+        for (j, e) in row.iter().enumerate() {
+            out.push((format!("{name}[{i}][{j}]"), e));
+        }
+    }
+}
+
+/// Rows of entries as numbers at the parameters' values.
+fn rows(
+    entry: &str,
+    rows: &[Vec<Entry>],
+    parameters: &[Parameter],
+) -> Result<Vec<Vec<f64>>, ModelError> {
+    rows.iter()
+        .enumerate()
+        .map(|(i, row)| numbers(&format!("{entry}[{i}]"), row, parameters))
+        .collect()
+}
+
+fn numbers(
+    entry: &str,
+    values: &[Entry],
+    parameters: &[Parameter],
+) -> Result<Vec<f64>, ModelError> {
+    values
+        .iter()
+        .enumerate()
+        .map(|(j, e)| e.value(&format!("{entry}[{j}]"), parameters))
+        .collect()
+}
+
 impl ModeFile {
-    fn checked(self, q: usize, n: usize) -> Result<PwaMode, ModelError> {
+    fn checked(&self, q: usize, n: usize, parameters: &[Parameter]) -> Result<PwaMode, ModelError> {
         let at = |what: &str| format!("mode[{q}].{what}");
         if self.name.trim().is_empty() {
             return Err(error(at("name"), "is empty"));
         }
         label(&at("name"), &self.name)?;
-        let a = matrix(&at("A"), &self.a, n, n)?;
-        let b = vector(&at("b"), &self.b, n)?;
+        let a = matrix(&at("A"), &rows(&at("A"), &self.a, parameters)?, n, n)?;
+        let b = vector(&at("b"), &numbers(&at("b"), &self.b, parameters)?, n)?;
         if self.cell.is_empty() {
             return Err(error(
                 at("cell"),
@@ -417,19 +556,20 @@ impl ModeFile {
             .iter()
             .enumerate()
             .map(|(r, h)| {
-                let normal = vector(&at(&format!("cell[{r}].normal")), &h.normal, n)?;
+                let normal_at = at(&format!("cell[{r}].normal"));
+                let normal = numbers(&normal_at, &h.normal, parameters)?;
+                let normal = vector(&normal_at, &normal, n)?;
                 if normal.norm() == 0.0 {
-                    return Err(error(at(&format!("cell[{r}].normal")), "is zero"));
+                    return Err(error(normal_at, "is zero"));
                 }
-                finite(&at(&format!("cell[{r}].offset")), h.offset)?;
-                Ok(Hyperplane {
-                    normal,
-                    offset: h.offset,
-                })
+                let offset_at = at(&format!("cell[{r}].offset"));
+                let offset = h.offset.value(&offset_at, parameters)?;
+                finite(&offset_at, offset)?;
+                Ok(Hyperplane { normal, offset })
             })
             .collect::<Result<Vec<_>, _>>()?;
         Ok(PwaMode {
-            name: self.name,
+            name: self.name.clone(),
             a,
             b,
             cell,
@@ -454,7 +594,7 @@ fn names(entry: &str, signals: &[Signal]) -> Result<(), ModelError> {
 /// A name that is a field of the recording's messages and a word in a
 /// Foxglove message path (`/master/state.x1`) and that prints as itself:
 /// an ASCII letter, then letters, digits and underscores.
-fn identifier(entry: &str, name: &str) -> Result<(), ModelError> {
+pub(crate) fn identifier(entry: &str, name: &str) -> Result<(), ModelError> {
     let mut chars = name.chars();
     let first_letter = chars.next().is_some_and(|c| c.is_ascii_alphabetic());
     let rest = chars.all(|c| c.is_ascii_alphanumeric() || c == '_');
@@ -485,7 +625,7 @@ fn identifier(entry: &str, name: &str) -> Result<(), ModelError> {
 
 /// A label (a mode's name, a unit): any text but control characters, which
 /// a terminal would act on.
-fn label(entry: &str, text: &str) -> Result<(), ModelError> {
+pub(crate) fn label(entry: &str, text: &str) -> Result<(), ModelError> {
     if text.chars().any(char::is_control) {
         return Err(error(entry, format!("{text:?} holds a control character")));
     }
@@ -654,6 +794,92 @@ mod tests {
         assert!((outer - inner).abs().max() < 1e-12);
     }
 
+    #[test]
+    fn entries_are_expressions_of_the_named_parameters() {
+        let paper = PwaModel::parse(include_str!("../../models/paper.toml")).unwrap();
+        assert_eq!(paper.parameters.len(), 7);
+        assert!(paper.warnings.is_empty(), "{:?}", paper.warnings);
+        let soft = paper.at(&[("k".into(), 2.5)]).unwrap();
+        let family = PwaModel::of_plant(&Plant::new(PlantParams {
+            k: 2.5,
+            ..PlantParams::PAPER
+        }));
+        assert_eq!(soft.modes, family.modes);
+        assert_eq!(soft.fingerprint(), family.fingerprint());
+        let deep = paper.at(&[("d2".into(), 0.05)]).unwrap();
+        assert_eq!(deep.modes[0].cell[0].offset, -0.05);
+        let unknown = paper.at(&[("q".into(), 1.0)]).unwrap_err();
+        assert_eq!(unknown.entry, "parameter q", "{unknown}");
+        assert!(
+            unknown.message.contains("m1, m2, c, c1, k, k2, d2"),
+            "{unknown}"
+        );
+        let massless = paper.at(&[("m2".into(), 0.0)]).unwrap_err();
+        assert!(massless.message.contains("must be > 0"), "{massless}");
+    }
+
+    #[test]
+    fn a_parameter_s_mistakes_are_named_and_one_unused_is_a_warning() {
+        let text = include_str!("../../models/paper.toml");
+        let cases = [
+            ("\"1/m1\"", "\"1/mass\"", "B[1][0]", "no parameter \"mass\""),
+            (
+                "\"k/m2\"",
+                "\"k/\"",
+                "mode[0].A[3][0]",
+                "missing an operand",
+            ),
+            (
+                "\"k/m2\"",
+                "\"k == m2\"",
+                "mode[0].A[3][0]",
+                "not arithmetic",
+            ),
+            (
+                "offset = \"-d2\"",
+                "offset = \"d2/0\"",
+                "mode[0].cell[0].offset",
+                "inf",
+            ),
+            (
+                "value = 100.0",
+                "value = nan",
+                "parameter[0].value",
+                "not a finite",
+            ),
+            (
+                "value = 100.0",
+                "value = -1.0",
+                "parameter[0].value",
+                "must be > 0",
+            ),
+            (
+                "name = \"m2\"",
+                "name = \"m1\"",
+                "parameter[1].name",
+                "declared twice",
+            ),
+            (
+                "name = \"m2\"",
+                "name = \"2m\"",
+                "parameter[1].name",
+                "not a name",
+            ),
+            ("domain = \"positive\"", "domain = \"big\"", "model", "big"),
+        ];
+        for (from, to, entry, needle) in cases {
+            let got = with(text, from, to).unwrap_err();
+            assert_eq!(got.entry, entry, "{from} -> {to}: {got}");
+            assert!(got.message.contains(needle), "{from} -> {to}: {got}");
+        }
+        let spare = "[[parameter]]\nname = \"spare\"\nunit = \"1\"\nvalue = 1.0\n\n[[state]]";
+        let unused = with(text, "[[state]]", spare).unwrap();
+        assert_eq!(
+            unused.warnings,
+            ["parameter spare is declared but no entry uses it"]
+        );
+    }
+
     fn with(text: &str, from: &str, to: &str) -> Result<PwaModel, ModelError> {
         assert!(text.contains(from), "{from}");
         PwaModel::parse(&text.replacen(from, to, 1))
@@ -690,7 +916,11 @@ mod tests {
             ("name = \"v\"", "name = \"1v\"", "input[0].name"),
             ("name = \"chua\"", "name = \"chua circuit\"", "name"),
             ("name = \"chua\"", long.as_str(), "name"),
-            ("unit = \"1\"", "unit = \"\\u001b[31m\"", "state[0].unit"),
+            (
+                "unit = \"1\"",
+                "unit = \"\\u001b[31m\"",
+                "parameter[0].unit",
+            ),
             (
                 "name = \"x1 < -1\"",
                 "name = \"low\\u0007\"",
@@ -724,7 +954,7 @@ mod tests {
         let empty = PwaModel::parse(&format!("{}{never}{}", &text[..at], &text[at..])).unwrap_err();
         assert_eq!(empty.entry, "mode[3].cell", "{empty}");
         assert!(empty.message.contains("empty"), "{empty}");
-        let jump = with(text, "b = [-3.857142857142857, 0, 0]", "b = [-1, 0, 0]").unwrap();
+        let jump = with(text, "b = [\"alpha*(m0 - m1)\", 0, 0]", "b = [-1, 0, 0]").unwrap();
         match jump.continuity() {
             Continuity::Jumps { modes, boundary } => {
                 assert_eq!(modes.0, "x1 < -1", "{boundary}");
@@ -820,13 +1050,10 @@ mod tests {
         let restarted = with(chua_text, "master = [0.1,", "master = [0.2,").unwrap();
         assert_eq!(renamed.fingerprint(), chua().fingerprint());
         assert_eq!(restarted.fingerprint(), chua().fingerprint());
-        let changed = with(
-            chua_text,
-            "[0, -14.285714285714286, 0]]\nb = [0",
-            "[0, -14, 0]]\nb = [0",
-        )
-        .unwrap();
+        let changed = with(chua_text, "value = 14.285714285714286", "value = 14").unwrap();
         assert_ne!(changed.fingerprint(), chua().fingerprint());
+        assert!(chua().answers_to("sha256:3c898c54b4e732e217624c7db1fbf95f"));
+        assert!(!changed.answers_to(&chua().fingerprint()));
         let family = PwaModel::of_plant(&Plant::new(PlantParams::PAPER));
         println!(
             "paper.toml {} family {}",

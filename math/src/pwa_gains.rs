@@ -84,7 +84,7 @@ impl ModelGains {
             field,
             reason,
         };
-        if file.model_fingerprint != model.fingerprint() {
+        if !model.answers_to(&file.model_fingerprint) {
             return Err(GainsError::ModelMismatch {
                 path: origin.to_path_buf(),
                 made_for: format!("{} ({})", file.model, file.model_fingerprint),

@@ -28,10 +28,19 @@ use tandem_synth::sampled::LoopMaps;
 /// `--model FILE`, or `--config` (a family's or one naming a model), or
 /// the paper's scenario.
 pub fn object(common: &Common) -> Result<RunConfig, Failure> {
-    if let Some(path) = &common.model {
-        return Ok(RunConfig::Model(ModelConfig::of_model_file(path)?));
+    let object = match &common.model {
+        Some(path) => RunConfig::Model(ModelConfig::of_model_file(path)?),
+        None => RunConfig::load_or_paper(common.config.as_deref())?,
+    };
+    if let RunConfig::Model(found) = &object {
+        for warning in &found.model.warnings {
+            eprintln!(
+                "tandem-synth: warning: {}: {warning}",
+                found.model_path.display()
+            );
+        }
     }
-    Ok(RunConfig::load_or_paper(common.config.as_deref())?)
+    Ok(object)
 }
 
 /// The family's config, or a usage error naming what needs it.

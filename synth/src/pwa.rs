@@ -365,7 +365,7 @@ mod tests {
     #[test]
     fn a_field_that_jumps_is_refused_naming_the_boundary() {
         let text = include_str!("../../models/chua.toml").replacen(
-            "b = [-3.857142857142857, 0, 0]",
+            "b = [\"alpha*(m0 - m1)\", 0, 0]",
             "b = [-1, 0, 0]",
             1,
         );

@@ -180,7 +180,7 @@ fn malformed_and_discontinuous_models_are_refused_saying_why() {
     let jumps = edited(
         &dir,
         "jumps.toml",
-        "b = [-3.857142857142857, 0, 0]",
+        "b = [\"alpha*(m0 - m1)\", 0, 0]",
         "b = [-1, 0, 0]",
     );
     let solve = [
