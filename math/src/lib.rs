@@ -16,6 +16,7 @@ pub mod integrate;
 pub mod loop_side;
 pub mod loop_sim;
 pub mod model;
+pub mod model_box;
 pub mod model_config;
 pub mod model_parameters;
 pub mod param_box;

@@ -91,6 +91,9 @@ pub struct PwaModel {
     template: Option<Arc<Template>>,
 }
 
+/// Entries as written, each with its name (`mode[0].A[1][2]`).
+pub type NamedEntries = Vec<(String, Entry)>;
+
 /// B and the modes as a file writes them, numbers or expressions.
 #[derive(Debug, Clone, PartialEq)]
 struct Template {
@@ -213,6 +216,20 @@ impl PwaModel {
         let digest = hasher.finalize();
         let hex: String = digest[..16].iter().map(|b| format!("{b:02x}")).collect();
         format!("sha256:{hex}")
+    }
+
+    /// The entries of B and every A_q as written, with their names, and
+    /// those of every b_q and cell: what a box's soundness is read from.
+    pub fn written_entries(&self) -> (NamedEntries, NamedEntries) {
+        let Some(template) = &self.template else {
+            return (Vec::new(), Vec::new());
+        };
+        let owned = |(name, e): (String, &Entry)| (name, e.clone());
+        template
+            .entries()
+            .into_iter()
+            .map(owned)
+            .partition(|(name, _)| name.starts_with("B[") || name.contains(".A["))
     }
 
     /// Whether a gain made for the model with `fingerprint` is made for

@@ -8,6 +8,7 @@ use crate::gains::{GainsError, SolverFigures};
 use crate::pwa::PwaModel;
 use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 /// A model's gains file, as stored.
@@ -29,6 +30,14 @@ pub struct ModelGainsFile {
     pub certified_decay_rate: Option<f64>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub solver: Option<SolverFigures>,
+    /// The model's parameters at the values K was made at (none for a
+    /// model without parameters).
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub parameters: BTreeMap<String, f64>,
+    /// The box K is certified on (`solve --method robust`): K loads on
+    /// the model at any parameter values inside it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub certified_box: Option<BTreeMap<String, [f64; 2]>>,
 }
 
 /// A checked gain for one model, with where it came from.
@@ -51,6 +60,12 @@ impl ModelGainsFile {
                 .collect(),
             certified_decay_rate: None,
             solver: None,
+            parameters: model
+                .parameters
+                .iter()
+                .map(|p| (p.name.clone(), p.value))
+                .collect(),
+            certified_box: None,
         }
     }
 
@@ -85,11 +100,7 @@ impl ModelGains {
             reason,
         };
         if !model.answers_to(&file.model_fingerprint) {
-            return Err(GainsError::ModelMismatch {
-                path: origin.to_path_buf(),
-                made_for: format!("{} ({})", file.model, file.model_fingerprint),
-                in_use: format!("{} ({})", model.name, model.fingerprint()),
-            });
+            in_its_box(&file, origin, model)?;
         }
         let (m, n) = (model.n_inputs(), model.n_states());
         let shape_ok = file.k.len() == m && file.k.iter().all(|row| row.len() == n);
@@ -112,6 +123,51 @@ impl ModelGains {
             origin: origin.to_path_buf(),
         })
     }
+}
+
+/// Whether a gain certified on a box was made for this model at other
+/// parameter values (the model at the file's values has its fingerprint)
+/// and the model's values now lie in the box.
+fn in_its_box(file: &ModelGainsFile, origin: &Path, model: &PwaModel) -> Result<(), GainsError> {
+    let mismatch = || GainsError::ModelMismatch {
+        path: origin.to_path_buf(),
+        made_for: format!("{} ({})", file.model, file.model_fingerprint),
+        in_use: format!("{} ({})", model.name, model.fingerprint()),
+    };
+    let Some(region) = &file.certified_box else {
+        return Err(mismatch());
+    };
+    let made_at: Vec<(String, f64)> = file.parameters.clone().into_iter().collect();
+    let same_model = model
+        .at(&made_at)
+        .is_ok_and(|at| at.fingerprint() == file.model_fingerprint);
+    if !same_model {
+        return Err(mismatch());
+    }
+    let describe = || {
+        let entries: Vec<String> = region
+            .iter()
+            .map(|(name, [lo, hi])| format!("{name}={lo}:{hi}"))
+            .collect();
+        entries.join(",")
+    };
+    // Outside the box a parameter keeps the value K was made at.
+    let fixed = file
+        .parameters
+        .iter()
+        .filter(|(name, _)| !region.contains_key(*name))
+        .map(|(name, v)| (name, [*v, *v]));
+    for (name, [lo, hi]) in region.iter().map(|(n, r)| (n, *r)).chain(fixed) {
+        let value = crate::model_parameters::value_of(&model.parameters, name);
+        if let Some(value) = value.filter(|v| *v < lo || *v > hi) {
+            return Err(GainsError::OutsideBox {
+                path: origin.to_path_buf(),
+                region: describe(),
+                why: format!("{name} = {value} is outside {lo}..{hi}"),
+            });
+        }
+    }
+    Ok(())
 }
 
 #[cfg(test)]
@@ -143,6 +199,35 @@ mod tests {
     }
 
     #[test]
+    fn a_gain_certified_on_a_box_loads_inside_it_and_is_refused_outside() {
+        let paper = model(include_str!("../../models/paper.toml"));
+        let k = DMatrix::from_row_slice(1, 4, &[-1700.3, -400.2, 783.0, -238.9]);
+        let mut file = ModelGainsFile::new(&paper, "robust", &k);
+        file.certified_box = Some(BTreeMap::from([("k".to_string(), [2.5, 10.0])]));
+        let text = toml::to_string(&file).unwrap();
+        let path = Path::new("robust.toml");
+        let soft = paper.at(&[("k".into(), 4.0)]).unwrap();
+        assert!(ModelGains::parse(&text, path, &soft).is_ok());
+        let stiff = paper.at(&[("k".into(), 20.0)]).unwrap();
+        let refused = ModelGains::parse(&text, path, &stiff)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            refused.contains("certified on the box k=2.5:10")
+                && refused.contains("k = 20 is outside"),
+            "{refused}"
+        );
+        let heavy = paper.at(&[("m2".into(), 2.0)]).unwrap();
+        let refused = ModelGains::parse(&text, path, &heavy)
+            .unwrap_err()
+            .to_string();
+        assert!(refused.contains("m2 = 2 is outside 1..1"), "{refused}");
+        file.certified_box = None;
+        let nominal_only = toml::to_string(&file).unwrap();
+        assert!(ModelGains::parse(&nominal_only, path, &soft).is_err());
+    }
+
+    #[test]
     fn a_gain_of_the_wrong_shape_or_not_finite_is_refused_naming_k() {
         let chua = model(include_str!("../../models/chua.toml"));
         let path = Path::new("g.toml");
@@ -159,7 +244,7 @@ mod tests {
                 .to_string();
             assert!(got.contains("field `K`"), "{from} -> {to}: {got}");
         }
-        let unknown = format!("{good}\nextra = 1\n");
+        let unknown = format!("extra = 1\n{good}");
         let got = ModelGains::parse(&unknown, path, &chua)
             .unwrap_err()
             .to_string();

@@ -3,6 +3,7 @@
 mod curves;
 mod loop_cli;
 mod map;
+mod model_box_cli;
 mod model_cli;
 mod robust_cli;
 mod robustness;

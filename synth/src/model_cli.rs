@@ -1,12 +1,12 @@
 //! Every `tandem-synth` command on a model file (docs/model.md, "Any PWA
 //! pair"): `--model FILE`, or `--config` naming one (`model = "PATH"`).
 //! `solve` gives Theorem 4.1's K or the incremental synthesis's, `certify`
-//! every certificate of a gain, `tradeoff` the rate per gain bound,
-//! `robustness` the held curves of its two gains; a model written as
-//! matrices has no named parameters, so `--uncertain`, `--method robust`
-//! and `map` say so.
+//! every certificate of a gain (`--uncertain` over a box of its named
+//! parameters), `tradeoff` the rate per gain bound, `robustness` the held
+//! curves of its two gains.
 
 use crate::loop_cli::{self, LoopArgs};
+use crate::model_box_cli::{self, SoundBox};
 use crate::{
     CertifyArgs, Common, Method, SolveArgs, TradeoffArgs, infeasible, positive, print_json,
     solver_failure, solver_run, unsolved,
@@ -119,6 +119,7 @@ fn assess(
         theorem_feasible,
         solver: candidate.solver,
         running,
+        robust: None,
     })
 }
 
@@ -175,11 +176,28 @@ fn print_certified(found: &ModelCertified, model: &PwaModel) {
     }
 }
 
-fn report(found: &ModelCertified, model: &PwaModel, json: bool) {
+/// The box certificate of `k` into `found`, its line of text beside it.
+fn with_box(
+    mut found: ModelCertified,
+    sound: Option<&SoundBox>,
+    k: &DMatrix<f64>,
+) -> Result<(ModelCertified, Option<String>), Failure> {
+    let Some(sound) = sound else {
+        return Ok((found, None));
+    };
+    let (fields, line) = model_box_cli::certify(sound, k)?;
+    found.robust = Some(fields);
+    Ok((found, Some(line)))
+}
+
+fn report(found: &ModelCertified, model: &PwaModel, box_line: Option<&str>, json: bool) {
     if json {
         print_json(found);
     } else {
         print_certified(found, model);
+        if let Some(line) = box_line {
+            println!("{line}");
+        }
     }
 }
 
@@ -193,6 +211,9 @@ fn save(
 ) -> Result<(), Failure> {
     let mut file = ModelGainsFile::new(model, &found.method, k);
     file.certified_decay_rate = found.certified_decay_rate;
+    if found.method == "robust" {
+        file.certified_box = found.robust.as_ref().map(|b| b.bounds.clone());
+    }
     file.save(path)?;
     if !json {
         println!("wrote {}", path.display());
@@ -208,9 +229,12 @@ pub fn certify(args: &CertifyArgs, found: &ModelConfig) -> Result<(), Failure> {
             "--preset names a gain of the paper's family; on a model give --gain or --gains",
         ));
     }
-    if args.uncertain.uncertain.is_some() {
-        return Err(no_parameters(found, "--uncertain"));
-    }
+    let sound = args
+        .uncertain
+        .uncertain
+        .as_deref()
+        .map(|text| model_box_cli::sound_box(text, found))
+        .transpose()?;
     let alpha = positive("alpha", args.alpha)?;
     loop_cli::loop_rate(args.loop_args.rate, found.timing.rate_hz)?;
     let candidate = match (&args.gain, &args.gains) {
@@ -233,7 +257,8 @@ pub fn certify(args: &CertifyArgs, found: &ModelConfig) -> Result<(), Failure> {
     };
     let k = candidate.k.clone();
     let certified = assess(found, candidate, alpha, Some(&args.loop_args))?;
-    report(&certified, model, args.common.json);
+    let (certified, box_line) = with_box(certified, sound.as_ref(), &k)?;
+    report(&certified, model, box_line.as_deref(), args.common.json);
     if let Some(path) = &args.output {
         save(&certified, model, &k, path, args.common.json)?;
     }
@@ -257,9 +282,20 @@ fn gain_of(values: &[f64], model: &PwaModel) -> Result<DMatrix<f64>, Failure> {
 /// --max-gain, assessed, and its gains file.
 pub fn solve(args: &SolveArgs, found: &ModelConfig) -> Result<(), Failure> {
     let model = &found.model;
-    if args.uncertain.is_some() || args.method == Method::Robust {
-        return Err(no_parameters(found, "--method robust (--uncertain)"));
-    }
+    let sound = match (&args.uncertain, args.method) {
+        (Some(text), Method::Robust) => Some(model_box_cli::sound_box(text, found)?),
+        (None, Method::Robust) => {
+            return Err(Failure::usage(
+                "--method robust needs --uncertain NAME=LO:HI,... (the box of the model's parameters)",
+            ));
+        }
+        (Some(_), _) => {
+            return Err(Failure::usage(
+                "--uncertain belongs to --method robust (or to certify)",
+            ));
+        }
+        (None, _) => None,
+    };
     if args.gain_bound_form != crate::robust_cli::BoundForm::ThroughS {
         return Err(Failure::usage(
             "--gain-bound-form: a model's synthesis bounds |K| through S only",
@@ -275,12 +311,13 @@ pub fn solve(args: &SolveArgs, found: &ModelConfig) -> Result<(), Failure> {
             let alpha = positive("alpha", args.alpha.unwrap_or(1e-4))?;
             (solve_theorem(model, alpha)?, alpha)
         }
-        _ => (solve_incremental(model, args)?, 1e-4),
+        _ => (solve_incremental(model, sound.as_ref(), args)?, 1e-4),
     };
     let k = candidate.k.clone();
     let certified = assess(found, candidate, theorem_alpha, None)?;
     require_sampled_stability(&certified)?;
-    report(&certified, model, args.common.json);
+    let (certified, box_line) = with_box(certified, sound.as_ref(), &k)?;
+    report(&certified, model, box_line.as_deref(), args.common.json);
     if let Some(path) = &args.output {
         save(&certified, model, &k, path, args.common.json)?;
     }
@@ -334,24 +371,25 @@ fn solve_theorem(model: &PwaModel, alpha: f64) -> Result<Candidate, Failure> {
     })
 }
 
-/// The incremental synthesis under |K| <= `bound`: at `alpha`, or the
-/// fastest certified.
+/// The incremental synthesis under |K| <= `bound` at every model of
+/// `models` (one, or a box's vertices): at `alpha`, or the fastest
+/// certified; `what` names them in the refusal.
 fn synthesized(
-    model: &PwaModel,
+    models: &[PwaModel],
+    what: &str,
     bound: f64,
     alpha: Option<f64>,
 ) -> Result<pwa::Synthesized, Failure> {
     let found = match alpha {
         Some(alpha) => {
             let alpha = positive("alpha", alpha)?;
-            pwa::synthesize_at(model, bound, alpha).map_err(solver_failure)?
+            pwa::synthesize_over_at(models, bound, alpha).map_err(solver_failure)?
         }
-        None => pwa::maximize_decay(model, bound).map_err(refused)?,
+        None => pwa::maximize_decay_over(models, bound).map_err(refused)?,
     };
     found.ok_or_else(|| {
         infeasible(format!(
-            "no gain with |K| <= {bound} is certified on {}",
-            model.name
+            "no gain with |K| <= {bound} is certified on {what}"
         ))
     })
 }
@@ -362,19 +400,46 @@ pub fn incremental_gain(
     bound: f64,
     alpha: Option<f64>,
 ) -> Result<DMatrix<f64>, Failure> {
-    Ok(synthesized(model, bound, alpha)?.k)
+    Ok(synthesized(std::slice::from_ref(model), &model.name, bound, alpha)?.k)
 }
 
-fn solve_incremental(model: &PwaModel, args: &SolveArgs) -> Result<Candidate, Failure> {
+/// The incremental synthesis at the model, or with a box at its vertices
+/// (the robust synthesis).
+fn solve_incremental(
+    model: &PwaModel,
+    sound: Option<&SoundBox>,
+    args: &SolveArgs,
+) -> Result<Candidate, Failure> {
     let Some(bound) = args.max_gain else {
         return Err(Failure::usage(
-            "--method incremental on a model needs --max-gain G (a bound on |K|)",
+            "--method incremental or robust on a model needs --max-gain G (a bound on |K|)",
         ));
     };
-    let found = synthesized(model, positive("max-gain", bound)?, args.alpha)?;
+    let bound = positive("max-gain", bound)?;
+    let (found, method) = match sound {
+        Some(sound) => {
+            let what = format!(
+                "the {} vertices of {} on {}",
+                sound.vertices.len(),
+                sound.region.describe(),
+                model.name
+            );
+            (
+                synthesized(&sound.vertices, &what, bound, args.alpha)?,
+                "robust",
+            )
+        }
+        None => {
+            let models = std::slice::from_ref(model);
+            (
+                synthesized(models, &model.name, bound, args.alpha)?,
+                "incremental",
+            )
+        }
+    };
     Ok(Candidate {
         k: found.k,
-        method: "incremental".into(),
+        method: method.into(),
         origin: "solve".into(),
         solver: Some(solver_run(&found.solution)),
     })

@@ -236,6 +236,10 @@ pub struct ModelCertified {
     pub solver: Option<SolverRun>,
     #[serde(flatten)]
     pub running: Option<LoopCertificate>,
+    /// `--uncertain`'s box certificate (for `solve --method robust`, the
+    /// box it was made for).
+    #[serde(flatten)]
+    pub robust: Option<BoxCertified>,
 }
 
 /// A matrix of any size, row by row.

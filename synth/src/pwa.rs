@@ -9,7 +9,7 @@ use crate::certificate::{CheckReport, MARGIN, symmetric, triangle};
 use crate::incremental::{COND_BOUND, bisect_largest};
 use crate::sdp::{Constraint, Problem, SdpError, Solution};
 use nalgebra::DMatrix;
-use tandem::pwa::{Continuity, PwaModel};
+use tandem::pwa::{Continuity, PwaMode, PwaModel};
 
 /// Why a model gets no incremental certificate at all.
 #[derive(Debug, thiserror::Error)]
@@ -74,29 +74,52 @@ pub(crate) fn conditioning(name: &str, x: &DMatrix<f64>) -> [Constraint; 2] {
     ]
 }
 
+/// Every mode of every model (one, or a box's vertices) with its name:
+/// `mode free`, or `vertex 3 mode free`.
+fn named_modes(models: &[PwaModel]) -> impl Iterator<Item = (String, &PwaModel, &PwaMode)> {
+    let many = models.len() > 1;
+    models.iter().enumerate().flat_map(move |(v, model)| {
+        model.modes.iter().map(move |mode| {
+            let name = match many {
+                true => format!("vertex {v} mode {}", mode.name),
+                false => format!("mode {}", mode.name),
+            };
+            (name, model, mode)
+        })
+    })
+}
+
 /// `(A_q + BK)^T P + P (A_q + BK) + 2 alpha P` of every mode, named by it.
 fn lyapunov_blocks(
-    model: &PwaModel,
+    models: &[PwaModel],
     k: &DMatrix<f64>,
     alpha: f64,
     p: &DMatrix<f64>,
 ) -> Vec<(String, DMatrix<f64>)> {
-    model
-        .modes
-        .iter()
-        .map(|mode| {
+    named_modes(models)
+        .map(|(name, model, mode)| {
             let a = &mode.a + &model.input_matrix * k;
             let m = a.transpose() * p + p * &a + p * (2.0 * alpha);
-            (format!("Lyapunov mode {}", mode.name), m)
+            (format!("Lyapunov {name}"), m)
         })
         .collect()
 }
 
 /// The independent check of a P for `k` at `alpha`, by nalgebra alone.
 pub fn check(model: &PwaModel, k: &DMatrix<f64>, alpha: f64, p: &DMatrix<f64>) -> CheckReport {
+    check_over(std::slice::from_ref(model), k, alpha, p)
+}
+
+/// [`check`] at every model of `models` (a box's vertices) with one P.
+pub fn check_over(
+    models: &[PwaModel],
+    k: &DMatrix<f64>,
+    alpha: f64,
+    p: &DMatrix<f64>,
+) -> CheckReport {
     let mut report = CheckReport::new();
     report.negative("P > 0", &-p);
-    for (name, matrix) in lyapunov_blocks(model, k, alpha, p) {
+    for (name, matrix) in lyapunov_blocks(models, k, alpha, p) {
         report.negative(name, &matrix);
     }
     report
@@ -104,14 +127,14 @@ pub fn check(model: &PwaModel, k: &DMatrix<f64>, alpha: f64, p: &DMatrix<f64>) -
 
 /// Whether one P, I <= P <= COND_BOUND I, certifies `k` at `alpha`.
 fn certifies(
-    model: &PwaModel,
+    models: &[PwaModel],
     k: &DMatrix<f64>,
     alpha: f64,
 ) -> Result<Option<DMatrix<f64>>, SdpError> {
-    let n = model.n_states();
+    let n = models[0].n_states();
     let system = move |x: &[f64]| {
         let p = symmetric(n, x);
-        let mut out: Vec<Constraint> = lyapunov_blocks(model, k, alpha, &p)
+        let mut out: Vec<Constraint> = lyapunov_blocks(models, k, alpha, &p)
             .into_iter()
             .map(|(name, matrix)| Constraint {
                 name,
@@ -133,7 +156,7 @@ fn certifies(
         return Ok(None);
     }
     let p = symmetric(n, &solution.x);
-    Ok(check(model, k, alpha, &p).passed().then_some(p))
+    Ok(check_over(models, k, alpha, &p).passed().then_some(p))
 }
 
 /// Per mode, the largest real part of the eigenvalues of A_q + BK.
@@ -157,7 +180,17 @@ pub fn certified_decay_rate(
     model: &PwaModel,
     k: &DMatrix<f64>,
 ) -> Result<Option<(f64, DMatrix<f64>)>, Refusal> {
-    require_continuous(model)?;
+    certified_decay_rate_over(std::slice::from_ref(model), k)
+}
+
+/// The largest rate one P certifies at every model of `models` (a box's
+/// vertices: then for every model in the box, docs/synthesis.md).
+pub fn certified_decay_rate_over(
+    models: &[PwaModel],
+    k: &DMatrix<f64>,
+) -> Result<Option<(f64, DMatrix<f64>)>, Refusal> {
+    models.iter().try_for_each(require_continuous)?;
+    let model = &models[0];
     let (m, n) = (model.n_inputs(), model.n_states());
     if k.shape() != (m, n) {
         return Err(Refusal::GainShape {
@@ -168,15 +201,16 @@ pub fn certified_decay_rate(
             n,
         });
     }
-    let abscissa = spectral_abscissae(model, k)
-        .into_iter()
+    let abscissa = models
+        .iter()
+        .flat_map(|model| spectral_abscissae(model, k))
         .fold(f64::NEG_INFINITY, f64::max);
     if abscissa >= 0.0 {
         return Ok(None);
     }
     // No quadratic certificate can beat the slowest eigenvalue.
     Ok(bisect_largest(
-        |alpha| certifies(model, k, alpha),
+        |alpha| certifies(models, k, alpha),
         0.0,
         -abscissa,
     )?)
@@ -186,8 +220,21 @@ pub fn certified_decay_rate(
 /// A_q S + S A_q^T + B R + R^T B^T + 2 alpha S < 0 for every mode,
 /// [[t I, R], [R^T, S]] >= 0 with t <= max_gain^2, bisected on alpha.
 pub fn maximize_decay(model: &PwaModel, max_gain: f64) -> Result<Option<Synthesized>, Refusal> {
-    require_continuous(model)?;
-    let found = bisect_largest(|alpha| synthesize_at(model, max_gain, alpha), 0.0, 1e4)?;
+    maximize_decay_over(std::slice::from_ref(model), max_gain)
+}
+
+/// The gain certified fastest at every model of `models` with one S: for
+/// a box's vertices, the robust synthesis.
+pub fn maximize_decay_over(
+    models: &[PwaModel],
+    max_gain: f64,
+) -> Result<Option<Synthesized>, Refusal> {
+    models.iter().try_for_each(require_continuous)?;
+    let found = bisect_largest(
+        |alpha| synthesize_over_at(models, max_gain, alpha),
+        0.0,
+        1e4,
+    )?;
     Ok(found.map(|(_, synthesized)| synthesized))
 }
 
@@ -197,7 +244,16 @@ pub fn synthesize_at(
     max_gain: f64,
     alpha: f64,
 ) -> Result<Option<Synthesized>, SdpError> {
-    let (m, n) = (model.n_inputs(), model.n_states());
+    synthesize_over_at(std::slice::from_ref(model), max_gain, alpha)
+}
+
+/// [`synthesize_at`] with one S and R at every model of `models`.
+pub fn synthesize_over_at(
+    models: &[PwaModel],
+    max_gain: f64,
+    alpha: f64,
+) -> Result<Option<Synthesized>, SdpError> {
+    let (m, n) = (models[0].n_inputs(), models[0].n_states());
     let vars = triangle(n) + m * n + 1;
     let split = move |x: &[f64]| {
         let s = symmetric(n, &x[..triangle(n)]);
@@ -206,18 +262,18 @@ pub fn synthesize_at(
     };
     let system = move |x: &[f64]| {
         let (s, r, t) = split(x);
-        let b = &model.input_matrix;
-        let mut out: Vec<Constraint> = model
-            .modes
-            .iter()
-            .map(|mode| Constraint {
-                name: format!("synthesis mode {}", mode.name),
-                matrix: &mode.a * &s
-                    + &s * mode.a.transpose()
-                    + b * &r
-                    + r.transpose() * b.transpose()
-                    + &s * (2.0 * alpha),
-                margin: MARGIN,
+        let mut out: Vec<Constraint> = named_modes(models)
+            .map(|(name, model, mode)| {
+                let b = &model.input_matrix;
+                Constraint {
+                    name: format!("synthesis {name}"),
+                    matrix: &mode.a * &s
+                        + &s * mode.a.transpose()
+                        + b * &r
+                        + r.transpose() * b.transpose()
+                        + &s * (2.0 * alpha),
+                    margin: MARGIN,
+                }
             })
             .collect();
         out.extend(conditioning("S", &s));
@@ -255,7 +311,8 @@ pub fn synthesize_at(
     // S is ill-conditioned (the chain's spans 1 to 1e6) P = S^{-1} meets the
     // P-form one only to round-off: the gain then gets a P of its own.
     let p = s.clone().try_inverse().unwrap_or_else(|| s.clone());
-    let certified = check(model, &k, alpha, &p).passed() || certifies(model, &k, alpha)?.is_some();
+    let certified =
+        check_over(models, &k, alpha, &p).passed() || certifies(models, &k, alpha)?.is_some();
     Ok(certified.then_some(Synthesized {
         k,
         alpha,

@@ -219,32 +219,179 @@ fn malformed_and_discontinuous_models_are_refused_saying_why() {
     );
 }
 
-/// What needs named parameters says a model has none.
+/// A box over a model's named parameters: Chua's incremental gain under
+/// |K| <= 50 keeps a certificate over alpha = 8..10 and over alpha and
+/// beta, slower as the box grows; the robust synthesis over alpha = 8..10
+/// gives a gain whose box certificate is at least as fast, and its gains
+/// file records the box.
 #[test]
-fn boxes_maps_and_presets_need_the_family() {
+fn chua_s_gains_are_certified_over_boxes_of_its_parameters() {
+    let dir = scratch("chua-boxes");
     let chua = model("chua.toml");
-    let cases: [&[&str]; 4] = [
-        &[
+    let gains = |name: &str| dir.join(name).display().to_string();
+    let nominal = gains("incremental.toml");
+    let solve = [
+        "solve",
+        "--model",
+        &chua,
+        "--method",
+        "incremental",
+        "--max-gain",
+        "50",
+        "-o",
+        &nominal,
+        "--json",
+    ];
+    let made: ModelCertified = parsed(&synth(&solve));
+    let rate = made.certified_decay_rate.unwrap();
+    let boxed = |gains: &str, region: &str| -> f64 {
+        let args = [
             "certify",
             "--model",
             &chua,
+            "--gains",
+            gains,
+            "--uncertain",
+            region,
+            "--json",
+        ];
+        let found: ModelCertified = parsed(&synth(&args));
+        let robust = found.robust.expect("the box certificate");
+        robust.robust_decay_rate.expect("certified over the box")
+    };
+    let alpha = boxed(&nominal, "alpha=8:10");
+    let both = boxed(&nominal, "alpha=8:10,beta=12:16");
+    assert!(
+        rate > alpha && alpha > both && both > 0.0,
+        "{rate} {alpha} {both}"
+    );
+
+    let robust = gains("robust.toml");
+    let solve = [
+        "solve",
+        "--model",
+        &chua,
+        "--method",
+        "robust",
+        "--uncertain",
+        "alpha=8:10",
+        "--max-gain",
+        "50",
+        "-o",
+        &robust,
+        "--json",
+    ];
+    let made: ModelCertified = parsed(&synth(&solve));
+    assert_eq!(made.method, "robust");
+    assert!(made.gain_norm <= 50.0 * (1.0 + 1e-6), "{}", made.gain_norm);
+    let robust_rate = boxed(&robust, "alpha=8:10");
+    assert!(
+        robust_rate >= alpha,
+        "robust {robust_rate} vs nominal's {alpha}"
+    );
+    let written = std::fs::read_to_string(&robust).unwrap();
+    assert!(
+        written.contains("[certified_box]\nalpha = [8.0, 10.0]"),
+        "{written}"
+    );
+}
+
+/// On the paper's model the robust synthesis is the family's, to the bit.
+#[test]
+fn the_paper_s_robust_synthesis_on_its_model_is_the_family_s() {
+    let paper = model("paper.toml");
+    let args = [
+        "solve",
+        "--model",
+        &paper,
+        "--method",
+        "robust",
+        "--uncertain",
+        "k=2.5:10",
+        "--max-gain",
+        "1929",
+        "--json",
+    ];
+    let general: ModelCertified = parsed(&synth(&args));
+    let family: serde_json::Value = serde_json::from_slice(
+        &synth(&[
+            "solve",
+            "--method",
+            "robust",
+            "--uncertain",
+            "k=2.5:10",
+            "--json",
+        ])
+        .stdout,
+    )
+    .unwrap();
+    let k: Vec<f64> = serde_json::from_value(family["K"].clone()).unwrap();
+    assert_eq!(general.k, vec![k]);
+    let boxed = general.robust.unwrap().robust_decay_rate.unwrap();
+    assert_eq!(boxed, 0.362, "the family's box certificate of this K");
+}
+
+/// A box its corners would not bound, a malformed expression and a box on
+/// a parameter the model lacks are exit 2 naming the entry.
+#[test]
+fn boxes_the_corners_cannot_bound_and_bad_expressions_are_refused_naming_the_entry() {
+    let dir = scratch("bad-boxes");
+    let text = std::fs::read_to_string(model("chua.toml")).unwrap();
+    let squared = dir.join("squared.toml");
+    std::fs::write(&squared, text.replace("\"-beta\"", "\"-beta*beta/14\"")).unwrap();
+    let squared = squared.display().to_string();
+    let certify = |file: &str, region: &str| {
+        synth(&[
+            "certify",
+            "--model",
+            file,
             "--gain=-10,0,0",
             "--uncertain",
-            "k=1:2",
-        ],
-        &["solve", "--model", &chua, "--method", "robust"],
-        &["map", "--model", &chua, "--over", "k=1:2"],
-        &["certify", "--model", &chua, "--preset", "paper"],
-    ];
-    for args in cases {
-        let out = synth(args);
-        assert_eq!(out.status.code(), Some(2), "{args:?}: {}", stderr(&out));
-        let said = stderr(&out);
-        assert!(
-            said.contains("explicit matrices") || said.contains("paper's family"),
-            "{args:?}: {said}"
-        );
-    }
+            region,
+        ])
+    };
+    let out = certify(&squared, "beta=12:16");
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+    let said = stderr(&out);
+    assert!(
+        said.contains("squared.toml: mode[0].A[2][1]") && said.contains("beta appears squared"),
+        "{said}"
+    );
+    let out = certify(&squared, "alpha=8:10");
+    assert!(
+        out.status.success(),
+        "alpha enters affinely: {}",
+        stderr(&out)
+    );
+
+    let malformed = edited(&dir, "malformed.toml", "\"-beta\"", "\"-beta +\"");
+    let out = certify(&malformed, "alpha=8:10");
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+    assert!(
+        stderr(&out).contains("malformed.toml: mode[0].A[2][1]: \"-beta +\""),
+        "{}",
+        stderr(&out)
+    );
+    let out = certify(&model("chua.toml"), "k=1:2");
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+    assert!(
+        stderr(&out).contains("chua has no parameter \"k\" (it declares alpha, beta, m0, m1)"),
+        "{}",
+        stderr(&out)
+    );
+    let out = synth(&[
+        "solve",
+        "--model",
+        &model("chua.toml"),
+        "--method",
+        "robust",
+    ]);
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+    assert!(
+        stderr(&out).contains("needs --uncertain"),
+        "{}",
+        stderr(&out)
+    );
 }
 
 /// `robustness` on a model compares its Theorem 4.1 and incremental gains
