@@ -87,8 +87,29 @@ pub struct PwaModel {
     /// Fingerprints of this model as an earlier file wrote it (the same
     /// dynamics to round-off): gains made for those still load.
     pub earlier_fingerprints: Vec<String>,
+    /// Gains published for this model (`--preset NAME`), m x n each.
+    pub presets: Vec<Preset>,
     /// The entries as written, to make the model again at other values.
     template: Option<Arc<Template>>,
+}
+
+/// A gain published for a model: the paper's K and its comparison K for
+/// the paper's object.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Preset {
+    pub name: String,
+    /// Where it was published, said for people.
+    pub source: String,
+    pub k: DMatrix<f64>,
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct PresetFile {
+    name: String,
+    source: String,
+    #[serde(rename = "K")]
+    k: Vec<Vec<f64>>,
 }
 
 /// Entries as written, each with its name (`mode[0].A[1][2]`).
@@ -138,6 +159,8 @@ struct ModelFile {
     earlier_fingerprints: Vec<String>,
     #[serde(default)]
     parameter: Vec<Parameter>,
+    #[serde(default)]
+    preset: Vec<PresetFile>,
     state: Vec<Signal>,
     input: Vec<Signal>,
     #[serde(rename = "B")]
@@ -294,6 +317,7 @@ impl PwaModel {
             parameters: Vec::new(),
             warnings: Vec::new(),
             earlier_fingerprints: Vec::new(),
+            presets: Vec::new(),
             template: None,
         }
     }
@@ -458,6 +482,7 @@ impl ModelFile {
             warnings: template.unused(&self.parameter),
             parameters: self.parameter,
             earlier_fingerprints: self.earlier_fingerprints,
+            presets: presets(&self.preset, n, m)?,
             template: Some(Arc::new(template)),
         })
     }
@@ -508,6 +533,31 @@ impl Template {
             .map(|p| format!("parameter {} is declared but no entry uses it", p.name))
             .collect()
     }
+}
+
+/// Each preset's name once, its K m x n and finite.
+fn presets(files: &[PresetFile], n: usize, m: usize) -> Result<Vec<Preset>, ModelError> {
+    files
+        .iter()
+        .enumerate()
+        .map(|(i, file)| {
+            let at = |what: &str| format!("preset[{i}].{what}");
+            identifier(&at("name"), &file.name)?;
+            label(&at("source"), &file.source)?;
+            if files[..i].iter().any(|other| other.name == file.name) {
+                return Err(error(at("name"), format!("{:?} is given twice", file.name)));
+            }
+            let k = matrix(&at("K"), &file.k, m, n).map_err(|e| ModelError {
+                message: format!("{} (K is inputs x states)", e.message),
+                ..e
+            })?;
+            Ok(Preset {
+                name: file.name.clone(),
+                source: file.source.clone(),
+                k,
+            })
+        })
+        .collect()
 }
 
 fn push_rows<'a>(out: &mut Vec<(String, &'a Entry)>, name: &str, rows: &'a [Vec<Entry>]) {
@@ -883,6 +933,8 @@ mod tests {
                 "not a name",
             ),
             ("domain = \"positive\"", "domain = \"big\"", "model", "big"),
+            ("K = [[-1700.3", "K = [[1, -1700.3", "preset[0].K[0]", "5 columns"),
+            ("name = \"comparison\"", "name = \"paper\"", "preset[1].name", "twice"),
         ];
         for (from, to, entry, needle) in cases {
             let got = with(text, from, to).unwrap_err();

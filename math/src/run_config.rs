@@ -8,6 +8,10 @@ use crate::pwa::PwaModel;
 use std::path::Path;
 
 #[derive(Debug, Clone, PartialEq)]
+#[expect(
+    clippy::large_enum_variant,
+    reason = "read once per process and never moved in a loop"
+)]
 pub enum RunConfig {
     Family(Config),
     Model(ModelConfig),

@@ -5,12 +5,18 @@
 
 use crate::curves::{self, Axis, Curve};
 use crate::{Common, solver_failure};
+use nalgebra::DMatrix;
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 use tandem::gains::{GainSource, resolve};
+use tandem::model_box::ModelBox;
+use tandem::model_config::ModelConfig;
+use tandem::pwa_gains::ModelGains;
+use tandem::run_config::RunConfig;
 use tandem::{FingerprintCheck, Gain, PlantParams};
-use tandem_cli::Failure;
+use tandem_cli::{Exit, Failure};
 use tandem_synth::outcome::{Map, MapCurve, entries};
+use tandem_synth::pwa::{self, Refusal};
 use tandem_synth::uncertain::{ParamBox, grid, rate_at};
 
 /// Most points a map takes: each is a bisection of about 20 SDPs.
@@ -60,10 +66,7 @@ fn gains(args: &MapArgs, plant: &PlantParams) -> Result<Vec<(String, Gain)>, Fai
     }
     for path in &args.gains {
         let gains = resolve(&GainSource::File(path.clone()), plant, check)?;
-        let stem = path
-            .file_stem()
-            .map_or("gains".into(), |s| s.to_string_lossy().into_owned());
-        out.push((stem, gains.k));
+        out.push((stem(path), gains.k));
     }
     for (i, text) in args.gain.iter().enumerate() {
         let values: Vec<f64> = text
@@ -90,49 +93,114 @@ fn gains(args: &MapArgs, plant: &PlantParams) -> Result<Vec<(String, Gain)>, Fai
 fn axis(args: &MapArgs) -> Result<(tandem_synth::uncertain::Param, Axis), Failure> {
     let region = ParamBox::parse(&args.over).map_err(|e| Failure::usage(format!("--over {e}")))?;
     let [range] = region.ranges[..] else {
-        return Err(Failure::usage(format!(
-            "--over {}: one parameter, NAME=LO:HI",
-            args.over
-        )));
+        return Err(one_parameter(args));
     };
-    let least = if range.lo == range.hi { 1 } else { 2 };
+    let axis = axis_of(args, range.param.name(), range.lo, range.hi)?;
+    Ok((range.param, axis))
+}
+
+fn one_parameter(args: &MapArgs) -> Failure {
+    Failure::usage(format!("--over {}: one parameter, NAME=LO:HI", args.over))
+}
+
+/// `--points` values of `name` from `lo` to `hi`, the count checked.
+fn axis_of(args: &MapArgs, name: &str, lo: f64, hi: f64) -> Result<Axis, Failure> {
+    let least = if lo == hi { 1 } else { 2 };
     if !(least..=MAX_POINTS).contains(&args.points) {
         return Err(Failure::usage(format!(
             "--points must be within {least}..={MAX_POINTS} for {}, got {}",
             args.over, args.points
         )));
     }
-    let name = range.param.name().to_string();
-    let values = grid(range.lo, range.hi, args.points);
-    let label = format!("{name} (the other parameters nominal)");
-    Ok((
-        range.param,
-        Axis {
-            name,
-            values,
-            label,
-        },
-    ))
+    Ok(Axis {
+        name: name.to_string(),
+        values: grid(lo, hi, args.points),
+        label: format!("{name} (the other parameters nominal)"),
+    })
+}
+
+/// A model's gains to map: its presets, gains files and --gain (m x n,
+/// row by row), each with its column name.
+fn model_gains(
+    args: &MapArgs,
+    found: &ModelConfig,
+) -> Result<Vec<(String, DMatrix<f64>)>, Failure> {
+    let mut out = Vec::new();
+    for name in &args.preset {
+        out.push((
+            name.clone(),
+            crate::model_cli::preset(found, name)?.k.clone(),
+        ));
+    }
+    for path in &args.gains {
+        let loaded = ModelGains::load(path, &found.model)?;
+        out.push((stem(path), loaded.k));
+    }
+    for (i, text) in args.gain.iter().enumerate() {
+        let values: Vec<f64> = text
+            .split(',')
+            .map(|v| v.trim().parse::<f64>())
+            .collect::<Result<_, _>>()
+            .map_err(|_| Failure::usage(format!("--gain {text}: expected numbers, row by row")))?;
+        out.push((
+            format!("K{}", i + 1),
+            crate::model_cli::gain_of(&values, &found.model)?,
+        ));
+    }
+    if out.is_empty() {
+        return Err(Failure::usage(
+            "give at least one --preset, --gain or --gains",
+        ));
+    }
+    Ok(out)
+}
+
+fn stem(path: &std::path::Path) -> String {
+    path.file_stem()
+        .map_or("gains".into(), |s| s.to_string_lossy().into_owned())
+}
+
+/// Each gain's certified rate at each point of the axis on a model.
+fn model_curves(args: &MapArgs, found: &ModelConfig) -> Result<(Axis, Vec<Curve>), Failure> {
+    let model = &found.model;
+    let region =
+        ModelBox::parse(&args.over, model).map_err(|e| Failure::usage(format!("--over {e}")))?;
+    let [interval] = &region.intervals[..] else {
+        return Err(one_parameter(args));
+    };
+    let axis = axis_of(args, &interval.name, interval.lo, interval.hi)?;
+    let points = axis
+        .values
+        .iter()
+        .map(|&v| model.at(&[(interval.name.clone(), v)]))
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(|e| Failure::usage(format!("--over {}: {e}", args.over)))?;
+    let mut curves = Vec::new();
+    for (name, k) in model_gains(args, found)? {
+        let rates = points
+            .iter()
+            .map(|point| match pwa::certified_decay_rate(point, &k) {
+                Ok(found) => Ok(found.map(|(rate, _)| rate)),
+                Err(Refusal::Solver(e)) => Err(solver_failure(e)),
+                Err(e) => Err(Failure::new(Exit::NoCertificate, e.to_string())),
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        let k = k.transpose().iter().copied().collect();
+        curves.push(Curve { name, k, rates });
+    }
+    Ok((axis, curves))
 }
 
 pub fn run(args: MapArgs) -> Result<(), Failure> {
-    let config = crate::model_cli::family_only(&args.common, "map")?;
-    let (param, axis) = axis(&args)?;
     for (flag, path) in [("--csv", &args.csv), ("--png", &args.png)] {
         if let Some(path) = path {
             tandem_cli::check_output(flag, path)?;
         }
     }
-    let mut curves = Vec::new();
-    for (name, k) in gains(&args, &config.plant)? {
-        let rates = axis
-            .values
-            .iter()
-            .map(|&v| rate_at(&config.plant, param, v, &k).map_err(solver_failure))
-            .collect::<Result<Vec<_>, _>>()?;
-        let k = entries(&k);
-        curves.push(Curve { name, k, rates });
-    }
+    let (axis, curves) = match crate::model_cli::object(&args.common)? {
+        RunConfig::Family(config) => family_curves(&args, &config.plant)?,
+        RunConfig::Model(found) => model_curves(&args, &found)?,
+    };
     if let Some(path) = &args.csv {
         curves::write(path, &curves::csv(&axis, &curves))?;
     }
@@ -150,6 +218,22 @@ pub fn run(args: MapArgs) -> Result<(), Failure> {
         );
     }
     Ok(())
+}
+
+/// Each gain's certified rate at each point of the axis, the family's.
+fn family_curves(args: &MapArgs, plant: &PlantParams) -> Result<(Axis, Vec<Curve>), Failure> {
+    let (param, axis) = axis(args)?;
+    let mut curves = Vec::new();
+    for (name, k) in gains(args, plant)? {
+        let rates = axis
+            .values
+            .iter()
+            .map(|&v| rate_at(plant, param, v, &k).map_err(solver_failure))
+            .collect::<Result<Vec<_>, _>>()?;
+        let k = entries(&k);
+        curves.push(Curve { name, k, rates });
+    }
+    Ok((axis, curves))
 }
 
 fn map_outcome(axis: &Axis, curves: &[Curve]) -> Map {

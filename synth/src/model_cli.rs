@@ -13,9 +13,8 @@ use crate::{
 };
 use nalgebra::DMatrix;
 use std::path::Path;
-use tandem::Config;
 use tandem::model_config::ModelConfig;
-use tandem::pwa::PwaModel;
+use tandem::pwa::{Preset, PwaModel};
 use tandem::pwa_gains::{ModelGains, ModelGainsFile};
 use tandem::run_config::RunConfig;
 use tandem_cli::{Exit, Failure};
@@ -41,23 +40,6 @@ pub fn object(common: &Common) -> Result<RunConfig, Failure> {
         }
     }
     Ok(object)
-}
-
-/// The family's config, or a usage error naming what needs it.
-pub fn family_only(common: &Common, what: &str) -> Result<Config, Failure> {
-    match object(common)? {
-        RunConfig::Family(config) => Ok(config),
-        RunConfig::Model(found) => Err(no_parameters(&found, what)),
-    }
-}
-
-fn no_parameters(found: &ModelConfig, what: &str) -> Failure {
-    Failure::usage(format!(
-        "{what} needs the paper's family of named parameters ([plant] in a config); the model \
-         {} ({}) is given as explicit matrices and has no box or parameter to vary",
-        found.model.name,
-        found.model_path.display()
-    ))
 }
 
 fn refused(e: Refusal) -> Failure {
@@ -224,11 +206,6 @@ fn save(
 /// `certify --model`: the gain from --gain (m x n, row by row) or --gains.
 pub fn certify(args: &CertifyArgs, found: &ModelConfig) -> Result<(), Failure> {
     let model = &found.model;
-    if args.preset.is_some() {
-        return Err(Failure::usage(
-            "--preset names a gain of the paper's family; on a model give --gain or --gains",
-        ));
-    }
     let sound = args
         .uncertain
         .uncertain
@@ -238,6 +215,21 @@ pub fn certify(args: &CertifyArgs, found: &ModelConfig) -> Result<(), Failure> {
     let alpha = positive("alpha", args.alpha)?;
     loop_cli::loop_rate(args.loop_args.rate, found.timing.rate_hz)?;
     let candidate = match (&args.gain, &args.gains) {
+        _ if args.preset.is_some() && (args.gain.is_some() || args.gains.is_some()) => {
+            return Err(Failure::usage(
+                "give exactly one of --preset, --gain, --gains",
+            ));
+        }
+        _ if args.preset.is_some() => {
+            let name = args.preset.as_deref().unwrap_or_default();
+            let preset = preset(found, name)?;
+            Candidate {
+                k: preset.k.clone(),
+                method: "preset".into(),
+                origin: format!("--preset {name} ({})", preset.source),
+                solver: None,
+            }
+        }
         (Some(values), None) => Candidate {
             k: gain_of(values, model)?,
             method: "given".into(),
@@ -253,7 +245,11 @@ pub fn certify(args: &CertifyArgs, found: &ModelConfig) -> Result<(), Failure> {
                 solver: None,
             }
         }
-        _ => return Err(Failure::usage("give exactly one of --gain, --gains")),
+        _ => {
+            return Err(Failure::usage(
+                "give exactly one of --preset, --gain, --gains",
+            ));
+        }
     };
     let k = candidate.k.clone();
     let certified = assess(found, candidate, alpha, Some(&args.loop_args))?;
@@ -265,7 +261,25 @@ pub fn certify(args: &CertifyArgs, found: &ModelConfig) -> Result<(), Failure> {
     Ok(())
 }
 
-fn gain_of(values: &[f64], model: &PwaModel) -> Result<DMatrix<f64>, Failure> {
+/// A gain the model file publishes, or a usage error naming those it has.
+pub fn preset<'a>(found: &'a ModelConfig, name: &str) -> Result<&'a Preset, Failure> {
+    let model = &found.model;
+    model
+        .presets
+        .iter()
+        .find(|p| p.name == name)
+        .ok_or_else(|| {
+            let names: Vec<&str> = model.presets.iter().map(|p| p.name.as_str()).collect();
+            Failure::usage(format!(
+                "--preset {name}: {} ({}) publishes no gain of that name (it publishes {})",
+                model.name,
+                found.model_path.display(),
+                tandem::model_parameters::list(&names)
+            ))
+        })
+}
+
+pub fn gain_of(values: &[f64], model: &PwaModel) -> Result<DMatrix<f64>, Failure> {
     let (m, n) = (model.n_inputs(), model.n_states());
     if values.len() != m * n || values.iter().any(|v| !v.is_finite()) {
         return Err(Failure::usage(format!(

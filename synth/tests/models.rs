@@ -515,3 +515,44 @@ fn the_chain_gets_a_certified_incremental_gain_within_its_bound() {
         "{recertified} vs {rate}"
     );
 }
+
+/// The published gains are the paper's model file's presets, and its map
+/// is the family's, point for point.
+#[test]
+fn the_paper_s_presets_and_map_come_from_its_model_file() {
+    let paper = model("paper.toml");
+    for preset in ["paper", "comparison"] {
+        let family: Certified = parsed(&synth(&["certify", "--preset", preset, "--json"]));
+        let general: ModelCertified = parsed(&synth(&[
+            "certify", "--model", &paper, "--preset", preset, "--json",
+        ]));
+        assert_eq!(general.k, vec![family.k.to_vec()], "{preset}");
+        assert_eq!(general.certified_decay_rate, family.certified_decay_rate);
+    }
+    let map = [
+        "map",
+        "--preset",
+        "paper",
+        "--preset",
+        "comparison",
+        "--over",
+        "k2=1:100",
+    ];
+    let map = [&map[..], &["--points", "4", "--json"]].concat();
+    let family: serde_json::Value = parsed(&synth(&map));
+    let general: serde_json::Value = parsed(&synth(&[&map[..], &["--model", &paper]].concat()));
+    assert_eq!(general, family);
+    let out = synth(&[
+        "certify",
+        "--model",
+        &model("chua.toml"),
+        "--preset",
+        "paper",
+    ]);
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+    assert!(
+        stderr(&out).contains("publishes no gain of that name"),
+        "{}",
+        stderr(&out)
+    );
+}
