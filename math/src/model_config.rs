@@ -6,12 +6,17 @@
 use crate::config::{ConfigError, Timing};
 use crate::pwa::PwaModel;
 use serde::Deserialize;
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct ModelConfigFile {
     model: PathBuf,
+    /// Values for some of the model's named parameters (the softer object
+    /// is the paper's model with k = 2.5).
+    #[serde(default)]
+    parameters: BTreeMap<String, f64>,
     #[serde(rename = "loop", default)]
     timing: Timing,
 }
@@ -19,6 +24,8 @@ struct ModelConfigFile {
 #[derive(serde::Serialize)]
 struct ModelConfigFileOut<'a> {
     model: &'a Path,
+    #[serde(skip_serializing_if = "BTreeMap::is_empty")]
+    parameters: BTreeMap<String, f64>,
     #[serde(rename = "loop")]
     timing: Timing,
 }
@@ -28,7 +35,10 @@ struct ModelConfigFileOut<'a> {
 pub struct ModelConfig {
     /// The model file, as resolved.
     pub model_path: PathBuf,
+    /// The model at the config's parameter values.
     pub model: PwaModel,
+    /// The parameter values the config sets (the model file's elsewhere).
+    pub parameters: BTreeMap<String, f64>,
     pub timing: Timing,
 }
 
@@ -48,23 +58,43 @@ fn model_error(path: &Path, message: String) -> ConfigError {
 impl ModelConfig {
     /// A model file on its own, at the default timing (1 kHz, 20 s).
     pub fn of_model_file(path: &Path) -> Result<Self, ConfigError> {
-        Self::with_timing(path, Timing::default())
+        Self::with_timing(path, BTreeMap::new(), Timing::default())
     }
 
-    fn with_timing(model_path: &Path, timing: Timing) -> Result<Self, ConfigError> {
+    fn with_timing(
+        model_path: &Path,
+        parameters: BTreeMap<String, f64>,
+        timing: Timing,
+    ) -> Result<Self, ConfigError> {
         let text = crate::input::read_text(model_path).map_err(|source| ConfigError::Io {
             path: model_path.to_path_buf(),
             source,
         })?;
-        Self::of_model_text(&text, model_path, timing)
+        Self::of_model_text(&text, model_path, parameters, timing)
     }
 
-    fn of_model_text(text: &str, model_path: &Path, timing: Timing) -> Result<Self, ConfigError> {
+    fn of_model_text(
+        text: &str,
+        model_path: &Path,
+        parameters: BTreeMap<String, f64>,
+        timing: Timing,
+    ) -> Result<Self, ConfigError> {
         timing.validate()?;
         let model = PwaModel::parse(text).map_err(|e| model_error(model_path, e.to_string()))?;
+        let model = match parameters.is_empty() {
+            true => model,
+            false => {
+                let values: Vec<(String, f64)> = parameters.clone().into_iter().collect();
+                model.at(&values).map_err(|e| ConfigError::Invalid {
+                    field: "parameters".into(),
+                    reason: format!("{}: {e}", model_path.display()),
+                })?
+            }
+        };
         Ok(Self {
             model_path: model_path.to_path_buf(),
             model,
+            parameters,
             timing,
         })
     }
@@ -79,13 +109,14 @@ impl ModelConfig {
     ) -> Result<Self, ConfigError> {
         let file: ModelConfigFile =
             toml::from_str(text).map_err(|e| model_error(origin, e.to_string()))?;
-        Self::of_model_text(model_text, model_origin, file.timing)
+        Self::of_model_text(model_text, model_origin, file.parameters, file.timing)
     }
 
     /// The config as a file naming its model at `model_path`.
     pub fn to_toml(&self, model_path: &Path) -> String {
         let file = ModelConfigFileOut {
             model: model_path,
+            parameters: self.parameters.clone(),
             timing: self.timing,
         };
         toml::to_string(&file).expect("a path and two numbers serialize")
@@ -128,7 +159,7 @@ impl ModelConfig {
         let file: ModelConfigFile =
             toml::from_str(text).map_err(|e| model_error(origin, e.to_string()))?;
         let base = origin.parent().unwrap_or(Path::new("."));
-        Self::with_timing(&base.join(&file.model), file.timing)
+        Self::with_timing(&base.join(&file.model), file.parameters, file.timing)
     }
 }
 
@@ -178,6 +209,36 @@ mod tests {
         )
         .unwrap_err();
         assert!(bad.to_string().contains("model.toml"), "{bad}");
+    }
+
+    #[test]
+    fn a_config_sets_the_model_s_parameters_and_keeps_them_when_written() {
+        let text = "model = \"../models/paper.toml\"\n[parameters]\nk = 2.5\n";
+        let soft = ModelConfig::parse(text, &config_path()).unwrap();
+        let family = crate::config::Config::load(
+            &Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/soft-object.toml"),
+        )
+        .unwrap();
+        let compiled = PwaModel::of_plant(&crate::model::Plant::new(family.plant));
+        assert_eq!(soft.model.fingerprint(), compiled.fingerprint());
+        let model_text = std::fs::read_to_string(&soft.model_path).unwrap();
+        let written = soft.to_toml(Path::new("model.toml"));
+        assert!(written.contains("[parameters]\nk = 2.5"), "{written}");
+        let again = ModelConfig::parse_with_model(
+            &written,
+            Path::new("c.toml"),
+            &model_text,
+            Path::new("model.toml"),
+        )
+        .unwrap();
+        assert_eq!(again.model.fingerprint(), soft.model.fingerprint());
+        let unknown = "model = \"../models/paper.toml\"\n[parameters]\nq = 2.5\n";
+        let got = ModelConfig::parse(unknown, &config_path()).unwrap_err();
+        assert_eq!(got.field(), Some("parameters"), "{got}");
+        assert!(got.to_string().contains("parameter q"), "{got}");
+        let massless = "model = \"../models/paper.toml\"\n[parameters]\nm1 = 0\n";
+        let got = ModelConfig::parse(massless, &config_path()).unwrap_err();
+        assert!(got.to_string().contains("must be > 0"), "{got}");
     }
 
     #[test]

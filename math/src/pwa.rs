@@ -933,8 +933,18 @@ mod tests {
                 "not a name",
             ),
             ("domain = \"positive\"", "domain = \"big\"", "model", "big"),
-            ("K = [[-1700.3", "K = [[1, -1700.3", "preset[0].K[0]", "5 columns"),
-            ("name = \"comparison\"", "name = \"paper\"", "preset[1].name", "twice"),
+            (
+                "K = [[-1700.3",
+                "K = [[1, -1700.3",
+                "preset[0].K[0]",
+                "5 columns",
+            ),
+            (
+                "name = \"comparison\"",
+                "name = \"paper\"",
+                "preset[1].name",
+                "twice",
+            ),
         ];
         for (from, to, entry, needle) in cases {
             let got = with(text, from, to).unwrap_err();

@@ -127,7 +127,7 @@ struct CertifyArgs {
     gains: Option<PathBuf>,
     /// Accept a gains file or preset made for other plant parameters.
     #[arg(long)]
-    allow_plant_mismatch: bool,
+    pub allow_plant_mismatch: bool,
     /// alpha1 for the Theorem 4.1 feasibility test.
     #[arg(long, default_value_t = 1e-4)]
     alpha: f64,

@@ -129,7 +129,9 @@ fn model_gains(
     for name in &args.preset {
         out.push((
             name.clone(),
-            crate::model_cli::preset(found, name)?.k.clone(),
+            crate::model_cli::preset(found, name, args.allow_plant_mismatch)?
+                .k
+                .clone(),
         ));
     }
     for path in &args.gains {

@@ -222,7 +222,7 @@ pub fn certify(args: &CertifyArgs, found: &ModelConfig) -> Result<(), Failure> {
         }
         _ if args.preset.is_some() => {
             let name = args.preset.as_deref().unwrap_or_default();
-            let preset = preset(found, name)?;
+            let preset = preset(found, name, args.allow_plant_mismatch)?;
             Candidate {
                 k: preset.k.clone(),
                 method: "preset".into(),
@@ -262,9 +262,15 @@ pub fn certify(args: &CertifyArgs, found: &ModelConfig) -> Result<(), Failure> {
 }
 
 /// A gain the model file publishes, or a usage error naming those it has.
-pub fn preset<'a>(found: &'a ModelConfig, name: &str) -> Result<&'a Preset, Failure> {
+/// It was published for the model at the file's values: where the config
+/// sets others, only `allow_mismatch` takes it there.
+pub fn preset<'a>(
+    found: &'a ModelConfig,
+    name: &str,
+    allow_mismatch: bool,
+) -> Result<&'a Preset, Failure> {
     let model = &found.model;
-    model
+    let preset = model
         .presets
         .iter()
         .find(|p| p.name == name)
@@ -276,7 +282,21 @@ pub fn preset<'a>(found: &'a ModelConfig, name: &str) -> Result<&'a Preset, Fail
                 found.model_path.display(),
                 tandem::model_parameters::list(&names)
             ))
-        })
+        })?;
+    if !found.parameters.is_empty() && !allow_mismatch {
+        let set: Vec<String> = found
+            .parameters
+            .iter()
+            .map(|(n, v)| format!("{n} = {v}"))
+            .collect();
+        return Err(Failure::usage(format!(
+            "--preset {name} was published for {} at its file's parameter values, and the config \
+             sets {}; pass --allow-plant-mismatch to certify it there anyway",
+            model.name,
+            set.join(", ")
+        )));
+    }
+    Ok(preset)
 }
 
 pub fn gain_of(values: &[f64], model: &PwaModel) -> Result<DMatrix<f64>, Failure> {

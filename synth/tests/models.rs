@@ -556,3 +556,35 @@ fn the_paper_s_presets_and_map_come_from_its_model_file() {
         stderr(&out)
     );
 }
+
+/// A config that names a model sets its parameters: the softer object is
+/// the paper's model with k = 2.5, the family's soft object to the bit, and
+/// the paper's published K is taken there only when asked.
+#[test]
+fn a_config_sets_the_model_s_parameters() {
+    let dir = scratch("soft");
+    let config = dir.join("soft.toml");
+    let text = format!("model = {:?}\n[parameters]\nk = 2.5\n", model("paper.toml"));
+    std::fs::write(&config, text).unwrap();
+    let config = config.display().to_string();
+    let soft = root().join("config/soft-object.toml").display().to_string();
+    let args = [
+        "certify",
+        "--preset",
+        "paper",
+        "--allow-plant-mismatch",
+        "--json",
+    ];
+    let family: Certified = parsed(&synth(&[&args[..], &["--config", &soft]].concat()));
+    let general: ModelCertified = parsed(&synth(&[&args[..], &["--config", &config]].concat()));
+    assert_eq!(general.certified_decay_rate, None);
+    assert_eq!(general.certified_decay_rate, family.certified_decay_rate);
+    assert_eq!(general.spectral_abscissa, family.spectral_abscissa.to_vec());
+    let out = synth(&["certify", "--preset", "paper", "--config", &config]);
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+    assert!(
+        stderr(&out).contains("the config sets k = 2.5"),
+        "{}",
+        stderr(&out)
+    );
+}
