@@ -4,7 +4,9 @@
 //! another model. The paper's family keeps its own files (`gains`), which
 //! carry the plant's fingerprint instead.
 
-use crate::gains::{GainsError, SolverFigures};
+use crate::gains::{Coverage, FingerprintCheck, GainsError, SolverFigures};
+use crate::model::PlantParams;
+use crate::param_box::ParamBox;
 use crate::pwa::PwaModel;
 use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
@@ -90,6 +92,9 @@ impl ModelGains {
 
     /// Parses a model's gains TOML; `origin` names it in errors.
     pub fn parse(text: &str, origin: &Path, model: &PwaModel) -> Result<Self, GainsError> {
+        if is_the_family_s(text) {
+            return Self::of_family_file(text, origin, model);
+        }
         let file: ModelGainsFile = toml::from_str(text).map_err(|e| GainsError::Parse {
             path: origin.to_path_buf(),
             message: e.to_string(),
@@ -123,6 +128,82 @@ impl ModelGains {
             origin: origin.to_path_buf(),
         })
     }
+}
+
+/// Whether a gains file is in the family's format (`./run.sh`'s
+/// `theorem.toml`, `paper.toml`, `robust.toml` before models had named
+/// parameters): K as one row, bound to the plant's fingerprint.
+fn is_the_family_s(text: &str) -> bool {
+    text.parse::<toml::Table>()
+        .is_ok_and(|table| table.contains_key("plant_fingerprint"))
+}
+
+impl ModelGains {
+    /// A family gains file on a model that declares the family's seven
+    /// parameters (models/paper.toml): loaded with the same meaning, on the
+    /// plant it was made for or in its certified box.
+    fn of_family_file(text: &str, origin: &Path, model: &PwaModel) -> Result<Self, GainsError> {
+        let mismatch = |why: String| GainsError::ModelMismatch {
+            path: origin.to_path_buf(),
+            made_for: format!("the paper's family of objects ({why})"),
+            in_use: format!("{} ({})", model.name, model.fingerprint()),
+        };
+        let plant = family_plant(model).ok_or_else(|| {
+            mismatch(format!(
+                "{} does not declare m1, m2, c, c1, k, k2 and d2",
+                model.name
+            ))
+        })?;
+        let family = crate::gains::Gains::parse(text, origin, &plant, FingerprintCheck::Override)?;
+        match family.coverage(&plant) {
+            Coverage::Outside(why) if family.certified_box.is_some() => {
+                return Err(GainsError::OutsideBox {
+                    path: origin.to_path_buf(),
+                    region: family
+                        .certified_box
+                        .as_ref()
+                        .map(ParamBox::describe)
+                        .unwrap_or_default(),
+                    why,
+                });
+            }
+            Coverage::Outside(why) => return Err(mismatch(why)),
+            Coverage::Nominal | Coverage::InBox => {}
+        }
+        if model.n_inputs() != 1 || model.n_states() != family.k.len() {
+            return Err(mismatch(format!("K has {} entries", family.k.len())));
+        }
+        let k = DMatrix::from_row_slice(1, family.k.len(), family.k.as_slice());
+        let mut file = ModelGainsFile::new(model, &family.method, &k);
+        file.certified_decay_rate = family.certified_decay_rate;
+        file.solver = family.solver;
+        file.certified_box = family.certified_box.as_ref().map(|region| {
+            let bounds = region
+                .ranges
+                .iter()
+                .map(|r| (r.param.name().to_string(), [r.lo, r.hi]));
+            bounds.collect()
+        });
+        Ok(Self {
+            k,
+            file,
+            origin: origin.to_path_buf(),
+        })
+    }
+}
+
+/// The family's plant at a model's values, if it declares all seven.
+fn family_plant(model: &PwaModel) -> Option<PlantParams> {
+    let value = |name: &str| crate::model_parameters::value_of(&model.parameters, name);
+    Some(PlantParams {
+        m1: value("m1")?,
+        m2: value("m2")?,
+        c: value("c")?,
+        c1: value("c1")?,
+        k: value("k")?,
+        k2: value("k2")?,
+        d2: value("d2")?,
+    })
 }
 
 /// Whether a gain certified on a box was made for this model at other
@@ -225,6 +306,24 @@ mod tests {
         file.certified_box = None;
         let nominal_only = toml::to_string(&file).unwrap();
         assert!(ModelGains::parse(&nominal_only, path, &soft).is_err());
+    }
+
+    #[test]
+    fn a_family_gains_file_loads_on_the_paper_s_model_in_its_box_only() {
+        let text = include_str!("../../synth/tests/fixtures/gains-v1/robust.toml");
+        let paper = model(include_str!("../../models/paper.toml"));
+        let path = Path::new("robust.toml");
+        let nominal = ModelGains::parse(text, path, &paper).unwrap();
+        assert_eq!(nominal.k.shape(), (1, 4));
+        assert_eq!(nominal.file.method, "robust");
+        let soft = paper.at(&[("k".into(), 4.0)]).unwrap();
+        assert_eq!(ModelGains::parse(text, path, &soft).unwrap().k, nominal.k);
+        let stiff = paper.at(&[("k".into(), 20.0)]).unwrap();
+        let refused = ModelGains::parse(text, path, &stiff).unwrap_err().to_string();
+        assert!(refused.contains("k = 20 is outside 2.5..10"), "{refused}");
+        let theorem = include_str!("../../synth/tests/fixtures/gains-v1/theorem.toml");
+        let refused = ModelGains::parse(theorem, path, &soft).unwrap_err().to_string();
+        assert!(refused.contains("the paper's family"), "{refused}");
     }
 
     #[test]

@@ -65,6 +65,53 @@ fn the_paper_s_gains_files_certify_as_before() {
     close(&boxed, "robust_decay_rate", 0.362);
 }
 
+/// The same files on the paper's model file: the same rates, and the
+/// robust gain over its box.
+#[test]
+fn the_paper_s_gains_files_certify_as_before_on_its_model_file() {
+    let paper = model("paper.toml");
+    for (name, rate) in [
+        ("theorem.toml", 0.45724999999999993),
+        ("paper.toml", 0.7860625),
+        ("comparison.toml", 0.07287604177327059),
+        ("robust.toml", 0.7935678342147037),
+    ] {
+        let args = [
+            "certify",
+            "--model",
+            &paper,
+            "--gains",
+            &fixture(name),
+            "--json",
+        ];
+        close(&certified(&args), "certified_decay_rate", rate);
+    }
+    let boxed = certified(&[
+        "certify",
+        "--model",
+        &paper,
+        "--gains",
+        &fixture("robust.toml"),
+        "--uncertain",
+        "k=2.5:10",
+        "--json",
+    ]);
+    close(&boxed, "robust_decay_rate", 0.362);
+    let chua = synth(&[
+        "certify",
+        "--model",
+        &model("chua.toml"),
+        "--gains",
+        &fixture("paper.toml"),
+    ]);
+    assert_eq!(chua.status.code(), Some(2), "{}", stderr(&chua));
+    assert!(
+        stderr(&chua).contains("does not declare m1, m2"),
+        "{}",
+        stderr(&chua)
+    );
+}
+
 #[test]
 fn chua_s_gains_files_certify_as_before() {
     for (name, rate) in [
