@@ -319,10 +319,14 @@ mod tests {
         let soft = paper.at(&[("k".into(), 4.0)]).unwrap();
         assert_eq!(ModelGains::parse(text, path, &soft).unwrap().k, nominal.k);
         let stiff = paper.at(&[("k".into(), 20.0)]).unwrap();
-        let refused = ModelGains::parse(text, path, &stiff).unwrap_err().to_string();
+        let refused = ModelGains::parse(text, path, &stiff)
+            .unwrap_err()
+            .to_string();
         assert!(refused.contains("k = 20 is outside 2.5..10"), "{refused}");
         let theorem = include_str!("../../synth/tests/fixtures/gains-v1/theorem.toml");
-        let refused = ModelGains::parse(theorem, path, &soft).unwrap_err().to_string();
+        let refused = ModelGains::parse(theorem, path, &soft)
+            .unwrap_err()
+            .to_string();
         assert!(refused.contains("the paper's family"), "{refused}");
     }
 

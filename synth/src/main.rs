@@ -95,8 +95,9 @@ pub struct SolveArgs {
     /// the paper gain's norm, 1929.
     #[arg(long)]
     pub max_gain: Option<f64>,
-    /// Robust: the box of object parameters (NAME among m1, m2, c, c1, k,
-    /// k2; e.g. k=5:10,c=1:4); the gains file carries it.
+    /// Robust: the box of parameters (NAME among the model's parameters,
+    /// the family's m1, m2, c, c1, k, k2; e.g. k=5:10,c=1:4); the gains
+    /// file carries it.
     #[arg(long, value_name = "NAME=LO:HI,...")]
     pub uncertain: Option<String>,
     /// How the synthesis imposes |K| <= G (docs/synthesis.md compares them).

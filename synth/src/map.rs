@@ -24,7 +24,8 @@ const MAX_POINTS: usize = 1000;
 
 #[derive(clap::Args)]
 pub struct MapArgs {
-    /// A published gain (paper or comparison); repeat for more columns.
+    /// A published gain (paper or comparison, or a model's preset); repeat
+    /// for more columns.
     #[arg(long)]
     preset: Vec<String>,
     /// A gain as k1,k2,k3,k4; repeat for more columns.
@@ -36,7 +37,8 @@ pub struct MapArgs {
     /// Accept gains files made for other plant parameters.
     #[arg(long)]
     allow_plant_mismatch: bool,
-    /// The parameter and its range (NAME among m1, m2, c, c1, k, k2).
+    /// The parameter and its range (NAME among the model's parameters, the
+    /// family's m1, m2, c, c1, k, k2).
     #[arg(long, value_name = "NAME=LO:HI")]
     over: String,
     /// How many values, both ends included.

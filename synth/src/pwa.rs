@@ -287,17 +287,54 @@ pub fn synthesize_over_at(
     };
     let mut objective = vec![0.0; vars];
     objective[vars - 1] = 1.0;
-    let solution = Problem {
+    let problem = Problem {
         n_vars: vars,
         objective,
         system: Box::new(system),
         bound: None,
+    };
+    let checked = |solution: &Solution, own_p: bool| {
+        let (s, r, _) = split(&solution.x);
+        accepted(models, max_gain, alpha, solution, s, r, own_p)
+    };
+    let optimum = problem.solve()?;
+    if let Some(found) = checked(&optimum, false)? {
+        return Ok(Some(found));
     }
-    .solve()?;
+    // The optimum sits on the boundary, where the solver may stall or its
+    // point miss the strict margin: any strictly feasible point certifies
+    // alpha as well; failing both, either point's gain with a P of its own.
+    let (_, interior) = problem.phase_one_point()?;
+    if let Some(found) = interior
+        .as_ref()
+        .map(|i| checked(i, false))
+        .transpose()?
+        .flatten()
+    {
+        return Ok(Some(found));
+    }
+    if let Some(found) = checked(&optimum, true)? {
+        return Ok(Some(found));
+    }
+    Ok(interior.map(|i| checked(&i, true)).transpose()?.flatten())
+}
+
+/// The gain of a solver's point, if the point certifies it: K = R S^-1
+/// within the bound, and the S-form LMIs hold at K (congruent to the
+/// P-form with P = S^-1); with `own_p`, the P-form ones with P = S^-1 or
+/// with a P of its own.
+fn accepted(
+    models: &[PwaModel],
+    max_gain: f64,
+    alpha: f64,
+    solution: &Solution,
+    s: DMatrix<f64>,
+    r: DMatrix<f64>,
+    own_p: bool,
+) -> Result<Option<Synthesized>, SdpError> {
     if !solution.solved() {
         return Ok(None);
     }
-    let (s, r, _) = split(&solution.x);
     let Some(k) = s.clone().try_inverse().map(|inverse| &r * inverse) else {
         return Ok(None);
     };
@@ -307,18 +344,40 @@ pub fn synthesize_over_at(
     if spectral_norm(&k) > max_gain * (1.0 + 1e-6) {
         return Ok(None);
     }
-    // The solver's S meets the S-form inequality with its margin, but where
-    // S is ill-conditioned (the chain's spans 1 to 1e6) P = S^{-1} meets the
-    // P-form one only to round-off: the gain then gets a P of its own.
-    let p = s.clone().try_inverse().unwrap_or_else(|| s.clone());
-    let certified =
-        check_over(models, &k, alpha, &p).passed() || certifies(models, &k, alpha)?.is_some();
-    Ok(certified.then_some(Synthesized {
+    // Where S is ill-conditioned (the chain's spans 1 to 1e6) P = S^{-1}
+    // meets the P-form inequality only to round-off: the gain then gets a
+    // P of its own.
+    let certified = match own_p {
+        false => check_s_form(models, &k, alpha, &s).passed(),
+        true => {
+            let p = s.clone().try_inverse().unwrap_or_else(|| s.clone());
+            check_over(models, &k, alpha, &p).passed() || certifies(models, &k, alpha)?.is_some()
+        }
+    };
+    Ok(certified.then(|| Synthesized {
         k,
         alpha,
         s,
-        solution,
+        solution: solution.clone(),
     }))
+}
+
+/// S > 0 and (A_q + BK) S + S (A_q + BK)^T + 2 alpha S < 0 at every mode
+/// of every model, by nalgebra alone.
+pub fn check_s_form(
+    models: &[PwaModel],
+    k: &DMatrix<f64>,
+    alpha: f64,
+    s: &DMatrix<f64>,
+) -> CheckReport {
+    let mut report = CheckReport::new();
+    report.negative("S > 0", &-s);
+    for (name, model, mode) in named_modes(models) {
+        let a = &mode.a + &model.input_matrix * k;
+        let m = &a * s + s * a.transpose() + s * (2.0 * alpha);
+        report.negative(format!("Lyapunov {name}"), &m);
+    }
+    report
 }
 
 /// K's largest singular value: what [[t I, R], [R^T, S]] >= 0 bounds.

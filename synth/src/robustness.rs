@@ -1,19 +1,20 @@
 //! `tandem-synth robustness`: how many consecutive late answers each gain
 //! tolerates, as the certified rate against N (at most N consecutive held
 //! ticks), for the paper's K, the comparison K, the theorem K and the
-//! incremental K, at the configured rate; on a model file, for its
-//! Theorem 4.1 K and its incremental K.
+//! incremental K, at the configured rate; on a model file, for the gains
+//! it publishes (its presets), its Theorem 4.1 K and its incremental K.
 
 use crate::curves::{self, Axis, Curve};
 use crate::loop_cli::{check_held, loop_rate};
 use crate::{Common, positive, solver_failure};
+use nalgebra::DMatrix;
 use std::path::PathBuf;
 use tandem::run_config::RunConfig;
 use tandem::{Gain, Plant};
 use tandem_cli::Failure;
 use tandem_synth::outcome::{HeldCurve, HeldPoint, Robustness};
 use tandem_synth::sampled::LoopMaps;
-use tandem_synth::{incremental, sampled, theorem};
+use tandem_synth::{incremental, pwa, sampled, theorem};
 
 #[derive(clap::Args)]
 pub struct RobustnessArgs {
@@ -28,7 +29,8 @@ pub struct RobustnessArgs {
     )]
     held: Vec<usize>,
     /// |K| bound of the incremental K (default: |K| of the paper's K, so the
-    /// two are compared at the same gain size; a model needs it given).
+    /// two are compared at the same gain size; on a model, of its first
+    /// preset, and one without presets needs it given).
     #[arg(long)]
     max_gain: Option<f64>,
     /// Theorem 4.1's alpha1 for the theorem K.
@@ -84,7 +86,7 @@ fn gains(plant: &Plant, args: &RobustnessArgs) -> Result<Vec<(&'static str, Gain
 /// Each gain's curve, the gains shared among the CPUs (the solves are
 /// independent and single-threaded); `gains` are the error maps of each
 /// gain at the loop's period.
-pub fn curves(gains: Vec<(&'static str, LoopMaps)>, held: &[usize]) -> Result<Vec<Curve>, Failure> {
+pub fn curves(gains: Vec<(String, LoopMaps)>, held: &[usize]) -> Result<Vec<Curve>, Failure> {
     let workers = std::thread::available_parallelism().map_or(1, |n| n.get());
     let chunk = gains.len().div_ceil(workers).max(1);
     let results: Vec<Result<Vec<Curve>, Failure>> = std::thread::scope(|scope| {
@@ -96,7 +98,7 @@ pub fn curves(gains: Vec<(&'static str, LoopMaps)>, held: &[usize]) -> Result<Ve
                         .map(|(name, maps)| {
                             let rates = sampled::held_curve(maps, held).map_err(solver_failure)?;
                             Ok(Curve {
-                                name: name.to_string(),
+                                name: name.clone(),
                                 k: maps.k.transpose().iter().copied().collect(),
                                 rates,
                             })
@@ -118,38 +120,53 @@ pub fn curves(gains: Vec<(&'static str, LoopMaps)>, held: &[usize]) -> Result<Ve
 }
 
 /// The gains of the comparison as error maps at `period`: the paper's
-/// four on the family; Theorem 4.1's and the incremental one on a model.
+/// four on the family; a model's presets, Theorem 4.1's and the
+/// incremental one on a model.
 fn compared(
     object: &RunConfig,
     args: &RobustnessArgs,
     period: f64,
-) -> Result<Vec<(&'static str, LoopMaps)>, Failure> {
+) -> Result<Vec<(String, LoopMaps)>, Failure> {
     match object {
         RunConfig::Family(config) => {
             let plant = Plant::new(config.plant);
             Ok(gains(&plant, args)?
                 .into_iter()
-                .map(|(name, k)| (name, LoopMaps::of_plant(&plant, &k, period)))
+                .map(|(name, k)| (name.to_string(), LoopMaps::of_plant(&plant, &k, period)))
                 .collect())
         }
         RunConfig::Model(found) => {
             let model = &found.model;
-            let Some(bound) = args.max_gain else {
+            let first_preset = model
+                .presets
+                .first()
+                .map(|p| pwa::spectral_norm(&p.k).ceil());
+            let Some(bound) = args.max_gain.or(first_preset) else {
                 return Err(Failure::usage(
-                    "robustness on a model needs --max-gain G for its incremental gain",
+                    "robustness on a model without presets needs --max-gain G for its \
+                     incremental gain",
                 ));
             };
             let alpha = positive("alpha", args.alpha)?;
             let bound = positive("max-gain", bound)?;
-            let theorem = crate::model_cli::theorem_gain(model, alpha)?;
+            let mut gains: Vec<(String, DMatrix<f64>)> = model
+                .presets
+                .iter()
+                .map(|p| (p.name.clone(), p.k.clone()))
+                .collect();
+            gains.push((
+                "theorem".into(),
+                crate::model_cli::theorem_gain(model, alpha)?,
+            ));
             let incremental = crate::model_cli::incremental_gain(model, bound, None)?;
-            Ok(vec![
-                ("theorem", LoopMaps::of_model(model, &theorem, period)),
-                (
-                    "incremental",
-                    LoopMaps::of_model(model, &incremental, period),
-                ),
-            ])
+            gains.push(("incremental".into(), incremental));
+            Ok(gains
+                .into_iter()
+                .map(|(name, k)| {
+                    let maps = LoopMaps::of_model(model, &k, period);
+                    (name, maps)
+                })
+                .collect())
         }
     }
 }

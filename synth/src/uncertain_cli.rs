@@ -9,9 +9,10 @@ use tandem_synth::uncertain::{BoxVerdict, ParamBox, certify_box};
 
 #[derive(clap::Args)]
 pub struct UncertainArgs {
-    /// Also certify the gain over a box of object parameters, one common P
-    /// at every vertex (NAME among m1, m2, c, c1, k, k2; e.g. k=5:20,c=1:4):
-    /// it holds for every object in the box, even one that drifts.
+    /// Also certify the gain over a box of parameters, one common P at every
+    /// vertex (NAME among the model's parameters, the family's m1, m2, c,
+    /// c1, k, k2; e.g. k=5:20,c=1:4): it holds for every object in the box,
+    /// even one that drifts.
     #[arg(long, value_name = "NAME=LO:HI,...")]
     pub uncertain: Option<String>,
 }

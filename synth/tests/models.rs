@@ -588,3 +588,31 @@ fn a_config_sets_the_model_s_parameters() {
         stderr(&out)
     );
 }
+
+/// One synthesis: the incremental gains of the paper's model file equal the
+/// family's to the bit, in the tradeoff and in the four-gain robustness
+/// comparison (its presets, Theorem 4.1's and the incremental gain).
+#[test]
+fn the_paper_s_model_gives_the_family_s_tradeoff_and_robustness() {
+    let paper = model("paper.toml");
+    for command in [
+        &["tradeoff", "--max-gain", "100,400,2000", "--json"][..],
+        &["robustness", "--held", "1,3,10", "--json"][..],
+    ] {
+        let mut family: serde_json::Value = parsed(&synth(command));
+        let general: serde_json::Value = parsed(&synth(&[command, &["--model", &paper]].concat()));
+        // |K| is the largest singular value on a model and the Euclidean
+        // norm of the family's row: the same number to round-off.
+        if let Some(rows) = family.get_mut("rows").and_then(|r| r.as_array_mut()) {
+            for (row, other) in rows.iter_mut().zip(general["rows"].as_array().unwrap()) {
+                let (a, b) = (
+                    row["gain_norm"].as_f64().unwrap(),
+                    other["gain_norm"].as_f64().unwrap(),
+                );
+                assert!((a - b).abs() <= 1e-12 * a, "{a} {b}");
+                row["gain_norm"] = other["gain_norm"].clone();
+            }
+        }
+        assert_eq!(general, family, "{command:?}");
+    }
+}
