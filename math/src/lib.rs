@@ -18,6 +18,7 @@ pub mod loop_sim;
 pub mod model;
 pub mod model_box;
 pub mod model_config;
+pub mod model_error;
 pub mod model_parameters;
 pub mod param_box;
 pub mod printable;

@@ -7,8 +7,9 @@
 //! that is not (k*k, sin(k)) refuses the box, naming it.
 
 use crate::expression::Expression;
+use crate::model_error::{ModelError, error};
 use crate::model_parameters::{Entry, list, value_of};
-use crate::pwa::{ModelError, PwaModel, error};
+use crate::pwa::PwaModel;
 
 /// The most parameters a box may leave uncertain: 2^8 = 256 corners, each
 /// with every mode's LMI in one SDP.
@@ -174,6 +175,21 @@ impl ModelBox {
     }
 }
 
+/// `LO:HI` of the entry `NAME=LO:HI`, both finite numbers.
+pub fn bounds_of(entry: &str, bounds: &str) -> Result<(f64, f64), String> {
+    let (lo, hi) = bounds
+        .split_once(':')
+        .ok_or_else(|| format!("`{entry}`: expected NAME=LO:HI"))?;
+    let number = |text: &str| {
+        text.trim()
+            .parse::<f64>()
+            .ok()
+            .filter(|v| v.is_finite())
+            .ok_or_else(|| format!("`{entry}`: {text:?} is not a finite number"))
+    };
+    Ok((number(lo)?, number(hi)?))
+}
+
 fn parse_interval(entry: &str, model: &PwaModel) -> Result<Interval, String> {
     let (name, bounds) = entry
         .split_once('=')
@@ -187,17 +203,7 @@ fn parse_interval(entry: &str, model: &PwaModel) -> Result<Interval, String> {
             list(&declared)
         ));
     };
-    let (lo, hi) = bounds
-        .split_once(':')
-        .ok_or_else(|| format!("`{entry}`: expected NAME=LO:HI"))?;
-    let number = |text: &str| {
-        text.trim()
-            .parse::<f64>()
-            .ok()
-            .filter(|v| v.is_finite())
-            .ok_or_else(|| format!("`{entry}`: {text:?} is not a finite number"))
-    };
-    let (lo, hi) = (number(lo)?, number(hi)?);
+    let (lo, hi) = bounds_of(entry, bounds)?;
     if lo > hi {
         return Err(format!("`{entry}`: LO {lo} is above HI {hi}"));
     }

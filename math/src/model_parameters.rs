@@ -4,7 +4,7 @@
 //! stiffnesses, and a box of them be certified.
 
 use crate::expression::Expression;
-use crate::pwa::{ModelError, error};
+use crate::model_error::{ModelError, error, identifier, label};
 use serde::Deserialize;
 
 /// A parameter as a model file declares it.
@@ -90,8 +90,8 @@ pub fn value_of(parameters: &[Parameter], name: &str) -> Option<f64> {
 pub fn check(parameters: &[Parameter]) -> Result<(), ModelError> {
     for (i, p) in parameters.iter().enumerate() {
         let at = |what: &str| format!("parameter[{i}].{what}");
-        crate::pwa::identifier(&at("name"), &p.name)?;
-        crate::pwa::label(&at("unit"), &p.unit)?;
+        identifier(&at("name"), &p.name)?;
+        label(&at("unit"), &p.unit)?;
         if parameters[..i].iter().any(|other| other.name == p.name) {
             return Err(error(at("name"), format!("{:?} is declared twice", p.name)));
         }

@@ -191,17 +191,7 @@ fn parse_range(entry: &str) -> Result<Range, String> {
             names.join(", ")
         )
     })?;
-    let (lo, hi) = bounds
-        .split_once(':')
-        .ok_or_else(|| format!("`{entry}`: expected NAME=LO:HI"))?;
-    let number = |text: &str| {
-        text.trim()
-            .parse::<f64>()
-            .ok()
-            .filter(|v| v.is_finite())
-            .ok_or_else(|| format!("`{entry}`: {text:?} is not a finite number"))
-    };
-    let (lo, hi) = (number(lo)?, number(hi)?);
+    let (lo, hi) = crate::model_box::bounds_of(entry, bounds)?;
     Range::new(param, lo, hi).map_err(|why| format!("`{entry}`: {why}"))
 }
 

@@ -4,16 +4,11 @@
 //! (A_q + BK)^T P + P (A_q + BK) + 2 alpha P <= 0 for q = 1, 2 proves
 //! |e(t)| <= sqrt(cond P) e^{-alpha t} |e(0)| for any master trajectory.
 
+use crate::bisection::bisect_largest;
 use crate::certificate::{CheckReport, MARGIN, SYM4, row4, sym4, to_dmatrix};
 use crate::sdp::{Constraint, Problem, SdpError, Solution, Verdict};
 use nalgebra::{DMatrix, Matrix4, RowVector4};
 use tandem::{Gain, Mode, Plant};
-
-/// S (or P) is kept within I <= S <= COND_BOUND I: the certificate's
-/// overshoot factor sqrt(cond) stays at most 1e3, and the problem bounded.
-pub const COND_BOUND: f64 = 1e6;
-/// Relative tolerance of the decay-rate bisections.
-pub const BISECTION_RELATIVE_TOLERANCE: f64 = 1e-4;
 
 fn closed_loop(plant: &Plant, mode: Mode, k: &Gain) -> Matrix4<f64> {
     plant.a(mode) + plant.input_matrix() * k
@@ -276,46 +271,6 @@ pub fn check_over_plants(plants: &[Plant], outcome: &IncrementalOutcome) -> Chec
         }
     }
     report
-}
-
-/// Bisection for the largest alpha for which `feasible(alpha)` holds, from
-/// `lo` (known feasible) up; `hi` doubles until infeasible first.
-pub(crate) fn bisect_largest<T>(
-    mut feasible: impl FnMut(f64) -> Result<Option<T>, SdpError>,
-    start: f64,
-    ceiling: f64,
-) -> Result<Option<(f64, T)>, SdpError> {
-    let mut best = match feasible(start)? {
-        Some(found) => (start, found),
-        None => return Ok(None),
-    };
-    let mut hi = (start * 2.0).max(1e-3).min(ceiling);
-    while hi < ceiling {
-        match feasible(hi)? {
-            Some(found) => {
-                best = (hi, found);
-                hi = (hi * 2.0).min(ceiling);
-            }
-            None => break,
-        }
-    }
-    if hi >= ceiling
-        && let Some(found) = feasible(ceiling)?
-    {
-        return Ok(Some((ceiling, found)));
-    }
-    let mut lo = best.0;
-    while hi - lo > BISECTION_RELATIVE_TOLERANCE * lo.max(1e-12) {
-        let mid = 0.5 * (lo + hi);
-        match feasible(mid)? {
-            Some(found) => {
-                best = (mid, found);
-                lo = mid;
-            }
-            None => hi = mid,
-        }
-    }
-    Ok(Some(best))
 }
 
 /// The largest certified decay rate under a gain bound, and its gain.

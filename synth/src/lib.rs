@@ -6,6 +6,7 @@
 extern crate blas_src;
 extern crate lapack_src;
 
+pub mod bisection;
 pub mod certificate;
 pub mod incremental;
 pub mod outcome;

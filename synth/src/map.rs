@@ -71,10 +71,7 @@ fn gains(args: &MapArgs, plant: &PlantParams) -> Result<Vec<(String, Gain)>, Fai
         out.push((stem(path), gains.k));
     }
     for (i, text) in args.gain.iter().enumerate() {
-        let values: Vec<f64> = text
-            .split(',')
-            .map(|v| v.trim().parse::<f64>())
-            .collect::<Result<_, _>>()
+        let values = numbers(text)
             .map_err(|_| Failure::usage(format!("--gain {text}: expected k1,k2,k3,k4")))?;
         let k: [f64; 4] = values
             .try_into()
@@ -141,10 +138,7 @@ fn model_gains(
         out.push((stem(path), loaded.k));
     }
     for (i, text) in args.gain.iter().enumerate() {
-        let values: Vec<f64> = text
-            .split(',')
-            .map(|v| v.trim().parse::<f64>())
-            .collect::<Result<_, _>>()
+        let values = numbers(text)
             .map_err(|_| Failure::usage(format!("--gain {text}: expected numbers, row by row")))?;
         out.push((
             format!("K{}", i + 1),
@@ -157,6 +151,11 @@ fn model_gains(
         ));
     }
     Ok(out)
+}
+
+/// `--gain`'s comma-separated numbers.
+fn numbers(text: &str) -> Result<Vec<f64>, std::num::ParseFloatError> {
+    text.split(',').map(|v| v.trim().parse::<f64>()).collect()
 }
 
 fn stem(path: &std::path::Path) -> String {

@@ -5,8 +5,8 @@
 //! (A_q + BK)^T P + P (A_q + BK) + 2 alpha P <= 0 for every mode q certifies
 //! |e(t)| <= sqrt(cond P) e^{-alpha t} |e(0)|. K is m x n.
 
+use crate::bisection::{COND_BOUND, bisect_largest};
 use crate::certificate::{CheckReport, MARGIN, symmetric, triangle};
-use crate::incremental::{COND_BOUND, bisect_largest};
 use crate::sdp::{Constraint, Problem, SdpError, Solution};
 use nalgebra::DMatrix;
 use tandem::pwa::{Continuity, PwaMode, PwaModel};

@@ -9,8 +9,8 @@
 //! `M^T P M <= exp(-2 alpha h) P`: at 1 kHz the margins of the latter are
 //! ~1e-4 of P, below the solver's tolerance.
 
+use crate::bisection::COND_BOUND;
 use crate::certificate::{CheckReport, MARGIN, symmetric};
-use crate::incremental::COND_BOUND;
 use crate::sdp::{Constraint, Problem, SdpError};
 use nalgebra::DMatrix;
 use tandem::integrate::Discretization;
