@@ -230,11 +230,8 @@ impl PwaModel {
             return (Vec::new(), Vec::new());
         };
         let owned = |(name, e): (String, &Entry)| (name, e.clone());
-        template
-            .entries()
-            .into_iter()
-            .map(owned)
-            .partition(|(name, _)| name.starts_with("B[") || name.contains(".A["))
+        let dynamics = template.dynamics().into_iter().map(owned).collect();
+        (dynamics, template.affine().into_iter().map(owned).collect())
     }
 
     /// Whether a gain made for the model with `fingerprint` is made for
@@ -490,10 +487,25 @@ impl Template {
 
     /// Every entry as written with its name (`mode[0].A[1][2]`), in order.
     fn entries(&self) -> Vec<(String, &Entry)> {
+        let (mut dynamics, affine) = (self.dynamics(), self.affine());
+        dynamics.extend(affine);
+        dynamics
+    }
+
+    /// The entries of B and every A_q, with their names.
+    fn dynamics(&self) -> Vec<(String, &Entry)> {
         let mut out = Vec::new();
         push_rows(&mut out, "B", &self.input_matrix);
         for (q, mode) in self.modes.iter().enumerate() {
             push_rows(&mut out, &format!("mode[{q}].A"), &mode.a);
+        }
+        out
+    }
+
+    /// The entries of every b_q and cell, with their names.
+    fn affine(&self) -> Vec<(String, &Entry)> {
+        let mut out = Vec::new();
+        for (q, mode) in self.modes.iter().enumerate() {
             let b = mode.b.iter().enumerate();
             out.extend(b.map(|(i, e)| (format!("mode[{q}].b[{i}]"), e)));
             for (r, h) in mode.cell.iter().enumerate() {
