@@ -6,8 +6,10 @@
 
 use crate::bisection::bisect_largest;
 use crate::certificate::{CheckReport, MARGIN, SYM4, row4, sym4, to_dmatrix};
+use crate::pwa::Refusal;
 use crate::sdp::{Constraint, Problem, SdpError, Solution, Verdict};
 use nalgebra::{DMatrix, Matrix4, RowVector4};
+use tandem::pwa::PwaModel;
 use tandem::{Gain, Mode, Plant};
 
 fn closed_loop(plant: &Plant, mode: Mode, k: &Gain) -> Matrix4<f64> {
@@ -36,12 +38,6 @@ fn synthesis_lmi(
     to_dmatrix(
         &(a * s + s * a.transpose() + b * r + r.transpose() * b.transpose() + s * (2.0 * alpha)),
     )
-}
-
-/// `(A_q + BK)^T P + P (A_q + BK) + 2 alpha P`, the analysis form.
-fn analysis_lmi(plant: &Plant, mode: Mode, alpha: f64, k: &Gain, p: &Matrix4<f64>) -> DMatrix<f64> {
-    let a = closed_loop(plant, mode, k);
-    to_dmatrix(&(a.transpose() * p + p * a + p * (2.0 * alpha)))
 }
 
 /// How the synthesis keeps |K| <= G (docs/model.md). Both are convex in
@@ -281,73 +277,14 @@ pub fn maximize_decay(
     Synthesis::nominal(plant, Some(max_gain)).maximize_decay()
 }
 
-/// Whether P with I <= P <= COND_BOUND I certifies `k` at decay rate `alpha`.
-pub fn certifies(plant: &Plant, k: &Gain, alpha: f64) -> Result<Option<Matrix4<f64>>, SdpError> {
-    certifies_all(std::slice::from_ref(plant), k, alpha)
+/// The family's plants as models: the incremental certificate has one
+/// implementation ([`crate::pwa`]), and these are its family's entries.
+fn models(plants: &[Plant]) -> Vec<PwaModel> {
+    plants.iter().map(PwaModel::of_plant).collect()
 }
 
-/// Whether one P, I <= P <= COND_BOUND I, certifies `k` at rate `alpha`
-/// for every plant given (a box's vertices) and both modes.
-pub fn certifies_all(
-    plants: &[Plant],
-    k: &Gain,
-    alpha: f64,
-) -> Result<Option<Matrix4<f64>>, SdpError> {
-    let system = move |x: &[f64]| {
-        let p = sym4(x);
-        let mut out: Vec<Constraint> = lyapunov_blocks(plants, k, alpha, &p)
-            .into_iter()
-            .map(|(name, matrix)| Constraint {
-                name,
-                matrix,
-                margin: MARGIN,
-            })
-            .collect();
-        out.extend(conditioning("P", &p));
-        out
-    };
-    let solution = Problem {
-        n_vars: SYM4,
-        objective: vec![0.0; SYM4],
-        system: Box::new(system),
-        bound: None,
-    }
-    .solve()?;
-    if !solution.solved() {
-        return Ok(None);
-    }
-    let p = sym4(&solution.x);
-    Ok(check_over(plants, k, alpha, &p).passed().then_some(p))
-}
-
-/// The analysis LMI of every plant and mode, named by both.
-fn lyapunov_blocks(
-    plants: &[Plant],
-    k: &Gain,
-    alpha: f64,
-    p: &Matrix4<f64>,
-) -> Vec<(String, DMatrix<f64>)> {
-    plants
-        .iter()
-        .enumerate()
-        .flat_map(|(vertex, plant)| {
-            Mode::ALL.iter().map(move |&mode| {
-                let name = block_name(plants.len() == 1, vertex, mode);
-                (name, analysis_lmi(plant, mode, alpha, k, p))
-            })
-        })
-        .collect()
-}
-
-/// The independent check of a P: positive, and every plant's and mode's
-/// LMI negative, each eigenvalue computed by nalgebra alone.
-pub fn check_over(plants: &[Plant], k: &Gain, alpha: f64, p: &Matrix4<f64>) -> CheckReport {
-    let mut report = CheckReport::new();
-    report.negative("P > 0", &-to_dmatrix(p));
-    for (name, matrix) in lyapunov_blocks(plants, k, alpha, p) {
-        report.negative(&name, &matrix);
-    }
-    report
+fn gain_row(k: &Gain) -> DMatrix<f64> {
+    DMatrix::from_row_slice(1, 4, k.as_slice())
 }
 
 /// The largest decay rate a common quadratic P certifies for this gain
@@ -364,13 +301,15 @@ pub fn certified_decay_rate_over(
     plants: &[Plant],
     k: &Gain,
 ) -> Result<Option<(f64, Matrix4<f64>)>, SdpError> {
-    let abscissa = plants
-        .iter()
-        .flat_map(|plant| crate::certificate::spectral_abscissae(plant, k))
-        .fold(f64::NEG_INFINITY, f64::max);
-    if abscissa >= 0.0 {
-        return Ok(None);
+    match crate::pwa::certified_decay_rate_over(&models(plants), &gain_row(k)) {
+        Ok(found) => Ok(found.map(|(rate, p)| (rate, Matrix4::from_fn(|i, j| p[(i, j)])))),
+        Err(Refusal::Solver(e)) => Err(e),
+        // The family's field is continuous across p2 = d2 and K is 1 x 4.
+        Err(refused) => Err(SdpError::Setup(refused.to_string())),
     }
-    // No quadratic certificate can beat the slowest eigenvalue.
-    bisect_largest(|alpha| certifies_all(plants, k, alpha), 0.0, -abscissa)
+}
+
+/// The independent check of a P at every plant and mode, by nalgebra.
+pub fn check_over(plants: &[Plant], k: &Gain, alpha: f64, p: &Matrix4<f64>) -> CheckReport {
+    crate::pwa::check_over(&models(plants), &gain_row(k), alpha, &to_dmatrix(p))
 }
