@@ -7,7 +7,7 @@
 use tandem::loop_side::Master;
 use tandem::run_config::RunConfig;
 use tandem_runtime::clock::Every;
-use tandem_runtime::stats::LoopStats;
+use tandem_runtime::stats::{LoopStats, Miss, MissLog};
 use tandem_runtime::wire::{Flags, MasterSample, ModelTag, ROLE_MASTER};
 
 /// Tick k is due at `start_ns + k * period_ns` (absolute, so lateness never
@@ -39,6 +39,9 @@ impl Grid {
 pub struct MasterCore {
     pub master: Master,
     pub stats: LoopStats,
+    /// Overruns with their times: the soak attributes them as it does the
+    /// slave's misses, a control no fault was injected into.
+    pub overruns: MissLog,
     pub grid: Grid,
     last_tick: u64,
     scenario: u64,
@@ -55,6 +58,7 @@ impl MasterCore {
         Self {
             master: Master::new(run),
             stats: LoopStats::new(ROLE_MASTER),
+            overruns: MissLog::new(),
             grid,
             last_tick: run.timing().last_tick(),
             scenario: run.scenario_id(),
@@ -85,6 +89,11 @@ impl MasterCore {
         self.stats.latency.record(late);
         if late > self.grid.period_ns {
             self.stats.counters.overruns += 1;
+            self.overruns.push(Miss {
+                master_seq: k,
+                master_publish_ns: deadline,
+                publish_ns: now_ns,
+            });
         }
     }
 
@@ -296,6 +305,14 @@ mod tests {
         );
         c.woke(2, c.grid.deadline(2) + MS + 1);
         assert_eq!(c.stats.counters.overruns, 1);
+        assert_eq!(
+            c.overruns.entries(),
+            [Miss {
+                master_seq: 2,
+                master_publish_ns: c.grid.deadline(2),
+                publish_ns: c.grid.deadline(2) + MS + 1,
+            }]
+        );
         // Early (a spin that ended before the deadline) counts as on time.
         c.woke(3, c.grid.deadline(3) - 5);
         assert_eq!(c.stats.latency.count(), 4);

@@ -393,6 +393,8 @@ fn report(
         recorder_dropped,
         wait: ticker.spin.describe(),
         usage: usage.into(),
+        overruns_listed: ticker.core.overruns.entries().to_vec(),
+        overruns_not_listed: ticker.core.overruns.dropped,
     };
     eprintln!("{}", report.summary());
     match &args.run.stats_json {

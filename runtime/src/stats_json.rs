@@ -132,6 +132,11 @@ pub struct MasterReport {
     pub wait: String,
     #[serde(flatten)]
     pub usage: LoopUsageReport,
+    /// The first overruns: tick, when it was due, when it woke.
+    #[serde(default)]
+    pub overruns_listed: Vec<Miss>,
+    #[serde(default)]
+    pub overruns_not_listed: u64,
 }
 
 /// `tandem-slave --stats-json`.

@@ -62,24 +62,54 @@ pub fn poisson_quantile(mean: f64, q: f64) -> u64 {
     n
 }
 
+/// Where the platform stood during the run, as G1 needs it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Envelope {
+    Inside,
+    /// Out of its envelope; the master's own unexplained overrun episodes
+    /// (same run, same probe, no fault injected) measure how many late
+    /// episodes this host makes that the probe does not see.
+    Outside {
+        control_unexplained: u64,
+    },
+}
+
 /// G1: unexplained episodes within `budget` of the cycles, or within the
-/// one-sided 99.9 % Poisson quantile of that budget; inconclusive when the
-/// platform was out of its envelope.
-pub fn tail_gate(unexplained: u64, cycles: u64, budget: f64, platform_in_envelope: bool) -> Gate {
+/// one-sided 99.9 % Poisson quantile of that budget. Out of the envelope,
+/// the measured control count replaces the budget where it is larger: an
+/// excess over it still fails; within it the gate cannot judge.
+pub fn tail_gate(unexplained: u64, cycles: u64, budget: f64, envelope: Envelope) -> Gate {
     let mean = budget * cycles as f64;
     let limit = poisson_quantile(mean, 0.999).max(mean.floor() as u64);
+    let observed = format!(
+        "{unexplained} ({:.1e} of cycles)",
+        unexplained as f64 / cycles.max(1) as f64
+    );
+    let threshold =
+        format!("<= {limit} ({budget:.0e} of {cycles} cycles, 99.9 % Poisson quantile)");
     let mut gate = Gate::check(
         "G1",
         "unexplained miss episodes",
-        format!("<= {limit} ({budget:.0e} of {cycles} cycles, 99.9 % Poisson quantile)"),
-        format!(
-            "{unexplained} ({:.1e} of cycles)",
-            unexplained as f64 / cycles.max(1) as f64
-        ),
+        threshold,
+        observed,
         unexplained <= limit,
     );
-    if !platform_in_envelope && gate.verdict == Verdict::Fail {
-        gate.verdict = Verdict::Inconclusive;
+    if let (
+        Envelope::Outside {
+            control_unexplained,
+        },
+        Verdict::Fail,
+    ) = (envelope, gate.verdict)
+    {
+        let noise = mean.max(control_unexplained as f64);
+        let control_limit = poisson_quantile(noise, 0.999).max(limit);
+        gate.threshold.push_str(&format!(
+            "; host out of its envelope: <= {control_limit} (the master's {control_unexplained} \
+             unexplained overrun episodes, 99.9 % Poisson quantile), else inconclusive"
+        ));
+        if unexplained <= control_limit {
+            gate.verdict = Verdict::Inconclusive;
+        }
     }
     gate
 }
@@ -122,13 +152,46 @@ mod tests {
     #[test]
     fn noise_alone_does_not_fail_the_tail_but_an_excess_does() {
         // 120 s at 1 kHz, budget 1e-4: mean 12, limit 24.
-        assert_eq!(tail_gate(20, 120_001, 1e-4, true).verdict, Verdict::Pass);
-        assert_eq!(tail_gate(24, 120_001, 1e-4, true).verdict, Verdict::Pass);
-        assert_eq!(tail_gate(25, 120_001, 1e-4, true).verdict, Verdict::Fail);
-        assert_eq!(tail_gate(150, 30_001, 1e-4, true).verdict, Verdict::Fail);
+        let inside = Envelope::Inside;
+        assert_eq!(tail_gate(20, 120_001, 1e-4, inside).verdict, Verdict::Pass);
+        assert_eq!(tail_gate(24, 120_001, 1e-4, inside).verdict, Verdict::Pass);
+        assert_eq!(tail_gate(25, 120_001, 1e-4, inside).verdict, Verdict::Fail);
+        assert_eq!(tail_gate(150, 30_001, 1e-4, inside).verdict, Verdict::Fail);
+    }
+
+    #[test]
+    fn out_of_the_envelope_the_master_s_unexplained_overruns_are_the_noise() {
+        let outside = |control_unexplained| Envelope::Outside {
+            control_unexplained,
+        };
+        // A stalled slave beside a quiet master still fails: 150 against
+        // a limit of 10 from the budget (the master's 3 are below it).
         assert_eq!(
-            tail_gate(150, 30_001, 1e-4, false).verdict,
+            tail_gate(150, 30_001, 1e-4, outside(3)).verdict,
+            Verdict::Fail
+        );
+        // A host that makes as many episodes the probe cannot see in the
+        // unstalled master leaves the gate unable to judge.
+        let noisy = tail_gate(150, 30_001, 1e-4, outside(140));
+        assert_eq!(noisy.verdict, Verdict::Inconclusive);
+        assert!(
+            noisy.threshold.contains("the master's 140"),
+            "{}",
+            noisy.threshold
+        );
+        // Above the control's own 99.9 % quantile (100 -> 132) it fails.
+        assert_eq!(
+            tail_gate(132, 30_001, 1e-4, outside(100)).verdict,
             Verdict::Inconclusive
+        );
+        assert_eq!(
+            tail_gate(133, 30_001, 1e-4, outside(100)).verdict,
+            Verdict::Fail
+        );
+        // Within the budget it passes wherever the host stood.
+        assert_eq!(
+            tail_gate(5, 30_001, 1e-4, outside(100)).verdict,
+            Verdict::Pass
         );
     }
 

@@ -3,7 +3,7 @@
 
 use crate::Args;
 use crate::attribution::{Episode, episodes};
-use crate::gates::{Gate, Verdict, bulk_gate, tail_gate};
+use crate::gates::{Envelope, Gate, Verdict, bulk_gate, tail_gate};
 use crate::processes::Outputs;
 use std::path::Path;
 use tandem_cli::Failure;
@@ -24,6 +24,8 @@ pub struct Figures {
     pub master: MasterReport,
     pub probe: ProbeReport,
     pub episodes: Vec<Episode>,
+    /// The master's overruns, attributed the same way: the control.
+    pub master_episodes: Vec<Episode>,
     pub recorded_master: u64,
     pub recorded_slave: u64,
     pub recorder_lost: u64,
@@ -69,6 +71,7 @@ impl Figures {
             })
         });
         let period_ns = tandem_runtime::clock::period_ns(args.rate);
+        let master_episodes = episodes(&master.overruns_listed, &probe, period_ns);
         let episodes = episodes(&slave.misses, &probe, period_ns);
         let recorder_cpu = recording
             .metadata
@@ -89,13 +92,25 @@ impl Figures {
             master,
             probe,
             episodes,
+            master_episodes,
             held_budget,
             residents: outputs.residents.clone(),
         })
     }
 
     pub fn unexplained(&self) -> u64 {
-        self.episodes.iter().filter(|e| !e.explained()).count() as u64
+        unexplained(&self.episodes)
+    }
+
+    /// Where the platform stood, with the control G1 measures noise by.
+    fn envelope(&self, args: &Args) -> Envelope {
+        if self.in_envelope(args) {
+            Envelope::Inside
+        } else {
+            Envelope::Outside {
+                control_unexplained: unexplained(&self.master_episodes),
+            }
+        }
     }
 
     /// The probe's worst CPU figure for `pick` (p50 or p99, µs).
@@ -120,6 +135,10 @@ impl Figures {
         self.probe.worst_share_over_period() <= args.envelope_share
             && self.probe.max_stall_us() <= args.envelope_stall_ms * 1e3
     }
+}
+
+fn unexplained(episodes: &[Episode]) -> u64 {
+    episodes.iter().filter(|e| !e.explained()).count() as u64
 }
 
 /// What `tandem-recorder verify` says of the recording, in brief.
@@ -331,7 +350,7 @@ pub fn gates(args: &Args, f: &Figures) -> Vec<Gate> {
         f.unexplained(),
         f.slave.counters.cycles,
         args.miss_budget,
-        in_envelope,
+        f.envelope(args),
     ));
     let probe_p50 = f.probe_worst(|c| c.p50_us);
     let probe_p99 = f.probe_worst(|c| c.p99_us);
@@ -510,6 +529,17 @@ fn print_loop(f: &Figures) {
             String::new()
         }
     );
+    let control = unexplained(&f.master_episodes);
+    println!(
+        "  master overruns         {} episodes: {} explained by the probe, {control} unexplained{}",
+        f.master_episodes.len(),
+        f.master_episodes.len() as u64 - control,
+        if m.overruns_not_listed > 0 {
+            format!(" ({} overruns not listed)", m.overruns_not_listed)
+        } else {
+            String::new()
+        }
+    );
 }
 
 fn print_worst(f: &Figures) {
@@ -541,9 +571,10 @@ struct SoakJson<'a> {
     rate_hz: f64,
     probe: ProbeReport,
     slave: SlaveReport,
-    master: &'a MasterReport,
+    master: MasterReport,
     episodes: &'a [Episode],
     unexplained_episodes: u64,
+    master_unexplained_episodes: u64,
     held_budget: &'a Option<crate::held::HeldBudget>,
     verify: Result<&'a Verified, &'a String>,
     resident_memory: &'a [crate::memory::Resident],
@@ -570,9 +601,13 @@ pub fn write_json(
             misses: Vec::new(),
             ..f.slave.clone()
         },
-        master: &f.master,
+        master: MasterReport {
+            overruns_listed: Vec::new(),
+            ..f.master.clone()
+        },
         episodes: &f.episodes,
         unexplained_episodes: f.unexplained(),
+        master_unexplained_episodes: unexplained(&f.master_episodes),
         held_budget: &f.held_budget,
         verify: f.verdict.as_ref(),
         resident_memory: &f.residents,

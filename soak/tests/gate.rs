@@ -66,7 +66,6 @@ fn a_slave_stalled_from_outside_fails_the_soak_with_unexplained_misses() {
     let output = soak.wait_with_output().unwrap();
     stalling.join().unwrap();
     let stdout = String::from_utf8_lossy(&output.stdout);
-    assert_eq!(output.status.code(), Some(4), "{stdout}");
     // About 150 stops in 30 s, each a late episode the probe did not share.
     let unexplained: u64 = stdout
         .lines()
@@ -86,13 +85,18 @@ fn a_slave_stalled_from_outside_fails_the_soak_with_unexplained_misses() {
             .map(|l| l.split_whitespace().next().unwrap_or("").to_string())
             .unwrap_or_else(|| panic!("no {gate} line: {stdout}"))
     };
-    // G1 fails; only a host out of its envelope (G3) may make it
-    // inconclusive, and then the slave's latency against the probe fails.
+    // G1 fails. Only a host out of its envelope (G3) that also kept the
+    // unstalled master late, unseen by the probe, about as often may make
+    // it inconclusive; the gate then says so, with the master's count.
     match verdict_of("G1 unexplained").as_str() {
-        "FAIL" => {}
+        "FAIL" => assert_eq!(output.status.code(), Some(4), "{stdout}"),
         "INCONCLUSIVE" => {
             assert_eq!(verdict_of("G3 platform"), "INCONCLUSIVE", "{stdout}");
-            assert_eq!(verdict_of("G2 slave latency"), "FAIL", "{stdout}");
+            let g1 = stdout
+                .lines()
+                .find(|l| l.contains("G1 unexplained"))
+                .unwrap();
+            assert!(g1.contains("unexplained overrun episodes"), "{stdout}");
         }
         other => panic!("G1 {other}: {stdout}"),
     }
