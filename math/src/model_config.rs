@@ -42,6 +42,12 @@ pub struct ModelConfig {
     pub timing: Timing,
 }
 
+/// `models/paper.toml`, built into every binary: the paper's object when
+/// no model file is named.
+pub const PAPER_MODEL: &str = include_str!("../../models/paper.toml");
+/// Where [`PAPER_MODEL`] lives in the repository, for messages.
+pub const PAPER_MODEL_PATH: &str = "models/paper.toml";
+
 /// Whether a config's text names a model file (a top-level `model` key).
 pub fn names_a_model(text: &str) -> bool {
     text.parse::<toml::Table>()
@@ -154,6 +160,38 @@ impl ModelConfig {
         u64::from_le_bytes(digest[..8].try_into().expect("8 bytes"))
     }
 
+    /// The paper's model (`models/paper.toml`, built in) at a family
+    /// config's plant and timing: the object a family config describes.
+    /// Only the values that differ from the file's are set, so the file's
+    /// published gains stay its own where the config changes nothing.
+    pub fn paper(config: &crate::config::Config) -> Result<Self, ConfigError> {
+        let built_in = PwaModel::parse(PAPER_MODEL)
+            .map_err(|e| model_error(Path::new(PAPER_MODEL_PATH), e.to_string()))?;
+        let p = &config.plant;
+        let parameters = [
+            ("m1", p.m1),
+            ("m2", p.m2),
+            ("c", p.c),
+            ("c1", p.c1),
+            ("k", p.k),
+            ("k2", p.k2),
+            ("d2", p.d2),
+        ]
+        .into_iter()
+        .filter(|(name, value)| {
+            crate::model_parameters::value_of(&built_in.parameters, name)
+                .is_none_or(|file| file.to_bits() != value.to_bits())
+        })
+        .map(|(name, value)| (name.to_string(), value))
+        .collect();
+        Self::of_model_text(
+            PAPER_MODEL,
+            Path::new(PAPER_MODEL_PATH),
+            parameters,
+            config.timing,
+        )
+    }
+
     /// Parses a config naming a model; `origin` locates the model's path.
     pub fn parse(text: &str, origin: &Path) -> Result<Self, ConfigError> {
         let file: ModelConfigFile =
@@ -166,6 +204,29 @@ impl ModelConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_family_s_config_is_the_paper_model_at_its_values() {
+        let paper = ModelConfig::paper(&crate::config::Config::default()).unwrap();
+        assert!(paper.parameters.is_empty(), "{:?}", paper.parameters);
+        let plant = crate::Plant::new(crate::config::Config::default().plant);
+        assert_eq!(
+            paper.model.fingerprint(),
+            PwaModel::of_plant(&plant).fingerprint()
+        );
+        let mut soft = crate::config::Config::default();
+        soft.plant.k = 2.5;
+        let soft = ModelConfig::paper(&soft).unwrap();
+        assert_eq!(soft.parameters, BTreeMap::from([("k".to_string(), 2.5)]));
+        let soft_plant = crate::Plant::new(crate::PlantParams {
+            k: 2.5,
+            ..crate::config::Config::default().plant
+        });
+        assert_eq!(
+            soft.model.fingerprint(),
+            PwaModel::of_plant(&soft_plant).fingerprint()
+        );
+    }
 
     fn config_path() -> PathBuf {
         Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/any.toml")

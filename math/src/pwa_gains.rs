@@ -83,17 +83,36 @@ impl ModelGainsFile {
 impl ModelGains {
     /// Reads a gains file and checks it was made for `model`.
     pub fn load(path: &Path, model: &PwaModel) -> Result<Self, GainsError> {
+        Self::load_checked(path, model, FingerprintCheck::Enforce)
+    }
+
+    /// [`Self::load`], or with `Override` on a model other than the one it
+    /// was made for (its shape still checked).
+    pub fn load_checked(
+        path: &Path,
+        model: &PwaModel,
+        check: FingerprintCheck,
+    ) -> Result<Self, GainsError> {
         let text = crate::input::read_text(path).map_err(|source| GainsError::Io {
             path: path.to_path_buf(),
             source,
         })?;
-        Self::parse(&text, path, model)
+        Self::parse_checked(&text, path, model, check)
     }
 
     /// Parses a model's gains TOML; `origin` names it in errors.
     pub fn parse(text: &str, origin: &Path, model: &PwaModel) -> Result<Self, GainsError> {
+        Self::parse_checked(text, origin, model, FingerprintCheck::Enforce)
+    }
+
+    fn parse_checked(
+        text: &str,
+        origin: &Path,
+        model: &PwaModel,
+        check: FingerprintCheck,
+    ) -> Result<Self, GainsError> {
         if is_the_family_s(text) {
-            return Self::of_family_file(text, origin, model);
+            return Self::of_family_file(text, origin, model, check);
         }
         let file: ModelGainsFile = toml::from_str(text).map_err(|e| GainsError::Parse {
             path: origin.to_path_buf(),
@@ -104,7 +123,7 @@ impl ModelGains {
             field,
             reason,
         };
-        if !model.answers_to(&file.model_fingerprint) {
+        if !model.answers_to(&file.model_fingerprint) && check == FingerprintCheck::Enforce {
             in_its_box(&file, origin, model)?;
         }
         let (m, n) = (model.n_inputs(), model.n_states());
@@ -142,7 +161,12 @@ impl ModelGains {
     /// A family gains file on a model that declares the family's seven
     /// parameters (models/paper.toml): loaded with the same meaning, on the
     /// plant it was made for or in its certified box.
-    fn of_family_file(text: &str, origin: &Path, model: &PwaModel) -> Result<Self, GainsError> {
+    fn of_family_file(
+        text: &str,
+        origin: &Path,
+        model: &PwaModel,
+        check: FingerprintCheck,
+    ) -> Result<Self, GainsError> {
         let mismatch = |why: String| GainsError::ModelMismatch {
             path: origin.to_path_buf(),
             made_for: format!("the paper's family of objects ({why})"),
@@ -156,6 +180,7 @@ impl ModelGains {
         })?;
         let family = crate::gains::Gains::parse(text, origin, &plant, FingerprintCheck::Override)?;
         match family.coverage(&plant) {
+            _ if check == FingerprintCheck::Override => {}
             Coverage::Outside(why) if family.certified_box.is_some() => {
                 return Err(GainsError::OutsideBox {
                     path: origin.to_path_buf(),

@@ -40,29 +40,14 @@ fn synthesis_lmi(
     )
 }
 
-/// How the synthesis keeps |K| <= G (docs/model.md). Both are convex in
-/// (S, R); they differ in how much they cost.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum GainBoundForm {
-    /// [[t, R], [R^T, S]] >= 0, t <= G^2: K S K^T <= G^2, and with S >= I
-    /// |K| <= G. It bounds K itself.
-    ThroughS,
-    /// [[mu, R], [R^T, I]] >= 0, mu <= G^2: |R| = |K S| <= G, and with
-    /// S >= I |K| <= G. It bounds K S, so it also penalizes a large S.
-    ThroughIdentity,
-}
+pub use crate::pwa::GainBoundForm;
 
-impl GainBoundForm {
-    pub const ALL: [GainBoundForm; 2] = [GainBoundForm::ThroughS, GainBoundForm::ThroughIdentity];
-    /// The form the synthesis uses: measured less conservative, in
-    /// docs/synthesis.md ("Two forms of the gain bound").
-    pub const DEFAULT: GainBoundForm = GainBoundForm::ThroughS;
-
-    pub fn name(self) -> &'static str {
-        match self {
-            GainBoundForm::ThroughS => "[[t, R], [R^T, S]] >= 0",
-            GainBoundForm::ThroughIdentity => "[[mu, R], [R^T, I]] >= 0",
-        }
+/// The bound's block as the family's output names it (its K is 1 x 4, so
+/// t I is t).
+pub fn form_name(form: GainBoundForm) -> &'static str {
+    match form {
+        GainBoundForm::ThroughS => "[[t, R], [R^T, S]] >= 0",
+        GainBoundForm::ThroughIdentity => "[[mu, R], [R^T, I]] >= 0",
     }
 }
 
@@ -92,7 +77,7 @@ impl<'a> Synthesis<'a> {
         Self {
             plants: std::slice::from_ref(plant),
             max_gain,
-            form: GainBoundForm::DEFAULT,
+            form: GainBoundForm::ThroughS,
         }
     }
 
@@ -219,7 +204,7 @@ fn gain_block(form: GainBoundForm, t: f64, r: &RowVector4<f64>, s: &Matrix4<f64>
         block[(i + 1, 0)] = r[i];
     }
     Constraint {
-        name: form.name().into(),
+        name: form_name(form).into(),
         matrix: -block,
         margin: 0.0,
     }

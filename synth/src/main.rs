@@ -7,22 +7,20 @@ mod model_box_cli;
 mod model_cli;
 mod robust_cli;
 mod robustness;
-mod uncertain_cli;
 
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use nalgebra::{DMatrix, DVector};
-use std::path::{Path, PathBuf};
-use tandem::gains::{self, SolverFigures};
+use std::path::PathBuf;
+use tandem::gains::SolverFigures;
 use tandem::run_config::RunConfig;
-use tandem::{FingerprintCheck, Gain, Gains, Plant};
+use tandem::{Gain, Gains, Plant};
 use tandem_cli::{Exit, Failure, run_main};
 use tandem_synth::certificate::{CheckReport, MARGIN, sampled_spectral_radii, spectral_abscissae};
 use tandem_synth::incremental;
 use tandem_synth::outcome::{
-    Certified, PairVariables, SolverRun, TheoremCheck, TheoremSolved, TheoremVariables, Tradeoff,
-    TradeoffRow, entries, matrix_rows,
+    PairVariables, SolverRun, TheoremCheck, TheoremSolved, TheoremVariables, Tradeoff, TradeoffRow,
+    entries, matrix_rows,
 };
-use tandem_synth::sampled::LoopMaps;
 use tandem_synth::sdp::{SdpError, Verdict};
 use tandem_synth::theorem::{self, TheoremOutcome};
 
@@ -139,7 +137,7 @@ struct CertifyArgs {
     #[command(flatten)]
     loop_args: loop_cli::LoopArgs,
     #[command(flatten)]
-    uncertain: uncertain_cli::UncertainArgs,
+    uncertain: model_box_cli::UncertainArgs,
     #[command(flatten)]
     common: Common,
 }
@@ -463,164 +461,27 @@ pub fn print_solve_summary(k: &[f64], solver: &SolverRun, abscissa: &[f64], rate
     }
 }
 
-/// The gain `certify` is asked about: exactly one of --preset, --gain, --gains.
-fn given_gain(args: &CertifyArgs, plant: &Plant) -> Result<Gains, Failure> {
-    let check = if args.allow_plant_mismatch {
-        FingerprintCheck::Override
-    } else {
-        FingerprintCheck::Enforce
-    };
-    match (&args.preset, &args.gain, &args.gains) {
-        (Some(name), None, None) => {
-            if !gains::PRESET_NAMES.contains(&name.as_str()) {
-                return Err(Failure::usage(format!(
-                    "--preset must be one of {:?}, got {name:?}",
-                    gains::PRESET_NAMES
-                )));
-            }
-            let source = gains::GainSource::Preset(name.clone());
-            Ok(gains::resolve(&source, &plant.params, check)?)
-        }
-        (None, Some(values), None) => {
-            if values.len() != 4 || values.iter().any(|v| !v.is_finite()) {
-                return Err(Failure::usage(format!(
-                    "--gain needs 4 finite numbers k1,k2,k3,k4, got {values:?}"
-                )));
-            }
-            let k = Gain::from_iterator(values.iter().copied());
-            Ok(Gains {
-                origin: "--gain".to_string(),
-                ..Gains::new(k, "given", &plant.params)
-            })
-        }
-        (None, None, Some(path)) => Ok(Gains::load(Path::new(path), &plant.params, check)?),
-        _ => Err(Failure::usage(
-            "give exactly one of --preset, --gain, --gains",
-        )),
-    }
-}
-
+/// `certify` on the model: a family config's object is the paper's model
+/// at its parameters, its `-o` file the family's format.
 fn certify(args: CertifyArgs) -> Result<(), Failure> {
-    let config = match model_cli::object(&args.common)? {
-        RunConfig::Family(config) => config,
-        RunConfig::Model(found) => return model_cli::certify(&args, &found),
-    };
-    let plant = Plant::new(config.plant);
-    let mut given = given_gain(&args, &plant)?;
-    let k = given.k;
-    let alpha = positive("alpha", args.alpha)?;
-    // Checked even when no loop certificate is asked for: a bad --rate is
-    // never silently ignored.
-    loop_cli::loop_rate(args.loop_args.rate, config.timing.rate_hz)?;
-    let started = std::time::Instant::now();
-    let rate = incremental::certified_decay_rate(&plant, &k).map_err(solver_failure)?;
-    if let Some(path) = &args.output {
-        // The rate is this plant's: the file says so, whatever the gain
-        // was first made for.
-        given.certified_decay_rate = rate.map(|(r, _)| r);
-        given.plant_fingerprint = plant.params.fingerprint();
-        given.save(path)?;
-    }
-    let rate_time = started.elapsed().as_secs_f64();
-    let (theorem_feasible, _) =
-        theorem::feasible_for_gain(&plant, alpha, &k).map_err(solver_failure)?;
-    let running = if args.loop_args.asked() {
-        let config_rate = config.timing.rate_hz;
-        Some(loop_cli::certify_loop(
-            |period| LoopMaps::of_plant(&plant, &k, period),
-            &args.loop_args,
-            config_rate,
-        )?)
-    } else {
-        None
-    };
-    let robust = uncertain_cli::certify(&config.plant, &k, &args.uncertain)?;
-    let (robust, robust_line) = robust.unzip();
-    let certified = Certified {
-        k: entries(&k),
-        origin: given.origin,
-        certified_decay_rate: rate.as_ref().map(|(r, _)| *r),
-        certificate_p: rate.as_ref().map(|(_, p)| matrix_rows(p)),
-        spectral_abscissa: spectral_abscissae(&plant, &k).to_vec(),
-        sampled_spectral_radius: sampled_spectral_radii(&plant, &k, config.timing.period())
-            .to_vec(),
-        rate_hz: config.timing.rate_hz,
-        theorem_feasible,
-        theorem_alpha: alpha,
-        bisection_time_s: rate_time,
-        running,
-        robust,
-    };
-    if args.common.json {
-        print_json(&certified);
-    } else {
-        print_certified(&certified);
-        robust_line.iter().for_each(|line| println!("{line}"));
-    }
-    Ok(())
-}
-
-fn print_certified(found: &Certified) {
-    println!("K = {:?} ({})", found.k, found.origin);
-    match found.certified_decay_rate {
-        Some(r) => println!(
-            "certified decay rate: {r:.6} 1/s (common quadratic P, bisection to 1e-4 relative, {:.1} ms)",
-            found.bisection_time_s * 1e3
+    match model_cli::object(&args.common)? {
+        RunConfig::Family(config) => model_cli::certify(
+            &args,
+            &tandem::model_config::ModelConfig::paper(&config)?,
+            model_cli::GainsOutput::Family(&config.plant),
         ),
-        None => println!("certified decay rate: none (no common quadratic P even at rate 0)"),
-    }
-    println!(
-        "spectral abscissa of A_q + BK: {}",
-        per_mode(&found.spectral_abscissa)
-    );
-    println!(
-        "sampled loop at {} Hz: spectral radii of Phi_q + Gamma_q K {}",
-        found.rate_hz,
-        fixed(&found.sampled_spectral_radius, 6)
-    );
-    println!(
-        "Theorem 4.1 LMIs (11)(12) with R = K S, alpha1 = {}: {}",
-        found.theorem_alpha,
-        if found.theorem_feasible {
-            "feasible"
-        } else {
-            "infeasible"
-        }
-    );
-    if let Some(running) = &found.running {
-        loop_cli::print_loop(running);
+        RunConfig::Model(found) => model_cli::certify(&args, &found, model_cli::GainsOutput::Model),
     }
 }
 
 fn tradeoff(args: TradeoffArgs) -> Result<(), Failure> {
-    let object = model_cli::object(&args.common)?;
+    let found = model_cli::model_object(&args.common)?;
     let bounds: Vec<f64> = args
         .max_gain
         .iter()
         .map(|g| positive("max-gain", *g))
         .collect::<Result<_, _>>()?;
-    let config = match object {
-        RunConfig::Family(config) => config,
-        RunConfig::Model(found) => return model_cli::tradeoff(&args, &found, &bounds),
-    };
-    let plant = Plant::new(config.plant);
-    let mut rows = Vec::new();
-    for bound in &bounds {
-        let outcome = incremental::Synthesis {
-            form: args.gain_bound_form.into(),
-            ..incremental::Synthesis::nominal(&plant, Some(*bound))
-        }
-        .maximize_decay()
-        .map_err(solver_failure)?;
-        rows.push(TradeoffRow {
-            max_gain: *bound,
-            certified_decay_rate: outcome.as_ref().map(|o| o.alpha),
-            k: outcome.as_ref().map(|o| entries(&o.k)),
-            gain_norm: outcome.as_ref().map(|o| o.k.norm()),
-        });
-    }
-    let names: Vec<String> = (1..=4).map(|i| format!("k{i}")).collect();
-    finish_tradeoff(&args, &rows, &names)
+    model_cli::tradeoff(&args, &found, &bounds)
 }
 
 /// The table's CSV (columns `k_names` for K's entries), JSON or text, and

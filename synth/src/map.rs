@@ -8,16 +8,13 @@ use crate::{Common, solver_failure};
 use nalgebra::DMatrix;
 use std::collections::BTreeMap;
 use std::path::PathBuf;
-use tandem::gains::{GainSource, resolve};
 use tandem::model_box::ModelBox;
 use tandem::model_config::ModelConfig;
 use tandem::pwa_gains::ModelGains;
-use tandem::run_config::RunConfig;
-use tandem::{FingerprintCheck, Gain, PlantParams};
 use tandem_cli::{Exit, Failure};
-use tandem_synth::outcome::{Map, MapCurve, entries};
+use tandem_synth::outcome::{Map, MapCurve};
 use tandem_synth::pwa::{self, Refusal};
-use tandem_synth::uncertain::{ParamBox, grid, rate_at};
+use tandem_synth::uncertain::grid;
 
 /// Most points a map takes: each is a bisection of about 20 SDPs.
 const MAX_POINTS: usize = 1000;
@@ -52,50 +49,6 @@ pub struct MapArgs {
     png: Option<PathBuf>,
     #[command(flatten)]
     common: Common,
-}
-
-/// The gains to map, each with its column name.
-fn gains(args: &MapArgs, plant: &PlantParams) -> Result<Vec<(String, Gain)>, Failure> {
-    let check = if args.allow_plant_mismatch {
-        FingerprintCheck::Override
-    } else {
-        FingerprintCheck::Enforce
-    };
-    let mut out = Vec::new();
-    for name in &args.preset {
-        let gains = resolve(&GainSource::Preset(name.clone()), plant, check)?;
-        out.push((name.clone(), gains.k));
-    }
-    for path in &args.gains {
-        let gains = resolve(&GainSource::File(path.clone()), plant, check)?;
-        out.push((stem(path), gains.k));
-    }
-    for (i, text) in args.gain.iter().enumerate() {
-        let values = numbers(text)
-            .map_err(|_| Failure::usage(format!("--gain {text}: expected k1,k2,k3,k4")))?;
-        let k: [f64; 4] = values
-            .try_into()
-            .ok()
-            .filter(|k: &[f64; 4]| k.iter().all(|v| v.is_finite()))
-            .ok_or_else(|| Failure::usage(format!("--gain {text}: expected 4 finite numbers")))?;
-        out.push((format!("K{}", i + 1), Gain::from(k)));
-    }
-    if out.is_empty() {
-        return Err(Failure::usage(
-            "give at least one --preset, --gain or --gains",
-        ));
-    }
-    Ok(out)
-}
-
-/// The parameter's axis from `--over` and `--points`.
-fn axis(args: &MapArgs) -> Result<(tandem_synth::uncertain::Param, Axis), Failure> {
-    let region = ParamBox::parse(&args.over).map_err(|e| Failure::usage(format!("--over {e}")))?;
-    let [range] = region.ranges[..] else {
-        return Err(one_parameter(args));
-    };
-    let axis = axis_of(args, range.param.name(), range.lo, range.hi)?;
-    Ok((range.param, axis))
 }
 
 fn one_parameter(args: &MapArgs) -> Failure {
@@ -200,10 +153,7 @@ pub fn run(args: MapArgs) -> Result<(), Failure> {
             tandem_cli::check_output(flag, path)?;
         }
     }
-    let (axis, curves) = match crate::model_cli::object(&args.common)? {
-        RunConfig::Family(config) => family_curves(&args, &config.plant)?,
-        RunConfig::Model(found) => model_curves(&args, &found)?,
-    };
+    let (axis, curves) = model_curves(&args, &crate::model_cli::model_object(&args.common)?)?;
     if let Some(path) = &args.csv {
         curves::write(path, &curves::csv(&axis, &curves))?;
     }
@@ -221,22 +171,6 @@ pub fn run(args: MapArgs) -> Result<(), Failure> {
         );
     }
     Ok(())
-}
-
-/// Each gain's certified rate at each point of the axis, the family's.
-fn family_curves(args: &MapArgs, plant: &PlantParams) -> Result<(Axis, Vec<Curve>), Failure> {
-    let (param, axis) = axis(args)?;
-    let mut curves = Vec::new();
-    for (name, k) in gains(args, plant)? {
-        let rates = axis
-            .values
-            .iter()
-            .map(|&v| rate_at(plant, param, v, &k).map_err(solver_failure))
-            .collect::<Result<Vec<_>, _>>()?;
-        let k = entries(&k);
-        curves.push(Curve { name, k, rates });
-    }
-    Ok((axis, curves))
 }
 
 fn map_outcome(axis: &Axis, curves: &[Curve]) -> Map {

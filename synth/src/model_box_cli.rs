@@ -123,3 +123,13 @@ fn describe(corner: &[(String, f64)]) -> String {
     let values: Vec<String> = corner.iter().map(|(n, v)| format!("{n} = {v}")).collect();
     values.join(", ")
 }
+
+#[derive(clap::Args)]
+pub struct UncertainArgs {
+    /// Also certify the gain over a box of parameters, one common P at every
+    /// vertex (NAME among the model's parameters; e.g. k=5:20,c=1:4 on the
+    /// paper's): it holds for every object in the box, even one that
+    /// drifts.
+    #[arg(long, value_name = "NAME=LO:HI,...")]
+    pub uncertain: Option<String>,
+}

@@ -17,10 +17,11 @@ use tandem::model_config::ModelConfig;
 use tandem::pwa::{Preset, PwaModel};
 use tandem::pwa_gains::{ModelGains, ModelGainsFile};
 use tandem::run_config::RunConfig;
+use tandem::{FingerprintCheck, Gain, Gains, PlantParams};
 use tandem_cli::{Exit, Failure};
 use tandem_synth::outcome::{ModelCertified, SolverRun, TradeoffRow, matrix_rows};
 use tandem_synth::progress::Progress;
-use tandem_synth::pwa::{self, Refusal};
+use tandem_synth::pwa::{self, GainBound, Refusal};
 use tandem_synth::pwa_theorem;
 use tandem_synth::sampled::LoopMaps;
 
@@ -40,6 +41,15 @@ pub fn object(common: &Common) -> Result<RunConfig, Failure> {
         }
     }
     Ok(object)
+}
+
+/// The object as a model: a family config (or none, the paper's) is the
+/// built-in `models/paper.toml` at its parameters.
+pub fn model_object(common: &Common) -> Result<ModelConfig, Failure> {
+    match object(common)? {
+        RunConfig::Family(config) => Ok(ModelConfig::paper(&config)?),
+        RunConfig::Model(found) => Ok(found),
+    }
 }
 
 fn refused(e: Refusal) -> Failure {
@@ -203,8 +213,41 @@ fn save(
     Ok(())
 }
 
+/// Where `certify -o` writes: a model's gains file, or, for a family
+/// config, the family's format that the loop processes read.
+pub enum GainsOutput<'a> {
+    Model,
+    Family(&'a PlantParams),
+}
+
+/// `certify -o` of a family config: the gain as the family's file, with
+/// the rate on this plant (a `--gains` file keeps its box and solver).
+fn save_family(
+    args: &CertifyArgs,
+    found: &ModelCertified,
+    k: &DMatrix<f64>,
+    plant: &PlantParams,
+    path: &Path,
+) -> Result<(), Failure> {
+    let gain = Gain::from_iterator(k.iter().copied());
+    let mut gains = match (&args.gains, &args.preset) {
+        (Some(file), _) => Gains::load(file, plant, FingerprintCheck::Override)?,
+        (None, Some(name)) => Gains::new(gain, &format!("preset:{name}"), plant),
+        (None, None) => Gains::new(gain, &found.method, plant),
+    };
+    gains.k = gain;
+    gains.certified_decay_rate = found.certified_decay_rate;
+    gains.plant_fingerprint = plant.fingerprint();
+    gains.save(path)?;
+    Ok(())
+}
+
 /// `certify --model`: the gain from --gain (m x n, row by row) or --gains.
-pub fn certify(args: &CertifyArgs, found: &ModelConfig) -> Result<(), Failure> {
+pub fn certify(
+    args: &CertifyArgs,
+    found: &ModelConfig,
+    output: GainsOutput,
+) -> Result<(), Failure> {
     let model = &found.model;
     let sound = args
         .uncertain
@@ -226,7 +269,7 @@ pub fn certify(args: &CertifyArgs, found: &ModelConfig) -> Result<(), Failure> {
             Candidate {
                 k: preset.k.clone(),
                 method: "preset".into(),
-                origin: format!("--preset {name} ({})", preset.source),
+                origin: format!("preset:{name}"),
                 solver: None,
             }
         }
@@ -237,7 +280,7 @@ pub fn certify(args: &CertifyArgs, found: &ModelConfig) -> Result<(), Failure> {
             solver: None,
         },
         (None, Some(path)) => {
-            let loaded = ModelGains::load(path, model)?;
+            let loaded = ModelGains::load_checked(path, model, mismatch_check(args))?;
             Candidate {
                 k: loaded.k,
                 method: loaded.file.method,
@@ -256,9 +299,19 @@ pub fn certify(args: &CertifyArgs, found: &ModelConfig) -> Result<(), Failure> {
     let (certified, box_line) = with_box(certified, sound.as_ref(), &k)?;
     report(&certified, model, box_line.as_deref(), args.common.json);
     if let Some(path) = &args.output {
-        save(&certified, model, &k, path, args.common.json)?;
+        match output {
+            GainsOutput::Model => save(&certified, model, &k, path, args.common.json)?,
+            GainsOutput::Family(plant) => save_family(args, &certified, &k, plant, path)?,
+        }
     }
     Ok(())
+}
+
+fn mismatch_check(args: &CertifyArgs) -> FingerprintCheck {
+    match args.allow_plant_mismatch {
+        true => FingerprintCheck::Override,
+        false => FingerprintCheck::Enforce,
+    }
 }
 
 /// A gain the model file publishes, or a usage error naming those it has.
@@ -330,11 +383,6 @@ pub fn solve(args: &SolveArgs, found: &ModelConfig) -> Result<(), Failure> {
         }
         (None, _) => None,
     };
-    if args.gain_bound_form != crate::robust_cli::BoundForm::ThroughS {
-        return Err(Failure::usage(
-            "--gain-bound-form: a model's synthesis bounds |K| through S only",
-        ));
-    }
     let (candidate, theorem_alpha) = match args.method {
         Method::Theorem => {
             if args.maximize_decay || args.max_gain.is_some() {
@@ -411,15 +459,16 @@ fn solve_theorem(model: &PwaModel, alpha: f64) -> Result<Candidate, Failure> {
 fn synthesized(
     models: &[PwaModel],
     what: &str,
-    bound: f64,
+    gain_bound: GainBound,
     alpha: Option<f64>,
 ) -> Result<pwa::Synthesized, Failure> {
+    let bound = gain_bound.max_gain;
     let found = match alpha {
         Some(alpha) => {
             let alpha = positive("alpha", alpha)?;
-            pwa::synthesize_over_at(models, bound, alpha).map_err(solver_failure)?
+            pwa::synthesize_over_at(models, gain_bound, alpha).map_err(solver_failure)?
         }
-        None => pwa::maximize_decay_over(models, bound).map_err(refused)?,
+        None => pwa::maximize_decay_over(models, gain_bound).map_err(refused)?,
     };
     found.ok_or_else(|| {
         infeasible(format!(
@@ -434,6 +483,7 @@ pub fn incremental_gain(
     bound: f64,
     alpha: Option<f64>,
 ) -> Result<DMatrix<f64>, Failure> {
+    let bound = GainBound::through_s(bound);
     Ok(synthesized(std::slice::from_ref(model), &model.name, bound, alpha)?.k)
 }
 
@@ -449,7 +499,10 @@ fn solve_incremental(
             "--method incremental or robust on a model needs --max-gain G (a bound on |K|)",
         ));
     };
-    let bound = positive("max-gain", bound)?;
+    let bound = GainBound {
+        max_gain: positive("max-gain", bound)?,
+        form: args.gain_bound_form.into(),
+    };
     let (found, method) = match sound {
         Some(sound) => {
             let what = format!(
@@ -482,14 +535,16 @@ fn solve_incremental(
 /// `tradeoff --model`: the fastest certified gain per bound.
 pub fn tradeoff(args: &TradeoffArgs, found: &ModelConfig, bounds: &[f64]) -> Result<(), Failure> {
     let model = &found.model;
-    if args.gain_bound_form != crate::robust_cli::BoundForm::ThroughS {
-        return Err(Failure::usage(
-            "--gain-bound-form: a model's synthesis bounds |K| through S only",
-        ));
-    }
     let mut rows = Vec::new();
     for &bound in bounds {
-        let outcome = pwa::maximize_decay(model, bound).map_err(refused)?;
+        let outcome = pwa::maximize_decay_over(
+            std::slice::from_ref(model),
+            GainBound {
+                max_gain: bound,
+                form: args.gain_bound_form.into(),
+            },
+        )
+        .map_err(refused)?;
         rows.push(TradeoffRow {
             max_gain: bound,
             certified_decay_rate: outcome.as_ref().map(|o| o.alpha),

@@ -36,6 +36,46 @@ pub enum Refusal {
     Solver(#[from] SdpError),
 }
 
+/// How the synthesis keeps |K| <= G (docs/synthesis.md, "Two forms of the
+/// gain bound"). Both are convex in (S, R); they differ in what they cost.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum GainBoundForm {
+    /// [[t I, R], [R^T, S]] >= 0, t <= G^2: K S K^T <= G^2 I, and with
+    /// S >= I |K| <= G. It bounds K itself.
+    ThroughS,
+    /// [[t I, R], [R^T, I]] >= 0, t <= G^2: |R| = |K S| <= G, and with
+    /// S >= I |K| <= G. It bounds K S, so it also penalizes a large S.
+    ThroughIdentity,
+}
+
+impl GainBoundForm {
+    pub const ALL: [GainBoundForm; 2] = [GainBoundForm::ThroughS, GainBoundForm::ThroughIdentity];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            GainBoundForm::ThroughS => "[[t I, R], [R^T, S]] >= 0",
+            GainBoundForm::ThroughIdentity => "[[t I, R], [R^T, I]] >= 0",
+        }
+    }
+}
+
+/// The bound a synthesis keeps |K| under, and how it imposes it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GainBound {
+    pub max_gain: f64,
+    pub form: GainBoundForm,
+}
+
+impl GainBound {
+    /// The default form, measured less conservative.
+    pub fn through_s(max_gain: f64) -> Self {
+        Self {
+            max_gain,
+            form: GainBoundForm::ThroughS,
+        }
+    }
+}
+
 /// A certified synthesis: the gain, its rate and the solver's account.
 #[derive(Debug, Clone)]
 pub struct Synthesized {
@@ -220,21 +260,17 @@ pub fn certified_decay_rate_over(
 /// A_q S + S A_q^T + B R + R^T B^T + 2 alpha S < 0 for every mode,
 /// [[t I, R], [R^T, S]] >= 0 with t <= max_gain^2, bisected on alpha.
 pub fn maximize_decay(model: &PwaModel, max_gain: f64) -> Result<Option<Synthesized>, Refusal> {
-    maximize_decay_over(std::slice::from_ref(model), max_gain)
+    maximize_decay_over(std::slice::from_ref(model), GainBound::through_s(max_gain))
 }
 
 /// The gain certified fastest at every model of `models` with one S: for
 /// a box's vertices, the robust synthesis.
 pub fn maximize_decay_over(
     models: &[PwaModel],
-    max_gain: f64,
+    bound: GainBound,
 ) -> Result<Option<Synthesized>, Refusal> {
     models.iter().try_for_each(require_continuous)?;
-    let found = bisect_largest(
-        |alpha| synthesize_over_at(models, max_gain, alpha),
-        0.0,
-        1e4,
-    )?;
+    let found = bisect_largest(|alpha| synthesize_over_at(models, bound, alpha), 0.0, 1e4)?;
     Ok(found.map(|(_, synthesized)| synthesized))
 }
 
@@ -244,15 +280,20 @@ pub fn synthesize_at(
     max_gain: f64,
     alpha: f64,
 ) -> Result<Option<Synthesized>, SdpError> {
-    synthesize_over_at(std::slice::from_ref(model), max_gain, alpha)
+    synthesize_over_at(
+        std::slice::from_ref(model),
+        GainBound::through_s(max_gain),
+        alpha,
+    )
 }
 
 /// [`synthesize_at`] with one S and R at every model of `models`.
 pub fn synthesize_over_at(
     models: &[PwaModel],
-    max_gain: f64,
+    bound: GainBound,
     alpha: f64,
 ) -> Result<Option<Synthesized>, SdpError> {
+    let max_gain = bound.max_gain;
     let (m, n) = (models[0].n_inputs(), models[0].n_states());
     let vars = triangle(n) + m * n + 1;
     let split = move |x: &[f64]| {
@@ -277,7 +318,7 @@ pub fn synthesize_over_at(
             })
             .collect();
         out.extend(conditioning("S", &s));
-        out.push(gain_bound(t, &r, &s));
+        out.push(gain_bound(bound.form, t, &r, &s));
         out.push(Constraint {
             name: "t <= max_gain^2".into(),
             matrix: DMatrix::from_element(1, 1, t - max_gain * max_gain),
@@ -385,18 +426,21 @@ pub fn spectral_norm(k: &DMatrix<f64>) -> f64 {
     k.singular_values().max()
 }
 
-/// [[t I_m, R], [R^T, S]] >= 0, in `<= 0` form: K S K^T <= t I, and with
-/// S >= I the spectral norm of K is at most sqrt(t).
-fn gain_bound(t: f64, r: &DMatrix<f64>, s: &DMatrix<f64>) -> Constraint {
+/// [[t I_m, R], [R^T, S or I]] >= 0, in `<= 0` form: with S >= I the
+/// spectral norm of K is at most sqrt(t) either way.
+fn gain_bound(form: GainBoundForm, t: f64, r: &DMatrix<f64>, s: &DMatrix<f64>) -> Constraint {
     let (m, n) = r.shape();
     let mut block = DMatrix::zeros(m + n, m + n);
     block.view_mut((0, 0), (m, m)).fill_with_identity();
     block.view_mut((0, 0), (m, m)).scale_mut(t);
     block.view_mut((0, m), (m, n)).copy_from(r);
     block.view_mut((m, 0), (n, m)).copy_from(&r.transpose());
-    block.view_mut((m, m), (n, n)).copy_from(s);
+    match form {
+        GainBoundForm::ThroughS => block.view_mut((m, m), (n, n)).copy_from(s),
+        GainBoundForm::ThroughIdentity => block.view_mut((m, m), (n, n)).fill_with_identity(),
+    }
     Constraint {
-        name: "[[t I, R], [R^T, S]] >= 0".into(),
+        name: form.name().into(),
         matrix: -block,
         margin: 0.0,
     }

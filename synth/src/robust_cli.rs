@@ -151,7 +151,7 @@ pub fn solve(
         alpha: outcome.alpha,
         max_gain: request.max_gain,
         gain_norm: k.norm(),
-        gain_bound_form: synthesis.form.name().into(),
+        gain_bound_form: incremental::form_name(synthesis.form).into(),
         solver: solver_run(&outcome.solution),
         certified_decay_rate: outcome.alpha,
         robust_decay_rate: request.region.as_ref().map(|_| outcome.alpha),

@@ -1,20 +1,19 @@
 //! `tandem-synth robustness`: how many consecutive late answers each gain
 //! tolerates, as the certified rate against N (at most N consecutive held
-//! ticks), for the paper's K, the comparison K, the theorem K and the
-//! incremental K, at the configured rate; on a model file, for the gains
-//! it publishes (its presets), its Theorem 4.1 K and its incremental K.
+//! ticks), at the configured rate: for the gains the model publishes (its
+//! presets: the paper's K and the comparison K on the paper's), its
+//! Theorem 4.1 K and its incremental K.
 
 use crate::curves::{self, Axis, Curve};
 use crate::loop_cli::{check_held, loop_rate};
 use crate::{Common, positive, solver_failure};
 use nalgebra::DMatrix;
 use std::path::PathBuf;
-use tandem::run_config::RunConfig;
-use tandem::{Gain, Plant};
+use tandem::model_config::ModelConfig;
 use tandem_cli::Failure;
 use tandem_synth::outcome::{HeldCurve, HeldPoint, Robustness};
 use tandem_synth::sampled::LoopMaps;
-use tandem_synth::{incremental, pwa, sampled, theorem};
+use tandem_synth::{pwa, sampled};
 
 #[derive(clap::Args)]
 pub struct RobustnessArgs {
@@ -44,43 +43,6 @@ pub struct RobustnessArgs {
     csv: Option<PathBuf>,
     #[command(flatten)]
     common: Common,
-}
-
-/// The theorem K, solved and checked as `solve --method theorem` does.
-fn theorem_gain(plant: &Plant, alpha: f64) -> Result<Gain, Failure> {
-    let outcome = theorem::synthesize(plant, alpha).map_err(solver_failure)?;
-    theorem::gain(&outcome.point)
-        .filter(|k| {
-            outcome.solution.solved() && theorem::check(plant, alpha, k, &outcome.point).passed()
-        })
-        .ok_or_else(|| {
-            Failure::runtime(format!(
-                "Theorem 4.1 with alpha1 = {alpha} gave no checked gain"
-            ))
-        })
-}
-
-fn incremental_gain(plant: &Plant, bound: f64) -> Result<Gain, Failure> {
-    incremental::maximize_decay(plant, bound)
-        .map_err(solver_failure)?
-        .map(|outcome| outcome.k)
-        .ok_or_else(|| Failure::runtime(format!("no incremental gain with |K| <= {bound}")))
-}
-
-/// The four gains of the comparison.
-fn gains(plant: &Plant, args: &RobustnessArgs) -> Result<Vec<(&'static str, Gain)>, Failure> {
-    let paper = Gain::from(tandem::gains::K_PAPER);
-    let bound = match args.max_gain {
-        Some(g) => positive("max-gain", g)?,
-        None => paper.norm().ceil(),
-    };
-    let alpha = positive("alpha", args.alpha)?;
-    Ok(vec![
-        ("paper", paper),
-        ("comparison", Gain::from(tandem::gains::K_COMPARISON)),
-        ("theorem", theorem_gain(plant, alpha)?),
-        ("incremental", incremental_gain(plant, bound)?),
-    ])
 }
 
 /// Each gain's curve, the gains shared among the CPUs (the solves are
@@ -119,65 +81,50 @@ pub fn curves(gains: Vec<(String, LoopMaps)>, held: &[usize]) -> Result<Vec<Curv
     Ok(all)
 }
 
-/// The gains of the comparison as error maps at `period`: the paper's
-/// four on the family; a model's presets, Theorem 4.1's and the
-/// incremental one on a model.
+/// The gains of the comparison as error maps at `period`: the model's
+/// presets (the paper's and the comparison K on the paper's), Theorem
+/// 4.1's and the incremental one.
 fn compared(
-    object: &RunConfig,
+    found: &ModelConfig,
     args: &RobustnessArgs,
     period: f64,
 ) -> Result<Vec<(String, LoopMaps)>, Failure> {
-    match object {
-        RunConfig::Family(config) => {
-            let plant = Plant::new(config.plant);
-            Ok(gains(&plant, args)?
-                .into_iter()
-                .map(|(name, k)| (name.to_string(), LoopMaps::of_plant(&plant, &k, period)))
-                .collect())
-        }
-        RunConfig::Model(found) => {
-            let model = &found.model;
-            let first_preset = model
-                .presets
-                .first()
-                .map(|p| pwa::spectral_norm(&p.k).ceil());
-            let Some(bound) = args.max_gain.or(first_preset) else {
-                return Err(Failure::usage(
-                    "robustness on a model without presets needs --max-gain G for its \
-                     incremental gain",
-                ));
-            };
-            let alpha = positive("alpha", args.alpha)?;
-            let bound = positive("max-gain", bound)?;
-            let mut gains: Vec<(String, DMatrix<f64>)> = model
-                .presets
-                .iter()
-                .map(|p| (p.name.clone(), p.k.clone()))
-                .collect();
-            gains.push((
-                "theorem".into(),
-                crate::model_cli::theorem_gain(model, alpha)?,
-            ));
-            let incremental = crate::model_cli::incremental_gain(model, bound, None)?;
-            gains.push(("incremental".into(), incremental));
-            Ok(gains
-                .into_iter()
-                .map(|(name, k)| {
-                    let maps = LoopMaps::of_model(model, &k, period);
-                    (name, maps)
-                })
-                .collect())
-        }
-    }
+    let model = &found.model;
+    let first_preset = model
+        .presets
+        .first()
+        .map(|p| pwa::spectral_norm(&p.k).ceil());
+    let Some(bound) = args.max_gain.or(first_preset) else {
+        return Err(Failure::usage(
+            "robustness on a model without presets needs --max-gain G for its \
+             incremental gain",
+        ));
+    };
+    let alpha = positive("alpha", args.alpha)?;
+    let bound = positive("max-gain", bound)?;
+    let mut gains: Vec<(String, DMatrix<f64>)> = model
+        .presets
+        .iter()
+        .map(|p| (p.name.clone(), p.k.clone()))
+        .collect();
+    gains.push((
+        "theorem".into(),
+        crate::model_cli::theorem_gain(model, alpha)?,
+    ));
+    let incremental = crate::model_cli::incremental_gain(model, bound, None)?;
+    gains.push(("incremental".into(), incremental));
+    Ok(gains
+        .into_iter()
+        .map(|(name, k)| {
+            let maps = LoopMaps::of_model(model, &k, period);
+            (name, maps)
+        })
+        .collect())
 }
 
 pub fn run(args: RobustnessArgs) -> Result<(), Failure> {
-    let object = crate::model_cli::object(&args.common)?;
-    let config_rate = match &object {
-        RunConfig::Family(config) => config.timing.rate_hz,
-        RunConfig::Model(found) => found.timing.rate_hz,
-    };
-    let rate_hz = loop_rate(args.rate, config_rate)?;
+    let object = crate::model_cli::model_object(&args.common)?;
+    let rate_hz = loop_rate(args.rate, object.timing.rate_hz)?;
     check_held(&args.held)?;
     if args.held.is_empty() {
         return Err(Failure::usage("--held needs at least one N"));

@@ -503,8 +503,11 @@ fn certify_over_a_box_of_objects_reports_the_robust_rate_or_why_not() {
     );
     for (region, needle) in [
         ("k=20:5", "--uncertain `k=20:5`: LO 20 is above HI 5"),
-        ("m2=0:1", "--uncertain `m2=0:1`: a mass must be > 0"),
-        ("d2=0:1", "--uncertain `d2=0:1`: no parameter \"d2\""),
+        ("m2=0:1", "--uncertain `m2=0:1`: m2 must be > 0"),
+        (
+            "mass=0:1",
+            "--uncertain `mass=0:1`: paper has no parameter \"mass\"",
+        ),
         ("k=1:2,k=2:3", "--uncertain `k=2:3`: k is given twice"),
     ] {
         let out = synth(&["certify", "--preset", "paper", "--uncertain", region]);
@@ -565,7 +568,7 @@ fn map_gives_each_gains_rate_point_by_point_in_a_table_a_csv_and_a_png() {
         ),
         (
             vec!["map", "--gain", "1,2,3", "--over", "k=5:20"],
-            "--gain 1,2,3",
+            "--gain needs 4 finite numbers",
         ),
     ] {
         let out = synth(&args);

@@ -5,7 +5,7 @@
 
 use std::path::{Path, PathBuf};
 use std::process::Output;
-use tandem_synth::outcome::{Certified, ModelCertified, TheoremSolved};
+use tandem_synth::outcome::{ModelCertified, TheoremSolved};
 
 mod common;
 
@@ -59,7 +59,7 @@ fn the_paper_s_object_as_a_model_file_gives_the_family_s_figures() {
     let loops = ["--sampled", "--held", "0,10"];
     let mut args = vec!["certify", gain, "--json"];
     args.extend(loops);
-    let family: Certified = parsed(&synth(&args));
+    let family: ModelCertified = parsed(&synth(&args));
     args.extend(["--model", &paper]);
     let general: ModelCertified = parsed(&synth(&args));
     assert_eq!(general.certified_decay_rate, family.certified_decay_rate);
@@ -522,11 +522,11 @@ fn the_chain_gets_a_certified_incremental_gain_within_its_bound() {
 fn the_paper_s_presets_and_map_come_from_its_model_file() {
     let paper = model("paper.toml");
     for preset in ["paper", "comparison"] {
-        let family: Certified = parsed(&synth(&["certify", "--preset", preset, "--json"]));
+        let family: ModelCertified = parsed(&synth(&["certify", "--preset", preset, "--json"]));
         let general: ModelCertified = parsed(&synth(&[
             "certify", "--model", &paper, "--preset", preset, "--json",
         ]));
-        assert_eq!(general.k, vec![family.k.to_vec()], "{preset}");
+        assert_eq!(general.k, family.k, "{preset}");
         assert_eq!(general.certified_decay_rate, family.certified_decay_rate);
     }
     let map = [
@@ -575,11 +575,11 @@ fn a_config_sets_the_model_s_parameters() {
         "--allow-plant-mismatch",
         "--json",
     ];
-    let family: Certified = parsed(&synth(&[&args[..], &["--config", &soft]].concat()));
+    let family: ModelCertified = parsed(&synth(&[&args[..], &["--config", &soft]].concat()));
     let general: ModelCertified = parsed(&synth(&[&args[..], &["--config", &config]].concat()));
     assert_eq!(general.certified_decay_rate, None);
     assert_eq!(general.certified_decay_rate, family.certified_decay_rate);
-    assert_eq!(general.spectral_abscissa, family.spectral_abscissa.to_vec());
+    assert_eq!(general.spectral_abscissa, family.spectral_abscissa);
     let out = synth(&["certify", "--preset", "paper", "--config", &config]);
     assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
     assert!(

@@ -152,7 +152,7 @@ fn robust(text: &str, form: incremental::GainBoundForm) -> incremental::Incremen
 #[test]
 fn robust_synthesis_is_certified_at_every_vertex_and_beats_the_paper_gain_on_its_box() {
     use tandem_synth::uncertain::{BoxVerdict, ParamBox, certify_box};
-    let outcome = robust("k=5:10", incremental::GainBoundForm::DEFAULT);
+    let outcome = robust("k=5:10", incremental::GainBoundForm::ThroughS);
     assert!(incremental::check_over_plants(&vertices("k=5:10"), &outcome).passed());
     assert!(outcome.k.norm() <= 1929.0 * (1.0 + 1e-6));
     let region = ParamBox::parse("k=5:10").unwrap();
@@ -170,7 +170,7 @@ fn robust_synthesis_is_certified_at_every_vertex_and_beats_the_paper_gain_on_its
 
 #[test]
 fn a_robust_box_of_one_point_is_the_nominal_synthesis_and_a_wider_box_costs_rate() {
-    let form = incremental::GainBoundForm::DEFAULT;
+    let form = incremental::GainBoundForm::ThroughS;
     let point = robust("k=10:10", form).alpha;
     let nominal = incremental::maximize_decay(&Plant::new(PlantParams::PAPER), 1929.0)
         .unwrap()
