@@ -86,7 +86,8 @@ pub struct SolveArgs {
     #[arg(long)]
     pub alpha: Option<f64>,
     /// Incremental: bisect for the largest certified decay rate (needs
-    /// --max-gain). Robust always does, unless --alpha is given.
+    /// --max-gain; --max-gain without --alpha bisects too). Robust always
+    /// does, unless --alpha is given.
     #[arg(long, conflicts_with = "alpha")]
     pub maximize_decay: bool,
     /// Incremental and robust: bound on |K| (2-norm); robust's default is
@@ -210,48 +211,17 @@ pub fn print_json(value: &impl serde::Serialize) {
     );
 }
 
+/// `solve` on the model: a family config's object is the paper's model at
+/// its parameters, its `-o` file the family's format.
 fn solve(args: SolveArgs) -> Result<(), Failure> {
-    let config = match model_cli::object(&args.common)? {
-        RunConfig::Family(config) => config,
-        RunConfig::Model(found) => return model_cli::solve(&args, &found),
-    };
-    let plant = Plant::new(config.plant);
-    if args.uncertain.is_some() && args.method != Method::Robust {
-        return Err(Failure::usage("--uncertain belongs to --method robust"));
+    match model_cli::object(&args.common)? {
+        RunConfig::Family(config) => model_cli::solve(
+            &args,
+            &tandem::model_config::ModelConfig::paper(&config)?,
+            model_cli::GainsOutput::Family(&config.plant),
+        ),
+        RunConfig::Model(found) => model_cli::solve(&args, &found, model_cli::GainsOutput::Model),
     }
-    let gains = match args.method {
-        Method::Theorem => {
-            if args.maximize_decay || args.max_gain.is_some() {
-                return Err(Failure::usage(
-                    "--maximize-decay and --max-gain belong to --method incremental or robust",
-                ));
-            }
-            let alpha = positive("alpha", args.alpha.unwrap_or(1e-4))?;
-            let (gains, solved, report) = solve_theorem(&plant, alpha, config.timing.rate_hz)?;
-            if args.common.json {
-                print_json(&solved);
-            } else {
-                print_theorem(&solved, &report, config.timing.rate_hz);
-            }
-            gains
-        }
-        Method::Incremental | Method::Robust => {
-            let (gains, solved, report) = robust_cli::solve(&plant, config.timing.rate_hz, &args)?;
-            if args.common.json {
-                print_json(&solved);
-            } else {
-                robust_cli::print_solved(&solved, &report, config.timing.rate_hz);
-            }
-            gains
-        }
-    };
-    if let Some(path) = &args.output {
-        gains.save(path)?;
-        if !args.common.json {
-            println!("wrote {}", path.display());
-        }
-    }
-    Ok(())
 }
 
 /// Certified decay rate of a gain by the incremental analysis, for the record.

@@ -11,15 +11,21 @@ use crate::{
     CertifyArgs, Common, Method, SolveArgs, TradeoffArgs, infeasible, positive, print_json,
     solver_failure, solver_run, unsolved,
 };
-use nalgebra::DMatrix;
+use nalgebra::{DMatrix, DVector};
 use std::path::Path;
+use tandem::gains::SolverFigures;
 use tandem::model_config::ModelConfig;
+use tandem::param_box::ParamBox;
 use tandem::pwa::{Preset, PwaModel};
 use tandem::pwa_gains::{ModelGains, ModelGainsFile};
 use tandem::run_config::RunConfig;
 use tandem::{FingerprintCheck, Gain, Gains, PlantParams};
 use tandem_cli::{Exit, Failure};
-use tandem_synth::outcome::{ModelCertified, SolverRun, TradeoffRow, matrix_rows};
+use tandem_synth::certificate::CheckReport;
+use tandem_synth::outcome::{
+    ModelCertified, PairVariables, Solved, SolvedCheck, SolvedVariables, SolverRun, TradeoffRow,
+    matrix_rows,
+};
 use tandem_synth::progress::Progress;
 use tandem_synth::pwa::{self, GainBound, Refusal};
 use tandem_synth::pwa_theorem;
@@ -66,6 +72,7 @@ struct Candidate {
     method: String,
     origin: String,
     solver: Option<SolverRun>,
+    synthesis: Option<Solved>,
 }
 
 /// Every certificate of `k` on the model at the config's rate.
@@ -112,6 +119,7 @@ fn assess(
         solver: candidate.solver,
         running,
         robust: None,
+        synthesis: candidate.synthesis,
     })
 }
 
@@ -229,17 +237,34 @@ fn save_family(
     plant: &PlantParams,
     path: &Path,
 ) -> Result<(), Failure> {
-    let gain = Gain::from_iterator(k.iter().copied());
-    let mut gains = match (&args.gains, &args.preset) {
-        (Some(file), _) => Gains::load(file, plant, FingerprintCheck::Override)?,
-        (None, Some(name)) => Gains::new(gain, &format!("preset:{name}"), plant),
-        (None, None) => Gains::new(gain, &found.method, plant),
+    let made = family_gains(found, k, plant);
+    let gains = match (&args.gains, &args.preset) {
+        (Some(file), _) => Gains {
+            k: made.k,
+            certified_decay_rate: made.certified_decay_rate,
+            plant_fingerprint: made.plant_fingerprint,
+            ..Gains::load(file, plant, FingerprintCheck::Override)?
+        },
+        (None, Some(name)) => Gains {
+            method: format!("preset:{name}"),
+            ..made
+        },
+        (None, None) => made,
     };
-    gains.k = gain;
-    gains.certified_decay_rate = found.certified_decay_rate;
-    gains.plant_fingerprint = plant.fingerprint();
     gains.save(path)?;
     Ok(())
+}
+
+/// The family's gains file of a gain assessed on the paper's model: its
+/// rate the box's for a robust gain (it holds wherever the file loads),
+/// else the nominal one.
+fn family_gains(found: &ModelCertified, k: &DMatrix<f64>, plant: &PlantParams) -> Gains {
+    let mut gains = Gains::new(Gain::from_iterator(k.iter().copied()), &found.method, plant);
+    gains.certified_decay_rate = match (&found.robust, found.method.as_str()) {
+        (Some(region), "robust") => region.robust_decay_rate,
+        _ => found.certified_decay_rate,
+    };
+    gains
 }
 
 /// `certify --model`: the gain from --gain (m x n, row by row) or --gains.
@@ -271,6 +296,7 @@ pub fn certify(
                 method: "preset".into(),
                 origin: format!("preset:{name}"),
                 solver: None,
+                synthesis: None,
             }
         }
         (Some(values), None) => Candidate {
@@ -278,6 +304,7 @@ pub fn certify(
             method: "given".into(),
             origin: "--gain".into(),
             solver: None,
+            synthesis: None,
         },
         (None, Some(path)) => {
             let loaded = ModelGains::load_checked(path, model, mismatch_check(args))?;
@@ -286,6 +313,7 @@ pub fn certify(
                 method: loaded.file.method,
                 origin: path.display().to_string(),
                 solver: None,
+                synthesis: None,
             }
         }
         _ => {
@@ -367,7 +395,7 @@ pub fn gain_of(values: &[f64], model: &PwaModel) -> Result<DMatrix<f64>, Failure
 
 /// `solve --model`: Theorem 4.1 or the incremental synthesis under
 /// --max-gain, assessed, and its gains file.
-pub fn solve(args: &SolveArgs, found: &ModelConfig) -> Result<(), Failure> {
+pub fn solve(args: &SolveArgs, found: &ModelConfig, output: GainsOutput) -> Result<(), Failure> {
     let model = &found.model;
     let sound = match (&args.uncertain, args.method) {
         (Some(text), Method::Robust) => Some(model_box_cli::sound_box(text, found)?),
@@ -401,7 +429,30 @@ pub fn solve(args: &SolveArgs, found: &ModelConfig) -> Result<(), Failure> {
     let (certified, box_line) = with_box(certified, sound.as_ref(), &k)?;
     report(&certified, model, box_line.as_deref(), args.common.json);
     if let Some(path) = &args.output {
-        save(&certified, model, &k, path, args.common.json)?;
+        match output {
+            GainsOutput::Model => save(&certified, model, &k, path, args.common.json)?,
+            GainsOutput::Family(plant) => {
+                let mut gains = family_gains(&certified, &k, plant);
+                gains.solver = certified.solver.as_ref().map(|run| SolverFigures {
+                    solver: "clarabel".into(),
+                    status: run.status.clone(),
+                    iterations: run.iterations,
+                    solve_time_s: run.solve_time_s,
+                    alpha: certified.synthesis.as_ref().map(|s| s.alpha),
+                    max_gain: certified.synthesis.as_ref().and_then(|s| s.max_gain),
+                });
+                if let Some(text) = &args.uncertain {
+                    let region = ParamBox::parse(text).map_err(|e| {
+                        Failure::usage(format!("--uncertain {e} (in the family's gains file)"))
+                    })?;
+                    gains.certified_box = Some(region.completed(plant));
+                }
+                gains.save(path)?;
+                if !args.common.json {
+                    println!("wrote {}", path.display());
+                }
+            }
+        }
     }
     Ok(())
 }
@@ -439,8 +490,12 @@ fn solve_theorem(model: &PwaModel, alpha: f64) -> Result<Candidate, Failure> {
         .point
         .gain()
         .filter(|_| solution.solved())
-        .filter(|k| pwa_theorem::check(model, alpha, k, &outcome.point).passed());
-    let Some(k) = passed else {
+        .map(|k| {
+            let report = pwa_theorem::check(model, alpha, &k, &outcome.point);
+            (k, report)
+        })
+        .filter(|(_, report)| report.passed());
+    let Some((k, report)) = passed else {
         let verdict = pwa_theorem::diagnose(model, alpha, &progress).map_err(solver_failure)?;
         let what = format!("LMIs (11)(12) of {} with alpha1 = {alpha}", model.name);
         return Err(unsolved(&what, &solution.status_name(), verdict));
@@ -450,7 +505,58 @@ fn solve_theorem(model: &PwaModel, alpha: f64) -> Result<Candidate, Failure> {
         method: "theorem".into(),
         origin: "solve".into(),
         solver: Some(solver_run(solution)),
+        synthesis: Some(Solved {
+            alpha,
+            max_gain: None,
+            gain_bound_form: None,
+            certificate: theorem_variables(&outcome.point, &report),
+            check: solved_check(&report),
+        }),
     })
+}
+
+/// S, R and each mode pair's multipliers (1-based, as in the paper),
+/// with the margins of its two LMIs.
+fn theorem_variables(point: &pwa_theorem::TheoremPoint, report: &CheckReport) -> SolvedVariables {
+    let margin = |name: String| {
+        report
+            .margins
+            .iter()
+            .find(|m| m.name == name)
+            .map(|m| m.max_eigenvalue)
+    };
+    let diagonal = |d: &[f64]| matrix_rows(&DMatrix::from_diagonal(&DVector::from_column_slice(d)));
+    let pairs = point
+        .pairs
+        .iter()
+        .map(|p| {
+            let (i, j) = (p.i as u32 + 1, p.j as u32 + 1);
+            PairVariables {
+                i,
+                j,
+                e: diagonal(&p.e),
+                f: diagonal(&p.f),
+                beta: p.beta,
+                xi: p.xi,
+                margin_11: margin(format!("LMI (11)({i},{j})")),
+                margin_12: margin(format!("LMI (12)({i},{j})")),
+            }
+        })
+        .collect();
+    SolvedVariables {
+        s: matrix_rows(&point.s),
+        r: matrix_rows(&point.r),
+        pairs,
+        margins: Vec::new(),
+    }
+}
+
+fn solved_check(report: &CheckReport) -> SolvedCheck {
+    SolvedCheck {
+        passed: report.passed(),
+        margins: report.margins.clone(),
+        violations: report.violations.clone(),
+    }
 }
 
 /// The incremental synthesis under |K| <= `bound` at every model of
@@ -462,7 +568,9 @@ fn synthesized(
     gain_bound: GainBound,
     alpha: Option<f64>,
 ) -> Result<pwa::Synthesized, Failure> {
-    let bound = gain_bound.max_gain;
+    let bound = gain_bound
+        .max_gain
+        .map_or(String::new(), |g| format!(" with |K| <= {g}"));
     let found = match alpha {
         Some(alpha) => {
             let alpha = positive("alpha", alpha)?;
@@ -470,11 +578,7 @@ fn synthesized(
         }
         None => pwa::maximize_decay_over(models, gain_bound).map_err(refused)?,
     };
-    found.ok_or_else(|| {
-        infeasible(format!(
-            "no gain with |K| <= {bound} is certified on {what}"
-        ))
-    })
+    found.ok_or_else(|| infeasible(format!("no gain{bound} is certified on {what}")))
 }
 
 /// The incremental K under |K| <= `bound`.
@@ -494,15 +598,27 @@ fn solve_incremental(
     sound: Option<&SoundBox>,
     args: &SolveArgs,
 ) -> Result<Candidate, Failure> {
-    let Some(bound) = args.max_gain else {
-        return Err(Failure::usage(
-            "--method incremental or robust on a model needs --max-gain G (a bound on |K|)",
-        ));
-    };
+    // A robust gain for a model that publishes gains defaults to the size
+    // of its first (the paper's K on the paper's model, rounded: 1929).
+    let first_preset = model
+        .presets
+        .first()
+        .map(|p| pwa::spectral_norm(&p.k).round());
+    let max_gain = args.max_gain.or(first_preset.filter(|_| sound.is_some()));
     let bound = GainBound {
-        max_gain: positive("max-gain", bound)?,
+        max_gain: max_gain.map(|g| positive("max-gain", g)).transpose()?,
         form: args.gain_bound_form.into(),
     };
+    // A bound without --alpha bisects the rate (robust always has one);
+    // without a bound the synthesis solves at --alpha (default 1e-4).
+    let maximize = args.maximize_decay || (args.alpha.is_none() && bound.max_gain.is_some());
+    if maximize && bound.max_gain.is_none() {
+        return Err(Failure::usage(
+            "--maximize-decay needs --max-gain (without a bound the decay rate is unbounded; \
+             a robust solve on a model without presets needs it too)",
+        ));
+    }
+    let alpha = (!maximize).then(|| args.alpha.unwrap_or(1e-4));
     let (found, method) = match sound {
         Some(sound) => {
             let what = format!(
@@ -511,24 +627,36 @@ fn solve_incremental(
                 sound.region.describe(),
                 model.name
             );
-            (
-                synthesized(&sound.vertices, &what, bound, args.alpha)?,
-                "robust",
-            )
+            (synthesized(&sound.vertices, &what, bound, alpha)?, "robust")
         }
         None => {
             let models = std::slice::from_ref(model);
             (
-                synthesized(models, &model.name, bound, args.alpha)?,
+                synthesized(models, &model.name, bound, alpha)?,
                 "incremental",
             )
         }
     };
+    let vertices = sound.map_or(std::slice::from_ref(model), |sound| &sound.vertices[..]);
+    let report = pwa::check_s_form(vertices, &found.k, found.alpha, &found.s);
+    let certificate = SolvedVariables {
+        s: matrix_rows(&found.s),
+        r: matrix_rows(&(&found.k * &found.s)),
+        pairs: Vec::new(),
+        margins: report.margins.clone(),
+    };
     Ok(Candidate {
-        k: found.k,
         method: method.into(),
         origin: "solve".into(),
         solver: Some(solver_run(&found.solution)),
+        synthesis: Some(Solved {
+            alpha: found.alpha,
+            max_gain: bound.max_gain,
+            gain_bound_form: Some(bound.form.name().into()),
+            certificate,
+            check: solved_check(&report),
+        }),
+        k: found.k,
     })
 }
 
@@ -540,7 +668,7 @@ pub fn tradeoff(args: &TradeoffArgs, found: &ModelConfig, bounds: &[f64]) -> Res
         let outcome = pwa::maximize_decay_over(
             std::slice::from_ref(model),
             GainBound {
-                max_gain: bound,
+                max_gain: Some(bound),
                 form: args.gain_bound_form.into(),
             },
         )

@@ -240,6 +240,44 @@ pub struct ModelCertified {
     /// box it was made for).
     #[serde(flatten)]
     pub robust: Option<BoxCertified>,
+    /// `solve`'s own account: the rate it solved at, its bound, its
+    /// decision variables and their independent check.
+    #[serde(flatten)]
+    pub synthesis: Option<Solved>,
+}
+
+/// What `solve` found beside the gain.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Solved {
+    /// The decay rate the LMIs were solved at (Theorem 4.1: alpha1; the
+    /// incremental synthesis: the certified rate it reached).
+    pub alpha: f64,
+    pub max_gain: Option<f64>,
+    pub gain_bound_form: Option<String>,
+    pub certificate: SolvedVariables,
+    pub check: SolvedCheck,
+}
+
+/// The solver's S and R = K S, with Theorem 4.1's multipliers per mode
+/// pair or the incremental LMIs' margins.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SolvedVariables {
+    #[serde(rename = "S")]
+    pub s: Rows,
+    #[serde(rename = "R")]
+    pub r: Rows,
+    #[serde(skip_serializing_if = "Vec::is_empty", default)]
+    pub pairs: Vec<PairVariables>,
+    #[serde(skip_serializing_if = "Vec::is_empty", default)]
+    pub margins: Vec<Margin>,
+}
+
+/// The independent check of the solver's point by nalgebra.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SolvedCheck {
+    pub passed: bool,
+    pub margins: Vec<Margin>,
+    pub violations: Vec<String>,
 }
 
 /// A matrix of any size, row by row.

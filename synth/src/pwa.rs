@@ -62,7 +62,8 @@ impl GainBoundForm {
 /// The bound a synthesis keeps |K| under, and how it imposes it.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct GainBound {
-    pub max_gain: f64,
+    /// None: no bound, only the smallest K the form's t allows.
+    pub max_gain: Option<f64>,
     pub form: GainBoundForm,
 }
 
@@ -70,7 +71,7 @@ impl GainBound {
     /// The default form, measured less conservative.
     pub fn through_s(max_gain: f64) -> Self {
         Self {
-            max_gain,
+            max_gain: Some(max_gain),
             form: GainBoundForm::ThroughS,
         }
     }
@@ -319,11 +320,13 @@ pub fn synthesize_over_at(
             .collect();
         out.extend(conditioning("S", &s));
         out.push(gain_bound(bound.form, t, &r, &s));
-        out.push(Constraint {
-            name: "t <= max_gain^2".into(),
-            matrix: DMatrix::from_element(1, 1, t - max_gain * max_gain),
-            margin: 0.0,
-        });
+        if let Some(g) = max_gain {
+            out.push(Constraint {
+                name: "t <= max_gain^2".into(),
+                matrix: DMatrix::from_element(1, 1, t - g * g),
+                margin: 0.0,
+            });
+        }
         out
     };
     let mut objective = vec![0.0; vars];
@@ -366,7 +369,7 @@ pub fn synthesize_over_at(
 /// with a P of its own.
 fn accepted(
     models: &[PwaModel],
-    max_gain: f64,
+    max_gain: Option<f64>,
     alpha: f64,
     solution: &Solution,
     s: DMatrix<f64>,
@@ -382,7 +385,7 @@ fn accepted(
     // The bound the LMI gives is on K's largest singular value (the
     // Frobenius norm, larger with more than one input, would refuse gains
     // the LMI certifies within it).
-    if spectral_norm(&k) > max_gain * (1.0 + 1e-6) {
+    if max_gain.is_some_and(|g| spectral_norm(&k) > g * (1.0 + 1e-6)) {
         return Ok(None);
     }
     // Where S is ill-conditioned (the chain's spans 1 to 1e6) P = S^{-1}

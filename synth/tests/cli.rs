@@ -26,12 +26,13 @@ fn theorem_solve_writes_a_loadable_gains_file_and_full_json() {
     assert!(out.status.success(), "{}", stderr(&out));
     let json: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(json["method"], "theorem");
-    assert_eq!(json["K"].as_array().unwrap().len(), 4);
-    assert_eq!(json["status"], "Solved");
-    assert!(json["iterations"].as_u64().unwrap() > 0);
+    assert_eq!(json["model"], "paper", "the built-in models/paper.toml");
+    assert_eq!(json["K"][0].as_array().unwrap().len(), 4, "K is 1x4");
+    assert_eq!(json["solver"]["status"], "Solved");
+    assert!(json["solver"]["iterations"].as_u64().unwrap() > 0);
     let cert = &json["certificate"];
     assert_eq!(cert["S"].as_array().unwrap().len(), 4);
-    assert_eq!(cert["R"].as_array().unwrap().len(), 4);
+    assert_eq!(cert["R"][0].as_array().unwrap().len(), 4);
     let pairs = cert["pairs"].as_array().unwrap();
     assert_eq!(pairs.len(), 4);
     for pair in pairs {
@@ -47,7 +48,7 @@ fn theorem_solve_writes_a_loadable_gains_file_and_full_json() {
     let solver = gains.solver.unwrap();
     assert_eq!(solver.solver, "clarabel");
     assert_eq!(solver.alpha, Some(1e-4));
-    let k: Vec<f64> = json["K"]
+    let k: Vec<f64> = json["K"][0]
         .as_array()
         .unwrap()
         .iter()
@@ -107,7 +108,8 @@ fn incremental_and_tradeoff_report_their_figures() {
     ]);
     assert!(out.status.success(), "{}", stderr(&out));
     let json: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-    assert_eq!(json["certified_decay_rate"], 0.5);
+    assert_eq!(json["alpha"], 0.5, "solved at --alpha");
+    assert!(json["certified_decay_rate"].as_f64().unwrap() >= 0.5);
     assert_eq!(json["certificate"]["margins"].as_array().unwrap().len(), 3);
     std::fs::remove_dir_all(dir).unwrap();
 }
@@ -596,11 +598,12 @@ fn robust_solve_writes_a_gain_that_carries_its_box_and_refuses_bad_requests() {
     let json: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(json["method"], "robust");
     assert_eq!(json["vertices"], 2);
-    assert_eq!(json["box"], "k=5:10");
+    assert_eq!(json["box"]["k"], serde_json::json!([5.0, 10.0]));
     assert_eq!(json["max_gain"], 1929.0, "the paper gain's norm by default");
     let rate = json["robust_decay_rate"].as_f64().unwrap();
+    assert!(rate >= json["alpha"].as_f64().unwrap(), "{rate}");
     assert!(rate > 0.5, "{rate}");
-    assert!(json["nominal_decay_rate"].as_f64().unwrap() >= rate);
+    assert!(json["certified_decay_rate"].as_f64().unwrap() >= rate);
     let mut soft = tandem::PlantParams::PAPER;
     soft.k = 5.0;
     let gains = tandem::Gains::load(&path, &soft, tandem::FingerprintCheck::Enforce).unwrap();
@@ -633,7 +636,7 @@ fn robust_solve_writes_a_gain_that_carries_its_box_and_refuses_bad_requests() {
         ),
         (
             vec!["solve", "--method", "robust", "--uncertain", "m2=0:1"],
-            "--uncertain `m2=0:1`: a mass must be > 0",
+            "--uncertain `m2=0:1`: m2 must be > 0",
         ),
     ] {
         let out = synth(&args);
@@ -651,7 +654,7 @@ fn robust_solve_writes_a_gain_that_carries_its_box_and_refuses_bad_requests() {
     ]);
     assert_eq!(out.status.code(), Some(3), "{}", stderr(&out));
     assert!(
-        stderr(&out).contains("at the 2 vertices of k=5:20 with |K| <= 500"),
+        stderr(&out).contains("no gain with |K| <= 500 is certified on the 2 vertices of k=5:20"),
         "{}",
         stderr(&out)
     );

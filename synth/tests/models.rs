@@ -5,7 +5,7 @@
 
 use std::path::{Path, PathBuf};
 use std::process::Output;
-use tandem_synth::outcome::{ModelCertified, TheoremSolved};
+use tandem_synth::outcome::ModelCertified;
 
 mod common;
 
@@ -43,12 +43,12 @@ fn certify_chua(gain: &str) -> ModelCertified {
 /// same certified, sampled and held rates for it.
 #[test]
 fn the_paper_s_object_as_a_model_file_gives_the_family_s_figures() {
-    let family: TheoremSolved = parsed(&synth(&["solve", "--method", "theorem", "--json"]));
+    let family: ModelCertified = parsed(&synth(&["solve", "--method", "theorem", "--json"]));
     let paper = model("paper.toml");
     let general: ModelCertified = parsed(&synth(&[
         "solve", "--model", &paper, "--method", "theorem", "--json",
     ]));
-    assert_eq!(general.k, vec![family.k.to_vec()]);
+    assert_eq!(general.k, family.k);
     assert_eq!(general.certified_decay_rate, family.certified_decay_rate);
     assert_eq!(
         general.sampled_spectral_radius,
@@ -325,8 +325,8 @@ fn the_paper_s_robust_synthesis_on_its_model_is_the_family_s() {
         .stdout,
     )
     .unwrap();
-    let k: Vec<f64> = serde_json::from_value(family["K"].clone()).unwrap();
-    assert_eq!(general.k, vec![k]);
+    let k: Vec<Vec<f64>> = serde_json::from_value(family["K"].clone()).unwrap();
+    assert_eq!(general.k, k);
     let boxed = general.robust.unwrap().robust_decay_rate.unwrap();
     assert_eq!(boxed, 0.362, "the family's box certificate of this K");
 }
