@@ -2,7 +2,7 @@
 """Theorem 4.1 (LMIs (11) and (12), MODEL.md) in CVXPY, to time the same
 problem with another modelling tool next to tandem-synth. Not part of CI:
 `pip install cvxpy` first, then `python3 scripts/compare_cvxpy.py`.
-Same data, margin (1e-6) and variable box (1e6) as synth/src/theorem.rs."""
+Same data, margin (1e-6) and variable box (1e6) as synth/src/pwa_theorem.rs."""
 import time
 import numpy as np
 import cvxpy as cp

@@ -8,12 +8,9 @@ extern crate lapack_src;
 
 pub mod bisection;
 pub mod certificate;
-pub mod incremental;
 pub mod outcome;
 pub mod progress;
 pub mod pwa;
 pub mod pwa_theorem;
 pub mod sampled;
 pub mod sdp;
-pub mod theorem;
-pub mod uncertain;

@@ -5,24 +5,15 @@ mod loop_cli;
 mod map;
 mod model_box_cli;
 mod model_cli;
-mod robust_cli;
 mod robustness;
 
 use clap::{Args, Parser, Subcommand, ValueEnum};
-use nalgebra::{DMatrix, DVector};
 use std::path::PathBuf;
-use tandem::gains::SolverFigures;
 use tandem::run_config::RunConfig;
-use tandem::{Gain, Gains, Plant};
 use tandem_cli::{Exit, Failure, run_main};
-use tandem_synth::certificate::{CheckReport, MARGIN, sampled_spectral_radii, spectral_abscissae};
-use tandem_synth::incremental;
-use tandem_synth::outcome::{
-    PairVariables, SolverRun, TheoremCheck, TheoremSolved, TheoremVariables, Tradeoff, TradeoffRow,
-    entries, matrix_rows,
-};
+use tandem_synth::certificate::MARGIN;
+use tandem_synth::outcome::{SolverRun, Tradeoff, TradeoffRow};
 use tandem_synth::sdp::{SdpError, Verdict};
-use tandem_synth::theorem::{self, TheoremOutcome};
 
 #[derive(Parser)]
 #[command(
@@ -63,6 +54,24 @@ pub enum Method {
     Robust,
 }
 
+/// `--gain-bound-form`.
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum BoundForm {
+    /// [[t I, R], [R^T, S]] >= 0: bounds K S K^T, so K itself (less conservative).
+    ThroughS,
+    /// [[t I, R], [R^T, I]] >= 0: bounds K S.
+    ThroughIdentity,
+}
+
+impl From<BoundForm> for tandem_synth::pwa::GainBoundForm {
+    fn from(form: BoundForm) -> Self {
+        match form {
+            BoundForm::ThroughS => Self::ThroughS,
+            BoundForm::ThroughIdentity => Self::ThroughIdentity,
+        }
+    }
+}
+
 #[derive(Args)]
 pub struct Common {
     /// Scenario TOML (default: the paper's §4.2): the family's named
@@ -100,8 +109,8 @@ pub struct SolveArgs {
     #[arg(long, value_name = "NAME=LO:HI,...")]
     pub uncertain: Option<String>,
     /// How the synthesis imposes |K| <= G (docs/synthesis.md compares them).
-    #[arg(long, value_enum, default_value_t = robust_cli::BoundForm::ThroughS)]
-    pub gain_bound_form: robust_cli::BoundForm,
+    #[arg(long, value_enum, default_value_t = BoundForm::ThroughS)]
+    pub gain_bound_form: BoundForm,
     /// Where to write the gains file.
     #[arg(short = 'o', long)]
     pub output: Option<PathBuf>,
@@ -152,8 +161,8 @@ struct TradeoffArgs {
     #[arg(long)]
     csv: Option<PathBuf>,
     /// How the synthesis imposes |K| <= G (docs/synthesis.md compares them).
-    #[arg(long, value_enum, default_value_t = robust_cli::BoundForm::ThroughS)]
-    gain_bound_form: robust_cli::BoundForm,
+    #[arg(long, value_enum, default_value_t = BoundForm::ThroughS)]
+    gain_bound_form: BoundForm,
     #[command(flatten)]
     common: Common,
 }
@@ -224,42 +233,6 @@ fn solve(args: SolveArgs) -> Result<(), Failure> {
     }
 }
 
-/// Certified decay rate of a gain by the incremental analysis, for the record.
-pub fn analysis_rate(plant: &Plant, k: &Gain) -> Result<Option<f64>, Failure> {
-    Ok(incremental::certified_decay_rate(plant, k)
-        .map_err(solver_failure)?
-        .map(|(rate, _)| rate))
-}
-
-pub fn figures(
-    solution: &tandem_synth::sdp::Solution,
-    alpha: f64,
-    max_gain: Option<f64>,
-) -> SolverFigures {
-    SolverFigures {
-        solver: "clarabel".into(),
-        status: solution.status_name(),
-        iterations: solution.iterations,
-        solve_time_s: solution.solve_time_s,
-        alpha: Some(alpha),
-        max_gain,
-    }
-}
-
-pub fn refuse_failed_check(report: &CheckReport) -> Result<(), Failure> {
-    if report.passed() {
-        return Ok(());
-    }
-    let worst = report
-        .worst()
-        .map(|m| format!("{} has max eigenvalue {:e}", m.name, m.max_eigenvalue))
-        .unwrap_or_default();
-    Err(infeasible(format!(
-        "the solver's point fails the independent certificate check ({worst}{})",
-        report.violations.join("; ")
-    )))
-}
-
 /// The failure for a problem the main solve did not solve, after phase one
 /// has decided whether it is infeasible.
 pub fn unsolved(what: &str, main_status: &str, verdict: Verdict) -> Failure {
@@ -278,126 +251,12 @@ pub fn unsolved(what: &str, main_status: &str, verdict: Verdict) -> Failure {
     }
 }
 
-/// Refuses a gain that the digital loop at the config's rate cannot hold.
-pub fn require_sampled_stability(
-    plant: &Plant,
-    k: &Gain,
-    rate_hz: f64,
-) -> Result<[f64; 2], Failure> {
-    let radii = sampled_spectral_radii(plant, k, 1.0 / rate_hz);
-    if radii.iter().any(|r| r.is_nan() || *r >= 1.0) {
-        return Err(infeasible(format!(
-            "K = {:?} is unstable in the sampled loop at {rate_hz} Hz (spectral radii of \
-             Phi_q + Gamma_q K: {radii:?}); lower alpha or bound the gain",
-            entries(k)
-        )));
-    }
-    Ok(radii)
-}
-
-/// Theorem 4.1's gain for the plant, checked by nalgebra and in the
-/// sampled loop: the gains file, what `--json` prints, and the check.
-fn solve_theorem(
-    plant: &Plant,
-    alpha: f64,
-    rate_hz: f64,
-) -> Result<(Gains, TheoremSolved, CheckReport), Failure> {
-    let outcome: TheoremOutcome = theorem::synthesize(plant, alpha).map_err(solver_failure)?;
-    let solution = &outcome.solution;
-    let what = format!("LMIs (11)(12) with alpha1 = {alpha}");
-    let candidate = theorem::gain(&outcome.point)
-        .filter(|_| solution.solved())
-        .map(|k| (k, theorem::check(plant, alpha, &k, &outcome.point)));
-    let Some((k, report)) = candidate.filter(|(_, report)| report.passed()) else {
-        let verdict = theorem::diagnose(plant, alpha).map_err(solver_failure)?;
-        return Err(unsolved(&what, &solution.status_name(), verdict));
-    };
-    let radii = require_sampled_stability(plant, &k, rate_hz)?;
-    let mut gains = Gains::new(k, "theorem", &plant.params);
-    gains.solver = Some(figures(solution, alpha, None));
-    gains.certified_decay_rate = analysis_rate(plant, &k)?;
-    let solved = TheoremSolved {
-        method: "theorem".into(),
-        k: entries(&k),
-        alpha,
-        solver: solver_run(solution),
-        certified_decay_rate: gains.certified_decay_rate,
-        spectral_abscissa: spectral_abscissae(plant, &k).to_vec(),
-        sampled_spectral_radius: radii.to_vec(),
-        certificate: theorem_variables(&outcome.point, &report),
-        check: TheoremCheck {
-            passed: report.passed(),
-            margins: report.margins.clone(),
-        },
-    };
-    Ok((gains, solved, report))
-}
-
-/// S, R and each pair's multipliers, with the margins of its LMIs.
-fn theorem_variables(point: &theorem::TheoremPoint, report: &CheckReport) -> TheoremVariables {
-    let margin = |name: String| {
-        report
-            .margins
-            .iter()
-            .find(|m| m.name == name)
-            .map(|m| m.max_eigenvalue)
-    };
-    let pairs = point
-        .pairs
-        .iter()
-        .map(|p| {
-            let (i, j) = (p.i as u32 + 1, p.j as u32 + 1);
-            let tag = format!("({i},{j})");
-            let diagonal =
-                |d: &[f64]| matrix_rows(&DMatrix::from_diagonal(&DVector::from_column_slice(d)));
-            PairVariables {
-                i,
-                j,
-                e: diagonal(&p.e),
-                f: diagonal(&p.f),
-                beta: p.beta,
-                xi: p.xi,
-                margin_11: margin(format!("LMI (11){tag}")),
-                margin_12: margin(format!("LMI (12){tag}")),
-            }
-        })
-        .collect();
-    TheoremVariables {
-        s: matrix_rows(&point.s),
-        r: entries(&point.r),
-        pairs,
-    }
-}
-
-fn print_theorem(solved: &TheoremSolved, report: &CheckReport, rate_hz: f64) {
-    println!("Theorem 4.1, alpha1 = {}", solved.alpha);
-    print_solve_summary(
-        &solved.k,
-        &solved.solver,
-        &solved.spectral_abscissa,
-        solved.certified_decay_rate,
-    );
-    print_checks(rate_hz, &solved.sampled_spectral_radius, report);
-}
-
 pub fn solver_run(solution: &tandem_synth::sdp::Solution) -> SolverRun {
     SolverRun {
         status: solution.status_name(),
         iterations: solution.iterations,
         solve_time_s: solution.solve_time_s,
     }
-}
-
-/// The sampled-loop spectra and the independent check, for people.
-pub fn print_checks(rate_hz: f64, radii: &[f64], report: &CheckReport) {
-    println!(
-        "sampled loop at {rate_hz} Hz: spectral radii {}",
-        fixed(radii, 6)
-    );
-    print!(
-        "independent check (nalgebra eigenvalues):\n{}",
-        report.describe()
-    );
 }
 
 /// Numbers with `digits` decimals, comma separated.
@@ -414,21 +273,6 @@ pub fn per_mode(values: &[f64]) -> String {
         .map(|(i, v)| format!("mode {} {v:.4}", i + 1))
         .collect();
     each.join(", ")
-}
-
-pub fn print_solve_summary(k: &[f64], solver: &SolverRun, abscissa: &[f64], rate: Option<f64>) {
-    println!("K = {k:?}");
-    println!(
-        "solver: clarabel, status {}, {} iterations, {:.3} ms",
-        solver.status,
-        solver.iterations,
-        solver.solve_time_s * 1e3
-    );
-    println!("spectral abscissa of A_q + BK: {}", per_mode(abscissa));
-    match rate {
-        Some(rate) => println!("certified decay rate (incremental analysis): {rate:.6} 1/s"),
-        None => println!("certified decay rate: none found"),
-    }
 }
 
 /// `certify` on the model: a family config's object is the paper's model

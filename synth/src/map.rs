@@ -14,7 +14,6 @@ use tandem::pwa_gains::ModelGains;
 use tandem_cli::{Exit, Failure};
 use tandem_synth::outcome::{Map, MapCurve};
 use tandem_synth::pwa::{self, Refusal};
-use tandem_synth::uncertain::grid;
 
 /// Most points a map takes: each is a bisection of about 20 SDPs.
 const MAX_POINTS: usize = 1000;
@@ -49,6 +48,17 @@ pub struct MapArgs {
     png: Option<PathBuf>,
     #[command(flatten)]
     common: Common,
+}
+
+/// `points` values from `lo` to `hi`, both included, evenly spaced.
+fn grid(lo: f64, hi: f64, points: usize) -> Vec<f64> {
+    match points {
+        0 => Vec::new(),
+        1 => vec![lo],
+        n => (0..n)
+            .map(|i| lo + (hi - lo) * i as f64 / (n - 1) as f64)
+            .collect(),
+    }
 }
 
 fn one_parameter(args: &MapArgs) -> Failure {

@@ -21,33 +21,8 @@ pub struct SolverRun {
     pub solve_time_s: f64,
 }
 
-/// `solve --method theorem --json`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct TheoremSolved {
-    pub method: String,
-    #[serde(rename = "K")]
-    pub k: GainVector,
-    pub alpha: f64,
-    #[serde(flatten)]
-    pub solver: SolverRun,
-    pub certified_decay_rate: Option<f64>,
-    pub spectral_abscissa: Vec<f64>,
-    pub sampled_spectral_radius: Vec<f64>,
-    pub certificate: TheoremVariables,
-    pub check: TheoremCheck,
-}
-
-/// Theorem 4.1's decision variables: S, R = K S and each mode pair's
-/// multipliers with the margins of its two LMIs.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct TheoremVariables {
-    #[serde(rename = "S")]
-    pub s: Rows,
-    #[serde(rename = "R")]
-    pub r: GainVector,
-    pub pairs: Vec<PairVariables>,
-}
-
+/// One mode pair's multipliers of Theorem 4.1 with the margins of its
+/// two LMIs.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PairVariables {
     /// The pair's modes, 1-based as in the paper.
@@ -61,73 +36,6 @@ pub struct PairVariables {
     pub xi: f64,
     pub margin_11: Option<f64>,
     pub margin_12: Option<f64>,
-}
-
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct TheoremCheck {
-    pub passed: bool,
-    pub margins: Vec<Margin>,
-}
-
-/// `solve --method incremental|robust --json`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct IncrementalSolved {
-    pub method: String,
-    #[serde(rename = "K")]
-    pub k: GainVector,
-    pub alpha: f64,
-    pub max_gain: Option<f64>,
-    pub gain_norm: f64,
-    pub gain_bound_form: String,
-    #[serde(flatten)]
-    pub solver: SolverRun,
-    pub certified_decay_rate: f64,
-    pub robust_decay_rate: Option<f64>,
-    #[serde(rename = "box")]
-    pub region: Option<String>,
-    pub vertices: usize,
-    pub nominal_decay_rate: Option<f64>,
-    pub spectral_abscissa: Vec<f64>,
-    pub sampled_spectral_radius: Vec<f64>,
-    pub certificate: IncrementalVariables,
-    pub check: IncrementalCheck,
-}
-
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct IncrementalVariables {
-    #[serde(rename = "S")]
-    pub s: Rows,
-    #[serde(rename = "R")]
-    pub r: GainVector,
-    pub margins: Vec<Margin>,
-}
-
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct IncrementalCheck {
-    pub passed: bool,
-    pub violations: Vec<String>,
-}
-
-/// `certify --json`: the nominal certificate, then the loop's and the
-/// box's where they were asked for.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Certified {
-    #[serde(rename = "K")]
-    pub k: GainVector,
-    pub origin: String,
-    pub certified_decay_rate: Option<f64>,
-    #[serde(rename = "certificate_P")]
-    pub certificate_p: Option<Rows>,
-    pub spectral_abscissa: Vec<f64>,
-    pub sampled_spectral_radius: Vec<f64>,
-    pub rate_hz: f64,
-    pub theorem_feasible: bool,
-    pub theorem_alpha: f64,
-    pub bisection_time_s: f64,
-    #[serde(flatten)]
-    pub running: Option<LoopCertificate>,
-    #[serde(flatten)]
-    pub robust: Option<BoxCertified>,
 }
 
 /// `certify --uncertain`'s fields beside the nominal ones.
@@ -203,8 +111,8 @@ pub struct MapCurve {
     pub points: Vec<BTreeMap<String, Option<f64>>>,
 }
 
-/// `solve --model ... --json` and `certify --model ... --json`: a gain
-/// for a model file with every certificate of it.
+/// `solve --json` and `certify --json`: a gain for a model (the
+/// built-in paper's or a file's) with every certificate of it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ModelCertified {
     pub model: String,
@@ -292,16 +200,6 @@ where
         .collect()
 }
 
-/// A vector or a row (a gain) as its entries, in order.
-pub fn entries<R, C, S>(m: &nalgebra::Matrix<f64, R, C, S>) -> GainVector
-where
-    R: nalgebra::Dim,
-    C: nalgebra::Dim,
-    S: nalgebra::RawStorage<f64, R, C>,
-{
-    m.iter().copied().collect()
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -313,25 +211,29 @@ mod tests {
             matrix_rows(&m),
             vec![vec![1.0, 2.0, 3.0], vec![4.0, 5.0, 6.0]]
         );
-        let k = nalgebra::RowVector4::new(1.0, 2.0, 3.0, 4.0);
-        assert_eq!(entries(&k), vec![1.0, 2.0, 3.0, 4.0]);
     }
 
     #[test]
-    fn certify_without_the_loop_or_a_box_prints_only_the_nominal_fields() {
-        let certified = Certified {
-            k: vec![1.0; 4],
+    fn certify_without_the_loop_a_box_or_a_solve_prints_only_the_nominal_fields() {
+        let certified = ModelCertified {
+            model: "paper".into(),
+            model_fingerprint: "sha256:0".into(),
+            method: "given".into(),
             origin: "--gain".into(),
+            k: vec![vec![1.0; 4]],
+            gain_norm: 2.0,
             certified_decay_rate: None,
+            incremental_refused: None,
             certificate_p: None,
             spectral_abscissa: vec![-1.0, -2.0],
             sampled_spectral_radius: vec![0.5, 0.6],
             rate_hz: 1000.0,
-            theorem_feasible: false,
             theorem_alpha: 1e-4,
-            bisection_time_s: 0.0,
+            theorem_feasible: false,
+            solver: None,
             running: None,
             robust: None,
+            synthesis: None,
         };
         let json = serde_json::to_value(&certified).unwrap();
         let keys: Vec<&str> = json
@@ -340,9 +242,11 @@ mod tests {
             .keys()
             .map(|k| k.as_str())
             .collect();
-        assert_eq!(keys.first(), Some(&"K"));
-        assert!(!keys.contains(&"loop_rate_hz") && !keys.contains(&"box"));
-        let back: Certified = serde_json::from_value(json).unwrap();
+        assert_eq!(keys.first(), Some(&"model"));
+        for absent in ["loop_rate_hz", "box", "alpha", "certificate"] {
+            assert!(!keys.contains(&absent), "{absent}: {keys:?}");
+        }
+        let back: ModelCertified = serde_json::from_value(json).unwrap();
         assert_eq!(back, certified);
     }
 }

@@ -453,7 +453,7 @@ fn gain_bound(form: GainBoundForm, t: f64, r: &DMatrix<f64>, s: &DMatrix<f64>) -
 mod tests {
     use super::*;
     use tandem::gains::K_PAPER;
-    use tandem::{Gain, Plant, PlantParams};
+    use tandem::{Plant, PlantParams};
 
     fn chua() -> PwaModel {
         PwaModel::parse(include_str!("../../models/chua.toml")).unwrap()
@@ -461,15 +461,17 @@ mod tests {
 
     #[test]
     fn the_general_certificate_gives_the_paper_s_rate_for_the_paper_s_gain() {
+        // The paper's object as the family's plant and as its model file:
+        // the same matrices, the same bisection, the same rate to the bit
+        // (0.7860625, what `certify --preset paper` has always written).
         let plant = Plant::new(PlantParams::PAPER);
-        let model = PwaModel::of_plant(&plant);
+        let file = PwaModel::parse(include_str!("../../models/paper.toml")).unwrap();
         let k = DMatrix::from_row_slice(1, 4, &K_PAPER);
-        let (general, p) = certified_decay_rate(&model, &k).unwrap().unwrap();
-        let (paper, _) = crate::incremental::certified_decay_rate(&plant, &Gain::from(K_PAPER))
-            .unwrap()
-            .unwrap();
-        assert_eq!(general, paper, "the same bisection on the same LMIs");
-        assert!(check(&model, &k, general, &p).passed());
+        for model in [PwaModel::of_plant(&plant), file] {
+            let (rate, p) = certified_decay_rate(&model, &k).unwrap().unwrap();
+            assert_eq!(rate, 0.7860625);
+            assert!(check(&model, &k, rate, &p).passed());
+        }
     }
 
     #[test]

@@ -375,20 +375,13 @@ mod tests {
     use tandem::{Plant, PlantParams};
 
     #[test]
-    fn the_paper_s_object_as_a_model_gives_the_paper_s_theorem_gain() {
+    fn the_paper_s_model_file_gives_the_family_plant_s_theorem_gain() {
         let plant = Plant::new(PlantParams::PAPER);
-        let family = crate::theorem::synthesize(&plant, 1e-4).unwrap();
+        let family = synthesize(&PwaModel::of_plant(&plant), 1e-4, &Progress::silent()).unwrap();
         let model = PwaModel::parse(include_str!("../../models/paper.toml")).unwrap();
         let general = synthesize(&model, 1e-4, &Progress::silent()).unwrap();
-        let k_family = crate::theorem::gain(&family.point).unwrap();
-        let k_general = general.point.gain().unwrap();
-        for c in 0..4 {
-            let (a, b) = (k_family[c], k_general[(0, c)]);
-            assert!(
-                (a - b).abs() <= 1e-9 * a.abs().max(1.0),
-                "K[{c}]: {a} vs {b}"
-            );
-        }
+        let (k_family, k_general) = (family.point.gain().unwrap(), general.point.gain().unwrap());
+        assert_eq!(k_family, k_general, "the same matrices, the same solve");
         assert!(check(&model, 1e-4, &k_general, &general.point).passed());
     }
 

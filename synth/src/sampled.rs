@@ -13,9 +13,7 @@ use crate::bisection::COND_BOUND;
 use crate::certificate::{CheckReport, MARGIN, symmetric};
 use crate::sdp::{Constraint, Problem, SdpError};
 use nalgebra::DMatrix;
-use tandem::integrate::Discretization;
 use tandem::pwa::PwaModel;
-use tandem::{Gain, Mode, Plant};
 
 /// One step map of a certificate: `M` over `h` seconds, in mode `mode`.
 #[derive(Debug, Clone)]
@@ -57,22 +55,6 @@ pub struct LoopMaps {
 }
 
 impl LoopMaps {
-    /// The paper's family, by the plant's own exponential.
-    pub fn of_plant(plant: &Plant, k: &Gain, period: f64) -> Self {
-        let modes = Mode::ALL
-            .iter()
-            .map(|&mode| {
-                let step = Discretization::new(plant, mode, period);
-                (
-                    DMatrix::from_fn(4, 4, |i, j| step.phi[(i, j)]),
-                    DMatrix::from_fn(4, 1, |i, _| step.gamma_input[i]),
-                )
-            })
-            .collect();
-        let k = DMatrix::from_fn(1, 4, |_, j| k[j]);
-        Self { period, k, modes }
-    }
-
     /// Any model file, by its modes' exponentials.
     pub fn of_model(model: &PwaModel, k: &DMatrix<f64>, period: f64) -> Self {
         let modes = (0..model.modes.len())
@@ -458,9 +440,9 @@ mod tests {
 
     #[test]
     fn the_subset_solve_decides_as_the_whole_set_does() {
-        let plant = Plant::new(tandem::Config::default().plant);
-        let k = Gain::from(tandem::gains::K_PAPER);
-        let blocks = held_blocks(&LoopMaps::of_plant(&plant, &k, 1e-3), 50);
+        let plant = PwaModel::parse(tandem::model_config::PAPER_MODEL).unwrap();
+        let k = DMatrix::from_row_slice(1, 4, &tandem::gains::K_PAPER);
+        let blocks = held_blocks(&LoopMaps::of_model(&plant, &k, 1e-3), 50);
         for alpha in [0.5, 0.76, 0.78, 0.9] {
             let subset = certifies(&blocks, alpha).unwrap();
             let whole = solve_blocks(&blocks, alpha).unwrap();
@@ -473,10 +455,10 @@ mod tests {
 
     #[test]
     fn held_ticks_keep_the_correction_and_advance_the_plant_with_it() {
-        let plant = Plant::new(tandem::Config::default().plant);
-        let k = Gain::from(tandem::gains::K_PAPER);
+        let plant = PwaModel::parse(tandem::model_config::PAPER_MODEL).unwrap();
+        let k = DMatrix::from_row_slice(1, 4, &tandem::gains::K_PAPER);
         let period = 1e-3;
-        let maps = LoopMaps::of_plant(&plant, &k, period);
+        let maps = LoopMaps::of_model(&plant, &k, period);
         let blocks = held_blocks(&maps, 2);
         // Mode 1, n = 1: one on-time tick then one held tick.
         let one_held = &blocks[1];

@@ -3,12 +3,18 @@
 //! fall as more consecutive answers may be late, and a gain that only
 //! on-time answers keep stable is told apart.
 
+use nalgebra::DMatrix;
 use tandem::gains::{K_COMPARISON, K_PAPER};
-use tandem::{Config, Gain, Plant};
-use tandem_synth::{incremental, sampled};
+use tandem::model_config::PAPER_MODEL;
+use tandem::pwa::PwaModel;
+use tandem_synth::{pwa, sampled};
 
-fn paper_plant() -> Plant {
-    Plant::new(Config::default().plant)
+fn paper_plant() -> PwaModel {
+    PwaModel::parse(PAPER_MODEL).unwrap()
+}
+
+fn row(k: [f64; 4]) -> DMatrix<f64> {
+    DMatrix::from_row_slice(1, 4, &k)
 }
 
 const ONE_KHZ: f64 = 1e-3;
@@ -16,12 +22,10 @@ const ONE_KHZ: f64 = 1e-3;
 #[test]
 fn the_paper_gains_sampled_rate_at_1_khz_is_its_continuous_rate_within_1_percent() {
     let plant = paper_plant();
-    let k = Gain::from(K_PAPER);
-    let (continuous, _) = incremental::certified_decay_rate(&plant, &k)
-        .unwrap()
-        .unwrap();
+    let k = row(K_PAPER);
+    let (continuous, _) = pwa::certified_decay_rate(&plant, &k).unwrap().unwrap();
     let (sampled, p) =
-        sampled::sampled_decay_rate(&sampled::LoopMaps::of_plant(&plant, &k, ONE_KHZ))
+        sampled::sampled_decay_rate(&sampled::LoopMaps::of_model(&plant, &k, ONE_KHZ))
             .unwrap()
             .unwrap();
     let relative = (sampled - continuous).abs() / continuous;
@@ -30,18 +34,18 @@ fn the_paper_gains_sampled_rate_at_1_khz_is_its_continuous_rate_within_1_percent
         "sampled {sampled} vs continuous {continuous}"
     );
     // The returned P passes the nalgebra check on its own.
-    let blocks = sampled::on_time_blocks(&sampled::LoopMaps::of_plant(&plant, &k, ONE_KHZ));
+    let blocks = sampled::on_time_blocks(&sampled::LoopMaps::of_model(&plant, &k, ONE_KHZ));
     assert!(sampled::check(&blocks, &p, sampled).passed());
 }
 
 #[test]
 fn certified_rates_fall_as_more_consecutive_answers_may_be_late() {
     let plant = paper_plant();
-    for k in [Gain::from(K_PAPER), Gain::from(K_COMPARISON)] {
+    for k in [row(K_PAPER), row(K_COMPARISON)] {
         let rates: Vec<f64> = [0, 1, 10, 50]
             .iter()
             .map(|&n| {
-                sampled::held_decay_rate(&sampled::LoopMaps::of_plant(&plant, &k, ONE_KHZ), n)
+                sampled::held_decay_rate(&sampled::LoopMaps::of_model(&plant, &k, ONE_KHZ), n)
                     .unwrap()
                     .map_or(0.0, |(r, _)| r)
             })
@@ -56,13 +60,13 @@ fn certified_rates_fall_as_more_consecutive_answers_may_be_late() {
 #[test]
 fn held_n_0_is_the_sampled_rate() {
     let plant = paper_plant();
-    let k = Gain::from(K_PAPER);
+    let k = row(K_PAPER);
     let (on_time, _) =
-        sampled::sampled_decay_rate(&sampled::LoopMaps::of_plant(&plant, &k, ONE_KHZ))
+        sampled::sampled_decay_rate(&sampled::LoopMaps::of_model(&plant, &k, ONE_KHZ))
             .unwrap()
             .unwrap();
     let (held_0, _) =
-        sampled::held_decay_rate(&sampled::LoopMaps::of_plant(&plant, &k, ONE_KHZ), 0)
+        sampled::held_decay_rate(&sampled::LoopMaps::of_model(&plant, &k, ONE_KHZ), 0)
             .unwrap()
             .unwrap();
     assert!(
@@ -77,18 +81,18 @@ fn a_gain_stable_on_time_but_not_under_long_holds_is_reported_as_such() {
     // Three times the paper's gain: certified on time (0.92 1/s), but a
     // correction held for long drives the error (found with `robustness`
     // and `certify --held`).
-    let k = Gain::from(K_PAPER) * 3.0;
+    let k = row(K_PAPER) * 3.0;
     let on_time =
-        sampled::held_decay_rate(&sampled::LoopMaps::of_plant(&plant, &k, ONE_KHZ), 0).unwrap();
+        sampled::held_decay_rate(&sampled::LoopMaps::of_model(&plant, &k, ONE_KHZ), 0).unwrap();
     assert!(on_time.is_some(), "certified with answers on time");
     let long_holds =
-        sampled::held_decay_rate(&sampled::LoopMaps::of_plant(&plant, &k, ONE_KHZ), 200).unwrap();
+        sampled::held_decay_rate(&sampled::LoopMaps::of_model(&plant, &k, ONE_KHZ), 200).unwrap();
     assert!(
         long_holds.is_none(),
         "200 held ticks: {long_holds:?} should not be certified"
     );
     let n_max = sampled::max_held_for_rate(
-        &sampled::LoopMaps::of_plant(&plant, &k, ONE_KHZ),
+        &sampled::LoopMaps::of_model(&plant, &k, ONE_KHZ),
         1e-3,
         2000,
     )
@@ -97,7 +101,7 @@ fn a_gain_stable_on_time_but_not_under_long_holds_is_reported_as_such() {
     assert!(n_max < 200, "N_max(1e-3) = {n_max}");
     // N_max is tight: one more held tick loses the rate.
     let at =
-        |n| sampled::held_decay_rate(&sampled::LoopMaps::of_plant(&plant, &k, ONE_KHZ), n).unwrap();
+        |n| sampled::held_decay_rate(&sampled::LoopMaps::of_model(&plant, &k, ONE_KHZ), n).unwrap();
     assert!(at(n_max).is_some_and(|(r, _)| r >= 1e-3 * (1.0 - 1e-3)));
     assert!(at(n_max + 1).is_none_or(|(r, _)| r < 1e-3));
 }

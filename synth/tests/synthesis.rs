@@ -1,32 +1,48 @@
-//! The synthesis library against the paper's scenario.
+//! The synthesis library on the paper's scenario, the built-in
+//! `models/paper.toml`.
 
+use nalgebra::DMatrix;
 use tandem::gains::{K_COMPARISON, K_PAPER};
-use tandem::{Config, Gain, Plant, PlantParams, Simulation};
-use tandem_synth::certificate::{sampled_spectral_radii, spectral_abscissae};
-use tandem_synth::{incremental, theorem};
+use tandem::model_box::ModelBox;
+use tandem::model_config::PAPER_MODEL;
+use tandem::pwa::PwaModel;
+use tandem::{Config, Gain, Simulation};
+use tandem_synth::progress::Progress;
+use tandem_synth::pwa::{self, GainBound, GainBoundForm, Synthesized};
+use tandem_synth::pwa_theorem;
+use tandem_synth::sampled::LoopMaps;
 
-fn paper_plant() -> Plant {
-    Plant::new(Config::default().plant)
+fn paper() -> PwaModel {
+    PwaModel::parse(PAPER_MODEL).unwrap()
+}
+
+fn row(k: [f64; 4]) -> DMatrix<f64> {
+    DMatrix::from_row_slice(1, 4, &k)
+}
+
+fn rate(model: &PwaModel, k: &DMatrix<f64>) -> f64 {
+    pwa::certified_decay_rate(model, k).unwrap().unwrap().0
 }
 
 #[test]
 fn theorem_gain_is_hurwitz_and_synchronizes_by_five_seconds() {
-    let plant = paper_plant();
+    let model = paper();
     // At the paper's alpha1 = 1e-4 the LMIs leave K loosely determined (the
     // analytic-centre gain reaches 2.6e-3 at 5 s); alpha1 = 2 asks for more.
     for (alpha, bound_at_5s) in [(1e-4, 1e-2), (2.0, 1e-3)] {
-        let outcome = theorem::synthesize(&plant, alpha).unwrap();
+        let outcome = pwa_theorem::synthesize(&model, alpha, &Progress::silent()).unwrap();
         assert!(outcome.solution.solved(), "{:?}", outcome.solution.status);
-        let k = theorem::gain(&outcome.point).unwrap();
-        let report = theorem::check(&plant, alpha, &k, &outcome.point);
+        let k = outcome.point.gain().unwrap();
+        let report = pwa_theorem::check(&model, alpha, &k, &outcome.point);
         assert!(report.passed(), "{}", report.describe());
-        for abscissa in spectral_abscissae(&plant, &k) {
+        for abscissa in pwa::spectral_abscissae(&model, &k) {
             assert!(abscissa < 0.0, "not Hurwitz: {abscissa}");
         }
-        for radius in sampled_spectral_radii(&plant, &k, 1e-3) {
+        for radius in LoopMaps::of_model(&model, &k, 1e-3).spectral_radii() {
             assert!(radius < 1.0);
         }
-        let errors = Simulation::error_norms_at(&Config::default(), k, &[5.0, 20.0]);
+        let gain = Gain::from_iterator(k.iter().copied());
+        let errors = Simulation::error_norms_at(&Config::default(), gain, &[5.0, 20.0]);
         assert!(
             errors[0] < bound_at_5s,
             "alpha {alpha}: |e(5)| = {}",
@@ -38,20 +54,16 @@ fn theorem_gain_is_hurwitz_and_synchronizes_by_five_seconds() {
 
 #[test]
 fn presets_are_certified_and_the_paper_decays_faster() {
-    let plant = paper_plant();
-    let (paper, _) = incremental::certified_decay_rate(&plant, &Gain::from(K_PAPER))
-        .unwrap()
-        .expect("paper gain certified");
-    let (comparison, _) = incremental::certified_decay_rate(&plant, &Gain::from(K_COMPARISON))
-        .unwrap()
-        .expect("comparison gain certified");
+    let model = paper();
+    let paper = rate(&model, &row(K_PAPER));
+    let comparison = rate(&model, &row(K_COMPARISON));
     assert!(comparison > 0.0);
     assert!(
         paper > comparison,
         "paper {paper} vs comparison {comparison}"
     );
     // No quadratic certificate beats the slowest closed-loop eigenvalue.
-    let slowest = spectral_abscissae(&plant, &Gain::from(K_PAPER))
+    let slowest = pwa::spectral_abscissae(&model, &row(K_PAPER))
         .into_iter()
         .fold(f64::NEG_INFINITY, f64::max);
     assert!(paper <= -slowest);
@@ -59,120 +71,112 @@ fn presets_are_certified_and_the_paper_decays_faster() {
 
 #[test]
 fn both_presets_satisfy_the_theorem_for_their_fixed_gain() {
-    let plant = paper_plant();
+    let model = paper();
+    let feasible = |k: [f64; 4]| {
+        pwa_theorem::feasible_for_gain(&model, 1e-4, &row(k), &Progress::silent())
+            .unwrap()
+            .0
+    };
     for k in [K_PAPER, K_COMPARISON] {
-        let (feasible, _) = theorem::feasible_for_gain(&plant, 1e-4, &Gain::from(k)).unwrap();
-        assert!(feasible, "{k:?}");
+        assert!(feasible(k), "{k:?}");
     }
     // A destabilizing gain cannot satisfy them.
-    let bad = Gain::new(5000.0, 0.0, 0.0, 0.0);
-    let (feasible, _) = theorem::feasible_for_gain(&plant, 1e-4, &bad).unwrap();
-    assert!(!feasible);
+    assert!(!feasible([5000.0, 0.0, 0.0, 0.0]));
+}
+
+fn checked(models: &[PwaModel], found: &Synthesized) -> bool {
+    pwa::check_s_form(models, &found.k, found.alpha, &found.s).passed()
 }
 
 #[test]
 fn incremental_maximize_decay_beats_the_paper_gain_under_its_norm() {
-    let plant = paper_plant();
-    let outcome = incremental::maximize_decay(&plant, 2000.0)
-        .unwrap()
-        .unwrap();
-    let (paper, _) = incremental::certified_decay_rate(&plant, &Gain::from(K_PAPER))
-        .unwrap()
-        .unwrap();
+    let model = paper();
+    let outcome = pwa::maximize_decay(&model, 2000.0).unwrap().unwrap();
+    let paper = rate(&model, &row(K_PAPER));
     assert!(outcome.alpha >= paper, "{} < {paper}", outcome.alpha);
-    assert!(outcome.k.norm() <= 2000.0 * (1.0 + 1e-6));
-    assert!(incremental::check(&plant, &outcome).passed());
+    assert!(pwa::spectral_norm(&outcome.k) <= 2000.0 * (1.0 + 1e-6));
+    assert!(checked(std::slice::from_ref(&model), &outcome));
     // And the analysis of that gain agrees with its synthesis certificate.
-    let (rate, _) = incremental::certified_decay_rate(&plant, &outcome.k)
-        .unwrap()
-        .unwrap();
+    let analysed = rate(&model, &outcome.k);
     assert!(
-        rate >= outcome.alpha * (1.0 - 1e-3),
-        "{rate} vs {}",
+        analysed >= outcome.alpha * (1.0 - 1e-3),
+        "{analysed} vs {}",
         outcome.alpha
     );
 }
 
 #[test]
 fn the_independent_check_rejects_tampered_certificates() {
-    let plant = paper_plant();
+    let model = paper();
     let alpha = 1e-4;
-    let outcome = theorem::synthesize(&plant, alpha).unwrap();
-    let k = theorem::gain(&outcome.point).unwrap();
-    assert!(theorem::check(&plant, alpha, &k, &outcome.point).passed());
+    let outcome = pwa_theorem::synthesize(&model, alpha, &Progress::silent()).unwrap();
+    let k = outcome.point.gain().unwrap();
+    assert!(pwa_theorem::check(&model, alpha, &k, &outcome.point).passed());
 
     let mut indefinite = outcome.point.clone();
     indefinite.s[(0, 0)] = -indefinite.s[(0, 0)];
-    assert!(!theorem::check(&plant, alpha, &k, &indefinite).passed());
+    assert!(!pwa_theorem::check(&model, alpha, &k, &indefinite).passed());
 
     let mut wrong_multiplier = outcome.point.clone();
     wrong_multiplier.pairs[2].xi = 1.0;
-    assert!(!theorem::check(&plant, alpha, &k, &wrong_multiplier).passed());
+    assert!(!pwa_theorem::check(&model, alpha, &k, &wrong_multiplier).passed());
 
     let mut tampered_k = k;
-    tampered_k[0] += 1.0;
-    let report = theorem::check(&plant, alpha, &tampered_k, &outcome.point);
+    tampered_k[(0, 0)] += 1.0;
+    let report = pwa_theorem::check(&model, alpha, &tampered_k, &outcome.point);
     assert!(!report.passed(), "K changed but R = K S was not checked");
 
-    let mut inc = incremental::maximize_decay(&plant, 1000.0)
-        .unwrap()
-        .unwrap();
-    assert!(incremental::check(&plant, &inc).passed());
+    let models = std::slice::from_ref(&model);
+    let mut inc = pwa::maximize_decay(&model, 1000.0).unwrap().unwrap();
+    assert!(checked(models, &inc));
     inc.alpha *= 1.5;
-    assert!(
-        !incremental::check(&plant, &inc).passed(),
-        "decay rate inflated"
-    );
+    assert!(!checked(models, &inc), "decay rate inflated");
     inc.alpha /= 1.5;
-    inc.k[0] += 5000.0;
-    assert!(!incremental::check(&plant, &inc).passed(), "gain tampered");
+    inc.k[(0, 0)] += 5000.0;
+    assert!(!checked(models, &inc), "gain tampered");
 }
 
-fn vertices(text: &str) -> Vec<Plant> {
-    tandem_synth::uncertain::ParamBox::parse(text)
+fn vertices(text: &str) -> Vec<PwaModel> {
+    let model = paper();
+    ModelBox::parse(text, &model)
         .unwrap()
-        .vertices(&PlantParams::PAPER)
-        .into_iter()
-        .map(Plant::new)
-        .collect()
+        .vertices(&model)
+        .unwrap()
 }
 
-fn robust(text: &str, form: incremental::GainBoundForm) -> incremental::IncrementalOutcome {
-    let plants = vertices(text);
-    incremental::Synthesis {
-        plants: &plants,
+fn robust(text: &str, form: GainBoundForm) -> Synthesized {
+    let bound = GainBound {
         max_gain: Some(1929.0),
         form,
-    }
-    .maximize_decay()
-    .unwrap()
-    .unwrap()
+    };
+    pwa::maximize_decay_over(&vertices(text), bound)
+        .unwrap()
+        .unwrap()
+}
+
+fn box_rate(text: &str, k: &DMatrix<f64>) -> f64 {
+    pwa::certified_decay_rate_over(&vertices(text), k)
+        .unwrap()
+        .expect("certified over the box")
+        .0
 }
 
 #[test]
 fn robust_synthesis_is_certified_at_every_vertex_and_beats_the_paper_gain_on_its_box() {
-    use tandem_synth::uncertain::{BoxVerdict, ParamBox, certify_box};
-    let outcome = robust("k=5:10", incremental::GainBoundForm::ThroughS);
-    assert!(incremental::check_over_plants(&vertices("k=5:10"), &outcome).passed());
-    assert!(outcome.k.norm() <= 1929.0 * (1.0 + 1e-6));
-    let region = ParamBox::parse("k=5:10").unwrap();
-    let paper = match certify_box(&PlantParams::PAPER, &region, &Gain::from(K_PAPER)).unwrap() {
-        BoxVerdict::Certified { rate, .. } => rate,
-        other => panic!("{other:?}"),
-    };
+    let outcome = robust("k=5:10", GainBoundForm::ThroughS);
+    assert!(checked(&vertices("k=5:10"), &outcome));
+    assert!(pwa::spectral_norm(&outcome.k) <= 1929.0 * (1.0 + 1e-6));
+    let paper = box_rate("k=5:10", &row(K_PAPER));
     assert!(outcome.alpha > 2.0 * paper, "{} vs {paper}", outcome.alpha);
     // Its K certified again by analysis, with a P of its own.
-    match certify_box(&PlantParams::PAPER, &region, &outcome.k).unwrap() {
-        BoxVerdict::Certified { rate, .. } => assert!(rate >= outcome.alpha * (1.0 - 1e-3)),
-        other => panic!("{other:?}"),
-    }
+    assert!(box_rate("k=5:10", &outcome.k) >= outcome.alpha * (1.0 - 1e-3));
 }
 
 #[test]
 fn a_robust_box_of_one_point_is_the_nominal_synthesis_and_a_wider_box_costs_rate() {
-    let form = incremental::GainBoundForm::ThroughS;
+    let form = GainBoundForm::ThroughS;
     let point = robust("k=10:10", form).alpha;
-    let nominal = incremental::maximize_decay(&Plant::new(PlantParams::PAPER), 1929.0)
+    let nominal = pwa::maximize_decay(&paper(), 1929.0)
         .unwrap()
         .unwrap()
         .alpha;
@@ -187,26 +191,26 @@ fn a_robust_box_of_one_point_is_the_nominal_synthesis_and_a_wider_box_costs_rate
 
 #[test]
 fn the_gain_bound_through_s_certifies_faster_and_its_bisection_rises_with_the_bound() {
-    let plant = Plant::new(PlantParams::PAPER);
+    let model = paper();
     let rate = |bound: f64, form| {
-        incremental::Synthesis {
+        let bound = GainBound {
+            max_gain: Some(bound),
             form,
-            ..incremental::Synthesis::nominal(&plant, Some(bound))
-        }
-        .maximize_decay()
-        .unwrap()
-        .unwrap()
-        .alpha
+        };
+        pwa::maximize_decay_over(std::slice::from_ref(&model), bound)
+            .unwrap()
+            .unwrap()
+            .alpha
     };
     let through_s: Vec<f64> = [500.0, 1000.0, 1929.0, 2000.0]
         .iter()
-        .map(|&g| rate(g, incremental::GainBoundForm::ThroughS))
+        .map(|&g| rate(g, GainBoundForm::ThroughS))
         .collect();
     assert!(
         through_s.windows(2).all(|w| w[1] >= w[0]),
         "a looser bound never certifies less: {through_s:?}"
     );
-    let through_identity = rate(1929.0, incremental::GainBoundForm::ThroughIdentity);
+    let through_identity = rate(1929.0, GainBoundForm::ThroughIdentity);
     assert!(
         through_s[2] > 1.2 * through_identity,
         "{} vs {through_identity}",
