@@ -9,6 +9,7 @@ mod robustness;
 
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use std::path::PathBuf;
+use tandem::model_config::ModelConfig;
 use tandem::run_config::RunConfig;
 use tandem_cli::{Exit, Failure, run_main};
 use tandem_synth::certificate::MARGIN;
@@ -220,17 +221,26 @@ pub fn print_json(value: &impl serde::Serialize) {
     );
 }
 
-/// `solve` on the model: a family config's object is the paper's model at
-/// its parameters, its `-o` file the family's format.
-fn solve(args: SolveArgs) -> Result<(), Failure> {
-    match model_cli::object(&args.common)? {
-        RunConfig::Family(config) => model_cli::solve(
-            &args,
-            &tandem::model_config::ModelConfig::paper(&config)?,
+/// Runs `command` on the object as a model: a family config's is the
+/// paper's model at its parameters, and its `-o` file the family's format
+/// (what the loop processes read).
+fn on_the_model(
+    common: &Common,
+    command: impl FnOnce(&ModelConfig, model_cli::GainsOutput) -> Result<(), Failure>,
+) -> Result<(), Failure> {
+    match model_cli::object(common)? {
+        RunConfig::Family(config) => command(
+            &ModelConfig::paper(&config)?,
             model_cli::GainsOutput::Family(&config.plant),
         ),
-        RunConfig::Model(found) => model_cli::solve(&args, &found, model_cli::GainsOutput::Model),
+        RunConfig::Model(found) => command(&found, model_cli::GainsOutput::Model),
     }
+}
+
+fn solve(args: SolveArgs) -> Result<(), Failure> {
+    on_the_model(&args.common, |found, output| {
+        model_cli::solve(&args, found, output)
+    })
 }
 
 /// The failure for a problem the main solve did not solve, after phase one
@@ -275,17 +285,10 @@ pub fn per_mode(values: &[f64]) -> String {
     each.join(", ")
 }
 
-/// `certify` on the model: a family config's object is the paper's model
-/// at its parameters, its `-o` file the family's format.
 fn certify(args: CertifyArgs) -> Result<(), Failure> {
-    match model_cli::object(&args.common)? {
-        RunConfig::Family(config) => model_cli::certify(
-            &args,
-            &tandem::model_config::ModelConfig::paper(&config)?,
-            model_cli::GainsOutput::Family(&config.plant),
-        ),
-        RunConfig::Model(found) => model_cli::certify(&args, &found, model_cli::GainsOutput::Model),
-    }
+    on_the_model(&args.common, |found, output| {
+        model_cli::certify(&args, found, output)
+    })
 }
 
 fn tradeoff(args: TradeoffArgs) -> Result<(), Failure> {
