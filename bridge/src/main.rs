@@ -22,7 +22,7 @@ use tandem_runtime::wire::RunId;
 struct Args {
     /// Which host this is: the master's, or the slave's (and recorder's).
     #[arg(long, value_enum)]
-    side: relay::Side,
+    side: net::Side,
     /// The local run (iceoryx2 prefix and services), as the processes here use it.
     #[arg(long, default_value = "default")]
     run_id: String,

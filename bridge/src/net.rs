@@ -2,7 +2,6 @@
 //! direction under the run's key (`tandem/<key>/to-master-host`,
 //! `tandem/<key>/to-slave-host`), so runs never mix.
 
-use crate::relay::Side;
 use std::time::Duration;
 use tandem_bridge::session::{self, Endpoints, Inbox, zenoh_error};
 use tandem_cli::Failure;
@@ -46,4 +45,14 @@ impl Net {
             .map_err(zenoh_error("receiving"))?;
         Ok(sample.map(|s| s.payload().to_bytes().into_owned()))
     }
+}
+
+/// Which host a bridge serves.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Side {
+    /// The master's host: master samples and its stats go out, answers and
+    /// the recorder's progress come in.
+    Master,
+    /// The slave's host (and the recorder's): the reverse.
+    Slave,
 }

@@ -7,7 +7,7 @@
 //! its own node.
 
 use crate::frame::{self, FrameError, Wire};
-use crate::net::Net;
+use crate::net::{Net, Side};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::Duration;
@@ -61,16 +61,6 @@ const READY_PERIOD_NS: u64 = 100_000_000;
 /// How often the master's bridge sends its round-trip figures to the
 /// recorder's host, as the processes send their statistics.
 const STATS_PERIOD_NS: u64 = 1_000_000_000;
-
-/// Which host a bridge serves.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum Side {
-    /// The master's host: master samples and its stats go out, answers and
-    /// the recorder's progress come in.
-    Master,
-    /// The slave's host (and the recorder's): the reverse.
-    Slave,
-}
 
 /// What both directions share: whether the run is over.
 pub struct RunState {

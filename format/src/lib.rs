@@ -3,6 +3,7 @@
 //! streaming reader, and what a lost sample is (`stream`).
 
 pub mod damage;
+pub mod file_info;
 pub mod metadata;
 pub mod model_channels;
 pub mod model_layout;

@@ -5,9 +5,10 @@
 //! before the damage is still read, and the damage is reported, never hidden.
 
 pub use crate::damage::{Damage, DamageKind};
+pub use crate::file_info::FileInfo;
 use crate::parts::{FileId, PartChain};
 use crate::schema::*;
-use crate::ticks::{ChannelFields, ControlTick, ErrorTick, MasterTick, SlaveTick};
+use crate::ticks::{ChannelFields, ControlTick, ErrorTick, MasterTick, SlaveTick, VectorTick};
 use mcap::records::Record;
 use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
 use std::collections::{BTreeMap, HashMap};
@@ -36,45 +37,6 @@ pub enum ReadError {
     },
 }
 
-/// What a file says of its run besides the samples.
-#[derive(Debug, Default, Clone)]
-pub struct FileInfo {
-    pub path: PathBuf,
-    pub label: String,
-    /// Messages read.
-    pub messages: usize,
-    pub metadata: BTreeMap<String, BTreeMap<String, String>>,
-    /// Attachments by name (`config.toml`, `gains.toml`).
-    pub attachments: BTreeMap<String, Vec<u8>>,
-    /// Publish time (Unix ns) of the last message read.
-    pub last_publish_ns: u64,
-    /// Why reading stopped early, if it did (a file cut short, or a part
-    /// that does not belong to the recording).
-    pub damage: Option<Damage>,
-    /// The files read, in order: the first, then any further parts of a
-    /// split recording.
-    pub parts: Vec<PathBuf>,
-}
-
-impl FileInfo {
-    fn new(path: &Path) -> Self {
-        Self {
-            path: path.to_path_buf(),
-            label: path
-                .file_stem()
-                .map(|s| s.to_string_lossy().into_owned())
-                .unwrap_or_else(|| "run".into()),
-            parts: vec![path.to_path_buf()],
-            ..Default::default()
-        }
-    }
-
-    /// Whether the file ended with its summary (a clean finish).
-    pub fn complete(&self) -> bool {
-        self.damage.is_none() && self.metadata.contains_key(crate::metadata::RECORDER)
-    }
-}
-
 /// One decoded message of a known topic.
 #[derive(Debug, Clone)]
 pub enum Sample {
@@ -89,6 +51,17 @@ pub enum Sample {
     Event(Log),
     /// A topic this reader does not know.
     Other,
+}
+
+impl From<VectorTick> for Sample {
+    fn from(tick: VectorTick) -> Self {
+        match tick {
+            VectorTick::Master(t) => Sample::Master(t),
+            VectorTick::Slave(t) => Sample::Slave(t),
+            VectorTick::Error(t) => Sample::Error(t),
+            VectorTick::Control(t) => Sample::Control(t),
+        }
+    }
 }
 
 /// One message as stored: its topic, JSON and the two MCAP times.
@@ -444,7 +417,7 @@ fn decode(fields: &ChannelFields, stored: &Stored<'_>) -> Result<Sample, String>
         serde_json::from_slice(data).map_err(|e| e.to_string())
     }
     if let Some(vector) = fields.decode(stored.topic, stored.data) {
-        return vector;
+        return vector.map(Sample::from);
     }
     let data = stored.data;
     Ok(match stored.topic {

@@ -6,13 +6,22 @@
 //! and a model's through one path. A missing, doubled or unknown field is
 //! named.
 
+use crate::file_info::FileInfo;
 use crate::model_channels::{Field, ModelChannels};
-use crate::read::{FileInfo, Sample};
 use crate::schema::{MASTER_STATE, SLAVE_CONTROL, SLAVE_STATE, SYNC_ERROR};
 use serde::de::{self, DeserializeSeed, MapAccess, Visitor};
 use tandem::pwa::{MAX_INPUTS, MAX_STATES, PwaModel};
 use tandem::pwa_integrate::{InputVector, StateVector};
 use tandem_runtime::wire::Flags;
+
+/// A message of one of the vector channels, decoded.
+#[derive(Debug, Clone)]
+pub enum VectorTick {
+    Master(MasterTick),
+    Slave(SlaveTick),
+    Error(ErrorTick),
+    Control(ControlTick),
+}
 
 /// A master tick: x_k and u_k at capacity (zeros past the model's own).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -155,7 +164,7 @@ impl ChannelFields {
     }
 
     /// A message of one of the vector channels; None for any other topic.
-    pub(crate) fn decode(&self, topic: &str, data: &[u8]) -> Option<Result<Sample, String>> {
+    pub(crate) fn decode(&self, topic: &str, data: &[u8]) -> Option<Result<VectorTick, String>> {
         let (names, scalars): (&[String], &[Key]) = match topic {
             MASTER_STATE => (&self.master, &[Key::T, Key::Seq, Key::Mode, Key::Flags]),
             SLAVE_STATE => (
@@ -175,12 +184,12 @@ impl ChannelFields {
         Some(fields.map(|f| self.sample(topic, &f)))
     }
 
-    fn sample(&self, topic: &str, f: &Fields) -> Sample {
+    fn sample(&self, topic: &str, f: &Fields) -> VectorTick {
         let n = self.states();
         let state = |from: usize| StateVector::from_fn(|i, _| f.value(from, i, n));
         let input = |from: usize, m: usize| InputVector::from_fn(|i, _| f.value(from, i, m));
         match topic {
-            MASTER_STATE => Sample::Master(MasterTick {
+            MASTER_STATE => VectorTick::Master(MasterTick {
                 t: f.t,
                 seq: f.seq,
                 x: state(0),
@@ -188,7 +197,7 @@ impl ChannelFields {
                 mode: f.mode,
                 flags: f.flags,
             }),
-            SLAVE_STATE => Sample::Slave(SlaveTick {
+            SLAVE_STATE => VectorTick::Slave(SlaveTick {
                 t: f.t,
                 seq: f.seq,
                 master_seq: f.master_seq,
@@ -196,13 +205,13 @@ impl ChannelFields {
                 mode: f.mode,
                 flags: f.flags,
             }),
-            SYNC_ERROR => Sample::Error(ErrorTick {
+            SYNC_ERROR => VectorTick::Error(ErrorTick {
                 t: f.t,
                 seq: f.seq,
                 e: state(0),
                 norm: f.norm,
             }),
-            _ => Sample::Control(ControlTick {
+            _ => VectorTick::Control(ControlTick {
                 t: f.t,
                 seq: f.seq,
                 v: input(0, self.inputs()),
@@ -375,7 +384,7 @@ impl<'de> Visitor<'de> for KeyOf<'_, '_> {
 mod tests {
     use super::*;
 
-    fn decode(fields: &ChannelFields, topic: &str, json: &str) -> Result<Sample, String> {
+    fn decode(fields: &ChannelFields, topic: &str, json: &str) -> Result<VectorTick, String> {
         fields
             .decode(topic, json.as_bytes())
             .expect("a vector topic")
@@ -391,14 +400,14 @@ mod tests {
         let family = ChannelFields::family();
         let json =
             r#"{"u":5.0,"t":0.5,"seq":500,"p1":1.0,"v1":2.0,"p2":3.0,"v2":4.0,"mode":2,"flags":1}"#;
-        let Ok(Sample::Master(m)) = decode(&family, MASTER_STATE, json) else {
+        let Ok(VectorTick::Master(m)) = decode(&family, MASTER_STATE, json) else {
             panic!("a master tick");
         };
         assert_eq!((m.t, m.seq, m.mode, m.flags), (0.5, 500, 2, 1));
         assert_eq!(m.x.as_slice(), [1.0, 2.0, 3.0, 4.0, 0.0, 0.0, 0.0, 0.0]);
         assert_eq!(m.u.as_slice(), [5.0, 0.0, 0.0, 0.0]);
         let control = decode(&family, SLAVE_CONTROL, r#"{"t":0.0,"seq":0,"v":-3.5}"#);
-        assert!(matches!(control, Ok(Sample::Control(c)) if c.v[0] == -3.5));
+        assert!(matches!(control, Ok(VectorTick::Control(c)) if c.v[0] == -3.5));
         assert!(family.decode("/events", b"{}").is_none());
     }
 
@@ -410,12 +419,14 @@ mod tests {
             (3, 1, Some("chua"))
         );
         let json = r#"{"t":0.1,"seq":100,"x1":0.1,"x2":0.2,"x3":0.3,"v":0.25,"mode":3,"flags":0}"#;
-        let Ok(Sample::Master(m)) = decode(&chua, MASTER_STATE, json) else {
+        let Ok(VectorTick::Master(m)) = decode(&chua, MASTER_STATE, json) else {
             panic!("a master tick")
         };
         assert_eq!((m.x[0], m.x[2], m.x[3], m.u[0]), (0.1, 0.3, 0.0, 0.25));
         let error = r#"{"t":0.1,"seq":100,"e1":1.0,"e2":2.0,"e3":3.0,"norm":9.0}"#;
-        assert!(matches!(decode(&chua, SYNC_ERROR, error), Ok(Sample::Error(e)) if e.e[2] == 3.0));
+        assert!(
+            matches!(decode(&chua, SYNC_ERROR, error), Ok(VectorTick::Error(e)) if e.e[2] == 3.0)
+        );
     }
 
     #[test]

@@ -10,7 +10,7 @@ use tandem_runtime::shutdown::StopFlag;
 use tandem_runtime::stats_json::MasterReport;
 use tandem_runtime::transport::{self, Transport};
 use tandem_runtime::wait::Spin;
-use tandem_runtime::wire::{Flags, ModelTag};
+use tandem_runtime::wire::{Flags, ModelTag, StatsSample};
 
 mod decisions;
 use crate::decisions::{MasterCore, RecorderLag, StartGate, StartPolicy};
@@ -159,7 +159,10 @@ fn tick_loop(
         }
         ticker.core.advance();
         if ticker.core.stats_due(now) {
-            transport::publish(&ports.stats, ticker.core.stats.wire(Flags::empty()))?;
+            transport::publish(
+                &ports.stats,
+                StatsSample::of(&ticker.core.stats, Flags::empty()),
+            )?;
         }
     }
 }
@@ -186,7 +189,7 @@ fn run(args: Args) -> Result<(), Failure> {
     let usage = ticker.resources.usage();
     let stats = &ticker.core.stats;
     // Reported on every path, a failed one included: its figures explain it.
-    let final_stats = transport::publish(&ports.stats, stats.wire(Flags::FINAL));
+    let final_stats = transport::publish(&ports.stats, StatsSample::of(stats, Flags::FINAL));
     let peer_lost = matches!(ended, Ok(false));
     let recorder_dropped = ports.recorder.lag.ignored;
     report(

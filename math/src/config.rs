@@ -133,6 +133,12 @@ pub struct Config {
     pub timing: Timing,
 }
 
+/// Whether a config's text names a model file (a top-level `model` key).
+pub fn names_a_model(text: &str) -> bool {
+    text.parse::<toml::Table>()
+        .is_ok_and(|table| table.contains_key("model"))
+}
+
 impl Config {
     /// Reads and validates a config file.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
@@ -153,7 +159,7 @@ impl Config {
 
     /// Parses and validates TOML text; `origin` names it in errors.
     pub fn parse(text: &str, origin: &Path) -> Result<Self, ConfigError> {
-        if crate::model_config::names_a_model(text) {
+        if names_a_model(text) {
             return Err(ConfigError::Parse {
                 path: origin.to_path_buf(),
                 message: "names a model file (`model = ...`): tandem-master, tandem-slave and \

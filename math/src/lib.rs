@@ -27,6 +27,7 @@ pub mod pwa_gains;
 pub mod pwa_integrate;
 pub mod pwa_scenario;
 pub mod run_config;
+pub mod signal;
 pub mod sim;
 
 pub use config::Config;

@@ -3,6 +3,7 @@
 //! optional `[loop]`. The model file holds the dynamics, the drive and the
 //! initial states; the config only says which model and how fast.
 
+pub use crate::config::names_a_model;
 use crate::config::{ConfigError, Timing};
 use crate::pwa::PwaModel;
 use serde::Deserialize;
@@ -47,12 +48,6 @@ pub struct ModelConfig {
 pub const PAPER_MODEL: &str = include_str!("../../models/paper.toml");
 /// Where [`PAPER_MODEL`] lives in the repository, for messages.
 pub const PAPER_MODEL_PATH: &str = "models/paper.toml";
-
-/// Whether a config's text names a model file (a top-level `model` key).
-pub fn names_a_model(text: &str) -> bool {
-    text.parse::<toml::Table>()
-        .is_ok_and(|table| table.contains_key("model"))
-}
 
 fn model_error(path: &Path, message: String) -> ConfigError {
     ConfigError::Parse {

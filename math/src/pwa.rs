@@ -10,6 +10,7 @@ pub use crate::model_error::{MAX_LABEL_CHARS, MAX_NAME_CHARS, ModelError};
 use crate::model_error::{error, identifier, label};
 use crate::model_parameters::{self, Entry, Parameter};
 use crate::pwa_scenario::{self, DriveFile, InitialFile, InputDrive, Scenario};
+pub use crate::signal::Signal;
 use nalgebra::{DMatrix, DVector};
 use serde::Deserialize;
 use sha2::{Digest, Sha256};
@@ -33,14 +34,6 @@ pub const MAX_HYPERPLANES: usize = 8;
 const COVER_SAMPLES: usize = 20_000;
 /// Below this, two numbers of a model are the same number.
 const TOLERANCE: f64 = 1e-9;
-
-/// A state or an input: its name and unit, as figures and channels show it.
-#[derive(Debug, Clone, PartialEq, Eq, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Signal {
-    pub name: String,
-    pub unit: String,
-}
 
 /// One side of a cell: `normal . x + offset < 0`.
 #[derive(Debug, Clone, PartialEq)]

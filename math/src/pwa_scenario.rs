@@ -3,7 +3,8 @@
 //! (docs/model.md, "Any PWA pair"). A gain does not depend on them, so
 //! they are not part of the model's fingerprint.
 
-use crate::pwa::{ModelError, Signal};
+use crate::model_error::ModelError;
+use crate::signal::Signal;
 use nalgebra::DVector;
 use serde::Deserialize;
 use std::collections::BTreeMap;

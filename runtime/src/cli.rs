@@ -44,7 +44,12 @@ pub struct WaitArgs {
 impl WaitArgs {
     /// The policy for a loop of `period_ns`, or which flags clash.
     pub fn spin(&self, period_ns: u64) -> Result<crate::wait::Spin, String> {
-        crate::wait::Spin::from_flags(self, period_ns)
+        let choice = crate::wait::WaitChoice {
+            wait: self.wait,
+            spin_us: self.spin_us,
+            quantile: self.wait_quantile,
+        };
+        crate::wait::Spin::from_flags(choice, period_ns)
     }
 }
 

@@ -4,7 +4,6 @@
 //! JSON, published once a second.
 
 use crate::clock::{monotonic_ns, process_cpu_ns};
-use crate::wire::StatsSample;
 use hdrhistogram::Histogram;
 use iceoryx2::prelude::ZeroCopySend;
 use serde::{Deserialize, Serialize};
@@ -234,21 +233,6 @@ impl LoopStats {
             compute: LatencyHistogram::new(),
             cpu: CpuMeter::start(),
             last_t: 0.0,
-        }
-    }
-
-    /// The once-a-second sample for the stats service.
-    pub fn wire(&self, flags: crate::wire::Flags) -> StatsSample {
-        let (cpu_ns, wall_ns) = self.cpu.elapsed();
-        StatsSample {
-            role: self.role,
-            flags,
-            t: self.last_t,
-            publish_ns: monotonic_ns(),
-            cpu_ns,
-            wall_ns,
-            counters: self.counters,
-            latency: self.latency.summary(),
         }
     }
 

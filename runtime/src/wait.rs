@@ -84,6 +84,14 @@ impl AdaptiveParams {
     }
 }
 
+/// The wait flags as given (`--wait`, `--spin-us`, `--wait-quantile`).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct WaitChoice {
+    pub wait: Option<WaitKind>,
+    pub spin_us: Option<u64>,
+    pub quantile: Option<f64>,
+}
+
 /// The spin to use before the next event, learned from wake-ups.
 #[derive(Debug, Clone)]
 pub enum Spin {
@@ -129,9 +137,9 @@ impl Spin {
 
     /// The policy the flags ask for: `--spin-us` alone means fixed, as it
     /// always did; no flag means adaptive.
-    pub fn from_flags(flags: &crate::cli::WaitArgs, period_ns: u64) -> Result<Self, String> {
+    pub fn from_flags(flags: WaitChoice, period_ns: u64) -> Result<Self, String> {
         let fixed = matches!(flags.wait, Some(WaitKind::Fixed)) || flags.spin_us.is_some();
-        if fixed && flags.wait_quantile.is_some() {
+        if fixed && flags.quantile.is_some() {
             return Err("--wait-quantile belongs to --wait adaptive, not the fixed spin".into());
         }
         match (flags.wait, flags.spin_us) {
@@ -140,7 +148,7 @@ impl Spin {
             }
             (None | Some(WaitKind::Adaptive), None) => {
                 let mut params = AdaptiveParams::for_period(period_ns);
-                params.quantile = flags.wait_quantile.unwrap_or(params.quantile);
+                params.quantile = flags.quantile.unwrap_or(params.quantile);
                 Ok(Spin::Adaptive(AdaptiveSpin::new(params)))
             }
             (None | Some(WaitKind::Fixed), Some(us)) => Ok(Spin::Fixed(us * 1000)),
@@ -259,24 +267,24 @@ mod tests {
     #[test]
     fn the_flags_choose_the_policy() {
         let period = 1_000_000;
-        let flags = |wait, spin_us, wait_quantile| crate::cli::WaitArgs {
+        let flags = |wait, spin_us, quantile| WaitChoice {
             wait,
             spin_us,
-            wait_quantile,
+            quantile,
         };
-        let adaptive = Spin::from_flags(&flags(None, None, None), period).unwrap();
+        let adaptive = Spin::from_flags(flags(None, None, None), period).unwrap();
         let default = AdaptiveParams::for_period(period).quantile;
         assert!(matches!(adaptive, Spin::Adaptive(ref a) if a.params.quantile == default));
-        let p99 = Spin::from_flags(&flags(None, None, Some(0.99)), period).unwrap();
+        let p99 = Spin::from_flags(flags(None, None, Some(0.99)), period).unwrap();
         assert!(matches!(p99, Spin::Adaptive(ref a) if a.params.quantile == 0.99));
-        let spin = Spin::from_flags(&flags(None, Some(150), None), period).unwrap();
+        let spin = Spin::from_flags(flags(None, Some(150), None), period).unwrap();
         assert_eq!(spin.ns(), 150_000);
-        let fixed = Spin::from_flags(&flags(Some(WaitKind::Fixed), None, None), period).unwrap();
+        let fixed = Spin::from_flags(flags(Some(WaitKind::Fixed), None, None), period).unwrap();
         assert_eq!(fixed.ns(), FIXED_SPIN_NS);
         let adaptive = Some(WaitKind::Adaptive);
-        let err = Spin::from_flags(&flags(adaptive, Some(1), None), period).unwrap_err();
+        let err = Spin::from_flags(flags(adaptive, Some(1), None), period).unwrap_err();
         assert!(err.contains("--spin-us"), "{err}");
-        let err = Spin::from_flags(&flags(None, Some(100), Some(0.9)), period).unwrap_err();
+        let err = Spin::from_flags(flags(None, Some(100), Some(0.9)), period).unwrap_err();
         assert!(err.contains("--wait-quantile"), "{err}");
     }
 

@@ -252,6 +252,24 @@ pub struct StatsSample {
     pub latency: crate::stats::Percentiles,
 }
 
+impl StatsSample {
+    /// The once-a-second sample of a loop's statistics for the stats
+    /// service.
+    pub fn of(stats: &crate::stats::LoopStats, flags: Flags) -> Self {
+        let (cpu_ns, wall_ns) = stats.cpu.elapsed();
+        Self {
+            role: stats.role,
+            flags,
+            t: stats.last_t,
+            publish_ns: crate::clock::monotonic_ns(),
+            cpu_ns,
+            wall_ns,
+            counters: stats.counters,
+            latency: stats.latency.summary(),
+        }
+    }
+}
+
 /// How far the recorder has written, so a lockstep master (and only a
 /// lockstep master: real time never waits) can keep it in step.
 #[derive(

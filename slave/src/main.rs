@@ -19,7 +19,7 @@ use tandem_runtime::shutdown::StopFlag;
 use tandem_runtime::stats_json::SlaveReport;
 use tandem_runtime::transport::{self, Transport, TransportError};
 use tandem_runtime::wait::Spin;
-use tandem_runtime::wire::{Flags, MasterSample, SlaveSample};
+use tandem_runtime::wire::{Flags, MasterSample, SlaveSample, StatsSample};
 
 #[derive(Parser)]
 #[command(
@@ -253,7 +253,10 @@ impl Postprocess {
             }
         }
         if self.stats_cadence.due(answer.publish_ns) {
-            transport::publish(stats_port, follower.stats.wire(self.stats_flags))?;
+            transport::publish(
+                stats_port,
+                StatsSample::of(&follower.stats, self.stats_flags),
+            )?;
         }
         Ok(())
     }
@@ -339,7 +342,7 @@ fn run(args: Args) -> Result<(), Failure> {
     // Reported on every path, a failed one included: its figures explain it.
     let final_stats = transport::publish(
         &ports.stats,
-        follower.stats.wire(Flags::FINAL | post.stats_flags),
+        StatsSample::of(&follower.stats, Flags::FINAL | post.stats_flags),
     );
     if let (Some(path), Some(trace)) = (&args.trace, &post.trace) {
         write_trace(path, Dimensions::of(&run), trace)?;
