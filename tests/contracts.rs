@@ -100,7 +100,7 @@ fn the_scan_sees_what_it_looks_for() {
     assert!(string_indexing("args([\"x\"])").is_empty());
     assert!(sources().contains(&"analysis/src/verify.rs".to_string()));
     assert!(code("analysis/src/verify.rs").contains("pub struct VerifyOutput"));
-    assert!(code("synth/src/outcome.rs").contains("pub struct Certified"));
+    assert!(code("synth/src/outcome.rs").contains("pub struct ModelCertified"));
 }
 
 /// The crates and tools that only read recordings link no live view: the
