@@ -47,8 +47,19 @@ fn golden_path() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/paper_figures.json")
 }
 
+/// OpenBLAS picks its kernels by CPU, and the SDPs' answers move with
+/// them (from the Haswell to the SkylakeX kernels of OpenBLAS 0.3.21:
+/// Theorem 4.1's K by 6e-6, a bisected held rate by 5.5e-4; docs/synthesis.md):
+/// the figures are held on one kernel, so that what moves them is the code.
+/// Every x86-64 CPU with AVX2 runs it.
+const REFERENCE_KERNEL: &str = "Haswell";
+
 fn run(command: &str) -> Value {
-    let out = Command::new(env!("CARGO_BIN_EXE_tandem-synth"))
+    let mut synth = Command::new(env!("CARGO_BIN_EXE_tandem-synth"));
+    if cpu_has("avx2") {
+        synth.env("OPENBLAS_CORETYPE", REFERENCE_KERNEL);
+    }
+    let out = synth
         .args(command.split_whitespace())
         .output()
         .expect("tandem-synth runs");
@@ -58,6 +69,12 @@ fn run(command: &str) -> Value {
         String::from_utf8_lossy(&out.stderr)
     );
     serde_json::from_slice(&out.stdout).unwrap_or_else(|e| panic!("{command}: {e}"))
+}
+
+/// Whether /proc/cpuinfo lists the CPU flag `flag`.
+fn cpu_has(flag: &str) -> bool {
+    std::fs::read_to_string("/proc/cpuinfo")
+        .is_ok_and(|info| info.split_whitespace().any(|word| word == flag))
 }
 
 /// Where `now` differs from `then`, one line each, by JSON path.
@@ -110,8 +127,9 @@ fn the_paper_example_gives_the_same_figures() {
     differences("", &then, &now, &mut found);
     assert!(
         found.is_empty(),
-        "{} figures moved:\n{}",
+        "{} figures moved (OpenBLAS kernel {}):\n{}",
         found.len(),
+        if cpu_has("avx2") { REFERENCE_KERNEL } else { "the CPU's own, no AVX2" },
         found.join("\n")
     );
 }
