@@ -304,3 +304,41 @@ fn a_recording_split_into_parts_verifies_as_one_run_and_a_missing_part_makes_it_
         "{said}"
     );
 }
+
+/// Recordings the release before the model stepper's version was recorded
+/// made (tests/fixtures/recordings-v1, README there): the paper's family
+/// still replays bit for bit; Chua's circuit, stepped then with every
+/// model padded to 8 states and crossings bracketed on a grid, replays
+/// within 1e-12 of every value, with the verdict it had, `ok`.
+#[test]
+fn recordings_made_by_the_release_before_verify_and_report_with_their_verdicts() {
+    let fixtures = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("fixtures/recordings-v1");
+    let scratch = Scratch::new("verify-release-before");
+    for (name, crossings_replayed_close) in [("paper", false), ("chua-incremental", true)] {
+        let file = fixtures.join(format!("{name}.mcap"));
+        let (out, json) = verify(&file);
+        assert!(out.status.success(), "{name}: {json}");
+        let verdict = &json["verdicts"][0];
+        assert_eq!(verdict["verdict"], "ok", "{name}: {verdict}");
+        let replay = &verdict["replay"];
+        let (compared, identical, close) = (
+            replay["compared"].as_u64().unwrap(),
+            replay["identical"].as_u64().unwrap(),
+            replay["close"].as_u64().unwrap(),
+        );
+        assert_eq!(identical + close, compared, "{name}: {replay}");
+        assert_eq!(close > 0, crossings_replayed_close, "{name}: {replay}");
+        let report = Command::new(tandem_testkit::binaries::path("tandem-recorder"))
+            .arg("report")
+            .arg(&file)
+            .arg("--out")
+            .arg(scratch.path(name))
+            .output()
+            .unwrap();
+        assert!(
+            report.status.success(),
+            "{name}: {}",
+            String::from_utf8_lossy(&report.stderr)
+        );
+    }
+}

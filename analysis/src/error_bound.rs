@@ -54,10 +54,67 @@ impl ErrorBound {
     }
 }
 
+/// How far above double precision's unit round-off, times the largest
+/// state, an error may lie and still be round-off: master and slave each
+/// integrate every tick in floating point.
+pub const ROUND_OFF_ULPS: f64 = 64.0;
+
+/// The smallest error floating point resolves in states as large as
+/// `state_scale` (max |x_i|): [`ROUND_OFF_ULPS`] ε `state_scale`.
+pub fn round_off_floor(state_scale: f64) -> f64 {
+    ROUND_OFF_ULPS * f64::EPSILON * state_scale
+}
+
+/// An error against its certified bound. The bound is exact arithmetic's
+/// and falls below what the loop's floating point can resolve (Chua's
+/// incremental gain: 5e-24 after 25 s), so an error at round-off is inside.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum AgainstBound {
+    Below,
+    AtRoundOff { floor: f64 },
+    Above { floor: f64 },
+}
+
+impl AgainstBound {
+    /// The one rule for "the error is inside its certified bound", for the
+    /// soak's gate and the report's figure alike.
+    pub fn judge(error: f64, bound: f64, state_scale: f64) -> Self {
+        let floor = round_off_floor(state_scale);
+        if error <= bound {
+            Self::Below
+        } else if error <= floor {
+            Self::AtRoundOff { floor }
+        } else {
+            Self::Above { floor }
+        }
+    }
+
+    pub fn inside(&self) -> bool {
+        !matches!(self, Self::Above { .. })
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::verify::Timing;
+
+    #[test]
+    fn an_error_at_round_off_is_inside_a_bound_below_it_and_one_above_both_is_not() {
+        // Chua after 25 s of its incremental gain (|x| about 2.5): the
+        // soak's figures of the false failure.
+        assert_eq!(
+            AgainstBound::judge(3.789e-15, 5.109e-24, 2.5),
+            AgainstBound::AtRoundOff {
+                floor: round_off_floor(2.5)
+            }
+        );
+        assert!(AgainstBound::judge(3.789e-15, 5.109e-24, 2.5).inside());
+        assert_eq!(AgainstBound::judge(1e-3, 1e-2, 2.5), AgainstBound::Below);
+        let above = AgainstBound::judge(1e-9, 5e-24, 2.5);
+        assert!(!above.inside(), "{above:?}");
+        assert!((round_off_floor(2.5) - 64.0 * f64::EPSILON * 2.5).abs() < 1e-30);
+    }
 
     fn certified() -> Envelope {
         Envelope {

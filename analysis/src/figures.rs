@@ -46,6 +46,9 @@ pub struct Metrics {
     pub rms_error: f64,
     pub final_error: f64,
     pub peak_abs_v: f64,
+    /// The largest |x_i| of the master: the scale of round-off in e.
+    #[serde(default)]
+    pub master_state_high: f64,
     /// ∫ v² dt.
     pub control_energy: f64,
     /// The controls' unit (the family's N; a model's inputs', joined).
@@ -88,6 +91,12 @@ impl Metrics {
     pub fn with_verdict(mut self, verdict: &crate::verify::Verdict) -> Self {
         let r = &verdict.replay;
         self.replay = Some(match &r.first_divergence {
+            None if r.close > 0 => format!(
+                "identical ({} ticks, {} of them within {:e}: an earlier stepper's)",
+                r.compared,
+                r.close,
+                crate::replay::EARLIER_STEPPER_TOLERANCE
+            ),
             None => format!("identical ({} ticks)", r.compared),
             Some(d) => format!("diverges at tick {} ({} {})", d.tick, d.topic, d.field),
         });
@@ -161,6 +170,7 @@ pub struct Figures {
     settling: Settling,
     span: StreamSpans,
     peak_abs_v: f64,
+    master_state_high: f64,
     master: StreamAccount,
     slave: u64,
     safe_ticks: u64,
@@ -189,6 +199,7 @@ impl Default for Figures {
             settling: Settling::default(),
             span: StreamSpans::default(),
             peak_abs_v: 0.0,
+            master_state_high: 0.0,
             master: StreamAccount::default(),
             slave: 0,
             safe_ticks: 0,
@@ -227,6 +238,7 @@ impl Figures {
                 }
             }
             Sample::Master(m) => {
+                self.master_state_high = self.master_state_high.max(m.x.amax());
                 self.master
                     .arrive(m.seq, None, m.flags().contains(Flags::FINAL));
             }
@@ -329,6 +341,7 @@ impl Figures {
             rms_error,
             final_error: self.final_error,
             peak_abs_v: self.peak_abs_v,
+            master_state_high: self.master_state_high,
             control_energy: self.control_energy,
             lost_samples: self.master.lost,
             slave_gaps: self.slave_gaps,

@@ -5,7 +5,7 @@
 //! (|e| of every run on a log axis with each certified run's bound).
 
 use crate::downsample::Downsampled;
-use crate::error_bound::ErrorBound;
+use crate::error_bound::{AgainstBound, ErrorBound, ROUND_OFF_ULPS};
 use crate::figures::Metrics;
 use crate::signals::Signals;
 use std::path::{Path, PathBuf};
@@ -112,12 +112,17 @@ impl Curves {
             .filter(|&(t, e)| e > bound.at(t))
             .collect();
         let &(from, _) = above.first()?;
-        let floor = ROUND_OFF_ULPS * f64::EPSILON * self.state_high;
-        let highest = above.iter().map(|p| p.1).fold(0.0, f64::max);
+        let (highest, at) =
+            (above.iter()).fold(
+                (0.0, from),
+                |best, &(t, e)| {
+                    if e > best.0 { (e, t) } else { best }
+                },
+            );
         Some(AboveBound {
             from,
             highest,
-            floor,
+            judged: AgainstBound::judge(highest, bound.at(at), self.state_high),
         })
     }
 
@@ -169,25 +174,28 @@ fn push_each(curves: &mut [Downsampled], t: f64, values: &[f64]) {
     }
 }
 
-/// How far above double precision's unit round-off, times the largest
-/// state, an error may lie and still be round-off: master and slave each
-/// integrate every tick in floating point.
-pub const ROUND_OFF_ULPS: f64 = 64.0;
-
 /// The drawn |e| above its certified bound from `from` (s).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct AboveBound {
     pub from: f64,
     /// The largest |e| above the bound.
     pub highest: f64,
-    /// [`ROUND_OFF_ULPS`] ε max|x|.
-    pub floor: f64,
+    /// That error against the bound (at its time) and the round-off floor.
+    pub judged: AgainstBound,
 }
 
 impl AboveBound {
     /// Whether it is all round-off.
     pub fn round_off(&self) -> bool {
-        self.highest <= self.floor
+        self.judged.inside()
+    }
+
+    /// [`ROUND_OFF_ULPS`] ε max|x|.
+    pub fn floor(&self) -> f64 {
+        match self.judged {
+            AgainstBound::AtRoundOff { floor } | AgainstBound::Above { floor } => floor,
+            AgainstBound::Below => 0.0,
+        }
     }
 
     /// For the bound's legend entry.
@@ -195,7 +203,9 @@ impl AboveBound {
         if self.round_off() {
             format!(
                 "; ‖e‖ meets it from t = {:.1} s at double precision's round-off (≤ {:.1e} = {} ε max|x|)",
-                self.from, self.floor, ROUND_OFF_ULPS
+                self.from,
+                self.floor(),
+                ROUND_OFF_ULPS
             )
         } else {
             format!(

@@ -1,8 +1,9 @@
 //! The replay of a recorded run, tick by tick: the loop's arithmetic
 //! (`tandem::loop_side`'s master and slave, the ones the processes use,
 //! for the paper's family or any model) fed the recorded held flags,
-//! compared bit for bit with what was recorded. Pure: `verify` feeds it the
-//! file's ticks in order.
+//! compared bit for bit with what was recorded (within a tolerance for a
+//! recording an earlier stepper made). Pure: `verify` feeds it the file's
+//! ticks in order.
 
 use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
@@ -21,6 +22,44 @@ pub struct Answer {
     pub control: ControlTick,
     pub timing: LoopTiming,
 }
+
+/// How closely a replay must reproduce a recording: bit for bit when the
+/// stepper that recorded it is the one the replay runs; within a relative
+/// tolerance when an earlier one did (the same exact solution in another
+/// arithmetic, e.g. crossings located by another search).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Exactness {
+    Bits,
+    /// |recorded - replayed| <= tolerance max(1, |recorded|).
+    Within(f64),
+}
+
+impl Exactness {
+    /// What a recording of a model made by the stepper version `recorded`
+    /// (None: before versions were recorded) is held to.
+    pub fn of_model_recorded_by(recorded: Option<&str>) -> Self {
+        let current = tandem::pwa_stepper::STEPPER_VERSION.to_string();
+        if recorded == Some(current.as_str()) {
+            Self::Bits
+        } else {
+            Self::Within(EARLIER_STEPPER_TOLERANCE)
+        }
+    }
+
+    fn reproduces(self, recorded: f64, replayed: f64) -> bool {
+        match self {
+            Self::Bits => recorded.to_bits() == replayed.to_bits(),
+            Self::Within(tolerance) => {
+                recorded.to_bits() == replayed.to_bits()
+                    || (recorded - replayed).abs() <= tolerance * recorded.abs().max(1.0)
+            }
+        }
+    }
+}
+
+/// An earlier stepper's recording against today's: both exact to
+/// round-off and crossings located to 1e-13 s.
+pub const EARLIER_STEPPER_TOLERANCE: f64 = 1e-12;
 
 /// The first recorded value the replay does not reproduce.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -47,6 +86,10 @@ pub struct ReplayOutcome {
     pub compared: u64,
     /// Of those, ticks whose every value equals the replay's, bit for bit.
     pub identical: u64,
+    /// Ticks of a recording an earlier stepper made that the replay
+    /// reproduces within [`Exactness::Within`], not bit for bit.
+    #[serde(default)]
+    pub close: u64,
     pub first_divergence: Option<Divergence>,
     pub not_replayable: Vec<Interval>,
     pub held_ticks: u64,
@@ -58,7 +101,7 @@ pub struct ReplayOutcome {
 impl ReplayOutcome {
     /// Every replayable tick identical.
     pub fn identical_where_replayable(&self) -> bool {
-        self.first_divergence.is_none() && self.identical == self.compared
+        self.first_divergence.is_none() && self.identical + self.close == self.compared
     }
 }
 
@@ -72,6 +115,7 @@ struct Loop {
 
 pub struct Replay {
     run: RunConfig,
+    exactness: Exactness,
     gain: DMatrix<f64>,
     names: Names,
     running: Option<Loop>,
@@ -81,9 +125,20 @@ pub struct Replay {
 
 impl Replay {
     /// The run `run` with gain `gain` (m x n of its model), its messages
-    /// named by `fields`.
+    /// named by `fields`, reproduced bit for bit.
     pub fn new(run: &RunConfig, gain: &DMatrix<f64>, fields: &ChannelFields) -> Self {
+        Self::held_to(run, gain, fields, Exactness::Bits)
+    }
+
+    /// As [`Replay::new`], reproduced as closely as `exactness` says.
+    pub fn held_to(
+        run: &RunConfig,
+        gain: &DMatrix<f64>,
+        fields: &ChannelFields,
+        exactness: Exactness,
+    ) -> Self {
         Self {
+            exactness,
             // From the config's initial states: tick 0 checks them too.
             running: Some(Loop {
                 master: Master::new(run),
@@ -151,13 +206,21 @@ impl Replay {
             e: running.slave.error(&x),
         };
         self.outcome.compared += 1;
-        if let Some(divergence) = self.first_difference(tick, &replayed, master, answer) {
+        let differs = |exactness| self.first_difference(tick, &replayed, master, answer, exactness);
+        if let Some(divergence) = differs(self.exactness) {
             self.outcome.first_divergence.get_or_insert(divergence);
             // From the recorded states again: one wrong value is one tick.
             return;
         }
-        self.outcome.identical += 1;
         let held = answer.timing.held;
+        if differs(Exactness::Bits).is_some() {
+            self.outcome.close += 1;
+            self.count_held(held);
+            // From the recorded states again: an earlier stepper's last
+            // bits are not carried into the next tick.
+            return;
+        }
+        self.outcome.identical += 1;
         self.count_held(held);
         let applied = if held { running.applied } else { Some(v) };
         let Some(applied) = applied else {
@@ -199,14 +262,22 @@ impl Replay {
         replayed: &Replayed,
         master: &MasterTick,
         answer: &Answer,
+        exactness: Exactness,
     ) -> Option<Divergence> {
         use tandem_format::schema::{MASTER_STATE, SLAVE_CONTROL, SLAVE_STATE, SYNC_ERROR};
         let names = &self.names;
         let first = |topic, names: &[String], recorded: &[f64], replayed: &[f64]| {
-            first_differing(tick, topic, names, recorded, replayed)
+            first_differing(tick, topic, names, recorded, replayed, exactness)
         };
         let scalar = |topic, name: &str, recorded: f64, replayed: f64| {
-            first_differing(tick, topic, &[name], &[recorded], &[replayed])
+            first_differing(
+                tick,
+                topic,
+                &[name],
+                &[recorded],
+                &[replayed],
+                Exactness::Bits,
+            )
         };
         let mode = f64::from;
         let (s, e, c) = (&answer.state, &answer.error, &answer.control);
@@ -270,9 +341,10 @@ fn first_differing(
     names: &[impl AsRef<str>],
     recorded: &[f64],
     replayed: &[f64],
+    exactness: Exactness,
 ) -> Option<Divergence> {
     (names.iter().zip(recorded).zip(replayed))
-        .find(|((_, recorded), replayed)| recorded.to_bits() != replayed.to_bits())
+        .find(|((_, recorded), replayed)| !exactness.reproduces(**recorded, **replayed))
         .map(|((name, &recorded), &replayed)| Divergence {
             tick,
             topic: topic.to_string(),

@@ -4,7 +4,7 @@
 
 use crate::completeness::{Completeness, Extent};
 use crate::pairing::Pairing;
-use crate::replay::{Replay, ReplayOutcome};
+use crate::replay::{EARLIER_STEPPER_TOLERANCE, Exactness, Replay, ReplayOutcome};
 use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -21,6 +21,8 @@ pub struct Scenario {
     pub gains: ScenarioGains,
     /// How its vector channels name their fields.
     pub fields: ChannelFields,
+    /// How closely a replay must reproduce it.
+    pub exactness: Exactness,
 }
 
 /// The gains a run was recorded with, of its kind of object.
@@ -176,10 +178,19 @@ pub fn scenario(run: &FileInfo) -> Result<Scenario, String> {
             (gains, fields)
         }
     };
+    let exactness = match &config {
+        RunConfig::Family(_) => Exactness::Bits,
+        RunConfig::Model(_) => Exactness::of_model_recorded_by(
+            (run.metadata.get(tandem_format::metadata::RUN))
+                .and_then(|m| m.get(tandem_format::metadata::RUN_STEPPER_VERSION))
+                .map(String::as_str),
+        ),
+    };
     Ok(Scenario {
         run: config,
         gains,
         fields,
+        exactness,
     })
 }
 
@@ -198,7 +209,12 @@ impl Verifier {
         match scenario(info) {
             Ok(scenario) => Self {
                 pairing: Ok(Pairing::new(
-                    Replay::new(&scenario.run, &scenario.k(), &scenario.fields),
+                    Replay::held_to(
+                        &scenario.run,
+                        &scenario.k(),
+                        &scenario.fields,
+                        scenario.exactness,
+                    ),
                     scenario.rate_hz(),
                 )),
                 scenario: Some(scenario),
@@ -621,10 +637,16 @@ impl Verdict {
 
     fn replay_line(&self) -> String {
         let r = &self.replay;
-        let counts = format!(
+        let mut counts = format!(
             "{} of {} ticks identical bit for bit",
             r.identical, r.compared
         );
+        if r.close > 0 {
+            counts += &format!(
+                ", {} within {EARLIER_STEPPER_TOLERANCE:e} (recorded by an earlier stepper)",
+                r.close
+            );
+        }
         match &r.first_divergence {
             Some(d) => format!(
                 "diverged, {counts}; first divergence: tick {}, {} {}: recorded {:?}, replayed {:?}",

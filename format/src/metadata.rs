@@ -68,5 +68,9 @@ pub const CPU_PERCENT: &str = "cpu_percent";
 /// only refuses a file that has them.
 pub const RUN_MODEL: &str = "model";
 pub const RUN_MODEL_FINGERPRINT: &str = "model_fingerprint";
+/// Entry of [`RUN`] of a model's run: the version of the stepper that made
+/// it (`tandem::pwa_stepper::STEPPER_VERSION`), so a replay knows whether
+/// to reproduce it bit for bit.
+pub const RUN_STEPPER_VERSION: &str = "stepper_version";
 /// Entry of [`GAINS`] of a model's gain: the model it was made for.
 pub const GAIN_MODEL_FINGERPRINT: &str = "model_fingerprint";

@@ -26,6 +26,7 @@ pub mod pwa;
 pub mod pwa_gains;
 pub mod pwa_integrate;
 pub mod pwa_scenario;
+pub mod pwa_stepper;
 pub mod run_config;
 pub mod signal;
 pub mod sim;

@@ -1,112 +1,23 @@
 //! Exact integration of any piecewise-affine model over a step with a held
-//! input: within a mode the solution is the zero-order-hold exponential of
-//! `[[A, c], [0, 0]]` with `c = b + B u`; a step whose trajectory leaves its
-//! cell through any of its hyperplanes is split at the first such crossing
-//! (bracketed on a grid of the step, then located to 1e-13 s by Newton
-//! kept inside the bracket) and goes on
-//! in the cell the field enters. Several crossings in one step are taken in
-//! order.
+//! input, at the loop's fixed capacity ([`StateVector`], what the samples
+//! carry) in front of a stepper sized to the model ([`Stepper`]): a small
+//! model does not pay for the largest one's products.
 
-use crate::pwa::{MAX_INPUTS, MAX_STATES, PwaModel};
-use nalgebra::{DMatrix, DVector, SMatrix, SVector};
-
-/// Crossings located to this many seconds.
-pub const CROSSING_TOLERANCE_S: f64 = 1e-13;
-/// Points per step at which the cell's hyperplanes are looked at: a
-/// trajectory that leaves and re-enters a cell between two of them is not
-/// seen (a graze shorter than a sixteenth of a step).
-const GRID: usize = 16;
-/// Pieces per step past which the rest of the step stays in one mode.
-const MAX_CROSSINGS_PER_STEP: u32 = 16;
-/// Newton iterates per crossing at most (bisection's 30 to 1e-13 s of a
-/// sixteenth of a millisecond step, and some to spare).
-const MAX_ROOT_ITERATIONS: usize = 60;
+use crate::pwa::{MAX_STATES, PwaModel};
+use crate::pwa_stepper::Stepper;
+pub use crate::pwa_stepper::{CROSSING_TOLERANCE_S, InputVector, PwaStep};
+use nalgebra::{DMatrix, DVector, SVector};
 
 /// A state at the loop's capacity: a model's n states, zeros after them.
 pub type StateVector = SVector<f64, MAX_STATES>;
-/// An input at the loop's capacity: a model's m inputs, zeros after them.
-pub type InputVector = SVector<f64, MAX_INPUTS>;
-type StateMatrix = SMatrix<f64, MAX_STATES, MAX_STATES>;
-/// `[[A tau, c tau], [0, 0]]`, whose exponential is one mode's flow.
-type Augmented = SMatrix<f64, { MAX_STATES + 1 }, { MAX_STATES + 1 }>;
-
-/// `x(tau) = Phi x(0) + gamma` in one mode, `c = b + B u` held.
-#[derive(Debug, Clone, Copy)]
-struct Flow {
-    phi: StateMatrix,
-    gamma: StateVector,
-}
-
-impl Flow {
-    /// From one exponential on the stack: no allocation, so the loop's
-    /// step after a crossing stays allocation-free.
-    fn new(a: &StateMatrix, drift: &StateVector, tau: f64) -> Self {
-        let mut augmented = Augmented::zeros();
-        augmented
-            .fixed_view_mut::<MAX_STATES, MAX_STATES>(0, 0)
-            .copy_from(&(a * tau));
-        augmented
-            .fixed_view_mut::<MAX_STATES, 1>(0, MAX_STATES)
-            .copy_from(&(drift * tau));
-        let exp = augmented.exp();
-        Self {
-            phi: exp.fixed_view::<MAX_STATES, MAX_STATES>(0, 0).into_owned(),
-            gamma: exp.fixed_view::<MAX_STATES, 1>(0, MAX_STATES).into_owned(),
-        }
-    }
-
-    fn apply(&self, x: &StateVector) -> StateVector {
-        self.phi * x + self.gamma
-    }
-}
-
-/// A full step's maps in one mode, for any held drift:
-/// `x(T) = phi x + gamma c`, made once, so a step without a crossing
-/// takes no exponential.
-#[derive(Debug, Clone, Copy)]
-struct Zoh {
-    phi: StateMatrix,
-    gamma: StateMatrix,
-}
-
-impl Zoh {
-    fn new(a: &StateMatrix, tau: f64) -> Self {
-        let (phi, gamma) = zoh(a, &StateMatrix::identity(), tau);
-        Self {
-            phi: StateMatrix::from_fn(|i, j| phi[(i, j)]),
-            gamma: StateMatrix::from_fn(|i, j| gamma[(i, j)]),
-        }
-    }
-
-    fn flow(&self, drift: &StateVector) -> Flow {
-        Flow {
-            phi: self.phi,
-            gamma: self.gamma * drift,
-        }
-    }
-}
 
 /// `exp(A T)` and `int_0^T exp(A s) ds B`, from one exponential of
 /// `[[A, B], [0, 0]] T`.
-fn zoh<R: nalgebra::Dim, C: nalgebra::Dim, S, SB>(
-    a: &nalgebra::Matrix<f64, R, R, S>,
-    b: &nalgebra::Matrix<f64, R, C, SB>,
-    period: f64,
-) -> (DMatrix<f64>, DMatrix<f64>)
-where
-    S: nalgebra::RawStorage<f64, R, R>,
-    SB: nalgebra::RawStorage<f64, R, C>,
-{
+fn zoh(a: &DMatrix<f64>, b: &DMatrix<f64>, period: f64) -> (DMatrix<f64>, DMatrix<f64>) {
     let (n, m) = (a.nrows(), b.ncols());
     let mut augmented = DMatrix::zeros(n + m, n + m);
-    for i in 0..n {
-        for j in 0..n {
-            augmented[(i, j)] = a[(i, j)] * period;
-        }
-        for j in 0..m {
-            augmented[(i, n + j)] = b[(i, j)] * period;
-        }
-    }
+    augmented.view_mut((0, 0), (n, n)).copy_from(&(a * period));
+    augmented.view_mut((0, n), (n, m)).copy_from(&(b * period));
     let exp = augmented.exp();
     (
         exp.view((0, 0), (n, n)).into_owned(),
@@ -121,29 +32,6 @@ pub fn input_zoh(model: &PwaModel, mode: usize, period: f64) -> (DMatrix<f64>, D
     zoh(&model.modes[mode].a, &model.input_matrix, period)
 }
 
-/// What one step did.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub struct PwaStep {
-    pub crossings: u32,
-}
-
-/// One side of a cell at capacity: `normal . x + offset < 0`.
-#[derive(Debug, Clone, Copy)]
-struct Plane {
-    normal: StateVector,
-    offset: f64,
-}
-
-/// One mode at capacity, with its full step and its grid slice made once.
-#[derive(Debug, Clone)]
-struct FixedMode {
-    a: StateMatrix,
-    b: StateVector,
-    cell: Vec<Plane>,
-    step: Zoh,
-    slice: Zoh,
-}
-
 /// Pads a model's vector to the loop's capacity.
 pub fn state_vector(x: &DVector<f64>) -> StateVector {
     StateVector::from_fn(|i, _| x.get(i).copied().unwrap_or(0.0))
@@ -154,201 +42,90 @@ pub fn input_vector(u: &DVector<f64>) -> InputVector {
     InputVector::from_fn(|i, _| u.get(i).copied().unwrap_or(0.0))
 }
 
-/// Any model at the loop's fixed capacity (zeros past its n states and m
-/// inputs, which the flows keep at zero), stepping at one period: made
-/// once, a step allocates nothing, as the loop's per-cycle code must.
+/// Any model stepping at one period behind the loop's capacity, on a
+/// [`Stepper`] of the model's own size: made once, a step allocates
+/// nothing, as the loop's per-cycle code must.
 #[derive(Debug, Clone)]
-pub struct FixedPwa {
-    period: f64,
-    input_matrix: SMatrix<f64, MAX_STATES, MAX_INPUTS>,
-    modes: Vec<FixedMode>,
+pub enum FixedPwa {
+    S1(Stepper<1>),
+    S2(Stepper<2>),
+    S3(Stepper<3>),
+    S4(Stepper<4>),
+    S5(Stepper<5>),
+    S6(Stepper<6>),
+    S7(Stepper<7>),
+    S8(Stepper<8>),
+}
+
+/// Runs `$body` on the stepper of whatever size, named `$s`, with `N` its size.
+macro_rules! on_stepper {
+    ($self:expr, $s:ident => $body:expr) => {
+        match $self {
+            FixedPwa::S1($s) => $body,
+            FixedPwa::S2($s) => $body,
+            FixedPwa::S3($s) => $body,
+            FixedPwa::S4($s) => $body,
+            FixedPwa::S5($s) => $body,
+            FixedPwa::S6($s) => $body,
+            FixedPwa::S7($s) => $body,
+            FixedPwa::S8($s) => $body,
+        }
+    };
+}
+
+/// A capacity state's first `N` entries.
+fn narrow<const N: usize>(x: &StateVector) -> SVector<f64, N> {
+    SVector::from_fn(|i, _| x[i])
+}
+
+/// Writes a model's state back into the capacity state (zeros after it stay).
+fn widen<const N: usize>(x: &mut StateVector, from: &SVector<f64, N>) {
+    x.fixed_rows_mut::<N>(0).copy_from(from);
 }
 
 impl FixedPwa {
     pub fn new(model: &PwaModel, period: f64) -> Self {
-        let modes = model
-            .modes
-            .iter()
-            .map(|mode| {
-                let a = StateMatrix::from_fn(|i, j| mode.a.get((i, j)).copied().unwrap_or(0.0));
-                FixedMode {
-                    a,
-                    b: state_vector(&mode.b),
-                    cell: (mode.cell.iter())
-                        .map(|h| Plane {
-                            normal: state_vector(&h.normal),
-                            offset: h.offset,
-                        })
-                        .collect(),
-                    step: Zoh::new(&a, period),
-                    slice: Zoh::new(&a, period / GRID as f64),
-                }
-            })
-            .collect();
-        let b = &model.input_matrix;
-        Self {
-            period,
-            input_matrix: SMatrix::from_fn(|i, j| b.get((i, j)).copied().unwrap_or(0.0)),
-            modes,
+        match model.n_states() {
+            1 => Self::S1(Stepper::new(model, period)),
+            2 => Self::S2(Stepper::new(model, period)),
+            3 => Self::S3(Stepper::new(model, period)),
+            4 => Self::S4(Stepper::new(model, period)),
+            5 => Self::S5(Stepper::new(model, period)),
+            6 => Self::S6(Stepper::new(model, period)),
+            7 => Self::S7(Stepper::new(model, period)),
+            // A model is checked to have 1 to MAX_STATES states when parsed.
+            _ => Self::S8(Stepper::new(model, period)),
         }
     }
 
     pub fn period(&self) -> f64 {
-        self.period
+        on_stepper!(self, s => s.period())
     }
 
     /// The mode whose cell holds `x`, if one does.
     pub fn mode_of(&self, x: &StateVector) -> Option<usize> {
-        self.modes.iter().position(|m| self.depth(m, x) < 0.0)
-    }
-
-    /// How far outside a cell a state is: positive outside.
-    fn depth(&self, mode: &FixedMode, x: &StateVector) -> f64 {
-        mode.cell
-            .iter()
-            .map(|h| h.normal.dot(x) + h.offset)
-            .fold(f64::NEG_INFINITY, f64::max)
-    }
-
-    fn drift(&self, mode: usize, input: &InputVector) -> StateVector {
-        self.modes[mode].b + self.input_matrix * input
+        on_stepper!(self, s => s.mode_of(&narrow(x)))
     }
 
     /// The mode a trajectory from `x` runs in: the cell that holds it, or,
     /// on a boundary, the one its field enters.
     pub fn entering_mode(&self, x: &StateVector, input: &InputVector) -> usize {
-        if let Some(q) = self.mode_of(x) {
-            return q;
-        }
-        (0..self.modes.len())
-            .find(|&q| {
-                let m = &self.modes[q];
-                let nudged = x + (m.a * x + self.drift(q, input)) * 1e-9;
-                self.depth(m, &nudged) < 0.0
-            })
-            .unwrap_or(0)
+        on_stepper!(self, s => s.entering_mode(&narrow(x), input))
     }
 
     /// Advances `x` by one period with `input` held.
     pub fn step(&self, x: &mut StateVector, input: &InputVector) -> PwaStep {
-        self.advance(x, input, self.period)
+        self.advance(x, input, self.period())
     }
 
     /// Advances `x` by `duration` with `input` held.
     pub fn advance(&self, x: &mut StateVector, input: &InputVector, duration: f64) -> PwaStep {
-        let mut step = PwaStep::default();
-        let mut remaining = duration;
-        let mut mode = self.entering_mode(x, input);
-        while remaining > 0.0 {
-            let exit = (step.crossings < MAX_CROSSINGS_PER_STEP)
-                .then(|| self.first_exit(x, mode, input, remaining))
-                .flatten();
-            let Some(tau) = exit else {
-                *x = self.flow(mode, input, remaining).apply(x);
-                return step;
-            };
-            *x = self.flow(mode, input, tau).apply(x);
-            remaining -= tau;
-            step.crossings += 1;
-            let next = self.entering_mode(x, input);
-            mode = if next == mode {
-                self.next_cell(x, mode, input)
-            } else {
-                next
-            };
-        }
-        step
-    }
-
-    /// The flow over `tau`: the maps made once for a full period or its
-    /// grid slice, an exponential otherwise.
-    fn flow(&self, mode: usize, input: &InputVector, tau: f64) -> Flow {
-        let drift = self.drift(mode, input);
-        let m = &self.modes[mode];
-        if tau == self.period {
-            m.step.flow(&drift)
-        } else if tau == self.period / GRID as f64 {
-            m.slice.flow(&drift)
-        } else {
-            Flow::new(&m.a, &drift, tau)
-        }
-    }
-
-    /// At a crossing the state sits on the boundary: the cell past it.
-    fn next_cell(&self, x: &StateVector, mode: usize, input: &InputVector) -> usize {
-        let past = self.flow(mode, input, CROSSING_TOLERANCE_S * 10.0).apply(x);
-        self.mode_of(&past).unwrap_or(mode)
-    }
-
-    /// The first time in (0, duration] the trajectory from `x` leaves its
-    /// cell, bracketed on the grid and located.
-    fn first_exit(
-        &self,
-        x: &StateVector,
-        mode: usize,
-        input: &InputVector,
-        duration: f64,
-    ) -> Option<f64> {
-        let h = duration / GRID as f64;
-        let slice = self.flow(mode, input, h);
-        let mut at = *x;
-        for i in 0..GRID {
-            let next = slice.apply(&at);
-            if self.depth(&self.modes[mode], &next) > 0.0 {
-                let (lo, hi) = (i as f64 * h, (i + 1) as f64 * h);
-                return Some(self.locate(x, mode, input, lo, hi));
-            }
-            at = next;
-        }
-        None
-    }
-
-    /// The crossing in [lo, hi], where the state is inside at lo and
-    /// outside at hi, to [`CROSSING_TOLERANCE_S`]: Newton on the depth of
-    /// the hyperplane that is out (its rate is the field along the
-    /// normal), kept inside the bracket, bisecting where Newton leaves it.
-    /// Each iterate costs an exponential, and Newton takes a few where
-    /// bisection takes 30.
-    fn locate(&self, x: &StateVector, mode: usize, input: &InputVector, lo: f64, hi: f64) -> f64 {
-        let (mut lo, mut hi) = (lo, hi);
-        let cell = &self.modes[mode];
-        let drift = self.drift(mode, input);
-        let mut tau = hi;
-        for _ in 0..MAX_ROOT_ITERATIONS {
-            let state = self.flow(mode, input, tau).apply(x);
-            let (depth, plane) = self.deepest(cell, &state);
-            if depth > 0.0 {
-                hi = tau;
-            } else {
-                lo = tau;
-            }
-            if hi - lo <= CROSSING_TOLERANCE_S {
-                break;
-            }
-            let rate = plane.normal.dot(&(cell.a * state + drift));
-            let newton = tau - depth / rate;
-            // A Newton step this short has the crossing to the tolerance
-            // (it may land on the side already known: depth is 0 there).
-            if newton.is_finite() && (newton - tau).abs() <= CROSSING_TOLERANCE_S {
-                return hi.min(newton.max(lo) + CROSSING_TOLERANCE_S);
-            }
-            tau = if newton.is_finite() && newton > lo && newton < hi {
-                newton
-            } else {
-                0.5 * (lo + hi)
-            };
-        }
-        hi
-    }
-
-    /// The hyperplane of a cell a state is furthest outside of (or least
-    /// inside), and by how much.
-    fn deepest<'a>(&self, mode: &'a FixedMode, x: &StateVector) -> (f64, &'a Plane) {
-        let depth = |h: &Plane| h.normal.dot(x) + h.offset;
-        let plane = (mode.cell.iter())
-            .max_by(|a, b| depth(a).total_cmp(&depth(b)))
-            .expect("a cell has a hyperplane");
-        (depth(plane), plane)
+        on_stepper!(self, s => {
+            let mut own = narrow(x);
+            let step = s.advance(&mut own, input, duration);
+            widen(x, &own);
+            step
+        })
     }
 }
 
@@ -461,6 +238,23 @@ mod tests {
         // Not the same arithmetic (one exponential of [[A, c], [0, 0]]
         // against the paper's per-mode ZOH), so not bit for bit: 2e-14 here.
         assert!((&x - &paper_state).norm() < 1e-12, "{x} vs {paper_state}");
+    }
+
+    /// Just below p2 = d2, moving up slowly, pulled down hard: the
+    /// trajectory pokes into the engaged cell and back within one step,
+    /// with both ends in the free cell (the cubic through the ends finds it).
+    #[test]
+    fn a_graze_inside_one_step_is_two_crossings() {
+        let params = PlantParams::PAPER;
+        let model = PwaModel::of_plant(&Plant::new(params));
+        let stepper = FixedPwa::new(&model, 1e-3);
+        let mut x = state_vector(&DVector::from_vec(vec![-50.0, 0.0, params.d2 - 1e-9, 2e-3]));
+        let step = stepper.step(&mut x, &InputVector::zeros());
+        assert_eq!(step.crossings, 2);
+        let mut s = crate::model::State::new(-50.0, 0.0, params.d2 - 1e-9, 2e-3);
+        crate::integrate::Integrator::new(Plant::new(params), 1e-3).step(&mut s, 0.0);
+        let family = state_vector(&DVector::from_iterator(4, s.iter().copied()));
+        assert!((x - family).norm() < 1e-12, "{x} vs {family}");
     }
 
     /// Four quadrants around (0.5, 0.5), a constant field in each: from

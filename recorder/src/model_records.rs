@@ -43,6 +43,10 @@ pub fn model_records(
         (metadata::RUN_MODEL, config.model.name.clone()),
         (metadata::RUN_MODEL_FINGERPRINT, config.model.fingerprint()),
         (
+            metadata::RUN_STEPPER_VERSION,
+            tandem::pwa_stepper::STEPPER_VERSION.to_string(),
+        ),
+        (
             metadata::RUN_MASTER_SAMPLE_TYPE,
             tandem_runtime::wire::MASTER_SAMPLE_TYPE.to_string(),
         ),

@@ -6,6 +6,7 @@ use crate::attribution::{Episode, episodes};
 use crate::gates::{Envelope, Gate, Verdict, bulk_gate, tail_gate};
 use crate::processes::Outputs;
 use std::path::Path;
+use tandem_analysis::error_bound::{AgainstBound, ROUND_OFF_ULPS, round_off_floor};
 use tandem_cli::Failure;
 use tandem_probe::ProbeReport;
 use tandem_runtime::stats_json::{MasterReport, SlaveReport};
@@ -39,6 +40,8 @@ pub struct Figures {
     /// A gains file's run: its certified envelope at the run's end (Err:
     /// why it has none). None for the paper's K, held to [`CONVERGED`].
     pub envelope_at_end: Option<Result<f64, String>>,
+    /// The master's largest |x_i|: the scale of the error's round-off.
+    pub master_state_high: f64,
     pub residents: Vec<crate::memory::Resident>,
 }
 
@@ -87,6 +90,7 @@ impl Figures {
             recording_complete: recording.complete(),
             verdict,
             envelope_at_end,
+            master_state_high: metrics.master_state_high,
             recorder_cpu,
             slave,
             master,
@@ -202,15 +206,33 @@ fn said(verdict: &tandem_analysis::verify::Verdict) -> Verified {
 
 /// G0: the error converged (on-time semantics: every run must): the
 /// paper's K below [`CONVERGED`], a gains file's K under its certified
-/// envelope at the end (a slower gain is not held to the paper's).
+/// envelope at the end or at round-off (a slower gain is not held to the
+/// paper's; a faster one's envelope falls below what doubles resolve).
 fn convergence_gate(f: &Figures) -> Gate {
     let final_error = f.slave.final_error_norm.unwrap_or(f64::NAN);
-    let (threshold, ok) = match &f.envelope_at_end {
+    convergence(final_error, f.envelope_at_end.as_ref(), f.master_state_high)
+}
+
+/// The convergence gate of a final error, the envelope at the end (if the
+/// run has a gains file) and the master's largest |x_i|.
+fn convergence(
+    final_error: f64,
+    envelope_at_end: Option<&Result<f64, String>>,
+    state_high: f64,
+) -> Gate {
+    let (threshold, ok) = match envelope_at_end {
         None => (format!("|e| < {CONVERGED:.0e}"), final_error < CONVERGED),
-        Some(Ok(bound)) => (
-            format!("|e| <= the certified envelope at the end, {bound:.3e}"),
-            final_error <= *bound,
-        ),
+        Some(Ok(bound)) => {
+            let judged = AgainstBound::judge(final_error, *bound, state_high);
+            let floor = round_off_floor(state_high);
+            (
+                format!(
+                    "|e| <= the certified envelope at the end, {bound:.3e}, or round-off, \
+                     {floor:.1e} = {ROUND_OFF_ULPS} ε max|x|"
+                ),
+                judged.inside(),
+            )
+        }
         Some(Err(why)) => (format!("a certified envelope: none, {why}"), false),
     };
     Gate::check(
@@ -615,4 +637,24 @@ pub fn write_json(
         passed: !gates.iter().any(|g| g.verdict == Verdict::Fail),
     };
     tandem_runtime::cli::write_json(path, &json)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_error_at_round_off_under_an_envelope_below_it_converged_and_one_above_did_not() {
+        // Chua's incremental gain after 25 s at 1 kHz (max |x| about 2.5).
+        let envelope = Ok(5.109e-24);
+        let at_round_off = convergence(3.789e-15, Some(&envelope), 2.5);
+        assert_eq!(at_round_off.verdict, Verdict::Pass, "{at_round_off:?}");
+        assert!(at_round_off.threshold.contains("round-off"));
+        let above = convergence(1e-9, Some(&envelope), 2.5);
+        assert_eq!(above.verdict, Verdict::Fail, "{above:?}");
+        let none = convergence(1e-9, Some(&Err("no certificate".into())), 2.5);
+        assert_eq!(none.verdict, Verdict::Fail);
+        assert_eq!(convergence(1e-9, None, 2.5).verdict, Verdict::Pass);
+        assert_eq!(convergence(f64::NAN, None, 2.5).verdict, Verdict::Fail);
+    }
 }

@@ -130,8 +130,9 @@ fn help_is_help_and_bad_values_are_exit_2() {
 }
 
 /// A model's soak: every G0 gate, the counts that must hold on any host,
-/// passes; the convergence gate holds Chua's error to its certified
-/// envelope. The host's gates (G1-G3) are not this test's to judge.
+/// passes; the convergence gate holds Chua's error, under its incremental
+/// gain, to its certified envelope or round-off. The host's gates (G1-G3)
+/// are not this test's to judge.
 #[test]
 fn a_model_s_soak_records_and_verifies_every_tick_and_converges_in_its_envelope() {
     let run_id = format!("soak-model-{}", std::process::id());
@@ -139,12 +140,20 @@ fn a_model_s_soak_records_and_verifies_every_tick_and_converges_in_its_envelope(
     std::fs::create_dir_all(&out).unwrap();
     let config = concat!(env!("CARGO_MANIFEST_DIR"), "/../config/chua.toml");
     let gains = out.join("gains.toml");
-    binaries::solve_theorem(config.as_ref(), &gains).unwrap();
+    let solved = Command::new(binaries::path("tandem-synth"))
+        .args(["solve", "--method", "incremental", "--max-gain", "50"])
+        .args(["--config", config, "--output"])
+        .arg(&gains)
+        .output()
+        .unwrap();
+    assert!(solved.status.success(), "{solved:?}");
     let json = out.join("soak.json");
+    // Past about 15 s this gain's envelope is below double precision's
+    // round-off of the error: the gate must judge it as the report does.
     let soak = Command::new(binaries::path("tandem-soak"))
         .args([
             "--seconds",
-            "5",
+            "20",
             "--run-id",
             &run_id,
             "--config",

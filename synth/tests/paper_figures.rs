@@ -129,7 +129,11 @@ fn the_paper_example_gives_the_same_figures() {
         found.is_empty(),
         "{} figures moved (OpenBLAS kernel {}):\n{}",
         found.len(),
-        if cpu_has("avx2") { REFERENCE_KERNEL } else { "the CPU's own, no AVX2" },
+        if cpu_has("avx2") {
+            REFERENCE_KERNEL
+        } else {
+            "the CPU's own, no AVX2"
+        },
         found.join("\n")
     );
 }
