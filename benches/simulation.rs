@@ -28,9 +28,10 @@ fn plant_step(c: &mut Criterion) {
 }
 
 /// A model file's step at the samples' capacity (`FixedPwa`, what master
-/// and slave run on a model), beside the family's own integrator above: the
-/// paper's object as a model, Chua's circuit and the 8-state chain, with
-/// and without a crossing located in the step.
+/// and slave run on a model, with the last step's mode as its first guess
+/// as they pass it), beside the family's own integrator above: the paper's
+/// object as a model, Chua's circuit and the 8-state chain, with and
+/// without a crossing located in the step.
 fn model_step(c: &mut Criterion) {
     use tandem::pwa::PwaModel;
     use tandem::pwa_integrate::{FixedPwa, InputVector, StateVector};
@@ -59,8 +60,9 @@ fn model_step(c: &mut Criterion) {
     for (name, case, start) in cases {
         let stepper = FixedPwa::new(&model(&format!("{name}.toml")), 1e-3);
         let input = InputVector::from_fn(|i, _| if i == 0 { 0.7 } else { 0.0 });
+        let guess = stepper.entering_mode(&start, &input, 0);
         let mut probe = start;
-        let crossings = stepper.step(&mut probe, &input).crossings;
+        let crossings = stepper.step(&mut probe, &input, guess).crossings;
         assert_eq!(
             crossings > 0,
             case == "one_crossing",
@@ -69,7 +71,7 @@ fn model_step(c: &mut Criterion) {
         c.bench_function(&format!("model_step/{name}/{case}"), |b| {
             b.iter(|| {
                 let mut x = black_box(start);
-                stepper.step(&mut x, black_box(&input));
+                stepper.step(&mut x, black_box(&input), guess);
                 x
             })
         });

@@ -35,6 +35,8 @@ pub struct ModelMaster {
     drive: Vec<InputDrive>,
     rate_hz: f64,
     state: StateVector,
+    /// The mode the last step ended in: the next lookup's first guess.
+    mode_guess: usize,
     tick: u64,
 }
 
@@ -45,6 +47,7 @@ impl ModelMaster {
             drive: config.model.scenario.drive.clone(),
             rate_hz: config.timing.rate_hz,
             state: state_vector(&config.model.scenario.master_initial),
+            mode_guess: 0,
             tick: 0,
         }
     }
@@ -65,6 +68,7 @@ pub struct ModelSlave {
     dynamics: FixedPwa,
     gain: GainMatrix,
     state: StateVector,
+    mode_guess: usize,
 }
 
 /// The master of a run (one per process, made once: the family's
@@ -132,7 +136,7 @@ impl Master {
     pub fn mode(&self) -> u32 {
         match self {
             Self::Family(m) => m.mode().number(),
-            Self::Model(m) => mode_number(&m.dynamics, &m.state),
+            Self::Model(m) => mode_number(&m.dynamics, &m.state, m.mode_guess),
         }
     }
 
@@ -143,7 +147,9 @@ impl Master {
             Self::Model(m) => {
                 let input = m.input();
                 m.tick += 1;
-                m.dynamics.step(&mut m.state, &input).crossings
+                let step = m.dynamics.step(&mut m.state, &input, m.mode_guess);
+                m.mode_guess = step.mode;
+                step.crossings
             }
         }
     }
@@ -151,8 +157,8 @@ impl Master {
 
 /// The cell that holds `x`, numbered from 1; on a boundary, the one the
 /// undriven field enters (master and slave alike, so a replay agrees).
-fn mode_number(dynamics: &FixedPwa, x: &StateVector) -> u32 {
-    dynamics.entering_mode(x, &InputVector::zeros()) as u32 + 1
+fn mode_number(dynamics: &FixedPwa, x: &StateVector, guess: usize) -> u32 {
+    dynamics.entering_mode(x, &InputVector::zeros(), guess) as u32 + 1
 }
 
 /// The slave of a run (one per process, made once).
@@ -174,6 +180,7 @@ impl Slave {
                 dynamics: FixedPwa::new(&config.model, config.timing.period()),
                 gain: GainMatrix::from_fn(|i, j| k.get((i, j)).copied().unwrap_or(0.0)),
                 state: state_vector(&config.model.scenario.slave_initial),
+                mode_guess: 0,
             }),
         }
     }
@@ -200,7 +207,7 @@ impl Slave {
     pub fn mode(&self) -> u32 {
         match self {
             Self::Family(s) => s.mode().number(),
-            Self::Model(s) => mode_number(&s.dynamics, &s.state),
+            Self::Model(s) => mode_number(&s.dynamics, &s.state, s.mode_guess),
         }
     }
 
@@ -226,7 +233,11 @@ impl Slave {
     pub fn advance(&mut self, input: &InputVector) -> u32 {
         match self {
             Self::Family(s) => s.advance(input[0]).crossings,
-            Self::Model(s) => s.dynamics.step(&mut s.state, input).crossings,
+            Self::Model(s) => {
+                let step = s.dynamics.step(&mut s.state, input, s.mode_guess);
+                s.mode_guess = step.mode;
+                step.crossings
+            }
         }
     }
 }

@@ -43,32 +43,22 @@ pub fn input_vector(u: &DVector<f64>) -> InputVector {
 }
 
 /// Any model stepping at one period behind the loop's capacity, on a
-/// [`Stepper`] of the model's own size: made once, a step allocates
-/// nothing, as the loop's per-cycle code must.
+/// [`Stepper`] of four states (models of one to four) or eight: made once,
+/// a step allocates nothing, as the loop's per-cycle code must. Four is
+/// the width of the CPU's vector of doubles: a 3-state model stepped at
+/// three took longer than at four (docs/performance.md).
 #[derive(Debug, Clone)]
 pub enum FixedPwa {
-    S1(Stepper<1>),
-    S2(Stepper<2>),
-    S3(Stepper<3>),
-    S4(Stepper<4>),
-    S5(Stepper<5>),
-    S6(Stepper<6>),
-    S7(Stepper<7>),
-    S8(Stepper<8>),
+    Four(Stepper<4>),
+    Eight(Stepper<8>),
 }
 
 /// Runs `$body` on the stepper of whatever size, named `$s`, with `N` its size.
 macro_rules! on_stepper {
     ($self:expr, $s:ident => $body:expr) => {
         match $self {
-            FixedPwa::S1($s) => $body,
-            FixedPwa::S2($s) => $body,
-            FixedPwa::S3($s) => $body,
-            FixedPwa::S4($s) => $body,
-            FixedPwa::S5($s) => $body,
-            FixedPwa::S6($s) => $body,
-            FixedPwa::S7($s) => $body,
-            FixedPwa::S8($s) => $body,
+            FixedPwa::Four($s) => $body,
+            FixedPwa::Eight($s) => $body,
         }
     };
 }
@@ -85,16 +75,11 @@ fn widen<const N: usize>(x: &mut StateVector, from: &SVector<f64, N>) {
 
 impl FixedPwa {
     pub fn new(model: &PwaModel, period: f64) -> Self {
-        match model.n_states() {
-            1 => Self::S1(Stepper::new(model, period)),
-            2 => Self::S2(Stepper::new(model, period)),
-            3 => Self::S3(Stepper::new(model, period)),
-            4 => Self::S4(Stepper::new(model, period)),
-            5 => Self::S5(Stepper::new(model, period)),
-            6 => Self::S6(Stepper::new(model, period)),
-            7 => Self::S7(Stepper::new(model, period)),
-            // A model is checked to have 1 to MAX_STATES states when parsed.
-            _ => Self::S8(Stepper::new(model, period)),
+        // A model is checked to have 1 to MAX_STATES states when parsed.
+        if model.n_states() <= 4 {
+            Self::Four(Stepper::new(model, period))
+        } else {
+            Self::Eight(Stepper::new(model, period))
         }
     }
 
@@ -108,21 +93,28 @@ impl FixedPwa {
     }
 
     /// The mode a trajectory from `x` runs in: the cell that holds it, or,
-    /// on a boundary, the one its field enters.
-    pub fn entering_mode(&self, x: &StateVector, input: &InputVector) -> usize {
-        on_stepper!(self, s => s.entering_mode(&narrow(x), input))
+    /// on a boundary, the one its field enters (`guess`'s cell first).
+    pub fn entering_mode(&self, x: &StateVector, input: &InputVector, guess: usize) -> usize {
+        on_stepper!(self, s => s.entering_mode(&narrow(x), input, guess))
     }
 
-    /// Advances `x` by one period with `input` held.
-    pub fn step(&self, x: &mut StateVector, input: &InputVector) -> PwaStep {
-        self.advance(x, input, self.period())
+    /// Advances `x` by one period with `input` held, from `guess`'s mode
+    /// if its cell holds `x` (the last step's [`PwaStep::mode`]).
+    pub fn step(&self, x: &mut StateVector, input: &InputVector, guess: usize) -> PwaStep {
+        self.advance(x, input, self.period(), guess)
     }
 
     /// Advances `x` by `duration` with `input` held.
-    pub fn advance(&self, x: &mut StateVector, input: &InputVector, duration: f64) -> PwaStep {
+    pub fn advance(
+        &self,
+        x: &mut StateVector,
+        input: &InputVector,
+        duration: f64,
+        guess: usize,
+    ) -> PwaStep {
         on_stepper!(self, s => {
             let mut own = narrow(x);
-            let step = s.advance(&mut own, input, duration);
+            let step = s.advance(&mut own, input, duration, guess);
             widen(x, &own);
             step
         })
@@ -147,7 +139,7 @@ impl PwaIntegrator {
     /// The mode a trajectory from `x` runs in (see [`FixedPwa::entering_mode`]).
     pub fn entering_mode(&self, x: &DVector<f64>, input: &DVector<f64>) -> usize {
         self.fixed
-            .entering_mode(&state_vector(x), &input_vector(input))
+            .entering_mode(&state_vector(x), &input_vector(input), 0)
     }
 
     /// Advances `x` by `duration` with `input` held.
@@ -155,7 +147,7 @@ impl PwaIntegrator {
         let mut fixed = state_vector(x);
         let step = self
             .fixed
-            .advance(&mut fixed, &input_vector(input), duration);
+            .advance(&mut fixed, &input_vector(input), duration, 0);
         *x = DVector::from_iterator(self.n_states, fixed.iter().take(self.n_states).copied());
         step
     }
@@ -249,7 +241,7 @@ mod tests {
         let model = PwaModel::of_plant(&Plant::new(params));
         let stepper = FixedPwa::new(&model, 1e-3);
         let mut x = state_vector(&DVector::from_vec(vec![-50.0, 0.0, params.d2 - 1e-9, 2e-3]));
-        let step = stepper.step(&mut x, &InputVector::zeros());
+        let step = stepper.step(&mut x, &InputVector::zeros(), 0);
         assert_eq!(step.crossings, 2);
         let mut s = crate::model::State::new(-50.0, 0.0, params.d2 - 1e-9, 2e-3);
         crate::integrate::Integrator::new(Plant::new(params), 1e-3).step(&mut s, 0.0);

@@ -30,6 +30,8 @@ pub type InputVector = SVector<f64, MAX_INPUTS>;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct PwaStep {
     pub crossings: u32,
+    /// The mode the step ended in (the next step's first guess).
+    pub mode: usize,
 }
 
 /// `x(tau) = Phi x(0) + gamma` in one mode with its drift held.
@@ -126,7 +128,8 @@ impl<const N: usize> Stepper<N>
 where
     Size<N>: AugmentedExp<N>,
 {
-    /// `model` must have `N` states (the caller picks `N` from it).
+    /// `model` must have at most `N` states (the caller picks `N` from
+    /// it); states past its own stay zero.
     pub fn new(model: &PwaModel, period: f64) -> Self {
         let entry =
             |m: &nalgebra::DMatrix<f64>, i: usize, j: usize| m.get((i, j)).copied().unwrap_or(0.0);
@@ -135,9 +138,10 @@ where
         let modes = (model.modes.iter())
             .map(|mode| {
                 let a = SMatrix::<f64, N, N>::from_fn(|i, j| entry(&mode.a, i, j));
-                let b = SVector::<f64, N>::from_fn(|i, _| mode.b[i]);
+                let b = SVector::<f64, N>::from_fn(|i, _| mode.b.get(i).copied().unwrap_or(0.0));
                 let plane = |h: &crate::pwa::Hyperplane| {
-                    let normal = SVector::<f64, N>::from_fn(|i, _| h.normal[i]);
+                    let normal =
+                        SVector::<f64, N>::from_fn(|i, _| h.normal.get(i).copied().unwrap_or(0.0));
                     Plane {
                         normal,
                         offset: h.offset,
@@ -181,8 +185,12 @@ where
     }
 
     /// The mode a trajectory from `x` runs in: the cell that holds it, or,
-    /// on a boundary, the one its field enters.
-    pub fn entering_mode(&self, x: &SVector<f64, N>, input: &InputVector) -> usize {
+    /// on a boundary, the one its field enters. `guess`'s cell is looked
+    /// at first (the cells do not overlap, so the answer is the same).
+    pub fn entering_mode(&self, x: &SVector<f64, N>, input: &InputVector, guess: usize) -> usize {
+        if self.modes.get(guess).is_some_and(|m| depth(m, x) < 0.0) {
+            return guess;
+        }
         if let Some(q) = self.mode_of(x) {
             return q;
         }
@@ -195,11 +203,18 @@ where
             .unwrap_or(0)
     }
 
-    /// Advances `x` by `duration` with `input` held.
-    pub fn advance(&self, x: &mut SVector<f64, N>, input: &InputVector, duration: f64) -> PwaStep {
+    /// Advances `x` by `duration` with `input` held, from the mode
+    /// `guess` if its cell holds `x` (the last step's [`PwaStep::mode`]).
+    pub fn advance(
+        &self,
+        x: &mut SVector<f64, N>,
+        input: &InputVector,
+        duration: f64,
+        guess: usize,
+    ) -> PwaStep {
         let mut step = PwaStep::default();
         let mut remaining = duration;
-        let mut mode = self.entering_mode(x, input);
+        let mut mode = self.entering_mode(x, input, guess);
         loop {
             let end = self.flow(mode, input, remaining).apply(x);
             let exit = (step.crossings < MAX_CROSSINGS_PER_STEP)
@@ -207,12 +222,13 @@ where
                 .flatten();
             let Some(tau) = exit else {
                 *x = end;
+                step.mode = mode;
                 return step;
             };
             *x = self.flow(mode, input, tau).apply(x);
             remaining -= tau;
             step.crossings += 1;
-            let next = self.entering_mode(x, input);
+            let next = self.entering_mode(x, input, mode);
             mode = if next == mode {
                 self.next_cell(x, mode, input)
             } else {
@@ -253,12 +269,14 @@ where
         duration: f64,
     ) -> Option<f64> {
         let cell = &self.modes[mode].cell;
-        (cell.iter())
-            .filter_map(|plane| {
-                let outside = self.outside_by(plane, start, end, mode, input, duration)?;
-                Some(self.locate(plane, start, mode, input, outside))
-            })
-            .min_by(f64::total_cmp)
+        let mut first: Option<f64> = None;
+        for plane in cell {
+            if let Some(outside) = self.outside_by(plane, start, end, mode, input, duration) {
+                let tau = self.locate(plane, start, mode, input, outside);
+                first = Some(first.map_or(tau, |t| t.min(tau)));
+            }
+        }
+        first
     }
 
     /// A time (and the state's depth then) at which the trajectory is
@@ -287,6 +305,29 @@ where
         if rate_end >= 0.0 {
             return None;
         }
+        self.dip_out(
+            plane,
+            start,
+            mode,
+            input,
+            duration,
+            (depth_end, rate_start, rate_end),
+        )
+    }
+
+    /// Where the cubic through the ends peaks outside `plane` and the exact
+    /// solution there agrees (rare: kept out of the step's common path).
+    #[cold]
+    #[inline(never)]
+    fn dip_out(
+        &self,
+        plane: &Plane<N>,
+        start: &SVector<f64, N>,
+        mode: usize,
+        input: &InputVector,
+        duration: f64,
+        (depth_end, rate_start, rate_end): (f64, f64, f64),
+    ) -> Option<(f64, f64)> {
         let depth_start = plane.depth(start);
         let t = hermite_maximum(depth_start, rate_start, depth_end, rate_end, duration)?;
         let depth = plane.depth(&self.flow(mode, input, t).apply(start));
@@ -297,6 +338,8 @@ where
     /// `hi` by `depth_hi`, to [`CROSSING_TOLERANCE_S`]: Newton on the
     /// plane's depth (its rate is the field along the normal), started at
     /// the secant's root and kept inside the bracket.
+    #[cold]
+    #[inline(never)]
     fn locate(
         &self,
         plane: &Plane<N>,
