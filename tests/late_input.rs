@@ -29,7 +29,7 @@ fn a_stalled_hold_run_equals_the_simulation_replaying_its_held_ticks() {
     }
     .spawn();
     let mut slave = Slave {
-        late_input: Some("hold".into()),
+        late_input: Some(tandem_runtime::late_input::LateInput::Hold),
         duration: Some(seconds),
         // A second of silence before safe mode, as in the soak: the host's
         // own stalls of the master (tens of ms here) are not this test's
@@ -60,7 +60,10 @@ fn a_stalled_hold_run_equals_the_simulation_replaying_its_held_ticks() {
 
     let recording = Recording::load(&file).unwrap();
     let report: SlaveReport = read_report(&slave_json);
-    assert_eq!(report.late_input, "hold");
+    assert_eq!(
+        report.late_input,
+        tandem_runtime::late_input::LateInput::Hold
+    );
     assert_eq!(report.counters.safe_ticks, 0, "no safe mode to replay");
     let held: Vec<u64> = recording
         .slave

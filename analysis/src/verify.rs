@@ -178,20 +178,26 @@ pub fn scenario(run: &FileInfo) -> Result<Scenario, String> {
             (gains, fields)
         }
     };
-    let exactness = match &config {
+    Ok(Scenario {
+        exactness: exactness(run, &config),
+        run: config,
+        gains,
+        fields,
+    })
+}
+
+/// How closely a replay of the recording `run` of `config` must match:
+/// the family's integrator is unchanged, a model's stepper is named by
+/// version in the run's metadata.
+fn exactness(run: &FileInfo, config: &RunConfig) -> Exactness {
+    match config {
         RunConfig::Family(_) => Exactness::Bits,
         RunConfig::Model(_) => Exactness::of_model_recorded_by(
             (run.metadata.get(tandem_format::metadata::RUN))
                 .and_then(|m| m.get(tandem_format::metadata::RUN_STEPPER_VERSION))
                 .map(String::as_str),
         ),
-    };
-    Ok(Scenario {
-        run: config,
-        gains,
-        fields,
-        exactness,
-    })
+    }
 }
 
 /// Replays a file as it is read: the scenario from what precedes the first

@@ -187,7 +187,7 @@ pub struct Slave {
     pub start_timeout: Option<f64>,
     pub watchdog_periods: Option<u64>,
     pub safe_input: Option<String>,
-    pub late_input: Option<String>,
+    pub late_input: Option<tandem_runtime::late_input::LateInput>,
     pub peer_timeout_ms: Option<u64>,
 }
 

@@ -75,7 +75,7 @@ fn every_master_and_slave_field_is_a_flag_of_the_binary() {
         start_timeout: Some(1.0),
         watchdog_periods: Some(1),
         safe_input: Some("zero".into()),
-        late_input: Some("hold".into()),
+        late_input: Some(tandem_runtime::late_input::LateInput::Hold),
         peer_timeout_ms: Some(1),
     };
     assert_known("tandem-slave", None, slave.argv());

@@ -6,6 +6,7 @@
 pub mod alloc_count;
 pub mod cli;
 pub mod clock;
+pub mod late_input;
 pub mod lifecycle;
 pub mod realtime;
 pub mod shm_space;

@@ -3,6 +3,7 @@
 //! benches read them back, so a renamed field breaks the build, not a
 //! string lookup at run time.
 
+use crate::late_input::LateInput;
 use crate::stats::{Counters, Miss, Percentiles};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -98,7 +99,7 @@ impl SlaveReport {
                 ""
             },
         );
-        if self.late_input == "hold" {
+        if self.late_input == LateInput::Hold {
             text.push_str(&format!(
                 "\ntandem-slave: late input held on {} ticks (longest run {})",
                 self.held_ticks, self.longest_held_run
@@ -173,9 +174,8 @@ pub struct SlaveReport {
     pub held_ticks: u64,
     #[serde(default)]
     pub longest_held_run: u64,
-    /// `ideal` or `hold`.
     #[serde(default)]
-    pub late_input: String,
+    pub late_input: LateInput,
     /// Whether the gain's certificate covers the configured object, said
     /// as [`tandem::Coverage::describe`] does.
     #[serde(default)]
@@ -257,7 +257,7 @@ mod tests {
             misses_not_listed: 0,
             held_ticks: 2,
             longest_held_run: 1,
-            late_input: "hold".into(),
+            late_input: LateInput::Hold,
             certificate: "outside its certificate: k = 25 is outside 5..10".into(),
             object_certified: false,
         };

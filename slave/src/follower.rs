@@ -19,17 +19,7 @@ pub enum SafeInput {
     Hold,
 }
 
-/// When an answer is late, what the slave's plant gets over its tick.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum LateInput {
-    /// v_k, as if it had arrived on time: sim time, bit-identical to the
-    /// reference simulation whatever the host does.
-    Ideal,
-    /// Wall-clock actuator semantics: an answer more than one period after
-    /// the master's sample is too late for its tick, and the plant holds
-    /// the previously applied v (flagged [`Flags::HELD`]).
-    Hold,
-}
+pub use tandem_runtime::late_input::LateInput;
 
 /// The slave's knobs, validated once, in nanoseconds.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -483,7 +483,7 @@ fn slave_report(
         misses_not_listed: follower.misses.dropped,
         held_ticks: follower.held_ticks,
         longest_held_run: follower.longest_held_run(),
-        late_input: format!("{:?}", args.late_input).to_lowercase(),
+        late_input: args.late_input,
         certificate: String::new(),
         object_certified: true,
     }

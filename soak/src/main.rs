@@ -12,6 +12,7 @@ mod report;
 use clap::Parser;
 use std::path::PathBuf;
 use tandem_cli::{Exit, Failure, run_main};
+use tandem_runtime::late_input::LateInput;
 
 #[derive(Parser, Debug, Clone)]
 #[command(
@@ -66,8 +67,8 @@ pub struct Args {
     /// The slave's `--late-input`: with `hold`, late answers leave the
     /// previous v applied, and G4 checks the longest run of them against
     /// the certificate (tandem-synth certify --max-held-for-rate).
-    #[arg(long, default_value = "ideal", value_parser = ["ideal", "hold"])]
-    pub late_input: String,
+    #[arg(long, value_enum, default_value_t = LateInput::Ideal)]
+    pub late_input: LateInput,
     /// G4: the decay rate the hold run must keep (1/s; default half the
     /// sampled rate with every answer on time).
     #[arg(long, requires = "late_input")]
@@ -132,9 +133,9 @@ fn soak(args: Args) -> Result<(), Failure> {
     }
     tandem_cli::gain::check_run_files(args.config.as_deref(), args.gains.as_deref())?;
     // Before the run: a missing tandem-synth is an error at once.
-    let budget = match args.late_input.as_str() {
-        "hold" => Some(held::budget(&args)?),
-        _ => None,
+    let budget = match args.late_input {
+        LateInput::Hold => Some(held::budget(&args)?),
+        LateInput::Ideal => None,
     };
     let outputs = processes::run(&args, &run_id)?;
     let figures = report::Figures::gather(&args, &outputs, budget)?;

@@ -87,7 +87,7 @@ fn slave(args: &Args, run_id: &str, outputs: &Outputs) -> Slave {
         watchdog_periods: Some(args.rate.ceil() as u64),
         // The digital loop's own deadline: v_k must be out before tick k+1.
         deadline_us: Some((1e6 / args.rate).round() as u64),
-        late_input: (args.late_input == "hold").then(|| "hold".into()),
+        late_input: Some(args.late_input),
         ..Slave::default()
     }
 }
