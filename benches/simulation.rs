@@ -1,37 +1,28 @@
-//! Speed of the plant step and of the whole reference simulation.
-//! Targets: a full 20 s run at 1 kHz in ≤ 5 ms.
+//! Speed of a model's step and of the whole reference loop. Targets: the
+//! paper's object <= 30 ns a step (<= 6 µs with a crossing located),
+//! Chua's circuit <= 30 ns, the 8-state chain <= 150 ns; the paper's 20 s
+//! run at 1 kHz in <= 5 ms.
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use std::hint::black_box;
-use tandem::integrate::Integrator;
-use tandem::{Config, Gain, Plant, PlantParams, Simulation, State};
+use tandem::loop_sim::LoopSimulation;
+use tandem::run_config::RunConfig;
+use tandem::{Config, PlantParams};
 
-fn plant_step(c: &mut Criterion) {
-    let params = PlantParams::PAPER;
-    let integrator = Integrator::new(Plant::new(params), 1e-3);
-    c.bench_function("plant_step/no_crossing", |b| {
-        let start = State::new(0.5, 0.1, 0.4, 0.2);
-        b.iter(|| {
-            let mut s = black_box(start);
-            integrator.step(&mut s, black_box(0.7));
-            s
-        })
-    });
-    c.bench_function("plant_step/one_crossing", |b| {
-        let start = State::new(0.2, 0.05, params.d2 - 5e-6, 0.01);
-        b.iter(|| {
-            let mut s = black_box(start);
-            integrator.step(&mut s, black_box(0.7));
-            s
-        })
+/// Arithmetic the project does not change, a 4x4 product on the stack:
+/// its figure beside the steps' shows the host's noise in the same run.
+fn host_reference(c: &mut Criterion) {
+    let a = nalgebra::Matrix4::<f64>::from_fn(|i, j| 1.0 / (1 + i + j) as f64);
+    let x = nalgebra::Vector4::new(0.5, 0.1, 0.4, 0.2);
+    c.bench_function("host_reference/matrix4_vector4", |b| {
+        b.iter(|| black_box(&a) * black_box(x))
     });
 }
 
-/// A model file's step at the samples' capacity (`FixedPwa`, what master
-/// and slave run on a model, with the last step's mode as its first guess
-/// as they pass it), beside the family's own integrator above: the paper's
-/// object as a model, Chua's circuit and the 8-state chain, with and
-/// without a crossing located in the step.
+/// A model's step (`FixedPwa`, what master and slave run, with the last
+/// step's mode as its first guess as they pass it): the paper's object,
+/// Chua's circuit and the 8-state chain, with and without a crossing
+/// located in the step.
 fn model_step(c: &mut Criterion) {
     use tandem::pwa::PwaModel;
     use tandem::pwa_integrate::{FixedPwa, InputVector, StateVector};
@@ -79,16 +70,16 @@ fn model_step(c: &mut Criterion) {
 }
 
 fn full_simulation(c: &mut Criterion) {
-    let config = Config::default();
-    let gain = Gain::from(tandem::gains::K_PAPER);
+    let run = RunConfig::Family(Config::default());
+    let gain = nalgebra::DMatrix::from_row_slice(1, 4, &tandem::gains::K_PAPER);
     c.bench_function("simulation/paper_20s_1khz", |b| {
         b.iter(|| {
-            Simulation::new(black_box(&config), gain)
+            LoopSimulation::new(black_box(&run), &gain)
                 .map(|tick| tick.error().norm())
                 .last()
         })
     });
 }
 
-criterion_group!(benches, plant_step, model_step, full_simulation);
+criterion_group!(benches, host_reference, model_step, full_simulation);
 criterion_main!(benches);

@@ -6,7 +6,7 @@
 mod common;
 
 use std::time::Duration;
-use tandem::sim::Simulation;
+use tandem::loop_sim::LoopSimulation;
 use tandem_format::read::Recording;
 use tandem_runtime::wire::Flags;
 use tandem_testkit::{
@@ -77,10 +77,10 @@ fn a_stalled_hold_run_equals_the_simulation_replaying_its_held_ticks() {
     let timing_held = recording.timing.iter().filter(|t| t.held).count();
     assert_eq!(timing_held, held.len(), "/loop/timing says so too");
 
-    let (config, k) = common::recorded::paper_scenario("paper", seconds);
+    let (run, k) = common::recorded::paper_scenario("paper", seconds);
     common::recorded::assert_equals_simulation(
         &recording,
-        Simulation::replaying_held(&config, k, held.iter().copied()),
+        LoopSimulation::replaying_held(&run, &k, held.iter().copied()),
     );
     // `verify` finds the same from the file alone, held ticks replayed.
     let (out, json) = common::recorded::verify(&file);

@@ -3,7 +3,8 @@
 
 use std::path::{Path, PathBuf};
 use std::time::Duration;
-use tandem::sim::{Simulation, Tick};
+use tandem::loop_sim::{Dimensions, LoopSimulation};
+use tandem::run_config::RunConfig;
 use tandem::{Config, FingerprintCheck};
 use tandem_testkit::{
     Launch, Master, MasterReport, Scratch, Slave, SlaveReport, assert_refused, edited, read_report,
@@ -18,8 +19,11 @@ fn reference_csv(config: &Config, gains: &str) -> Vec<String> {
         FingerprintCheck::Enforce,
     )
     .unwrap();
-    std::iter::once(Tick::CSV_HEADER.to_string())
-        .chain(Simulation::new(config, gains.k).map(|t| t.csv_row()))
+    let run = RunConfig::Family(*config);
+    let dims = Dimensions::of(&run);
+    let k = nalgebra::DMatrix::from_row_slice(1, 4, gains.k.as_slice());
+    std::iter::once(dims.csv_header())
+        .chain(LoopSimulation::new(&run, &k).map(|t| dims.csv_row(&t)))
         .collect()
 }
 

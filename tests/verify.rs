@@ -306,15 +306,16 @@ fn a_recording_split_into_parts_verifies_as_one_run_and_a_missing_part_makes_it_
 }
 
 /// Recordings the release before the model stepper's version was recorded
-/// made (tests/fixtures/recordings-v1, README there): the paper's family
-/// still replays bit for bit; Chua's circuit, stepped then with every
-/// model padded to 8 states and crossings bracketed on a grid, replays
-/// within 1e-12 of every value, with the verdict it had, `ok`.
+/// made (tests/fixtures/recordings-v1, README there): the paper's family,
+/// stepped then by the family's integrator, and Chua's circuit, stepped
+/// then with every model padded to 8 states and crossings bracketed on a
+/// grid, replay on today's model stepper within 1e-12 of every value
+/// (1555 and 2985 ticks of 3001 bit for bit), with the verdict they had, `ok`.
 #[test]
 fn recordings_made_by_the_release_before_verify_and_report_with_their_verdicts() {
     let fixtures = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("fixtures/recordings-v1");
     let scratch = Scratch::new("verify-release-before");
-    for (name, crossings_replayed_close) in [("paper", false), ("chua-incremental", true)] {
+    for name in ["paper", "chua-incremental"] {
         let file = fixtures.join(format!("{name}.mcap"));
         let (out, json) = verify(&file);
         assert!(out.status.success(), "{name}: {json}");
@@ -327,7 +328,7 @@ fn recordings_made_by_the_release_before_verify_and_report_with_their_verdicts()
             replay["close"].as_u64().unwrap(),
         );
         assert_eq!(identical + close, compared, "{name}: {replay}");
-        assert_eq!(close > 0, crossings_replayed_close, "{name}: {replay}");
+        assert!(close > 0, "{name}: another stepper made it: {replay}");
         let report = Command::new(tandem_testkit::binaries::path("tandem-recorder"))
             .arg("report")
             .arg(&file)

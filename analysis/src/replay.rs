@@ -35,9 +35,9 @@ pub enum Exactness {
 }
 
 impl Exactness {
-    /// What a recording of a model made by the stepper version `recorded`
+    /// What a recording made by the stepper version `recorded`
     /// (None: before versions were recorded) is held to.
-    pub fn of_model_recorded_by(recorded: Option<&str>) -> Self {
+    pub fn of_recorded_stepper(recorded: Option<&str>) -> Self {
         let current = tandem::pwa_stepper::STEPPER_VERSION.to_string();
         if recorded == Some(current.as_str()) {
             Self::Bits
@@ -393,7 +393,6 @@ pub(crate) mod tests {
     use super::*;
     use tandem::Config;
     use tandem::loop_sim::{LoopSimulation, LoopTick};
-    use tandem::sim::{Simulation, Tick};
 
     fn config() -> Config {
         let mut config = Config::default();
@@ -407,24 +406,6 @@ pub(crate) mod tests {
 
     fn gain() -> DMatrix<f64> {
         DMatrix::from_row_slice(1, 4, &tandem::gains::K_PAPER)
-    }
-
-    fn padded(x: &tandem::State) -> StateVector {
-        StateVector::from_fn(|i, _| if i < 4 { x[i] } else { 0.0 })
-    }
-
-    /// A tick of the family's reference as the loop's.
-    pub(crate) fn of_family(tick: &Tick) -> LoopTick {
-        LoopTick {
-            k: tick.k,
-            t: tick.t,
-            x: padded(&tick.x),
-            y: padded(&tick.y),
-            u: InputVector::from_fn(|i, _| if i == 0 { tick.u } else { 0.0 }),
-            v: InputVector::from_fn(|i, _| if i == 0 { tick.v } else { 0.0 }),
-            mode_x: tick.mode_x.number(),
-            mode_y: tick.mode_y.number(),
-        }
     }
 
     /// A tick of the reference as the recorder writes it.
@@ -473,9 +454,8 @@ pub(crate) mod tests {
     }
 
     pub(crate) fn reference(held: &[u64]) -> Vec<(MasterTick, Answer)> {
-        let k = tandem::Gain::from(tandem::gains::K_PAPER);
-        Simulation::replaying_held(&config(), k, held.iter().copied())
-            .map(|tick| recorded(&of_family(&tick), held.contains(&tick.k)))
+        LoopSimulation::replaying_held(&run(), &gain(), held.iter().copied())
+            .map(|tick| recorded(&tick, held.contains(&tick.k)))
             .collect()
     }
 

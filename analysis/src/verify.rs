@@ -179,25 +179,22 @@ pub fn scenario(run: &FileInfo) -> Result<Scenario, String> {
         }
     };
     Ok(Scenario {
-        exactness: exactness(run, &config),
+        exactness: exactness(run),
         run: config,
         gains,
         fields,
     })
 }
 
-/// How closely a replay of the recording `run` of `config` must match:
-/// the family's integrator is unchanged, a model's stepper is named by
-/// version in the run's metadata.
-fn exactness(run: &FileInfo, config: &RunConfig) -> Exactness {
-    match config {
-        RunConfig::Family(_) => Exactness::Bits,
-        RunConfig::Model(_) => Exactness::of_model_recorded_by(
-            (run.metadata.get(tandem_format::metadata::RUN))
-                .and_then(|m| m.get(tandem_format::metadata::RUN_STEPPER_VERSION))
-                .map(String::as_str),
-        ),
-    }
+/// How closely a replay of the recording `run` must match: bit for bit
+/// when the stepper its metadata names is today's (the paper's runs too:
+/// every run steps a model).
+fn exactness(run: &FileInfo) -> Exactness {
+    Exactness::of_recorded_stepper(
+        (run.metadata.get(tandem_format::metadata::RUN))
+            .and_then(|m| m.get(tandem_format::metadata::RUN_STEPPER_VERSION))
+            .map(String::as_str),
+    )
 }
 
 /// Replays a file as it is read: the scenario from what precedes the first
@@ -685,9 +682,9 @@ impl Verdict {
 mod tests {
     use super::*;
     use crate::replay::Answer;
-    use crate::replay::tests::{of_family, recorded};
+    use crate::replay::tests::recorded;
     use std::collections::BTreeMap;
-    use tandem::sim::Simulation;
+    use tandem::loop_sim::LoopSimulation;
 
     fn config() -> Config {
         let mut config = Config::default();
@@ -700,8 +697,9 @@ mod tests {
         let config = config();
         let gains = Gains::preset("paper").unwrap();
         let mut run = Recording::default();
-        for tick in Simulation::new(&config, gains.k) {
-            let (master, answer) = recorded(&of_family(&tick), false);
+        let k = DMatrix::from_row_slice(1, 4, gains.k.as_slice());
+        for tick in LoopSimulation::new(&RunConfig::Family(config), &k) {
+            let (master, answer) = recorded(&tick, false);
             run.master.push(master);
             push_answer(&mut run, answer);
         }
@@ -719,6 +717,10 @@ mod tests {
                 (
                     tandem_format::metadata::RUN_SCENARIO_ID.into(),
                     format!("{:016x}", config.scenario_id()),
+                ),
+                (
+                    tandem_format::metadata::RUN_STEPPER_VERSION.into(),
+                    tandem::pwa_stepper::STEPPER_VERSION.to_string(),
                 ),
             ]),
         );
@@ -869,14 +871,9 @@ mod tests {
         run.control.truncate(201);
         run.timing.truncate(201);
         let config = config();
-        let (_, template) = recorded(
-            &of_family(
-                &Simulation::new(&config, tandem::Gain::from(tandem::gains::K_PAPER))
-                    .next()
-                    .unwrap(),
-            ),
-            false,
-        );
+        let k = DMatrix::from_row_slice(1, 4, &tandem::gains::K_PAPER);
+        let first = LoopSimulation::new(&RunConfig::Family(config), &k).next();
+        let (_, template) = recorded(&first.unwrap(), false);
         for tick in 201..=260u64 {
             let mut safe = template;
             safe.state.t = tick as f64 / 1000.0;

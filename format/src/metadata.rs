@@ -68,9 +68,10 @@ pub const CPU_PERCENT: &str = "cpu_percent";
 /// only refuses a file that has them.
 pub const RUN_MODEL: &str = "model";
 pub const RUN_MODEL_FINGERPRINT: &str = "model_fingerprint";
-/// Entry of [`RUN`] of a model's run: the version of the stepper that made
-/// it (`tandem::pwa_stepper::STEPPER_VERSION`), so a replay knows whether
-/// to reproduce it bit for bit.
+/// Entry of [`RUN`]: the version of the stepper that made the run
+/// (`tandem::pwa_stepper::STEPPER_VERSION`), so a replay knows whether to
+/// reproduce it bit for bit (the family's runs have it since they step the
+/// paper's model).
 pub const RUN_STEPPER_VERSION: &str = "stepper_version";
 /// Entry of [`GAINS`] of a model's gain: the model it was made for.
 pub const GAIN_MODEL_FINGERPRINT: &str = "model_fingerprint";

@@ -347,12 +347,12 @@ mod tests {
     fn samples_follow_the_reference_master_and_name_their_stream() {
         let config = tandem::Config::default();
         let mut c = core(false);
-        let mut reference = tandem::sim::MasterSide::new(&config);
+        let mut reference = Master::new(&RunConfig::Family(config));
         for k in 0..500 {
             let sample = c.sample(k, NOW, false);
             assert_eq!(sample.seq, k);
             assert_eq!(sample.t, reference.time());
-            assert_eq!(sample.x(), <[f64; 4]>::from(*reference.state()));
+            assert_eq!(sample.x(), &reference.state().as_slice()[..4]);
             assert_eq!(sample.model, ModelTag::of_config(&config));
             assert_eq!(sample.stream, c.grid.start_ns, "a restart is a new stream");
             assert_eq!(sample.scenario, config.scenario_id());

@@ -6,7 +6,8 @@ use clap::Parser;
 use std::io::Write;
 use std::path::PathBuf;
 use tandem::Config;
-use tandem::sim::{Simulation, Tick};
+use tandem::loop_sim::{Dimensions, LoopSimulation};
+use tandem::run_config::RunConfig;
 use tandem_cli::GainArgs;
 use tandem_cli::{Failure, run_main};
 
@@ -28,9 +29,12 @@ fn main() -> std::process::ExitCode {
         let stdout = std::io::stdout();
         let mut out = std::io::BufWriter::new(stdout.lock());
         let write_error = |e: std::io::Error| Failure::runtime(format!("writing CSV: {e}"));
-        writeln!(out, "{}", Tick::CSV_HEADER).map_err(write_error)?;
-        for tick in Simulation::new(&config, gains.k) {
-            writeln!(out, "{}", tick.csv_row()).map_err(write_error)?;
+        let run = RunConfig::Family(config);
+        let dims = Dimensions::of(&run);
+        let k = nalgebra::DMatrix::from_row_slice(1, 4, gains.k.as_slice());
+        writeln!(out, "{}", dims.csv_header()).map_err(write_error)?;
+        for tick in LoopSimulation::new(&run, &k) {
+            writeln!(out, "{}", dims.csv_row(&tick)).map_err(write_error)?;
         }
         out.flush().map_err(write_error)
     })

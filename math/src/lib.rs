@@ -2,17 +2,16 @@
 //! mass–spring–damper systems (two robots carrying one object), after
 //! Mkaouar & Boubaker, as made consistent in `docs/model.md`.
 //!
-//! This crate is the math, with nothing of a process: the plant model, the
-//! exact integrator, the config and gains files and the in-process
-//! reference simulator. `tandem-synth` adds only `tandem-cli` (exit codes
-//! and `main`); the real-time processes add `tandem-runtime` (iceoryx2,
-//! clocks, stats).
+//! This crate is the math, with nothing of a process: models (the paper's
+//! object and any PWA model file), the exact stepper, the config and gains
+//! files and the in-process reference loop. `tandem-synth` adds only
+//! `tandem-cli` (exit codes and `main`); the real-time processes add
+//! `tandem-runtime` (iceoryx2, clocks, stats).
 
 pub mod config;
 pub mod expression;
 pub mod gains;
 pub mod input;
-pub mod integrate;
 pub mod loop_side;
 pub mod loop_sim;
 pub mod model;
@@ -29,9 +28,7 @@ pub mod pwa_scenario;
 pub mod pwa_stepper;
 pub mod run_config;
 pub mod signal;
-pub mod sim;
 
 pub use config::Config;
 pub use gains::{Coverage, FingerprintCheck, Gains};
 pub use model::{Gain, Mode, Plant, PlantParams, State};
-pub use sim::Simulation;

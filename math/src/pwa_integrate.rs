@@ -92,6 +92,11 @@ impl FixedPwa {
         on_stepper!(self, s => s.mode_of(&narrow(x)))
     }
 
+    /// The mode a sample at `x` reports (see [`Stepper::sample_mode`]).
+    pub fn sample_mode(&self, x: &StateVector, guess: usize) -> usize {
+        on_stepper!(self, s => s.sample_mode(&narrow(x), guess))
+    }
+
     /// The mode a trajectory from `x` runs in: the cell that holds it, or,
     /// on a boundary, the one its field enters (`guess`'s cell first).
     pub fn entering_mode(&self, x: &StateVector, input: &InputVector, guess: usize) -> usize {
@@ -210,31 +215,10 @@ mod tests {
         assert!(crossings > 10, "{crossings} crossings in 30 s");
     }
 
-    #[test]
-    fn the_paper_s_object_as_a_model_steps_as_the_paper_s_integrator_does() {
-        let plant = Plant::new(PlantParams::PAPER);
-        let model = PwaModel::of_plant(&plant);
-        let integrator = PwaIntegrator::new(&model, 1e-3);
-        let paper = crate::integrate::Integrator::new(plant.clone(), 1e-3);
-        let mut x = DVector::from_vec(vec![1.0, 0.01, 0.01, 0.01]);
-        let mut s = crate::model::State::new(1.0, 0.01, 0.01, 0.01);
-        let (mut crossings, mut paper_crossings) = (0, 0);
-        for k in 0..20_000 {
-            let u = 1.5 * (1.5 * k as f64 * 1e-3).sin();
-            let held = DVector::from_element(1, u);
-            crossings += integrator.advance(&mut x, &held, 1e-3).crossings;
-            paper_crossings += paper.step(&mut s, u).crossings;
-        }
-        let paper_state = DVector::from_iterator(4, s.iter().copied());
-        assert_eq!(crossings, paper_crossings, "the same crossings of p2 = d2");
-        // Not the same arithmetic (one exponential of [[A, c], [0, 0]]
-        // against the paper's per-mode ZOH), so not bit for bit: 2e-14 here.
-        assert!((&x - &paper_state).norm() < 1e-12, "{x} vs {paper_state}");
-    }
-
     /// Just below p2 = d2, moving up slowly, pulled down hard: the
     /// trajectory pokes into the engaged cell and back within one step,
-    /// with both ends in the free cell (the cubic through the ends finds it).
+    /// with both ends in the free cell (the cubic through the ends finds it;
+    /// the state against RK4: `tests/integration_accuracy.rs`).
     #[test]
     fn a_graze_inside_one_step_is_two_crossings() {
         let params = PlantParams::PAPER;
@@ -243,10 +227,7 @@ mod tests {
         let mut x = state_vector(&DVector::from_vec(vec![-50.0, 0.0, params.d2 - 1e-9, 2e-3]));
         let step = stepper.step(&mut x, &InputVector::zeros(), 0);
         assert_eq!(step.crossings, 2);
-        let mut s = crate::model::State::new(-50.0, 0.0, params.d2 - 1e-9, 2e-3);
-        crate::integrate::Integrator::new(Plant::new(params), 1e-3).step(&mut s, 0.0);
-        let family = state_vector(&DVector::from_iterator(4, s.iter().copied()));
-        assert!((x - family).norm() < 1e-12, "{x} vs {family}");
+        assert!(x[2] < params.d2, "back in the free cell: {x}");
     }
 
     /// Four quadrants around (0.5, 0.5), a constant field in each: from

@@ -184,6 +184,19 @@ where
         self.modes[mode].b + self.input_matrix * input
     }
 
+    /// The mode a sample at `x` reports: the cell that holds it, or, on a
+    /// boundary, the first cell in the model's order whose closure holds it
+    /// (the paper's contact free at p2 = d2). A rule of `x` alone, so master,
+    /// slave and a replay agree; `guess`'s cell is looked at first.
+    pub fn sample_mode(&self, x: &SVector<f64, N>, guess: usize) -> usize {
+        if self.modes.get(guess).is_some_and(|m| depth(m, x) < 0.0) {
+            return guess;
+        }
+        (self.mode_of(x))
+            .or_else(|| self.modes.iter().position(|m| depth(m, x) <= 0.0))
+            .unwrap_or(0)
+    }
+
     /// The mode a trajectory from `x` runs in: the cell that holds it, or,
     /// on a boundary, the one its field enters. `guess`'s cell is looked
     /// at first (the cells do not overlap, so the answer is the same).

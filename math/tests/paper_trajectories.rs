@@ -2,12 +2,13 @@
 //! config with the paper's and the comparison K, and of the softer object
 //! with the paper's K, against the trajectories in
 //! `fixtures/paper-trajectories.csv` (every 50th tick, the last, and every
-//! tick where a side's mode changes). States, inputs and controls within
-//! 1e-12, modes exact, the same ticks changing mode.
+//! tick where a side's mode changes). States and drive within 1e-12, the
+//! control within what K makes of that, modes exact, the same ticks
+//! changing mode.
 //!
 //! `TANDEM_BLESS=1 cargo test --release -p tandem --test paper_trajectories`
 //! rewrites the fixture from the loop as it is; the largest difference from
-//! the file it replaces is printed first.
+//! the file it replaces, as a share of its tolerance, is printed first.
 
 use nalgebra::DMatrix;
 use std::path::{Path, PathBuf};
@@ -58,19 +59,25 @@ fn now() -> Vec<String> {
         .collect()
 }
 
-/// The rows' keys (run, tick) and, row by row, the largest difference of
-/// the numbers and whether the modes agree.
-fn compare(then: &[String], now: &[String]) -> Result<f64, String> {
-    let keys = |rows: &[String]| -> Vec<String> {
-        rows.iter()
-            .map(|r| r.splitn(3, ',').take(2).collect::<Vec<_>>().join(","))
-            .collect()
-    };
-    if keys(then) != keys(now) {
-        return Err("the ticks kept (every 50th, the last, each mode change) differ".into());
-    }
-    let mut largest = 0.0f64;
+/// The largest difference of any value over its tolerance (at most 1 when
+/// every value holds), or what differs besides numbers: the ticks kept or
+/// a mode. States and the drive are held to [`TOLERANCE`]; v = u + K e to
+/// what K makes of it, [`TOLERANCE`] (1 + 2 |K|_1), e being y - x.
+fn compare(then: &[String], now: &[String], gains: &[(&str, f64)]) -> Result<f64, String> {
+    let key = |row: &String| row.splitn(3, ',').take(2).collect::<Vec<_>>().join(",");
+    let mut worst = 0.0f64;
     for (a, b) in then.iter().zip(now) {
+        if key(a) != key(b) {
+            return Err(format!(
+                "row {} then, {} now: the ticks kept differ",
+                key(a),
+                key(b)
+            ));
+        }
+        let gain = gains
+            .iter()
+            .find(|(name, _)| a.starts_with(&format!("{name},")));
+        let v_tolerance = TOLERANCE * (1.0 + 2.0 * gain.map_or(0.0, |g| g.1));
         let fields = |row: &str| {
             row.split(',')
                 .skip(2)
@@ -86,12 +93,23 @@ fn compare(then: &[String], now: &[String]) -> Result<f64, String> {
                 &b[modes..]
             ));
         }
-        for (x, y) in a[..modes].iter().zip(&b[..modes]) {
+        for (i, (x, y)) in a[..modes].iter().zip(&b[..modes]).enumerate() {
             let (x, y): (f64, f64) = (x.parse().unwrap(), y.parse().unwrap());
-            largest = largest.max((x - y).abs());
+            let tolerance = if i == modes - 1 {
+                v_tolerance
+            } else {
+                TOLERANCE
+            };
+            worst = worst.max((x - y).abs() / tolerance);
         }
     }
-    Ok(largest)
+    Ok(worst)
+}
+
+fn gain_norms() -> Vec<(&'static str, f64)> {
+    (runs().into_iter())
+        .map(|(name, _, k)| (name, k.iter().map(|v| v.abs()).sum()))
+        .collect()
 }
 
 #[test]
@@ -101,10 +119,8 @@ fn the_paper_s_runs_keep_their_trajectories() {
     let then: Vec<String> = text.lines().skip(1).map(str::to_string).collect();
     if std::env::var_os("TANDEM_BLESS").is_some() {
         if !then.is_empty() {
-            println!(
-                "against the fixture it replaces: {:?}",
-                compare(&then, &now)
-            );
+            let moved = compare(&then, &now, &gain_norms());
+            println!("against the fixture it replaces, of the tolerance: {moved:?}");
         }
         let header = format!(
             "run,k,{}",
@@ -118,6 +134,6 @@ fn the_paper_s_runs_keep_their_trajectories() {
         return;
     }
     assert_eq!(then.len(), now.len(), "rows in {}", fixture().display());
-    let largest = compare(&then, &now).unwrap();
-    assert!(largest <= TOLERANCE, "a value moved by {largest:e}");
+    let worst = compare(&then, &now, &gain_norms()).unwrap();
+    assert!(worst <= 1.0, "a value moved by {worst:.3} of its tolerance");
 }

@@ -258,6 +258,10 @@ fn run_records(args: &RecordArgs, run: &RunId, config: &Config) -> Result<Record
         ),
         (metadata::RUN_RATE_HZ, config.timing.rate_hz.to_string()),
         (metadata::RUN_PLANT_FINGERPRINT, config.plant.fingerprint()),
+        (
+            metadata::RUN_STEPPER_VERSION,
+            tandem::pwa_stepper::STEPPER_VERSION.to_string(),
+        ),
         (metadata::RUN_CONFIG, config.to_toml()),
         (
             metadata::RUN_MASTER_SAMPLE_TYPE,

@@ -401,10 +401,10 @@ fn input_of(used: &[f64]) -> InputVector {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use tandem::model::Gain;
-    use tandem::sim::{MasterSide, Simulation, SlaveSide};
-    use tandem::{Config, State};
-    use tandem_runtime::wire::{Flags, head, padded};
+    use tandem::Config;
+    use tandem::loop_side::{Master, Slave};
+    use tandem::loop_sim::LoopSimulation;
+    use tandem_runtime::wire::Flags;
 
     const PERIOD: u64 = 1_000_000;
     /// CLOCK_MONOTONIC of tick 0 in these tests.
@@ -422,13 +422,13 @@ mod tests {
         }
     }
 
-    fn gain() -> Gain {
-        Gain::from(tandem::gains::K_PAPER)
+    fn gain() -> DMatrix<f64> {
+        DMatrix::from_row_slice(1, 4, &tandem::gains::K_PAPER)
     }
 
     /// The master's real samples for ticks 0..n, published on time.
     fn master_samples(config: &Config, n: u64, flags: Flags) -> Vec<MasterSample> {
-        let mut master = MasterSide::new(config);
+        let mut master = Master::new(&RunConfig::Family(*config));
         let last_tick = config.timing.last_tick();
         (0..n)
             .map(|k| {
@@ -439,9 +439,9 @@ mod tests {
                     scenario: config.scenario_id(),
                     stream: 1,
                     model: ModelTag::of_config(config),
-                    state: padded(&<[f64; 4]>::from(*master.state())),
-                    input: padded(&[master.input()]),
-                    mode: master.mode().number(),
+                    state: master.state().into(),
+                    input: master.input().into(),
+                    mode: master.mode(),
                     flags: flags
                         | if k == last_tick {
                             Flags::FINAL
@@ -469,8 +469,7 @@ mod tests {
     }
 
     /// A follower of the family's `config`.
-    fn family_follower(params: Params, config: &Config, k: Gain, now_ns: u64) -> Follower {
-        let k = DMatrix::from_row_slice(1, 4, k.as_slice());
+    fn family_follower(params: Params, config: &Config, k: DMatrix<f64>, now_ns: u64) -> Follower {
         Follower::new(params, &RunConfig::Family(*config), &k, now_ns)
     }
 
@@ -483,19 +482,14 @@ mod tests {
         let mut config = Config::default();
         config.timing.duration_s = 2.0;
         let mut f = follower(&config);
-        let reference = Simulation::run(&config, gain());
+        let reference: Vec<_> = LoopSimulation::new(&RunConfig::Family(config), &gain()).collect();
         for (sample, tick) in master_samples(&config, 2001, Flags::empty())
             .iter()
             .zip(&reference)
         {
             let answer = answer(&mut f, sample);
-            assert_eq!(
-                State::from(head::<4>(answer.y())),
-                tick.y,
-                "tick {}",
-                tick.k
-            );
-            assert_eq!(answer.v()[0], tick.v);
+            assert_eq!(answer.y(), &tick.y.as_slice()[..4], "tick {}", tick.k);
+            assert_eq!(answer.v(), &tick.v.as_slice()[..1]);
         }
         assert_eq!(f.stats.counters.cycles, 2001);
     }
@@ -513,8 +507,9 @@ mod tests {
         // late; the rest at 3 µs. The final one is not held: no tick follows.
         let late = |k: u64| (100..=104).contains(&k) || k == 700 || k == 2000;
         let held: Vec<u64> = (0..2000).filter(|&k| late(k)).collect();
-        let reference = Simulation::replaying_held(&config, gain(), held.clone());
-        let ideal = Simulation::run(&config, gain());
+        let run = RunConfig::Family(config);
+        let reference = LoopSimulation::replaying_held(&run, &gain(), held.clone());
+        let ideal = LoopSimulation::new(&run, &gain());
         for (sample, tick) in master_samples(&config, 2001, Flags::empty())
             .iter()
             .zip(reference)
@@ -534,20 +529,16 @@ mod tests {
                 held.contains(&sample.seq)
             );
             f.advance(&answer);
+            assert_eq!(answer.y(), &tick.y.as_slice()[..4], "tick {}", tick.k);
             assert_eq!(
-                State::from(head::<4>(answer.y())),
-                tick.y,
-                "tick {}",
-                tick.k
+                answer.v(),
+                &tick.v.as_slice()[..1],
+                "v as computed, held or not"
             );
-            assert_eq!(answer.v()[0], tick.v, "v as computed, held or not");
         }
         assert_eq!((f.held_ticks, f.longest_held_run()), (6, 5));
         // Holding changed the run: the ideal reference differs after tick 100.
-        assert_ne!(
-            f.slave().state().fixed_rows::<4>(0),
-            ideal.last().unwrap().y
-        );
+        assert_ne!(f.slave().state(), ideal.last().unwrap().y);
     }
 
     #[test]
@@ -581,21 +572,21 @@ mod tests {
         let config = Config::default();
         let samples = master_samples(&config, 10, Flags::empty());
         let mut f = follower(&config);
-        let mut side = SlaveSide::new(&config, gain());
+        let mut side = Slave::new(&RunConfig::Family(config), &gain());
         for s in &samples[..5] {
             let a = answer(&mut f, s);
-            side.advance(a.v()[0]);
+            side.advance(&a.input.into());
         }
-        let held = f.held_input[0];
+        let held = f.held_input;
         // Ticks 5 and 6 never arrive.
         let a = answer(&mut f, &samples[7]);
-        side.advance(held);
-        side.advance(held);
+        side.advance(&held);
+        side.advance(&held);
         assert_eq!(f.stats.counters.lost_samples, 2);
         assert!(a.flags.contains(Flags::GAP));
         assert_eq!(
-            State::from(head::<4>(a.y())),
-            *side.state(),
+            a.y(),
+            &side.state().as_slice()[..4],
             "the plant stayed on the master's clock"
         );
         assert_eq!(a.seq, 5, "our own sequence has no gap");
@@ -869,7 +860,7 @@ mod tests {
         let mut config = Config::default();
         config.timing.duration_s = 20.0;
         // Finite and destabilizing: |v| overflows within a few seconds.
-        let mut f = family_follower(params(), &config, Gain::from([1e6; 4]), T0);
+        let mut f = family_follower(params(), &config, DMatrix::from_element(1, 4, 1e6), T0);
         for sample in master_samples(&config, 20_001, Flags::empty()) {
             match f.on_sample(&sample, sample.publish_ns) {
                 Action::Answer(mut answer) => {

@@ -2,11 +2,13 @@
 //! `models/paper.toml`.
 
 use nalgebra::DMatrix;
+use tandem::Config;
 use tandem::gains::{K_COMPARISON, K_PAPER};
+use tandem::loop_sim::LoopSimulation;
 use tandem::model_box::ModelBox;
 use tandem::model_config::PAPER_MODEL;
 use tandem::pwa::PwaModel;
-use tandem::{Config, Gain, Simulation};
+use tandem::run_config::RunConfig;
 use tandem_synth::progress::Progress;
 use tandem_synth::pwa::{self, GainBound, GainBoundForm, Synthesized};
 use tandem_synth::pwa_theorem;
@@ -41,8 +43,9 @@ fn theorem_gain_is_hurwitz_and_synchronizes_by_five_seconds() {
         for radius in LoopMaps::of_model(&model, &k, 1e-3).spectral_radii() {
             assert!(radius < 1.0);
         }
-        let gain = Gain::from_iterator(k.iter().copied());
-        let errors = Simulation::error_norms_at(&Config::default(), gain, &[5.0, 20.0]);
+        let ticks: Vec<_> =
+            LoopSimulation::new(&RunConfig::Family(Config::default()), &k).collect();
+        let errors = [5_000, 20_000].map(|tick| ticks[tick].error().norm());
         assert!(
             errors[0] < bound_at_5s,
             "alpha {alpha}: |e(5)| = {}",

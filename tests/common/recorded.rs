@@ -1,8 +1,10 @@
 //! A recorded run against the in-process simulation, bit for bit.
 
+use nalgebra::DMatrix;
 use std::collections::BTreeMap;
 use std::path::Path;
-use tandem::sim::Simulation;
+use tandem::loop_sim::LoopSimulation;
+use tandem::run_config::RunConfig;
 use tandem::{Config, FingerprintCheck};
 use tandem_format::read::Recording;
 
@@ -10,12 +12,12 @@ use tandem_format::read::Recording;
 /// of the paper's scenario over `duration_s` with gain `preset` equals the
 /// reference simulation's.
 pub fn assert_equals_reference(recording: &Recording, preset: &str, duration_s: f64) {
-    let (config, k) = paper_scenario(preset, duration_s);
-    assert_equals_simulation(recording, Simulation::new(&config, k));
+    let (run, k) = paper_scenario(preset, duration_s);
+    assert_equals_simulation(recording, LoopSimulation::new(&run, &k));
 }
 
 /// The paper's scenario over `duration_s`, and the gain of `preset`.
-pub fn paper_scenario(preset: &str, duration_s: f64) -> (Config, tandem::Gain) {
+pub fn paper_scenario(preset: &str, duration_s: f64) -> (RunConfig, DMatrix<f64>) {
     let mut config = Config::default();
     config.timing.duration_s = duration_s;
     let gains = tandem::gains::resolve(
@@ -24,11 +26,12 @@ pub fn paper_scenario(preset: &str, duration_s: f64) -> (Config, tandem::Gain) {
         FingerprintCheck::Enforce,
     )
     .unwrap();
-    (config, gains.k)
+    let k = DMatrix::from_row_slice(1, 4, gains.k.as_slice());
+    (RunConfig::Family(config), k)
 }
 
 /// Every sample of a complete recording equals `simulation`'s, bit for bit.
-pub fn assert_equals_simulation(recording: &Recording, simulation: Simulation) {
+pub fn assert_equals_simulation(recording: &Recording, simulation: LoopSimulation) {
     assert!(recording.complete(), "{:?}", recording.damage);
     let reference: Vec<_> = simulation.collect();
     assert_eq!(recording.master.len(), reference.len());
@@ -39,23 +42,14 @@ pub fn assert_equals_simulation(recording: &Recording, simulation: Simulation) {
     for (k, tick) in reference.iter().enumerate() {
         let m = &recording.master[k];
         assert_eq!((m.seq, m.t), (tick.k, tick.t));
-        assert_eq!(
-            m.x.as_slice()[..4],
-            <[f64; 4]>::from(tick.x),
-            "master at {k}"
-        );
-        assert_eq!(m.u[0], tick.u);
-        assert_eq!(m.mode, tick.mode_x.number());
+        assert_eq!(m.x, tick.x, "master at {k}");
+        assert_eq!(m.u, tick.u);
+        assert_eq!(m.mode, tick.mode_x);
         let s = &recording.slave[k];
         assert_eq!(s.master_seq, tick.k);
-        assert_eq!(
-            s.y.as_slice()[..4],
-            <[f64; 4]>::from(tick.y),
-            "slave at {k}"
-        );
-        assert_eq!(recording.control[k].v[0], tick.v);
-        let e = &recording.error[k];
-        assert_eq!(e.e.as_slice()[..4], <[f64; 4]>::from(tick.error()));
+        assert_eq!(s.y, tick.y, "slave at {k}");
+        assert_eq!(recording.control[k].v, tick.v);
+        assert_eq!(recording.error[k].e, tick.error());
     }
 }
 
