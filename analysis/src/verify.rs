@@ -17,20 +17,27 @@ use tandem_format::ticks::ChannelFields;
 
 /// What a replay needs from the file, each named where it is missing.
 pub struct Scenario {
+    /// The run as the loop ran it (every run a model).
     pub run: RunConfig,
-    pub gains: ScenarioGains,
+    pub object: RecordedObject,
     /// How its vector channels name their fields.
     pub fields: ChannelFields,
     /// How closely a replay must reproduce it.
     pub exactness: Exactness,
 }
 
-/// The gains a run was recorded with, of its kind of object.
-pub enum ScenarioGains {
-    Family(Gains),
-    /// A model's gains file, with the texts of it and of the model file
-    /// as attached (what `tandem-synth certify` is given again).
+/// The recorded config's object with the gains it was run with, of one
+/// kind: a family config comes with a family gains file, a model's config
+/// with a model's gains file.
+pub enum RecordedObject {
+    Family {
+        config: Box<Config>,
+        gains: Box<Gains>,
+    },
+    /// The texts of the gains file and of the model file as attached (what
+    /// `tandem-synth certify` is given again).
     Model {
+        config: Box<ModelConfig>,
         gains: Box<ModelGains>,
         gains_text: String,
         model_text: String,
@@ -48,9 +55,11 @@ struct ObjectCoverage {
 impl Scenario {
     /// K, m x n of the run's model.
     pub fn k(&self) -> DMatrix<f64> {
-        match &self.gains {
-            ScenarioGains::Family(gains) => DMatrix::from_row_slice(1, 4, gains.k.as_slice()),
-            ScenarioGains::Model { gains, .. } => gains.k.clone(),
+        match &self.object {
+            RecordedObject::Family { gains, .. } => {
+                DMatrix::from_row_slice(1, 4, gains.k.as_slice())
+            }
+            RecordedObject::Model { gains, .. } => gains.k.clone(),
         }
     }
 
@@ -59,8 +68,8 @@ impl Scenario {
     }
 
     fn coverage(&self) -> ObjectCoverage {
-        match (&self.gains, &self.run) {
-            (ScenarioGains::Family(gains), RunConfig::Family(config)) => {
+        match &self.object {
+            RecordedObject::Family { config, gains } => {
                 let coverage = gains.coverage(&config.plant);
                 ObjectCoverage {
                     describe: coverage.describe(gains),
@@ -71,7 +80,7 @@ impl Scenario {
                     },
                 }
             }
-            (ScenarioGains::Model { gains, .. }, _) => ObjectCoverage {
+            RecordedObject::Model { gains, .. } => ObjectCoverage {
                 describe: format!(
                     "model {} ({}), made for its fingerprint {}",
                     gains.file.model, gains.file.method, gains.file.model_fingerprint
@@ -79,30 +88,26 @@ impl Scenario {
                 certified: true,
                 outside: None,
             },
-            _ => unreachable!("a scenario's gains are of its object's kind"),
         }
     }
 
     /// The files `tandem-synth certify` takes for this scenario, by name.
     fn files(&self) -> Vec<(&'static str, String)> {
-        match (&self.run, &self.gains) {
-            (RunConfig::Family(config), ScenarioGains::Family(gains)) => vec![
+        match &self.object {
+            RecordedObject::Family { config, gains } => vec![
                 ("config.toml", config.to_toml()),
                 ("gains.toml", gains.to_toml()),
             ],
-            (
-                RunConfig::Model(config),
-                ScenarioGains::Model {
-                    gains_text,
-                    model_text,
-                    ..
-                },
-            ) => vec![
+            RecordedObject::Model {
+                config,
+                gains_text,
+                model_text,
+                ..
+            } => vec![
                 ("config.toml", config.to_toml("model.toml".as_ref())),
                 ("model.toml", model_text.clone()),
                 ("gains.toml", gains_text.clone()),
             ],
-            _ => unreachable!("a scenario's gains are of its object's kind"),
         }
     }
 }
@@ -155,7 +160,8 @@ pub fn scenario(run: &FileInfo) -> Result<Scenario, String> {
         ));
     }
     let gains_text = text("gains.toml")?;
-    let (gains, fields) = match &config {
+    let gains_error = |e: tandem::gains::GainsError| format!("its gains.toml attachment: {e}");
+    let (object, fields) = match &config {
         RunConfig::Family(family) => {
             let gains = Gains::parse(
                 &gains_text,
@@ -163,25 +169,28 @@ pub fn scenario(run: &FileInfo) -> Result<Scenario, String> {
                 &family.plant,
                 FingerprintCheck::Override,
             );
-            let gains = gains.map_err(|e| format!("its gains.toml attachment: {e}"))?;
-            (ScenarioGains::Family(gains), ChannelFields::family())
+            let object = RecordedObject::Family {
+                config: Box::new(*family),
+                gains: Box::new(gains.map_err(gains_error)?),
+            };
+            (object, ChannelFields::family())
         }
         RunConfig::Model(model) => {
             let gains = ModelGains::parse(&gains_text, "gains.toml".as_ref(), &model.model)
-                .map_err(|e| format!("its gains.toml attachment: {e}"))?;
-            let fields = ChannelFields::of_model(&model.model)?;
-            let gains = ScenarioGains::Model {
+                .map_err(gains_error)?;
+            let object = RecordedObject::Model {
+                config: Box::new(model.clone()),
                 gains: Box::new(gains),
                 gains_text,
                 model_text: model_text.clone().unwrap_or_default(),
             };
-            (gains, fields)
+            (object, ChannelFields::of_model(&model.model)?)
         }
     };
     Ok(Scenario {
         exactness: exactness(run),
         run: config,
-        gains,
+        object,
         fields,
     })
 }

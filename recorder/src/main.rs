@@ -344,11 +344,12 @@ fn model_run_records(
             config.model.name
         )));
     }
-    let path = args
-        .config
-        .as_deref()
-        .expect("a model's run comes from --config");
-    let records = model_records(path, config, &run.to_string(), args.gain.gains.as_deref())?;
+    let config_text = match &args.config {
+        Some(path) => read_file(path)?,
+        None => config.to_toml(&config.model_path).into_bytes(),
+    };
+    let run_id = run.to_string();
+    let records = model_records(config_text, config, &run_id, args.gain.gains.as_deref())?;
     let channels = ModelChannels::of(&config.model).map_err(Failure::usage)?;
     Ok((records, Some(channels)))
 }

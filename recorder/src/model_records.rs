@@ -26,10 +26,10 @@ fn owned<const N: usize>(entries: [(&str, String); N]) -> BTreeMap<String, Strin
         .collect()
 }
 
-/// The records of run `run_id` of `config` (read from `config_path`),
-/// with its gains file if one is given.
+/// The records of run `run_id` of `config` (its file's text
+/// `config_text`), with its gains file if one is given.
 pub fn model_records(
-    config_path: &Path,
+    config_text: Vec<u8>,
     config: &ModelConfig,
     run_id: &str,
     gains: Option<&Path>,
@@ -58,7 +58,7 @@ pub fn model_records(
     let toml = "application/toml".to_string();
     let mut metadata = vec![(metadata::RUN.to_string(), entries)];
     let mut attachments = vec![
-        ("config.toml".into(), toml.clone(), read_file(config_path)?),
+        ("config.toml".into(), toml.clone(), config_text),
         (
             "model.toml".into(),
             toml.clone(),
