@@ -14,7 +14,7 @@ use std::time::Duration;
 use tandem::model_config::PAPER_MODEL;
 use tandem::pwa::PwaModel;
 use tandem_synth::progress::Progress;
-use tandem_synth::{pwa, pwa_theorem, sampled};
+use tandem_synth::{incremental, pwa_theorem, sampled};
 
 fn row(k: [f64; 4]) -> DMatrix<f64> {
     DMatrix::from_row_slice(1, 4, &k)
@@ -31,10 +31,10 @@ fn solves(c: &mut Criterion) {
     });
     group.bench_function("certify_paper_bisection", |b| {
         let k = row(tandem::gains::K_PAPER);
-        b.iter(|| pwa::certified_decay_rate(black_box(&plant), &k).unwrap())
+        b.iter(|| incremental::certified_decay_rate(black_box(&plant), &k).unwrap())
     });
     group.bench_function("incremental_maximize_decay_2000", |b| {
-        b.iter(|| pwa::maximize_decay(black_box(&plant), 2000.0).unwrap())
+        b.iter(|| incremental::maximize_decay(black_box(&plant), 2000.0).unwrap())
     });
     let chua = PwaModel::parse(include_str!("../models/chua.toml")).unwrap();
     group.bench_function("model_theorem_chua_9_pairs", |b| {
@@ -50,7 +50,10 @@ fn loop_certificates(c: &mut Criterion) {
         .point
         .gain()
         .unwrap();
-    let incremental_k = pwa::maximize_decay(&plant, 1865.0).unwrap().unwrap().k;
+    let incremental_k = incremental::maximize_decay(&plant, 1865.0)
+        .unwrap()
+        .unwrap()
+        .k;
     let gains = [
         row(tandem::gains::K_PAPER),
         row(tandem::gains::K_COMPARISON),

@@ -17,19 +17,13 @@ pub struct StatePanel {
     pub states: Vec<usize>,
 }
 
-/// A signal as the figures label it.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Signal {
-    pub name: String,
-    pub unit: String,
-}
+pub use tandem::signal::Signal;
 
-impl Signal {
-    fn of(field: &Field) -> Self {
-        Self {
-            name: field.name.clone(),
-            unit: field.unit.clone(),
-        }
+/// A channel's field as the figures label it.
+fn signal_of(field: &Field) -> Signal {
+    Signal {
+        name: field.name.clone(),
+        unit: field.unit.clone(),
     }
 }
 
@@ -82,7 +76,7 @@ impl Signals {
     /// The paper's object: the panels and labels of the paper's figures.
     pub fn family() -> Self {
         let channels = ModelChannels::family();
-        let states: Vec<Signal> = channels.states().iter().map(Signal::of).collect();
+        let states: Vec<Signal> = channels.states().iter().map(signal_of).collect();
         let panel = |name: &str, axis: &str, states: Vec<usize>| StatePanel {
             name: name.into(),
             axis: axis.into(),
@@ -106,7 +100,7 @@ impl Signals {
 
     /// A model's: a panel per unit, its drives and controls by name.
     pub fn of_model(channels: &ModelChannels) -> Self {
-        let states: Vec<Signal> = channels.states().iter().map(Signal::of).collect();
+        let states: Vec<Signal> = channels.states().iter().map(signal_of).collect();
         let panels = (by_unit(&states).into_iter().enumerate())
             .map(|(i, (unit, members))| StatePanel {
                 name: format!(

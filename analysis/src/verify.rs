@@ -15,8 +15,9 @@ use tandem::{Config, Coverage, FingerprintCheck, Gains};
 use tandem_format::read::{FileInfo, Recording, Sample, Stored, Visit};
 use tandem_format::ticks::ChannelFields;
 
-/// What a replay needs from the file, each named where it is missing.
-pub struct Scenario {
+/// A recorded run as rebuilt from its file alone: what a replay needs,
+/// each named where it is missing.
+pub struct RebuiltRun {
     /// The run as the loop ran it (every run a model).
     pub run: RunConfig,
     pub object: RecordedObject,
@@ -52,7 +53,7 @@ struct ObjectCoverage {
     outside: Option<String>,
 }
 
-impl Scenario {
+impl RebuiltRun {
     /// K, m x n of the run's model.
     pub fn k(&self) -> DMatrix<f64> {
         match &self.object {
@@ -112,11 +113,11 @@ impl Scenario {
     }
 }
 
-/// The scenario of a recording: the `config.toml` attachment at the
+/// A recording's run rebuilt from its file: the `config.toml` attachment at the
 /// recorded rate (checked against the recorded scenario id), with the
 /// `model.toml` attachment where the config names a model, and the
 /// `gains.toml` attachment.
-pub fn scenario(run: &FileInfo) -> Result<Scenario, String> {
+pub fn rebuild(run: &FileInfo) -> Result<RebuiltRun, String> {
     let text = |name: &str| {
         let bytes = run
             .attachments
@@ -187,7 +188,7 @@ pub fn scenario(run: &FileInfo) -> Result<Scenario, String> {
             (object, ChannelFields::of_model(&model.model)?)
         }
     };
-    Ok(Scenario {
+    Ok(RebuiltRun {
         exactness: exactness(run),
         run: config,
         object,
@@ -210,7 +211,7 @@ fn exactness(run: &FileInfo) -> Exactness {
 /// message, then every sample through the [`Pairing`].
 pub struct Verifier {
     pairing: Result<Pairing, String>,
-    scenario: Option<Scenario>,
+    scenario: Option<RebuiltRun>,
     extent: Extent,
 }
 
@@ -218,7 +219,7 @@ impl Verifier {
     /// For the file `info` describes ([`tandem_format::read::header`]): its
     /// scenario, or why it has none.
     pub fn new(info: &FileInfo) -> Self {
-        match scenario(info) {
+        match rebuild(info) {
             Ok(scenario) => Self {
                 pairing: Ok(Pairing::new(
                     Replay::held_to(
@@ -293,7 +294,7 @@ impl Verifier {
     pub fn finish(
         self,
         info: &FileInfo,
-        budget: impl FnOnce(&Scenario) -> Result<Budget, String>,
+        budget: impl FnOnce(&RebuiltRun) -> Result<Budget, String>,
     ) -> Result<Verdict, VerifyError> {
         let pairing = self.pairing.map_err(VerifyError::Unreplayable)?;
         let scenario = self.scenario.expect("a pairing has its scenario");
@@ -345,7 +346,7 @@ pub use tandem_cli::certificate::HeldBudget as Budget;
 /// recorder does not link the solver, whose BLAS starts threads of its own
 /// in every process that loads it, and the recorder's threads are all
 /// SCHED_IDLE so that it never takes a CPU from the loop.
-pub fn certified_budget(scenario: &Scenario) -> Result<Budget, String> {
+pub fn certified_budget(scenario: &RebuiltRun) -> Result<Budget, String> {
     let dir = std::env::temp_dir().join(format!(
         "tandem-verify-{}-{:x}",
         std::process::id(),
@@ -381,7 +382,7 @@ pub fn certified_budget(scenario: &Scenario) -> Result<Budget, String> {
 /// counts as a held one: the certificate's model of an actuator keeping
 /// its command (exact for `--safe-input hold`).
 pub fn envelope(
-    scenario: &Scenario,
+    scenario: &RebuiltRun,
     budget: Budget,
     longest_held_run: u64,
     longest_safe_run: u64,
@@ -611,7 +612,7 @@ impl Verdict {
     /// recorder writes them).
     pub fn of(
         run: &Recording,
-        budget: impl FnOnce(&Scenario) -> Result<Budget, String>,
+        budget: impl FnOnce(&RebuiltRun) -> Result<Budget, String>,
     ) -> Result<Self, VerifyError> {
         let info = run.info();
         let mut verifier = Verifier::new(&info);
@@ -747,7 +748,7 @@ mod tests {
 
     /// The paper's K at 1 kHz, as `tandem-synth certify` gives it
     /// (tests/verify.rs runs the binary).
-    fn paper_budget(max_held: u64) -> impl FnOnce(&Scenario) -> Result<Budget, String> {
+    fn paper_budget(max_held: u64) -> impl FnOnce(&RebuiltRun) -> Result<Budget, String> {
         move |_| {
             Ok(Budget {
                 on_time_rate: Some(0.7858),
@@ -761,7 +762,7 @@ mod tests {
     #[test]
     fn a_recording_rebuilds_its_scenario_and_replays_identical() {
         let run = recording();
-        assert!(scenario(&run.info()).is_ok());
+        assert!(rebuild(&run.info()).is_ok());
         let verdict = Verdict::of(&run, paper_budget(195)).unwrap();
         assert!(verdict.passed, "{}", verdict.describe());
         assert_eq!(verdict.verdict, Word::Ok);
@@ -848,7 +849,7 @@ mod tests {
         for missing in ["config.toml", "gains.toml"] {
             let mut run = recording();
             run.attachments.remove(missing);
-            let error = scenario(&run.info()).err().unwrap();
+            let error = rebuild(&run.info()).err().unwrap();
             assert_eq!(
                 error,
                 format!("has no {missing} attachment (a replay needs it)")
@@ -859,12 +860,12 @@ mod tests {
             .get_mut(tandem_format::metadata::RUN)
             .unwrap()
             .insert(tandem_format::metadata::RUN_RATE_HZ.into(), "500".into());
-        let error = scenario(&run.info()).err().unwrap();
+        let error = rebuild(&run.info()).err().unwrap();
         assert!(error.contains("at 500 Hz is scenario"), "{error}");
         let mut run = recording();
         run.metadata.clear();
         assert_eq!(
-            scenario(&run.info()).err().unwrap(),
+            rebuild(&run.info()).err().unwrap(),
             "has no `rate_hz` in its `tandem` metadata"
         );
     }

@@ -37,6 +37,8 @@ pub const RUN_MASTER_SAMPLE_TYPE: &str = "master_sample_type";
 pub const RUN_SLAVE_SAMPLE_TYPE: &str = "slave_sample_type";
 
 /// Entries of [`GAINS`].
+/// K by rows, one per input, of any model: `[[k11, k12, ...], ...]` (the
+/// paper's one row too; recordings before 2026-12-22 wrote its row alone).
 pub const GAIN_K: &str = "K";
 pub const GAIN_METHOD: &str = "method";
 pub const GAIN_CERTIFIED_DECAY_RATE: &str = "certified_decay_rate";

@@ -2,7 +2,7 @@
 //! Every section is optional and defaults to the paper's §4.2 scenario;
 //! unknown fields are rejected so that a typo never goes unnoticed.
 
-use crate::model::{Drive, PlantParams, State};
+use crate::paper_plant::{Drive, PlantParams, State};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -243,7 +243,7 @@ impl Config {
     /// [`MAX_MODEL_ENTRY`]: each parameter may be fine on its own while a
     /// ratio (k / m2 with m2 = 1e-320) is not.
     fn validate_model(&self) -> Result<(), ConfigError> {
-        let plant = crate::model::Plant::new(self.plant);
+        let plant = crate::paper_plant::Plant::new(self.plant);
         let entries = [crate::Mode::Free, crate::Mode::Engaged]
             .into_iter()
             .flat_map(|mode| {

@@ -4,7 +4,8 @@
 //! carries the fingerprint of the plant parameters; loading it against a
 //! config with other parameters is an error unless explicitly overridden.
 
-use crate::model::{Gain, PlantParams};
+use crate::gain_method::GainMethod;
+use crate::paper_plant::{Gain, PlantParams};
 use crate::param_box::{Param, ParamBox, Range};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -91,7 +92,7 @@ pub struct SolverFigures {
 #[serde(deny_unknown_fields)]
 pub struct GainsFile {
     /// How K was made: `theorem`, `incremental`, `preset:paper`, ...
-    pub method: String,
+    pub method: GainMethod,
     #[serde(rename = "K")]
     pub k: Vec<f64>,
     /// Certified exponential decay rate of the error (1/s), where known.
@@ -146,7 +147,7 @@ impl Coverage {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Gains {
     pub k: Gain,
-    pub method: String,
+    pub method: GainMethod,
     pub certified_decay_rate: Option<f64>,
     pub plant_fingerprint: String,
     pub solver: Option<SolverFigures>,
@@ -164,10 +165,10 @@ pub enum FingerprintCheck {
 }
 
 impl Gains {
-    pub fn new(k: Gain, method: &str, plant: &PlantParams) -> Self {
+    pub fn new(k: Gain, method: GainMethod, plant: &PlantParams) -> Self {
         Self {
             k,
-            method: method.to_string(),
+            method,
             certified_decay_rate: None,
             plant_fingerprint: plant.fingerprint(),
             solver: None,
@@ -185,7 +186,7 @@ impl Gains {
         };
         let mut gains = Self::new(
             Gain::from(k),
-            &format!("preset:{name}"),
+            GainMethod::Preset(name.into()),
             &PlantParams::PAPER,
         );
         gains.origin = format!("preset:{name}");

@@ -10,15 +10,16 @@
 
 pub mod config;
 pub mod expression;
+pub mod gain_method;
 pub mod gains;
 pub mod input;
 pub mod loop_side;
 pub mod loop_sim;
-pub mod model;
 pub mod model_box;
 pub mod model_config;
 pub mod model_error;
 pub mod model_parameters;
+pub mod paper_plant;
 pub mod param_box;
 pub mod printable;
 pub mod pwa;
@@ -31,4 +32,4 @@ pub mod signal;
 
 pub use config::Config;
 pub use gains::{Coverage, FingerprintCheck, Gains};
-pub use model::{Gain, Mode, Plant, PlantParams, State};
+pub use paper_plant::{Gain, Mode, Plant, PlantParams, State};

@@ -275,7 +275,7 @@ mod tests {
             &Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/soft-object.toml"),
         )
         .unwrap();
-        let compiled = PwaModel::of_plant(&crate::model::Plant::new(family.plant));
+        let compiled = PwaModel::of_plant(&crate::paper_plant::Plant::new(family.plant));
         assert_eq!(soft.model.fingerprint(), compiled.fingerprint());
         let model_text = std::fs::read_to_string(&soft.model_path).unwrap();
         let written = soft.to_toml(Path::new("model.toml"));

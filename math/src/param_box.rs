@@ -3,7 +3,7 @@
 //! `NAME=LO:HI,...`, their corners, and whether a plant lies in the box.
 //! A gains file carries the box its gain was certified on.
 
-use crate::model::PlantParams;
+use crate::paper_plant::PlantParams;
 
 /// A parameter of the object (and of the robot holding it) that a box may
 /// leave uncertain.

@@ -5,10 +5,10 @@
 //! from the paper's family of objects ([`PwaModel::of_plant`]).
 
 use crate::config::Config;
-use crate::model::{Mode, Plant};
 pub use crate::model_error::{MAX_LABEL_CHARS, MAX_NAME_CHARS, ModelError};
 use crate::model_error::{error, identifier, label};
 use crate::model_parameters::{self, Entry, Parameter};
+use crate::paper_plant::{Mode, Plant};
 use crate::pwa_scenario::{self, DriveFile, InitialFile, InputDrive, Scenario};
 pub use crate::signal::Signal;
 use nalgebra::{DMatrix, DVector};
@@ -743,7 +743,7 @@ fn halton_point(k: usize, n: usize, scale: f64) -> DVector<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::model::PlantParams;
+    use crate::paper_plant::PlantParams;
 
     fn chua() -> PwaModel {
         PwaModel::parse(include_str!("../../models/chua.toml")).expect("chua.toml is a model")

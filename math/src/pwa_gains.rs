@@ -4,8 +4,9 @@
 //! another model. The paper's family keeps its own files (`gains`), which
 //! carry the plant's fingerprint instead.
 
+use crate::gain_method::GainMethod;
 use crate::gains::{Coverage, FingerprintCheck, GainsError, SolverFigures};
-use crate::model::PlantParams;
+use crate::paper_plant::PlantParams;
 use crate::param_box::ParamBox;
 use crate::pwa::PwaModel;
 use nalgebra::DMatrix;
@@ -21,8 +22,8 @@ pub struct ModelGainsFile {
     pub model: String,
     /// [`PwaModel::fingerprint`] of that model.
     pub model_fingerprint: String,
-    /// How K was made: `theorem`, `incremental`, `given`.
-    pub method: String,
+    /// How K was made: `theorem`, `incremental`, `robust`, `given`, `preset:NAME`.
+    pub method: GainMethod,
     /// K, one row per input, one column per state.
     #[serde(rename = "K")]
     pub k: Vec<Vec<f64>>,
@@ -52,11 +53,11 @@ pub struct ModelGains {
 
 impl ModelGainsFile {
     /// A file for `k` made for `model`.
-    pub fn new(model: &PwaModel, method: &str, k: &DMatrix<f64>) -> Self {
+    pub fn new(model: &PwaModel, method: GainMethod, k: &DMatrix<f64>) -> Self {
         Self {
             model: model.name.clone(),
             model_fingerprint: model.fingerprint(),
-            method: method.into(),
+            method,
             k: k.row_iter()
                 .map(|row| row.iter().copied().collect())
                 .collect(),
@@ -199,7 +200,7 @@ impl ModelGains {
             return Err(mismatch(format!("K has {} entries", family.k.len())));
         }
         let k = DMatrix::from_row_slice(1, family.k.len(), family.k.as_slice());
-        let mut file = ModelGainsFile::new(model, &family.method, &k);
+        let mut file = ModelGainsFile::new(model, family.method.clone(), &k);
         file.certified_decay_rate = family.certified_decay_rate;
         file.solver = family.solver;
         file.certified_box = family.certified_box.as_ref().map(|region| {
@@ -289,7 +290,7 @@ mod tests {
         let chua = model(include_str!("../../models/chua.toml"));
         let paper = model(include_str!("../../models/paper.toml"));
         let k = DMatrix::from_row_slice(1, 3, &[-10.0, 0.0, 0.0]);
-        let mut file = ModelGainsFile::new(&chua, "given", &k);
+        let mut file = ModelGainsFile::new(&chua, GainMethod::Given, &k);
         file.certified_decay_rate = Some(0.5);
         let text = toml::to_string(&file).unwrap();
         let path = Path::new("chua-gains.toml");
@@ -308,7 +309,7 @@ mod tests {
     fn a_gain_certified_on_a_box_loads_inside_it_and_is_refused_outside() {
         let paper = model(include_str!("../../models/paper.toml"));
         let k = DMatrix::from_row_slice(1, 4, &[-1700.3, -400.2, 783.0, -238.9]);
-        let mut file = ModelGainsFile::new(&paper, "robust", &k);
+        let mut file = ModelGainsFile::new(&paper, GainMethod::Robust, &k);
         file.certified_box = Some(BTreeMap::from([("k".to_string(), [2.5, 10.0])]));
         let text = toml::to_string(&file).unwrap();
         let path = Path::new("robust.toml");
@@ -340,7 +341,7 @@ mod tests {
         let path = Path::new("robust.toml");
         let nominal = ModelGains::parse(text, path, &paper).unwrap();
         assert_eq!(nominal.k.shape(), (1, 4));
-        assert_eq!(nominal.file.method, "robust");
+        assert_eq!(nominal.file.method, GainMethod::Robust);
         let soft = paper.at(&[("k".into(), 4.0)]).unwrap();
         assert_eq!(ModelGains::parse(text, path, &soft).unwrap().k, nominal.k);
         let stiff = paper.at(&[("k".into(), 20.0)]).unwrap();
@@ -361,7 +362,7 @@ mod tests {
         let path = Path::new("g.toml");
         let good = toml::to_string(&ModelGainsFile::new(
             &chua,
-            "given",
+            GainMethod::Given,
             &DMatrix::from_row_slice(1, 3, &[-10.0, 0.0, 0.0]),
         ))
         .unwrap();

@@ -161,7 +161,7 @@ impl PwaIntegrator {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::model::{Plant, PlantParams};
+    use crate::paper_plant::{Plant, PlantParams};
 
     fn chua() -> PwaModel {
         PwaModel::parse(include_str!("../../models/chua.toml")).unwrap()

@@ -148,7 +148,7 @@ fn parse_gains(text: &str, check: FingerprintCheck) -> Result<Gains, GainsError>
 }
 
 fn gains_text(k: &str, fingerprint: &str) -> String {
-    format!("method = \"manual\"\nK = {k}\nplant_fingerprint = \"{fingerprint}\"\n")
+    format!("method = \"given\"\nK = {k}\nplant_fingerprint = \"{fingerprint}\"\n")
 }
 
 #[test]
@@ -226,7 +226,7 @@ fn bad_gains_files_are_rejected_with_the_field() {
     );
     assert!(matches!(unknown, Err(GainsError::Parse { .. })));
     let missing = parse_gains(
-        "method = \"x\"\nK = [1.0, 2.0, 3.0, 4.0]\n",
+        "method = \"given\"\nK = [1.0, 2.0, 3.0, 4.0]\n",
         FingerprintCheck::Enforce,
     );
     assert!(
@@ -234,6 +234,16 @@ fn bad_gains_files_are_rejected_with_the_field() {
             .unwrap_err()
             .to_string()
             .contains("plant_fingerprint")
+    );
+    let misspelt = parse_gains(
+        &gains_text("[1.0, 2.0, 3.0, 4.0]", &fp).replace("given", "theorm"),
+        FingerprintCheck::Enforce,
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        misspelt.contains("g.toml") && misspelt.contains("method `theorm`"),
+        "{misspelt}"
     );
     let io = Gains::load(
         Path::new("no/gains.toml"),

@@ -6,7 +6,7 @@ mod common;
 
 use common::reference::{max_abs_diff, rk4};
 use tandem::loop_sim::LoopSimulation;
-use tandem::model::{Drive, Gain, P2};
+use tandem::paper_plant::{Drive, Gain, P2};
 use tandem::pwa::PwaModel;
 use tandem::pwa_integrate::{FixedPwa, InputVector, StateVector};
 use tandem::run_config::RunConfig;

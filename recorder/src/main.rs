@@ -277,11 +277,8 @@ fn run_records(args: &RecordArgs, run: &RunId, config: &Config) -> Result<Record
     let mut attachments = vec![("config.toml".to_string(), toml.clone(), config_text)];
     if let Some(gains) = args.gain.resolve(&config.plant)? {
         let mut entries = owned([
-            (
-                metadata::GAIN_K,
-                format!("{:?}", gains.k.iter().collect::<Vec<_>>()),
-            ),
-            (metadata::GAIN_METHOD, gains.method.clone()),
+            (metadata::GAIN_K, format!("{:?}", [gains.k.as_slice()])),
+            (metadata::GAIN_METHOD, gains.method.to_string()),
             (
                 metadata::GAIN_PLANT_FINGERPRINT,
                 gains.plant_fingerprint.clone(),

@@ -77,7 +77,7 @@ fn gain_entries(gains: &ModelGains, path: &Path) -> BTreeMap<String, String> {
     let file = &gains.file;
     let mut entries = owned([
         (metadata::GAIN_K, format!("{:?}", file.k)),
-        (metadata::GAIN_METHOD, file.method.clone()),
+        (metadata::GAIN_METHOD, file.method.to_string()),
         (
             metadata::GAIN_MODEL_FINGERPRINT,
             file.model_fingerprint.clone(),

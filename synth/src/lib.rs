@@ -7,10 +7,10 @@ extern crate blas_src;
 extern crate lapack_src;
 
 pub mod bisection;
-pub mod certificate;
+pub mod certificate_check;
+pub mod incremental;
 pub mod outcome;
 pub mod progress;
-pub mod pwa;
 pub mod pwa_theorem;
 pub mod sampled;
 pub mod sdp;

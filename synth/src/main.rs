@@ -12,7 +12,7 @@ use std::path::PathBuf;
 use tandem::model_config::ModelConfig;
 use tandem::run_config::RunConfig;
 use tandem_cli::{Exit, Failure, run_main};
-use tandem_synth::certificate::MARGIN;
+use tandem_synth::certificate_check::MARGIN;
 use tandem_synth::outcome::{SolverRun, Tradeoff, TradeoffRow};
 use tandem_synth::sdp::{SdpError, Verdict};
 
@@ -64,7 +64,7 @@ pub enum BoundForm {
     ThroughIdentity,
 }
 
-impl From<BoundForm> for tandem_synth::pwa::GainBoundForm {
+impl From<BoundForm> for tandem_synth::incremental::GainBoundForm {
     fn from(form: BoundForm) -> Self {
         match form {
             BoundForm::ThroughS => Self::ThroughS,

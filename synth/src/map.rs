@@ -12,8 +12,8 @@ use tandem::model_box::ModelBox;
 use tandem::model_config::ModelConfig;
 use tandem::pwa_gains::ModelGains;
 use tandem_cli::{Exit, Failure};
+use tandem_synth::incremental::{self, Refusal};
 use tandem_synth::outcome::{Map, MapCurve};
-use tandem_synth::pwa::{self, Refusal};
 
 /// Most points a map takes: each is a bisection of about 20 SDPs.
 const MAX_POINTS: usize = 1000;
@@ -145,7 +145,7 @@ fn model_curves(args: &MapArgs, found: &ModelConfig) -> Result<(Axis, Vec<Curve>
     for (name, k) in model_gains(args, found)? {
         let rates = points
             .iter()
-            .map(|point| match pwa::certified_decay_rate(point, &k) {
+            .map(|point| match incremental::certified_decay_rate(point, &k) {
                 Ok(found) => Ok(found.map(|(rate, _)| rate)),
                 Err(Refusal::Solver(e)) => Err(solver_failure(e)),
                 Err(e) => Err(Failure::new(Exit::NoCertificate, e.to_string())),

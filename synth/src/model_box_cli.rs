@@ -10,8 +10,8 @@ use tandem::model_box::ModelBox;
 use tandem::model_config::ModelConfig;
 use tandem::pwa::PwaModel;
 use tandem_cli::{Exit, Failure};
+use tandem_synth::incremental::{self, Refusal};
 use tandem_synth::outcome::{BoxCertified, matrix_rows};
-use tandem_synth::pwa::{self, Refusal};
 
 /// A box a certificate can stand on: its corners as models.
 pub struct SoundBox {
@@ -55,13 +55,13 @@ pub fn certify(sound: &SoundBox, k: &DMatrix<f64>) -> Result<(BoxCertified, Stri
     let started = std::time::Instant::now();
     let corners = sound.region.corners();
     let unstable = sound.vertices.iter().position(|vertex| {
-        pwa::spectral_abscissae(vertex, k)
+        incremental::spectral_abscissae(vertex, k)
             .iter()
             .any(|&abscissa| abscissa >= 0.0)
     });
     let found = match unstable {
         Some(_) => None,
-        None => match pwa::certified_decay_rate_over(&sound.vertices, k) {
+        None => match incremental::certified_decay_rate_over(&sound.vertices, k) {
             Ok(found) => Some(found),
             Err(Refusal::Solver(e)) => return Err(solver_failure(e)),
             Err(e) => return Err(Failure::new(Exit::NoCertificate, e.to_string())),

@@ -13,6 +13,7 @@ use crate::{
 };
 use nalgebra::{DMatrix, DVector};
 use std::path::Path;
+use tandem::gain_method::GainMethod;
 use tandem::gains::SolverFigures;
 use tandem::model_config::ModelConfig;
 use tandem::param_box::ParamBox;
@@ -21,13 +22,13 @@ use tandem::pwa_gains::{ModelGains, ModelGainsFile};
 use tandem::run_config::RunConfig;
 use tandem::{FingerprintCheck, Gain, Gains, PlantParams};
 use tandem_cli::{Exit, Failure};
-use tandem_synth::certificate::CheckReport;
+use tandem_synth::certificate_check::CheckReport;
+use tandem_synth::incremental::{self, GainBound, Refusal};
 use tandem_synth::outcome::{
     ModelCertified, PairVariables, Solved, SolvedCheck, SolvedVariables, SolverRun, TradeoffRow,
     matrix_rows,
 };
 use tandem_synth::progress::Progress;
-use tandem_synth::pwa::{self, GainBound, Refusal};
 use tandem_synth::pwa_theorem;
 use tandem_synth::sampled::LoopMaps;
 
@@ -69,7 +70,7 @@ fn refused(e: Refusal) -> Failure {
 /// A gain with what it came from, before it is assessed.
 struct Candidate {
     k: DMatrix<f64>,
-    method: String,
+    method: GainMethod,
     origin: String,
     solver: Option<SolverRun>,
     synthesis: Option<Solved>,
@@ -83,7 +84,7 @@ fn assess(
     loop_args: Option<&LoopArgs>,
 ) -> Result<ModelCertified, Failure> {
     let (model, k) = (&found.model, &candidate.k);
-    let (rate, refused_why) = match pwa::certified_decay_rate(model, k) {
+    let (rate, refused_why) = match incremental::certified_decay_rate(model, k) {
         Ok(rate) => (rate, None),
         Err(e @ Refusal::Discontinuous { .. }) => (None, Some(e.to_string())),
         Err(e) => return Err(refused(e)),
@@ -106,11 +107,11 @@ fn assess(
         method: candidate.method,
         origin: candidate.origin,
         k: matrix_rows(k),
-        gain_norm: pwa::spectral_norm(k),
+        gain_norm: incremental::spectral_norm(k),
         certified_decay_rate: rate.as_ref().map(|(r, _)| *r),
         incremental_refused: refused_why,
         certificate_p: rate.as_ref().map(|(_, p)| matrix_rows(p)),
-        spectral_abscissa: pwa::spectral_abscissae(model, k),
+        spectral_abscissa: incremental::spectral_abscissae(model, k),
         sampled_spectral_radius: LoopMaps::of_model(model, k, found.timing.period())
             .spectral_radii(),
         rate_hz,
@@ -209,9 +210,9 @@ fn save(
     path: &Path,
     json: bool,
 ) -> Result<(), Failure> {
-    let mut file = ModelGainsFile::new(model, &found.method, k);
+    let mut file = ModelGainsFile::new(model, found.method.clone(), k);
     file.certified_decay_rate = found.certified_decay_rate;
-    if found.method == "robust" {
+    if found.method == GainMethod::Robust {
         file.certified_box = found.robust.as_ref().map(|b| b.bounds.clone());
     }
     file.save(path)?;
@@ -246,7 +247,7 @@ fn save_family(
             ..Gains::load(file, plant, FingerprintCheck::Override)?
         },
         (None, Some(name)) => Gains {
-            method: format!("preset:{name}"),
+            method: GainMethod::Preset(name.clone()),
             ..made
         },
         (None, None) => made,
@@ -259,9 +260,13 @@ fn save_family(
 /// rate the box's for a robust gain (it holds wherever the file loads),
 /// else the nominal one.
 fn family_gains(found: &ModelCertified, k: &DMatrix<f64>, plant: &PlantParams) -> Gains {
-    let mut gains = Gains::new(Gain::from_iterator(k.iter().copied()), &found.method, plant);
-    gains.certified_decay_rate = match (&found.robust, found.method.as_str()) {
-        (Some(region), "robust") => region.robust_decay_rate,
+    let mut gains = Gains::new(
+        Gain::from_iterator(k.iter().copied()),
+        found.method.clone(),
+        plant,
+    );
+    gains.certified_decay_rate = match (&found.robust, &found.method) {
+        (Some(region), GainMethod::Robust) => region.robust_decay_rate,
         _ => found.certified_decay_rate,
     };
     gains
@@ -293,7 +298,8 @@ pub fn certify(
             let preset = preset(found, name, args.allow_plant_mismatch)?;
             Candidate {
                 k: preset.k.clone(),
-                method: "preset".into(),
+                // `preset` as certify has always printed it; the origin names it.
+                method: GainMethod::Preset(String::new()),
                 origin: format!("preset:{name}"),
                 solver: None,
                 synthesis: None,
@@ -301,7 +307,7 @@ pub fn certify(
         }
         (Some(values), None) => Candidate {
             k: gain_of(values, model)?,
-            method: "given".into(),
+            method: GainMethod::Given,
             origin: "--gain".into(),
             solver: None,
             synthesis: None,
@@ -502,7 +508,7 @@ fn solve_theorem(model: &PwaModel, alpha: f64) -> Result<Candidate, Failure> {
     };
     Ok(Candidate {
         k,
-        method: "theorem".into(),
+        method: GainMethod::Theorem,
         origin: "solve".into(),
         solver: Some(solver_run(solution)),
         synthesis: Some(Solved {
@@ -567,16 +573,16 @@ fn synthesized(
     what: &str,
     gain_bound: GainBound,
     alpha: Option<f64>,
-) -> Result<pwa::Synthesized, Failure> {
+) -> Result<incremental::Synthesized, Failure> {
     let bound = gain_bound
         .max_gain
         .map_or(String::new(), |g| format!(" with |K| <= {g}"));
     let found = match alpha {
         Some(alpha) => {
             let alpha = positive("alpha", alpha)?;
-            pwa::synthesize_over_at(models, gain_bound, alpha).map_err(solver_failure)?
+            incremental::synthesize_over_at(models, gain_bound, alpha).map_err(solver_failure)?
         }
-        None => pwa::maximize_decay_over(models, gain_bound).map_err(refused)?,
+        None => incremental::maximize_decay_over(models, gain_bound).map_err(refused)?,
     };
     found.ok_or_else(|| infeasible(format!("no gain{bound} is certified on {what}")))
 }
@@ -603,7 +609,7 @@ fn solve_incremental(
     let first_preset = model
         .presets
         .first()
-        .map(|p| pwa::spectral_norm(&p.k).round());
+        .map(|p| incremental::spectral_norm(&p.k).round());
     let max_gain = args.max_gain.or(first_preset.filter(|_| sound.is_some()));
     let bound = GainBound {
         max_gain: max_gain.map(|g| positive("max-gain", g)).transpose()?,
@@ -627,18 +633,21 @@ fn solve_incremental(
                 sound.region.describe(),
                 model.name
             );
-            (synthesized(&sound.vertices, &what, bound, alpha)?, "robust")
+            (
+                synthesized(&sound.vertices, &what, bound, alpha)?,
+                GainMethod::Robust,
+            )
         }
         None => {
             let models = std::slice::from_ref(model);
             (
                 synthesized(models, &model.name, bound, alpha)?,
-                "incremental",
+                GainMethod::Incremental,
             )
         }
     };
     let vertices = sound.map_or(std::slice::from_ref(model), |sound| &sound.vertices[..]);
-    let report = pwa::check_s_form(vertices, &found.k, found.alpha, &found.s);
+    let report = incremental::check_s_form(vertices, &found.k, found.alpha, &found.s);
     let certificate = SolvedVariables {
         s: matrix_rows(&found.s),
         r: matrix_rows(&(&found.k * &found.s)),
@@ -646,7 +655,7 @@ fn solve_incremental(
         margins: report.margins.clone(),
     };
     Ok(Candidate {
-        method: method.into(),
+        method,
         origin: "solve".into(),
         solver: Some(solver_run(&found.solution)),
         synthesis: Some(Solved {
@@ -665,7 +674,7 @@ pub fn tradeoff(args: &TradeoffArgs, found: &ModelConfig, bounds: &[f64]) -> Res
     let model = &found.model;
     let mut rows = Vec::new();
     for &bound in bounds {
-        let outcome = pwa::maximize_decay_over(
+        let outcome = incremental::maximize_decay_over(
             std::slice::from_ref(model),
             GainBound {
                 max_gain: Some(bound),
@@ -677,7 +686,7 @@ pub fn tradeoff(args: &TradeoffArgs, found: &ModelConfig, bounds: &[f64]) -> Res
             max_gain: bound,
             certified_decay_rate: outcome.as_ref().map(|o| o.alpha),
             k: outcome.as_ref().map(|o| row_major(&o.k)),
-            gain_norm: outcome.as_ref().map(|o| pwa::spectral_norm(&o.k)),
+            gain_norm: outcome.as_ref().map(|o| incremental::spectral_norm(&o.k)),
         });
     }
     let names: Vec<String> = (0..model.n_inputs())

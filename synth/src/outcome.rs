@@ -3,9 +3,10 @@
 //! read the same values, and a reader deserializes the type it was written
 //! from, so a renamed field fails to compile, not to parse.
 
-use crate::certificate::Margin;
+use crate::certificate_check::Margin;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
+use tandem::gain_method::GainMethod;
 use tandem_cli::certificate::LoopCertificate;
 
 /// A gain, entry by entry.
@@ -117,8 +118,9 @@ pub struct MapCurve {
 pub struct ModelCertified {
     pub model: String,
     pub model_fingerprint: String,
-    /// `theorem`, `incremental`, `given`, or a gains file's method.
-    pub method: String,
+    /// `theorem`, `incremental`, `robust`, `given`, `preset:NAME`, or a
+    /// gains file's method.
+    pub method: GainMethod,
     /// `--gain`, a gains file's path, or `solve`.
     pub origin: String,
     /// K, inputs x states, row by row.
@@ -218,7 +220,7 @@ mod tests {
         let certified = ModelCertified {
             model: "paper".into(),
             model_fingerprint: "sha256:0".into(),
-            method: "given".into(),
+            method: GainMethod::Given,
             origin: "--gain".into(),
             k: vec![vec![1.0; 4]],
             gain_norm: 2.0,

@@ -5,7 +5,7 @@
 //! paper's object written as a model file the problem is the one
 //! `theorem` builds, variable for variable and constraint for constraint.
 
-use crate::certificate::{CheckReport, MARGIN, symmetric, triangle};
+use crate::certificate_check::{CheckReport, MARGIN, symmetric, triangle};
 use crate::progress::Progress;
 use crate::sdp::{Constraint, Problem, SdpError, Solution, Verdict};
 use nalgebra::{DMatrix, DVector};

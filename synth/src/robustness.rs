@@ -13,7 +13,7 @@ use tandem::model_config::ModelConfig;
 use tandem_cli::Failure;
 use tandem_synth::outcome::{HeldCurve, HeldPoint, Robustness};
 use tandem_synth::sampled::LoopMaps;
-use tandem_synth::{pwa, sampled};
+use tandem_synth::{incremental, sampled};
 
 #[derive(clap::Args)]
 pub struct RobustnessArgs {
@@ -93,7 +93,7 @@ fn compared(
     let first_preset = model
         .presets
         .first()
-        .map(|p| pwa::spectral_norm(&p.k).ceil());
+        .map(|p| incremental::spectral_norm(&p.k).ceil());
     let Some(bound) = args.max_gain.or(first_preset) else {
         return Err(Failure::usage(
             "robustness on a model without presets needs --max-gain G for its \

@@ -10,7 +10,7 @@
 //! ~1e-4 of P, below the solver's tolerance.
 
 use crate::bisection::COND_BOUND;
-use crate::certificate::{CheckReport, MARGIN, symmetric};
+use crate::certificate_check::{CheckReport, MARGIN, symmetric};
 use crate::sdp::{Constraint, Problem, SdpError};
 use nalgebra::DMatrix;
 use tandem::pwa::PwaModel;

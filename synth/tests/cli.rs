@@ -2,6 +2,7 @@
 
 use std::path::PathBuf;
 use std::process::Command;
+use tandem::gain_method::GainMethod;
 
 mod common;
 
@@ -43,7 +44,7 @@ fn theorem_solve_writes_a_loadable_gains_file_and_full_json() {
     }
     let params = tandem::PlantParams::PAPER;
     let gains = tandem::Gains::load(&path, &params, tandem::FingerprintCheck::Enforce).unwrap();
-    assert_eq!(gains.method, "theorem");
+    assert_eq!(gains.method, GainMethod::Theorem);
     assert!(gains.certified_decay_rate.unwrap() > 0.0);
     let solver = gains.solver.unwrap();
     assert_eq!(solver.solver, "clarabel");
@@ -177,7 +178,7 @@ fn bad_flags_and_files_exit_2() {
     std::fs::write(
         &nan,
         format!(
-            "method = \"x\"\nK = [1.0, nan, 0.0, 0.0]\nplant_fingerprint = \"{}\"\n",
+            "method = \"given\"\nK = [1.0, nan, 0.0, 0.0]\nplant_fingerprint = \"{}\"\n",
             tandem::PlantParams::PAPER.fingerprint()
         ),
     )
@@ -607,7 +608,7 @@ fn robust_solve_writes_a_gain_that_carries_its_box_and_refuses_bad_requests() {
     let mut soft = tandem::PlantParams::PAPER;
     soft.k = 5.0;
     let gains = tandem::Gains::load(&path, &soft, tandem::FingerprintCheck::Enforce).unwrap();
-    assert_eq!(gains.method, "robust");
+    assert_eq!(gains.method, GainMethod::Robust);
     assert_eq!(gains.certified_decay_rate, Some(rate));
     assert_eq!(
         gains.certified_box.unwrap().describe(),

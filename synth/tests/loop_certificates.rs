@@ -7,7 +7,7 @@ use nalgebra::DMatrix;
 use tandem::gains::{K_COMPARISON, K_PAPER};
 use tandem::model_config::PAPER_MODEL;
 use tandem::pwa::PwaModel;
-use tandem_synth::{pwa, sampled};
+use tandem_synth::{incremental, sampled};
 
 fn paper_plant() -> PwaModel {
     PwaModel::parse(PAPER_MODEL).unwrap()
@@ -23,7 +23,9 @@ const ONE_KHZ: f64 = 1e-3;
 fn the_paper_gains_sampled_rate_at_1_khz_is_its_continuous_rate_within_1_percent() {
     let plant = paper_plant();
     let k = row(K_PAPER);
-    let (continuous, _) = pwa::certified_decay_rate(&plant, &k).unwrap().unwrap();
+    let (continuous, _) = incremental::certified_decay_rate(&plant, &k)
+        .unwrap()
+        .unwrap();
     let (sampled, p) =
         sampled::sampled_decay_rate(&sampled::LoopMaps::of_model(&plant, &k, ONE_KHZ))
             .unwrap()

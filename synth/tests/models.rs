@@ -5,6 +5,7 @@
 
 use std::path::{Path, PathBuf};
 use std::process::Output;
+use tandem::gain_method::GainMethod;
 use tandem_synth::outcome::ModelCertified;
 
 mod common;
@@ -138,7 +139,7 @@ fn a_model_s_gains_file_loads_on_its_model_only() {
         "--json",
     ]));
     assert_eq!(reloaded.k, solved.k);
-    assert_eq!(reloaded.method, "incremental");
+    assert_eq!(reloaded.method, GainMethod::Incremental);
     let out = synth(&[
         "certify",
         "--model",
@@ -282,7 +283,7 @@ fn chua_s_gains_are_certified_over_boxes_of_its_parameters() {
         "--json",
     ];
     let made: ModelCertified = parsed(&synth(&solve));
-    assert_eq!(made.method, "robust");
+    assert_eq!(made.method, GainMethod::Robust);
     assert!(made.gain_norm <= 50.0 * (1.0 + 1e-6), "{}", made.gain_norm);
     let robust_rate = boxed(&robust, "alpha=8:10");
     assert!(

@@ -9,8 +9,8 @@ use tandem::model_box::ModelBox;
 use tandem::model_config::PAPER_MODEL;
 use tandem::pwa::PwaModel;
 use tandem::run_config::RunConfig;
+use tandem_synth::incremental::{self, GainBound, GainBoundForm, Synthesized};
 use tandem_synth::progress::Progress;
-use tandem_synth::pwa::{self, GainBound, GainBoundForm, Synthesized};
 use tandem_synth::pwa_theorem;
 use tandem_synth::sampled::LoopMaps;
 
@@ -23,7 +23,10 @@ fn row(k: [f64; 4]) -> DMatrix<f64> {
 }
 
 fn rate(model: &PwaModel, k: &DMatrix<f64>) -> f64 {
-    pwa::certified_decay_rate(model, k).unwrap().unwrap().0
+    incremental::certified_decay_rate(model, k)
+        .unwrap()
+        .unwrap()
+        .0
 }
 
 #[test]
@@ -37,7 +40,7 @@ fn theorem_gain_is_hurwitz_and_synchronizes_by_five_seconds() {
         let k = outcome.point.gain().unwrap();
         let report = pwa_theorem::check(&model, alpha, &k, &outcome.point);
         assert!(report.passed(), "{}", report.describe());
-        for abscissa in pwa::spectral_abscissae(&model, &k) {
+        for abscissa in incremental::spectral_abscissae(&model, &k) {
             assert!(abscissa < 0.0, "not Hurwitz: {abscissa}");
         }
         for radius in LoopMaps::of_model(&model, &k, 1e-3).spectral_radii() {
@@ -66,7 +69,7 @@ fn presets_are_certified_and_the_paper_decays_faster() {
         "paper {paper} vs comparison {comparison}"
     );
     // No quadratic certificate beats the slowest closed-loop eigenvalue.
-    let slowest = pwa::spectral_abscissae(&model, &row(K_PAPER))
+    let slowest = incremental::spectral_abscissae(&model, &row(K_PAPER))
         .into_iter()
         .fold(f64::NEG_INFINITY, f64::max);
     assert!(paper <= -slowest);
@@ -88,16 +91,18 @@ fn both_presets_satisfy_the_theorem_for_their_fixed_gain() {
 }
 
 fn checked(models: &[PwaModel], found: &Synthesized) -> bool {
-    pwa::check_s_form(models, &found.k, found.alpha, &found.s).passed()
+    incremental::check_s_form(models, &found.k, found.alpha, &found.s).passed()
 }
 
 #[test]
 fn incremental_maximize_decay_beats_the_paper_gain_under_its_norm() {
     let model = paper();
-    let outcome = pwa::maximize_decay(&model, 2000.0).unwrap().unwrap();
+    let outcome = incremental::maximize_decay(&model, 2000.0)
+        .unwrap()
+        .unwrap();
     let paper = rate(&model, &row(K_PAPER));
     assert!(outcome.alpha >= paper, "{} < {paper}", outcome.alpha);
-    assert!(pwa::spectral_norm(&outcome.k) <= 2000.0 * (1.0 + 1e-6));
+    assert!(incremental::spectral_norm(&outcome.k) <= 2000.0 * (1.0 + 1e-6));
     assert!(checked(std::slice::from_ref(&model), &outcome));
     // And the analysis of that gain agrees with its synthesis certificate.
     let analysed = rate(&model, &outcome.k);
@@ -130,7 +135,9 @@ fn the_independent_check_rejects_tampered_certificates() {
     assert!(!report.passed(), "K changed but R = K S was not checked");
 
     let models = std::slice::from_ref(&model);
-    let mut inc = pwa::maximize_decay(&model, 1000.0).unwrap().unwrap();
+    let mut inc = incremental::maximize_decay(&model, 1000.0)
+        .unwrap()
+        .unwrap();
     assert!(checked(models, &inc));
     inc.alpha *= 1.5;
     assert!(!checked(models, &inc), "decay rate inflated");
@@ -152,13 +159,13 @@ fn robust(text: &str, form: GainBoundForm) -> Synthesized {
         max_gain: Some(1929.0),
         form,
     };
-    pwa::maximize_decay_over(&vertices(text), bound)
+    incremental::maximize_decay_over(&vertices(text), bound)
         .unwrap()
         .unwrap()
 }
 
 fn box_rate(text: &str, k: &DMatrix<f64>) -> f64 {
-    pwa::certified_decay_rate_over(&vertices(text), k)
+    incremental::certified_decay_rate_over(&vertices(text), k)
         .unwrap()
         .expect("certified over the box")
         .0
@@ -168,7 +175,7 @@ fn box_rate(text: &str, k: &DMatrix<f64>) -> f64 {
 fn robust_synthesis_is_certified_at_every_vertex_and_beats_the_paper_gain_on_its_box() {
     let outcome = robust("k=5:10", GainBoundForm::ThroughS);
     assert!(checked(&vertices("k=5:10"), &outcome));
-    assert!(pwa::spectral_norm(&outcome.k) <= 1929.0 * (1.0 + 1e-6));
+    assert!(incremental::spectral_norm(&outcome.k) <= 1929.0 * (1.0 + 1e-6));
     let paper = box_rate("k=5:10", &row(K_PAPER));
     assert!(outcome.alpha > 2.0 * paper, "{} vs {paper}", outcome.alpha);
     // Its K certified again by analysis, with a P of its own.
@@ -179,7 +186,7 @@ fn robust_synthesis_is_certified_at_every_vertex_and_beats_the_paper_gain_on_its
 fn a_robust_box_of_one_point_is_the_nominal_synthesis_and_a_wider_box_costs_rate() {
     let form = GainBoundForm::ThroughS;
     let point = robust("k=10:10", form).alpha;
-    let nominal = pwa::maximize_decay(&paper(), 1929.0)
+    let nominal = incremental::maximize_decay(&paper(), 1929.0)
         .unwrap()
         .unwrap()
         .alpha;
@@ -200,7 +207,7 @@ fn the_gain_bound_through_s_certifies_faster_and_its_bisection_rises_with_the_bo
             max_gain: Some(bound),
             form,
         };
-        pwa::maximize_decay_over(std::slice::from_ref(&model), bound)
+        incremental::maximize_decay_over(std::slice::from_ref(&model), bound)
             .unwrap()
             .unwrap()
             .alpha

@@ -6,7 +6,7 @@
 //! |e(t)| <= sqrt(cond P) e^{-alpha t} |e(0)|. K is m x n.
 
 use crate::bisection::{COND_BOUND, bisect_largest};
-use crate::certificate::{CheckReport, MARGIN, symmetric, triangle};
+use crate::certificate_check::{CheckReport, MARGIN, symmetric, triangle};
 use crate::sdp::{Constraint, Problem, SdpError, Solution};
 use nalgebra::DMatrix;
 use tandem::pwa::{Continuity, PwaMode, PwaModel};

@@ -3,7 +3,7 @@
 mod common;
 
 use nalgebra::{Matrix4, Vector4};
-use tandem::model::{Mode, P2, State};
+use tandem::paper_plant::{Mode, P2, State};
 use tandem::{Plant, PlantParams};
 
 #[test]

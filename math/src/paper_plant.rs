@@ -1,6 +1,7 @@
-//! The piecewise-affine plant of `docs/model.md`: parameters, matrices, cells
-//! and the mode of a state. Everything here follows docs/model.md's state order
-//! `s = [p1, v1, p2, v2]`, which is the order of the paper's matrices.
+//! The paper's plant of `docs/model.md` from a family config's parameters:
+//! matrices, cells and the mode of a state, from which the config builds
+//! its model (`PwaModel::of_plant`). Everything here follows docs/model.md's
+//! state order `s = [p1, v1, p2, v2]`, the order of the paper's matrices.
 
 use nalgebra::{Matrix4, RowVector4, Vector4};
 use serde::{Deserialize, Serialize};
