@@ -5,9 +5,9 @@
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use std::hint::black_box;
+use tandem::PlantParams;
 use tandem::loop_sim::LoopSimulation;
 use tandem::run_config::RunConfig;
-use tandem::{Config, PlantParams};
 
 /// Arithmetic the project does not change, a 4x4 product on the stack:
 /// its figure beside the steps' shows the host's noise in the same run.
@@ -70,7 +70,7 @@ fn model_step(c: &mut Criterion) {
 }
 
 fn full_simulation(c: &mut Criterion) {
-    let run = RunConfig::Family(Config::default());
+    let run = RunConfig::paper();
     let gain = nalgebra::DMatrix::from_row_slice(1, 4, &tandem::gains::K_PAPER);
     c.bench_function("simulation/paper_20s_1khz", |b| {
         b.iter(|| {

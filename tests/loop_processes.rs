@@ -19,7 +19,7 @@ fn reference_csv(config: &Config, gains: &str) -> Vec<String> {
         FingerprintCheck::Enforce,
     )
     .unwrap();
-    let run = RunConfig::Family(*config);
+    let run = RunConfig::of_plant_file(*config).unwrap();
     let dims = Dimensions::of(&run);
     let k = nalgebra::DMatrix::from_row_slice(1, 4, gains.k.as_slice());
     std::iter::once(dims.csv_header())

@@ -67,8 +67,7 @@ fn real_time_run(test: &str, name: &str, seconds: f64) -> (SlaveReport, MasterRe
     assert!(slave.wait(LIMIT).success(), "slave failed");
     let mut run = RunConfig::load_or_paper(Some(&path)).unwrap();
     run.timing_mut().duration_s = seconds;
-    let model = run.model();
-    let k = tandem::pwa_gains::ModelGains::load(&gains, &model)
+    let k = tandem::pwa_gains::ModelGains::load(&gains, run.model())
         .unwrap()
         .k;
     let dims = Dimensions::of(&run);

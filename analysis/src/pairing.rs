@@ -310,7 +310,7 @@ mod tests {
     fn run(seconds: f64) -> RunConfig {
         let mut config = Config::default();
         config.timing.duration_s = seconds;
-        RunConfig::Family(config)
+        RunConfig::of_plant_file(config).unwrap()
     }
 
     fn gain() -> DMatrix<f64> {

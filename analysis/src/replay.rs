@@ -401,7 +401,7 @@ pub(crate) mod tests {
     }
 
     fn run() -> RunConfig {
-        RunConfig::Family(config())
+        RunConfig::of_plant_file(config()).unwrap()
     }
 
     fn gain() -> DMatrix<f64> {
@@ -553,10 +553,7 @@ pub(crate) mod tests {
         let mut run = RunConfig::load_or_paper(Some(path.as_ref())).unwrap();
         run.timing_mut().duration_s = 2.0;
         let k = DMatrix::from_row_slice(1, 3, &[-18.4, -16.9, -0.21]);
-        let RunConfig::Model(config) = &run else {
-            panic!("chua is a model")
-        };
-        let fields = ChannelFields::of_model(&config.model).unwrap();
+        let fields = ChannelFields::of_model(run.model()).unwrap();
         let mut ticks: Vec<_> = LoopSimulation::new(&run, &k)
             .map(|tick| recorded(&tick, false))
             .collect();

@@ -13,6 +13,7 @@ use tandem::pwa_gains::ModelGains;
 use tandem::run_config::RunConfig;
 use tandem::{Config, Coverage, FingerprintCheck, Gains};
 use tandem_format::read::{FileInfo, Recording, Sample, Stored, Visit};
+use tandem_format::run_record::RunRecord;
 use tandem_format::ticks::ChannelFields;
 
 /// A recorded run as rebuilt from its file alone: what a replay needs,
@@ -28,10 +29,10 @@ pub struct RebuiltRun {
 }
 
 /// The recorded config's object with the gains it was run with, of one
-/// kind: a family config comes with a family gains file, a model's config
-/// with a model's gains file.
+/// kind: a `[plant]` config comes with the paper's gains file, a model's
+/// config with a model's gains file.
 pub enum RecordedObject {
-    Family {
+    PlantFile {
         config: Box<Config>,
         gains: Box<Gains>,
     },
@@ -57,7 +58,7 @@ impl RebuiltRun {
     /// K, m x n of the run's model.
     pub fn k(&self) -> DMatrix<f64> {
         match &self.object {
-            RecordedObject::Family { gains, .. } => {
+            RecordedObject::PlantFile { gains, .. } => {
                 DMatrix::from_row_slice(1, 4, gains.k.as_slice())
             }
             RecordedObject::Model { gains, .. } => gains.k.clone(),
@@ -70,7 +71,7 @@ impl RebuiltRun {
 
     fn coverage(&self) -> ObjectCoverage {
         match &self.object {
-            RecordedObject::Family { config, gains } => {
+            RecordedObject::PlantFile { config, gains } => {
                 let coverage = gains.coverage(&config.plant);
                 ObjectCoverage {
                     describe: coverage.describe(gains),
@@ -95,7 +96,7 @@ impl RebuiltRun {
     /// The files `tandem-synth certify` takes for this scenario, by name.
     fn files(&self) -> Vec<(&'static str, String)> {
         match &self.object {
-            RecordedObject::Family { config, gains } => vec![
+            RecordedObject::PlantFile { config, gains } => vec![
                 ("config.toml", config.to_toml()),
                 ("gains.toml", gains.to_toml()),
             ],
@@ -136,47 +137,42 @@ pub fn rebuild(run: &FileInfo) -> Result<RebuiltRun, String> {
             model_text,
             "model.toml".as_ref(),
         );
-        RunConfig::Model(
+        RunConfig::of_model(
             model.map_err(|e| format!("its config.toml and model.toml attachments: {e}"))?,
         )
     } else {
-        let family = Config::parse(&config_text, "config.toml".as_ref());
-        RunConfig::Family(family.map_err(|e| format!("its config.toml attachment: {e}"))?)
+        let attached = |e: tandem::config::ConfigError| format!("its config.toml attachment: {e}");
+        let plant_file = Config::parse(&config_text, "config.toml".as_ref()).map_err(attached)?;
+        RunConfig::of_plant_file(plant_file).map_err(attached)?
     };
-    let entry = |name: &str| {
-        run.metadata
-            .get(tandem_format::metadata::RUN)
-            .and_then(|m| m.get(name))
-            .ok_or_else(|| format!("has no `{name}` in its `tandem` metadata"))
-    };
-    config.timing_mut().rate_hz = entry(tandem_format::metadata::RUN_RATE_HZ)?
-        .parse()
-        .map_err(|_| "its `rate_hz` metadata is not a number".to_string())?;
-    let recorded_id = entry(tandem_format::metadata::RUN_SCENARIO_ID)?;
-    let id = format!("{:016x}", config.scenario_id());
-    if *recorded_id != id {
+    let record = RunRecord::read(&run.metadata)?;
+    config.timing_mut().rate_hz = record.rate_hz;
+    if record.scenario_id != config.scenario_id() {
         return Err(format!(
-            "its config.toml attachment at {} Hz is scenario {id}, the run recorded {recorded_id}",
-            config.timing().rate_hz
+            "its config.toml attachment at {} Hz is scenario {:016x}, the run recorded {:016x}",
+            config.timing().rate_hz,
+            config.scenario_id(),
+            record.scenario_id
         ));
     }
     let gains_text = text("gains.toml")?;
     let gains_error = |e: tandem::gains::GainsError| format!("its gains.toml attachment: {e}");
-    let (object, fields) = match &config {
-        RunConfig::Family(family) => {
+    let (object, fields) = match config.plant_file() {
+        Some(family) => {
             let gains = Gains::parse(
                 &gains_text,
                 "gains.toml".as_ref(),
                 &family.plant,
                 FingerprintCheck::Override,
             );
-            let object = RecordedObject::Family {
-                config: Box::new(*family),
+            let object = RecordedObject::PlantFile {
+                config: Box::new(family),
                 gains: Box::new(gains.map_err(gains_error)?),
             };
             (object, ChannelFields::family())
         }
-        RunConfig::Model(model) => {
+        None => {
+            let model = config.model_config();
             let gains = ModelGains::parse(&gains_text, "gains.toml".as_ref(), &model.model)
                 .map_err(gains_error)?;
             let object = RecordedObject::Model {
@@ -189,22 +185,11 @@ pub fn rebuild(run: &FileInfo) -> Result<RebuiltRun, String> {
         }
     };
     Ok(RebuiltRun {
-        exactness: exactness(run),
+        exactness: Exactness::of_recorded_stepper(record.stepper_version.as_deref()),
         run: config,
         object,
         fields,
     })
-}
-
-/// How closely a replay of the recording `run` must match: bit for bit
-/// when the stepper its metadata names is today's (the paper's runs too:
-/// every run steps a model).
-fn exactness(run: &FileInfo) -> Exactness {
-    Exactness::of_recorded_stepper(
-        (run.metadata.get(tandem_format::metadata::RUN))
-            .and_then(|m| m.get(tandem_format::metadata::RUN_STEPPER_VERSION))
-            .map(String::as_str),
-    )
 }
 
 /// Replays a file as it is read: the scenario from what precedes the first
@@ -695,6 +680,7 @@ mod tests {
     use crate::replay::tests::recorded;
     use std::collections::BTreeMap;
     use tandem::loop_sim::LoopSimulation;
+    use tandem_format::run_record::RunObject;
 
     fn config() -> Config {
         let mut config = Config::default();
@@ -708,7 +694,7 @@ mod tests {
         let gains = Gains::preset("paper").unwrap();
         let mut run = Recording::default();
         let k = DMatrix::from_row_slice(1, 4, gains.k.as_slice());
-        for tick in LoopSimulation::new(&RunConfig::Family(config), &k) {
+        for tick in LoopSimulation::new(&RunConfig::of_plant_file(config).unwrap(), &k) {
             let (master, answer) = recorded(&tick, false);
             run.master.push(master);
             push_answer(&mut run, answer);
@@ -717,23 +703,20 @@ mod tests {
             .insert("config.toml".into(), config.to_toml().into_bytes());
         run.attachments
             .insert("gains.toml".into(), gains.to_toml().into_bytes());
-        run.metadata.insert(
-            tandem_format::metadata::RUN.into(),
-            BTreeMap::from([
-                (
-                    tandem_format::metadata::RUN_RATE_HZ.into(),
-                    config.timing.rate_hz.to_string(),
-                ),
-                (
-                    tandem_format::metadata::RUN_SCENARIO_ID.into(),
-                    format!("{:016x}", config.scenario_id()),
-                ),
-                (
-                    tandem_format::metadata::RUN_STEPPER_VERSION.into(),
-                    tandem::pwa_stepper::STEPPER_VERSION.to_string(),
-                ),
-            ]),
-        );
+        let record = RunRecord {
+            version: "test".into(),
+            run_id: "verify-unit".into(),
+            scenario_id: config.scenario_id(),
+            rate_hz: config.timing.rate_hz,
+            object: RunObject::PlantFile {
+                plant_fingerprint: config.plant.fingerprint(),
+                config_toml: config.to_toml(),
+            },
+            stepper_version: Some(tandem::pwa_stepper::STEPPER_VERSION.to_string()),
+            master_sample_type: tandem_runtime::wire::MASTER_SAMPLE_TYPE.into(),
+            slave_sample_type: tandem_runtime::wire::SLAVE_SAMPLE_TYPE.into(),
+        };
+        (run.metadata).insert(tandem_format::metadata::RUN.into(), record.entries());
         run.metadata
             .insert(tandem_format::metadata::RECORDER.into(), BTreeMap::new());
         run
@@ -866,7 +849,7 @@ mod tests {
         run.metadata.clear();
         assert_eq!(
             rebuild(&run.info()).err().unwrap(),
-            "has no `rate_hz` in its `tandem` metadata"
+            "has no `tandem` metadata record"
         );
     }
 
@@ -882,7 +865,7 @@ mod tests {
         run.timing.truncate(201);
         let config = config();
         let k = DMatrix::from_row_slice(1, 4, &tandem::gains::K_PAPER);
-        let first = LoopSimulation::new(&RunConfig::Family(config), &k).next();
+        let first = LoopSimulation::new(&RunConfig::of_plant_file(config).unwrap(), &k).next();
         let (_, template) = recorded(&first.unwrap(), false);
         for tick in 201..=260u64 {
             let mut safe = template;

@@ -55,14 +55,12 @@ pub struct LoopGain {
 }
 
 impl GainArgs {
-    /// The gain for `run`: the family's gains file or preset, checked
-    /// against its plant; a model's gains file, checked against its
+    /// The gain for `run`: for a `[plant]` file, the paper's gains file or
+    /// preset, checked against its plant; otherwise a model's gains file, checked against its
     /// fingerprint and shape.
     pub fn require_for(&self, run: &tandem::run_config::RunConfig) -> Result<LoopGain, Failure> {
-        use tandem::run_config::RunConfig;
-        let config = match run {
-            RunConfig::Family(config) => config,
-            RunConfig::Model(config) => return self.model_gain(config),
+        let Some(config) = run.plant_file() else {
+            return self.model_gain(run.model_config());
         };
         let gains = self.require(&config.plant)?;
         let coverage = gains.coverage(&config.plant);
@@ -88,17 +86,10 @@ impl GainArgs {
             )));
         };
         let gains = tandem::pwa_gains::ModelGains::load(path, &config.model)?;
-        let certificate = match gains.file.certified_decay_rate {
-            Some(rate) => format!(
-                "certified: model {name} ({}), decay rate {rate:.4} 1/s",
-                gains.file.method
-            ),
-            None => format!("model {name} ({}), no certified rate", gains.file.method),
-        };
         Ok(LoopGain {
-            k: gains.k,
             certified: gains.file.certified_decay_rate.is_some(),
-            certificate,
+            certificate: gains.file.certificate(),
+            k: gains.k,
             origin: path.display().to_string(),
         })
     }
@@ -115,7 +106,7 @@ pub fn check_run_files(
         .map_err(|e| Failure::usage(format!("--config: {e}")))?;
     let gain = GainArgs {
         gains: gains.map(std::path::Path::to_path_buf),
-        preset: (gains.is_none() && run.family().is_some()).then(|| "paper".into()),
+        preset: (gains.is_none() && run.plant_file().is_some()).then(|| "paper".into()),
         allow_plant_mismatch: false,
     };
     gain.require_for(&run)

@@ -9,6 +9,7 @@ pub mod model_channels;
 pub mod model_layout;
 pub mod parts;
 pub mod read;
+pub mod run_record;
 pub mod schema;
 pub mod stream;
 pub mod ticks;

@@ -62,7 +62,7 @@ impl MasterCore {
             grid,
             last_tick: run.timing().last_tick(),
             scenario: run.scenario_id(),
-            model: ModelTag::of(&run.model()),
+            model: ModelTag::of(run.model()),
             lockstep,
             crossed: false,
             stats_cadence: Every::second_after(grid.start_ns),
@@ -278,7 +278,7 @@ mod tests {
     }
 
     fn core(lockstep: bool) -> MasterCore {
-        MasterCore::new(&RunConfig::Family(tandem::Config::default()), lockstep, NOW)
+        MasterCore::new(&RunConfig::paper(), lockstep, NOW)
     }
 
     #[test]
@@ -347,7 +347,7 @@ mod tests {
     fn samples_follow_the_reference_master_and_name_their_stream() {
         let config = tandem::Config::default();
         let mut c = core(false);
-        let mut reference = Master::new(&RunConfig::Family(config));
+        let mut reference = Master::new(&RunConfig::of_plant_file(config).unwrap());
         for k in 0..500 {
             let sample = c.sample(k, NOW, false);
             assert_eq!(sample.seq, k);
@@ -377,7 +377,7 @@ mod tests {
             assert_eq!(sample.u(), [0.0], "Chua's master is not driven");
             assert_eq!(sample.state, <[f64; 8]>::from(reference.state()));
             assert_eq!(sample.mode, reference.mode());
-            assert_eq!(sample.model, ModelTag::of(&run.model()));
+            assert_eq!(sample.model, ModelTag::of(run.model()));
             assert_eq!(sample.scenario, run.scenario_id());
             crossed += u32::from(sample.flags.contains(Flags::CROSSED));
             c.advance();

@@ -5,7 +5,6 @@
 use clap::Parser;
 use std::io::Write;
 use std::path::PathBuf;
-use tandem::Config;
 use tandem::loop_sim::{Dimensions, LoopSimulation};
 use tandem::run_config::RunConfig;
 use tandem_cli::GainArgs;
@@ -24,14 +23,13 @@ struct Args {
 fn main() -> std::process::ExitCode {
     run_main("simulate", || {
         let args = Args::parse();
-        let config = Config::load_or_paper(args.config.as_deref())?;
-        let gains = args.gain.require(&config.plant)?;
+        let run = RunConfig::load_or_paper(args.config.as_deref())?;
+        let gain = args.gain.require_for(&run)?;
         let stdout = std::io::stdout();
         let mut out = std::io::BufWriter::new(stdout.lock());
         let write_error = |e: std::io::Error| Failure::runtime(format!("writing CSV: {e}"));
-        let run = RunConfig::Family(config);
         let dims = Dimensions::of(&run);
-        let k = nalgebra::DMatrix::from_row_slice(1, 4, gains.k.as_slice());
+        let k = gain.k;
         writeln!(out, "{}", dims.csv_header()).map_err(write_error)?;
         for tick in LoopSimulation::new(&run, &k) {
             writeln!(out, "{}", dims.csv_row(&tick)).map_err(write_error)?;

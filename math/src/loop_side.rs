@@ -27,7 +27,7 @@ pub struct Master {
 
 impl Master {
     pub fn new(run: &RunConfig) -> Self {
-        Self::of_model(&run.model(), run.timing())
+        Self::of_model(run.model(), run.timing())
     }
 
     /// The master of `model`'s scenario at `timing`.
@@ -96,7 +96,7 @@ pub struct Slave {
 impl Slave {
     /// The slave with gain `k` (m x n of the run's model).
     pub fn new(run: &RunConfig, k: &DMatrix<f64>) -> Self {
-        Self::of_model(&run.model(), run.timing(), k)
+        Self::of_model(run.model(), run.timing(), k)
     }
 
     /// The slave of `model`'s scenario at `timing` with gain `k`.

@@ -169,7 +169,6 @@ impl Iterator for LoopSimulation {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::Config;
     use crate::model_config::ModelConfig;
     use std::path::Path;
 
@@ -177,12 +176,12 @@ mod tests {
         let path = Path::new(env!("CARGO_MANIFEST_DIR"))
             .join("../config")
             .join(config);
-        RunConfig::Model(ModelConfig::load(&path).unwrap())
+        RunConfig::of_model(ModelConfig::load(&path).unwrap())
     }
 
     #[test]
     fn the_paper_s_trace_has_the_family_s_columns() {
-        let run = RunConfig::Family(Config::default());
+        let run = RunConfig::paper();
         assert_eq!(
             Dimensions::of(&run).csv_header(),
             "t,x1,x2,x3,x4,y1,y2,y3,y4,u,v,mode_x,mode_y"

@@ -155,9 +155,9 @@ impl ModelConfig {
         u64::from_le_bytes(digest[..8].try_into().expect("8 bytes"))
     }
 
-    /// The paper's model (`models/paper.toml`, built in) at a family
-    /// config's plant and timing: the object a family config describes.
-    /// Only the values that differ from the file's are set, so the file's
+    /// The paper's model (`models/paper.toml`, built in) at a `[plant]`
+    /// config's plant, drive, initial states and timing: the object and run
+    /// such a config describes. Only the values that differ from the file's are set, so the file's
     /// published gains stay its own where the config changes nothing.
     pub fn paper(config: &crate::config::Config) -> Result<Self, ConfigError> {
         let built_in = PwaModel::parse(PAPER_MODEL)
@@ -179,12 +179,14 @@ impl ModelConfig {
         })
         .map(|(name, value)| (name.to_string(), value))
         .collect();
-        Self::of_model_text(
+        let mut paper = Self::of_model_text(
             PAPER_MODEL,
             Path::new(PAPER_MODEL_PATH),
             parameters,
             config.timing,
-        )
+        )?;
+        paper.model.scenario = crate::pwa_scenario::Scenario::of_config(config);
+        Ok(paper)
     }
 
     /// Parses a config naming a model; `origin` locates the model's path.

@@ -238,14 +238,7 @@ impl PwaModel {
     /// config's sinusoidal drive and initial states.
     pub fn of_config(config: &Config) -> Self {
         let mut model = Self::of_plant(&Plant::new(config.plant));
-        model.scenario = Scenario {
-            drive: vec![InputDrive::Sine {
-                amplitude: config.drive.amplitude,
-                omega: config.drive.omega,
-            }],
-            master_initial: DVector::from_column_slice(config.master_initial().as_slice()),
-            slave_initial: DVector::from_column_slice(config.slave_initial().as_slice()),
-        };
+        model.scenario = Scenario::of_config(config);
         model
     }
 

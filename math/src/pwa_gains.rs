@@ -72,6 +72,18 @@ impl ModelGainsFile {
         }
     }
 
+    /// What its certificate covers, for people (the slave's log, a
+    /// recording's `certificate` entry).
+    pub fn certificate(&self) -> String {
+        match self.certified_decay_rate {
+            Some(rate) => format!(
+                "certified: model {} ({}), decay rate {rate:.4} 1/s",
+                self.model, self.method
+            ),
+            None => format!("model {} ({}), no certified rate", self.model, self.method),
+        }
+    }
+
     pub fn save(&self, path: &Path) -> Result<(), GainsError> {
         let text = toml::to_string(self).expect("a gains file always serializes");
         std::fs::write(path, text).map_err(|source| GainsError::Write {

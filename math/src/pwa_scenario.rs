@@ -54,6 +54,18 @@ pub struct Scenario {
 }
 
 impl Scenario {
+    /// A `[plant]` config's: its sinusoidal drive and initial states.
+    pub fn of_config(config: &crate::config::Config) -> Self {
+        Self {
+            drive: vec![InputDrive::Sine {
+                amplitude: config.drive.amplitude,
+                omega: config.drive.omega,
+            }],
+            master_initial: DVector::from_column_slice(config.master_initial().as_slice()),
+            slave_initial: DVector::from_column_slice(config.slave_initial().as_slice()),
+        }
+    }
+
     /// u(t), the master's input at time `t`.
     pub fn drive_at(&self, t: f64) -> DVector<f64> {
         DVector::from_iterator(self.drive.len(), self.drive.iter().map(|d| d.at(t)))

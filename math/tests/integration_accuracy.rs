@@ -64,7 +64,7 @@ fn twenty_seconds_at_1khz_stay_on_the_reference() {
     let mut worst = 0.0_f64;
     let mut crossings = 0;
     let k = nalgebra::DMatrix::from_row_slice(1, 4, gain.as_slice());
-    for tick in LoopSimulation::new(&RunConfig::Family(config), &k) {
+    for tick in LoopSimulation::new(&RunConfig::of_plant_file(config).unwrap(), &k) {
         worst = worst.max(max_abs_diff(&tick.x.as_slice()[..4], &x));
         worst = worst.max(max_abs_diff(&tick.y.as_slice()[..4], &y));
         let u = drive.at(tick.t);

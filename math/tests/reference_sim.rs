@@ -8,7 +8,7 @@ use tandem::run_config::RunConfig;
 
 fn run(config: Config, k: [f64; 4]) -> Vec<LoopTick> {
     LoopSimulation::new(
-        &RunConfig::Family(config),
+        &RunConfig::of_plant_file(config).unwrap(),
         &DMatrix::from_row_slice(1, 4, &k),
     )
     .collect()

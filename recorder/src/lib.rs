@@ -5,8 +5,8 @@
 
 pub mod answers;
 pub mod live;
-pub mod model_records;
 pub mod progress;
 pub mod record;
 pub mod recording;
+pub mod run_records;
 pub mod sink;

@@ -1,11 +1,8 @@
 //! `tandem-recorder`: records a run to MCAP, and reports on recorded runs.
 
 use clap::{Args, Parser, Subcommand};
-use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
-use tandem::Config;
-use tandem::model_config::ModelConfig;
 use tandem::run_config::RunConfig;
 use tandem_analysis::completeness::{Completeness, Extent};
 use tandem_analysis::figures::{Figures, Metrics, ReportOutput, markdown};
@@ -13,13 +10,12 @@ use tandem_analysis::plots::{self, Curves};
 use tandem_analysis::signals::Signals;
 use tandem_analysis::verify::{self, Judgement, Verifier, VerifyError, VerifyOutput, Word};
 use tandem_cli::{Exit, Failure, run_main};
-use tandem_format::metadata;
 use tandem_format::model_channels::ModelChannels;
 use tandem_format::read::{self, FileInfo, ReadError, Visit};
 use tandem_format::ticks::ChannelFields;
 use tandem_recorder::live::Live;
-use tandem_recorder::model_records::{Records, model_records};
 use tandem_recorder::record::{RecordOptions, record};
+use tandem_recorder::run_records::{Records, run_records};
 use tandem_recorder::sink::McapSink;
 use tandem_runtime::cli::GainArgs;
 use tandem_runtime::wire::RunId;
@@ -242,77 +238,6 @@ fn read_file(path: &Path) -> Result<Vec<u8>, Failure> {
         .map_err(|e| Failure::usage(format!("cannot read {}: {e}", path.display())))
 }
 
-/// What a recording says about its run before any sample: the scenario,
-/// the versions and sample types, and the gain with its file.
-fn run_records(args: &RecordArgs, run: &RunId, config: &Config) -> Result<Records, Failure> {
-    let config_text = match &args.config {
-        Some(path) => read_file(path)?,
-        None => tandem::config::PAPER_TOML.as_bytes().to_vec(),
-    };
-    let entries = [
-        (metadata::RUN_VERSION, env!("CARGO_PKG_VERSION").to_string()),
-        (metadata::RUN_ID, run.to_string()),
-        (
-            metadata::RUN_SCENARIO_ID,
-            format!("{:016x}", config.scenario_id()),
-        ),
-        (metadata::RUN_RATE_HZ, config.timing.rate_hz.to_string()),
-        (metadata::RUN_PLANT_FINGERPRINT, config.plant.fingerprint()),
-        (
-            metadata::RUN_STEPPER_VERSION,
-            tandem::pwa_stepper::STEPPER_VERSION.to_string(),
-        ),
-        (metadata::RUN_CONFIG, config.to_toml()),
-        (
-            metadata::RUN_MASTER_SAMPLE_TYPE,
-            tandem_runtime::wire::MASTER_SAMPLE_TYPE.to_string(),
-        ),
-        (
-            metadata::RUN_SLAVE_SAMPLE_TYPE,
-            tandem_runtime::wire::SLAVE_SAMPLE_TYPE.to_string(),
-        ),
-    ];
-    let mut metadata = vec![(metadata::RUN.to_string(), owned(entries))];
-    let toml = "application/toml".to_string();
-    let mut attachments = vec![("config.toml".to_string(), toml.clone(), config_text)];
-    if let Some(gains) = args.gain.resolve(&config.plant)? {
-        let mut entries = owned([
-            (metadata::GAIN_K, format!("{:?}", [gains.k.as_slice()])),
-            (metadata::GAIN_METHOD, gains.method.to_string()),
-            (
-                metadata::GAIN_PLANT_FINGERPRINT,
-                gains.plant_fingerprint.clone(),
-            ),
-            (metadata::GAIN_ORIGIN, gains.origin.clone()),
-        ]);
-        if let Some(rate) = gains.certified_decay_rate {
-            entries.insert(
-                metadata::GAIN_CERTIFIED_DECAY_RATE.to_string(),
-                rate.to_string(),
-            );
-        }
-        if let Some(region) = &gains.certified_box {
-            entries.insert(metadata::GAIN_CERTIFIED_BOX.to_string(), region.describe());
-        }
-        let coverage = gains.coverage(&config.plant);
-        entries.insert(
-            metadata::GAIN_OBJECT_CERTIFIED.to_string(),
-            coverage.is_certified().to_string(),
-        );
-        entries.insert(
-            metadata::GAIN_CERTIFICATE.to_string(),
-            coverage.describe(&gains),
-        );
-        metadata.push((metadata::GAINS.to_string(), entries));
-        let text = match &args.gain.gains {
-            Some(path) => read_file(path)?,
-            None => gains.to_toml().into_bytes(),
-        };
-        attachments.push(("gains.toml".to_string(), toml, text));
-    }
-    Ok((metadata, attachments))
-}
-
 fn layout_command(args: LayoutArgs) -> Result<(), Failure> {
     tandem_cli::check_output("--output", &args.output)?;
     let header = read::header(&args.file).map_err(unreadable)?;
@@ -326,36 +251,6 @@ fn layout_command(args: LayoutArgs) -> Result<(), Failure> {
     };
     std::fs::write(&args.output, text)
         .map_err(|e| Failure::runtime(format!("cannot write {}: {e}", args.output.display())))
-}
-
-/// A model's run: its records, and its channels (exit 2 for a name that
-/// clashes with a channel's field, or a preset, which is the family's).
-fn model_run_records(
-    args: &RecordArgs,
-    run: &RunId,
-    config: &ModelConfig,
-) -> Result<(Records, Option<ModelChannels>), Failure> {
-    if args.gain.preset.is_some() {
-        return Err(Failure::usage(format!(
-            "--preset names the paper's published gains; model {} takes --gains FILE",
-            config.model.name
-        )));
-    }
-    let config_text = match &args.config {
-        Some(path) => read_file(path)?,
-        None => config.to_toml(&config.model_path).into_bytes(),
-    };
-    let run_id = run.to_string();
-    let records = model_records(config_text, config, &run_id, args.gain.gains.as_deref())?;
-    let channels = ModelChannels::of(&config.model).map_err(Failure::usage)?;
-    Ok((records, Some(channels)))
-}
-
-fn owned<const N: usize>(entries: [(&str, String); N]) -> BTreeMap<String, String> {
-    entries
-        .into_iter()
-        .map(|(k, v)| (k.to_string(), v))
-        .collect()
 }
 
 /// The file, with the live view on it when asked for (started first: a
@@ -388,19 +283,34 @@ fn open_sink(args: &RecordArgs, channels: Option<ModelChannels>) -> Result<McapS
     Ok(sink)
 }
 
-fn record_command(args: RecordArgs) -> Result<(), Failure> {
-    let run = RunId::new(&args.run_id).map_err(|e| Failure::usage(format!("--run-id: {e}")))?;
+/// The run the flags name, what the recording says of it before any
+/// sample, and a model's channels (the paper's are the typed schemas').
+fn recorded_run(
+    args: &RecordArgs,
+    run: &RunId,
+) -> Result<(RunConfig, Records, Option<ModelChannels>), Failure> {
     let mut config = RunConfig::load_or_paper(args.config.as_deref())?;
     if let Some(rate) = args.rate {
         config.timing_mut().rate_hz = rate;
         config.validate()?;
     }
-    let ((metadata, attachments), channels) = match &config {
-        RunConfig::Family(family) => (run_records(&args, &run, family)?, None),
-        RunConfig::Model(model) => model_run_records(&args, &run, model)?,
+    let config_text = match &args.config {
+        Some(path) => read_file(path)?,
+        None => tandem::config::PAPER_TOML.as_bytes().to_vec(),
     };
+    let records = run_records(&config, &run.to_string(), config_text, &args.gain)?;
+    let channels = match config.plant_file() {
+        Some(_) => None,
+        None => Some(ModelChannels::of(config.model()).map_err(Failure::usage)?),
+    };
+    Ok((config, records, channels))
+}
+
+fn record_command(args: RecordArgs) -> Result<(), Failure> {
+    let run = RunId::new(&args.run_id).map_err(|e| Failure::usage(format!("--run-id: {e}")))?;
+    let (config, (metadata, attachments), channels) = recorded_run(&args, &run)?;
     let timing = *config.timing();
-    let ours = tandem_runtime::wire::ModelTag::of(&config.model());
+    let ours = tandem_runtime::wire::ModelTag::of(config.model());
     let stop = tandem_runtime::lifecycle::stop_flag()?;
     // Before the live server's threads start, so they inherit the idle priority.
     tandem_recorder::record::yield_to_the_loop();

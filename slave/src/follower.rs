@@ -114,7 +114,7 @@ impl Follower {
             params,
             rate_hz: run.timing().rate_hz,
             scenario: run.scenario_id(),
-            model: ModelTag::of(&run.model()),
+            model: ModelTag::of(run.model()),
             slave: Slave::new(run, k),
             phase: Phase::AwaitingFirst,
             last: None,
@@ -428,7 +428,7 @@ mod tests {
 
     /// The master's real samples for ticks 0..n, published on time.
     fn master_samples(config: &Config, n: u64, flags: Flags) -> Vec<MasterSample> {
-        let mut master = Master::new(&RunConfig::Family(*config));
+        let mut master = Master::new(&RunConfig::of_plant_file(*config).unwrap());
         let last_tick = config.timing.last_tick();
         (0..n)
             .map(|k| {
@@ -470,7 +470,12 @@ mod tests {
 
     /// A follower of the family's `config`.
     fn family_follower(params: Params, config: &Config, k: DMatrix<f64>, now_ns: u64) -> Follower {
-        Follower::new(params, &RunConfig::Family(*config), &k, now_ns)
+        Follower::new(
+            params,
+            &RunConfig::of_plant_file(*config).unwrap(),
+            &k,
+            now_ns,
+        )
     }
 
     fn follower(config: &Config) -> Follower {
@@ -482,7 +487,8 @@ mod tests {
         let mut config = Config::default();
         config.timing.duration_s = 2.0;
         let mut f = follower(&config);
-        let reference: Vec<_> = LoopSimulation::new(&RunConfig::Family(config), &gain()).collect();
+        let reference: Vec<_> =
+            LoopSimulation::new(&RunConfig::of_plant_file(config).unwrap(), &gain()).collect();
         for (sample, tick) in master_samples(&config, 2001, Flags::empty())
             .iter()
             .zip(&reference)
@@ -507,7 +513,7 @@ mod tests {
         // late; the rest at 3 µs. The final one is not held: no tick follows.
         let late = |k: u64| (100..=104).contains(&k) || k == 700 || k == 2000;
         let held: Vec<u64> = (0..2000).filter(|&k| late(k)).collect();
-        let run = RunConfig::Family(config);
+        let run = RunConfig::of_plant_file(config).unwrap();
         let reference = LoopSimulation::replaying_held(&run, &gain(), held.clone());
         let ideal = LoopSimulation::new(&run, &gain());
         for (sample, tick) in master_samples(&config, 2001, Flags::empty())
@@ -572,7 +578,7 @@ mod tests {
         let config = Config::default();
         let samples = master_samples(&config, 10, Flags::empty());
         let mut f = follower(&config);
-        let mut side = Slave::new(&RunConfig::Family(config), &gain());
+        let mut side = Slave::new(&RunConfig::of_plant_file(config).unwrap(), &gain());
         for s in &samples[..5] {
             let a = answer(&mut f, s);
             side.advance(&a.input.into());
@@ -610,7 +616,7 @@ mod tests {
                 publish_ns: T0 + k * PERIOD,
                 scenario: run.scenario_id(),
                 stream: 1,
-                model: ModelTag::of(&run.model()),
+                model: ModelTag::of(run.model()),
                 state: master.state().into(),
                 input: master.input().into(),
                 mode: master.mode(),

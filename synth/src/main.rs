@@ -10,7 +10,6 @@ mod robustness;
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use std::path::PathBuf;
 use tandem::model_config::ModelConfig;
-use tandem::run_config::RunConfig;
 use tandem_cli::{Exit, Failure, run_main};
 use tandem_synth::certificate_check::MARGIN;
 use tandem_synth::outcome::{SolverRun, Tradeoff, TradeoffRow};
@@ -228,13 +227,12 @@ fn on_the_model(
     common: &Common,
     command: impl FnOnce(&ModelConfig, model_cli::GainsOutput) -> Result<(), Failure>,
 ) -> Result<(), Failure> {
-    match model_cli::object(common)? {
-        RunConfig::Family(config) => command(
-            &ModelConfig::paper(&config)?,
-            model_cli::GainsOutput::Family(&config.plant),
-        ),
-        RunConfig::Model(found) => command(&found, model_cli::GainsOutput::Model),
-    }
+    let run = model_cli::object(common)?;
+    let output = match run.plant_file() {
+        Some(config) => model_cli::GainsOutput::PlantFile(config.plant),
+        None => model_cli::GainsOutput::Model,
+    };
+    command(run.model_config(), output)
 }
 
 fn solve(args: SolveArgs) -> Result<(), Failure> {

@@ -36,10 +36,11 @@ use tandem_synth::sampled::LoopMaps;
 /// the paper's scenario.
 pub fn object(common: &Common) -> Result<RunConfig, Failure> {
     let object = match &common.model {
-        Some(path) => RunConfig::Model(ModelConfig::of_model_file(path)?),
+        Some(path) => RunConfig::of_model(ModelConfig::of_model_file(path)?),
         None => RunConfig::load_or_paper(common.config.as_deref())?,
     };
-    if let RunConfig::Model(found) = &object {
+    if object.plant_file().is_none() {
+        let found = object.model_config();
         for warning in &found.model.warnings {
             eprintln!(
                 "tandem-synth: warning: {}: {warning}",
@@ -50,13 +51,10 @@ pub fn object(common: &Common) -> Result<RunConfig, Failure> {
     Ok(object)
 }
 
-/// The object as a model: a family config (or none, the paper's) is the
-/// built-in `models/paper.toml` at its parameters.
+/// The object as a model: a `[plant]` config (or none, the paper's) is
+/// the built-in `models/paper.toml` at its parameters.
 pub fn model_object(common: &Common) -> Result<ModelConfig, Failure> {
-    match object(common)? {
-        RunConfig::Family(config) => Ok(ModelConfig::paper(&config)?),
-        RunConfig::Model(found) => Ok(found),
-    }
+    Ok(object(common)?.model_config().clone())
 }
 
 fn refused(e: Refusal) -> Failure {
@@ -222,11 +220,11 @@ fn save(
     Ok(())
 }
 
-/// Where `certify -o` writes: a model's gains file, or, for a family
-/// config, the family's format that the loop processes read.
-pub enum GainsOutput<'a> {
+/// Where `certify -o` writes: a model's gains file, or, for a `[plant]`
+/// config, the paper's gains format, checked against that plant.
+pub enum GainsOutput {
     Model,
-    Family(&'a PlantParams),
+    PlantFile(PlantParams),
 }
 
 /// `certify -o` of a family config: the gain as the family's file, with
@@ -335,7 +333,7 @@ pub fn certify(
     if let Some(path) = &args.output {
         match output {
             GainsOutput::Model => save(&certified, model, &k, path, args.common.json)?,
-            GainsOutput::Family(plant) => save_family(args, &certified, &k, plant, path)?,
+            GainsOutput::PlantFile(plant) => save_family(args, &certified, &k, &plant, path)?,
         }
     }
     Ok(())
@@ -437,8 +435,8 @@ pub fn solve(args: &SolveArgs, found: &ModelConfig, output: GainsOutput) -> Resu
     if let Some(path) = &args.output {
         match output {
             GainsOutput::Model => save(&certified, model, &k, path, args.common.json)?,
-            GainsOutput::Family(plant) => {
-                let mut gains = family_gains(&certified, &k, plant);
+            GainsOutput::PlantFile(plant) => {
+                let mut gains = family_gains(&certified, &k, &plant);
                 gains.solver = certified.solver.as_ref().map(|run| SolverFigures {
                     solver: "clarabel".into(),
                     status: run.status.clone(),
@@ -451,7 +449,7 @@ pub fn solve(args: &SolveArgs, found: &ModelConfig, output: GainsOutput) -> Resu
                     let region = ParamBox::parse(text).map_err(|e| {
                         Failure::usage(format!("--uncertain {e} (in the family's gains file)"))
                     })?;
-                    gains.certified_box = Some(region.completed(plant));
+                    gains.certified_box = Some(region.completed(&plant));
                 }
                 gains.save(path)?;
                 if !args.common.json {

@@ -2,7 +2,6 @@
 //! `models/paper.toml`.
 
 use nalgebra::DMatrix;
-use tandem::Config;
 use tandem::gains::{K_COMPARISON, K_PAPER};
 use tandem::loop_sim::LoopSimulation;
 use tandem::model_box::ModelBox;
@@ -46,8 +45,7 @@ fn theorem_gain_is_hurwitz_and_synchronizes_by_five_seconds() {
         for radius in LoopMaps::of_model(&model, &k, 1e-3).spectral_radii() {
             assert!(radius < 1.0);
         }
-        let ticks: Vec<_> =
-            LoopSimulation::new(&RunConfig::Family(Config::default()), &k).collect();
+        let ticks: Vec<_> = LoopSimulation::new(&RunConfig::paper(), &k).collect();
         let errors = [5_000, 20_000].map(|tick| ticks[tick].error().norm());
         assert!(
             errors[0] < bound_at_5s,

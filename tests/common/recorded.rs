@@ -27,7 +27,7 @@ pub fn paper_scenario(preset: &str, duration_s: f64) -> (RunConfig, DMatrix<f64>
     )
     .unwrap();
     let k = DMatrix::from_row_slice(1, 4, gains.k.as_slice());
-    (RunConfig::Family(config), k)
+    (RunConfig::of_plant_file(config).unwrap(), k)
 }
 
 /// Every sample of a complete recording equals `simulation`'s, bit for bit.
