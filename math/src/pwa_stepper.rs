@@ -229,7 +229,11 @@ where
         let mut remaining = duration;
         let mut mode = self.entering_mode(x, input, guess);
         loop {
-            let end = self.flow(mode, input, remaining).apply(x);
+            let end = if remaining == self.period {
+                self.full_period(mode, input, x)
+            } else {
+                self.flow(mode, input, remaining).apply(x)
+            };
             let exit = (step.crossings < MAX_CROSSINGS_PER_STEP)
                 .then(|| self.first_exit(x, &end, mode, input, remaining))
                 .flatten();
@@ -250,16 +254,36 @@ where
         }
     }
 
+    /// The state a full period on from `x`, by the maps made once for it
+    /// (without copying them: the step's common path).
+    fn full_period(
+        &self,
+        mode: usize,
+        input: &InputVector,
+        x: &SVector<f64, N>,
+    ) -> SVector<f64, N> {
+        let m = &self.modes[mode];
+        m.phi * x + self.full_period_gamma(m, input)
+    }
+
+    /// `gamma_b + gamma_u u`, summed in the order every replay sums it.
+    fn full_period_gamma(&self, m: &Mode<N>, input: &InputVector) -> SVector<f64, N> {
+        let mut gamma = m.gamma_b;
+        for (column, u) in m.gamma_u.iter().zip(input.iter()).take(self.inputs) {
+            gamma += column * *u;
+        }
+        gamma
+    }
+
     /// The flow over `tau`: the maps made once for a full period, an
     /// exponential otherwise.
     fn flow(&self, mode: usize, input: &InputVector, tau: f64) -> Flow<N> {
         let m = &self.modes[mode];
         if tau == self.period {
-            let mut gamma = m.gamma_b;
-            for (column, u) in m.gamma_u.iter().zip(input.iter()).take(self.inputs) {
-                gamma += column * *u;
+            Flow {
+                phi: m.phi,
+                gamma: self.full_period_gamma(m, input),
             }
-            Flow { phi: m.phi, gamma }
         } else {
             Size::<N>::flow(&m.a, &self.drift(mode, input), tau)
         }
