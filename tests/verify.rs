@@ -7,7 +7,7 @@
 mod common;
 
 use common::exit::assert_exit;
-use common::recorded::{nudge_v, parts_of, recorded_with, rewrite, verify};
+use common::recorded::{nudge_v, parts_of, recorded_as, recorded_with, rewrite, verify};
 use std::path::PathBuf;
 use std::process::Command;
 use tandem_cli::Exit;
@@ -342,4 +342,49 @@ fn recordings_made_by_the_release_before_verify_and_report_with_their_verdicts()
             String::from_utf8_lossy(&report.stderr)
         );
     }
+}
+
+#[test]
+fn a_v2_recording_holds_two_messages_a_tick_verifies_bit_for_bit_and_reads_as_its_v1_twin() {
+    let scratch = Scratch::new("verify-v2");
+    let v1 = recorded_as(&scratch, "v1.mcap", 3.0, None, Some("json"));
+    let v2 = recorded_as(&scratch, "v2.mcap", 3.0, None, Some("protobuf"));
+    let (out, json) = verify(&v2);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let verdict = &json["verdicts"][0];
+    assert_eq!(verdict["replay"]["compared"], 3001);
+    assert_eq!(verdict["replay"]["identical"], 3001);
+
+    let load = |file: &PathBuf| tandem_format::read::Recording::load_with_raw(file).unwrap();
+    let (old, new) = (load(&v1), load(&v2));
+    let ticks = |r: &tandem_format::read::Recording, topic: &str| {
+        r.raw.iter().filter(|m| m.topic == topic).count()
+    };
+    assert_eq!(ticks(&new, "/master/tick"), 3001);
+    assert_eq!(ticks(&new, "/slave/tick"), 3001);
+    assert_eq!(ticks(&new, "/master/state") + ticks(&new, "/sync/error"), 0);
+    assert_eq!(ticks(&old, "/master/state"), 3001);
+    // A lockstep run is the same run twice: every value the reader gives
+    // is the same bit for bit, whichever format held it.
+    let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+    assert_eq!(old.master.len(), new.master.len());
+    for (a, b) in old.master.iter().zip(&new.master) {
+        assert_eq!((a.seq, a.mode, a.flags), (b.seq, b.mode, b.flags));
+        assert_eq!(bits(a.x.as_slice()), bits(b.x.as_slice()), "x at {}", a.seq);
+        assert_eq!(bits(a.u.as_slice()), bits(b.u.as_slice()), "u at {}", a.seq);
+    }
+    assert_eq!(old.error.len(), new.error.len());
+    for (a, b) in old.error.iter().zip(&new.error) {
+        assert_eq!(bits(a.e.as_slice()), bits(b.e.as_slice()), "e at {}", a.seq);
+        assert_eq!(a.norm.to_bits(), b.norm.to_bits(), "|e| at {}", a.seq);
+    }
+    for (a, b) in old.control.iter().zip(&new.control) {
+        assert_eq!(bits(a.v.as_slice()), bits(b.v.as_slice()), "v at {}", a.seq);
+    }
+    assert_eq!(old.timing.len(), new.timing.len());
+    assert_eq!(old.slave.len(), new.slave.len());
 }

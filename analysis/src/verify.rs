@@ -169,7 +169,10 @@ pub fn rebuild(run: &FileInfo) -> Result<RebuiltRun, String> {
                 config: Box::new(family),
                 gains: Box::new(gains.map_err(gains_error)?),
             };
-            (object, ChannelFields::family())
+            (
+                object,
+                ChannelFields::family().in_format(record.tick_format),
+            )
         }
         None => {
             let model = config.model_config();
@@ -181,7 +184,8 @@ pub fn rebuild(run: &FileInfo) -> Result<RebuiltRun, String> {
                 gains_text,
                 model_text: model_text.clone().unwrap_or_default(),
             };
-            (object, ChannelFields::of_model(&model.model)?)
+            let fields = ChannelFields::of_model(&model.model)?;
+            (object, fields.in_format(record.tick_format))
         }
     };
     Ok(RebuiltRun {
@@ -715,6 +719,7 @@ mod tests {
             stepper_version: Some(tandem::pwa_stepper::STEPPER_VERSION.to_string()),
             master_sample_type: tandem_runtime::wire::MASTER_SAMPLE_TYPE.into(),
             slave_sample_type: tandem_runtime::wire::SLAVE_SAMPLE_TYPE.into(),
+            tick_format: tandem_format::tick_format::TickFormat::V1Json,
         };
         (run.metadata).insert(tandem_format::metadata::RUN.into(), record.entries());
         run.metadata

@@ -12,4 +12,8 @@ pub mod read;
 pub mod run_record;
 pub mod schema;
 pub mod stream;
+pub mod tick_channels;
+pub mod tick_format;
+pub mod tick_proto;
+pub mod tick_values;
 pub mod ticks;

@@ -8,6 +8,7 @@ pub use crate::damage::{Damage, DamageKind};
 pub use crate::file_info::FileInfo;
 use crate::parts::{FileId, PartChain};
 use crate::schema::*;
+use crate::tick_proto::SlaveTickMessage;
 use crate::ticks::{ChannelFields, ControlTick, ErrorTick, MasterTick, SlaveTick, VectorTick};
 use mcap::records::Record;
 use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
@@ -53,14 +54,35 @@ pub enum Sample {
     Other,
 }
 
-impl From<VectorTick> for Sample {
-    fn from(tick: VectorTick) -> Self {
-        match tick {
+/// The samples of one message: one, or the four a v2 `/slave/tick` holds.
+enum Decoded {
+    One(Sample),
+    SlaveTick(Box<SlaveTickMessage>),
+}
+
+impl Decoded {
+    fn of(tick: VectorTick) -> Self {
+        Self::One(match tick {
             VectorTick::Master(t) => Sample::Master(t),
             VectorTick::Slave(t) => Sample::Slave(t),
             VectorTick::Error(t) => Sample::Error(t),
             VectorTick::Control(t) => Sample::Control(t),
+            VectorTick::SlaveTick(m) => return Self::SlaveTick(Box::new(m)),
+        })
+    }
+
+    /// Each sample in v1's channel order (state, error, control, timing).
+    fn visit(self, stored: &Stored<'_>, visit: &mut impl Visit) {
+        match self {
+            Self::One(sample) => visit.sample(&sample, stored),
+            Self::SlaveTick(m) => {
+                visit.sample(&Sample::Slave(m.state), stored);
+                visit.sample(&Sample::Error(m.error), stored);
+                visit.sample(&Sample::Control(m.control), stored);
+                visit.sample(&Sample::Timing(m.timing), stored);
+            }
         }
+        visit.message(stored);
     }
 }
 
@@ -76,6 +98,9 @@ pub struct Stored<'a> {
 /// What a reader does with the file's messages, in file order.
 pub trait Visit {
     fn sample(&mut self, sample: &Sample, stored: &Stored<'_>);
+
+    /// After a message's samples: the message itself, once.
+    fn message(&mut self, _stored: &Stored<'_>) {}
 }
 
 /// Reads no message.
@@ -90,6 +115,11 @@ impl<A: Visit, B: Visit> Visit for (A, B) {
     fn sample(&mut self, sample: &Sample, stored: &Stored<'_>) {
         self.0.sample(sample, stored);
         self.1.sample(sample, stored);
+    }
+
+    fn message(&mut self, stored: &Stored<'_>) {
+        self.0.message(stored);
+        self.1.message(stored);
     }
 }
 
@@ -389,7 +419,7 @@ impl<V: Visit> Walk<'_, V> {
                 })?;
                 self.info.messages += 1;
                 self.info.last_publish_ns = self.info.last_publish_ns.max(header.publish_time);
-                visit.sample(&sample, &stored);
+                sample.visit(&stored, &mut **visit);
             }
             _ => {}
         }
@@ -412,22 +442,22 @@ impl<V: Visit> Walk<'_, V> {
     }
 }
 
-fn decode(fields: &ChannelFields, stored: &Stored<'_>) -> Result<Sample, String> {
+fn decode(fields: &ChannelFields, stored: &Stored<'_>) -> Result<Decoded, String> {
     fn json<T: serde::de::DeserializeOwned>(data: &[u8]) -> Result<T, String> {
         serde_json::from_slice(data).map_err(|e| e.to_string())
     }
     if let Some(vector) = fields.decode(stored.topic, stored.data) {
-        return vector.map(Sample::from);
+        return vector.map(Decoded::of);
     }
     let data = stored.data;
-    Ok(match stored.topic {
+    Ok(Decoded::One(match stored.topic {
         LOOP_TIMING => Sample::Timing(json(data)?),
         MASTER_STATS => Sample::MasterStats(json(data)?),
         SLAVE_STATS => Sample::SlaveStats(json(data)?),
         BRIDGE_STATS => Sample::BridgeStats(json(data)?),
         EVENTS => Sample::Event(json(data)?),
         _ => Sample::Other,
-    })
+    }))
 }
 
 /// One recorded run, whole in memory: for tests and small files (`report`
@@ -472,8 +502,11 @@ struct Collect {
 }
 
 impl Visit for Collect {
-    fn sample(&mut self, sample: &Sample, stored: &Stored<'_>) {
+    fn sample(&mut self, sample: &Sample, _: &Stored<'_>) {
         self.run.push(sample.clone());
+    }
+
+    fn message(&mut self, stored: &Stored<'_>) {
         if self.keep_raw {
             self.run.raw.push(RawMessage {
                 topic: stored.topic.to_string(),

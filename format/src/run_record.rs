@@ -4,6 +4,7 @@
 //! are those recordings have always had, so earlier readers read them.
 
 use crate::metadata as names;
+use crate::tick_format::TickFormat;
 use std::collections::BTreeMap;
 use tandem::gain_method::GainMethod;
 
@@ -35,6 +36,8 @@ pub struct RunRecord {
     pub stepper_version: Option<String>,
     pub master_sample_type: String,
     pub slave_sample_type: String,
+    /// The per-tick messages' format; recordings before v2 name none.
+    pub tick_format: TickFormat,
 }
 
 /// What a gain was made for: a plant's fingerprint or a model's.
@@ -121,6 +124,11 @@ impl RunRecord {
             names::RUN_SLAVE_SAMPLE_TYPE,
             &self.slave_sample_type,
         );
+        put(
+            &mut out,
+            crate::tick_format::ENTRY,
+            self.tick_format.entry(),
+        );
         out
     }
 
@@ -153,6 +161,9 @@ impl RunRecord {
             stepper_version: optional(entries, record, names::RUN_STEPPER_VERSION)?,
             master_sample_type: get(names::RUN_MASTER_SAMPLE_TYPE)?,
             slave_sample_type: get(names::RUN_SLAVE_SAMPLE_TYPE)?,
+            tick_format: TickFormat::of_entry(
+                entries.get(crate::tick_format::ENTRY).map(String::as_str),
+            )?,
         })
     }
 }
@@ -243,6 +254,7 @@ mod tests {
             stepper_version: stepper.map(String::from),
             master_sample_type: "m".into(),
             slave_sample_type: "s".into(),
+            tick_format: TickFormat::V2Protobuf,
         }
     }
 

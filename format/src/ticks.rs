@@ -9,10 +9,12 @@
 use crate::file_info::FileInfo;
 use crate::model_channels::{Field, ModelChannels};
 use crate::schema::{MASTER_STATE, SLAVE_CONTROL, SLAVE_STATE, SYNC_ERROR};
+use crate::tick_format::TickFormat;
+use crate::tick_proto::{MASTER_TICK, SLAVE_TICK, SlaveTickMessage, TickProto};
+pub use crate::tick_values::{ControlTick, ErrorTick, MasterTick, SlaveTick};
 use serde::de::{self, DeserializeSeed, MapAccess, Visitor};
 use tandem::pwa::{MAX_INPUTS, MAX_STATES, PwaModel};
 use tandem::pwa_integrate::{InputVector, StateVector};
-use tandem_runtime::wire::Flags;
 
 /// A message of one of the vector channels, decoded.
 #[derive(Debug, Clone)]
@@ -21,58 +23,8 @@ pub enum VectorTick {
     Slave(SlaveTick),
     Error(ErrorTick),
     Control(ControlTick),
-}
-
-/// A master tick: x_k and u_k at capacity (zeros past the model's own).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct MasterTick {
-    pub t: f64,
-    pub seq: u64,
-    pub x: StateVector,
-    pub u: InputVector,
-    pub mode: u32,
-    pub flags: u32,
-}
-
-impl MasterTick {
-    /// The flags as the type the samples carry.
-    pub fn flags(&self) -> Flags {
-        Flags::from_bits_retain(self.flags)
-    }
-}
-
-/// The slave's state y_k answering master tick `master_seq`.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct SlaveTick {
-    pub t: f64,
-    pub seq: u64,
-    pub master_seq: u64,
-    pub y: StateVector,
-    pub mode: u32,
-    pub flags: u32,
-}
-
-impl SlaveTick {
-    pub fn flags(&self) -> Flags {
-        Flags::from_bits_retain(self.flags)
-    }
-}
-
-/// The error e_k = y_k - x_k and its norm, as recorded.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct ErrorTick {
-    pub t: f64,
-    pub seq: u64,
-    pub e: StateVector,
-    pub norm: f64,
-}
-
-/// The slave's control v_k = u_k + K e_k.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct ControlTick {
-    pub t: f64,
-    pub seq: u64,
-    pub v: InputVector,
+    /// A v2 `/slave/tick`: what v1's four slave channels carried.
+    SlaveTick(SlaveTickMessage),
 }
 
 /// The fields of a recording's vector channels: the family's, or its
@@ -80,6 +32,9 @@ pub struct ControlTick {
 #[derive(Debug, Clone, PartialEq)]
 pub struct ChannelFields {
     channels: ModelChannels,
+    format: TickFormat,
+    /// v2's coder of this model's messages.
+    proto: TickProto,
     /// None: the paper's family.
     model: Option<String>,
     /// The master's values: its states, then its inputs.
@@ -110,6 +65,8 @@ impl ChannelFields {
             .chain(names(channels.inputs()))
             .collect();
         Self {
+            format: TickFormat::V1Json,
+            proto: TickProto::of(&channels),
             slave: names(channels.states()).collect(),
             error: names(channels.errors()).collect(),
             control: names(channels.controls()).collect(),
@@ -120,12 +77,31 @@ impl ChannelFields {
     }
 
     /// The fields of the recording `info` describes (a header): its model's
-    /// when its metadata names one, the family's otherwise.
+    /// when its metadata names one, the family's otherwise, in the format
+    /// its metadata names.
     pub fn of_file(info: &FileInfo) -> Result<Self, String> {
-        match Self::recorded_model(info)? {
-            Some(model) => Self::of_model(&model),
-            None => Ok(Self::family()),
-        }
+        let fields = match Self::recorded_model(info)? {
+            Some(model) => Self::of_model(&model)?,
+            None => Self::family(),
+        };
+        Ok(fields.in_format(Self::recorded_format(info)?))
+    }
+
+    /// These fields as `format` writes them.
+    pub fn in_format(self, format: TickFormat) -> Self {
+        Self { format, ..self }
+    }
+
+    pub fn format(&self) -> TickFormat {
+        self.format
+    }
+
+    /// The per-tick format a recording's `tandem` record names.
+    pub fn recorded_format(info: &FileInfo) -> Result<TickFormat, String> {
+        let run = info.metadata.get(crate::metadata::RUN);
+        let entry = run.and_then(|run| run.get(crate::tick_format::ENTRY));
+        TickFormat::of_entry(entry.map(String::as_str))
+            .map_err(|e| format!("{}: {e}", info.path.display()))
     }
 
     /// The model a recording names and attaches; None for the family's.
@@ -165,6 +141,17 @@ impl ChannelFields {
 
     /// A message of one of the vector channels; None for any other topic.
     pub(crate) fn decode(&self, topic: &str, data: &[u8]) -> Option<Result<VectorTick, String>> {
+        match self.format {
+            TickFormat::V1Json => self.decode_json(topic, data),
+            TickFormat::V2Protobuf => match topic {
+                MASTER_TICK => Some(self.proto.decode_master(data).map(VectorTick::Master)),
+                SLAVE_TICK => Some(self.proto.decode_slave(data).map(VectorTick::SlaveTick)),
+                _ => None,
+            },
+        }
+    }
+
+    fn decode_json(&self, topic: &str, data: &[u8]) -> Option<Result<VectorTick, String>> {
         let (names, scalars): (&[String], &[Key]) = match topic {
             MASTER_STATE => (&self.master, &[Key::T, Key::Seq, Key::Mode, Key::Flags]),
             SLAVE_STATE => (

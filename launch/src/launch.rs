@@ -260,6 +260,8 @@ pub struct Recorder {
     pub duration: Option<f64>,
     /// `--split-seconds`: a new part of the recording this often.
     pub split_seconds: Option<f64>,
+    /// `--format`: `json` (v1) or `protobuf` (v2).
+    pub format: Option<String>,
 }
 
 impl Recorder {
@@ -291,7 +293,8 @@ impl Launch for Recorder {
             .value("live", &self.live)
             .switch("progress", self.progress)
             .value("duration", &self.duration)
-            .value("split-seconds", &self.split_seconds);
+            .value("split-seconds", &self.split_seconds)
+            .value("format", &self.format);
         argv.0
     }
 }

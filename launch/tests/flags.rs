@@ -97,6 +97,7 @@ fn every_recorder_and_probe_field_is_a_flag_of_the_binary() {
         progress: true,
         duration: Some(2.0),
         split_seconds: Some(60.0),
+        format: Some("protobuf".into()),
     };
     assert_known("tandem-recorder", Some("record"), recorder.argv());
     let report = Report {

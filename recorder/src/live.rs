@@ -1,5 +1,5 @@
 //! The live view: every recorded channel also served over the Foxglove
-//! WebSocket protocol, with the same schemas and messages as the file.
+//! WebSocket protocol, with the same channels and messages as the file.
 //!
 //! The protocol is the `foxglove` crate's server (Foxglove's own SDK), not
 //! ours: it keeps a queue per client and drops the oldest messages of a slow
@@ -11,7 +11,7 @@ use foxglove::{ChannelBuilder, Context, PartialMetadata, RawChannel, Schema, Web
 use std::collections::BTreeMap;
 use std::net::SocketAddr;
 use std::sync::Arc;
-use tandem_format::schema;
+use tandem_format::tick_channels::ChannelSpec;
 
 /// Where `--live` serves when given no address: Foxglove's default.
 pub const DEFAULT_ADDR: &str = "127.0.0.1:8765";
@@ -44,7 +44,8 @@ pub struct Live {
 }
 
 impl Live {
-    pub fn start(addr: SocketAddr) -> Result<Self, LiveError> {
+    /// Serves `specs`, the channels the file registers.
+    pub fn start(addr: SocketAddr, specs: &[ChannelSpec]) -> Result<Self, LiveError> {
         let runtime = tokio::runtime::Builder::new_multi_thread()
             .worker_threads(1)
             .thread_name("tandem-live")
@@ -54,18 +55,18 @@ impl Live {
         // A context of our own: nothing else in the process logs into it.
         let context = Context::new();
         let mut channels = BTreeMap::new();
-        for (topic, name, schema_json) in schema::channels() {
-            let text = serde_json::to_vec(&schema_json).expect("schemas serialize");
-            let channel = ChannelBuilder::new(topic)
-                .schema(Schema::new(name, "jsonschema", text))
-                .message_encoding("json")
+        for spec in specs {
+            let schema = Schema::new(spec.schema_name, spec.schema_encoding, spec.schema.clone());
+            let channel = ChannelBuilder::new(spec.topic)
+                .schema(schema)
+                .message_encoding(spec.message_encoding)
                 .context(&context)
                 .build_raw()
                 .map_err(|e| LiveError::Server {
                     addr,
                     reason: e.to_string(),
                 })?;
-            channels.insert(topic, channel);
+            channels.insert(spec.topic, channel);
         }
         let server = WebSocketServer::new()
             .name("tandem-recorder")

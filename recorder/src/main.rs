@@ -10,8 +10,9 @@ use tandem_analysis::plots::{self, Curves};
 use tandem_analysis::signals::Signals;
 use tandem_analysis::verify::{self, Judgement, Verifier, VerifyError, VerifyOutput, Word};
 use tandem_cli::{Exit, Failure, run_main};
-use tandem_format::model_channels::ModelChannels;
 use tandem_format::read::{self, FileInfo, ReadError, Visit};
+use tandem_format::tick_channels::TickChannels;
+use tandem_format::tick_format::TickFormat;
 use tandem_format::ticks::ChannelFields;
 use tandem_recorder::live::Live;
 use tandem_recorder::record::{RecordOptions, record};
@@ -113,6 +114,29 @@ struct RecordArgs {
     /// with a part (about 4 KB a second) and no further.
     #[arg(long, default_value_t = 120.0, value_parser = tandem_runtime::cli::timeout_seconds)]
     split_seconds: f64,
+    /// The per-tick messages: v1's five JSON messages a tick, or v2's one
+    /// protobuf message a tick a side (docs/recording.md).
+    #[arg(long, value_enum, default_value_t = RecordingFormat::Json)]
+    format: RecordingFormat,
+}
+
+/// `--format`'s values.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum RecordingFormat {
+    // v1: JSON on /master/state, /slave/state, /sync/error, /slave/control
+    // and /loop/timing.
+    Json,
+    // v2: protobuf on /master/tick and /slave/tick.
+    Protobuf,
+}
+
+impl RecordingFormat {
+    fn tick_format(self) -> TickFormat {
+        match self {
+            Self::Json => TickFormat::V1Json,
+            Self::Protobuf => TickFormat::V2Protobuf,
+        }
+    }
 }
 
 #[derive(Args)]
@@ -255,10 +279,10 @@ fn layout_command(args: LayoutArgs) -> Result<(), Failure> {
 
 /// The file, with the live view on it when asked for (started first: a
 /// taken address leaves no half-written recording).
-fn open_sink(args: &RecordArgs, channels: Option<ModelChannels>) -> Result<McapSink, Failure> {
+fn open_sink(args: &RecordArgs, ticks: TickChannels) -> Result<McapSink, Failure> {
     let live = args
         .live
-        .map(Live::start)
+        .map(|addr| Live::start(addr, &ticks.specs()))
         .transpose()
         .map_err(Failure::usage)?;
     let compression = tandem_recorder::sink::Compression::RECORDER;
@@ -272,7 +296,7 @@ fn open_sink(args: &RecordArgs, channels: Option<ModelChannels>) -> Result<McapS
             args.output.display()
         );
     }
-    let mut sink = McapSink::create_of(&args.output, compression, channels)?;
+    let mut sink = McapSink::create_of(&args.output, compression, ticks)?;
     if let Some(live) = live {
         eprintln!(
             "tandem-recorder: live view on ws://{} (Foxglove: Open connection)",
@@ -284,11 +308,11 @@ fn open_sink(args: &RecordArgs, channels: Option<ModelChannels>) -> Result<McapS
 }
 
 /// The run the flags name, what the recording says of it before any
-/// sample, and a model's channels (the paper's are the typed schemas').
+/// sample, and how its per-tick messages are written.
 fn recorded_run(
     args: &RecordArgs,
     run: &RunId,
-) -> Result<(RunConfig, Records, Option<ModelChannels>), Failure> {
+) -> Result<(RunConfig, Records, TickChannels), Failure> {
     let mut config = RunConfig::load_or_paper(args.config.as_deref())?;
     if let Some(rate) = args.rate {
         config.timing_mut().rate_hz = rate;
@@ -298,23 +322,22 @@ fn recorded_run(
         Some(path) => read_file(path)?,
         None => tandem::config::PAPER_TOML.as_bytes().to_vec(),
     };
-    let records = run_records(&config, &run.to_string(), config_text, &args.gain)?;
-    let channels = match config.plant_file() {
-        Some(_) => None,
-        None => Some(ModelChannels::of(config.model()).map_err(Failure::usage)?),
-    };
-    Ok((config, records, channels))
+    let format = args.format.tick_format();
+    let records = run_records(&config, &run.to_string(), config_text, &args.gain, format)?;
+    let plant_file = config.plant_file().is_some();
+    let ticks = TickChannels::of(format, plant_file, config.model()).map_err(Failure::usage)?;
+    Ok((config, records, ticks))
 }
 
 fn record_command(args: RecordArgs) -> Result<(), Failure> {
     let run = RunId::new(&args.run_id).map_err(|e| Failure::usage(format!("--run-id: {e}")))?;
-    let (config, (metadata, attachments), channels) = recorded_run(&args, &run)?;
+    let (config, (metadata, attachments), ticks) = recorded_run(&args, &run)?;
     let timing = *config.timing();
     let ours = tandem_runtime::wire::ModelTag::of(config.model());
     let stop = tandem_runtime::lifecycle::stop_flag()?;
     // Before the live server's threads start, so they inherit the idle priority.
     tandem_recorder::record::yield_to_the_loop();
-    let mut sink = open_sink(&args, channels)?;
+    let mut sink = open_sink(&args, ticks)?;
     let options = RecordOptions {
         run,
         idle_timeout: Duration::from_secs_f64(args.idle_timeout),

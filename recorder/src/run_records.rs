@@ -10,6 +10,7 @@ use tandem::pwa_gains::ModelGains;
 use tandem::run_config::RunConfig;
 use tandem_cli::{Failure, GainArgs};
 use tandem_format::run_record::{GainRecord, GainTarget, RunObject, RunRecord};
+use tandem_format::tick_format::TickFormat;
 
 /// Metadata records (name -> entries) and attachments (name, media type, bytes).
 pub type Records = (
@@ -31,6 +32,7 @@ pub fn run_records(
     run_id: &str,
     config_text: Vec<u8>,
     gain: &GainArgs,
+    tick_format: TickFormat,
 ) -> Result<Records, Failure> {
     let object = match run.plant_file() {
         Some(plant_file) => RunObject::PlantFile {
@@ -51,6 +53,7 @@ pub fn run_records(
         stepper_version: Some(tandem::pwa_stepper::STEPPER_VERSION.to_string()),
         master_sample_type: tandem_runtime::wire::MASTER_SAMPLE_TYPE.to_string(),
         slave_sample_type: tandem_runtime::wire::SLAVE_SAMPLE_TYPE.to_string(),
+        tick_format,
     };
     let mut metadata = vec![(tandem_format::metadata::RUN.to_string(), record.entries())];
     let mut attachments = vec![("config.toml".to_string(), TOML.to_string(), config_text)];

@@ -1,6 +1,6 @@
-//! Writes the loop's samples into MCAP: JSON messages on the channels of
-//! `schema.rs`, zstd chunks small enough that a flush every 100 ms bounds
-//! what a SIGKILL can lose.
+//! Writes the loop's samples into MCAP on the channels of its format
+//! (`tandem_format::tick_channels`), zstd chunks small enough that a flush
+//! every 100 ms bounds what a SIGKILL can lose.
 
 use crate::live::Live;
 use mcap::records::MessageHeader;
@@ -12,8 +12,9 @@ use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 use std::rc::Rc;
 use tandem_format::metadata;
-use tandem_format::model_channels::ModelChannels;
-use tandem_format::schema::{self, *};
+use tandem_format::schema::*;
+use tandem_format::tick_channels::TickChannels;
+use tandem_format::tick_proto::{MASTER_TICK, SLAVE_TICK};
 use tandem_runtime::wire::{MasterSample, Role, SlaveSample, StatsSample};
 
 /// Chunks close at this size or at the periodic flush, whichever is first.
@@ -83,8 +84,8 @@ pub struct McapSink {
     /// Serves every message to Foxglove clients as it is written.
     live: Option<Live>,
     pub messages: u64,
-    /// A model's vector channels; `None`, the family's.
-    model: Option<Rc<ModelChannels>>,
+    /// How the per-tick messages are written.
+    ticks: Rc<TickChannels>,
 }
 
 /// What every part of a split recording carries: metadata records (name
@@ -143,7 +144,7 @@ fn create_file(path: &Path) -> Result<File, SinkError> {
 fn open_writer(
     path: &Path,
     compression: Compression,
-    model: Option<&ModelChannels>,
+    ticks: &TickChannels,
     channels: &mut BTreeMap<&'static str, Channel>,
 ) -> Result<Writer<BufWriter<File>>, SinkError> {
     // Written under a hidden name until it is an MCAP, then renamed: a
@@ -175,17 +176,20 @@ fn open_writer(
         .library(format!("tandem-recorder {}", env!("CARGO_PKG_VERSION")))
         .create(BufWriter::new(file))
         .map_err(write_error)?;
-    let schemas = model.map_or_else(schema::channels, ModelChannels::channels);
-    for (topic, name, schema_json) in schemas {
-        let text = serde_json::to_vec(&schema_json).expect("schemas serialize");
+    for spec in ticks.specs() {
         let schema_id = writer
-            .add_schema(name, "jsonschema", &text)
+            .add_schema(spec.schema_name, spec.schema_encoding, &spec.schema)
             .map_err(write_error)?;
         let id = writer
-            .add_channel(schema_id, topic, "json", &BTreeMap::new())
+            .add_channel(
+                schema_id,
+                spec.topic,
+                spec.message_encoding,
+                &BTreeMap::new(),
+            )
             .map_err(write_error)?;
         channels
-            .entry(topic)
+            .entry(spec.topic)
             .or_insert(Channel { id, sequence: 0 })
             .id = id;
     }
@@ -242,19 +246,18 @@ impl McapSink {
     }
 
     pub fn create_with(path: &Path, compression: Compression) -> Result<Self, SinkError> {
-        Self::create_of(path, compression, None)
+        Self::create_of(path, compression, TickChannels::FamilyJson)
     }
 
-    /// A recording of a model's run: its vector channels name the model's
-    /// states and inputs ([`ModelChannels`]); `None` is the family's.
+    /// A recording whose per-tick messages `ticks` writes.
     pub fn create_of(
         path: &Path,
         compression: Compression,
-        model: Option<ModelChannels>,
+        ticks: TickChannels,
     ) -> Result<Self, SinkError> {
-        let model = model.map(Rc::new);
+        let ticks = Rc::new(ticks);
         let mut channels = BTreeMap::new();
-        let writer = open_writer(path, compression, model.as_deref(), &mut channels)?;
+        let writer = open_writer(path, compression, &ticks, &mut channels)?;
         let epoch_offset_ns = unix_ns() as i128 - tandem_runtime::clock::monotonic_ns() as i128;
         Ok(Self {
             writer: Some(writer),
@@ -268,7 +271,7 @@ impl McapSink {
             epoch_offset_ns,
             live: None,
             messages: 0,
-            model,
+            ticks,
         })
     }
 
@@ -302,12 +305,7 @@ impl McapSink {
         self.writer = None;
         self.path = next;
         let mut channels = std::mem::take(&mut self.channels);
-        let writer = open_writer(
-            &self.path,
-            self.compression,
-            self.model.as_deref(),
-            &mut channels,
-        )?;
+        let writer = open_writer(&self.path, self.compression, &self.ticks, &mut channels)?;
         self.writer = Some(writer);
         self.channels = channels;
         self.part += 1;
@@ -378,6 +376,16 @@ impl McapSink {
     ) -> Result<(), SinkError> {
         self.buffer.clear();
         serde_json::to_writer(&mut self.buffer, message).expect("messages serialize");
+        self.put_buffer(topic, log_time, publish_time)
+    }
+
+    /// The message already encoded in `self.buffer`.
+    fn put_buffer(
+        &mut self,
+        topic: &'static str,
+        log_time: u64,
+        publish_time: u64,
+    ) -> Result<(), SinkError> {
         let channel = self.channels.get_mut(topic).expect("registered channel");
         channel.sequence = channel.sequence.wrapping_add(1);
         let header = MessageHeader {
@@ -399,31 +407,46 @@ impl McapSink {
     }
 
     pub fn master(&mut self, s: &MasterSample) -> Result<(), SinkError> {
-        match self.model.clone() {
-            None => self.put_sample(MASTER_STATE, &MasterState::of(s), s.publish_ns),
-            Some(model) => self.put_sample(MASTER_STATE, &model.master(s), s.publish_ns),
+        match &*self.ticks.clone() {
+            TickChannels::FamilyJson => {
+                self.put_sample(MASTER_STATE, &MasterState::of(s), s.publish_ns)
+            }
+            TickChannels::ModelJson(model) => {
+                self.put_sample(MASTER_STATE, &model.master(s), s.publish_ns)
+            }
+            TickChannels::Protobuf(proto) => {
+                proto.encode_master(s, &mut self.buffer);
+                let time = self.epoch_of(s.publish_ns);
+                self.put_buffer(MASTER_TICK, time, time)
+            }
         }
     }
 
-    /// One slave sample is four messages: state, error, control, timing.
+    /// One slave sample: v2's one message, or v1's four (state, error,
+    /// control, timing).
     pub fn slave(&mut self, s: &SlaveSample) -> Result<(), SinkError> {
-        let m = SlaveMessages::of(s);
-        match self.model.clone() {
-            None => {
+        let timing = match &*self.ticks.clone() {
+            TickChannels::Protobuf(proto) => {
+                proto.encode_slave(s, &mut self.buffer);
+                let time = self.epoch_of(s.publish_ns);
+                return self.put_buffer(SLAVE_TICK, time, time);
+            }
+            TickChannels::FamilyJson => {
+                let m = SlaveMessages::of(s);
                 self.put_sample(SLAVE_STATE, &m.state, s.publish_ns)?;
                 self.put_sample(SYNC_ERROR, &m.error, s.publish_ns)?;
                 self.put_sample(SLAVE_CONTROL, &m.control, s.publish_ns)?;
+                m.timing
             }
-            Some(model) => self.model_slave(&model, s)?,
-        }
-        self.put_sample(LOOP_TIMING, &m.timing, s.publish_ns)
-    }
-
-    fn model_slave(&mut self, model: &ModelChannels, s: &SlaveSample) -> Result<(), SinkError> {
-        let rows = model.slave(s);
-        self.put_sample(SLAVE_STATE, &rows.state(), s.publish_ns)?;
-        self.put_sample(SYNC_ERROR, &rows.error(), s.publish_ns)?;
-        self.put_sample(SLAVE_CONTROL, &rows.control(), s.publish_ns)
+            TickChannels::ModelJson(model) => {
+                let rows = model.slave(s);
+                self.put_sample(SLAVE_STATE, &rows.state(), s.publish_ns)?;
+                self.put_sample(SYNC_ERROR, &rows.error(), s.publish_ns)?;
+                self.put_sample(SLAVE_CONTROL, &rows.control(), s.publish_ns)?;
+                SlaveMessages::of(s).timing
+            }
+        };
+        self.put_sample(LOOP_TIMING, &timing, s.publish_ns)
     }
 
     /// Running statistics, on the topic of the process that sent them.

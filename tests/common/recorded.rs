@@ -148,13 +148,25 @@ pub fn recorded_with(
     seconds: f64,
     split_seconds: Option<f64>,
 ) -> std::path::PathBuf {
+    recorded_as(scratch, "run.mcap", seconds, split_seconds, None)
+}
+
+/// [`recorded_with`] into `name`, in the recorder's `--format` if given.
+pub fn recorded_as(
+    scratch: &tandem_testkit::Scratch,
+    name: &str,
+    seconds: f64,
+    split_seconds: Option<f64>,
+    format: Option<&str>,
+) -> std::path::PathBuf {
     use tandem_testkit::{Launch, Master, Recorder, Slave, exclusive};
     let limit = std::time::Duration::from_secs(120);
     let _machine = exclusive();
-    let file = scratch.path("run.mcap");
+    let file = scratch.path(name);
     let mut recorder = Recorder {
         preset: Some("paper".into()),
         split_seconds,
+        format: format.map(String::from),
         ..Recorder::new(&scratch.id, file.clone())
     }
     .spawn();
