@@ -63,6 +63,53 @@ fn a_real_time_recording_passes_foxglove_s_own_reader_and_schemas() {
     }
 }
 
+/// Format v2 as Foxglove meets it: every `/master/tick` and `/slave/tick`
+/// message decoded from its channel's descriptor set the way Foxglove's
+/// viewers decode it, every field of its type on the wire, and every path
+/// of the layout `tandem-recorder layout` writes for it a field there.
+#[test]
+fn a_v2_recording_and_its_layout_pass_foxglove_s_own_decoding() {
+    let _machine = exclusive();
+    let scratch = Scratch::new("fox-v2");
+    let file = scratch.path("run.mcap");
+    let mut recorder = Recorder {
+        format: Some("protobuf".into()),
+        ..Recorder::new(&scratch.id, file.clone())
+    }
+    .spawn();
+    run_loop(&scratch);
+    assert!(recorder.wait(LIMIT).success());
+    let layout = scratch.path("layout.json");
+    let written = Command::new(tandem_testkit::binaries::path("tandem-recorder"))
+        .args([
+            "layout".as_ref(),
+            file.as_os_str(),
+            "-o".as_ref(),
+            layout.as_os_str(),
+        ])
+        .output()
+        .unwrap();
+    assert_succeeded(&written);
+    let text = std::fs::read_to_string(&layout).unwrap();
+    assert!(text.contains("/slave/tick.error.norm"), "{text}");
+    let out = check_recording(&file, &layout);
+    assert_succeeded(&out);
+    let summary: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(summary["protobufMessages"], 2 * TICKS, "{summary}");
+    let bad = scratch.path("bad-layout.json");
+    std::fs::write(
+        &bad,
+        text.replacen("/slave/tick.error.norm", "/slave/tick.error.nrm", 1),
+    )
+    .unwrap();
+    let out = check_recording(&file, &bad);
+    let said = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        !out.status.success() && said.contains("error.nrm"),
+        "{said}"
+    );
+}
+
 /// The message path parser of the checks against Foxglove's documented
 /// forms (`foxglove/check/message_path.test.mjs`, node's own test runner).
 #[test]

@@ -3,6 +3,8 @@
 //! model's states, inputs and error components instead of p1, v1, p2, v2.
 
 use crate::model_channels::ModelChannels;
+use crate::tick_format::TickFormat;
+use crate::tick_proto::{MASTER_TICK, SLAVE_TICK};
 use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value};
 use std::collections::BTreeMap;
@@ -100,6 +102,41 @@ impl Layout {
         layout.plot("Plot!error_components", title, errors);
         layout
     }
+
+    /// This layout for a recording in `format`: v2's paths are v1's moved
+    /// onto its two tick messages (`/sync/error.norm` is
+    /// `/slave/tick.error.norm`, a master's state `/master/tick.state.p1`,
+    /// its drive `/master/tick.drive.u`). `states` names the model's states.
+    pub fn in_format(mut self, format: TickFormat, states: &[&str]) -> Self {
+        if format == TickFormat::V2Protobuf {
+            let lines = (self.panels.values_mut()).flat_map(|p| p.paths.iter_mut().flatten());
+            for line in lines {
+                line.value = v2_path(&line.value, states);
+            }
+        }
+        self
+    }
+}
+
+/// A v1 message path as the same value's path in v2.
+fn v2_path(v1: &str, states: &[&str]) -> String {
+    let Some((topic, rest)) = v1.split_once('.') else {
+        return v1.to_string();
+    };
+    let field = rest.split(['.', '[']).next().unwrap_or(rest);
+    let (tick, member) = match topic {
+        "/master/state" if states.contains(&field) => (MASTER_TICK, "state."),
+        "/master/state" if !matches!(field, "t" | "seq" | "mode" | "flags") => {
+            (MASTER_TICK, "drive.")
+        }
+        "/master/state" => (MASTER_TICK, ""),
+        "/slave/state" if states.contains(&field) => (SLAVE_TICK, "state."),
+        "/slave/state" | "/loop/timing" => (SLAVE_TICK, ""),
+        "/slave/control" if field != "t" && field != "seq" => (SLAVE_TICK, "control."),
+        "/sync/error" if field != "t" && field != "seq" => (SLAVE_TICK, "error."),
+        _ => return v1.to_string(),
+    };
+    format!("{tick}.{member}{rest}")
 }
 
 #[cfg(test)]
@@ -169,6 +206,31 @@ mod tests {
             "reading and writing keeps every setting"
         );
         assert_eq!(paths(&chain, "Plot!error_components").len(), 8);
+        let v2 = Layout::family().in_format(TickFormat::V2Protobuf, &["p1", "v1", "p2", "v2"]);
+        let all: Vec<String> = v2
+            .panels
+            .keys()
+            .flat_map(|id| match &v2.panels[id].paths {
+                Some(_) => paths(&v2, id),
+                None => vec![],
+            })
+            .collect();
+        for moved in [
+            "/master/tick.state.p1",
+            "/slave/tick.state.v2",
+            "/master/tick.drive.u",
+            "/slave/tick.control.v",
+            "/slave/tick.error.norm.@log10",
+            "/slave/tick.error.e3",
+            "/slave/tick.latency_us",
+            "/master/stats.jitter_p99_us",
+        ] {
+            assert!(all.iter().any(|p| p == moved), "{moved} in {all:?}");
+        }
+        assert!(
+            !all.iter()
+                .any(|p| p.starts_with("/sync/") || p.starts_with("/loop/"))
+        );
         assert_eq!(
             paths(&chain, "Plot!control").len(),
             8,

@@ -266,10 +266,16 @@ fn layout_command(args: LayoutArgs) -> Result<(), Failure> {
     tandem_cli::check_output("--output", &args.output)?;
     let header = read::header(&args.file).map_err(unreadable)?;
     let fields = ChannelFields::of_file(&header).map_err(Failure::usage)?;
-    let text = match fields.model() {
-        None => tandem_format::model_layout::FAMILY_LAYOUT.to_string(),
-        Some(_) => {
-            let layout = tandem_format::model_layout::Layout::of_model(fields.channels());
+    use tandem_format::model_layout::{FAMILY_LAYOUT, Layout};
+    let text = match (fields.model(), fields.format()) {
+        (None, TickFormat::V1Json) => FAMILY_LAYOUT.to_string(),
+        (model, format) => {
+            let layout = match model {
+                None => Layout::family(),
+                Some(_) => Layout::of_model(fields.channels()),
+            };
+            let states = fields.channels().state_names();
+            let layout = layout.in_format(format, &states);
             serde_json::to_string_pretty(&layout).expect("a layout serializes") + "\n"
         }
     };
