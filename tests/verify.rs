@@ -387,4 +387,31 @@ fn a_v2_recording_holds_two_messages_a_tick_verifies_bit_for_bit_and_reads_as_it
     }
     assert_eq!(old.timing.len(), new.timing.len());
     assert_eq!(old.slave.len(), new.slave.len());
+
+    // One ulp more on one tick's control, in the protobuf bytes: the
+    // nested `control` (field 7, 9 bytes) holds `v` as field 1, a double.
+    let nudged = scratch.path("v2-nudged.mcap");
+    let at = 1234;
+    rewrite(
+        &v2,
+        &nudged,
+        |topic, index, data| {
+            if topic == "/slave/tick" && index == at {
+                let start = data
+                    .windows(3)
+                    .position(|w| w == [0x3a, 0x09, 0x09])
+                    .unwrap()
+                    + 3;
+                let v = f64::from_le_bytes(data[start..start + 8].try_into().unwrap());
+                data[start..start + 8].copy_from_slice(&v.next_up().to_le_bytes());
+            }
+        },
+        |_| true,
+    );
+    let (out, json) = verify(&nudged);
+    assert_exit("tandem-recorder verify", Exit::Diverged, &out);
+    let divergence = &json["verdicts"][0]["replay"]["first_divergence"];
+    assert_eq!(divergence["tick"], at as u64);
+    assert_eq!(divergence["topic"], "/slave/tick");
+    assert_eq!(divergence["field"], "control.v");
 }

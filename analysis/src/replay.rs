@@ -11,6 +11,8 @@ use tandem::loop_side::{Master, Slave};
 use tandem::pwa_integrate::{InputVector, StateVector};
 use tandem::run_config::RunConfig;
 use tandem_format::schema::LoopTiming;
+use tandem_format::tick_format::TickFormat;
+use tandem_format::tick_proto::v2_path;
 use tandem_format::ticks::{ChannelFields, ControlTick, ErrorTick, MasterTick, SlaveTick};
 use tandem_runtime::stats::RunLength;
 
@@ -208,6 +210,7 @@ impl Replay {
         self.outcome.compared += 1;
         let differs = |exactness| self.first_difference(tick, &replayed, master, answer, exactness);
         if let Some(divergence) = differs(self.exactness) {
+            let divergence = self.names.as_recorded(divergence);
             self.outcome.first_divergence.get_or_insert(divergence);
             // From the recorded states again: one wrong value is one tick.
             return;
@@ -357,6 +360,8 @@ fn first_differing(
 /// The field names of the values a replay compares, per vector.
 #[derive(Debug, Clone)]
 struct Names {
+    /// The recording's format: a divergence is named as it stores the value.
+    format: TickFormat,
     states: Vec<String>,
     inputs: Vec<String>,
     controls: Vec<String>,
@@ -364,10 +369,31 @@ struct Names {
 }
 
 impl Names {
+    /// `divergence` on the topic and field its recording holds it in.
+    fn as_recorded(&self, divergence: Divergence) -> Divergence {
+        if self.format == TickFormat::V1Json {
+            return divergence;
+        }
+        let states: Vec<&str> = self.states.iter().map(String::as_str).collect();
+        let path = v2_path(
+            &format!("{}.{}", divergence.topic, divergence.field),
+            &states,
+        );
+        match path.split_once('.') {
+            Some((topic, field)) => Divergence {
+                topic: topic.to_string(),
+                field: field.to_string(),
+                ..divergence
+            },
+            None => divergence,
+        }
+    }
+
     fn of(fields: &ChannelFields) -> Self {
         let own = |names: Vec<&str>| names.into_iter().map(String::from).collect();
         let channels = fields.channels();
         Self {
+            format: fields.format(),
             states: own(channels.state_names()),
             inputs: own(channels.input_names()),
             controls: own(channels.control_names()),

@@ -4,7 +4,7 @@
 
 use crate::model_channels::ModelChannels;
 use crate::tick_format::TickFormat;
-use crate::tick_proto::{MASTER_TICK, SLAVE_TICK};
+use crate::tick_proto::v2_path;
 use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value};
 use std::collections::BTreeMap;
@@ -116,27 +116,6 @@ impl Layout {
         }
         self
     }
-}
-
-/// A v1 message path as the same value's path in v2.
-fn v2_path(v1: &str, states: &[&str]) -> String {
-    let Some((topic, rest)) = v1.split_once('.') else {
-        return v1.to_string();
-    };
-    let field = rest.split(['.', '[']).next().unwrap_or(rest);
-    let (tick, member) = match topic {
-        "/master/state" if states.contains(&field) => (MASTER_TICK, "state."),
-        "/master/state" if !matches!(field, "t" | "seq" | "mode" | "flags") => {
-            (MASTER_TICK, "drive.")
-        }
-        "/master/state" => (MASTER_TICK, ""),
-        "/slave/state" if states.contains(&field) => (SLAVE_TICK, "state."),
-        "/slave/state" | "/loop/timing" => (SLAVE_TICK, ""),
-        "/slave/control" if field != "t" && field != "seq" => (SLAVE_TICK, "control."),
-        "/sync/error" if field != "t" && field != "seq" => (SLAVE_TICK, "error."),
-        _ => return v1.to_string(),
-    };
-    format!("{tick}.{member}{rest}")
 }
 
 #[cfg(test)]

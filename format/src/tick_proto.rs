@@ -244,6 +244,28 @@ impl TickProto {
     }
 }
 
+/// A v1 message path (`/sync/error.norm`) as the same value's path in v2
+/// (`/slave/tick.error.norm`); `states` names the model's states.
+pub fn v2_path(v1: &str, states: &[&str]) -> String {
+    let Some((topic, rest)) = v1.split_once('.') else {
+        return v1.to_string();
+    };
+    let field = rest.split(['.', '[']).next().unwrap_or(rest);
+    let (tick, member) = match topic {
+        "/master/state" if states.contains(&field) => (MASTER_TICK, "state."),
+        "/master/state" if !matches!(field, "t" | "seq" | "mode" | "flags") => {
+            (MASTER_TICK, "drive.")
+        }
+        "/master/state" => (MASTER_TICK, ""),
+        "/slave/state" if states.contains(&field) => (SLAVE_TICK, "state."),
+        "/slave/state" | "/loop/timing" => (SLAVE_TICK, ""),
+        "/slave/control" if field != "t" && field != "seq" => (SLAVE_TICK, "control."),
+        "/sync/error" if field != "t" && field != "seq" => (SLAVE_TICK, "error."),
+        _ => return v1.to_string(),
+    };
+    format!("{tick}.{member}{rest}")
+}
+
 /// Every field a `tandem.SlaveTick` has.
 const SLAVE_FIELDS: [(u32, &str); 14] = [
     (slave::T, "t"),
