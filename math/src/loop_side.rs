@@ -20,6 +20,8 @@ pub struct Master {
     drive: Vec<InputDrive>,
     timing: Timing,
     state: StateVector,
+    /// u_k: the drive at this tick's time, evaluated once a tick.
+    input: InputVector,
     /// The mode the last step ended in: the next lookup's first guess.
     mode_guess: usize,
     tick: u64,
@@ -32,23 +34,25 @@ impl Master {
 
     /// The master of `model`'s scenario at `timing`.
     pub fn of_model(model: &PwaModel, timing: &Timing) -> Self {
+        Self::at_tick(model, timing, 0, state_vector(&model.scenario.master_initial))
+    }
+
+    fn at_tick(model: &PwaModel, timing: &Timing, tick: u64, state: StateVector) -> Self {
+        let drive = model.scenario.drive.clone();
         Self {
             dynamics: FixedPwa::new(model, timing.period()),
-            drive: model.scenario.drive.clone(),
+            input: drive_at(&drive, timing.tick_time(tick)),
+            drive,
             timing: *timing,
-            state: state_vector(&model.scenario.master_initial),
+            state,
             mode_guess: 0,
-            tick: 0,
+            tick,
         }
     }
 
     /// The master at tick `tick` in state `state` (a replay resuming).
     pub fn resumed(run: &RunConfig, tick: u64, state: &StateVector) -> Self {
-        Self {
-            state: *state,
-            tick,
-            ..Self::new(run)
-        }
+        Self::at_tick(run.model(), run.timing(), tick, *state)
     }
 
     pub fn tick(&self) -> u64 {
@@ -65,8 +69,7 @@ impl Master {
 
     /// u_k, the drive held over this tick.
     pub fn input(&self) -> InputVector {
-        let t = self.time();
-        InputVector::from_fn(|i, _| self.drive.get(i).map_or(0.0, |d| d.at(t)))
+        self.input
     }
 
     /// The mode's number (1-based), as samples carry it.
@@ -76,12 +79,17 @@ impl Master {
 
     /// Integrates to t_{k+1} with u_k held; the crossings on the way.
     pub fn advance(&mut self) -> u32 {
-        let input = self.input();
         self.tick += 1;
-        let step = self.dynamics.step(&mut self.state, &input, self.mode_guess);
+        let step = self.dynamics.step(&mut self.state, &self.input, self.mode_guess);
+        self.input = drive_at(&self.drive, self.time());
         self.mode_guess = step.mode;
         step.crossings
     }
+}
+
+/// Each input's drive at `t`, zeros past the model's inputs.
+fn drive_at(drive: &[InputDrive], t: f64) -> InputVector {
+    InputVector::from_fn(|i, _| drive.get(i).map_or(0.0, |d| d.at(t)))
 }
 
 /// The slave: its model's dynamics and the gain.
