@@ -19,6 +19,10 @@ use serde::Serialize;
 use std::collections::BTreeMap;
 use std::sync::Arc;
 use tandem_format::schema::{self, MasterState, SlaveMessages};
+use tandem::loop_sim::LoopSimulation;
+use tandem::run_config::RunConfig;
+use tandem_format::tick_channels::TickChannels;
+use tandem_format::tick_format::TickFormat;
 use tandem_recorder::sink::{CHUNK_BYTES, Compression, McapSink};
 use tandem_runtime::wire::{Flags, MasterSample, ModelTag, SlaveSample, padded};
 
@@ -26,68 +30,97 @@ const SAMPLES: u64 = 20_000;
 /// [`Compression::RECORDER`]'s level.
 const RECORDER_ZSTD_LEVEL: i32 = 1;
 
-fn samples(k: u64) -> (MasterSample, SlaveSample) {
-    let t = k as f64 * 1e-3;
-    let model = ModelTag::of_config(&tandem::Config::default());
-    let master = MasterSample {
-        seq: k,
-        t,
-        publish_ns: 1_000_000 * k,
-        scenario: 7,
-        stream: 1,
-        model,
-        state: padded(&[1.0 + t, (t * 3.0).sin(), 0.01 + t * 0.5, (t * 2.0).cos()]),
-        input: padded(&[1.5 * (1.5 * t).sin()]),
-        mode: 1 + (k % 2) as u32,
-        flags: Flags::empty(),
+/// The paper's 20 s run as the loop makes it (the reference loop, bit for
+/// bit what master and slave publish), with latencies that vary as a real
+/// run's do (a fixed-seed draw, 5-45 µs): trajectories and latencies are
+/// what zstd meets in a recording, where a made-up smooth curve would
+/// compress better than any real run.
+fn samples(ticks: u64) -> Vec<(MasterSample, SlaveSample)> {
+    let run = RunConfig::paper();
+    let gain = nalgebra::DMatrix::from_row_slice(1, 4, &tandem::gains::K_PAPER);
+    let model = ModelTag::of(run.model());
+    let mut draw = 0x2545_f491_4f6c_dd1du64;
+    let mut jitter_ns = move || {
+        draw ^= draw << 13;
+        draw ^= draw >> 7;
+        draw ^= draw << 17;
+        5_000 + draw % 40_000
     };
-    let slave = SlaveSample {
-        seq: k,
-        master_seq: k,
-        t,
-        master_publish_ns: 1_000_000 * k,
-        receive_ns: 1_000_000 * k + 5_000,
-        publish_ns: 1_000_000 * k + 9_000,
-        model,
-        state: padded(&[0.5 * t, t.sin(), t.cos(), 0.3]),
-        input: padded(&[12.0 * t.sin()]),
-        error: padded(&[1e-3 * t, 2e-3, -3e-3 * t, 4e-4]),
-        mode: 1,
-        flags: Flags::empty(),
-    };
-    (master, slave)
+    LoopSimulation::new(&run, &gain)
+        .take(ticks as usize)
+        .map(|tick| {
+            let publish_ns = 1_000_000 * tick.k;
+            let receive_ns = publish_ns + jitter_ns();
+            let master = MasterSample {
+                seq: tick.k,
+                t: tick.t,
+                publish_ns,
+                scenario: 7,
+                stream: 1,
+                model,
+                state: padded(tick.x.as_slice()),
+                input: padded(tick.u.as_slice()),
+                mode: tick.mode_x,
+                flags: Flags::empty(),
+            };
+            let slave = SlaveSample {
+                seq: tick.k,
+                master_seq: tick.k,
+                t: tick.t,
+                master_publish_ns: publish_ns,
+                receive_ns,
+                publish_ns: receive_ns + jitter_ns() / 8,
+                model,
+                state: padded(tick.y.as_slice()),
+                input: padded(tick.v.as_slice()),
+                error: padded(tick.error().as_slice()),
+                mode: tick.mode_y,
+                flags: Flags::empty(),
+            };
+            (master, slave)
+        })
+        .collect()
+}
+
+/// A recording's per-tick channels in `format`, the paper's run's.
+fn tick_channels(format: TickFormat) -> TickChannels {
+    TickChannels::of(format, true, RunConfig::paper().model()).unwrap()
 }
 
 fn ingest(c: &mut Criterion) {
     let dir = std::env::temp_dir().join(format!("tandem-bench-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("ingest.mcap");
-    let data: Vec<_> = (0..SAMPLES).map(samples).collect();
+    let data = samples(SAMPLES);
     let mut group = c.benchmark_group("recorder");
     group.sample_size(10);
     // Each tick is two samples (master and slave).
     group.throughput(Throughput::Elements(2 * SAMPLES));
     group.bench_function("ingest_20k_ticks_zstd", |b| {
         b.iter(|| {
-            let mut sink = McapSink::create(&path).unwrap();
-            for (k, (m, s)) in data.iter().enumerate() {
-                sink.master(m).unwrap();
-                sink.slave(s).unwrap();
-                if k % 100 == 99 {
-                    sink.flush().unwrap();
-                }
-            }
-            sink.finish().unwrap();
+            let v1 = tick_channels(TickFormat::V1Json);
+            write_pass(&path, &data, Compression::RECORDER, v1, 100)
         })
     });
     let size = std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0);
+    let v2_path = dir.join("ingest-v2.mcap");
+    group.bench_function("ingest_20k_ticks_zstd_v2", |b| {
+        b.iter(|| {
+            let v2 = tick_channels(TickFormat::V2Protobuf);
+            write_pass(&v2_path, &data, Compression::RECORDER, v2, 100)
+        })
+    });
+    let v2_size = std::fs::metadata(&v2_path).map(|m| m.len()).unwrap_or(0);
     let sdk_path = dir.join("ingest-sdk.mcap");
     group.bench_function("ingest_20k_ticks_zstd_foxglove_sdk", |b| {
         b.iter(|| sdk_write(&sdk_path, &data, 100))
     });
     group.finish();
     let sdk_size = std::fs::metadata(&sdk_path).map(|m| m.len()).unwrap_or(0);
-    println!("file for {SAMPLES} ticks: ours {size} bytes, foxglove SDK {sdk_size} bytes");
+    println!(
+        "file for {SAMPLES} ticks: ours {size} bytes (v1), {v2_size} bytes (v2), \
+         foxglove SDK {sdk_size} bytes (v1)"
+    );
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
@@ -183,10 +216,11 @@ fn write_pass(
     path: &std::path::Path,
     data: &[(MasterSample, SlaveSample)],
     compression: Compression,
+    ticks: TickChannels,
     flush_every: u64,
 ) -> (u64, u64) {
     let cpu = tandem_runtime::clock::process_cpu_ns();
-    let mut sink = McapSink::create_with(path, compression).unwrap();
+    let mut sink = McapSink::create_of(path, compression, ticks).unwrap();
     for (k, (m, s)) in data.iter().enumerate() {
         sink.master(m).unwrap();
         sink.slave(s).unwrap();
@@ -275,16 +309,16 @@ fn print_where_the_time_goes(encode_us: f64, none_us: f64, zstd_us: f64, one_sho
     );
 }
 
-/// The compression choices side by side: CPU and bytes per tick. Under
-/// `cargo test` (no `--bench`) one short pass of each, so the path cannot
-/// rot unseen; its figures then mean nothing.
+/// The formats and compression choices side by side: CPU and bytes per
+/// tick. Under `cargo test` (no `--bench`) one short pass of each, so the
+/// path cannot rot unseen; its figures then mean nothing.
 fn compression_choices(_: &mut Criterion) {
     let benched = std::env::args().any(|a| a == "--bench");
     let (ticks, passes) = if benched { (SAMPLES, 5) } else { (1_000, 1) };
     let dir = std::env::temp_dir().join(format!("tandem-bench-z-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("choice.mcap");
-    let data: Vec<_> = (0..ticks).map(samples).collect();
+    let data = samples(ticks);
     let choices = [
         ("zstd 1 (the recorder's)", Compression::RECORDER),
         ("zstd 3", Compression::Zstd { level: 3 }),
@@ -292,35 +326,40 @@ fn compression_choices(_: &mut Criterion) {
         ("lz4", Compression::Lz4),
         ("none", Compression::None),
     ];
-    println!("\ncompression choices, {ticks} ticks (5 messages each), median of {passes} passes:");
     println!(
-        "{:<26} {:>7} {:>16} {:>15} {:>12}",
-        "chunks", "rate", "CPU µs per tick", "bytes per tick", "GB per hour"
+        "\nformats and compression, the paper's run, {ticks} ticks, median of {passes} passes:"
+    );
+    println!(
+        "{:<4} {:<26} {:>7} {:>16} {:>15} {:>12}",
+        "fmt", "chunks", "rate", "CPU µs per tick", "bytes per tick", "GB per hour"
     );
     let per_tick_us = |ns: u64| ns as f64 / ticks as f64 / 1e3;
-    let mut at_10_khz = BTreeMap::new();
-    for (name, compression) in choices {
-        for (flush_every, rate) in FLUSH_EVERY {
-            let (cpu, bytes) = median(passes, || {
-                write_pass(&path, &data, compression, flush_every)
-            });
-            let per_tick = bytes as f64 / ticks as f64;
-            let ticks_per_hour = 3600.0 * if flush_every == 100 { 1e3 } else { 1e4 };
-            println!(
-                "{name:<26} {rate:>7} {:>16.2} {per_tick:>15.1} {:>12.2}",
-                per_tick_us(cpu),
-                per_tick * ticks_per_hour / 1e9
-            );
-            if flush_every == 1000 {
-                at_10_khz.insert(name, per_tick_us(cpu));
+    let mut figures = BTreeMap::new();
+    for format in [TickFormat::V1Json, TickFormat::V2Protobuf] {
+        for (name, compression) in choices {
+            for (flush_every, rate) in FLUSH_EVERY {
+                let (cpu, bytes) = median(passes, || {
+                    write_pass(&path, &data, compression, tick_channels(format), flush_every)
+                });
+                let per_tick = bytes as f64 / ticks as f64;
+                let ticks_per_hour = 3600.0 * if flush_every == 100 { 1e3 } else { 1e4 };
+                println!(
+                    "{:<4} {name:<26} {rate:>7} {:>16.2} {per_tick:>15.1} {:>12.2}",
+                    format_name(format),
+                    per_tick_us(cpu),
+                    per_tick * ticks_per_hour / 1e9
+                );
+                figures.insert((format_name(format), name, rate), (per_tick_us(cpu), per_tick));
             }
         }
     }
+    print_v2_against_v1(&figures);
     let mut sdk_at_10_khz = 0.0;
     for (flush_every, rate) in FLUSH_EVERY {
         let (cpu, bytes) = median(passes, || sdk_pass(&path, &data, flush_every));
         println!(
-            "{:<26} {rate:>7} {:>16.2} {:>15.1} {:>12}",
+            "{:<4} {:<26} {rate:>7} {:>16.2} {:>15.1} {:>12}",
+            "v1",
             "foxglove SDK, zstd 1",
             per_tick_us(cpu),
             bytes as f64 / ticks as f64,
@@ -328,11 +367,13 @@ fn compression_choices(_: &mut Criterion) {
         );
         sdk_at_10_khz = per_tick_us(cpu);
     }
-    write_pass(&path, &data, Compression::None, 1000);
+    let v1 = tick_channels(TickFormat::V1Json);
+    write_pass(&path, &data, Compression::None, v1, 1000);
     let (one_shot_ns, one_shot_bytes) = median(passes, || one_shot_zstd_pass(&path));
     let one_shot = per_tick_us(one_shot_ns);
     println!(
-        "{:<26} {:>7} {one_shot:>16.2} {:>15.1} {:>12}",
+        "{:<4} {:<26} {:>7} {one_shot:>16.2} {:>15.1} {:>12}",
+        "v1",
         "zstd 1 alone, a call a chunk",
         "10 kHz",
         one_shot_bytes as f64 / ticks as f64,
@@ -340,16 +381,42 @@ fn compression_choices(_: &mut Criterion) {
     );
     let encode = per_tick_us(median(passes, || encode_pass(&data)));
     println!(
-        "{:<26} {:>7} {encode:>16.2} {:>15} {:>12}",
-        "JSON encoding alone", "-", "-", "-"
+        "{:<4} {:<26} {:>7} {encode:>16.2} {:>15} {:>12}",
+        "v1", "JSON encoding alone", "-", "-", "-"
     );
-    let ours = at_10_khz["zstd 1 (the recorder's)"];
+    let ours = figures[&("v1", "zstd 1 (the recorder's)", "10 kHz")].0;
     println!(
-        "ours / the foxglove SDK's writer (its floor), CPU per tick at 10 kHz: {:.2}x",
+        "ours / the foxglove SDK's writer (its floor), v1's CPU per tick at 10 kHz: {:.2}x",
         ours / sdk_at_10_khz
     );
-    print_where_the_time_goes(encode, at_10_khz["none"], ours, one_shot);
+    let none = figures[&("v1", "none", "10 kHz")].0;
+    print_where_the_time_goes(encode, none, ours, one_shot);
     std::fs::remove_dir_all(&dir).unwrap();
+}
+
+fn format_name(format: TickFormat) -> &'static str {
+    match format {
+        TickFormat::V1Json => "v1",
+        TickFormat::V2Protobuf => "v2",
+    }
+}
+
+/// Figures by (format, compression, rate): CPU µs and bytes a tick.
+type Figures = BTreeMap<(&'static str, &'static str, &'static str), (f64, f64)>;
+
+/// v2 over v1 with the recorder's compression at each rate: the issue's
+/// bytes target is 60 %.
+fn print_v2_against_v1(figures: &Figures) {
+    for (_, rate) in FLUSH_EVERY {
+        let of = |format| figures[&(format, "zstd 1 (the recorder's)", rate)];
+        let ((v1_cpu, v1_bytes), (v2_cpu, v2_bytes)) = (of("v1"), of("v2"));
+        println!(
+            "v2 / v1 at {rate} (zstd 1): bytes {:.1} % ({v2_bytes:.1} / {v1_bytes:.1}), \
+             CPU {:.1} % ({v2_cpu:.2} / {v1_cpu:.2} µs a tick)",
+            100.0 * v2_bytes / v1_bytes,
+            100.0 * v2_cpu / v1_cpu
+        );
+    }
 }
 
 criterion_group!(benches, ingest, compression_choices);
