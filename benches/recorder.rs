@@ -18,9 +18,9 @@ use foxglove::{ChannelBuilder, Context, McapWriter, PartialMetadata, RawChannel,
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::sync::Arc;
-use tandem_format::schema::{self, MasterState, SlaveMessages};
 use tandem::loop_sim::LoopSimulation;
 use tandem::run_config::RunConfig;
+use tandem_format::schema::{self, MasterState, SlaveMessages};
 use tandem_format::tick_channels::TickChannels;
 use tandem_format::tick_format::TickFormat;
 use tandem_recorder::sink::{CHUNK_BYTES, Compression, McapSink};
@@ -339,7 +339,13 @@ fn compression_choices(_: &mut Criterion) {
         for (name, compression) in choices {
             for (flush_every, rate) in FLUSH_EVERY {
                 let (cpu, bytes) = median(passes, || {
-                    write_pass(&path, &data, compression, tick_channels(format), flush_every)
+                    write_pass(
+                        &path,
+                        &data,
+                        compression,
+                        tick_channels(format),
+                        flush_every,
+                    )
                 });
                 let per_tick = bytes as f64 / ticks as f64;
                 let ticks_per_hour = 3600.0 * if flush_every == 100 { 1e3 } else { 1e4 };
@@ -349,7 +355,10 @@ fn compression_choices(_: &mut Criterion) {
                     per_tick_us(cpu),
                     per_tick * ticks_per_hour / 1e9
                 );
-                figures.insert((format_name(format), name, rate), (per_tick_us(cpu), per_tick));
+                figures.insert(
+                    (format_name(format), name, rate),
+                    (per_tick_us(cpu), per_tick),
+                );
             }
         }
     }

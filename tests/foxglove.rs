@@ -7,7 +7,7 @@ use std::process::{Command, Stdio};
 use std::sync::mpsc::{Receiver, channel};
 use std::time::Duration;
 use tandem_format::read::Recording;
-use tandem_format::schema;
+use tandem_format::tick_channels::TickChannels;
 use tandem_testkit::{Launch, Master, Proc, Recorder, Scratch, Slave, exclusive, node};
 
 const LIMIT: Duration = Duration::from_secs(120);
@@ -35,6 +35,11 @@ fn run_loop(scratch: &Scratch) {
     assert!(slave.wait(LIMIT).success());
 }
 
+/// A recording as a user makes it (format v2): every `/master/tick` and
+/// `/slave/tick` message decoded from its channel's descriptor set the way
+/// Foxglove's viewers decode it, every field of its type on the wire; the
+/// shipped layout is what `tandem-recorder layout` writes for it, and every
+/// path of it is a field there.
 #[test]
 fn a_real_time_recording_passes_foxglove_s_own_reader_and_schemas() {
     let _machine = exclusive();
@@ -43,19 +48,25 @@ fn a_real_time_recording_passes_foxglove_s_own_reader_and_schemas() {
     let mut recorder = Recorder::new(&scratch.id, file.clone()).spawn();
     run_loop(&scratch);
     assert!(recorder.wait(LIMIT).success());
-    assert_succeeded(&check_recording(
-        &file,
-        &workspace_file("foxglove/tandem-layout.json"),
-    ));
+    let shipped = workspace_file("foxglove/tandem-layout.json");
+    let out = check_recording(&file, &shipped);
+    assert_succeeded(&out);
+    let summary: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(summary["protobufMessages"], 2 * TICKS, "{summary}");
+    let written = write_layout(&file, &scratch.path("layout.json"));
+    let shipped = std::fs::read_to_string(shipped).unwrap();
+    assert_eq!(
+        written, shipped,
+        "the shipped layout is the one for this run"
+    );
     // A Plot path Foxglove's syntax cannot address, or one naming no field
-    // of the recording's schema, fails the check naming it.
-    let shipped = std::fs::read_to_string(workspace_file("foxglove/tandem-layout.json")).unwrap();
+    // of the recording's type, fails the check naming it.
     for (bad, why) in [
-        ("/master/state.x.1 [m]", "not a message path"),
-        ("/master/state.x1", "/master/state has no field"),
+        ("/master/tick.state.x.1 [m]", "not a message path"),
+        ("/slave/tick.error.nrm", "error.nrm"),
     ] {
         let layout = scratch.path("bad-layout.json");
-        std::fs::write(&layout, shipped.replacen("/master/state.p1", bad, 1)).unwrap();
+        std::fs::write(&layout, shipped.replacen("/master/tick.state.p1", bad, 1)).unwrap();
         let out = check_recording(&file, &layout);
         let said = String::from_utf8_lossy(&out.stdout);
         assert!(!out.status.success(), "{bad} passed: {said}");
@@ -63,51 +74,50 @@ fn a_real_time_recording_passes_foxglove_s_own_reader_and_schemas() {
     }
 }
 
-/// Format v2 as Foxglove meets it: every `/master/tick` and `/slave/tick`
-/// message decoded from its channel's descriptor set the way Foxglove's
-/// viewers decode it, every field of its type on the wire, and every path
-/// of the layout `tandem-recorder layout` writes for it a field there.
-#[test]
-fn a_v2_recording_and_its_layout_pass_foxglove_s_own_decoding() {
-    let _machine = exclusive();
-    let scratch = Scratch::new("fox-v2");
-    let file = scratch.path("run.mcap");
-    let mut recorder = Recorder {
-        format: Some("protobuf".into()),
-        ..Recorder::new(&scratch.id, file.clone())
-    }
-    .spawn();
-    run_loop(&scratch);
-    assert!(recorder.wait(LIMIT).success());
-    let layout = scratch.path("layout.json");
+/// `tandem-recorder layout FILE -o TO`: the layout it wrote.
+fn write_layout(file: &std::path::Path, to: &std::path::Path) -> String {
     let written = Command::new(tandem_testkit::binaries::path("tandem-recorder"))
         .args([
             "layout".as_ref(),
             file.as_os_str(),
             "-o".as_ref(),
-            layout.as_os_str(),
+            to.as_os_str(),
         ])
         .output()
         .unwrap();
     assert_succeeded(&written);
-    let text = std::fs::read_to_string(&layout).unwrap();
-    assert!(text.contains("/slave/tick.error.norm"), "{text}");
-    let out = check_recording(&file, &layout);
-    assert_succeeded(&out);
-    let summary: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-    assert_eq!(summary["protobufMessages"], 2 * TICKS, "{summary}");
+    std::fs::read_to_string(to).unwrap()
+}
+
+/// Format v1 for a user who asks for JSON (`--format json`): Foxglove's
+/// reader and its JSON Schemas, with v1's layout, which is also what
+/// `tandem-recorder layout` writes for it.
+#[test]
+fn a_v1_recording_passes_foxglove_s_reader_with_v1_s_layout() {
+    let _machine = exclusive();
+    let scratch = Scratch::new("fox-v1");
+    let file = scratch.path("run.mcap");
+    let mut recorder = Recorder {
+        format: Some("json".into()),
+        ..Recorder::new(&scratch.id, file.clone())
+    }
+    .spawn();
+    run_loop(&scratch);
+    assert!(recorder.wait(LIMIT).success());
+    let v1_layout = workspace_file("foxglove/tandem-layout-v1.json");
+    assert_succeeded(&check_recording(&file, &v1_layout));
+    let written = write_layout(&file, &scratch.path("layout.json"));
+    assert_eq!(written, std::fs::read_to_string(v1_layout).unwrap());
     let bad = scratch.path("bad-layout.json");
     std::fs::write(
         &bad,
-        text.replacen("/slave/tick.error.norm", "/slave/tick.error.nrm", 1),
+        written.replacen("/master/state.p1", "/master/state.x1", 1),
     )
     .unwrap();
     let out = check_recording(&file, &bad);
     let said = String::from_utf8_lossy(&out.stdout);
-    assert!(
-        !out.status.success() && said.contains("error.nrm"),
-        "{said}"
-    );
+    assert!(!out.status.success(), "a misspelt path passed: {said}");
+    assert!(said.contains("/master/state has no field"), "{said}");
 }
 
 /// The message path parser of the checks against Foxglove's documented
@@ -147,9 +157,13 @@ struct Client {
     lines: Receiver<String>,
 }
 
-fn client(port: u16) -> Client {
+/// A live client of the recorder on `port` that subscribes once `channels`
+/// channels are advertised.
+fn client(port: u16, channels: usize) -> Client {
     let mut child = node::script("live_client.mjs")
         .arg(format!("ws://127.0.0.1:{port}"))
+        .arg("20")
+        .arg(channels.to_string())
         .stdout(Stdio::piped())
         .spawn()
         .expect("node runs");
@@ -202,10 +216,14 @@ fn a_live_client_sees_every_channel_while_a_stalled_and_a_dead_one_cost_nothing(
         ..Recorder::new(&scratch.id, file.clone())
     }
     .spawn();
-    let watcher = client(port);
-    let stalled = client(port);
-    let mut vanished = client(port);
-    let subscribed = format!("subscribed {}", schema::channels().len());
+    // What the recorder serves by default: v2's channels for the paper.
+    let model = tandem::run_config::RunConfig::paper();
+    let v2 = tandem_format::tick_format::TickFormat::V2Protobuf;
+    let specs = TickChannels::of(v2, true, model.model()).unwrap().specs();
+    let watcher = client(port, specs.len());
+    let stalled = client(port, specs.len());
+    let mut vanished = client(port, specs.len());
+    let subscribed = format!("subscribed {}", specs.len());
     for c in [&watcher, &stalled, &vanished] {
         let line = c.next_line();
         assert!(line.starts_with(&subscribed), "{line}");
@@ -236,16 +254,17 @@ fn a_live_client_sees_every_channel_while_a_stalled_and_a_dead_one_cost_nothing(
             (field("topic"), field("schemaName"), field("schemaEncoding"))
         })
         .collect();
-    for (topic, name, _) in schema::channels() {
+    for spec in &specs {
+        let (topic, name, encoding) = (spec.topic, spec.schema_name, spec.schema_encoding);
         assert!(
-            advertised.contains(&(topic.into(), name.into(), "jsonschema".into())),
-            "{topic} not advertised as {name}: {advertised:?}"
+            advertised.contains(&(topic.into(), name.into(), encoding.into())),
+            "{topic} not advertised as {name} ({encoding}): {advertised:?}"
         );
     }
-    let errors = summary["received"]["/sync/error"].as_u64().unwrap_or(0);
+    let ticks = summary["received"]["/slave/tick"].as_u64().unwrap_or(0);
     assert!(
-        errors * 100 >= TICKS * 95,
-        "{errors} of {TICKS} /sync/error samples live: {summary}"
+        ticks * 100 >= TICKS * 95,
+        "{ticks} of {TICKS} /slave/tick messages live: {summary}"
     );
     assert_eq!(summary["invalid"], serde_json::json!({}), "{summary}");
     assert_eq!(summary["backwards"], serde_json::json!({}), "{summary}");

@@ -75,7 +75,7 @@ fn a_stalled_hold_run_equals_the_simulation_replaying_its_held_ticks() {
     assert!(report.held_ticks >= 40, "{} held ticks", report.held_ticks);
     assert!(report.longest_held_run >= 2, "{report:?}");
     let timing_held = recording.timing.iter().filter(|t| t.held).count();
-    assert_eq!(timing_held, held.len(), "/loop/timing says so too");
+    assert_eq!(timing_held, held.len(), "the timing flags say so too");
 
     let (run, k) = common::recorded::paper_scenario("paper", seconds);
     common::recorded::assert_equals_simulation(

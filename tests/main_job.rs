@@ -8,7 +8,7 @@
 mod common;
 
 use common::exit::assert_exit;
-use common::recorded::{nudge_v, rewrite};
+use common::recorded::{nudge_control_at, rewrite};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::time::Duration;
@@ -136,16 +136,9 @@ fn the_main_job_passes_with_the_softer_object_uncertified_and_fails_naming_any_o
     );
 
     // One value one unit in the last place off in a file expected ok.
-    rewrite(
-        &at("paper"),
-        &at("theorem"),
-        |topic, index, data| {
-            if topic == "/slave/control" && index == 321 {
-                nudge_v(data);
-            }
-        },
-        |_| true,
-    );
+    rewrite(&at("paper"), &at("theorem"), nudge_control_at(321), |_| {
+        true
+    });
     let out = judged(&dir);
     assert_exit("run.sh", Exit::Diverged, &out);
     let (stdout, stderr) = said(&out);

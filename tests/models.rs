@@ -249,39 +249,29 @@ fn record_model_run(scratch: &Scratch, name: &str, seconds: f64) -> PathBuf {
 }
 
 /// Every message of `file` validates against its channel's schema; the
-/// messages per topic, and the first `/master/state` message's fields.
+/// messages per topic, and the field paths of `/master/tick`'s type.
 fn assert_every_message_fits_its_schema(file: &Path) -> (BTreeMap<String, u64>, Vec<String>) {
+    use common::schema_check::SchemaCheck;
+    use tandem_format::tick_proto::{MASTER_TICK, SLAVE_TICK};
     let bytes = std::fs::read(file).unwrap();
-    let mut validators = BTreeMap::new();
+    let mut checks = BTreeMap::new();
     let mut per_topic = BTreeMap::<String, u64>::new();
-    let mut master_fields = Vec::new();
     for message in mcap::MessageStream::new(&bytes).unwrap() {
         let message = message.unwrap();
         let channel = &message.channel;
-        let validator = validators.entry(channel.topic.clone()).or_insert_with(|| {
+        let check = checks.entry(channel.topic.clone()).or_insert_with(|| {
             let schema = channel.schema.as_ref().expect("a schema per channel");
-            let schema: serde_json::Value = serde_json::from_slice(&schema.data).unwrap();
-            jsonschema::validator_for(&schema).unwrap()
+            SchemaCheck::of(&schema.encoding, &schema.name, &schema.data)
         });
-        let value: serde_json::Value = serde_json::from_slice(&message.data).unwrap();
-        if let Err(error) = validator.validate(&value) {
-            panic!("{}: {value} fails its schema: {error}", channel.topic);
-        }
-        if channel.topic == "/master/state" && master_fields.is_empty() {
-            master_fields = value.as_object().unwrap().keys().cloned().collect();
+        if let Err(error) = check.validate(&message.data) {
+            panic!("{}: a message fails its schema: {error}", channel.topic);
         }
         *per_topic.entry(channel.topic.clone()).or_default() += 1;
     }
-    for topic in [
-        "/master/state",
-        "/slave/state",
-        "/sync/error",
-        "/slave/control",
-        "/loop/timing",
-    ] {
+    for topic in [MASTER_TICK, SLAVE_TICK] {
         assert_eq!(per_topic.get(topic), Some(&2001), "{topic}: {per_topic:?}");
     }
-    (per_topic, master_fields)
+    (per_topic, checks[MASTER_TICK].field_paths())
 }
 
 /// `tandem-recorder layout` for `file`, then Foxglove's own reader, ajv
@@ -320,7 +310,9 @@ fn a_model_s_recording_names_its_states_and_every_message_fits_its_schema() {
     let (_, master_fields) = assert_every_message_fits_its_schema(&file);
     assert_eq!(
         master_fields,
-        ["t", "seq", "x1", "x2", "x3", "v", "mode", "flags"]
+        [
+            "t", "seq", "mode", "flags", "state.x1", "state.x2", "state.x3", "drive.v"
+        ]
     );
     let layout = assert_foxglove_opens_it_with_its_layout(&scratch, &file);
     let paths = layout["configById"]["Plot!error_components"]["paths"]
@@ -412,24 +404,13 @@ fn assert_reported_with_its_names_inside_its_envelope(scratch: &Scratch, file: &
 /// diverged, naming the tick and the model's field.
 fn assert_a_changed_value_is_named(scratch: &Scratch, file: &Path) {
     let changed = scratch.path("changed.mcap");
-    common::recorded::rewrite(
-        file,
-        &changed,
-        |topic, index, data| {
-            if topic == "/slave/control" && index == 1000 {
-                let mut value: serde_json::Value = serde_json::from_slice(data).unwrap();
-                let v = value["v"].as_f64().unwrap();
-                value["v"] = serde_json::json!(f64::from_bits(v.to_bits() ^ 1));
-                *data = serde_json::to_vec(&value).unwrap();
-            }
-        },
-        |_| true,
-    );
+    let nudge = common::recorded::nudge_control_at(1000);
+    common::recorded::rewrite(file, &changed, nudge, |_| true);
     let (out, json) = common::recorded::verify(&changed);
     assert_exit("tandem-recorder verify", Exit::Diverged, &out);
     let divergence = &json["verdicts"][0]["replay"]["first_divergence"];
-    assert_eq!(divergence["field"], "v", "{json}");
-    assert_eq!(divergence["topic"], "/slave/control", "{json}");
+    assert_eq!(divergence["field"], "control.v", "{json}");
+    assert_eq!(divergence["topic"], "/slave/tick", "{json}");
 }
 
 #[test]
@@ -442,7 +423,7 @@ fn a_model_s_layout_plots_its_fields_and_its_recording_passes_foxglove_s_checks(
         .as_array()
         .unwrap();
     assert_eq!(paths.len(), 8, "one line per state of the chain");
-    assert_eq!(paths[7]["value"], "/sync/error.e8");
+    assert_eq!(paths[7]["value"], "/slave/tick.error.e8");
     assert_verifies_bit_for_bit(&file, 2001);
     let recorder = tandem_testkit::binaries::path("tandem-recorder");
     let write_layout = |file: &Path, to: &Path| {

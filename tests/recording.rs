@@ -7,6 +7,7 @@ use std::time::Duration;
 use tandem_format::metadata;
 use tandem_format::read::Recording;
 use tandem_format::schema;
+use tandem_format::tick_proto;
 use tandem_runtime::transport::{self, Transport};
 use tandem_runtime::wire::RunId;
 use tandem_testkit::{
@@ -227,35 +228,32 @@ fn a_recorder_stopped_as_it_starts_still_gets_both_streams_of_a_short_lockstep_r
     assert_eq!(recorded, [2001, 2001], "nothing lost: the master waited");
 }
 
+/// Each message against its channel's schema as the file holds it, the way
+/// Foxglove takes it: JSON by its JSON Schema, protobuf by the message
+/// type's descriptor (every field of the type on the wire, with its wire
+/// type, nothing else).
 #[test]
 fn every_message_validates_against_its_channel_schema() {
     let (_scratch, file) = record_run("rec-schema", "comparison", true, 2.0);
-    let recording = Recording::load_with_raw(&file).unwrap();
-    let validators: std::collections::BTreeMap<&str, jsonschema::Validator> = schema::channels()
-        .into_iter()
-        .map(|(topic, _, schema)| {
-            (
-                topic,
-                jsonschema::validator_for(&schema).expect("valid schema"),
-            )
-        })
-        .collect();
+    let bytes = std::fs::read(&file).unwrap();
     let mut seen = std::collections::BTreeSet::new();
-    for message in &recording.raw {
-        let topic = &message.topic;
-        let value: serde_json::Value = serde_json::from_slice(&message.data).unwrap();
-        let validator = validators
-            .get(topic.as_str())
-            .unwrap_or_else(|| panic!("unknown topic {topic}"));
-        if let Err(error) = validator.validate(&value) {
-            panic!("{topic}: {value} fails its schema: {error}");
+    let mut checks = std::collections::BTreeMap::new();
+    for message in mcap::MessageStream::new(&bytes).unwrap() {
+        let message = message.unwrap();
+        let channel = &message.channel;
+        let schema = channel.schema.as_ref().expect("every channel has a schema");
+        let check = checks.entry(channel.topic.clone()).or_insert_with(|| {
+            common::schema_check::SchemaCheck::of(&schema.encoding, &schema.name, &schema.data)
+        });
+        if let Err(error) = check.validate(&message.data) {
+            panic!("{}: a message fails its schema: {error}", channel.topic);
         }
-        seen.insert(topic.clone());
+        seen.insert(channel.topic.clone());
     }
-    for (topic, _, _) in schema::channels() {
-        if !schema::OPTIONAL_TOPICS.contains(&topic) {
-            assert!(seen.contains(topic), "no message on {topic}");
-        }
+    let per_tick = [tick_proto::MASTER_TICK, tick_proto::SLAVE_TICK];
+    let stats = [schema::MASTER_STATS, schema::SLAVE_STATS, schema::EVENTS];
+    for topic in per_tick.into_iter().chain(stats) {
+        assert!(seen.contains(topic), "no message on {topic}");
     }
 }
 
@@ -469,14 +467,7 @@ fn every_sample_has_its_own_ordered_log_time() {
             .or_default()
             .push(message.log_time);
     }
-    let per_tick = [
-        schema::MASTER_STATE,
-        schema::SLAVE_STATE,
-        schema::SYNC_ERROR,
-        schema::SLAVE_CONTROL,
-        schema::LOOP_TIMING,
-    ];
-    for topic in per_tick {
+    for topic in [tick_proto::MASTER_TICK, tick_proto::SLAVE_TICK] {
         let times = &by_topic[topic];
         assert!(times.len() >= 3000, "{topic}: {} messages", times.len());
         let mut distinct = times.clone();

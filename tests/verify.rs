@@ -7,7 +7,7 @@
 mod common;
 
 use common::exit::assert_exit;
-use common::recorded::{nudge_v, parts_of, recorded_as, recorded_with, rewrite, verify};
+use common::recorded::{nudge_control_at, parts_of, recorded_as, recorded_with, rewrite, verify};
 use std::path::PathBuf;
 use std::process::Command;
 use tandem_cli::Exit;
@@ -36,16 +36,7 @@ fn a_recording_verifies_and_one_ulp_changed_is_found_at_its_tick() {
 
     let nudged = scratch.path("nudged.mcap");
     let at = 1234;
-    rewrite(
-        &file,
-        &nudged,
-        |topic, index, data| {
-            if topic == "/slave/control" && index == at {
-                nudge_v(data);
-            }
-        },
-        |_| true,
-    );
+    rewrite(&file, &nudged, nudge_control_at(at), |_| true);
     let untouched = scratch.path("untouched.mcap");
     rewrite(&file, &untouched, |_, _, _| {}, |_| true);
     assert!(
@@ -57,8 +48,8 @@ fn a_recording_verifies_and_one_ulp_changed_is_found_at_its_tick() {
     assert_eq!(json["verdicts"][0]["verdict"], "diverged");
     let divergence = &json["verdicts"][0]["replay"]["first_divergence"];
     assert_eq!(divergence["tick"], at as u64);
-    assert_eq!(divergence["topic"], "/slave/control");
-    assert_eq!(divergence["field"], "v");
+    assert_eq!(divergence["topic"], "/slave/tick");
+    assert_eq!(divergence["field"], "control.v");
     assert_eq!(json["verdicts"][0]["replay"]["identical"], 5000);
     let text = Command::new(tandem_testkit::binaries::path("tandem-recorder"))
         .arg("verify")
@@ -67,7 +58,7 @@ fn a_recording_verifies_and_one_ulp_changed_is_found_at_its_tick() {
         .unwrap();
     let stdout = String::from_utf8_lossy(&text.stdout);
     assert!(
-        stdout.contains("first divergence: tick 1234, /slave/control v")
+        stdout.contains("first divergence: tick 1234, /slave/tick control.v")
             && stdout.contains("verdict: diverged"),
         "{stdout}"
     );
@@ -388,30 +379,14 @@ fn a_v2_recording_holds_two_messages_a_tick_verifies_bit_for_bit_and_reads_as_it
     assert_eq!(old.timing.len(), new.timing.len());
     assert_eq!(old.slave.len(), new.slave.len());
 
-    // One ulp more on one tick's control, in the protobuf bytes: the
-    // nested `control` (field 7, 9 bytes) holds `v` as field 1, a double.
-    let nudged = scratch.path("v2-nudged.mcap");
+    // One ulp off on one tick's control of the v1 twin: named as v1 holds it.
+    let nudged = scratch.path("v1-nudged.mcap");
     let at = 1234;
-    rewrite(
-        &v2,
-        &nudged,
-        |topic, index, data| {
-            if topic == "/slave/tick" && index == at {
-                let start = data
-                    .windows(3)
-                    .position(|w| w == [0x3a, 0x09, 0x09])
-                    .unwrap()
-                    + 3;
-                let v = f64::from_le_bytes(data[start..start + 8].try_into().unwrap());
-                data[start..start + 8].copy_from_slice(&v.next_up().to_le_bytes());
-            }
-        },
-        |_| true,
-    );
+    rewrite(&v1, &nudged, nudge_control_at(at), |_| true);
     let (out, json) = verify(&nudged);
     assert_exit("tandem-recorder verify", Exit::Diverged, &out);
     let divergence = &json["verdicts"][0]["replay"]["first_divergence"];
     assert_eq!(divergence["tick"], at as u64);
-    assert_eq!(divergence["topic"], "/slave/tick");
-    assert_eq!(divergence["field"], "control.v");
+    assert_eq!(divergence["topic"], "/slave/control");
+    assert_eq!(divergence["field"], "v");
 }

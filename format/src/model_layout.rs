@@ -1,6 +1,8 @@
 //! A Foxglove layout for a model's recording: the paper's layout
-//! (`foxglove/tandem-layout.json`) with its vector panels drawing the
-//! model's states, inputs and error components instead of p1, v1, p2, v2.
+//! (`foxglove/tandem-layout-v1.json`, on v1's paths) with its vector panels
+//! drawing the model's states, inputs and error components instead of p1,
+//! v1, p2, v2, moved onto v2's paths for a v2 recording (the shipped
+//! `foxglove/tandem-layout.json` is the paper's so moved).
 
 use crate::model_channels::ModelChannels;
 use crate::tick_format::TickFormat;
@@ -9,8 +11,8 @@ use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value};
 use std::collections::BTreeMap;
 
-/// The layout Tandem ships for the paper's family.
-pub const FAMILY_LAYOUT: &str = include_str!("../../foxglove/tandem-layout.json");
+/// The paper's layout on v1's paths: the template every layout is made from.
+pub const FAMILY_LAYOUT: &str = include_str!("../../foxglove/tandem-layout-v1.json");
 
 /// A Foxglove layout: its panels by id, the rest kept as it is.
 #[derive(Debug, Serialize, Deserialize)]

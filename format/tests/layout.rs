@@ -1,16 +1,29 @@
-//! The Foxglove layout in the repo plots only fields that exist, names every
-//! panel the way Foxglove reads it, and uses only Plot settings Foxglove has.
+//! The Foxglove layouts in the repo: v1's (the template) plots only fields
+//! that exist, names every panel the way Foxglove reads it, and uses only
+//! Plot settings Foxglove has; the shipped one is that template on v2's
+//! paths, as `tandem-recorder layout` writes it for a v2 recording.
 
 use serde_json::Value;
+use tandem_format::model_layout::Layout;
 use tandem_format::schema;
+use tandem_format::tick_format::TickFormat;
+
+fn read(name: &str) -> String {
+    let path = format!("{}/../foxglove/{name}", env!("CARGO_MANIFEST_DIR"));
+    std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{path}: {e}"))
+}
 
 fn layout() -> Value {
-    let text = std::fs::read_to_string(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../foxglove/tandem-layout.json"
-    ))
-    .expect("layout file");
-    serde_json::from_str(&text).unwrap()
+    serde_json::from_str(&read("tandem-layout-v1.json")).unwrap()
+}
+
+#[test]
+fn the_shipped_layout_is_the_v1_template_on_v2_s_paths() {
+    let v2 = Layout::family().in_format(TickFormat::V2Protobuf, &["p1", "v1", "p2", "v2"]);
+    let written = serde_json::to_string_pretty(&v2).unwrap() + "\n";
+    assert_eq!(read("tandem-layout.json"), written);
+    assert!(written.contains("\"/slave/tick.error.norm.@log10\""));
+    assert!(!written.contains("/sync/error"));
 }
 
 /// The Plot panel's settings (Foxglove SDK `PlotConfig`, in the layout's

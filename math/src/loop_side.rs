@@ -34,7 +34,12 @@ impl Master {
 
     /// The master of `model`'s scenario at `timing`.
     pub fn of_model(model: &PwaModel, timing: &Timing) -> Self {
-        Self::at_tick(model, timing, 0, state_vector(&model.scenario.master_initial))
+        Self::at_tick(
+            model,
+            timing,
+            0,
+            state_vector(&model.scenario.master_initial),
+        )
     }
 
     fn at_tick(model: &PwaModel, timing: &Timing, tick: u64, state: StateVector) -> Self {
@@ -80,7 +85,9 @@ impl Master {
     /// Integrates to t_{k+1} with u_k held; the crossings on the way.
     pub fn advance(&mut self) -> u32 {
         self.tick += 1;
-        let step = self.dynamics.step(&mut self.state, &self.input, self.mode_guess);
+        let step = self
+            .dynamics
+            .step(&mut self.state, &self.input, self.mode_guess);
         self.input = drive_at(&self.drive, self.time());
         self.mode_guess = step.mode;
         step.crossings

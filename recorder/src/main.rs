@@ -116,7 +116,7 @@ struct RecordArgs {
     split_seconds: f64,
     /// The per-tick messages: v1's five JSON messages a tick, or v2's one
     /// protobuf message a tick a side (docs/recording.md).
-    #[arg(long, value_enum, default_value_t = RecordingFormat::Json)]
+    #[arg(long, value_enum, default_value_t = RecordingFormat::Protobuf)]
     format: RecordingFormat,
 }
 

@@ -64,6 +64,10 @@ pub struct Args {
     /// at ADDR (connect a client to check it costs the loop nothing).
     #[arg(long, value_name = "ADDR")]
     pub live: Option<String>,
+    /// The recording's format, passed to the recorder (`protobuf`, v2, its
+    /// default; `json`, v1): to weigh the two side by side.
+    #[arg(long, value_name = "FORMAT", value_parser = ["protobuf", "json"])]
+    pub format: Option<String>,
     /// The slave's `--late-input`: with `hold`, late answers leave the
     /// previous v applied, and G4 checks the longest run of them against
     /// the certificate (tandem-synth certify --max-held-for-rate).

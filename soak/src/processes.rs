@@ -139,6 +139,7 @@ pub fn run(args: &Args, run_id: &str) -> Result<Outputs, Failure> {
         live: args.live.clone(),
         progress: true,
         duration: Some(args.seconds),
+        format: args.format.clone(),
         ..Recorder::default()
     };
     let mut recorder = start(&recorder, false)?;

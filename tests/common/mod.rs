@@ -3,4 +3,5 @@
 
 pub mod exit;
 pub mod recorded;
+pub mod schema_check;
 pub mod svg;

@@ -141,6 +141,41 @@ pub fn nudge_v(data: &mut Vec<u8>) {
     *data = serde_json::to_vec(&value).unwrap();
 }
 
+/// An edit for [`rewrite`]: the slave's control of tick `at` one unit in
+/// the last place off, in either format (v1's `/slave/control`, v2's
+/// `/slave/tick`).
+pub fn nudge_control_at(at: usize) -> impl FnMut(&str, usize, &mut Vec<u8>) {
+    move |topic, index, data| match topic {
+        "/slave/control" if index == at => nudge_v(data),
+        "/slave/tick" if index == at => nudge_v2_control(data),
+        _ => {}
+    }
+}
+
+/// A `tandem.SlaveTick`'s first control value one ulp up: its `control`
+/// is field 7, a nested message whose first value is field 1, a double.
+pub fn nudge_v2_control(data: &mut [u8]) {
+    use prost::encoding::{self, DecodeContext, WireType};
+    let at = |rest: &[u8]| data.len() - rest.len();
+    let mut buf: &[u8] = data;
+    let start = loop {
+        let (tag, wire) = encoding::decode_key(&mut buf).expect("a protobuf message");
+        if tag == 7 && wire == WireType::LengthDelimited {
+            encoding::decode_varint(&mut buf).unwrap();
+            let (first, wire) = encoding::decode_key(&mut buf).unwrap();
+            assert_eq!(
+                (first, wire),
+                (1, WireType::SixtyFourBit),
+                "control's first value"
+            );
+            break at(buf);
+        }
+        encoding::skip_field(wire, tag, &mut buf, DecodeContext::default()).unwrap();
+    };
+    let v = f64::from_le_bytes(data[start..start + 8].try_into().unwrap());
+    data[start..start + 8].copy_from_slice(&f64::from_bits(v.to_bits() ^ 1).to_le_bytes());
+}
+
 /// A lockstep run of `seconds` with the paper's K, recorded in a new part
 /// every `split_seconds` (the recorder's default when None).
 pub fn recorded_with(
