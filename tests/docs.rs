@@ -23,7 +23,7 @@ const BINARIES: [&str; 9] = [
 ];
 
 /// Scripts a user runs, and whether they take flags (then `--help` lists them).
-const SCRIPTS: [(&str, bool); 8] = [
+const SCRIPTS: [(&str, bool); 9] = [
     ("run.sh", true),
     ("test.sh", false),
     ("scripts/two-hosts.sh", true),
@@ -32,6 +32,7 @@ const SCRIPTS: [(&str, bool); 8] = [
     ("scripts/hostile-cases.sh", false),
     ("scripts/cli-reference.sh", false),
     ("scripts/long-recording.sh", false),
+    ("scripts/foxglove-read.sh", false),
 ];
 
 /// Flags of programs that are not Tandem's but appear bare in the docs.
