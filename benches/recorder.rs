@@ -20,7 +20,8 @@ use std::collections::BTreeMap;
 use std::sync::Arc;
 use tandem::loop_sim::LoopSimulation;
 use tandem::run_config::RunConfig;
-use tandem_format::schema::{self, MasterState, SlaveMessages};
+use tandem_format::model_channels::ModelChannels;
+use tandem_format::schema::{self, LoopTiming};
 use tandem_format::tick_channels::TickChannels;
 use tandem_format::tick_format::TickFormat;
 use tandem_recorder::sink::{CHUNK_BYTES, Compression, McapSink};
@@ -84,7 +85,7 @@ fn samples(ticks: u64) -> Vec<(MasterSample, SlaveSample)> {
 
 /// A recording's per-tick channels in `format`, the paper's run's.
 fn tick_channels(format: TickFormat) -> TickChannels {
-    TickChannels::of(format, true, RunConfig::paper().model()).unwrap()
+    TickChannels::of(format, RunConfig::paper().model()).unwrap()
 }
 
 fn ingest(c: &mut Criterion) {
@@ -139,23 +140,24 @@ fn sdk_write(path: &std::path::Path, data: &[(MasterSample, SlaveSample)], flush
     let _ = std::fs::remove_file(path);
     let context = Context::new();
     let channels = sdk_channels(&context);
+    let paper = ModelChannels::family();
     let writer = McapWriter::with_options(write_options())
         .context(&context)
         .create_new_buffered_file(path)
         .unwrap();
     let mut buffer = Vec::with_capacity(512);
     for (k, (m, s)) in data.iter().enumerate() {
-        let slave = SlaveMessages::of(s);
+        let slave = paper.slave(s);
         let log = |topic: &str, message: &dyn erased::Json, buffer: &mut Vec<u8>| {
             buffer.clear();
             message.write(buffer);
             channels[topic].log_with_meta(buffer, PartialMetadata::with_log_time(m.publish_ns));
         };
-        log(schema::MASTER_STATE, &MasterState::of(m), &mut buffer);
-        log(schema::SLAVE_STATE, &slave.state, &mut buffer);
-        log(schema::SYNC_ERROR, &slave.error, &mut buffer);
-        log(schema::SLAVE_CONTROL, &slave.control, &mut buffer);
-        log(schema::LOOP_TIMING, &slave.timing, &mut buffer);
+        log(schema::MASTER_STATE, &paper.master(m), &mut buffer);
+        log(schema::SLAVE_STATE, &slave.state(), &mut buffer);
+        log(schema::SYNC_ERROR, &slave.error(), &mut buffer);
+        log(schema::SLAVE_CONTROL, &slave.control(), &mut buffer);
+        log(schema::LOOP_TIMING, &LoopTiming::of(s), &mut buffer);
         if k as u64 % flush_every == flush_every - 1 {
             writer.flush().unwrap();
         }
@@ -177,8 +179,7 @@ fn sdk_pass(
 }
 
 fn sdk_channels(context: &Arc<Context>) -> BTreeMap<&'static str, Arc<RawChannel>> {
-    schema::channels()
-        .into_iter()
+    (ModelChannels::family().channels().into_iter())
         .map(|(topic, name, json)| {
             let channel = ChannelBuilder::new(topic)
                 .schema(Schema::new(
@@ -239,15 +240,15 @@ fn encode_pass(data: &[(MasterSample, SlaveSample)]) -> u64 {
     let cpu = tandem_runtime::clock::process_cpu_ns();
     let mut buffer = Vec::with_capacity(512);
     let mut bytes = 0;
+    let paper = ModelChannels::family();
     for (m, s) in data {
-        let slave = SlaveMessages::of(s);
-        let master = MasterState::of(m);
+        let slave = paper.slave(s);
         let messages: [&dyn erased::Json; 5] = [
-            &master,
-            &slave.state,
-            &slave.error,
-            &slave.control,
-            &slave.timing,
+            &paper.master(m),
+            &slave.state(),
+            &slave.error(),
+            &slave.control(),
+            &LoopTiming::of(s),
         ];
         for message in messages {
             buffer.clear();

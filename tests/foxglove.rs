@@ -219,7 +219,7 @@ fn a_live_client_sees_every_channel_while_a_stalled_and_a_dead_one_cost_nothing(
     // What the recorder serves by default: v2's channels for the paper.
     let model = tandem::run_config::RunConfig::paper();
     let v2 = tandem_format::tick_format::TickFormat::V2Protobuf;
-    let specs = TickChannels::of(v2, true, model.model()).unwrap().specs();
+    let specs = TickChannels::of(v2, model.model()).unwrap().specs();
     let watcher = client(port, specs.len());
     let stalled = client(port, specs.len());
     let mut vanished = client(port, specs.len());

@@ -1,10 +1,12 @@
-//! The channels of a model's recording: the four that carry its vectors
-//! (`/master/state`, `/slave/state`, `/sync/error`, `/slave/control`) with
-//! a field per state and input, named and with units as the model file
-//! gives them; every other channel is the family's. The paper's object as
-//! a model gives the family's messages byte for byte.
+//! The channels of a model's recording in format v1: the four that carry
+//! its vectors (`/master/state`, `/slave/state`, `/sync/error`,
+//! `/slave/control`) with a field per state and input, named and with
+//! units as the model file gives them, around each channel's own fields
+//! (`tandem_format::schema`'s bases); every other channel is shared. The
+//! paper's object gives the messages of every v1 recording made before,
+//! byte for byte.
 
-use crate::schema::{self, MASTER_STATE, SLAVE_CONTROL, SLAVE_STATE, SYNC_ERROR};
+use crate::schema::{self, InsertBefore, MASTER_STATE, SLAVE_STATE, SYNC_ERROR};
 use serde::ser::{Serialize, SerializeMap, Serializer};
 use serde::{Deserialize, Serialize as DeriveSerialize};
 use serde_json::{Map, Value};
@@ -102,58 +104,41 @@ impl ModelChannels {
         })
     }
 
-    /// (topic, schema name, JSON Schema) of every channel: the family's,
-    /// with the model's fields in place of the family's vectors.
+    /// (topic, schema name, JSON Schema) of every channel of format v1:
+    /// the four vector channels with the model's fields, `/loop/timing`,
+    /// the statistics and the events.
     pub fn channels(&self) -> Vec<(&'static str, &'static str, Value)> {
-        let vector_fields: [(&str, &[&str], Vec<&Field>); 4] = [
-            (
-                MASTER_STATE,
-                &["p1", "v1", "p2", "v2", "u"],
-                self.states.iter().chain(&self.inputs).collect(),
-            ),
-            (
-                SLAVE_STATE,
-                &["p1", "v1", "p2", "v2"],
-                self.states.iter().collect(),
-            ),
-            (
-                SYNC_ERROR,
-                &["e1", "e2", "e3", "e4"],
-                self.errors.iter().collect(),
-            ),
-            (SLAVE_CONTROL, &["v"], self.controls.iter().collect()),
-        ];
-        schema::channels()
-            .into_iter()
-            .map(|(topic, name, family)| {
-                let schema = match vector_fields.iter().find(|(t, ..)| *t == topic) {
-                    Some((_, replaced, fields)) => self.replaced(family, replaced, fields),
-                    None => family,
-                };
-                (topic, name, schema)
-            })
+        let vectors = schema::vector_bases().map(|(topic, name, base, before)| {
+            let fields: Vec<&Field> = match topic {
+                MASTER_STATE => self.states.iter().chain(&self.inputs).collect(),
+                SLAVE_STATE => self.states.iter().collect(),
+                SYNC_ERROR => self.errors.iter().collect(),
+                _ => self.controls.iter().collect(),
+            };
+            (topic, name, self.with_fields(base, before, &fields))
+        });
+        (vectors.into_iter())
+            .chain([schema::loop_timing_channel()])
+            .chain(schema::shared_channels())
             .collect()
     }
 
-    /// The family's schema with `replaced` properties swapped for `fields`
-    /// where the first of them stood, and the mode's description the model's.
-    fn replaced(&self, family: Value, replaced: &[&str], fields: &[&Field]) -> Value {
+    /// A base schema with `fields` before `before` (after the last field if
+    /// None), and the mode described by the model's modes.
+    fn with_fields(&self, base: Value, before: InsertBefore, fields: &[&Field]) -> Value {
         let mut schema: ObjectSchema =
-            serde_json::from_value(family).expect("the family's schemas are object schemas");
+            serde_json::from_value(base).expect("the base schemas are object schemas");
+        let number = |field: &Field| {
+            to_value(Property {
+                kind: "number".into(),
+                description: field.description.clone(),
+                rest: Map::new(),
+            })
+        };
         let mut out = Map::new();
         for (name, property) in std::mem::take(&mut schema.properties) {
-            if name == replaced[0] {
-                for field in fields {
-                    let number = Property {
-                        kind: "number".into(),
-                        description: field.description.clone(),
-                        rest: Map::new(),
-                    };
-                    out.insert(field.name.clone(), to_value(number));
-                }
-            }
-            if replaced.contains(&name.as_str()) {
-                continue;
+            if Some(name.as_str()) == before {
+                out.extend(fields.iter().map(|f| (f.name.clone(), number(f))));
             }
             if name == "mode" {
                 let mut mode: Property =
@@ -163,6 +148,9 @@ impl ModelChannels {
             } else {
                 out.insert(name, property);
             }
+        }
+        if before.is_none() {
+            out.extend(fields.iter().map(|f| (f.name.clone(), number(f))));
         }
         schema.required = out.keys().cloned().collect();
         schema.properties = out;
@@ -217,8 +205,8 @@ impl ModelChannels {
     }
 }
 
-/// An object's JSON Schema as the family's are derived: the parts a
-/// model's channel changes, the rest kept as it is.
+/// An object's JSON Schema as the bases are derived: the parts a model's
+/// channel changes, the rest kept as it is.
 #[derive(Debug, DeriveSerialize, Deserialize)]
 struct ObjectSchema {
     /// In message order (serde_json keeps it).
@@ -271,7 +259,7 @@ fn entries<M: SerializeMap>(map: &mut M, fields: &[Field], values: &[f64]) -> Re
 }
 
 /// The three vector messages of a model's slave sample (`/loop/timing` is
-/// the family's, [`schema::SlaveMessages`]).
+/// every run's, [`schema::LoopTiming`]).
 pub struct SlaveRows<'a> {
     names: &'a ModelChannels,
     s: &'a SlaveSample,
@@ -347,7 +335,6 @@ impl Serialize for SlaveRow<'_> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::schema::{MasterState, SlaveMessages};
     use tandem_runtime::wire::{Flags, ModelTag, padded};
 
     fn model(name: &str) -> PwaModel {
@@ -359,14 +346,25 @@ mod tests {
         let (n, m) = (model.n_states(), model.n_inputs());
         let x: Vec<f64> = (0..n).map(|i| 0.1 * i as f64 + 0.01).collect();
         let y: Vec<f64> = (0..n).map(|i| -0.3 * i as f64 + 0.7).collect();
-        let e: Vec<f64> = y.iter().zip(&x).map(|(y, x)| y - x).collect();
         let u: Vec<f64> = (0..m).map(|i| 1.5 + i as f64).collect();
+        let v: Vec<f64> = u.iter().map(|u| u * 2.0).collect();
+        sampled(model, [&x, &y, &u, &v], Flags::GAP)
+    }
+
+    /// A master and a slave sample of `model` at tick 42 with `[x, y, u,
+    /// v]`, e = y - x, and the slave's `flags`.
+    fn sampled(
+        model: &PwaModel,
+        [x, y, u, v]: [&[f64]; 4],
+        flags: Flags,
+    ) -> (MasterSample, SlaveSample) {
+        let e: Vec<f64> = y.iter().zip(x).map(|(y, x)| y - x).collect();
         let master = MasterSample {
             seq: 42,
             t: 0.042,
             model: ModelTag::of(model),
-            state: padded(&x),
-            input: padded(&u),
+            state: padded(x),
+            input: padded(u),
             mode: 2,
             flags: Flags::CROSSED,
             ..MasterSample::default()
@@ -376,55 +374,99 @@ mod tests {
             master_seq: 42,
             t: 0.042,
             model: ModelTag::of(model),
-            state: padded(&y),
-            input: padded(&u.iter().map(|u| u * 2.0).collect::<Vec<_>>()),
+            master_publish_ns: 1000,
+            receive_ns: 4321,
+            publish_ns: 9876,
+            state: padded(y),
+            input: padded(v),
             error: padded(&e),
             mode: 1,
-            flags: Flags::GAP,
-            ..SlaveSample::default()
+            flags,
         };
         (master, slave)
     }
 
+    /// The messages of every v1 recording of the paper's object made
+    /// before (written then by the family's typed messages), held as text.
     #[test]
-    fn the_paper_s_object_as_a_model_records_the_family_s_messages_byte_for_byte() {
+    fn the_paper_s_object_records_the_v1_messages_of_earlier_releases_byte_for_byte() {
         let paper = model("paper.toml");
         let channels = ModelChannels::of(&paper).unwrap();
-        let (master, slave) = samples(&paper);
+        let vectors: [&[f64]; 4] = [
+            &[0.01, -0.0, 1.0 / 3.0, 2e-300],
+            &[0.7, 0.4, 0.1, -0.2],
+            &[1.5],
+            &[3.0],
+        ];
+        let (master, slave) = sampled(&paper, vectors, Flags::GAP | Flags::HELD);
         let json = |v: &dyn erased::Json| v.json();
-        assert_eq!(
-            json(&channels.master(&master)),
-            serde_json::to_string(&MasterState::of(&master)).unwrap()
-        );
-        let family = SlaveMessages::of(&slave);
         let rows = channels.slave(&slave);
-        assert_eq!(
+        let written = [
+            json(&channels.master(&master)),
             json(&rows.state()),
-            serde_json::to_string(&family.state).unwrap()
-        );
-        assert_eq!(
             json(&rows.error()),
-            serde_json::to_string(&family.error).unwrap()
-        );
-        assert_eq!(
             json(&rows.control()),
-            serde_json::to_string(&family.control).unwrap()
+            serde_json::to_string(&schema::LoopTiming::of(&slave)).unwrap(),
+        ];
+        assert_eq!(
+            written,
+            [
+                r#"{"t":0.042,"seq":42,"p1":0.01,"v1":-0.0,"p2":0.3333333333333333,"v2":2e-300,"u":1.5,"mode":2,"flags":2}"#,
+                r#"{"t":0.042,"seq":40,"master_seq":42,"p1":0.7,"v1":0.4,"p2":0.1,"v2":-0.2,"mode":1,"flags":80}"#,
+                r#"{"t":0.042,"seq":42,"e1":0.69,"e2":0.4,"e3":-0.2333333333333333,"e4":-0.2,"norm":0.8547189271593583}"#,
+                r#"{"t":0.042,"seq":42,"v":3.0}"#,
+                r#"{"t":0.042,"seq":42,"latency_us":8.876,"receive_latency_us":3.321,"deadline_miss":false,"gap":true,"safe_mode":false,"held":true}"#,
+            ]
         );
-        for ((topic, name, ours), (_, _, theirs)) in
-            channels.channels().into_iter().zip(schema::channels())
-        {
-            let fields = |s: &Value| {
-                s["properties"]
-                    .as_object()
-                    .unwrap()
-                    .keys()
-                    .cloned()
-                    .collect::<Vec<_>>()
-            };
-            if topic != crate::schema::EVENTS {
-                assert_eq!(fields(&ours), fields(&theirs), "{topic} ({name})");
-                assert_eq!(ours["required"], theirs["required"], "{topic}");
-            }
+        let fields = |topic: &str| -> (Vec<String>, Value, Value) {
+            let (_, _, schema) = (channels.channels().into_iter())
+                .find(|(t, ..)| *t == topic)
+                .unwrap();
+            let names = schema["properties"].as_object().unwrap().keys().cloned();
+            (
+                names.collect(),
+                schema["required"].clone(),
+                schema["title"].clone(),
+            )
+        };
+        let listed = |names: &[&str]| names.iter().map(|n| n.to_string()).collect::<Vec<_>>();
+        let earlier = [
+            (
+                MASTER_STATE,
+                "tandem.MasterState",
+                listed(&["t", "seq", "p1", "v1", "p2", "v2", "u", "mode", "flags"]),
+            ),
+            (
+                SLAVE_STATE,
+                "tandem.SlaveState",
+                listed(&[
+                    "t",
+                    "seq",
+                    "master_seq",
+                    "p1",
+                    "v1",
+                    "p2",
+                    "v2",
+                    "mode",
+                    "flags",
+                ]),
+            ),
+            (
+                SYNC_ERROR,
+                "tandem.SyncError",
+                listed(&["t", "seq", "e1", "e2", "e3", "e4", "norm"]),
+            ),
+            (
+                schema::SLAVE_CONTROL,
+                "tandem.SlaveControl",
+                listed(&["t", "seq", "v"]),
+            ),
+        ];
+        for (topic, title, names) in earlier {
+            let (ours, required, ours_title) = fields(topic);
+            assert_eq!(ours, names, "{topic}");
+            assert_eq!(required, serde_json::json!(names), "{topic}");
+            assert_eq!(ours_title, title, "{topic}");
         }
     }
 

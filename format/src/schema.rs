@@ -5,7 +5,7 @@ use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 use tandem_runtime::stats::{Counters, Percentiles};
-use tandem_runtime::wire::{Flags, MasterSample, SlaveSample, StatsSample};
+use tandem_runtime::wire::{Flags, SlaveSample, StatsSample};
 
 pub const MASTER_STATE: &str = "/master/state";
 pub const SLAVE_STATE: &str = "/slave/state";
@@ -21,108 +21,58 @@ pub const BRIDGE_STATS: &str = "/bridge/stats";
 pub const OPTIONAL_TOPICS: [&str; 1] = [BRIDGE_STATS];
 pub const EVENTS: &str = "/events";
 
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+/// `/master/state`'s own fields: a model's channel has its states and
+/// inputs before `mode` (`tandem_format::model_channels`).
+#[derive(JsonSchema)]
 #[schemars(title = "tandem.MasterState", deny_unknown_fields)]
-pub struct MasterState {
+pub struct MasterStateBase {
     /// sim time t_k (s)
     pub t: f64,
     /// sequence number
     pub seq: u64,
-    /// position of m1 (m)
-    pub p1: f64,
-    /// velocity of m1 (m/s)
-    pub v1: f64,
-    /// position of m2 (m)
-    pub p2: f64,
-    /// velocity of m2 (m/s)
-    pub v2: f64,
-    /// drive u_k (N), held over the tick
-    pub u: f64,
-    /// PWA mode, 1 or 2
+    /// PWA mode
     pub mode: u32,
     /// `tandem_runtime::wire::Flags` bits
     pub flags: u32,
 }
 
-impl MasterState {
-    /// The flags as the type the samples carry.
-    pub fn flags(&self) -> Flags {
-        Flags::from_bits_retain(self.flags)
-    }
-
-    pub fn of(s: &MasterSample) -> Self {
-        Self {
-            t: s.t,
-            seq: s.seq,
-            p1: s.state[0],
-            v1: s.state[1],
-            p2: s.state[2],
-            v2: s.state[3],
-            u: s.input[0],
-            mode: s.mode,
-            flags: s.flags.bits(),
-        }
-    }
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+/// `/slave/state`'s own fields: the model's states go before `mode`.
+#[derive(JsonSchema)]
 #[schemars(title = "tandem.SlaveState", deny_unknown_fields)]
-pub struct SlaveState {
+pub struct SlaveStateBase {
     /// sim time t_k (s)
     pub t: f64,
     /// sequence number
     pub seq: u64,
     /// master tick answered
     pub master_seq: u64,
-    /// position of m1 (m)
-    pub p1: f64,
-    /// velocity of m1 (m/s)
-    pub v1: f64,
-    /// position of m2 (m)
-    pub p2: f64,
-    /// velocity of m2 (m/s)
-    pub v2: f64,
-    /// PWA mode, 1 or 2
+    /// PWA mode
     pub mode: u32,
     /// `tandem_runtime::wire::Flags` bits
     pub flags: u32,
 }
 
-impl SlaveState {
-    /// The flags as the type the samples carry.
-    pub fn flags(&self) -> Flags {
-        Flags::from_bits_retain(self.flags)
-    }
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+/// `/sync/error`'s own fields: the model's error components go before
+/// `norm`.
+#[derive(JsonSchema)]
 #[schemars(title = "tandem.SyncError", deny_unknown_fields)]
-pub struct SyncError {
+pub struct SyncErrorBase {
     /// sim time t_k (s)
     pub t: f64,
     /// sequence number
     pub seq: u64,
-    /// p1 error y - x (m)
-    pub e1: f64,
-    /// v1 error (m/s)
-    pub e2: f64,
-    /// p2 error (m)
-    pub e3: f64,
-    /// v2 error (m/s)
-    pub e4: f64,
     /// |e|
     pub norm: f64,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+/// `/slave/control`'s own fields: the model's controls follow them.
+#[derive(JsonSchema)]
 #[schemars(title = "tandem.SlaveControl", deny_unknown_fields)]
-pub struct SlaveControl {
+pub struct SlaveControlBase {
     /// sim time t_k (s)
     pub t: f64,
     /// sequence number
     pub seq: u64,
-    /// control v_k = u_k + K e_k (N)
-    pub v: f64,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
@@ -146,54 +96,19 @@ pub struct LoopTiming {
     pub held: bool,
 }
 
-/// The four messages of one slave sample.
-pub struct SlaveMessages {
-    pub state: SlaveState,
-    pub error: SyncError,
-    pub control: SlaveControl,
-    pub timing: LoopTiming,
-}
-
-impl SlaveMessages {
+impl LoopTiming {
+    /// The timing of slave sample `s`.
     pub fn of(s: &SlaveSample) -> Self {
-        let e = s.error;
         let since_master = |ns: u64| ns.saturating_sub(s.master_publish_ns) as f64 / 1e3;
         Self {
-            state: SlaveState {
-                t: s.t,
-                seq: s.seq,
-                master_seq: s.master_seq,
-                p1: s.state[0],
-                v1: s.state[1],
-                p2: s.state[2],
-                v2: s.state[3],
-                mode: s.mode,
-                flags: s.flags.bits(),
-            },
-            error: SyncError {
-                t: s.t,
-                seq: s.master_seq,
-                e1: e[0],
-                e2: e[1],
-                e3: e[2],
-                e4: e[3],
-                norm: e.iter().map(|v| v * v).sum::<f64>().sqrt(),
-            },
-            control: SlaveControl {
-                t: s.t,
-                seq: s.master_seq,
-                v: s.input[0],
-            },
-            timing: LoopTiming {
-                t: s.t,
-                seq: s.master_seq,
-                latency_us: since_master(s.publish_ns),
-                receive_latency_us: since_master(s.receive_ns),
-                deadline_miss: s.flags.contains(Flags::DEADLINE_MISS),
-                gap: s.flags.contains(Flags::GAP),
-                safe_mode: s.flags.contains(Flags::SAFE_MODE),
-                held: s.flags.contains(Flags::HELD),
-            },
+            t: s.t,
+            seq: s.master_seq,
+            latency_us: since_master(s.publish_ns),
+            receive_latency_us: since_master(s.receive_ns),
+            deadline_miss: s.flags.contains(Flags::DEADLINE_MISS),
+            gap: s.flags.contains(Flags::GAP),
+            safe_mode: s.flags.contains(Flags::SAFE_MODE),
+            held: s.flags.contains(Flags::HELD),
         }
     }
 }
@@ -408,22 +323,45 @@ pub fn schema_of<T: JsonSchema>() -> Value {
     schema
 }
 
-/// (topic, schema name, JSON Schema) of every channel.
-pub fn channels() -> Vec<(&'static str, &'static str, Value)> {
-    vec![
+/// Where a model's fields go in a vector channel's base schema: before
+/// this field, or after the last.
+pub type InsertBefore = Option<&'static str>;
+
+/// (topic, schema name, base schema, where the model's fields go) of the
+/// four vector channels of format v1.
+pub fn vector_bases() -> [(&'static str, &'static str, Value, InsertBefore); 4] {
+    [
         (
             MASTER_STATE,
             "tandem.MasterState",
-            schema_of::<MasterState>(),
+            schema_of::<MasterStateBase>(),
+            Some("mode"),
         ),
-        (SLAVE_STATE, "tandem.SlaveState", schema_of::<SlaveState>()),
-        (SYNC_ERROR, "tandem.SyncError", schema_of::<SyncError>()),
+        (
+            SLAVE_STATE,
+            "tandem.SlaveState",
+            schema_of::<SlaveStateBase>(),
+            Some("mode"),
+        ),
+        (
+            SYNC_ERROR,
+            "tandem.SyncError",
+            schema_of::<SyncErrorBase>(),
+            Some("norm"),
+        ),
         (
             SLAVE_CONTROL,
             "tandem.SlaveControl",
-            schema_of::<SlaveControl>(),
+            schema_of::<SlaveControlBase>(),
+            None,
         ),
-        (LOOP_TIMING, "tandem.LoopTiming", schema_of::<LoopTiming>()),
+    ]
+}
+
+/// (topic, schema name, JSON Schema) of every channel both formats write:
+/// the statistics and events.
+pub fn shared_channels() -> Vec<(&'static str, &'static str, Value)> {
+    vec![
         (
             MASTER_STATS,
             "tandem.MasterStats",
@@ -439,6 +377,11 @@ pub fn channels() -> Vec<(&'static str, &'static str, Value)> {
     ]
 }
 
+/// `/loop/timing`, v1's fifth per-tick channel.
+pub fn loop_timing_channel() -> (&'static str, &'static str, Value) {
+    (LOOP_TIMING, "tandem.LoopTiming", schema_of::<LoopTiming>())
+}
+
 /// `foxglove.Log` exactly as Foxglove publishes it (@foxglove/schemas 2.1.0,
 /// MIT), so the Log panel shows level names; a check under foxglove/check
 /// compares it with the package.
@@ -452,9 +395,17 @@ fn log_schema() -> Value {
 mod tests {
     use super::*;
 
+    fn every_schema() -> Vec<(&'static str, &'static str, Value)> {
+        let bases = vector_bases().map(|(topic, name, schema, _)| (topic, name, schema));
+        (bases.into_iter())
+            .chain([loop_timing_channel()])
+            .chain(shared_channels())
+            .collect()
+    }
+
     #[test]
     fn each_derived_schema_lists_every_field_in_message_order_with_its_description() {
-        for (topic, name, schema) in channels() {
+        for (topic, name, schema) in every_schema() {
             if topic == EVENTS {
                 continue;
             }
@@ -485,9 +436,9 @@ mod tests {
 
     #[test]
     fn a_recorded_message_has_exactly_its_schemas_fields() {
-        let state = MasterState::of(&MasterSample::default());
-        let value = serde_json::to_value(state).unwrap();
-        let schema = schema_of::<MasterState>();
+        let timing = LoopTiming::of(&SlaveSample::default());
+        let value = serde_json::to_value(timing).unwrap();
+        let schema = schema_of::<LoopTiming>();
         let fields: Vec<&String> = value.as_object().unwrap().keys().collect();
         let properties: Vec<&String> = schema["properties"].as_object().unwrap().keys().collect();
         assert_eq!(fields, properties);

@@ -3,7 +3,7 @@
 //! same channels either way.
 
 use crate::model_channels::ModelChannels;
-use crate::schema::{self, LOOP_TIMING, MASTER_STATE, SLAVE_CONTROL, SLAVE_STATE, SYNC_ERROR};
+use crate::schema;
 use crate::tick_format::TickFormat;
 use crate::tick_proto::{MASTER_TICK, MASTER_TICK_TYPE, SLAVE_TICK, SLAVE_TICK_TYPE, TickProto};
 use tandem::pwa::PwaModel;
@@ -23,30 +23,25 @@ pub struct ChannelSpec {
 /// How a run's per-tick messages are written.
 #[derive(Debug, Clone, PartialEq)]
 pub enum TickChannels {
-    /// v1, a `[plant]` file's run: the paper's typed messages.
-    FamilyJson,
-    /// v1, a model's run: its fields by name.
+    /// v1: five JSON messages a tick, the model's fields by name.
     ModelJson(ModelChannels),
     /// v2: one protobuf message a tick a side, for every run.
     Protobuf(TickProto),
 }
 
 impl TickChannels {
-    /// The channels of a run of `model` in `format` (`plant_file`: the run
-    /// was read from a `[plant]` file, whose v1 messages are the family's).
-    pub fn of(format: TickFormat, plant_file: bool, model: &PwaModel) -> Result<Self, String> {
-        Ok(match (format, plant_file) {
-            (TickFormat::V1Json, true) => Self::FamilyJson,
-            (TickFormat::V1Json, false) => Self::ModelJson(ModelChannels::of(model)?),
-            (TickFormat::V2Protobuf, _) => {
-                Self::Protobuf(TickProto::of(&ModelChannels::of(model)?))
-            }
+    /// The channels of a run of `model` in `format`.
+    pub fn of(format: TickFormat, model: &PwaModel) -> Result<Self, String> {
+        let channels = ModelChannels::of(model)?;
+        Ok(match format {
+            TickFormat::V1Json => Self::ModelJson(channels),
+            TickFormat::V2Protobuf => Self::Protobuf(TickProto::of(&channels)),
         })
     }
 
     pub fn format(&self) -> TickFormat {
         match self {
-            Self::FamilyJson | Self::ModelJson(_) => TickFormat::V1Json,
+            Self::ModelJson(_) => TickFormat::V1Json,
             Self::Protobuf(_) => TickFormat::V2Protobuf,
         }
     }
@@ -62,7 +57,6 @@ impl TickChannels {
                 message_encoding: "json",
             };
         match self {
-            Self::FamilyJson => schema::channels().into_iter().map(json).collect(),
             Self::ModelJson(channels) => channels.channels().into_iter().map(json).collect(),
             Self::Protobuf(proto) => {
                 let tick = |topic, schema_name| ChannelSpec {
@@ -72,23 +66,12 @@ impl TickChannels {
                     schema: proto.descriptor_set().to_vec(),
                     message_encoding: "protobuf",
                 };
-                let v1_ticks = [
-                    MASTER_STATE,
-                    SLAVE_STATE,
-                    SYNC_ERROR,
-                    SLAVE_CONTROL,
-                    LOOP_TIMING,
-                ];
                 [
                     tick(MASTER_TICK, MASTER_TICK_TYPE),
                     tick(SLAVE_TICK, SLAVE_TICK_TYPE),
                 ]
                 .into_iter()
-                .chain(
-                    (schema::channels().into_iter())
-                        .filter(|(topic, ..)| !v1_ticks.contains(topic))
-                        .map(json),
-                )
+                .chain(schema::shared_channels().into_iter().map(json))
                 .collect()
             }
         }
@@ -98,6 +81,7 @@ impl TickChannels {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::schema::{LOOP_TIMING, MASTER_STATE, SLAVE_CONTROL, SLAVE_STATE, SYNC_ERROR};
 
     fn paper() -> PwaModel {
         let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../models/paper.toml");
@@ -106,7 +90,7 @@ mod tests {
 
     #[test]
     fn v2_has_two_tick_channels_and_v1_s_others() {
-        let v2 = TickChannels::of(TickFormat::V2Protobuf, true, &paper()).unwrap();
+        let v2 = TickChannels::of(TickFormat::V2Protobuf, &paper()).unwrap();
         let topics: Vec<_> = v2.specs().iter().map(|c| c.topic).collect();
         assert_eq!(&topics[..2], [MASTER_TICK, SLAVE_TICK]);
         for gone in [
@@ -121,8 +105,18 @@ mod tests {
         for kept in [schema::MASTER_STATS, schema::SLAVE_STATS, schema::EVENTS] {
             assert!(topics.contains(&kept), "{kept}");
         }
-        let v1 = TickChannels::of(TickFormat::V1Json, true, &paper()).unwrap();
-        assert_eq!(v1, TickChannels::FamilyJson);
-        assert_eq!(v1.specs().len(), schema::channels().len());
+        let v1 = TickChannels::of(TickFormat::V1Json, &paper()).unwrap();
+        let v1_topics: Vec<_> = v1.specs().iter().map(|c| c.topic).collect();
+        assert_eq!(
+            &v1_topics[..5],
+            [
+                MASTER_STATE,
+                SLAVE_STATE,
+                SYNC_ERROR,
+                SLAVE_CONTROL,
+                LOOP_TIMING
+            ]
+        );
+        assert_eq!(v1_topics[5..], topics[2..], "the rest shared");
     }
 }

@@ -4,8 +4,8 @@
 //! paths, as `tandem-recorder layout` writes it for a v2 recording.
 
 use serde_json::Value;
+use tandem_format::model_channels::ModelChannels;
 use tandem_format::model_layout::Layout;
-use tandem_format::schema;
 use tandem_format::tick_format::TickFormat;
 
 fn read(name: &str) -> String {
@@ -76,7 +76,7 @@ fn panel_paths(panel: &Value) -> Vec<String> {
 
 #[test]
 fn every_plotted_path_names_a_recorded_field() {
-    let channels = schema::channels();
+    let channels = ModelChannels::family().channels();
     let mut checked = 0;
     for (id, panel) in layout()["configById"].as_object().unwrap() {
         for path in panel_paths(panel) {

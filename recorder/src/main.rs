@@ -330,8 +330,7 @@ fn recorded_run(
     };
     let format = args.format.tick_format();
     let records = run_records(&config, &run.to_string(), config_text, &args.gain, format)?;
-    let plant_file = config.plant_file().is_some();
-    let ticks = TickChannels::of(format, plant_file, config.model()).map_err(Failure::usage)?;
+    let ticks = TickChannels::of(format, config.model()).map_err(Failure::usage)?;
     Ok((config, records, ticks))
 }
 

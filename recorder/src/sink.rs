@@ -12,9 +12,10 @@ use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 use std::rc::Rc;
 use tandem_format::metadata;
+use tandem_format::model_channels::ModelChannels;
 use tandem_format::schema::*;
 use tandem_format::tick_channels::TickChannels;
-use tandem_format::tick_proto::{MASTER_TICK, SLAVE_TICK};
+use tandem_format::tick_proto::{MASTER_TICK, SLAVE_TICK, TickProto};
 use tandem_runtime::wire::{MasterSample, Role, SlaveSample, StatsSample};
 
 /// Chunks close at this size or at the periodic flush, whichever is first.
@@ -240,13 +241,11 @@ impl Compression {
 }
 
 impl McapSink {
-    /// A recording as the recorder writes it ([`Compression::RECORDER`]).
+    /// A recording of the paper's object as the recorder writes it by
+    /// default (format v2, [`Compression::RECORDER`]).
     pub fn create(path: &Path) -> Result<Self, SinkError> {
-        Self::create_with(path, Compression::RECORDER)
-    }
-
-    pub fn create_with(path: &Path, compression: Compression) -> Result<Self, SinkError> {
-        Self::create_of(path, compression, TickChannels::FamilyJson)
+        let proto = TickProto::of(&ModelChannels::family());
+        Self::create_of(path, Compression::RECORDER, TickChannels::Protobuf(proto))
     }
 
     /// A recording whose per-tick messages `ticks` writes.
@@ -408,9 +407,6 @@ impl McapSink {
 
     pub fn master(&mut self, s: &MasterSample) -> Result<(), SinkError> {
         match &*self.ticks.clone() {
-            TickChannels::FamilyJson => {
-                self.put_sample(MASTER_STATE, &MasterState::of(s), s.publish_ns)
-            }
             TickChannels::ModelJson(model) => {
                 self.put_sample(MASTER_STATE, &model.master(s), s.publish_ns)
             }
@@ -431,19 +427,12 @@ impl McapSink {
                 let time = self.epoch_of(s.publish_ns);
                 return self.put_buffer(SLAVE_TICK, time, time);
             }
-            TickChannels::FamilyJson => {
-                let m = SlaveMessages::of(s);
-                self.put_sample(SLAVE_STATE, &m.state, s.publish_ns)?;
-                self.put_sample(SYNC_ERROR, &m.error, s.publish_ns)?;
-                self.put_sample(SLAVE_CONTROL, &m.control, s.publish_ns)?;
-                m.timing
-            }
             TickChannels::ModelJson(model) => {
                 let rows = model.slave(s);
                 self.put_sample(SLAVE_STATE, &rows.state(), s.publish_ns)?;
                 self.put_sample(SYNC_ERROR, &rows.error(), s.publish_ns)?;
                 self.put_sample(SLAVE_CONTROL, &rows.control(), s.publish_ns)?;
-                SlaveMessages::of(s).timing
+                LoopTiming::of(s)
             }
         };
         self.put_sample(LOOP_TIMING, &timing, s.publish_ns)
