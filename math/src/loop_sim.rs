@@ -134,6 +134,9 @@ impl LoopTick {
 impl Iterator for LoopSimulation {
     type Item = LoopTick;
 
+    // Inlined into the caller's loop, the tick is built where it is used
+    // instead of copied out (a memmove was 12 % of the reference loop).
+    #[inline]
     fn next(&mut self) -> Option<LoopTick> {
         if self.done {
             return None;
