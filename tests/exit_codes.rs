@@ -110,6 +110,7 @@ fn each_program_lists_the_codes_the_docs_give_it() {
         "tandem-recorder report",
         "tandem-recorder verify",
         "tandem-recorder layout",
+        "tandem-recorder replay",
         "tandem-synth",
         "tandem-probe",
         "tandem-soak",

@@ -11,3 +11,4 @@ pub mod plots;
 pub mod replay;
 pub mod signals;
 pub mod verify;
+pub mod what_if;

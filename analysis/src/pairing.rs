@@ -9,12 +9,16 @@
 //! back in the tick), the slave's answers to them the same way by the tick
 //! they answer; safe-mode samples stand in for the tick their time names.
 
-use crate::replay::{Answer, Replay, ReplayOutcome};
+use crate::replay::{Answer, PairedTicks, Replay, ReplayOutcome};
 use std::collections::{BTreeMap, VecDeque};
+use tandem_format::read::Sample;
 use tandem_format::schema::LoopTiming;
 use tandem_format::stream::{Arrival, StreamAccount};
 use tandem_format::ticks::{ControlTick, ErrorTick, MasterTick, SlaveTick};
 use tandem_runtime::stats::RunLength;
+
+/// Why a tick the slave spent in safe mode is not replayed.
+pub const SAFE_MODE: &str = "slave in safe mode";
 
 /// How many master ticks an answer may come after its own in the file
 /// (65 s at 1 kHz): past it, the tick is skipped as unanswered.
@@ -26,7 +30,8 @@ struct Zip {
     state: VecDeque<SlaveTick>,
     error: VecDeque<ErrorTick>,
     control: VecDeque<ControlTick>,
-    timing: VecDeque<LoopTiming>,
+    /// With the log time of the message that carried it.
+    timing: VecDeque<(LoopTiming, u64)>,
 }
 
 impl Zip {
@@ -35,11 +40,15 @@ impl Zip {
             && !self.error.is_empty()
             && !self.control.is_empty()
             && !self.timing.is_empty();
-        whole.then(|| Answer {
-            state: self.state.pop_front().expect("checked"),
-            error: self.error.pop_front().expect("checked"),
-            control: self.control.pop_front().expect("checked"),
-            timing: self.timing.pop_front().expect("checked"),
+        whole.then(|| {
+            let (timing, log_time) = self.timing.pop_front().expect("checked");
+            Answer {
+                state: self.state.pop_front().expect("checked"),
+                error: self.error.pop_front().expect("checked"),
+                control: self.control.pop_front().expect("checked"),
+                timing,
+                log_time,
+            }
         })
     }
 
@@ -152,8 +161,8 @@ struct Position {
     last: Option<u64>,
 }
 
-pub struct Pairing {
-    replay: Replay,
+pub struct Pairing<R = Replay> {
+    replay: R,
     rate_hz: f64,
     masters: VecDeque<(usize, MasterTick)>,
     master_stream: usize,
@@ -163,8 +172,8 @@ pub struct Pairing {
     at: Option<Position>,
 }
 
-impl Pairing {
-    pub fn new(replay: Replay, rate_hz: f64) -> Self {
+impl<R: PairedTicks> Pairing<R> {
+    pub fn new(replay: R, rate_hz: f64) -> Self {
         Self {
             replay,
             rate_hz,
@@ -203,8 +212,27 @@ impl Pairing {
         self.answered();
     }
 
-    pub fn timing(&mut self, t: LoopTiming) {
-        self.zip.timing.push_back(t);
+    /// What the pairing feeds, to take what it has made so far.
+    pub fn consumer(&mut self) -> &mut R {
+        &mut self.replay
+    }
+
+    /// One sample read from the file (at its message's `log_time`); the
+    /// topics that are not ticks are left to others.
+    pub fn take(&mut self, sample: &Sample, log_time: u64) {
+        match sample {
+            Sample::Master(m) => self.master(*m),
+            Sample::Slave(s) => self.slave_state(*s),
+            Sample::Error(e) => self.error(*e),
+            Sample::Control(c) => self.control(*c),
+            Sample::Timing(t) => self.timing(*t, log_time),
+            _ => {}
+        }
+    }
+
+    /// The answer's timing, which its message's `log_time` completes.
+    pub fn timing(&mut self, t: LoopTiming, log_time: u64) {
+        self.zip.timing.push_back((t, log_time));
         self.answered();
     }
 
@@ -216,15 +244,15 @@ impl Pairing {
         }
     }
 
-    /// The end of the file: every tick left is decided.
-    pub fn finish(mut self) -> (ReplayOutcome, u64) {
+    /// The end of the file: every tick left is decided. Returns the
+    /// consumer, the longest run of safe ticks and the master streams.
+    pub fn end(mut self) -> (R, u64, u64) {
         self.feed(true);
         if let Some(at) = self.at.take() {
             self.trailing_safe(&at);
         }
-        let mut outcome = self.replay.finish();
-        outcome.streams = self.master_account.streams;
-        (outcome, self.slave.safe_run.longest())
+        let safe = self.slave.safe_run.longest();
+        (self.replay, safe, self.master_account.streams)
     }
 
     /// Decides master ticks in order while it can.
@@ -248,7 +276,7 @@ impl Pairing {
             }
             match answer {
                 Some(answer) => self.replay.tick(&master, &answer),
-                None if self.slave.safe_at(stream, k) => self.replay.skip(k, "slave in safe mode"),
+                None if self.slave.safe_at(stream, k) => self.replay.skip(k, SAFE_MODE),
                 None if crowded => self.replay.skip(k, "no answer within the window"),
                 None => self.replay.skip(k, "no answer recorded"),
             }
@@ -290,9 +318,20 @@ impl Pairing {
             .filter(|(from, to)| from <= to)
             .collect();
         for (from, to) in intervals {
-            self.replay.skip_range(from, to, "slave in safe mode");
+            self.replay.skip_range(from, to, SAFE_MODE);
         }
         self.slave.prune(at.stream + 1, 0);
+    }
+}
+
+impl Pairing<Replay> {
+    /// The end of the file: the replay's outcome and the longest run of
+    /// safe ticks.
+    pub fn finish(self) -> (ReplayOutcome, u64) {
+        let (replay, safe, streams) = self.end();
+        let mut outcome = replay.finish();
+        outcome.streams = streams;
+        (outcome, safe)
     }
 }
 
@@ -335,7 +374,7 @@ mod tests {
         p.slave_state(a.state);
         p.error(a.error);
         p.control(a.control);
-        p.timing(a.timing);
+        p.timing(a.timing, a.log_time);
     }
 
     /// The ticks with each answer `lag` master ticks after its own (a

@@ -23,6 +23,23 @@ pub struct Answer {
     pub error: ErrorTick,
     pub control: ControlTick,
     pub timing: LoopTiming,
+    /// The MCAP log time of its (last) message: where a rewritten file puts it.
+    pub log_time: u64,
+}
+
+/// What a [`crate::pairing::Pairing`] feeds, in tick order: each master
+/// tick with its answer, or the reason it has none.
+pub trait PairedTicks {
+    fn tick(&mut self, master: &MasterTick, answer: &Answer);
+    /// A tick that cannot be replayed, for `reason`.
+    fn skip(&mut self, tick: u64, reason: &str);
+    /// A new master stream starts.
+    fn restart(&mut self);
+
+    /// Ticks `from..=to` that cannot be replayed, for one reason.
+    fn skip_range(&mut self, from: u64, to: u64, reason: &str) {
+        (from..=to).for_each(|tick| self.skip(tick, reason));
+    }
 }
 
 /// How closely a replay must reproduce a recording: bit for bit when the
@@ -155,86 +172,6 @@ impl Replay {
         }
     }
 
-    /// A tick that cannot be replayed; the replay resumes from the
-    /// recorded states of the next one it gets.
-    pub fn skip(&mut self, tick: u64, reason: &str) {
-        self.running = None;
-        self.held_run.end();
-        match self.outcome.not_replayable.last_mut() {
-            Some(last) if last.to + 1 == tick && last.reason == reason => last.to = tick,
-            _ => self.outcome.not_replayable.push(Interval {
-                from: tick,
-                to: tick,
-                reason: reason.to_string(),
-            }),
-        }
-    }
-
-    /// Ticks `from..=to` that cannot be replayed, for one reason.
-    pub fn skip_range(&mut self, from: u64, to: u64, reason: &str) {
-        if from > to {
-            return;
-        }
-        self.skip(from, reason);
-        if let Some(last) = self.outcome.not_replayable.last_mut() {
-            last.to = to;
-        }
-    }
-
-    /// A new master stream starts: nothing carries over.
-    pub fn restart(&mut self) {
-        self.running = None;
-        self.held_run.end();
-    }
-
-    /// One recorded tick: compare, then advance as the slave did.
-    pub fn tick(&mut self, master: &MasterTick, answer: &Answer) {
-        let tick = master.seq;
-        let mut running = match self.running.take() {
-            Some(running) if running.master.tick() == tick => running,
-            _ => self.resume(master, answer),
-        };
-        let x = running.master.state();
-        let u = running.master.input();
-        let v = running.slave.control(&x, &u);
-        let replayed = Replayed {
-            t: running.master.time(),
-            x,
-            u,
-            mode_x: running.master.mode(),
-            y: running.slave.state(),
-            mode_y: running.slave.mode(),
-            v,
-            e: running.slave.error(&x),
-        };
-        self.outcome.compared += 1;
-        let differs = |exactness| self.first_difference(tick, &replayed, master, answer, exactness);
-        if let Some(divergence) = differs(self.exactness) {
-            let divergence = self.names.as_recorded(divergence);
-            self.outcome.first_divergence.get_or_insert(divergence);
-            // From the recorded states again: one wrong value is one tick.
-            return;
-        }
-        let held = answer.timing.held;
-        if differs(Exactness::Bits).is_some() {
-            self.outcome.close += 1;
-            self.count_held(held);
-            // From the recorded states again: an earlier stepper's last
-            // bits are not carried into the next tick.
-            return;
-        }
-        self.outcome.identical += 1;
-        self.count_held(held);
-        let applied = if held { running.applied } else { Some(v) };
-        let Some(applied) = applied else {
-            return; // held on the first tick after a resume: input unknown
-        };
-        running.master.advance();
-        running.slave.advance(&applied);
-        running.applied = Some(applied);
-        self.running = Some(running);
-    }
-
     fn count_held(&mut self, held: bool) {
         if held {
             self.outcome.held_ticks += 1;
@@ -334,6 +271,88 @@ impl Replay {
                     replayed.e.as_slice(),
                 )
             })
+    }
+}
+
+impl PairedTicks for Replay {
+    /// A tick that cannot be replayed; the replay resumes from the
+    /// recorded states of the next one it gets.
+    fn skip(&mut self, tick: u64, reason: &str) {
+        self.running = None;
+        self.held_run.end();
+        match self.outcome.not_replayable.last_mut() {
+            Some(last) if last.to + 1 == tick && last.reason == reason => last.to = tick,
+            _ => self.outcome.not_replayable.push(Interval {
+                from: tick,
+                to: tick,
+                reason: reason.to_string(),
+            }),
+        }
+    }
+
+    /// Ticks `from..=to` that cannot be replayed, for one reason.
+    fn skip_range(&mut self, from: u64, to: u64, reason: &str) {
+        if from > to {
+            return;
+        }
+        self.skip(from, reason);
+        if let Some(last) = self.outcome.not_replayable.last_mut() {
+            last.to = to;
+        }
+    }
+
+    /// A new master stream starts: nothing carries over.
+    fn restart(&mut self) {
+        self.running = None;
+        self.held_run.end();
+    }
+
+    /// One recorded tick: compare, then advance as the slave did.
+    fn tick(&mut self, master: &MasterTick, answer: &Answer) {
+        let tick = master.seq;
+        let mut running = match self.running.take() {
+            Some(running) if running.master.tick() == tick => running,
+            _ => self.resume(master, answer),
+        };
+        let x = running.master.state();
+        let u = running.master.input();
+        let v = running.slave.control(&x, &u);
+        let replayed = Replayed {
+            t: running.master.time(),
+            x,
+            u,
+            mode_x: running.master.mode(),
+            y: running.slave.state(),
+            mode_y: running.slave.mode(),
+            v,
+            e: running.slave.error(&x),
+        };
+        self.outcome.compared += 1;
+        let differs = |exactness| self.first_difference(tick, &replayed, master, answer, exactness);
+        if let Some(divergence) = differs(self.exactness) {
+            let divergence = self.names.as_recorded(divergence);
+            self.outcome.first_divergence.get_or_insert(divergence);
+            // From the recorded states again: one wrong value is one tick.
+            return;
+        }
+        let held = answer.timing.held;
+        if differs(Exactness::Bits).is_some() {
+            self.outcome.close += 1;
+            self.count_held(held);
+            // From the recorded states again: an earlier stepper's last
+            // bits are not carried into the next tick.
+            return;
+        }
+        self.outcome.identical += 1;
+        self.count_held(held);
+        let applied = if held { running.applied } else { Some(v) };
+        let Some(applied) = applied else {
+            return; // held on the first tick after a resume: input unknown
+        };
+        running.master.advance();
+        running.slave.advance(&applied);
+        running.applied = Some(applied);
+        self.running = Some(running);
     }
 }
 
@@ -475,6 +494,7 @@ pub(crate) mod tests {
                 safe_mode: false,
                 held,
             },
+            log_time: tick.k,
         };
         (master, answer)
     }

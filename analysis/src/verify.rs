@@ -232,25 +232,18 @@ impl Verifier {
 }
 
 impl Visit for Verifier {
-    fn sample(&mut self, sample: &Sample, _: &Stored<'_>) {
-        self.take(sample);
+    fn sample(&mut self, sample: &Sample, stored: &Stored<'_>) {
+        self.take(sample, stored.log_time);
     }
 }
 
 impl Verifier {
-    fn take(&mut self, sample: &Sample) {
+    fn take(&mut self, sample: &Sample, log_time: u64) {
         self.extent.take(sample);
         let Ok(pairing) = &mut self.pairing else {
             return;
         };
-        match sample {
-            Sample::Master(m) => pairing.master(*m),
-            Sample::Slave(s) => pairing.slave_state(*s),
-            Sample::Error(e) => pairing.error(*e),
-            Sample::Control(c) => pairing.control(*c),
-            Sample::Timing(t) => pairing.timing(*t),
-            _ => {}
-        }
+        pairing.take(sample, log_time);
     }
 }
 
@@ -606,7 +599,7 @@ impl Verdict {
         let info = run.info();
         let mut verifier = Verifier::new(&info);
         for sample in run.samples() {
-            verifier.take(&sample);
+            verifier.take(&sample, 0);
         }
         verifier.finish(&info, budget)
     }
@@ -889,6 +882,7 @@ mod tests {
                     error: restarted.error[i],
                     control: restarted.control[i],
                     timing: restarted.timing[i],
+                    log_time: 0,
                 },
             );
         }

@@ -213,6 +213,15 @@ impl Gains {
         plant: &PlantParams,
         check: FingerprintCheck,
     ) -> Result<Self, GainsError> {
+        if let Some(model) = model_of_gains_file(text) {
+            return Err(GainsError::Parse {
+                path: origin.to_path_buf(),
+                message: format!(
+                    "it is model {model}'s gains file; this run is the paper's object with a \
+                     [plant] config, which takes the paper's gains file or a preset"
+                ),
+            });
+        }
         let file: GainsFile = toml::from_str(text).map_err(|e| GainsError::Parse {
             path: origin.to_path_buf(),
             message: e.to_string(),
@@ -371,4 +380,13 @@ pub fn resolve(
 pub enum GainSource {
     Preset(String),
     File(PathBuf),
+}
+
+/// The model a model's gains file names (its `model` key), if `text` is one.
+fn model_of_gains_file(text: &str) -> Option<String> {
+    let table = text.parse::<toml::Table>().ok()?;
+    if table.contains_key("plant_fingerprint") {
+        return None;
+    }
+    table.get("model")?.as_str().map(String::from)
 }

@@ -4,9 +4,11 @@
 //! `tandem-format`'s, the report and verify `tandem-analysis`'s.
 
 pub mod answers;
+pub mod assess;
 pub mod live;
 pub mod progress;
 pub mod record;
 pub mod recording;
 pub mod run_records;
 pub mod sink;
+pub mod what_if;

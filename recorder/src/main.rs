@@ -4,16 +4,15 @@ use clap::{Args, Parser, Subcommand};
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 use tandem::run_config::RunConfig;
-use tandem_analysis::completeness::{Completeness, Extent};
-use tandem_analysis::figures::{Figures, Metrics, ReportOutput, markdown};
+use tandem_analysis::figures::{Metrics, ReportOutput, markdown};
 use tandem_analysis::plots::{self, Curves};
-use tandem_analysis::signals::Signals;
-use tandem_analysis::verify::{self, Judgement, Verifier, VerifyError, VerifyOutput, Word};
+use tandem_analysis::verify::{VerifyOutput, Word};
 use tandem_cli::{Exit, Failure, run_main};
-use tandem_format::read::{self, FileInfo, ReadError, Visit};
+use tandem_format::read;
 use tandem_format::tick_channels::TickChannels;
 use tandem_format::tick_format::TickFormat;
 use tandem_format::ticks::ChannelFields;
+use tandem_recorder::assess::{judge, report_on, unreadable};
 use tandem_recorder::live::Live;
 use tandem_recorder::record::{RecordOptions, record};
 use tandem_recorder::run_records::{Records, run_records};
@@ -47,6 +46,12 @@ enum Command {
     /// incomplete, diverged or unreadable; the exit status is the worst's.
     #[command(after_help = verify_help())]
     Verify(VerifyArgs),
+    /// A recorded run replayed under another gain, from the file alone:
+    /// the recorded master ticks and timing, the slave's answers of the new
+    /// gain, written as a recording beside the original, with the two
+    /// side by side (exit 7 when the source is cut short: so is the replay).
+    #[command(after_help = Exit::help(&[Exit::Ok, Exit::Runtime, Exit::Usage, Exit::Incomplete]))]
+    Replay(ReplayArgs),
     /// Write a Foxglove layout for a recording: the paper's for the
     /// family's runs, its panels drawing the model's states, inputs and
     /// error components for a model's run (from its attached model file).
@@ -61,6 +66,37 @@ struct LayoutArgs {
     /// The layout JSON to write (Foxglove: Layout, Import from file).
     #[arg(short = 'o', long)]
     output: PathBuf,
+}
+
+#[derive(Args)]
+struct ReplayArgs {
+    /// A recorded run (the first part of a split one).
+    file: PathBuf,
+    /// A gain to replay it under: a gains file (from tandem-synth), or
+    /// preset:NAME for the paper's published gains (paper, comparison).
+    /// Repeat for several, each with its --output.
+    #[arg(long = "gains", value_name = "FILE|preset:NAME", required = true)]
+    gains: Vec<String>,
+    /// The recording each --gains writes, in the same order.
+    #[arg(short = 'o', long = "output", required = true)]
+    outputs: Vec<PathBuf>,
+    /// What the slave's plant got in safe mode (as the run's `tandem-slave
+    /// --safe-input`; the recording does not say).
+    #[arg(long, value_enum, default_value_t = SafeInputArg::Zero)]
+    safe_input: SafeInputArg,
+    /// Where the side-by-side table and the plots go.
+    #[arg(long, default_value = "report")]
+    out: PathBuf,
+    /// Print the figures as JSON instead of the table.
+    #[arg(long)]
+    json: bool,
+}
+
+/// `--safe-input`'s values.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum SafeInputArg {
+    Zero,
+    Hold,
 }
 
 #[derive(Args)]
@@ -172,51 +208,9 @@ fn main() -> std::process::ExitCode {
         Command::Record(args) => record_command(args),
         Command::Report(args) => report_command(args),
         Command::Verify(args) => verify_command(args),
+        Command::Replay(args) => replay_command(args),
         Command::Layout(args) => layout_command(args),
     })
-}
-
-/// A file that cannot be read is exit 2, naming it.
-fn unreadable(e: ReadError) -> Failure {
-    match e {
-        ReadError::Io { .. }
-        | ReadError::NotMcap { .. }
-        | ReadError::NotTandem { .. }
-        | ReadError::BadMessage { .. } => Failure::usage(e),
-    }
-}
-
-/// A recording's header, then one pass over it into `visit` (made from
-/// the header and its channels' fields: the family's, or its model's).
-fn read_into<V: Visit>(
-    path: &Path,
-    visit: impl FnOnce(&FileInfo, &ChannelFields) -> V,
-) -> Result<(FileInfo, V), Failure> {
-    let header = read::header(path).map_err(unreadable)?;
-    let fields = ChannelFields::of_file(&header).map_err(Failure::usage)?;
-    let mut visit = visit(&header, &fields);
-    let info = read::read(path, &fields, &mut visit).map_err(unreadable)?;
-    Ok((info, visit))
-}
-
-/// The judgement of one file: unreadable when it cannot be read or lacks
-/// what a replay needs; Err only when the certificate's figures cannot be
-/// had (the tool is broken, not the file).
-fn judge(path: &Path) -> Result<Judgement, Failure> {
-    let (info, verifier) = match read_into(path, |header, _| Verifier::new(header)) {
-        Ok(read) => read,
-        Err(failure) => return Ok(Judgement::unreadable(path, failure.message)),
-    };
-    match verifier.finish(&info, verify::certified_budget) {
-        Ok(verdict) => Ok(Judgement::Judged(Box::new(verdict))),
-        Err(VerifyError::Unreplayable(why)) => Ok(Judgement::unreadable(
-            path,
-            format!("{}: {why}", path.display()),
-        )),
-        Err(VerifyError::Budget(why)) => {
-            Err(Failure::runtime(format!("{}: {why}", path.display())))
-        }
-    }
 }
 
 /// Every file judged, even after an unreadable one; the exit status is the
@@ -404,31 +398,54 @@ fn record_command(args: RecordArgs) -> Result<(), Failure> {
     Ok(())
 }
 
-/// One file's figures, curves and verdict, from one pass over it.
-fn report_on(path: &Path) -> Result<(Metrics, Curves), Failure> {
-    let (info, visit) = read_into(path, |header, fields| {
-        let curves = Curves::of_signals(Signals::of_fields(fields));
-        (
-            (Figures::default(), Extent::default()),
-            (curves, Verifier::new(header)),
-        )
-    })?;
-    let ((figures, extent), (curves, verifier)) = visit;
-    let completeness = Completeness::of(&info, &extent);
-    if !completeness.complete {
-        eprintln!(
-            "tandem-recorder: warning: {} is {}; reporting its intact part",
-            tandem::printable::path(path),
-            tandem::printable::text(&completeness.describe())
-        );
+/// Each gain's replay written, then the recorded run and the replays
+/// reported side by side, as `report` would with them all.
+fn replay_command(args: ReplayArgs) -> Result<(), Failure> {
+    use tandem_analysis::what_if::SafeInput;
+    if args.gains.len() != args.outputs.len() {
+        return Err(Failure::usage(format!(
+            "{} --gains but {} --output: give one --output for each --gains",
+            args.gains.len(),
+            args.outputs.len()
+        )));
     }
-    let metrics = figures.metrics(&info).with_completeness(completeness);
-    // A file a replay cannot use still gets its figures.
-    let metrics = match verifier.finish(&info, verify::certified_budget) {
-        Ok(verdict) => metrics.with_verdict(&verdict),
-        Err(_) => metrics,
+    for output in &args.outputs {
+        tandem_cli::check_output("--output", output)?;
+    }
+    let safe_input = match args.safe_input {
+        SafeInputArg::Zero => SafeInput::Zero,
+        SafeInputArg::Hold => SafeInput::Hold,
     };
-    Ok((metrics, curves))
+    let mut replays = Vec::new();
+    for (spec, output) in args.gains.iter().zip(&args.outputs) {
+        let gain = match spec.strip_prefix("preset:") {
+            Some(name) => GainArgs {
+                preset: Some(name.to_string()),
+                ..GainArgs::default()
+            },
+            None => GainArgs {
+                gains: Some(spec.into()),
+                ..GainArgs::default()
+            },
+        };
+        let written =
+            tandem_recorder::what_if::replay_under(&args.file, &gain, output, safe_input)?;
+        replays.push((output.clone(), written));
+    }
+    let mut files = vec![args.file.clone()];
+    files.extend(args.outputs.iter().cloned());
+    let report = ReportArgs {
+        files,
+        out: args.out,
+        json: args.json,
+    };
+    if !args.json {
+        for (output, written) in &replays {
+            println!("{}", tandem_recorder::what_if::describe(output, written));
+        }
+        println!();
+    }
+    report_command(report)
 }
 
 /// The table and plots of every file; exit 7 (incomplete), once all is

@@ -57,20 +57,27 @@ pub fn run_records(
     };
     let mut metadata = vec![(tandem_format::metadata::RUN.to_string(), record.entries())];
     let mut attachments = vec![("config.toml".to_string(), TOML.to_string(), config_text)];
-    let gain_record = match run.plant_file() {
-        Some(plant_file) => plant_gain(gain, &plant_file.plant)?,
-        None => {
-            let config = run.model_config();
-            let model_text = read_file(&config.model_path)?;
-            attachments.push(("model.toml".into(), TOML.into(), model_text));
-            model_gain(gain, config)?
-        }
-    };
-    if let Some((record, text)) = gain_record {
+    if run.plant_file().is_none() {
+        let model_text = read_file(&run.model_config().model_path)?;
+        attachments.push(("model.toml".into(), TOML.into(), model_text));
+    }
+    if let Some((record, text)) = gain_record(run, gain)? {
         metadata.push((tandem_format::metadata::GAINS.to_string(), record.entries()));
         attachments.push(("gains.toml".into(), TOML.into(), text));
     }
     Ok((metadata, attachments))
+}
+
+/// The record of the gain `gain` names for `run`, with the gains file's
+/// text, if it names one; refused (exit 2) where it does not fit the run.
+pub fn gain_record(
+    run: &RunConfig,
+    gain: &GainArgs,
+) -> Result<Option<(GainRecord, Vec<u8>)>, Failure> {
+    match run.plant_file() {
+        Some(plant_file) => plant_gain(gain, &plant_file.plant),
+        None => model_gain(gain, run.model_config()),
+    }
 }
 
 /// The paper's gain (a gains file or a preset) on `plant`, with the text

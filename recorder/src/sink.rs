@@ -421,21 +421,44 @@ impl McapSink {
     /// One slave sample: v2's one message, or v1's four (state, error,
     /// control, timing).
     pub fn slave(&mut self, s: &SlaveSample) -> Result<(), SinkError> {
-        let timing = match &*self.ticks.clone() {
+        let time = self.epoch_of(s.publish_ns);
+        self.slave_logged_at(s, time)
+    }
+
+    /// [`McapSink::slave`] logged at `time` (Unix ns) rather than at its
+    /// publish time: a rewritten recording keeps its source's times.
+    pub fn slave_logged_at(&mut self, s: &SlaveSample, time: u64) -> Result<(), SinkError> {
+        match &*self.ticks.clone() {
             TickChannels::Protobuf(proto) => {
                 proto.encode_slave(s, &mut self.buffer);
-                let time = self.epoch_of(s.publish_ns);
-                return self.put_buffer(SLAVE_TICK, time, time);
+                self.put_buffer(SLAVE_TICK, time, time)
             }
             TickChannels::ModelJson(model) => {
                 let rows = model.slave(s);
-                self.put_sample(SLAVE_STATE, &rows.state(), s.publish_ns)?;
-                self.put_sample(SYNC_ERROR, &rows.error(), s.publish_ns)?;
-                self.put_sample(SLAVE_CONTROL, &rows.control(), s.publish_ns)?;
-                LoopTiming::of(s)
+                self.put(SLAVE_STATE, &rows.state(), time, time)?;
+                self.put(SYNC_ERROR, &rows.error(), time, time)?;
+                self.put(SLAVE_CONTROL, &rows.control(), time, time)?;
+                self.put(LOOP_TIMING, &LoopTiming::of(s), time, time)
             }
+        }
+    }
+
+    /// A message of another recording, written as it was on its topic;
+    /// false when this recording has no such topic.
+    pub fn copy(
+        &mut self,
+        topic: &str,
+        data: &[u8],
+        log_time: u64,
+        publish_time: u64,
+    ) -> Result<bool, SinkError> {
+        let Some((&topic, _)) = self.channels.get_key_value(topic) else {
+            return Ok(false);
         };
-        self.put_sample(LOOP_TIMING, &timing, s.publish_ns)
+        self.buffer.clear();
+        self.buffer.extend_from_slice(data);
+        self.put_buffer(topic, log_time, publish_time)?;
+        Ok(true)
     }
 
     /// Running statistics, on the topic of the process that sent them.

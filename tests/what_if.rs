@@ -1,0 +1,345 @@
+//! `tandem-recorder replay` end to end: a recorded run replayed under
+//! another gain equals, in every recorded value but the measured
+//! latencies, a recorded run with that gain against the same master; held
+//! ticks stay held; a model's recording replays under its gains files; a
+//! gains file of another model is refused naming it.
+
+mod common;
+
+use common::exit::assert_exit;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use std::time::Duration;
+use tandem::loop_sim::LoopSimulation;
+use tandem_cli::Exit;
+use tandem_format::read::Recording;
+use tandem_runtime::wire::Flags;
+use tandem_testkit::{Launch, Master, Recorder, Scratch, Slave, binaries, exclusive};
+
+const LIMIT: Duration = Duration::from_secs(120);
+
+/// A lockstep run of `seconds` with `slave`'s gain (a preset of the
+/// paper's), recorded into `name`.
+fn recorded(scratch: &Scratch, name: &str, seconds: f64, slave: Slave) -> PathBuf {
+    let _machine = exclusive();
+    let file = scratch.path(name);
+    let mut recorder = Recorder {
+        preset: slave.preset.clone(),
+        ..Recorder::new(&scratch.id, file.clone())
+    }
+    .spawn();
+    let mut slave = Slave {
+        duration: Some(seconds),
+        ..slave
+    }
+    .spawn();
+    let mut master = Master {
+        duration: Some(seconds),
+        wait_subscribers: Some(2),
+        lockstep: true,
+        ..Master::new(&scratch.id)
+    }
+    .spawn();
+    assert!(master.wait(LIMIT).success());
+    assert!(slave.wait(LIMIT).success());
+    assert!(recorder.wait(LIMIT).success());
+    file
+}
+
+fn replay(source: &Path, gains: &[(&str, &Path)], report: &Path) -> Output {
+    let mut command = Command::new(binaries::path("tandem-recorder"));
+    command.arg("replay").arg(source).arg("--out").arg(report);
+    for (gain, output) in gains {
+        command.args(["--gains", gain]).arg("-o").arg(output);
+    }
+    command.output().unwrap()
+}
+
+fn succeeded(out: &Output) -> String {
+    let text = String::from_utf8_lossy(&out.stdout).into_owned();
+    assert!(
+        out.status.success(),
+        "{text}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    text
+}
+
+/// Every recorded value of the two files' ticks, bit for bit, but what
+/// only a live run measures: latencies and deadline misses.
+fn assert_same_ticks(replayed: &Recording, recorded: &Recording) {
+    assert_eq!(replayed.master, recorded.master);
+    assert_eq!(replayed.slave.len(), recorded.slave.len());
+    let timing_free = |flags: u32| (Flags::from_bits_truncate(flags) - Flags::DEADLINE_MISS).bits();
+    for (k, (a, b)) in replayed.slave.iter().zip(&recorded.slave).enumerate() {
+        assert_eq!(
+            (a.t, a.seq, a.master_seq),
+            (b.t, b.seq, b.master_seq),
+            "tick {k}"
+        );
+        assert_eq!((a.y, a.mode), (b.y, b.mode), "slave state at tick {k}");
+        assert_eq!(timing_free(a.flags), timing_free(b.flags), "flags at {k}");
+    }
+    assert_eq!(replayed.error, recorded.error);
+    assert_eq!(replayed.control, recorded.control);
+    for (a, b) in replayed.timing.iter().zip(&recorded.timing) {
+        assert_eq!(
+            (a.t, a.seq, a.held, a.gap, a.safe_mode),
+            (b.t, b.seq, b.held, b.gap, b.safe_mode)
+        );
+    }
+}
+
+fn verify_ok(file: &Path) -> serde_json::Value {
+    let (out, json) = common::recorded::verify(file);
+    let verdict = json["verdicts"][0].clone();
+    assert!(out.status.success(), "{verdict}");
+    assert_eq!(verdict["replay_identical"], true, "{verdict}");
+    verdict
+}
+
+#[test]
+fn the_paper_run_replayed_under_the_comparison_gain_is_the_recorded_comparison_run() {
+    let scratch = Scratch::new("what-if-exact");
+    let paper = recorded(&scratch, "paper.mcap", 5.0, Slave::paper(&scratch.id));
+    let comparison = recorded(
+        &scratch,
+        "comparison.mcap",
+        5.0,
+        Slave::preset(&scratch.id, "comparison"),
+    );
+    let under_comparison = scratch.path("paper-under-comparison.mcap");
+    let under_paper = scratch.path("paper-under-paper.mcap");
+    let out = replay(
+        &paper,
+        &[
+            ("preset:comparison", &under_comparison),
+            ("preset:paper", &under_paper),
+        ],
+        &scratch.path("report"),
+    );
+    assert_exit("tandem-recorder replay", Exit::Ok, &out);
+    let text = succeeded(&out);
+    assert!(text.contains("5001 ticks answered"), "{text}");
+    let replayed = Recording::load(&under_comparison).unwrap();
+    assert!(replayed.complete(), "{:?}", replayed.damage);
+    assert_same_ticks(&replayed, &Recording::load(&comparison).unwrap());
+    // Under its own gain the run is itself, latencies included.
+    let itself = Recording::load(&under_paper).unwrap();
+    let source = Recording::load(&paper).unwrap();
+    assert_same_ticks(&itself, &source);
+    assert_eq!(itself.timing, source.timing);
+    assert_ne!(replayed.control, source.control);
+    // A recording like any other: verify rebuilds it under the new gain.
+    let verdict = verify_ok(&under_comparison);
+    assert_eq!(verdict["timing"]["max_held"], 166);
+    // And the report has the replay's figures beside the recorded run's.
+    assert!(
+        text.contains("| figure | paper | paper-under-comparison | paper-under-paper |"),
+        "{text}"
+    );
+}
+
+#[test]
+fn a_run_with_held_ticks_replays_them_held_under_the_new_gain() {
+    let _machine = exclusive();
+    let scratch = Scratch::new("what-if-held");
+    let file = scratch.path("held.mcap");
+    let seconds = 6.0;
+    let mut recorder = Recorder {
+        preset: Some("paper".into()),
+        ..Recorder::new(&scratch.id, file.clone())
+    }
+    .spawn();
+    let mut slave = Slave {
+        late_input: Some(tandem_runtime::late_input::LateInput::Hold),
+        duration: Some(seconds),
+        watchdog_periods: Some(1000),
+        ..Slave::paper(&scratch.id)
+    }
+    .spawn();
+    let mut master = Master {
+        duration: Some(seconds),
+        wait_subscribers: Some(2),
+        ..Master::new(&scratch.id)
+    }
+    .spawn();
+    let slave_pid = slave.id() as i32;
+    std::thread::sleep(Duration::from_millis(1000));
+    for _ in 0..10 {
+        // SAFETY: kill(2) with a pid we spawned.
+        unsafe { libc::kill(slave_pid, libc::SIGSTOP) };
+        std::thread::sleep(Duration::from_millis(5));
+        unsafe { libc::kill(slave_pid, libc::SIGCONT) };
+        std::thread::sleep(Duration::from_millis(300));
+    }
+    assert!(master.wait(LIMIT).success());
+    assert!(slave.wait(LIMIT).success());
+    assert!(recorder.wait(LIMIT).success());
+
+    let output = scratch.path("held-under-comparison.mcap");
+    let text = succeeded(&replay(
+        &file,
+        &[("preset:comparison", &output)],
+        &scratch.path("report"),
+    ));
+    let source = Recording::load(&file).unwrap();
+    let held: Vec<u64> = (source.timing.iter())
+        .filter(|t| t.held)
+        .map(|t| t.seq)
+        .collect();
+    assert!(held.len() >= 10, "{} held ticks", held.len());
+    assert!(
+        text.contains(&format!("({} held, longest run", held.len())),
+        "{text}"
+    );
+    let replayed = Recording::load(&output).unwrap();
+    assert_eq!(
+        replayed.timing, source.timing,
+        "the recorded timing, as it was"
+    );
+    let (run, k) = common::recorded::paper_scenario("comparison", seconds);
+    common::recorded::assert_equals_simulation(
+        &replayed,
+        LoopSimulation::replaying_held(&run, &k, held.iter().copied()),
+    );
+    let verdict = verify_ok(&output);
+    assert_eq!(verdict["replay"]["held_ticks"], held.len());
+}
+
+fn chua_gains(scratch: &Scratch, method: &str) -> PathBuf {
+    let path = scratch.path(&format!("chua-{method}.toml"));
+    let config = concat!(env!("CARGO_MANIFEST_DIR"), "/../config/chua.toml");
+    let out = Command::new(binaries::path("tandem-synth"))
+        .args(["solve", "--config", config, "--method", method])
+        .args(if method == "incremental" {
+            &["--max-gain", "50"][..]
+        } else {
+            &[]
+        })
+        .arg("-o")
+        .arg(&path)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    path
+}
+
+#[test]
+fn chua_s_recording_replays_under_theorem_4_1_s_gain_and_its_own() {
+    let scratch = Scratch::new("what-if-chua");
+    let fixture = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/fixtures/recordings-v1/chua-incremental.mcap"
+    );
+    let source = Recording::load(fixture.as_ref()).unwrap();
+    let theorem = chua_gains(&scratch, "theorem");
+    // The gain the fixture ran with, as attached to it.
+    let incremental = scratch.path("chua-incremental.toml");
+    std::fs::write(&incremental, &source.attachments["gains.toml"]).unwrap();
+    let under_theorem = scratch.path("chua-under-theorem.mcap");
+    let under_incremental = scratch.path("chua-under-incremental.mcap");
+    let text = succeeded(&replay(
+        fixture.as_ref(),
+        &[
+            (theorem.to_str().unwrap(), &under_theorem),
+            (incremental.to_str().unwrap(), &under_incremental),
+        ],
+        &scratch.path("report"),
+    ));
+    assert!(text.contains("3001 ticks answered"), "{text}");
+    let own = Recording::load(&under_incremental).unwrap();
+    let theorem_run = Recording::load(&under_theorem).unwrap();
+    assert_eq!(own.master, source.master);
+    // The fixture's stepper was an earlier one: its own gain reproduces
+    // it within verify's tolerance for earlier steppers.
+    for (a, b) in own.slave.iter().zip(&source.slave) {
+        for (x, y) in a.y.iter().zip(&b.y) {
+            let tolerance = tandem_analysis::replay::EARLIER_STEPPER_TOLERANCE;
+            assert!(
+                (x - y).abs() <= tolerance * y.abs().max(1.0),
+                "{x} against {y}"
+            );
+        }
+    }
+    assert_ne!(theorem_run.control, own.control);
+    verify_ok(&under_theorem);
+    verify_ok(&under_incremental);
+}
+
+#[test]
+fn a_gains_file_of_another_model_is_refused_naming_the_model() {
+    let scratch = Scratch::new("what-if-mismatch");
+    let fixture = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/fixtures/recordings-v1/paper.mcap"
+    );
+    let chua = scratch.path("gains.toml");
+    std::fs::copy(chua_gains(&scratch, "incremental"), &chua).unwrap();
+    let output = scratch.path("out.mcap");
+    let out = replay(
+        fixture.as_ref(),
+        &[(chua.to_str().unwrap(), &output)],
+        &scratch.path("report"),
+    );
+    assert_exit("tandem-recorder replay", Exit::Usage, &out);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("model chua's gains file"), "{stderr}");
+    assert!(!output.exists(), "nothing written for a refused gain");
+    // Unequal --gains and --output counts, and an unreadable source, too.
+    let out = Command::new(binaries::path("tandem-recorder"))
+        .args(["replay", fixture, "--gains", "preset:comparison"])
+        .args(["--gains", "preset:paper", "-o"])
+        .arg(&output)
+        .output()
+        .unwrap();
+    assert_exit("tandem-recorder replay", Exit::Usage, &out);
+    let not_mcap = scratch.path("not.mcap");
+    std::fs::write(&not_mcap, "hello").unwrap();
+    let out = replay(
+        &not_mcap,
+        &[("preset:comparison", &output)],
+        &scratch.path("r"),
+    );
+    assert_exit("tandem-recorder replay", Exit::Usage, &out);
+    assert!(String::from_utf8_lossy(&out.stderr).contains("not.mcap"));
+}
+
+#[test]
+fn a_source_cut_short_replays_cut_short_and_an_unwritable_output_is_a_runtime_error() {
+    let scratch = Scratch::new("what-if-cut");
+    let fixture = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/fixtures/recordings-v1/paper.mcap"
+    );
+    let bytes = std::fs::read(fixture).unwrap();
+    let cut = scratch.path("cut.mcap");
+    std::fs::write(&cut, &bytes[..bytes.len() * 6 / 10]).unwrap();
+    let output = scratch.path("cut-under-comparison.mcap");
+    let out = replay(
+        &cut,
+        &[("preset:comparison", &output)],
+        &scratch.path("report"),
+    );
+    assert_exit("tandem-recorder replay", Exit::Incomplete, &out);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        text.contains("the source is cut short, and so is the replay"),
+        "{text}"
+    );
+    let (verified, json) = common::recorded::verify(&output);
+    assert_exit("tandem-recorder verify", Exit::Incomplete, &verified);
+    assert_eq!(json["verdicts"][0]["replay_identical"], true);
+
+    let full = Path::new("/dev/full");
+    let out = replay(
+        fixture.as_ref(),
+        &[("preset:comparison", full)],
+        &scratch.path("r"),
+    );
+    assert_exit("tandem-recorder replay", Exit::Runtime, &out);
+}
