@@ -7,7 +7,9 @@
 # softer object (config/soft-object.toml) with the paper's K, which has no
 # certificate there, and a robust K certified on the box k = 2.5..10; then
 # Chua's circuit (config/chua.toml, a model file) twice: Theorem 4.1's K and
-# the incremental synthesis' K under |K| <= 50. Ends
+# the incremental synthesis' K under |K| <= 50; then the paper's run replayed
+# from its file under the comparison K and the robust K (what if the gain had
+# been another: tandem-recorder replay). Ends
 # with the reports and each run verified (replayed from its file, its timing
 # against its certificate, the file whole) against the verdict expected of
 # it; a summary, one line a run, is the last thing printed. Exit codes as
@@ -22,8 +24,10 @@ usage: ./run.sh [--duration S] [--rate HZ] [--out DIR] [--live] [--verify-only]
 Synthesizes and certifies the gains, runs the paper's scenario three times
 (paper, theorem and comparison gain), then a 4x softer object twice (the
 paper's K and a robust K), then Chua's circuit twice (Theorem 4.1's K and an
-incremental K), writes the three reports and verifies every run: the softer
-object with the paper's K must be judged uncertified, every other run ok.
+incremental K), replays the paper's run under the comparison and the robust K
+(paper@comparison, paper@robust), writes the four reports and verifies every
+run: the softer object with the paper's K must be judged uncertified, every
+other run ok.
   --duration S   length of each run in seconds (default 20)
   --rate HZ      loop rate (default 1000)
   --out DIR      where the recordings and the report go (default target/tandem-run)
@@ -58,7 +62,8 @@ while (($#)); do
     esac
 done
 
-runs=(paper theorem comparison soft-paper soft-robust chua-theorem chua-incremental)
+runs=(paper theorem comparison soft-paper soft-robust chua-theorem chua-incremental
+    paper@comparison paper@robust)
 # What each run must be judged: the paper's K has no certificate for the
 # softer object (the demonstration), every other run is certified.
 expected_verdict() {
@@ -110,7 +115,7 @@ verify_runs() {
         echo "run.sh: FAILED: run $first_name was judged $first_verdict where $(expected_verdict "$first_name") was expected (exit $first_code)" >&2
         exit "$first_code"
     fi
-    echo "run.sh: all ${#runs[@]} runs judged as expected; recordings $out/*.mcap (Foxglove: layout foxglove/tandem-layout.json, a model's from tandem-recorder layout; docs/recording.md), reports $out/report, $out/report-soft and $out/report-chua"
+    echo "run.sh: all ${#runs[@]} runs judged as expected; recordings $out/*.mcap (Foxglove: layout foxglove/tandem-layout.json, a model's from tandem-recorder layout; docs/recording.md), reports $out/report, $out/report-soft, $out/report-chua and $out/report-what-if"
 }
 
 bin=target/release
@@ -197,9 +202,15 @@ for name in chua-theorem chua-incremental; do
     run_pair "$name" "$chua" --gains "$out/$name.toml"
 done
 
-echo "== report"
+echo "== what if: the paper's run replayed from its file under the comparison K and the robust K"
+"$bin/tandem-recorder" replay "$out/paper.mcap" \
+    --gains "$out/comparison.toml" -o "$out/paper@comparison.mcap" \
+    --gains "$out/robust.toml" -o "$out/paper@robust.mcap" --out "$out/report-what-if" |
+    grep -v '^plot: '
+
+echo "== report: the live runs, and the paper's run replayed beside them"
 "$bin/tandem-recorder" report "$out/paper.mcap" "$out/theorem.mcap" "$out/comparison.mcap" \
-    --out "$out/report"
+    "$out/paper@comparison.mcap" "$out/paper@robust.mcap" --out "$out/report"
 echo "== report: the softer object"
 "$bin/tandem-recorder" report "$out/soft-paper.mcap" "$out/soft-robust.mcap" --out "$out/report-soft"
 echo "== report: Chua's circuit"

@@ -13,73 +13,30 @@
 //! beside them zstd's own one-shot cost for the same chunks, the floor
 //! under the writer's compression fed field by field.
 
+#[path = "paper_run.rs"]
+mod paper_run;
+
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use foxglove::{ChannelBuilder, Context, McapWriter, PartialMetadata, RawChannel, Schema};
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::sync::Arc;
-use tandem::loop_sim::LoopSimulation;
 use tandem::run_config::RunConfig;
 use tandem_format::model_channels::ModelChannels;
 use tandem_format::schema::{self, LoopTiming};
 use tandem_format::tick_channels::TickChannels;
 use tandem_format::tick_format::TickFormat;
 use tandem_recorder::sink::{CHUNK_BYTES, Compression, McapSink};
-use tandem_runtime::wire::{Flags, MasterSample, ModelTag, SlaveSample, padded};
+use tandem_runtime::wire::{MasterSample, SlaveSample};
 
 const SAMPLES: u64 = 20_000;
 /// [`Compression::RECORDER`]'s level.
 const RECORDER_ZSTD_LEVEL: i32 = 1;
 
-/// The paper's 20 s run as the loop makes it (the reference loop, bit for
-/// bit what master and slave publish), with latencies that vary as a real
-/// run's do (a fixed-seed draw, 5-45 µs): trajectories and latencies are
-/// what zstd meets in a recording, where a made-up smooth curve would
-/// compress better than any real run.
+/// The paper's run as a recording meets it (`paper_run.rs`).
 fn samples(ticks: u64) -> Vec<(MasterSample, SlaveSample)> {
-    let run = RunConfig::paper();
-    let gain = nalgebra::DMatrix::from_row_slice(1, 4, &tandem::gains::K_PAPER);
-    let model = ModelTag::of(run.model());
-    let mut draw = 0x2545_f491_4f6c_dd1du64;
-    let mut jitter_ns = move || {
-        draw ^= draw << 13;
-        draw ^= draw >> 7;
-        draw ^= draw << 17;
-        5_000 + draw % 40_000
-    };
-    LoopSimulation::new(&run, &gain)
+    paper_run::samples(&RunConfig::paper())
         .take(ticks as usize)
-        .map(|tick| {
-            let publish_ns = 1_000_000 * tick.k;
-            let receive_ns = publish_ns + jitter_ns();
-            let master = MasterSample {
-                seq: tick.k,
-                t: tick.t,
-                publish_ns,
-                scenario: 7,
-                stream: 1,
-                model,
-                state: padded(tick.x.as_slice()),
-                input: padded(tick.u.as_slice()),
-                mode: tick.mode_x,
-                flags: Flags::empty(),
-            };
-            let slave = SlaveSample {
-                seq: tick.k,
-                master_seq: tick.k,
-                t: tick.t,
-                master_publish_ns: publish_ns,
-                receive_ns,
-                publish_ns: receive_ns + jitter_ns() / 8,
-                model,
-                state: padded(tick.y.as_slice()),
-                input: padded(tick.v.as_slice()),
-                error: padded(tick.error().as_slice()),
-                mode: tick.mode_y,
-                flags: Flags::empty(),
-            };
-            (master, slave)
-        })
         .collect()
 }
 

@@ -16,7 +16,7 @@ use tandem_cli::Exit;
 use tandem_testkit::{Launch, LoopFlags, Master, Recorder, Scratch, Slave, exclusive};
 
 const LIMIT: Duration = Duration::from_secs(120);
-const RUNS: [&str; 7] = [
+const RUNS: [&str; 9] = [
     "paper",
     "theorem",
     "comparison",
@@ -24,6 +24,8 @@ const RUNS: [&str; 7] = [
     "soft-robust",
     "chua-theorem",
     "chua-incremental",
+    "paper@comparison",
+    "paper@robust",
 ];
 
 fn repo() -> PathBuf {
@@ -108,6 +110,8 @@ fn the_main_job_passes_with_the_softer_object_uncertified_and_fails_naming_any_o
         "soft-robust",
         "chua-theorem",
         "chua-incremental",
+        "paper@comparison",
+        "paper@robust",
     ] {
         std::fs::write(at(name), &certified).unwrap();
     }
@@ -115,9 +119,9 @@ fn the_main_job_passes_with_the_softer_object_uncertified_and_fails_naming_any_o
     let out = judged(&dir);
     assert_exit("run.sh", Exit::Ok, &out);
     let (stdout, _) = said(&out);
-    let tail: Vec<&str> = stdout.lines().rev().take(8).collect();
+    let tail: Vec<&str> = stdout.lines().rev().take(RUNS.len() + 1).collect();
     assert!(
-        tail[0].starts_with("run.sh: all 7 runs judged as expected"),
+        tail[0].starts_with("run.sh: all 9 runs judged as expected"),
         "{stdout}"
     );
     for name in RUNS {

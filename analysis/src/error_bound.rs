@@ -30,9 +30,7 @@ impl ErrorBound {
         };
         let held = timing.longest_held_run.max(timing.longest_safe_run);
         if held > 0 {
-            return Err(format!(
-                "up to {held} consecutive ticks were held: the on-time bound does not cover them"
-            ));
+            return Err(held_finding(held, timing));
         }
         let (t0, e0) = first_error.ok_or("the file holds no error sample")?;
         Ok(Self {
@@ -52,6 +50,27 @@ impl ErrorBound {
     pub fn describe(&self) -> String {
         format!("{:.3} e^(-{:.4} t) ‖e(0)‖", self.overshoot, self.rate)
     }
+}
+
+/// Why a run with held (or safe) ticks gets no envelope drawn, with the
+/// finding `verify` judges it by: the held-input certificate's rate for up
+/// to N_max held ticks in a row. That certificate bounds the homogeneous
+/// part of the held loop; the drive's steps over held ticks are an input
+/// it does not bound, so no envelope of |e| is drawn from it.
+fn held_finding(held: u64, timing: &Envelope) -> String {
+    let certificate = match (timing.rate, timing.max_held) {
+        (Some(rate), Some(n)) if held <= n => format!(
+            "inside the held-input certificate ({rate:.4} 1/s for up to N_max {n} in a row)"
+        ),
+        (Some(rate), Some(n)) => format!(
+            "outside the held-input certificate ({rate:.4} 1/s for up to N_max {n} in a row)"
+        ),
+        _ => "no held-input certificate".to_string(),
+    };
+    format!(
+        "up to {held} consecutive ticks were held, {certificate}: the on-time bound does not \
+         cover them, and the held one bounds the loop without the drive's steps"
+    )
 }
 
 /// How far above double precision's unit round-off, times the largest
@@ -158,7 +177,15 @@ mod tests {
             longest_held_run: 3,
             ..certified()
         };
-        assert!(why(held).contains("3 consecutive ticks were held"));
+        assert!(why(held.clone()).contains("3 consecutive ticks were held"));
+        assert!(
+            why(held).contains("inside the held-input certificate (0.2500 1/s for up to N_max 100")
+        );
+        let long = Envelope {
+            longest_held_run: 101,
+            ..certified()
+        };
+        assert!(why(long).contains("outside the held-input certificate"));
         let safe = Envelope {
             longest_safe_run: 7,
             ..certified()
