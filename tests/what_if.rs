@@ -133,6 +133,10 @@ fn the_paper_run_replayed_under_the_comparison_gain_is_the_recorded_comparison_r
     // A recording like any other: verify rebuilds it under the new gain.
     let verdict = verify_ok(&under_comparison);
     assert_eq!(verdict["timing"]["max_held"], 166);
+    // Fig. 6 draws both replays beside the run, naming gain and source.
+    let legends = common::svg::texts(&scratch.path("report").join("fig6.svg"));
+    let named = "paper-under-comparison: preset:comparison, replaying paper.mcap, certified 0.0728";
+    assert!(legends.iter().any(|t| t.contains(named)), "{legends:?}");
     // And the report has the replay's figures beside the recorded run's.
     assert!(
         text.contains("| figure | paper | paper-under-comparison | paper-under-paper |"),

@@ -15,11 +15,22 @@ pub struct ReportOutput {
     pub plots: Vec<std::path::PathBuf>,
 }
 
+/// The last component of `path`, for a legend.
+fn file_name(path: &str) -> &str {
+    std::path::Path::new(path)
+        .file_name()
+        .and_then(|name| name.to_str())
+        .unwrap_or(path)
+}
+
 /// A run's synchronization and loop figures.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Metrics {
     pub label: String,
     pub path: String,
+    /// The recording this one replays under another gain (`replay`'s).
+    #[serde(default)]
+    pub replay_of: Option<String>,
     pub gain: Option<String>,
     pub method: Option<String>,
     /// The gain's certified decay rate (1/s) as recorded with it, if any.
@@ -120,9 +131,16 @@ impl Metrics {
     /// the rate certified for the loop as it ran.
     pub fn legend(&self) -> String {
         let method = self.method.as_deref().unwrap_or("gain not recorded");
+        let replayed = match &self.replay_of {
+            Some(source) => format!(", replaying {}", file_name(source)),
+            None => String::new(),
+        };
         match &self.error_bound {
-            Some(b) => format!("{}: {method}, certified {:.4} 1/s", self.label, b.rate),
-            None => format!("{}: {method}, no certified bound", self.label),
+            Some(b) => format!(
+                "{}: {method}{replayed}, certified {:.4} 1/s",
+                self.label, b.rate
+            ),
+            None => format!("{}: {method}{replayed}, no certified bound", self.label),
         }
     }
 
@@ -323,6 +341,9 @@ impl Figures {
             control_unit: control_unit(info),
             label: info.label.clone(),
             path: info.path.display().to_string(),
+            replay_of: (info.metadata.get(tandem_format::metadata::REPLAY))
+                .and_then(|r| r.get(tandem_format::metadata::REPLAY_SOURCE))
+                .cloned(),
             gain: entry(tandem_format::metadata::GAIN_K).cloned(),
             method: entry(tandem_format::metadata::GAIN_METHOD).cloned(),
             certified_decay_rate: entry(tandem_format::metadata::GAIN_CERTIFIED_DECAY_RATE)

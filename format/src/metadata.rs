@@ -7,6 +7,13 @@ pub const RUN: &str = "tandem";
 pub const GAINS: &str = "tandem.gains";
 /// The recorder's own counts, written last: a file that has it is complete.
 pub const RECORDER: &str = "tandem.recorder";
+/// A replay's (`tandem-recorder replay`): the recording it replays, that
+/// one's gain, the gain it was replayed under and the safe input assumed.
+pub const REPLAY: &str = "tandem.replay";
+pub const REPLAY_SOURCE: &str = "source";
+pub const REPLAY_SOURCE_GAIN: &str = "source_gain";
+pub const REPLAY_GAIN: &str = "gain";
+pub const REPLAY_SAFE_INPUT: &str = "safe_input";
 
 /// A recording split into files of a set duration (the recorder's
 /// `--split-seconds`), so that no writer's index grows with the run: each

@@ -23,9 +23,6 @@ use tandem_format::tick_proto::SLAVE_TICK;
 use tandem_format::ticks::ChannelFields;
 use tandem_runtime::wire::{Flags, ModelTag, SlaveSample};
 
-/// The metadata record naming a replay's source and both gains.
-pub const REPLAY: &str = "tandem.replay";
-
 /// What one replay wrote.
 #[derive(Debug, Clone)]
 pub struct WrittenReplay {
@@ -59,20 +56,21 @@ pub fn replay_under(
         .ok()
         .flatten()
         .map(|g| g.origin);
-    let replay_entries = BTreeMap::from([
-        ("source".to_string(), source.display().to_string()),
+    let safe = format!("{safe_input:?}").to_lowercase();
+    let replay_entries = [
+        (metadata::REPLAY_SOURCE, source.display().to_string()),
         (
-            "source_gain".into(),
+            metadata::REPLAY_SOURCE_GAIN,
             source_gain.clone().unwrap_or_default(),
         ),
-        ("gain".into(), loop_gain.origin.clone()),
-        (
-            "safe_input".into(),
-            format!("{safe_input:?}").to_lowercase(),
-        ),
-    ]);
+        (metadata::REPLAY_GAIN, loop_gain.origin.clone()),
+        (metadata::REPLAY_SAFE_INPUT, safe),
+    ];
+    let replay_entries: BTreeMap<String, String> = (replay_entries.into_iter())
+        .map(|(name, value)| (name.to_string(), value))
+        .collect();
     write_records(&mut sink, &header, &rebuilt, &gain_entries, &gains_text)?;
-    sink.metadata(REPLAY, replay_entries)?;
+    sink.metadata(metadata::REPLAY, replay_entries)?;
     let what_if = WhatIf::new(&rebuilt.run, &loop_gain.k, safe_input);
     let mut rewriter = Rewriter {
         pairing: Some(Pairing::new(what_if, rebuilt.rate_hz())),
