@@ -302,6 +302,22 @@ fn a_gains_file_of_another_model_is_refused_naming_the_model() {
         .output()
         .unwrap();
     assert_exit("tandem-recorder replay", Exit::Usage, &out);
+    // The source as an output, or one output twice: refused before anything is written.
+    let copy = scratch.path("copy.mcap");
+    std::fs::copy(fixture, &copy).unwrap();
+    let before = std::fs::read(&copy).unwrap();
+    let out = replay(&copy, &[("preset:comparison", &copy)], &scratch.path("r"));
+    assert_exit("tandem-recorder replay", Exit::Usage, &out);
+    assert!(String::from_utf8_lossy(&out.stderr).contains("is the recording being replayed"));
+    assert_eq!(
+        std::fs::read(&copy).unwrap(),
+        before,
+        "the source untouched"
+    );
+    let twice = [("preset:comparison", &*output), ("preset:paper", &*output)];
+    let out = replay(&copy, &twice, &scratch.path("r"));
+    assert_exit("tandem-recorder replay", Exit::Usage, &out);
+    assert!(String::from_utf8_lossy(&out.stderr).contains("is given twice"));
     let not_mcap = scratch.path("not.mcap");
     std::fs::write(&not_mcap, "hello").unwrap();
     let out = replay(
@@ -346,4 +362,27 @@ fn a_source_cut_short_replays_cut_short_and_an_unwritable_output_is_a_runtime_er
         &scratch.path("r"),
     );
     assert_exit("tandem-recorder replay", Exit::Runtime, &out);
+}
+
+#[test]
+fn a_split_recording_replays_whole_and_none_of_its_parts_may_be_written() {
+    let scratch = Scratch::new("what-if-parts");
+    let first = common::recorded::recorded_with(&scratch, 5.0, Some(0.05));
+    let parts = common::recorded::parts_of(&first);
+    assert!(parts.len() >= 3, "{parts:?}");
+    let out = replay(
+        &first,
+        &[("preset:comparison", &parts[1])],
+        &scratch.path("r"),
+    );
+    assert_exit("tandem-recorder replay", Exit::Usage, &out);
+    let output = scratch.path("whole-under-comparison.mcap");
+    let text = succeeded(&replay(
+        &first,
+        &[("preset:comparison", &output)],
+        &scratch.path("report"),
+    ));
+    assert!(text.contains("5001 ticks answered"), "{text}");
+    let verdict = verify_ok(&output);
+    assert_eq!(verdict["replay"]["compared"], 5001);
 }

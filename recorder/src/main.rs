@@ -412,6 +412,7 @@ fn replay_command(args: ReplayArgs) -> Result<(), Failure> {
     for output in &args.outputs {
         tandem_cli::check_output("--output", output)?;
     }
+    tandem_recorder::what_if::check_outputs(&args.file, &args.outputs)?;
     let safe_input = match args.safe_input {
         SafeInputArg::Zero => SafeInput::Zero,
         SafeInputArg::Hold => SafeInput::Hold,

@@ -6,7 +6,7 @@
 use crate::run_records::gain_record;
 use crate::sink::{Compression, McapSink, SinkError};
 use std::collections::BTreeMap;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use tandem::pwa::{MAX_INPUTS, MAX_STATES};
 use tandem_analysis::pairing::Pairing;
 use tandem_analysis::replay::Answer;
@@ -93,6 +93,40 @@ pub fn replay_under(
         source_complete,
         messages,
     })
+}
+
+/// Refuses outputs that would overwrite what is read, or each other: the
+/// source or one of its parts (the writer replaces its file as it opens
+/// it, before the source is read), or one output named twice.
+pub fn check_outputs(source: &Path, outputs: &[PathBuf]) -> Result<(), Failure> {
+    use std::os::unix::fs::MetadataExt;
+    let identity = |path: &Path| std::fs::metadata(path).ok().map(|m| (m.dev(), m.ino()));
+    let read: Vec<(u64, u64)> = (1..)
+        .map(|index| crate::sink::part_path(source, index))
+        .map_while(|part| identity(&part))
+        .collect();
+    let mut written: Vec<(PathBuf, Option<(u64, u64)>)> = Vec::new();
+    for output in outputs {
+        let id = identity(output);
+        if id.is_some_and(|id| read.contains(&id)) {
+            return Err(Failure::usage(format!(
+                "--output {} is the recording being replayed or one of its parts: \
+                 give another file",
+                output.display()
+            )));
+        }
+        let same = |(path, other): &(PathBuf, Option<(u64, u64)>)| {
+            path == output || (id.is_some() && *other == id)
+        };
+        if written.iter().any(same) {
+            return Err(Failure::usage(format!(
+                "--output {} is given twice: one file for each --gains",
+                output.display()
+            )));
+        }
+        written.push((output.clone(), id));
+    }
+    Ok(())
 }
 
 /// The source's records with its run id and gain replaced. Its stepper is
