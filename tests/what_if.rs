@@ -367,9 +367,11 @@ fn a_source_cut_short_replays_cut_short_and_an_unwritable_output_is_a_runtime_er
 #[test]
 fn a_split_recording_replays_whole_and_none_of_its_parts_may_be_written() {
     let scratch = Scratch::new("what-if-parts");
-    let first = common::recorded::recorded_with(&scratch, 5.0, Some(0.05));
+    // As tests/file_sets.rs: parts by the recorder's clock, 20 s in lockstep
+    // make several on any host.
+    let first = common::recorded::recorded_with(&scratch, 20.0, Some(0.05));
     let parts = common::recorded::parts_of(&first);
-    assert!(parts.len() >= 3, "{parts:?}");
+    assert!(parts.len() >= 2, "{parts:?}");
     let out = replay(
         &first,
         &[("preset:comparison", &parts[1])],
@@ -382,7 +384,7 @@ fn a_split_recording_replays_whole_and_none_of_its_parts_may_be_written() {
         &[("preset:comparison", &output)],
         &scratch.path("report"),
     ));
-    assert!(text.contains("5001 ticks answered"), "{text}");
+    assert!(text.contains("20001 ticks answered"), "{text}");
     let verdict = verify_ok(&output);
-    assert_eq!(verdict["replay"]["compared"], 5001);
+    assert_eq!(verdict["replay"]["compared"], 20001);
 }
