@@ -11,6 +11,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::time::Duration;
 use tandem::loop_sim::LoopSimulation;
+use tandem_analysis::figures::ReportOutput;
 use tandem_cli::Exit;
 use tandem_format::read::Recording;
 use tandem_runtime::wire::Flags;
@@ -197,6 +198,23 @@ fn a_run_with_held_ticks_replays_them_held_under_the_new_gain() {
         text.contains(&format!("({} held, longest run", held.len())),
         "{text}"
     );
+    // --json says the same, typed, beside the report's figures.
+    let again = scratch.path("again.mcap");
+    let json = Command::new(binaries::path("tandem-recorder"))
+        .arg("replay")
+        .arg(&file)
+        .args(["--gains", "preset:comparison", "-o"])
+        .arg(&again)
+        .arg("--out")
+        .arg(scratch.path("report-json"))
+        .arg("--json")
+        .output()
+        .unwrap();
+    let said: ReportOutput = serde_json::from_slice(&json.stdout).unwrap();
+    assert_eq!(said.runs.len(), 2);
+    let counts = &said.replays[0].counts;
+    assert_eq!((counts.held, counts.answered), (held.len() as u64, 6001));
+    assert_eq!(said.replays[0].gain, "preset:comparison");
     let replayed = Recording::load(&output).unwrap();
     assert_eq!(
         replayed.timing, source.timing,

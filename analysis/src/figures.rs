@@ -13,6 +13,9 @@ pub struct ReportOutput {
     pub runs: Vec<Metrics>,
     pub table: std::path::PathBuf,
     pub plots: Vec<std::path::PathBuf>,
+    /// `replay`'s: each replay written, and what it assumed.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub replays: Vec<crate::what_if::ReplaySummary>,
 }
 
 /// The last component of `path`, for a legend.

@@ -9,6 +9,7 @@
 use crate::replay::{Answer, PairedTicks};
 use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
+use std::path::PathBuf;
 use tandem::loop_side::Slave;
 use tandem::pwa_integrate::InputVector;
 use tandem::run_config::RunConfig;
@@ -42,6 +43,24 @@ pub struct WhatIfCounts {
     /// Times the slave's own sequence stepped back (a restarted slave):
     /// the replay restarts it from its initial state too.
     pub slave_restarts: u64,
+}
+
+/// What `tandem-recorder replay` wrote, and what it assumed (`--json`'s
+/// `replays`, beside the report's figures).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ReplaySummary {
+    pub source: PathBuf,
+    pub output: PathBuf,
+    /// The gain replayed under (a path or `preset:NAME`), and what its
+    /// certificate covers, as the slave would say it.
+    pub gain: String,
+    pub certificate: String,
+    /// The source's gain, as its record names it.
+    pub source_gain: Option<String>,
+    /// Whether the source holds its whole run: a replay of a file cut
+    /// short is cut short too.
+    pub source_complete: bool,
+    pub counts: WhatIfCounts,
 }
 
 impl WhatIfCounts {

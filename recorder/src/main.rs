@@ -431,7 +431,7 @@ fn replay_command(args: ReplayArgs) -> Result<(), Failure> {
         };
         let written =
             tandem_recorder::what_if::replay_under(&args.file, &gain, output, safe_input)?;
-        replays.push((output.clone(), written));
+        replays.push(written);
     }
     let mut files = vec![args.file.clone()];
     files.extend(args.outputs.iter().cloned());
@@ -441,17 +441,25 @@ fn replay_command(args: ReplayArgs) -> Result<(), Failure> {
         json: args.json,
     };
     if !args.json {
-        for (output, written) in &replays {
-            println!("{}", tandem_recorder::what_if::describe(output, written));
+        for written in &replays {
+            println!("{}", tandem_recorder::what_if::describe(written));
         }
         println!();
     }
-    report_command(report)
+    report_files(report, replays)
 }
 
 /// The table and plots of every file; exit 7 (incomplete), once all is
 /// written, when a file is cut short: its figures cover only its intact part.
 fn report_command(args: ReportArgs) -> Result<(), Failure> {
+    report_files(args, Vec::new())
+}
+
+/// [`report_command`], with what `replay` wrote for its `--json`.
+fn report_files(
+    args: ReportArgs,
+    replays: Vec<tandem_analysis::what_if::ReplaySummary>,
+) -> Result<(), Failure> {
     let mut metrics: Vec<Metrics> = Vec::new();
     let mut curves: Vec<Curves> = Vec::new();
     for path in &args.files {
@@ -463,7 +471,7 @@ fn report_command(args: ReportArgs) -> Result<(), Failure> {
         curves.push(c.with_metrics(&m));
         metrics.push(m);
     }
-    write_report(&args, &metrics, &curves)?;
+    write_report(&args, &metrics, &curves, replays)?;
     let cut: Vec<String> = args
         .files
         .iter()
@@ -482,7 +490,12 @@ fn report_command(args: ReportArgs) -> Result<(), Failure> {
     ))
 }
 
-fn write_report(args: &ReportArgs, metrics: &[Metrics], curves: &[Curves]) -> Result<(), Failure> {
+fn write_report(
+    args: &ReportArgs,
+    metrics: &[Metrics],
+    curves: &[Curves],
+    replays: Vec<tandem_analysis::what_if::ReplaySummary>,
+) -> Result<(), Failure> {
     std::fs::create_dir_all(&args.out)
         .map_err(|e| Failure::runtime(format!("cannot create {}: {e}", args.out.display())))?;
     let table = markdown(metrics);
@@ -495,6 +508,7 @@ fn write_report(args: &ReportArgs, metrics: &[Metrics], curves: &[Curves]) -> Re
             runs: metrics.to_vec(),
             table: md_path,
             plots: plot_paths,
+            replays,
         });
     } else {
         print!("{table}");

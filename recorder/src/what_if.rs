@@ -11,8 +11,7 @@ use tandem::pwa::{MAX_INPUTS, MAX_STATES};
 use tandem_analysis::pairing::Pairing;
 use tandem_analysis::replay::Answer;
 use tandem_analysis::verify::{RebuiltRun, rebuild};
-use tandem_analysis::what_if::{SafeInput, WhatIf, WhatIfCounts};
-use tandem_cli::gain::LoopGain;
+use tandem_analysis::what_if::{ReplaySummary, SafeInput, WhatIf, WhatIfCounts};
 use tandem_cli::{Failure, GainArgs};
 use tandem_format::metadata;
 use tandem_format::read::{self, FileInfo, Sample, Stored, Visit};
@@ -23,26 +22,13 @@ use tandem_format::tick_proto::SLAVE_TICK;
 use tandem_format::ticks::ChannelFields;
 use tandem_runtime::wire::{Flags, ModelTag, SlaveSample};
 
-/// What one replay wrote.
-#[derive(Debug, Clone)]
-pub struct WrittenReplay {
-    pub counts: WhatIfCounts,
-    pub gain: LoopGain,
-    /// The source's gain, as its record names it.
-    pub source_gain: Option<String>,
-    /// Whether the source holds its whole run (its end record, no damage):
-    /// a replay of a file cut short is cut short too.
-    pub source_complete: bool,
-    pub messages: u64,
-}
-
 /// `source` replayed with the gain `gain` names, written to `output`.
 pub fn replay_under(
     source: &Path,
     gain: &GainArgs,
     output: &Path,
     safe_input: SafeInput,
-) -> Result<WrittenReplay, Failure> {
+) -> Result<ReplaySummary, Failure> {
     let unreadable = |why: String| Failure::usage(format!("{}: {why}", source.display()));
     let header = read::header(source).map_err(|e| Failure::usage(e.to_string()))?;
     let rebuilt = rebuild(&header).map_err(unreadable)?;
@@ -84,14 +70,15 @@ pub fn replay_under(
     if let (true, Some(end)) = (source_complete, info.metadata.get(metadata::RECORDER)) {
         sink.metadata(metadata::RECORDER, end.clone())?;
     }
-    let messages = sink.messages;
     sink.finish()?;
-    Ok(WrittenReplay {
-        counts,
-        gain: loop_gain,
+    Ok(ReplaySummary {
+        source: source.to_path_buf(),
+        output: output.to_path_buf(),
+        gain: loop_gain.origin,
+        certificate: loop_gain.certificate,
         source_gain,
         source_complete,
-        messages,
+        counts,
     })
 }
 
@@ -254,13 +241,13 @@ fn slave_sample(answer: &Answer, model: ModelTag) -> SlaveSample {
 }
 
 /// What a replay wrote and what it assumed, for people.
-pub fn describe(output: &Path, written: &WrittenReplay) -> String {
+pub fn describe(written: &ReplaySummary) -> String {
     let c = &written.counts;
     let mut out = format!(
         "{}: replayed under {} ({}), from the run under {}: {} ticks answered",
-        output.display(),
-        written.gain.origin,
-        written.gain.certificate,
+        written.output.display(),
+        written.gain,
+        written.certificate,
         written
             .source_gain
             .as_deref()
