@@ -406,3 +406,66 @@ fn a_split_recording_replays_whole_and_none_of_its_parts_may_be_written() {
     let verdict = verify_ok(&output);
     assert_eq!(verdict["replay"]["compared"], 20001);
 }
+
+/// Every slave value of two recordings, bit for bit (safe ticks included).
+fn assert_same_answers(replayed: &Recording, recorded: &Recording) {
+    assert_eq!(replayed.slave.len(), recorded.slave.len());
+    for (k, (a, b)) in replayed.slave.iter().zip(&recorded.slave).enumerate() {
+        assert_eq!((a.t, a.y, a.mode), (b.t, b.y, b.mode), "slave sample {k}");
+    }
+    assert_eq!(replayed.error, recorded.error);
+    assert_eq!(replayed.control, recorded.control);
+    assert_eq!(replayed.timing, recorded.timing);
+}
+
+#[test]
+fn a_stall_s_safe_ticks_replay_as_the_slave_ran_them() {
+    let _machine = exclusive();
+    let scratch = Scratch::new("what-if-safe");
+    let file = scratch.path("stall.mcap");
+    let mut recorder = Recorder {
+        preset: Some("paper".into()),
+        ..Recorder::new(&scratch.id, file.clone())
+    }
+    .spawn();
+    let mut slave = Slave {
+        duration: Some(4.0),
+        ..Slave::paper(&scratch.id)
+    }
+    .spawn();
+    let mut master = Master {
+        duration: Some(4.0),
+        wait_subscribers: Some(2),
+        ..Master::new(&scratch.id)
+    }
+    .spawn();
+    std::thread::sleep(Duration::from_millis(1500));
+    master.signal(libc::SIGSTOP);
+    std::thread::sleep(Duration::from_millis(60));
+    master.signal(libc::SIGCONT);
+    assert!(master.wait(LIMIT).success());
+    assert!(slave.wait(LIMIT).success());
+    assert!(recorder.wait(LIMIT).success());
+    let source = Recording::load(&file).unwrap();
+    let safe = source.timing.iter().filter(|t| t.safe_mode).count();
+    assert!(safe >= 20, "{safe} safe ticks");
+
+    // Under its own gain the stall is the run itself, safe ticks and all.
+    let own = scratch.path("stall-under-paper.mcap");
+    let comparison = scratch.path("stall-under-comparison.mcap");
+    let text = succeeded(&replay(
+        &file,
+        &[("preset:paper", &own), ("preset:comparison", &comparison)],
+        &scratch.path("report"),
+    ));
+    assert!(text.contains(&format!("{safe} in safe mode")), "{text}");
+    assert_same_answers(&Recording::load(&own).unwrap(), &source);
+    let other = Recording::load(&comparison).unwrap();
+    assert_eq!(other.timing, source.timing);
+    assert_ne!(other.slave, source.slave);
+    let verdict = verify_ok(&comparison);
+    assert_eq!(
+        verdict["timing"]["longest_safe_run"],
+        verify_ok(&file)["timing"]["longest_safe_run"]
+    );
+}

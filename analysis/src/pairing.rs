@@ -17,9 +17,6 @@ use tandem_format::stream::{Arrival, StreamAccount};
 use tandem_format::ticks::{ControlTick, ErrorTick, MasterTick, SlaveTick};
 use tandem_runtime::stats::RunLength;
 
-/// Why a tick the slave spent in safe mode is not replayed.
-pub const SAFE_MODE: &str = "slave in safe mode";
-
 /// How many master ticks an answer may come after its own in the file
 /// (65 s at 1 kHz): past it, the tick is skipped as unanswered.
 pub const WINDOW_TICKS: usize = 1 << 16;
@@ -74,6 +71,8 @@ struct AnswerLedger {
     /// The master ticks answered, as a stream: a new one is a new segment.
     answered: StreamAccount,
     answers: BTreeMap<(usize, u64), Answer>,
+    /// The safe samples by the tick they stand in for.
+    safe_answers: BTreeMap<(usize, u64), Answer>,
     /// Safe ticks as intervals: (segment, first tick) -> last tick.
     safe: BTreeMap<(usize, u64), u64>,
     /// The latest safe tick of the current segment.
@@ -84,7 +83,14 @@ struct AnswerLedger {
 impl AnswerLedger {
     fn take(&mut self, answer: Answer, rate_hz: f64) {
         if answer.timing.safe_mode {
-            self.safe_tick((answer.state.t * rate_hz).round() as u64);
+            let tick = (answer.state.t * rate_hz).round() as u64;
+            self.safe_answers
+                .entry((self.segment, tick))
+                .or_insert(answer);
+            while self.safe_answers.len() > WINDOW_TICKS {
+                self.safe_answers.pop_first();
+            }
+            self.safe_tick(tick);
             return;
         }
         let seq = answer.state.master_seq;
@@ -140,6 +146,7 @@ impl AnswerLedger {
     /// Forget what lies before tick `k` of stream `stream`.
     fn prune(&mut self, stream: usize, k: u64) {
         self.answers = self.answers.split_off(&(stream, k));
+        self.safe_answers = self.safe_answers.split_off(&(stream, k));
         let kept = self.safe.split_off(&(stream, 0));
         self.safe = kept;
         while let Some((&(segment, from), &last)) = self.safe.first_key_value() {
@@ -276,7 +283,10 @@ impl<R: PairedTicks> Pairing<R> {
             }
             match answer {
                 Some(answer) => self.replay.tick(&master, &answer),
-                None if self.slave.safe_at(stream, k) => self.replay.skip(k, SAFE_MODE),
+                None if self.slave.safe_at(stream, k) => {
+                    let safe = self.slave.safe_answers.remove(&(stream, k));
+                    self.replay.safe(k, safe.as_ref());
+                }
                 None if crowded => self.replay.skip(k, "no answer within the window"),
                 None => self.replay.skip(k, "no answer recorded"),
             }
@@ -317,8 +327,9 @@ impl<R: PairedTicks> Pairing<R> {
             .map(|(&(_, from), &to)| (from.max(after), to))
             .filter(|(from, to)| from <= to)
             .collect();
-        for (from, to) in intervals {
-            self.replay.skip_range(from, to, SAFE_MODE);
+        for tick in intervals.into_iter().flat_map(|(from, to)| from..=to) {
+            let safe = self.slave.safe_answers.remove(&(at.stream, tick));
+            self.replay.safe(tick, safe.as_ref());
         }
         self.slave.prune(at.stream + 1, 0);
     }

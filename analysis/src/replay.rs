@@ -27,6 +27,9 @@ pub struct Answer {
     pub log_time: u64,
 }
 
+/// Why a tick the slave spent in safe mode is not replayed.
+pub const SAFE_MODE: &str = "slave in safe mode";
+
 /// What a [`crate::pairing::Pairing`] feeds, in tick order: each master
 /// tick with its answer, or the reason it has none.
 pub trait PairedTicks {
@@ -35,6 +38,12 @@ pub trait PairedTicks {
     fn skip(&mut self, tick: u64, reason: &str);
     /// A new master stream starts.
     fn restart(&mut self);
+
+    /// A tick the slave spent in safe mode, with its safe sample where the
+    /// file has it.
+    fn safe(&mut self, tick: u64, _answer: Option<&Answer>) {
+        self.skip(tick, SAFE_MODE);
+    }
 
     /// Ticks `from..=to` that cannot be replayed, for one reason.
     fn skip_range(&mut self, from: u64, to: u64, reason: &str) {

@@ -11,7 +11,7 @@ use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 use tandem::loop_side::Slave;
-use tandem::pwa_integrate::InputVector;
+use tandem::pwa_integrate::{InputVector, StateVector};
 use tandem::run_config::RunConfig;
 use tandem_format::ticks::MasterTick;
 use tandem_runtime::stats::RunLength;
@@ -78,6 +78,8 @@ pub struct WhatIf {
     /// What the plant got over the last tick: held, lost and (hold) safe ticks keep it.
     applied: InputVector,
     crossed: bool,
+    /// The last master state answered: a safe tick's error is from it.
+    last_master_state: StateVector,
     last_slave_seq: Option<u64>,
     held_run: RunLength,
     counts: WhatIfCounts,
@@ -94,6 +96,7 @@ impl WhatIf {
             safe_input,
             applied: InputVector::zeros(),
             crossed: false,
+            last_master_state: StateVector::zeros(),
             last_slave_seq: None,
             held_run: RunLength::default(),
             counts: WhatIfCounts::default(),
@@ -132,6 +135,7 @@ impl PairedTicks for WhatIf {
         self.follow_slave_restart(answer.state.seq);
         let v = self.slave.control(&master.x, &master.u);
         let e = self.slave.error(&master.x);
+        self.last_master_state = master.x;
         let mut flags = Flags::from_bits_truncate(answer.state.flags) - Flags::CROSSED;
         if self.crossed {
             flags |= Flags::CROSSED;
@@ -156,18 +160,31 @@ impl PairedTicks for WhatIf {
         self.advance(if held { self.applied } else { v });
     }
 
-    fn skip(&mut self, _tick: u64, reason: &str) {
+    fn skip(&mut self, _tick: u64, _reason: &str) {
         self.held_run.end();
-        let input = if reason == crate::pairing::SAFE_MODE {
-            self.counts.safe += 1;
-            match self.safe_input {
-                SafeInput::Zero => InputVector::zeros(),
-                SafeInput::Hold => self.applied,
-            }
-        } else {
-            self.counts.unanswered += 1;
-            self.applied
+        self.counts.unanswered += 1;
+        self.advance(self.applied);
+    }
+
+    /// As the slave's safe tick: its state and the error from the last
+    /// master state it had, then the plant on the safe input.
+    fn safe(&mut self, _tick: u64, answer: Option<&Answer>) {
+        self.held_run.end();
+        self.counts.safe += 1;
+        let input = match self.safe_input {
+            SafeInput::Zero => InputVector::zeros(),
+            SafeInput::Hold => self.applied,
         };
+        if let Some(answer) = answer {
+            let e = self.slave.error(&self.last_master_state);
+            let mut replayed = *answer;
+            replayed.state.y = self.slave.state();
+            replayed.state.mode = self.slave.mode();
+            replayed.error.e = e;
+            replayed.error.norm = e.norm();
+            replayed.control.v = input;
+            self.answers.push(replayed);
+        }
         self.advance(input);
     }
 
@@ -265,7 +282,7 @@ mod tests {
             let mut what_if = WhatIf::new(&run(), &gain(&K_COMPARISON), safe_input);
             for (master, answer) in &ticks {
                 match master.seq {
-                    10..=12 => what_if.skip(master.seq, crate::pairing::SAFE_MODE),
+                    10..=12 => what_if.safe(master.seq, None),
                     20 => what_if.skip(20, "master sample not recorded"),
                     _ => what_if.tick(master, answer),
                 }
