@@ -67,7 +67,7 @@ fn loop_certificates(c: &mut Criterion) {
         b.iter(|| {
             for k in &gains {
                 let maps = sampled::LoopMaps::of_model(black_box(&plant), k, 1e-3);
-                sampled::held_curve(&maps, &held).unwrap();
+                sampled::held_rates(&maps, &held).unwrap();
             }
         })
     });

@@ -214,8 +214,10 @@ fn a_recorder_of_the_paper_s_family_refuses_a_model_s_samples_naming_both() {
     );
 }
 
-/// Records `seconds` of a real-time run of the config's model.
-fn record_model_run(scratch: &Scratch, name: &str, seconds: f64) -> PathBuf {
+/// Records `seconds` of a real-time run of the config's model; with
+/// `held_stops`, the slave holds late answers (`--late-input hold`) and is
+/// stopped from outside that many times for 10 ms, 300 ms apart, from 1 s.
+fn record_model_run(scratch: &Scratch, name: &str, seconds: f64, held_stops: usize) -> PathBuf {
     let path = config(name);
     let gains = theorem_gain(scratch, &path);
     let file = scratch.path("run.mcap");
@@ -234,6 +236,9 @@ fn record_model_run(scratch: &Scratch, name: &str, seconds: f64) -> PathBuf {
         // and the report would rightly draw none (the chaos test checks
         // safe mode, on a model too).
         s.watchdog_periods = Some(1000);
+        if held_stops > 0 {
+            s.late_input = Some(tandem_runtime::late_input::LateInput::Hold);
+        }
     })
     .spawn();
     let mut master = edited(Master::new(&scratch.id), |m| {
@@ -242,6 +247,17 @@ fn record_model_run(scratch: &Scratch, name: &str, seconds: f64) -> PathBuf {
         m.wait_subscribers = Some(2);
     })
     .spawn();
+    if held_stops > 0 {
+        std::thread::sleep(Duration::from_secs(1));
+    }
+    for _ in 0..held_stops {
+        let pid = slave.id() as i32;
+        // SAFETY: kill(2) with a pid we spawned.
+        unsafe { libc::kill(pid, libc::SIGSTOP) };
+        std::thread::sleep(Duration::from_millis(10));
+        unsafe { libc::kill(pid, libc::SIGCONT) };
+        std::thread::sleep(Duration::from_millis(300));
+    }
     assert!(master.wait(LIMIT).success());
     assert!(slave.wait(LIMIT).success());
     assert!(recorder.wait(LIMIT).success(), "the recorder failed");
@@ -306,7 +322,7 @@ fn assert_foxglove_opens_it_with_its_layout(scratch: &Scratch, file: &Path) -> s
 #[test]
 fn a_model_s_recording_names_its_states_and_every_message_fits_its_schema() {
     let scratch = Scratch::new("model-recording");
-    let file = record_model_run(&scratch, "chua.toml", 2.0);
+    let file = record_model_run(&scratch, "chua.toml", 2.0, 0);
     let (_, master_fields) = assert_every_message_fits_its_schema(&file);
     assert_eq!(
         master_fields,
@@ -416,7 +432,7 @@ fn assert_a_changed_value_is_named(scratch: &Scratch, file: &Path) {
 #[test]
 fn a_model_s_layout_plots_its_fields_and_its_recording_passes_foxglove_s_checks() {
     let scratch = Scratch::new("model-foxglove");
-    let file = record_model_run(&scratch, "chain.toml", 2.0);
+    let file = record_model_run(&scratch, "chain.toml", 2.0, 0);
     assert_every_message_fits_its_schema(&file);
     let written = assert_foxglove_opens_it_with_its_layout(&scratch, &file);
     let paths = written["configById"]["Plot!error_components"]["paths"]
@@ -441,4 +457,40 @@ fn a_model_s_layout_plots_its_fields_and_its_recording_passes_foxglove_s_checks(
     let refused = write_layout(&not_mcap, &scratch.path("no.json"));
     assert_exit("tandem-recorder layout", Exit::Usage, &refused);
     assert!(String::from_utf8_lossy(&refused.stderr).contains("not.mcap"));
+}
+
+/// A user's own model whose slave answered late: the report draws the
+/// held-input certificate's bound for the run's longest held run, and the
+/// error lies under it at every tick (`verify` judges the run by the same
+/// certificate).
+#[test]
+fn a_model_s_run_with_held_answers_lies_under_its_held_input_bound() {
+    let scratch = Scratch::new("models-held");
+    let file = record_model_run(&scratch, "chain.toml", 4.0, 6);
+    assert_verifies_bit_for_bit(&file, 4001);
+    let (out, json) = common::recorded::verify(&file);
+    assert_exit("tandem-recorder verify", Exit::Ok, &out);
+    let longest = json["verdicts"][0]["timing"]["longest_held_run"]
+        .as_u64()
+        .unwrap();
+    assert!(longest > 0, "the stops held answers: {json}");
+    let out_dir = scratch.path("report");
+    let out = Command::new(tandem_testkit::binaries::path("tandem-recorder"))
+        .args(["report", "--json", "--out"])
+        .arg(&out_dir)
+        .arg(&file)
+        .output()
+        .unwrap();
+    assert_exit("tandem-recorder report", Exit::Ok, &out);
+    let report: tandem_analysis::figures::ReportOutput =
+        serde_json::from_slice(&out.stdout).unwrap();
+    let run = &report.runs[0];
+    let bound = (run.held_error_bound.as_ref())
+        .unwrap_or_else(|| panic!("no held bound: {:?}", run.error_bound_missing));
+    assert_eq!(bound.max_held, longest);
+    assert!(bound.inside && bound.above_from_s.is_none(), "{bound:?}");
+    assert!(bound.final_bound >= run.final_error, "{bound:?} {run:?}");
+    let legends = common::svg::texts(&out_dir.join("fig6.svg"));
+    let drawn = format!("up to {longest} held in a row");
+    assert!(legends.iter().any(|t| t.contains(&drawn)), "{legends:?}");
 }

@@ -215,6 +215,22 @@ fn a_run_with_held_ticks_replays_them_held_under_the_new_gain() {
     let counts = &said.replays[0].counts;
     assert_eq!((counts.held, counts.answered), (held.len() as u64, 6001));
     assert_eq!(said.replays[0].gain, "preset:comparison");
+    // Both runs held answers: each gets the held-input certificate's bound
+    // for its longest held run, tick by tick, and lies under it.
+    for run in &said.runs {
+        let bound = (run.held_error_bound.as_ref())
+            .unwrap_or_else(|| panic!("{}: {:?}", run.label, run.error_bound_missing));
+        assert!(bound.inside, "{}: {bound:?}", run.label);
+        assert_eq!(bound.max_held, counts.longest_held_run, "{}", run.label);
+        assert_eq!(bound.ticks, 6001 - (bound.t0 * 1000.0).round() as u64);
+    }
+    let legends = common::svg::texts(&scratch.path("report-json").join("fig6.svg"));
+    let drawn = format!(
+        "certified bound, held-input certificate, up to {} held in a row",
+        counts.longest_held_run
+    );
+    let drawn: Vec<_> = legends.iter().filter(|t| t.contains(&drawn)).collect();
+    assert_eq!(drawn.len(), 2, "{legends:?}");
     let replayed = Recording::load(&output).unwrap();
     assert_eq!(
         replayed.timing, source.timing,

@@ -52,11 +52,12 @@ impl ErrorBound {
     }
 }
 
-/// Why a run with held (or safe) ticks gets no envelope drawn, with the
+/// Why a run with held (or safe) ticks gets no on-time bound, with the
 /// finding `verify` judges it by: the held-input certificate's rate for up
-/// to N_max held ticks in a row. That certificate bounds the homogeneous
-/// part of the held loop; the drive's steps over held ticks are an input
-/// it does not bound, so no envelope of |e| is drawn from it.
+/// to N_max held ticks in a row. Where answers were held `report` draws
+/// that certificate's bound instead (`crate::held_bound`); safe ticks are
+/// outside the error's model (the master's ticks missed), so a run with
+/// them gets neither.
 fn held_finding(held: u64, timing: &Envelope) -> String {
     let certificate = match (timing.rate, timing.max_held) {
         (Some(rate), Some(n)) if held <= n => format!(
@@ -67,9 +68,13 @@ fn held_finding(held: u64, timing: &Envelope) -> String {
         ),
         _ => "no held-input certificate".to_string(),
     };
+    let safe = match timing.longest_safe_run {
+        0 => String::new(),
+        n => format!(" ({n} in a row in safe mode, outside the error's model)"),
+    };
     format!(
-        "up to {held} consecutive ticks were held, {certificate}: the on-time bound does not \
-         cover them, and the held one bounds the loop without the drive's steps"
+        "up to {held} consecutive ticks were held{safe}, {certificate}: the on-time bound does \
+         not cover them"
     )
 }
 
@@ -110,6 +115,48 @@ impl AgainstBound {
 
     pub fn inside(&self) -> bool {
         !matches!(self, Self::Above { .. })
+    }
+}
+
+/// The drawn |e| above its certified bound from `from` (s).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AboveBound {
+    pub from: f64,
+    /// The largest |e| above the bound.
+    pub highest: f64,
+    /// That error against the bound (at its time) and the round-off floor.
+    pub judged: AgainstBound,
+}
+
+impl AboveBound {
+    /// Whether it is all round-off.
+    pub fn round_off(&self) -> bool {
+        self.judged.inside()
+    }
+
+    /// [`ROUND_OFF_ULPS`] ε max|x|.
+    pub fn floor(&self) -> f64 {
+        match self.judged {
+            AgainstBound::AtRoundOff { floor } | AgainstBound::Above { floor } => floor,
+            AgainstBound::Below => 0.0,
+        }
+    }
+
+    /// For the bound's legend entry.
+    pub fn describe(&self) -> String {
+        if self.round_off() {
+            format!(
+                "; ‖e‖ meets it from t = {:.1} s at double precision's round-off (≤ {:.1e} = {} ε max|x|)",
+                self.from,
+                self.floor(),
+                ROUND_OFF_ULPS
+            )
+        } else {
+            format!(
+                "; ‖e‖ ABOVE it from t = {:.1} s (up to {:.2e})",
+                self.from, self.highest
+            )
+        }
     }
 }
 

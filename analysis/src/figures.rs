@@ -52,6 +52,10 @@ pub struct Metrics {
     /// it), from `verify`'s figures; None with `error_bound_missing` saying
     /// why.
     pub error_bound: Option<crate::error_bound::ErrorBound>,
+    /// A run whose answers were held: the held-input certificate's bound
+    /// for its longest held run, stepped tick by tick, in place of it.
+    #[serde(default)]
+    pub held_error_bound: Option<crate::held_bound::HeldErrorBound>,
     pub error_bound_missing: Option<String>,
     /// First time after which |e| stays under 2 % of |e(0)|.
     pub settling_time_s: Option<f64>,
@@ -130,6 +134,28 @@ impl Metrics {
         self
     }
 
+    /// The held-input bound `report` drew for the run, or why it could not.
+    pub fn with_held_bound(
+        mut self,
+        held: Result<&crate::held_bound::HeldErrorBound, String>,
+    ) -> Self {
+        match held {
+            Ok(bound) => {
+                (self.held_error_bound, self.error_bound_missing) = (Some(bound.clone()), None)
+            }
+            Err(why) => {
+                let before = self.error_bound_missing.take().unwrap_or_default();
+                self.error_bound_missing = Some(format!("{before}; no held bound: {why}"));
+            }
+        }
+        self
+    }
+
+    /// The rate of the bound drawn for the run, if one is.
+    fn bound_rate(&self) -> Option<f64> {
+        (self.error_bound.map(|b| b.rate)).or(self.held_error_bound.as_ref().map(|b| b.rate))
+    }
+
     /// Fig. 6's legend for the run: its label, how its gain was made and
     /// the rate certified for the loop as it ran.
     pub fn legend(&self) -> String {
@@ -138,10 +164,10 @@ impl Metrics {
             Some(source) => format!(", replaying {}", file_name(source)),
             None => String::new(),
         };
-        match &self.error_bound {
-            Some(b) => format!(
-                "{}: {method}{replayed}, certified {:.4} 1/s",
-                self.label, b.rate
+        match self.bound_rate() {
+            Some(rate) => format!(
+                "{}: {method}{replayed}, certified {rate:.4} 1/s",
+                self.label
             ),
             None => format!("{}: {method}{replayed}, no certified bound", self.label),
         }
@@ -359,6 +385,7 @@ impl Figures {
             initial_error: self.initial_error,
             first_error_t: self.first_t,
             error_bound: None,
+            held_error_bound: None,
             error_bound_missing: Some("not verified".into()),
             settling_time_s: self.settling.time(),
             ise: self.ise,
@@ -516,11 +543,14 @@ fn error_rows(unit: &str) -> Vec<(String, Cell)> {
         ),
         (
             "certified bound on ‖e‖ (as run)",
-            Box::new(|m| match (&m.error_bound, &m.error_bound_missing) {
-                (Some(b), _) => b.describe(),
-                (None, Some(why)) => format!("none: {why}"),
-                (None, None) => "–".into(),
-            }),
+            Box::new(
+                |m| match (&m.error_bound, &m.held_error_bound, &m.error_bound_missing) {
+                    (Some(b), _, _) => b.describe(),
+                    (None, Some(held), _) => held.describe_with_finding(),
+                    (None, None, Some(why)) => format!("none: {why}"),
+                    (None, None, None) => "–".into(),
+                },
+            ),
         ),
         ("samples", Box::new(|m| m.samples.to_string())),
         ("duration (s)", Box::new(|m| format!("{:.3}", m.duration_s))),

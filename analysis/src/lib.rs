@@ -6,6 +6,7 @@ pub mod completeness;
 pub mod downsample;
 pub mod error_bound;
 pub mod figures;
+pub mod held_bound;
 pub mod pairing;
 pub mod plots;
 pub mod replay;

@@ -11,7 +11,7 @@
 
 use crate::replay::{Answer, PairedTicks, Replay, ReplayOutcome};
 use std::collections::{BTreeMap, VecDeque};
-use tandem_format::read::Sample;
+use tandem_format::read::{Sample, Stored, Visit};
 use tandem_format::schema::LoopTiming;
 use tandem_format::stream::{Arrival, StreamAccount};
 use tandem_format::ticks::{ControlTick, ErrorTick, MasterTick, SlaveTick};
@@ -332,6 +332,12 @@ impl<R: PairedTicks> Pairing<R> {
             self.replay.safe(tick, safe.as_ref());
         }
         self.slave.prune(at.stream + 1, 0);
+    }
+}
+
+impl<R: PairedTicks> Visit for Pairing<R> {
+    fn sample(&mut self, sample: &Sample, stored: &Stored<'_>) {
+        self.take(sample, stored.log_time);
     }
 }
 

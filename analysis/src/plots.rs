@@ -5,8 +5,10 @@
 //! (|e| of every run on a log axis with each certified run's bound).
 
 use crate::downsample::Downsampled;
-use crate::error_bound::{AgainstBound, ErrorBound, ROUND_OFF_ULPS};
+pub use crate::error_bound::AboveBound;
+use crate::error_bound::{AgainstBound, ErrorBound};
 use crate::figures::Metrics;
+use crate::held_bound::HeldCurve;
 use crate::signals::Signals;
 use std::path::{Path, PathBuf};
 use tandem_format::read::{Recording, Sample, Stored, Visit};
@@ -31,6 +33,9 @@ pub struct Curves {
     pub bound: Option<ErrorBound>,
     /// Why it has none, said in the legend.
     pub bound_missing: Option<String>,
+    /// A run whose answers were held: the held-input certificate's bound,
+    /// tick by tick, in place of the on-time one.
+    pub held_bound: Option<HeldCurve>,
     /// The names, units and panels of what is drawn.
     pub signals: Signals,
     /// Each state of the master, in the model's order.
@@ -63,6 +68,7 @@ impl Curves {
             legend: String::new(),
             bound: None,
             bound_missing: None,
+            held_bound: None,
             master: curves(signals.states.len()),
             slave: curves(signals.states.len()),
             drive: curves(signals.drives.len()),
@@ -171,48 +177,6 @@ impl Curves {
 fn push_each(curves: &mut [Downsampled], t: f64, values: &[f64]) {
     for (curve, &value) in curves.iter_mut().zip(values) {
         curve.push(t, value);
-    }
-}
-
-/// The drawn |e| above its certified bound from `from` (s).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct AboveBound {
-    pub from: f64,
-    /// The largest |e| above the bound.
-    pub highest: f64,
-    /// That error against the bound (at its time) and the round-off floor.
-    pub judged: AgainstBound,
-}
-
-impl AboveBound {
-    /// Whether it is all round-off.
-    pub fn round_off(&self) -> bool {
-        self.judged.inside()
-    }
-
-    /// [`ROUND_OFF_ULPS`] ε max|x|.
-    pub fn floor(&self) -> f64 {
-        match self.judged {
-            AgainstBound::AtRoundOff { floor } | AgainstBound::Above { floor } => floor,
-            AgainstBound::Below => 0.0,
-        }
-    }
-
-    /// For the bound's legend entry.
-    pub fn describe(&self) -> String {
-        if self.round_off() {
-            format!(
-                "; ‖e‖ meets it from t = {:.1} s at double precision's round-off (≤ {:.1e} = {} ε max|x|)",
-                self.from,
-                self.floor(),
-                ROUND_OFF_ULPS
-            )
-        } else {
-            format!(
-                "; ‖e‖ ABOVE it from t = {:.1} s (up to {:.2e})",
-                self.from, self.highest
-            )
-        }
     }
 }
 
@@ -388,12 +352,22 @@ impl Fig6<'_> {
             let error = error.map(|(t, e)| (t, e.max(ERROR_FLOOR))).collect();
             series.push(Series::solid(run.legend.clone(), error, color));
             legend.push(Entry::of(series.last().expect("just pushed")));
-            match (run.bound, run.bound_points()) {
-                (Some(bound), Some(points)) => {
+            match (run.bound, run.bound_points(), &run.held_bound) {
+                (Some(bound), Some(points), _) => {
                     let above = run.above_bound().map_or(String::new(), |a| a.describe());
                     let name =
                         format!("{}: certified bound {}{above}", run.label, bound.describe());
                     series.push(Series::dashed(name, points, color));
+                    legend.push(Entry::of(series.last().expect("just pushed")));
+                }
+                (_, _, Some(held)) => {
+                    let above = held.above.map_or(String::new(), |a| a.describe());
+                    let name = format!(
+                        "{}: certified bound, {}{above}",
+                        run.label,
+                        held.summary.describe()
+                    );
+                    series.push(Series::dashed(name, held.points.points(), color));
                     legend.push(Entry::of(series.last().expect("just pushed")));
                 }
                 _ => {

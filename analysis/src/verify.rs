@@ -329,6 +329,21 @@ pub use tandem_cli::certificate::HeldBudget as Budget;
 /// in every process that loads it, and the recorder's threads are all
 /// SCHED_IDLE so that it never takes a CPU from the loop.
 pub fn certified_budget(scenario: &RebuiltRun) -> Result<Budget, String> {
+    with_gain_args(scenario, |gain_args| {
+        tandem_cli::certificate::held_budget(
+            &tandem_cli::certificate::synth_beside_current_exe(),
+            gain_args,
+            None,
+        )
+    })
+}
+
+/// `f` given `tandem-synth certify`'s arguments for the recorded gain and
+/// object: its config and gains attachments, written for the call.
+pub fn with_gain_args<T>(
+    scenario: &RebuiltRun,
+    f: impl FnOnce(&[std::ffi::OsString]) -> Result<T, String>,
+) -> Result<T, String> {
     let dir = std::env::temp_dir().join(format!(
         "tandem-verify-{}-{:x}",
         std::process::id(),
@@ -348,13 +363,7 @@ pub fn certified_budget(scenario: &RebuiltRun) -> Result<Budget, String> {
     ];
     let result = written
         .map_err(|e| format!("cannot write in {}: {e}", dir.display()))
-        .and_then(|()| {
-            tandem_cli::certificate::held_budget(
-                &tandem_cli::certificate::synth_beside_current_exe(),
-                &gain_args,
-                None,
-            )
-        });
+        .and_then(|()| f(&gain_args));
     let _ = std::fs::remove_dir_all(&dir);
     result
 }

@@ -50,6 +50,14 @@ pub struct HeldRate {
     pub max_held: u64,
     /// None: not certified even at rate 0.
     pub certified_rate: Option<f64>,
+    /// Its P on z = [e; s c], row by row: what the report's bound under
+    /// held ticks steps.
+    #[serde(
+        rename = "certificate_P",
+        default,
+        skip_serializing_if = "Option::is_none"
+    )]
+    pub certificate_p: Option<Vec<Vec<f64>>>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -138,6 +146,14 @@ pub fn held_budget(
         rate: Some(rate),
         max_held: held.max_held_for_rate.and_then(|m| m.max_held),
     })
+}
+
+/// The held-input certificate of the gain `gain` names for up to
+/// `max_held` held ticks in a row, with its P.
+pub fn held_rate(synth: &Path, gain: &[OsString], max_held: u64) -> Result<HeldRate, String> {
+    let found = certify(synth, gain, &["--held".into(), max_held.to_string()])?;
+    (found.held.into_iter().next())
+        .ok_or_else(|| format!("{} certify --held {max_held} gave no row", synth.display()))
 }
 
 /// sqrt(cond P) of a certificate's P given row by row: how far |e| may

@@ -12,6 +12,7 @@ pub mod config;
 pub mod expression;
 pub mod gain_method;
 pub mod gains;
+pub mod held_loop;
 pub mod input;
 pub mod loop_side;
 pub mod loop_sim;

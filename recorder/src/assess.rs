@@ -4,6 +4,7 @@
 use std::path::Path;
 use tandem_analysis::completeness::{Completeness, Extent};
 use tandem_analysis::figures::{Figures, Metrics};
+use tandem_analysis::held_bound::{self, held_run_to_bound};
 use tandem_analysis::plots::Curves;
 use tandem_analysis::signals::Signals;
 use tandem_analysis::verify::{self, Judgement, Verifier, VerifyError};
@@ -74,9 +75,18 @@ pub fn report_on(path: &Path) -> Result<(Metrics, Curves), Failure> {
     }
     let metrics = figures.metrics(&info).with_completeness(completeness);
     // A file a replay cannot use still gets its figures.
-    let metrics = match verifier.finish(&info, verify::certified_budget) {
-        Ok(verdict) => metrics.with_verdict(&verdict),
-        Err(_) => metrics,
+    let Ok(verdict) = verifier.finish(&info, verify::certified_budget) else {
+        return Ok((metrics, curves));
     };
-    Ok((metrics, curves))
+    let metrics = metrics.with_verdict(&verdict);
+    match held_run_to_bound(&verdict.timing).map(|n| held_bound::of_file(path, &info, n)) {
+        Some(Ok(held)) => {
+            let metrics = metrics.with_held_bound(Ok(&held.summary));
+            let mut curves = curves;
+            curves.held_bound = Some(held);
+            Ok((metrics, curves))
+        }
+        Some(Err(why)) => Ok((metrics.with_held_bound(Err(why)), curves)),
+        None => Ok((metrics, curves)),
+    }
 }

@@ -7,6 +7,7 @@ use crate::gates::{Envelope, Gate, Verdict, bulk_gate, tail_gate};
 use crate::processes::Outputs;
 use std::path::Path;
 use tandem_analysis::error_bound::{AgainstBound, ROUND_OFF_ULPS, round_off_floor};
+use tandem_analysis::held_bound::{self, held_run_to_bound};
 use tandem_cli::Failure;
 use tandem_probe::ProbeReport;
 use tandem_runtime::stats_json::{MasterReport, SlaveReport};
@@ -66,13 +67,8 @@ impl Figures {
             tandem_format::read::read(&outputs.mcap, &fields, &mut visit).map_err(unreadable)?;
         let (figures, verifier) = visit;
         let metrics = figures.metrics(&recording);
-        let (verdict, bound) = verified(verifier, &recording, &metrics);
-        let envelope_at_end = args.gains.as_ref().map(|_| {
-            bound.and_then(|bound| {
-                let t_end = metrics.first_error_t.unwrap_or(0.0) + metrics.duration_s;
-                bound.map(|b| b.at(t_end))
-            })
-        });
+        let (verdict, bound) = verified(verifier, &outputs.mcap, &recording, &metrics);
+        let envelope_at_end = args.gains.as_ref().map(|_| bound.and_then(|at_end| at_end));
         let period_ns = tandem_runtime::clock::period_ns(args.rate);
         let master_episodes = episodes(&master.overruns_listed, &probe, period_ns);
         let episodes = episodes(&slave.misses, &probe, period_ns);
@@ -157,24 +153,31 @@ pub struct Verified {
 
 /// `tandem-recorder verify` on the recording: the replay and the timing
 /// against the gain's certificate.
-/// Also the certified bound on |e| of the run as it ran, or why none.
-type Bound = Result<Result<tandem_analysis::error_bound::ErrorBound, String>, String>;
+/// Also the certified bound on |e| at the run's end, or why none: the
+/// on-time certificate's, or where answers were held the held-input
+/// certificate's for the longest held run, as `report` draws them.
+type BoundAtEnd = Result<Result<f64, String>, String>;
 
 fn verified(
     verifier: tandem_analysis::verify::Verifier,
+    mcap: &std::path::Path,
     info: &tandem_format::read::FileInfo,
     metrics: &tandem_analysis::figures::Metrics,
-) -> (Result<Verified, String>, Bound) {
-    match verifier.finish(info, tandem_analysis::verify::certified_budget) {
-        Ok(verdict) => {
-            let bound = metrics.clone().with_verdict(&verdict);
-            let bound = bound
-                .error_bound
-                .ok_or_else(|| (bound.error_bound_missing).unwrap_or_else(|| "no bound".into()));
-            (Ok(said(&verdict)), Ok(bound))
-        }
-        Err(e) => (Err(e.to_string()), Err(e.to_string())),
-    }
+) -> (Result<Verified, String>, BoundAtEnd) {
+    let verdict = match verifier.finish(info, tandem_analysis::verify::certified_budget) {
+        Ok(verdict) => verdict,
+        Err(e) => return (Err(e.to_string()), Err(e.to_string())),
+    };
+    let t_end = metrics.first_error_t.unwrap_or(0.0) + metrics.duration_s;
+    let bound = metrics.clone().with_verdict(&verdict);
+    let at_end = match (bound.error_bound, held_run_to_bound(&verdict.timing)) {
+        (Some(bound), _) => Ok(bound.at(t_end)),
+        (None, Some(n)) => (held_bound::of_file(mcap, info, n))
+            .map(|held| held.summary.final_bound)
+            .map_err(|why| format!("no held-input bound: {why}")),
+        (None, None) => Err((bound.error_bound_missing).unwrap_or_else(|| "no bound".into())),
+    };
+    (Ok(said(&verdict)), Ok(at_end))
 }
 
 fn said(verdict: &tandem_analysis::verify::Verdict) -> Verified {
@@ -361,12 +364,19 @@ fn fault_gate(f: &Figures, period_ns: u64) -> Gate {
 pub fn gates(args: &Args, f: &Figures) -> Vec<Gate> {
     let period_ns = tandem_runtime::clock::period_ns(args.rate);
     let mut gates = deterministic_gates(f, period_ns);
-    gates.push(match &f.held_budget {
+    match &f.held_budget {
         // Held ticks kick the error whenever the host stalls the slave, up
-        // to the run's last second: the certificate judges them, not |e|.
-        Some(budget) => crate::held::gate(budget, &f.slave),
-        None => convergence_gate(f),
-    });
+        // to the run's last second: the certificate judges them, and with
+        // a gains file |e| against its bound (the held-input one where
+        // answers were held), not against a fixed threshold.
+        Some(budget) => {
+            gates.push(crate::held::gate(budget, &f.slave));
+            if f.envelope_at_end.is_some() {
+                gates.push(convergence_gate(f));
+            }
+        }
+        None => gates.push(convergence_gate(f)),
+    }
     let in_envelope = f.in_envelope(args);
     gates.push(tail_gate(
         f.unexplained(),

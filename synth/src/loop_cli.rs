@@ -82,14 +82,15 @@ pub fn certify_loop(
         out.sampled_certificate_p = Some(found.as_ref().map(|(_, p)| matrix_rows(p)));
     }
     if !args.held.is_empty() {
-        let rates = sampled::held_curve(&maps, &args.held).map_err(solver_failure)?;
+        let found = sampled::held_curve(&maps, &args.held).map_err(solver_failure)?;
         out.held = args
             .held
             .iter()
-            .zip(rates)
-            .map(|(n, certified_rate)| HeldRate {
+            .zip(found)
+            .map(|(n, found)| HeldRate {
                 max_held: *n as u64,
-                certified_rate,
+                certified_rate: found.as_ref().map(|(rate, _)| *rate),
+                certificate_p: found.as_ref().map(|(_, p)| matrix_rows(p)),
             })
             .collect();
     }

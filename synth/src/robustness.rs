@@ -58,7 +58,7 @@ pub fn curves(gains: Vec<(String, LoopMaps)>, held: &[usize]) -> Result<Vec<Curv
                 scope.spawn(move || {
                     mine.iter()
                         .map(|(name, maps)| {
-                            let rates = sampled::held_curve(maps, held).map_err(solver_failure)?;
+                            let rates = sampled::held_rates(maps, held).map_err(solver_failure)?;
                             Ok(Curve {
                                 name: name.clone(),
                                 k: maps.k.transpose().iter().copied().collect(),

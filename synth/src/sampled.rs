@@ -13,6 +13,7 @@ use crate::bisection::COND_BOUND;
 use crate::certificate_check::{CheckReport, MARGIN, symmetric};
 use crate::sdp::{Constraint, Problem, SdpError};
 use nalgebra::DMatrix;
+use tandem::held_loop::TickMaps;
 use tandem::pwa::PwaModel;
 
 /// One step map of a certificate: `M` over `h` seconds, in mode `mode`.
@@ -99,32 +100,20 @@ pub fn on_time_blocks(maps: &LoopMaps) -> Vec<Block> {
         .collect()
 }
 
-/// The scale of the held correction in z = [e; s c]: s = 1 / max(1, |K|).
-pub fn correction_scale(k: &DMatrix<f64>) -> f64 {
-    1.0 / k.norm().max(1.0)
-}
+pub use tandem::held_loop::correction_scale;
 
 /// Held answers on z = [e_k; s c_{k-1}] (n + m states): per mode, one
 /// on-time tick then n held ticks, M_n = H_q^n R_q, for n = 0..=max_held.
 pub fn held_blocks(maps: &LoopMaps, max_held: usize) -> Vec<Block> {
-    let k = &maps.k;
-    let (m, n) = k.shape();
-    let s = correction_scale(k);
     let mut blocks = Vec::with_capacity(maps.modes.len() * (max_held + 1));
     for (q, (phi, gam)) in maps.modes.iter().enumerate() {
-        let mut on_time = DMatrix::zeros(n + m, n + m);
-        on_time.view_mut((0, 0), (n, n)).copy_from(&(phi + gam * k));
-        on_time.view_mut((n, 0), (m, n)).copy_from(&(k * s));
-        let mut held = DMatrix::zeros(n + m, n + m);
-        held.view_mut((0, 0), (n, n)).copy_from(phi);
-        held.view_mut((0, n), (n, m)).copy_from(&(gam / s));
-        held.view_mut((n, n), (m, m)).fill_with_identity();
-        let mut product = on_time;
+        let tick = TickMaps::new(phi, gam, &maps.k);
+        let mut product = tick.on_time;
         for held_ticks in 0..=max_held {
             let name = format!("{held_ticks} held after an on-time tick, mode {}", q + 1);
             let h = (held_ticks + 1) as f64 * maps.period;
             blocks.push(Block::new(name, product.clone(), h));
-            product = &held * product;
+            product = &tick.held * product;
         }
     }
     blocks
@@ -344,37 +333,51 @@ pub fn held_decay_rate(
     largest_rate(maps, &held_blocks(maps, max_held))
 }
 
-/// The held rate for each N of `held` (any order): ascending, each N's
-/// rate bounds the next one's from above (more blocks certify less), which
-/// narrows its bisection.
-pub fn held_curve(maps: &LoopMaps, held: &[usize]) -> Result<Vec<Option<f64>>, SdpError> {
+/// A certified rate (1/s) and the P that certifies it.
+pub type RateWithP = (f64, DMatrix<f64>);
+
+/// The held rate for each N of `held` (any order), with its P: ascending,
+/// each N's rate bounds the next one's from above (more blocks certify
+/// less), which narrows its bisection.
+pub fn held_curve(maps: &LoopMaps, held: &[usize]) -> Result<Vec<Option<RateWithP>>, SdpError> {
     let mut order: Vec<usize> = (0..held.len()).collect();
     order.sort_by_key(|&i| held[i]);
-    let mut rates = vec![None; held.len()];
+    let mut found: Vec<Option<RateWithP>> = vec![None; held.len()];
     let mut ceiling = rate_ceiling(maps);
-    for i in order {
+    for &i in &order {
         if !(ceiling.is_finite() && ceiling > 0.0) {
             break;
         }
         let blocks = held_blocks(maps, held[i]);
-        let found = largest_rate_below(ceiling, &blocks)?;
-        rates[i] = found.as_ref().map(|(r, _)| *r);
+        found[i] = largest_rate_below(ceiling, &blocks)?;
         // A hair above: the bound came from a bisection, not exactly.
-        ceiling = found.map_or(0.0, |(r, _)| r * (1.0 + RATE_TOLERANCE));
+        ceiling = found[i]
+            .as_ref()
+            .map_or(0.0, |(r, _)| r * (1.0 + RATE_TOLERANCE));
     }
     // A P for N certifies every smaller N at its rate too (a subset of the
     // blocks), so no smaller N reports less than a larger one.
-    let mut order: Vec<usize> = (0..held.len()).collect();
-    order.sort_by_key(|&i| std::cmp::Reverse(held[i]));
-    let mut floor: Option<f64> = None;
-    for i in order {
-        rates[i] = match (rates[i], floor) {
-            (Some(r), Some(f)) => Some(r.max(f)),
-            (r, f) => r.or(f),
+    let mut floor: Option<RateWithP> = None;
+    for &i in order.iter().rev() {
+        let beaten = match (&found[i], &floor) {
+            (Some((r, _)), Some((f, _))) => f > r,
+            (None, Some(_)) => true,
+            _ => false,
         };
-        floor = rates[i];
+        if beaten {
+            found[i] = floor.clone();
+        }
+        floor = found[i].clone();
     }
-    Ok(rates)
+    Ok(found)
+}
+
+/// Only the rates of [`held_curve`].
+pub fn held_rates(maps: &LoopMaps, held: &[usize]) -> Result<Vec<Option<f64>>, SdpError> {
+    Ok(held_curve(maps, held)?
+        .into_iter()
+        .map(|found| found.map(|(rate, _)| rate))
+        .collect())
 }
 
 /// The most consecutive held ticks that still certify `rate`, up to
