@@ -10,7 +10,20 @@ use tandem::run_config::RunConfig;
 use tandem_runtime::wire::{Flags, MasterSample, ModelTag, SlaveSample, padded};
 
 /// Each tick of `run` under the paper's K, as master and slave publish it.
+#[allow(
+    dead_code,
+    reason = "each bench includes this file; one uses the held form only"
+)]
 pub fn samples(run: &RunConfig) -> impl Iterator<Item = (MasterSample, SlaveSample)> + use<> {
+    samples_held(run, Vec::new())
+}
+
+/// The same with the answers of the ticks `held` late and held
+/// (`--late-input hold`): the plant kept its previous input.
+pub fn samples_held(
+    run: &RunConfig,
+    held: Vec<u64>,
+) -> impl Iterator<Item = (MasterSample, SlaveSample)> + use<> {
     let gain = nalgebra::DMatrix::from_row_slice(1, 4, &tandem::gains::K_PAPER);
     let model = ModelTag::of(run.model());
     let scenario = run.scenario_id();
@@ -21,7 +34,12 @@ pub fn samples(run: &RunConfig) -> impl Iterator<Item = (MasterSample, SlaveSamp
         draw ^= draw << 17;
         5_000 + draw % 40_000
     };
-    LoopSimulation::new(run, &gain).map(move |tick| {
+    let simulation = LoopSimulation::replaying_held(run, &gain, held.clone());
+    let flags_of = move |k: u64| match held.binary_search(&k) {
+        Ok(_) => Flags::HELD,
+        Err(_) => Flags::empty(),
+    };
+    simulation.map(move |tick| {
         let publish_ns = 1_000_000 * tick.k;
         let receive_ns = publish_ns + jitter_ns();
         let master = MasterSample {
@@ -48,7 +66,7 @@ pub fn samples(run: &RunConfig) -> impl Iterator<Item = (MasterSample, SlaveSamp
             input: padded(tick.v.as_slice()),
             error: padded(tick.error().as_slice()),
             mode: tick.mode_y,
-            flags: Flags::empty(),
+            flags: flags_of(tick.k),
         };
         (master, slave)
     })

@@ -1,7 +1,10 @@
 //! `tandem-recorder replay`: a recorded run replayed under another gain and
 //! written. Targets: a 20 s recording at 1 kHz replayed and written in
 //! under 1 s on these two cores; memory bounded for any length (a 1 h
-//! recording in the same peak memory as a 20 s one).
+//! recording in the same peak memory as a 20 s one). Beside it, `report`
+//! on a run whose answers were held (runs of 20 every 250 ticks), which
+//! draws the held-input certificate's bound from a second pass over the
+//! file: its time and memory beside the same report of the run on time.
 //!
 //! The recordings are written as the recorder writes the paper's run
 //! (format v2, its records and attachments, the reference loop's
@@ -31,8 +34,9 @@ fn preset(name: &str) -> GainArgs {
     }
 }
 
-/// The paper's run of `seconds` at 1 kHz under its own K, recorded at `path`.
-fn record(path: &Path, seconds: f64) {
+/// The paper's run of `seconds` at 1 kHz under its own K, recorded at
+/// `path`, the answers of the ticks `held` held.
+fn record(path: &Path, seconds: f64, held: Vec<u64>) {
     let mut config = tandem::Config::default();
     config.timing.duration_s = seconds;
     let run = RunConfig::of_plant_file(config).unwrap();
@@ -48,7 +52,7 @@ fn record(path: &Path, seconds: f64) {
     for (name, media, data) in &attachments {
         sink.attach(name, media, data).unwrap();
     }
-    for (master, slave) in paper_run::samples(&run) {
+    for (master, slave) in paper_run::samples_held(&run, held) {
         sink.master(&master).unwrap();
         sink.slave(&slave).unwrap();
     }
@@ -74,19 +78,29 @@ fn replay_once(source: &Path, output: &Path) -> f64 {
 }
 
 /// Peak RSS (KB) of `tandem-recorder replay source` as a process of its own.
+fn peak_rss_kb(source: &Path, output: &Path, report: &Path) -> (i64, f64) {
+    let args = [
+        "replay".as_ref(),
+        source.as_os_str(),
+        "--gains".as_ref(),
+        "preset:comparison".as_ref(),
+        "-o".as_ref(),
+        output.as_os_str(),
+        "--out".as_ref(),
+        report.as_os_str(),
+    ];
+    recorder_peak_rss_kb(&args)
+}
+
+/// Peak RSS (KB) and seconds of `tandem-recorder ARGS` as a process of its own.
 #[expect(
     clippy::zombie_processes,
     reason = "reaped by wait4, which gives its rusage"
 )]
-fn peak_rss_kb(source: &Path, output: &Path, report: &Path) -> (i64, f64) {
+fn recorder_peak_rss_kb(args: &[&std::ffi::OsStr]) -> (i64, f64) {
     let start = Instant::now();
     let child = std::process::Command::new(tandem_testkit::binaries::path("tandem-recorder"))
-        .arg("replay")
-        .arg(source)
-        .args(["--gains", "preset:comparison", "-o"])
-        .arg(output)
-        .arg("--out")
-        .arg(report)
+        .args(args)
         .stdout(std::process::Stdio::null())
         .spawn()
         .unwrap();
@@ -103,7 +117,7 @@ fn main() {
     let dir = std::env::temp_dir().join(format!("tandem-bench-replay-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let file = |name: &str| -> PathBuf { dir.join(name) };
-    record(&file("20s.mcap"), 20.0);
+    record(&file("20s.mcap"), 20.0, Vec::new());
     let mut passes: Vec<f64> = (0..5)
         .map(|_| replay_once(&file("20s.mcap"), &file("20s-out.mcap")))
         .collect();
@@ -120,7 +134,7 @@ fn main() {
         .ok()
         .and_then(|s| s.parse().ok())
         .unwrap_or(3600.0);
-    record(&file("long.mcap"), hours);
+    record(&file("long.mcap"), hours, Vec::new());
     let (short_kb, short_s) = peak_rss_kb(&file("20s.mcap"), &file("a.mcap"), &file("ra"));
     let (long_kb, long_s) = peak_rss_kb(&file("long.mcap"), &file("b.mcap"), &file("rb"));
     println!(
@@ -130,5 +144,61 @@ fn main() {
         std::fs::metadata(file("long.mcap")).unwrap().len(),
         long_kb as f64 / short_kb as f64
     );
+    held_report(&file, hours);
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Whether `report` draws the held-input bound for `source`, and the
+/// recorded error lies under it.
+fn held_bound_inside(source: &Path) -> bool {
+    let out = std::process::Command::new(tandem_testkit::binaries::path("tandem-recorder"))
+        .arg("report")
+        .arg(source)
+        .arg("--json")
+        .arg("--out")
+        .arg(source.with_extension("check"))
+        .output()
+        .unwrap();
+    let said: tandem_analysis::figures::ReportOutput = serde_json::from_slice(&out.stdout).unwrap();
+    (said.runs[0].held_error_bound.as_ref()).is_some_and(|bound| bound.inside)
+}
+
+/// Held runs of 20 every 250 ticks from tick 100, over `seconds`.
+fn held_ticks(seconds: f64) -> Vec<u64> {
+    let ticks = (seconds * 1000.0) as u64;
+    (100..ticks)
+        .step_by(250)
+        .flat_map(|start| start..start + 20)
+        .collect()
+}
+
+/// `report` of a run with held answers (the held bound's second pass and
+/// its certificate) beside `report` of the same run on time, 20 s and long.
+fn held_report(file: &dyn Fn(&str) -> PathBuf, seconds: f64) {
+    record(&file("20s-held.mcap"), 20.0, held_ticks(20.0));
+    record(&file("long-held.mcap"), seconds, held_ticks(seconds));
+    let report = |name: &str| {
+        let (source, out) = (file(name), file(&format!("report-{name}")));
+        recorder_peak_rss_kb(&[
+            "report".as_ref(),
+            source.as_os_str(),
+            "--out".as_ref(),
+            out.as_os_str(),
+        ])
+    };
+    for name in ["20s.mcap", "20s-held.mcap", "long.mcap", "long-held.mcap"] {
+        assert_eq!(
+            held_bound_inside(&file(name)),
+            name.contains("held"),
+            "{name}"
+        );
+        let passes: Vec<(i64, f64)> = (0..3).map(|_| report(name)).collect();
+        let mut times: Vec<f64> = passes.iter().map(|p| p.1).collect();
+        times.sort_by(f64::total_cmp);
+        let kb = passes.iter().map(|p| p.0).max().unwrap();
+        println!(
+            "report {name}: median {:.2} s of 3 (spread {:.2}-{:.2} s), peak RSS {kb} KB",
+            times[1], times[0], times[2]
+        );
+    }
 }
