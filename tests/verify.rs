@@ -320,19 +320,48 @@ fn recordings_made_by_the_release_before_verify_and_report_with_their_verdicts()
         );
         assert_eq!(identical + close, compared, "{name}: {replay}");
         assert!(close > 0, "{name}: another stepper made it: {replay}");
-        let report = Command::new(tandem_testkit::binaries::path("tandem-recorder"))
-            .arg("report")
-            .arg(&file)
-            .arg("--out")
-            .arg(scratch.path(name))
-            .output()
-            .unwrap();
-        assert!(
-            report.status.success(),
-            "{name}: {}",
-            String::from_utf8_lossy(&report.stderr)
-        );
+        reports(&file, &scratch.path(name));
     }
+}
+
+/// Recordings of format v2 as it was first written (its latencies µs
+/// doubles; tests/fixtures/recordings-v2-latency-us, README there) verify
+/// bit for bit and report, as today's recordings do.
+#[test]
+fn first_v2_recordings_with_latencies_in_us_verify_bit_for_bit_and_report() {
+    let fixtures =
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("fixtures/recordings-v2-latency-us");
+    let scratch = Scratch::new("verify-v2-latency-us");
+    for name in ["paper", "chua-incremental"] {
+        let file = fixtures.join(format!("{name}.mcap"));
+        let (out, json) = verify(&file);
+        assert!(out.status.success(), "{name}: {json}");
+        let verdict = &json["verdicts"][0];
+        assert_eq!(verdict["verdict"], "ok", "{name}: {verdict}");
+        let replay = &verdict["replay"];
+        assert_eq!(replay["compared"], 3001, "{name}: {replay}");
+        assert_eq!(replay["identical"], 3001, "{name}: {replay}");
+        let report = reports(&file, &scratch.path(name));
+        assert!(report.contains("latency p50 (µs)"), "{name}: {report}");
+    }
+}
+
+/// `report FILE --out DIR` succeeds; its standard output.
+fn reports(file: &std::path::Path, out: &std::path::Path) -> String {
+    let report = Command::new(tandem_testkit::binaries::path("tandem-recorder"))
+        .arg("report")
+        .arg(file)
+        .arg("--out")
+        .arg(out)
+        .output()
+        .unwrap();
+    assert!(
+        report.status.success(),
+        "{}: {}",
+        file.display(),
+        String::from_utf8_lossy(&report.stderr)
+    );
+    String::from_utf8_lossy(&report.stdout).into_owned()
 }
 
 #[test]

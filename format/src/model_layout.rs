@@ -111,9 +111,15 @@ impl Layout {
     /// its drive `/master/tick.drive.u`). `states` names the model's states.
     pub fn in_format(mut self, format: TickFormat, states: &[&str]) -> Self {
         if format == TickFormat::V2Protobuf {
-            let lines = (self.panels.values_mut()).flat_map(|p| p.paths.iter_mut().flatten());
-            for line in lines {
-                line.value = v2_path(&line.value, states);
+            for panel in self.panels.values_mut() {
+                let lines = panel.paths.iter_mut().flatten();
+                for line in lines {
+                    line.value = v2_path(&line.value, states);
+                }
+                // v2's latencies are the integer ns they are measured in.
+                if (panel.paths.iter().flatten()).any(|l| l.value.ends_with("latency_ns")) {
+                    panel.title = panel.title.replace("(µs)", "(ns)");
+                }
             }
         }
         self
@@ -203,7 +209,8 @@ mod tests {
             "/slave/tick.control.v",
             "/slave/tick.error.norm.@log10",
             "/slave/tick.error.e3",
-            "/slave/tick.latency_us",
+            "/slave/tick.latency_ns",
+            "/slave/tick.receive_latency_ns",
             "/master/stats.jitter_p99_us",
         ] {
             assert!(all.iter().any(|p| p == moved), "{moved} in {all:?}");

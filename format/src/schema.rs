@@ -99,7 +99,8 @@ pub struct LoopTiming {
 impl LoopTiming {
     /// The timing of slave sample `s`.
     pub fn of(s: &SlaveSample) -> Self {
-        let since_master = |ns: u64| ns.saturating_sub(s.master_publish_ns) as f64 / 1e3;
+        let since_master =
+            |ns: u64| Self::microseconds(ns.saturating_sub(s.master_publish_ns) as f64);
         Self {
             t: s.t,
             seq: s.master_seq,
@@ -110,6 +111,12 @@ impl LoopTiming {
             safe_mode: s.flags.contains(Flags::SAFE_MODE),
             held: s.flags.contains(Flags::HELD),
         }
+    }
+
+    /// A latency of `ns` (an integer, as measured) in the µs v1 records and
+    /// v2's nanoseconds read back as, bit for bit.
+    pub fn microseconds(ns: f64) -> f64 {
+        ns / 1e3
     }
 }
 

@@ -5,7 +5,11 @@
 //! descriptor is built from the model, so a state's field is named as the
 //! model names it (`/slave/tick.error.norm`, `/master/tick.state.p1`).
 //! Every field is written, zeros included, so that every f64 (a `-0.0`
-//! too) reads back bit for bit.
+//! too) reads back bit for bit. The latencies are the integer nanoseconds
+//! they are measured in, as doubles (Foxglove plots a double, and zstd
+//! shrinks an integer's zero low bits): the µs v1 records are derived from
+//! them bit for bit, and as µs they cost 5 bytes a tick more
+//! (docs/performance.md).
 
 use crate::model_channels::{Field, ModelChannels};
 use crate::schema::LoopTiming;
@@ -43,12 +47,16 @@ mod slave {
     pub const STATE: u32 = 6;
     pub const CONTROL: u32 = 7;
     pub const ERROR: u32 = 8;
+    /// The first v2 recordings' doubles (tests/fixtures/recordings-v2-latency-us):
+    /// read, no longer written.
     pub const LATENCY_US: u32 = 9;
     pub const RECEIVE_LATENCY_US: u32 = 10;
     pub const DEADLINE_MISS: u32 = 11;
     pub const GAP: u32 = 12;
     pub const SAFE_MODE: u32 = 13;
     pub const HELD: u32 = 14;
+    pub const LATENCY_NS: u32 = 15;
+    pub const RECEIVE_LATENCY_NS: u32 = 16;
 }
 
 /// One `/slave/tick` message, decoded into what v1's four slave channels
@@ -136,7 +144,7 @@ impl TickProto {
     /// `s` as a `tandem.SlaveTick`, into `out` (cleared first).
     pub fn encode_slave(&self, s: &SlaveSample, out: &mut Vec<u8>) {
         out.clear();
-        let since_master = |ns: u64| ns.saturating_sub(s.master_publish_ns) as f64 / 1e3;
+        let since_master = |ns: u64| ns.saturating_sub(s.master_publish_ns) as f64;
         let norm = s.error.iter().map(|v| v * v).sum::<f64>().sqrt();
         encoding::double::encode(slave::T, &s.t, out);
         encoding::uint64::encode(slave::SEQ, &s.seq, out);
@@ -146,8 +154,8 @@ impl TickProto {
         nested_doubles(slave::STATE, &s.state[..self.states], None, out);
         nested_doubles(slave::CONTROL, &s.input[..self.controls], None, out);
         nested_doubles(slave::ERROR, &s.error[..self.states], Some(norm), out);
-        encoding::double::encode(slave::LATENCY_US, &since_master(s.publish_ns), out);
-        encoding::double::encode(slave::RECEIVE_LATENCY_US, &since_master(s.receive_ns), out);
+        encoding::double::encode(slave::LATENCY_NS, &since_master(s.publish_ns), out);
+        encoding::double::encode(slave::RECEIVE_LATENCY_NS, &since_master(s.receive_ns), out);
         for (tag, flag) in [
             (slave::DEADLINE_MISS, Flags::DEADLINE_MISS),
             (slave::GAP, Flags::GAP),
@@ -224,6 +232,14 @@ impl TickProto {
                 slave::RECEIVE_LATENCY_US => {
                     m.timing.receive_latency_us = double(wire, &mut buf, "receive_latency_us")?;
                 }
+                slave::LATENCY_NS => {
+                    let ns = double(wire, &mut buf, "latency_ns")?;
+                    m.timing.latency_us = LoopTiming::microseconds(ns);
+                }
+                slave::RECEIVE_LATENCY_NS => {
+                    let ns = double(wire, &mut buf, "receive_latency_ns")?;
+                    m.timing.receive_latency_us = LoopTiming::microseconds(ns);
+                }
                 slave::DEADLINE_MISS => {
                     m.timing.deadline_miss = flag(wire, &mut buf, "deadline_miss")?
                 }
@@ -234,6 +250,12 @@ impl TickProto {
             }
         }
         seen.require(&SLAVE_FIELDS)?;
+        seen.require_either(slave::LATENCY_NS, slave::LATENCY_US, "latency_ns")?;
+        seen.require_either(
+            slave::RECEIVE_LATENCY_NS,
+            slave::RECEIVE_LATENCY_US,
+            "receive_latency_ns",
+        )?;
         let s = m.state;
         (m.timing.t, m.timing.seq) = (s.t, s.master_seq);
         m.error.e.as_mut_slice()[..self.states].copy_from_slice(&error[..self.states]);
@@ -258,6 +280,10 @@ pub fn v2_path(v1: &str, states: &[&str]) -> String {
         }
         "/master/state" => (MASTER_TICK, ""),
         "/slave/state" if states.contains(&field) => (SLAVE_TICK, "state."),
+        "/loop/timing" if field.ends_with("_us") && field.contains("latency") => {
+            let ns = format!("{}_ns", field.trim_end_matches("_us"));
+            return format!("{SLAVE_TICK}.{ns}{}", &rest[field.len()..]);
+        }
         "/slave/state" | "/loop/timing" => (SLAVE_TICK, ""),
         "/slave/control" if field != "t" && field != "seq" => (SLAVE_TICK, "control."),
         "/sync/error" if field != "t" && field != "seq" => (SLAVE_TICK, "error."),
@@ -266,8 +292,9 @@ pub fn v2_path(v1: &str, states: &[&str]) -> String {
     format!("{tick}.{member}{rest}")
 }
 
-/// Every field a `tandem.SlaveTick` has.
-const SLAVE_FIELDS: [(u32, &str); 14] = [
+/// Every field a `tandem.SlaveTick` has but its latencies (written in ns,
+/// read in ns or µs).
+const SLAVE_FIELDS: [(u32, &str); 12] = [
     (slave::T, "t"),
     (slave::SEQ, "seq"),
     (slave::MASTER_SEQ, "master_seq"),
@@ -276,8 +303,6 @@ const SLAVE_FIELDS: [(u32, &str); 14] = [
     (slave::STATE, "state"),
     (slave::CONTROL, "control"),
     (slave::ERROR, "error"),
-    (slave::LATENCY_US, "latency_us"),
-    (slave::RECEIVE_LATENCY_US, "receive_latency_us"),
     (slave::DEADLINE_MISS, "deadline_miss"),
     (slave::GAP, "gap"),
     (slave::SAFE_MODE, "safe_mode"),
@@ -300,6 +325,11 @@ impl Seen {
             Some((_, name)) => Err(format!("no field `{name}`")),
             None => Ok(()),
         }
+    }
+
+    fn require_either(&self, tag: u32, earlier: u32, name: &str) -> Result<(), String> {
+        self.require(&[(tag, name)])
+            .or_else(|_| self.require(&[(earlier, name)]))
     }
 }
 
@@ -457,12 +487,12 @@ fn descriptor_set(channels: &ModelChannels) -> FileDescriptorSet {
             message_field("state", slave::STATE, "State"),
             message_field("control", slave::CONTROL, "Control"),
             message_field("error", slave::ERROR, "Error"),
-            double_field("latency_us", slave::LATENCY_US),
-            double_field("receive_latency_us", slave::RECEIVE_LATENCY_US),
             scalar("deadline_miss", slave::DEADLINE_MISS, Type::Bool),
             scalar("gap", slave::GAP, Type::Bool),
             scalar("safe_mode", slave::SAFE_MODE, Type::Bool),
             scalar("held", slave::HELD, Type::Bool),
+            double_field("latency_ns", slave::LATENCY_NS),
+            double_field("receive_latency_ns", slave::RECEIVE_LATENCY_NS),
         ],
     );
     FileDescriptorSet {
@@ -617,12 +647,46 @@ mod tests {
             "state",
             "control",
             "error",
-            "latency_us",
+            "latency_ns",
+            "receive_latency_ns",
             "held",
         ] {
             assert!(slave.iter().any(|f| f.0 == name), "SlaveTick.{name}");
         }
         assert!(file.message_type.iter().any(|m| m.name() == "MasterTick"));
+    }
+
+    /// `message` with its top-level fields `drop` left out.
+    fn without_fields(message: &[u8], drop: &[u32]) -> Vec<u8> {
+        let (mut buf, mut out) = (message, Vec::new());
+        while buf.has_remaining() {
+            let start = buf;
+            let (tag, wire) = encoding::decode_key(&mut buf).unwrap();
+            skip(wire, tag, &mut buf).unwrap();
+            if !drop.contains(&tag) {
+                out.extend_from_slice(&start[..start.len() - buf.len()]);
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn a_first_v2_message_with_its_latencies_as_us_doubles_reads_the_same() {
+        let paper = model("paper.toml");
+        let proto = proto(&paper);
+        let (_, slave) = samples(&paper);
+        let mut message = Vec::new();
+        proto.encode_slave(&slave, &mut message);
+        let ns = [slave::LATENCY_NS, slave::RECEIVE_LATENCY_NS];
+        let mut first = without_fields(&message, &ns);
+        encoding::double::encode(slave::LATENCY_US, &11.25, &mut first);
+        encoding::double::encode(slave::RECEIVE_LATENCY_US, &2.5, &mut first);
+        let (first, now) = (proto.decode_slave(&first), proto.decode_slave(&message));
+        assert_eq!(first.unwrap().timing, now.as_ref().unwrap().timing);
+        assert_eq!(now.unwrap().timing.latency_us, 11.25);
+        let no_latency = without_fields(&message, &ns[..1]);
+        let error = proto.decode_slave(&no_latency).unwrap_err();
+        assert_eq!(error, "no field `latency_ns`");
     }
 
     #[test]
