@@ -120,6 +120,26 @@ fn a_v1_recording_passes_foxglove_s_reader_with_v1_s_layout() {
     assert!(said.contains("/master/state has no field"), "{said}");
 }
 
+/// A recording of the first v2 (tests/fixtures/recordings-v2-latency-us,
+/// its latencies µs doubles): `tandem-recorder layout` plots the latencies
+/// it has, and Foxglove's reader finds every field that layout plots, where
+/// today's layout (ns) would find none of them.
+#[test]
+fn the_layout_of_a_first_v2_recording_plots_its_latencies_in_us() {
+    let scratch = Scratch::new("fox-v2-us");
+    let file = workspace_file("tests/fixtures/recordings-v2-latency-us/paper.mcap");
+    let written = write_layout(&file, &scratch.path("layout.json"));
+    let shipped = std::fs::read_to_string(workspace_file("foxglove/tandem-layout.json")).unwrap();
+    let in_us = (shipped.replace("latency_ns\"", "latency_us\""))
+        .replace("Loop timing per tick (ns)", "Loop timing per tick (µs)");
+    assert_eq!(written, in_us);
+    assert_succeeded(&check_recording(&file, &scratch.path("layout.json")));
+    let out = check_recording(&file, &workspace_file("foxglove/tandem-layout.json"));
+    let said = String::from_utf8_lossy(&out.stdout);
+    assert!(!out.status.success(), "ns paths on a µs recording: {said}");
+    assert!(said.contains("latency_ns"), "{said}");
+}
+
 /// The message path parser of the checks against Foxglove's documented
 /// forms (`foxglove/check/message_path.test.mjs`, node's own test runner).
 #[test]

@@ -15,6 +15,9 @@ pub struct FileInfo {
     pub metadata: BTreeMap<String, BTreeMap<String, String>>,
     /// Attachments by name (`config.toml`, `gains.toml`).
     pub attachments: BTreeMap<String, Vec<u8>>,
+    /// The v2 tick messages' schemas (descriptor sets) by message type:
+    /// which fields a recording's messages have.
+    pub tick_schemas: BTreeMap<String, Vec<u8>>,
     /// Publish time (Unix ns) of the last message read.
     pub last_publish_ns: u64,
     /// Why reading stopped early, if it did (a file cut short, or a part

@@ -124,6 +124,24 @@ impl Layout {
         }
         self
     }
+
+    /// This v2 layout for a recording of the first v2, whose latencies are
+    /// µs doubles (`/slave/tick.latency_us`).
+    pub fn with_latencies_in_us(mut self) -> Self {
+        for panel in self.panels.values_mut() {
+            let lines = panel.paths.iter_mut().flatten();
+            let latencies = lines.filter(|l| l.value.ends_with("latency_ns"));
+            let mut moved = false;
+            for line in latencies {
+                line.value = format!("{}_us", line.value.trim_end_matches("_ns"));
+                moved = true;
+            }
+            if moved {
+                panel.title = panel.title.replace("(ns)", "(µs)");
+            }
+        }
+        self
+    }
 }
 
 #[cfg(test)]

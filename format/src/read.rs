@@ -379,6 +379,11 @@ impl<V: Visit> Walk<'_, V> {
             Record::Channel(channel) => {
                 self.topics.insert(channel.id, channel.topic);
             }
+            Record::Schema { header, data } if crate::tick_proto::is_tick_type(&header.name) => {
+                self.info
+                    .tick_schemas
+                    .insert(header.name, data.into_owned());
+            }
             Record::Metadata(m) => {
                 if let Err(damage) = self.chain.metadata(&m.name, &m.metadata) {
                     return Ok(Err(damage));
@@ -587,6 +592,7 @@ impl Recording {
             last_publish_ns: self.last_publish_ns,
             damage: self.damage.clone(),
             parts: vec![self.path.clone()],
+            ..Default::default()
         }
     }
 

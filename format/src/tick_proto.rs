@@ -266,6 +266,20 @@ impl TickProto {
     }
 }
 
+pub fn is_tick_type(name: &str) -> bool {
+    name == MASTER_TICK_TYPE || name == SLAVE_TICK_TYPE
+}
+
+/// Whether `/slave/tick`'s schema `descriptor` is the first v2's, its
+/// latencies µs doubles (`latency_us`) rather than integer ns.
+pub fn latencies_in_us(descriptor: &[u8]) -> bool {
+    let Ok(set) = FileDescriptorSet::decode(descriptor) else {
+        return false;
+    };
+    let mut messages = set.file.iter().flat_map(|f| &f.message_type);
+    messages.any(|m| m.name() == "SlaveTick" && m.field.iter().any(|f| f.name() == "latency_us"))
+}
+
 /// A v1 message path (`/sync/error.norm`) as the same value's path in v2
 /// (`/slave/tick.error.norm`); `states` names the model's states.
 pub fn v2_path(v1: &str, states: &[&str]) -> String {

@@ -11,6 +11,7 @@ use tandem_cli::{Exit, Failure, run_main};
 use tandem_format::read;
 use tandem_format::tick_channels::TickChannels;
 use tandem_format::tick_format::TickFormat;
+use tandem_format::tick_proto;
 use tandem_format::ticks::ChannelFields;
 use tandem_recorder::assess::{judge, report_on, unreadable};
 use tandem_recorder::live::Live;
@@ -270,6 +271,11 @@ fn layout_command(args: LayoutArgs) -> Result<(), Failure> {
             };
             let states = fields.channels().state_names();
             let layout = layout.in_format(format, &states);
+            let slave_tick = header.tick_schemas.get(tick_proto::SLAVE_TICK_TYPE);
+            let layout = match slave_tick.is_some_and(|d| tick_proto::latencies_in_us(d)) {
+                true => layout.with_latencies_in_us(),
+                false => layout,
+            };
             serde_json::to_string_pretty(&layout).expect("a layout serializes") + "\n"
         }
     };
